@@ -1,0 +1,123 @@
+"""IBVS-NMPC of section III: scene -> OCP (ocp.py) -> solver (solvers.py) -> input."""
+
+from __future__ import annotations
+
+import math
+import time
+from typing import Literal
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat
+
+from .design_model import GRAVITY_MPS2, OBJECT_SIZE, VEHICLE_SIZE
+from .ocp import TERM_NAMES, OcpParams, cost_terms, rollout
+from .solvers import NONFINITE, STATUS_NAMES, gradient_descent
+from .types import ControlResult, Scene, VehicleState
+
+Pair = tuple[NonNegativeFloat, NonNegativeFloat]  # [lateral, longitudinal]
+
+
+class NmpcConfig(BaseModel):
+    """The scenario's ``[nmpc]`` section. Defaults: Table II; weights: our tuning (README)."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    horizon: int = Field(20, ge=1, le=400, description="N, Table II")
+    dt_s: float = Field(0.05, gt=0.0, le=1.0, description="Delta tau, Table II")
+    q: Pair = Field((5.0, 5.0), description="stage LOS weights [lat, lon], 1/rad^2")
+    p: Pair = Field((50.0, 50.0), description="terminal LOS weights [lat, lon], 1/rad^2")
+    r: Pair = Field((1.0, 1.0), description="input weights on [u_gam - g cos gam, u_psi], s^4/m^2")
+    mu_u: float = Field(1000.0, ge=0.0, description="input saturation weight, eq. (23)")
+    mu_los: float = Field(100.0, ge=0.0, description="visibility weight, eq. (24)")
+    mu_obs: float = Field(3.0, ge=0.0, description="obstacle threat weight, eq. (25)")
+    epsilon: float = Field(0.01, gt=0.0, description="singularity guard of eq. (25)")
+    u_gamma_min_mps2: float = Field(9.61, description="Table II")
+    u_gamma_max_mps2: float = Field(10.1, description="Table II")
+    u_psi_max_mps2: float = Field(0.2, gt=0.0, description="Table II, symmetric")
+    los_sat_deg: float = Field(10.0, gt=0.0, lt=90.0, description="l_sat, Table II")
+    los_threshold_deg: float = Field(20.0, gt=0.0, lt=90.0, description="l_th, eq. (26)")
+    depth_threshold_m: float = Field(200.0, gt=0.0, description="z_th, eq. (26)")
+    gate: Literal["paper", "smooth"] = Field("paper", description="eq. (26) or its smoothed form")
+    gate_width_deg: float = Field(2.0, gt=0.0, description="smooth gate's ramp in LOS")
+    gate_width_m: float = Field(10.0, gt=0.0, description="smooth gate's ramp in depth")
+    depth_floor_m: float = Field(1.0, gt=0.0, description="closer objects have passed the camera")
+    gravity_mps2: float = GRAVITY_MPS2
+    solver: Literal["gd"] = "gd"
+    max_iterations: int = Field(100, ge=1)
+    gradient_tol: float = Field(1e-6, gt=0.0)
+    initial_step: float = Field(1.0, gt=0.0)
+    armijo_c: float = Field(1e-4, gt=0.0, lt=1.0)
+
+    def ocp_params(self, airspeed_mps: float, focal_px: float) -> OcpParams:
+        return OcpParams(
+            horizon=self.horizon, dt=self.dt_s, airspeed=airspeed_mps, g=self.gravity_mps2,
+            focal=focal_px, q_lat=self.q[0], q_lon=self.q[1], p_lat=self.p[0], p_lon=self.p[1],
+            r_gam=self.r[0], r_psi=self.r[1], mu_u=self.mu_u, mu_los=self.mu_los,
+            mu_obs=self.mu_obs, u_gam_min=self.u_gamma_min_mps2, u_gam_max=self.u_gamma_max_mps2,
+            u_psi_max=self.u_psi_max_mps2, los_sat=math.radians(self.los_sat_deg),
+            los_th=math.radians(self.los_threshold_deg), depth_th=self.depth_threshold_m,
+            eps=self.epsilon, depth_floor=self.depth_floor_m, gate=int(self.gate == "smooth"),
+            gate_width_rad=math.radians(self.gate_width_deg), gate_width_m=self.gate_width_m,
+        )
+
+
+def initial_state(vehicle: VehicleState, scene: Scene, depth_floor_m: float):
+    """NMPC state s0 and object velocities from the scene; obstacles behind the depth floor drop out."""
+    objects = [scene.destination] + [o for o in scene.obstacles if o.depth_m > depth_floor_m]
+    s0 = np.empty(VEHICLE_SIZE + OBJECT_SIZE * len(objects))
+    s0[0], s0[1] = vehicle.gamma_rad, vehicle.psi_rad
+    vel = np.zeros((len(objects), 3))
+    for j, obj in enumerate(objects):
+        i = VEHICLE_SIZE + OBJECT_SIZE * j
+        s0[i : i + 3] = obj.u_px, obj.v_px, obj.depth_m
+        vel[j] = obj.velocity_ned_mps
+    vel[0] = 0.0  # the destination is static
+    return s0, vel
+
+
+class Nmpc:
+    """The paper's controller. ``solve`` is pure: the warm start travels in ``memory``."""
+
+    def __init__(self, config: NmpcConfig, airspeed_mps: float, focal_px: float):
+        self.config = config
+        self.params = config.ocp_params(airspeed_mps, focal_px)
+        self._lo = np.array([config.u_gamma_min_mps2, -config.u_psi_max_mps2])
+        self._hi = np.array([config.u_gamma_max_mps2, config.u_psi_max_mps2])
+
+    def initial_memory(self):
+        return None
+
+    def _warm_start(self, vehicle: VehicleState, memory) -> np.ndarray:
+        N = self.config.horizon
+        if memory is None:
+            U0 = np.empty((N, 2))
+            U0[:, 0] = self.config.gravity_mps2 * math.cos(vehicle.gamma_rad)
+            U0[:, 1] = 0.0
+            return U0
+        return np.vstack([memory[1:], memory[-1:]])  # shifted previous solution
+
+    def solve(self, vehicle: VehicleState, scene: Scene, memory=None) -> ControlResult:
+        t_start = time.perf_counter()
+        cfg, p = self.config, self.params
+        s0, vel = initial_state(vehicle, scene, cfg.depth_floor_m)
+        U, _, iterations, gnorm, status = gradient_descent(
+            s0, self._warm_start(vehicle, memory), vel, p,
+            cfg.max_iterations, cfg.gradient_tol, cfg.initial_step, cfg.armijo_c,
+        )
+        if status == NONFINITE or not np.all(np.isfinite(U)):
+            U = self._warm_start(vehicle, None)
+            status = NONFINITE
+        u_requested = U[0].copy()
+        u = np.clip(u_requested, self._lo, self._hi)  # last guard; counted by the caller
+        solve_time = time.perf_counter() - t_start
+        terms = cost_terms(s0, U, vel, p)
+        S = rollout(s0, U, vel, p)
+        los = np.arctan(S[:, VEHICLE_SIZE : VEHICLE_SIZE + 2] / p.focal)  # eq. (20)
+        return ControlResult(
+            u=u, u_requested=u_requested, clipped=bool(np.any(u != u_requested)),
+            status=STATUS_NAMES[status], solve_time_s=solve_time, iterations=int(iterations),
+            gradient_norm=float(gnorm),
+            cost_terms=dict(zip(TERM_NAMES, map(float, terms))),
+            predicted_states=S, predicted_features=los,
+            threat=float(terms[TERM_NAMES.index("obstacle")]), memory=U,
+        )

@@ -1,0 +1,162 @@
+"""One closed-loop run at the camera rate:
+
+    plant state -> camera + range sensor -> tracker -> scene -> controller -> u -> plant
+
+Ground truth is used only for the plant, the sensors and the metrics.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from enum import Enum
+
+import numpy as np
+
+from controllers.nmpc import Nmpc
+from controllers.pid import Pid
+from controllers.types import VehicleState
+
+from .geometry import closest_approach
+from .metrics import summarize
+from .perception import build_scene, measured_positions
+from .plants.base import PlantState
+from .scenario import Scenario
+from .sensors.camera import CameraSensor, camera_point
+from .tracker import update_tracks
+
+CONTROLLERS = ("nmpc", "pid")
+
+
+class Outcome(str, Enum):
+    REACHED = "reached"
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+    DIVERGED = "diverged"
+    ERROR = "error"
+
+
+@dataclass(frozen=True)
+class RunResult:
+    scenario: Scenario
+    plant: str
+    controller: str
+    outcome: Outcome
+    reason: str
+    trace: dict[str, np.ndarray]
+    summary: dict
+    final_state: PlantState
+
+
+def make_controller(scenario: Scenario, name: str):
+    if name == "nmpc":
+        return Nmpc(scenario.nmpc, scenario.uav.airspeed_mps, scenario.camera.focal_px)
+    if name == "pid":
+        return Pid(scenario.pid, scenario.nmpc, scenario.camera.focal_px, scenario.control_dt_s)
+    raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
+
+
+def make_plant(scenario: Scenario, name: str):
+    if name == "pointmass":
+        from .plants.pointmass import PointMassPlant
+
+        return PointMassPlant(scenario)
+    raise ValueError(f"unknown plant {name!r}; expected pointmass")
+
+
+def obstacle_position(obstacle, time_s: float) -> np.ndarray:
+    return np.asarray(obstacle.position_m) + np.asarray(obstacle.velocity_mps) * time_s
+
+
+def _los_deg(p_cam) -> tuple[float, float]:
+    """Geometric LOS of a camera-frame point; past +-90 deg when behind the camera."""
+    return math.degrees(math.atan2(p_cam[0], p_cam[2])), math.degrees(math.atan2(p_cam[1], p_cam[2]))
+
+
+def run(scenario: Scenario, plant_name: str = "pointmass", controller_name: str = "nmpc",
+        on_tick=None) -> RunResult:
+    """Fly one scenario. ``on_tick(state, result)`` is called every control step (telemetry)."""
+    controller = make_controller(scenario, controller_name)
+    plant = make_plant(scenario, plant_name)
+    camera = CameraSensor.from_scenario(scenario)
+    rng = np.random.default_rng(scenario.seed)
+    dt = scenario.control_dt_s
+    dest_pos = np.asarray(scenario.destination.position_m, float)
+    n_steps = int(round(scenario.duration_s / dt))
+
+    rows: list[dict] = []
+    min_sep = {o.name: math.inf for o in scenario.obstacles}
+    memory, tracks = controller.initial_memory(), {}
+    outcome, reason = Outcome.TIMEOUT, f"destination not reached within {scenario.duration_s:g} s"
+    wall_start = time.perf_counter()
+    state = plant.reset()
+    for _ in range(n_steps):
+        t = state.time_s
+        obstacles_now = {o.name: obstacle_position(o, t) for o in scenario.obstacles}
+        dest_det = camera.observe("destination", state.camera_axes_ned, state.position_ned_m,
+                                  dest_pos, rng)
+        detections = {}
+        for name, pos in obstacles_now.items():
+            det = camera.observe(name, state.camera_axes_ned, state.position_ned_m, pos, rng)
+            if det is not None:
+                detections[name] = det
+        tracks = update_tracks(tracks, t, measured_positions(state, camera, detections),
+                               scenario.tracker)
+        scene = build_scene(state, camera, dest_pos, dest_det, detections, tracks)
+        vehicle = VehicleState(state.airspeed_mps, state.gamma_rad, state.psi_rad,
+                               tuple(state.position_ned_m))
+        result = controller.solve(vehicle, scene, memory)
+        memory = result.memory
+
+        p_dest = camera_point(state.camera_axes_ned, state.position_ned_m, dest_pos)
+        lat, lon = _los_deg(p_dest)
+        row = {
+            "t_s": t, "x_m": state.position_ned_m[0], "y_m": state.position_ned_m[1],
+            "z_m": state.position_ned_m[2], "airspeed_mps": state.airspeed_mps,
+            "gamma_deg": math.degrees(state.gamma_rad), "psi_deg": math.degrees(state.psi_rad),
+            "phi_deg": math.degrees(state.phi_rad), "theta_deg": math.degrees(state.theta_rad),
+            "u_gamma_cmd": result.u[0], "u_psi_cmd": result.u[1],
+            "u_gamma_req": result.u_requested[0], "u_psi_req": result.u_requested[1],
+            "clipped": int(result.clipped),
+            "dest_lat_deg": lat, "dest_lon_deg": lon,
+            "dest_range_m": float(np.linalg.norm(dest_pos - state.position_ned_m)),
+            "dest_visible": int(dest_det is not None),
+            "obstacles_seen": len(scene.obstacles),
+            "solve_ms": result.solve_time_s * 1e3, "iterations": result.iterations,
+            "status": result.status, "cost": result.cost, "threat": result.threat,
+        }
+        for name, pos in obstacles_now.items():
+            row[f"sep_{name}_m"] = float(np.linalg.norm(pos - state.position_ned_m))
+            row[f"obs_{name}_x_m"], row[f"obs_{name}_y_m"], row[f"obs_{name}_z_m"] = pos
+        row.update(state.extras)
+        rows.append(row)
+        if on_tick is not None:
+            on_tick(state, result)
+
+        previous = state
+        state = plant.step(result.u, dt)
+        if not state.finite:
+            outcome, reason = Outcome.DIVERGED, f"the plant state became non-finite at t = {state.time_s:.2f} s"
+            break
+        hit = None
+        for o in scenario.obstacles:
+            sep = closest_approach(previous.position_ned_m, state.position_ned_m,
+                                   obstacle_position(o, previous.time_s), obstacle_position(o, state.time_s))
+            min_sep[o.name] = min(min_sep[o.name], sep)
+            if sep < o.radius_m and hit is None:
+                hit = o
+        if hit is not None:
+            outcome = Outcome.COLLISION
+            reason = f"hit obstacle '{hit.name}' (radius {hit.radius_m:g} m) at t = {state.time_s:.2f} s"
+            break
+        arrival = closest_approach(previous.position_ned_m, state.position_ned_m, dest_pos, dest_pos)
+        if arrival < scenario.destination.arrival_radius_m:
+            outcome, reason = Outcome.REACHED, f"within {arrival:.1f} m of the destination at t = {state.time_s:.2f} s"
+            break
+    wall_time = time.perf_counter() - wall_start
+
+    trace = {key: np.array([r[key] for r in rows]) for key in rows[0]} if rows else {}
+    summary = summarize(scenario, plant_name, controller_name, outcome.value, reason, trace,
+                        state, min_sep, wall_time)
+    return RunResult(scenario, plant_name, controller_name, outcome, reason, trace, summary, state)

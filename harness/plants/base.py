@@ -1,0 +1,25 @@
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class PlantState:
+    """The true state of the aircraft at ``time_s`` (SI, radians, NED)."""
+
+    time_s: float
+    position_ned_m: np.ndarray
+    velocity_ned_mps: np.ndarray
+    airspeed_mps: float
+    gamma_rad: float
+    psi_rad: float
+    phi_rad: float
+    theta_rad: float
+    camera_axes_ned: np.ndarray  # rows: camera right, down, forward in NED
+    extras: dict = field(default_factory=dict)  # plant-specific trace columns
+
+    @property
+    def finite(self) -> bool:
+        return bool(np.all(np.isfinite(self.position_ned_m)) and np.isfinite(self.gamma_rad))

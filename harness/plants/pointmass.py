@@ -1,0 +1,53 @@
+"""Point-mass truth: eq. (1) integrated with classic RK4 at ``substeps`` steps per tick."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from controllers.design_model import GRAVITY_MPS2, camera_axes, vehicle_dynamics
+
+from ..scenario import Scenario
+from .base import PlantState
+
+
+class PointMassPlant:
+    name = "pointmass"
+
+    def __init__(self, scenario: Scenario):
+        self.scenario = scenario
+        self._x = np.zeros(6)
+        self._t = 0.0
+
+    def reset(self) -> PlantState:
+        uav = self.scenario.uav
+        self._x = np.array([
+            uav.airspeed_mps, math.radians(uav.flight_path_deg), math.radians(uav.heading_deg),
+            *uav.position_m,
+        ])
+        self._t = 0.0
+        return self.state()
+
+    def step(self, u, dt: float) -> PlantState:
+        u = np.asarray(u, float)
+        h = dt / self.scenario.pointmass.substeps
+        x = self._x
+        for _ in range(self.scenario.pointmass.substeps):
+            k1 = vehicle_dynamics(x, u, GRAVITY_MPS2)
+            k2 = vehicle_dynamics(x + 0.5 * h * k1, u, GRAVITY_MPS2)
+            k3 = vehicle_dynamics(x + 0.5 * h * k2, u, GRAVITY_MPS2)
+            k4 = vehicle_dynamics(x + h * k3, u, GRAVITY_MPS2)
+            x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+        self._x, self._t = x, self._t + dt
+        return self.state()
+
+    def state(self) -> PlantState:
+        V, gam, psi = self._x[:3]
+        vel = vehicle_dynamics(self._x, np.array([GRAVITY_MPS2, 0.0]), GRAVITY_MPS2)[3:]
+        return PlantState(
+            time_s=self._t, position_ned_m=self._x[3:].copy(), velocity_ned_mps=vel,
+            airspeed_mps=float(V), gamma_rad=float(gam), psi_rad=float(psi),
+            phi_rad=0.0, theta_rad=float(gam),
+            camera_axes_ned=camera_axes(gam, psi)  # along the velocity, eq. (7),
+        )

@@ -1,0 +1,231 @@
+"""Scenario files (CONTRACTS.md): TOML, every key defaulted to the paper's
+scenario, unknown keys rejected, frozen once loaded.
+
+A file gives only what it changes. ``[[obstacles]]`` in a file replaces the
+default list (``obstacles = []`` means none). ``--set a.b=VALUE`` overrides any
+key by its dotted path after the file; VALUE is read as a TOML value (a bare
+word that is not TOML is taken as a string); list items are addressed by
+index (``obstacles.0.radius_m``).
+"""
+
+from __future__ import annotations
+
+import re
+import tomllib
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from controllers.nmpc import NmpcConfig
+from controllers.pid import PidConfig
+
+Vec3 = tuple[float, float, float]
+
+
+class ScenarioError(ValueError):
+    """Bad scenario input: names the source (file or --set), the key and what was expected."""
+
+    def __init__(self, source: str, key: str | None, message: str):
+        self.source, self.key, self.message = source, key, message
+        where = f"{source}: key '{key}'" if key else source
+        super().__init__(f"{where}: {message}")
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Home(_Section):
+    lat_deg: float = Field(37.4599, ge=-90.0, le=90.0)
+    lon_deg: float = Field(126.9519, ge=-180.0, le=180.0)
+    alt_msl_m: float = 300.0
+
+
+class Uav(_Section):
+    position_m: Vec3 = (-600.0, -40.0, 70.0)
+    airspeed_mps: float = Field(5.0, gt=0.0)
+    heading_deg: float = Field(0.0, ge=-360.0, le=360.0)
+    flight_path_deg: float = Field(0.0, gt=-90.0, lt=90.0)
+
+
+class Destination(_Section):
+    position_m: Vec3 = (0.0, 0.0, 100.0)
+    arrival_radius_m: float = Field(10.0, gt=0.0)
+    terminal_range_m: float = Field(50.0, ge=0.0)
+
+
+class Obstacle(_Section):
+    name: str
+    position_m: Vec3
+    velocity_mps: Vec3 = (0.0, 0.0, 0.0)
+    radius_m: float = Field(5.0, gt=0.0)
+
+    @field_validator("name")
+    @classmethod
+    def _identifier(cls, name: str) -> str:
+        if not re.fullmatch(r"[A-Za-z][A-Za-z0-9_-]{0,31}", name):
+            raise ValueError("expected a name of letters, digits, '_' or '-', starting with a letter")
+        return name
+
+
+PAPER_OBSTACLES = (
+    Obstacle(name="static", position_m=(-450.0, -30.0, 77.0)),
+    Obstacle(name="moving", position_m=(-50.0, 225.0, 80.0), velocity_mps=(-3.6, -4.4, 0.0)),
+)
+
+
+class Camera(_Section):
+    focal_px: float = Field(695.0, gt=0.0)
+    width_px: int = Field(640, gt=0)
+    height_px: int = Field(480, gt=0)
+    rate_hz: float = Field(20.0, gt=0.0, le=1000.0)
+    pixel_noise_px: float = Field(0.0, ge=0.0, description="std of white image noise")
+
+
+class Sensors(_Section):
+    range_max_m: float = Field(300.0, gt=0.0, description="range sensor's reach")
+    range_noise_m: float = Field(0.0, ge=0.0, description="std of white range noise")
+
+
+class Tracker(_Section):
+    enabled: bool = Field(True, description="off: obstacles are assumed static")
+    accel_noise_mps2: float = Field(0.5, gt=0.0, description="process noise of the CV model")
+    position_noise_m: float = Field(1.0, gt=0.0, description="assumed measurement std")
+    coast_s: float = Field(10.0, ge=0.0, description="how long a lost track is predicted")
+
+
+class PointMass(_Section):
+    substeps: int = Field(4, ge=1, le=100, description="RK4 steps per control tick")
+
+
+class Requirements(_Section):
+    visibility_deg: float = Field(15.0, gt=0.0, lt=90.0)
+
+
+class Scenario(_Section):
+    name: str = "paper"
+    duration_s: float = Field(200.0, gt=0.0, le=36000.0)
+    seed: int = Field(0, ge=0)
+    home: Home = Home()
+    uav: Uav = Uav()
+    destination: Destination = Destination()
+    obstacles: tuple[Obstacle, ...] = PAPER_OBSTACLES
+    camera: Camera = Camera()
+    sensors: Sensors = Sensors()
+    tracker: Tracker = Tracker()
+    pointmass: PointMass = PointMass()
+    requirements: Requirements = Requirements()
+    nmpc: NmpcConfig = NmpcConfig()
+    pid: PidConfig = PidConfig()
+
+    @field_validator("obstacles")
+    @classmethod
+    def _unique_names(cls, obstacles):
+        names = [o.name for o in obstacles]
+        if len(set(names)) != len(names):
+            raise ValueError(f"obstacle names must be unique, got {names}")
+        return obstacles
+
+    @property
+    def control_dt_s(self) -> float:
+        return 1.0 / self.camera.rate_hz
+
+
+def builtin_names() -> list[str]:
+    folder = resources.files("harness") / "scenarios"
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def _describe(err: dict) -> str:
+    msg = err["msg"]
+    if err["type"] == "extra_forbidden":
+        return "unknown key"
+    if "input" in err and err["type"] not in ("missing",):
+        return f"{msg}; got {err['input']!r}"
+    return msg
+
+
+def _validate(data: dict, source: str) -> Scenario:
+    try:
+        return Scenario.model_validate(data)
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(part) for part in err["loc"]) or None
+        raise ScenarioError(source, key, _describe(err)) from None
+
+
+def _parse_value(text: str) -> Any:
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text
+
+
+def _apply_override(data: dict, assignment: str) -> None:
+    if "=" not in assignment:
+        raise ScenarioError("--set", assignment, "expected KEY=VALUE")
+    key, text = assignment.split("=", 1)
+    parts = key.strip().split(".")
+    node: Any = data
+    for depth, part in enumerate(parts):
+        last = depth == len(parts) - 1
+        if isinstance(node, list):
+            if not part.isdigit() or int(part) >= len(node):
+                raise ScenarioError("--set", key, f"expected a list index below {len(node)}")
+            part = int(part)
+        elif not isinstance(node, dict):
+            raise ScenarioError("--set", key, "expected a section or list before the last dot")
+        if last:
+            node[part] = _parse_value(text.strip())
+        else:
+            if isinstance(node, dict) and part not in node:
+                raise ScenarioError("--set", key, f"unknown key '{part}'")
+            node = node[part]
+
+
+def resolve_path(spec: str) -> tuple[str, str]:
+    """(source label, TOML text) of a built-in name or a file path."""
+    if spec in builtin_names():
+        return f"built-in scenario '{spec}'", (
+            resources.files("harness") / "scenarios" / f"{spec}.toml"
+        ).read_text()
+    path = Path(spec)
+    if not path.is_file():
+        raise ScenarioError(
+            str(path), None,
+            f"no such file, and not a built-in scenario (built-ins: {', '.join(builtin_names())})",
+        )
+    try:
+        return str(path), path.read_text()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(str(path), None, f"cannot read: {exc}") from None
+
+
+def load_scenario(spec: str, overrides: tuple[str, ...] = (), seed: int | None = None) -> Scenario:
+    """The scenario from a built-in name or a TOML path, then ``--set`` overrides and the seed."""
+    source, text = resolve_path(spec)
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(source, None, f"malformed TOML: {exc}") from None
+    scenario = _validate(data, source)
+    if not overrides and seed is None:
+        return scenario
+    merged = scenario.model_dump(mode="python")
+    merged = _to_lists(merged)
+    for assignment in overrides:
+        _apply_override(merged, assignment)
+    if seed is not None:
+        merged["seed"] = seed
+    return _validate(merged, "--set" if overrides else "--seed")
+
+
+def _to_lists(node: Any) -> Any:
+    """model_dump gives tuples; make them lists so --set can assign into them."""
+    if isinstance(node, dict):
+        return {k: _to_lists(v) for k, v in node.items()}
+    if isinstance(node, (list, tuple)):
+        return [_to_lists(v) for v in node]
+    return node

@@ -1,0 +1,73 @@
+"""Pinhole camera (eq. 2) with a rectangular image, and a range sensor."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One object in one frame: image point (px from the principal point) and,
+    when the range sensor reaches it, its range (m, along the line of sight)."""
+
+    name: str
+    u_px: float
+    v_px: float
+    range_m: float | None
+
+
+def camera_point(camera_axes_ned: np.ndarray, camera_pos_ned, point_ned) -> np.ndarray:
+    """The point in camera coordinates (x right, y down, z forward)."""
+    return camera_axes_ned @ (np.asarray(point_ned, float) - np.asarray(camera_pos_ned, float))
+
+
+@dataclass(frozen=True)
+class CameraSensor:
+    focal_px: float
+    width_px: int
+    height_px: int
+    pixel_noise_px: float
+    range_max_m: float
+    range_noise_m: float
+
+    @classmethod
+    def from_scenario(cls, scenario: Scenario) -> "CameraSensor":
+        cam, sen = scenario.camera, scenario.sensors
+        return cls(cam.focal_px, cam.width_px, cam.height_px, cam.pixel_noise_px,
+                   sen.range_max_m, sen.range_noise_m)
+
+    @property
+    def half_fov_deg(self) -> tuple[float, float]:
+        return (math.degrees(math.atan(self.width_px / 2 / self.focal_px)),
+                math.degrees(math.atan(self.height_px / 2 / self.focal_px)))
+
+    def in_view(self, p_cam: np.ndarray) -> bool:
+        if p_cam[2] <= 0.0:  # behind the camera: nothing is imaged
+            return False
+        u, v = self.focal_px * p_cam[0] / p_cam[2], self.focal_px * p_cam[1] / p_cam[2]
+        return abs(u) <= self.width_px / 2 and abs(v) <= self.height_px / 2
+
+    def observe(self, name, camera_axes_ned, camera_pos_ned, point_ned, rng) -> Detection | None:
+        """The detection of one object, or None when it is outside the image."""
+        p_cam = camera_point(camera_axes_ned, camera_pos_ned, point_ned)
+        if not self.in_view(p_cam):
+            return None
+        u = self.focal_px * p_cam[0] / p_cam[2]
+        v = self.focal_px * p_cam[1] / p_cam[2]
+        if self.pixel_noise_px > 0.0:
+            u, v = u + rng.normal(0.0, self.pixel_noise_px), v + rng.normal(0.0, self.pixel_noise_px)
+        distance = float(np.linalg.norm(p_cam))
+        rng_m = None
+        if distance <= self.range_max_m:
+            rng_m = distance + (rng.normal(0.0, self.range_noise_m) if self.range_noise_m > 0 else 0.0)
+        return Detection(name, float(u), float(v), rng_m)
+
+    def detection_to_camera(self, det: Detection) -> np.ndarray:
+        """Back-project a ranged detection to a camera-frame point."""
+        ray = np.array([det.u_px, det.v_px, self.focal_px])
+        return det.range_m * ray / np.linalg.norm(ray)
