@@ -109,7 +109,7 @@ def state_dynamics(s, u, vel, airspeed, g, f, depth_floor):
     for j in range(vel.shape[0]):
         i = VEHICLE_SIZE + OBJECT_SIZE * j
         U, V, Z = s[i], s[i + 1], s[i + 2]
-        if Z <= depth_floor:
+        if depth_floor >= Z:
             continue
         vn, ve, vd = vel[j, 0], vel[j, 1], vel[j, 2]
         tx = sp * vn - cp * ve
@@ -147,7 +147,7 @@ def state_dynamics_vjp(s, u, vel, lam, airspeed, g, f, depth_floor):
     for j in range(vel.shape[0]):
         i = VEHICLE_SIZE + OBJECT_SIZE * j
         U, V, Z = s[i], s[i + 1], s[i + 2]
-        if Z <= depth_floor:
+        if depth_floor >= Z:
             continue
         lU, lV, lZ = lam[i], lam[i + 1], lam[i + 2]
         vn, ve, vd = vel[j, 0], vel[j, 1], vel[j, 2]

@@ -7,14 +7,13 @@ import time
 from typing import Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat
+from pydantic import BaseModel, ConfigDict, Field
 
+from .config_types import Pair
 from .design_model import GRAVITY_MPS2, OBJECT_SIZE, VEHICLE_SIZE
 from .ocp import TERM_NAMES, OcpParams, cost_terms, rollout
 from .solvers import NONFINITE, STATUS_NAMES, gradient_descent
 from .types import ControlResult, Scene, VehicleState
-
-Pair = tuple[NonNegativeFloat, NonNegativeFloat]  # [lateral, longitudinal]
 
 
 class NmpcConfig(BaseModel):
@@ -50,14 +49,31 @@ class NmpcConfig(BaseModel):
 
     def ocp_params(self, airspeed_mps: float, focal_px: float) -> OcpParams:
         return OcpParams(
-            horizon=self.horizon, dt=self.dt_s, airspeed=airspeed_mps, g=self.gravity_mps2,
-            focal=focal_px, q_lat=self.q[0], q_lon=self.q[1], p_lat=self.p[0], p_lon=self.p[1],
-            r_gam=self.r[0], r_psi=self.r[1], mu_u=self.mu_u, mu_los=self.mu_los,
-            mu_obs=self.mu_obs, u_gam_min=self.u_gamma_min_mps2, u_gam_max=self.u_gamma_max_mps2,
-            u_psi_max=self.u_psi_max_mps2, los_sat=math.radians(self.los_sat_deg),
-            los_th=math.radians(self.los_threshold_deg), depth_th=self.depth_threshold_m,
-            eps=self.epsilon, depth_floor=self.depth_floor_m, gate=int(self.gate == "smooth"),
-            gate_width_rad=math.radians(self.gate_width_deg), gate_width_m=self.gate_width_m,
+            horizon=self.horizon,
+            dt=self.dt_s,
+            airspeed=airspeed_mps,
+            g=self.gravity_mps2,
+            focal=focal_px,
+            q_lat=self.q[0],
+            q_lon=self.q[1],
+            p_lat=self.p[0],
+            p_lon=self.p[1],
+            r_gam=self.r[0],
+            r_psi=self.r[1],
+            mu_u=self.mu_u,
+            mu_los=self.mu_los,
+            mu_obs=self.mu_obs,
+            u_gam_min=self.u_gamma_min_mps2,
+            u_gam_max=self.u_gamma_max_mps2,
+            u_psi_max=self.u_psi_max_mps2,
+            los_sat=math.radians(self.los_sat_deg),
+            los_th=math.radians(self.los_threshold_deg),
+            depth_th=self.depth_threshold_m,
+            eps=self.epsilon,
+            depth_floor=self.depth_floor_m,
+            gate=int(self.gate == "smooth"),
+            gate_width_rad=math.radians(self.gate_width_deg),
+            gate_width_m=self.gate_width_m,
         )
 
 
@@ -101,8 +117,14 @@ class Nmpc:
         cfg, p = self.config, self.params
         s0, vel = initial_state(vehicle, scene, cfg.depth_floor_m)
         U, _, iterations, gnorm, status = gradient_descent(
-            s0, self._warm_start(vehicle, memory), vel, p,
-            cfg.max_iterations, cfg.gradient_tol, cfg.initial_step, cfg.armijo_c,
+            s0,
+            self._warm_start(vehicle, memory),
+            vel,
+            p,
+            cfg.max_iterations,
+            cfg.gradient_tol,
+            cfg.initial_step,
+            cfg.armijo_c,
         )
         if status == NONFINITE or not np.all(np.isfinite(U)):
             U = self._warm_start(vehicle, None)
@@ -114,10 +136,16 @@ class Nmpc:
         S = rollout(s0, U, vel, p)
         los = np.arctan(S[:, VEHICLE_SIZE : VEHICLE_SIZE + 2] / p.focal)  # eq. (20)
         return ControlResult(
-            u=u, u_requested=u_requested, clipped=bool(np.any(u != u_requested)),
-            status=STATUS_NAMES[status], solve_time_s=solve_time, iterations=int(iterations),
+            u=u,
+            u_requested=u_requested,
+            clipped=bool(np.any(u != u_requested)),
+            status=STATUS_NAMES[status],
+            solve_time_s=solve_time,
+            iterations=int(iterations),
             gradient_norm=float(gnorm),
             cost_terms=dict(zip(TERM_NAMES, map(float, terms))),
-            predicted_states=S, predicted_features=los,
-            threat=float(terms[TERM_NAMES.index("obstacle")]), memory=U,
+            predicted_states=S,
+            predicted_features=los,
+            threat=float(terms[TERM_NAMES.index("obstacle")]),
+            memory=U,
         )

@@ -90,12 +90,12 @@ def _logistic(x):
 @njit(cache=True)
 def _obstacle_threat(U, V, Z, p):
     """Eq. (25)-(26) for one obstacle: threat and its partials in (U, V, Z)."""
-    if Z <= p.depth_floor:
+    if p.depth_floor >= Z:
         return 0.0, 0.0, 0.0, 0.0
     rho = math.sqrt(U * U + V * V + _RHO_SMOOTHING_PX**2)
     l = math.atan(rho / p.focal)
     if p.gate == 0:
-        if not (l < p.los_th and Z < p.depth_th):
+        if not (l < p.los_th and p.depth_th > Z):
             return 0.0, 0.0, 0.0, 0.0
         w, dw_dl, dw_dz = 1.0, 0.0, 0.0
     else:

@@ -19,12 +19,11 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, NonNegativeFloat
+from pydantic import BaseModel, ConfigDict, Field
 
+from .config_types import Pair
 from .nmpc import NmpcConfig
 from .types import ControlResult, Scene, VehicleState
-
-Pair = tuple[NonNegativeFloat, NonNegativeFloat]  # [lateral, longitudinal]
 
 
 class PidConfig(BaseModel):
@@ -96,14 +95,20 @@ class Pid:
 
         # conditional integration: hold while saturated toward the error or avoiding
         integral = list(memory.integral)
-        pushing = (u_requested[1] != u[1] and np.sign(u_requested[1] - u[1]) == np.sign(los[0]),
-                   u_requested[0] != u[0] and np.sign(u[0] - u_requested[0]) == np.sign(los[1]))
+        pushing = (
+            u_requested[1] != u[1] and np.sign(u_requested[1] - u[1]) == np.sign(los[0]),
+            u_requested[0] != u[0] and np.sign(u[0] - u_requested[0]) == np.sign(los[1]),
+        )
         for i in range(2):
             if threat == 0.0 and not pushing[i]:
                 limit = cfg.integrator_limit[i]
                 integral[i] = float(np.clip(integral[i] + cfg.ki[i] * los[i] * dt, -limit, limit))
         return ControlResult(
-            u=u, u_requested=u_requested, clipped=bool(np.any(u != u_requested)),
-            status="ok", solve_time_s=time.perf_counter() - t_start, threat=threat,
+            u=u,
+            u_requested=u_requested,
+            clipped=bool(np.any(u != u_requested)),
+            status="ok",
+            solve_time_s=time.perf_counter() - t_start,
+            threat=threat,
             memory=PidMemory(tuple(integral), los, deriv),
         )

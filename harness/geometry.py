@@ -26,4 +26,3 @@ def closest_approach(a0, a1, b0, b1) -> float:
     dd = float(dr @ dr)
     tau = 0.0 if dd == 0.0 else min(1.0, max(0.0, -float(r0 @ dr) / dd))
     return float(np.linalg.norm(r0 + tau * dr))
-

@@ -19,12 +19,19 @@ _MIN_DEPTH_M = 1.0  # an object behind the camera is pinned here (LOS near +-90 
 def _predicted(name, state: PlantState, camera: CameraSensor, point, velocity, visible=False):
     p = camera_point(state.camera_axes_ned, state.position_ned_m, point)
     z = max(float(p[2]), _MIN_DEPTH_M)
-    return ImageObject(name, camera.focal_px * p[0] / z, camera.focal_px * p[1] / z, z,
-                       tuple(map(float, velocity)), visible)
+    return ImageObject(
+        name, camera.focal_px * p[0] / z, camera.focal_px * p[1] / z, z, tuple(map(float, velocity)), visible
+    )
 
 
-def build_scene(state: PlantState, camera: CameraSensor, destination_ned, dest_det: Detection | None,
-                detections: dict[str, Detection], tracks: dict[str, Track]) -> Scene:
+def build_scene(
+    state: PlantState,
+    camera: CameraSensor,
+    destination_ned,
+    dest_det: Detection | None,
+    detections: dict[str, Detection],
+    tracks: dict[str, Track],
+) -> Scene:
     dest = _predicted("destination", state, camera, destination_ned, (0.0, 0.0, 0.0))
     if dest_det is not None:
         dest = ImageObject("destination", dest_det.u_px, dest_det.v_px, dest.depth_m, visible=True)
@@ -33,21 +40,28 @@ def build_scene(state: PlantState, camera: CameraSensor, destination_ned, dest_d
         det = detections.get(name)
         if det is not None and det.range_m is not None:
             depth = float(camera.detection_to_camera(det)[2])
-            obstacles.append(ImageObject(name, det.u_px, det.v_px, depth,
-                                         tuple(map(float, track.velocity_ned_mps)), True))
+            obstacles.append(
+                ImageObject(name, det.u_px, det.v_px, depth, tuple(map(float, track.velocity_ned_mps)), True)
+            )
         else:
-            p_cam = camera_point(state.camera_axes_ned, state.position_ned_m,
-                                 track.predicted_position(state.time_s))
+            p_cam = camera_point(
+                state.camera_axes_ned, state.position_ned_m, track.predicted_position(state.time_s)
+            )
             if p_cam[2] > _MIN_DEPTH_M:
-                obstacles.append(_predicted(name, state, camera, track.predicted_position(state.time_s),
-                                            track.velocity_ned_mps))
+                obstacles.append(
+                    _predicted(
+                        name, state, camera, track.predicted_position(state.time_s), track.velocity_ned_mps
+                    )
+                )
     return Scene(dest, tuple(obstacles))
 
 
-def measured_positions(state: PlantState, camera: CameraSensor,
-                       detections: dict[str, Detection]) -> dict[str, np.ndarray]:
+def measured_positions(
+    state: PlantState, camera: CameraSensor, detections: dict[str, Detection]
+) -> dict[str, np.ndarray]:
     """NED positions of the ranged detections (navigation + camera pose + range)."""
     return {
         name: state.position_ned_m + state.camera_axes_ned.T @ camera.detection_to_camera(det)
-        for name, det in detections.items() if det.range_m is not None
+        for name, det in detections.items()
+        if det.range_m is not None
     }

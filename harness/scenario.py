@@ -18,10 +18,9 @@ from typing import Any
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from controllers.config_types import Vec3
 from controllers.nmpc import NmpcConfig
 from controllers.pid import PidConfig
-
-Vec3 = tuple[float, float, float]
 
 
 class ScenarioError(ValueError):
@@ -139,7 +138,7 @@ def builtin_names() -> list[str]:
 
 
 def _describe(err: dict) -> str:
-    msg = err["msg"]
+    msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         return "unknown key"
     if "input" in err and err["type"] not in ("missing",):
@@ -194,7 +193,8 @@ def resolve_path(spec: str) -> tuple[str, str]:
     path = Path(spec)
     if not path.is_file():
         raise ScenarioError(
-            str(path), None,
+            str(path),
+            None,
             f"no such file, and not a built-in scenario (built-ins: {', '.join(builtin_names())})",
         )
     try:

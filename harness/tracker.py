@@ -40,8 +40,9 @@ def _predict(track: Track, time_s: float, config: TrackerConfig):
     return track.predicted_position(time_s), track.velocity_ned_mps, F @ track.covariance @ F.T + Q
 
 
-def update_tracks(tracks: dict[str, Track], time_s: float, measured: dict[str, np.ndarray],
-                  config: TrackerConfig) -> dict[str, Track]:
+def update_tracks(
+    tracks: dict[str, Track], time_s: float, measured: dict[str, np.ndarray], config: TrackerConfig
+) -> dict[str, Track]:
     """Tracks at ``time_s`` given this frame's measured NED positions by obstacle name.
 
     Unmeasured tracks coast for ``config.coast_s``, then are dropped. With the
@@ -66,7 +67,11 @@ def update_tracks(tracks: dict[str, Track], time_s: float, measured: dict[str, n
         gain = P[:, 0] / (P[0, 0] + r)
         innovation = z - pos
         out[name] = Track(
-            name, time_s, pos + gain[0] * innovation, vel + gain[1] * innovation,
-            P - np.outer(gain, P[0, :]), time_s,
+            name,
+            time_s,
+            pos + gain[0] * innovation,
+            vel + gain[1] * innovation,
+            P - np.outer(gain, P[0, :]),
+            time_s,
         )
     return out

@@ -22,10 +22,14 @@ class PointMassPlant:
 
     def reset(self) -> PlantState:
         uav = self.scenario.uav
-        self._x = np.array([
-            uav.airspeed_mps, math.radians(uav.flight_path_deg), math.radians(uav.heading_deg),
-            *uav.position_m,
-        ])
+        self._x = np.array(
+            [
+                uav.airspeed_mps,
+                math.radians(uav.flight_path_deg),
+                math.radians(uav.heading_deg),
+                *uav.position_m,
+            ]
+        )
         self._t = 0.0
         return self.state()
 
@@ -46,8 +50,13 @@ class PointMassPlant:
         V, gam, psi = self._x[:3]
         vel = vehicle_dynamics(self._x, np.array([GRAVITY_MPS2, 0.0]), GRAVITY_MPS2)[3:]
         return PlantState(
-            time_s=self._t, position_ned_m=self._x[3:].copy(), velocity_ned_mps=vel,
-            airspeed_mps=float(V), gamma_rad=float(gam), psi_rad=float(psi),
-            phi_rad=0.0, theta_rad=float(gam),
-            camera_axes_ned=camera_axes(gam, psi)  # along the velocity, eq. (7),
+            time_s=self._t,
+            position_ned_m=self._x[3:].copy(),
+            velocity_ned_mps=vel,
+            airspeed_mps=float(V),
+            gamma_rad=float(gam),
+            psi_rad=float(psi),
+            phi_rad=0.0,
+            theta_rad=float(gam),
+            camera_axes_ned=camera_axes(gam, psi),  # along the velocity, eq. (7),
         )

@@ -36,15 +36,18 @@ class CameraSensor:
     range_noise_m: float
 
     @classmethod
-    def from_scenario(cls, scenario: Scenario) -> "CameraSensor":
+    def from_scenario(cls, scenario: Scenario) -> CameraSensor:
         cam, sen = scenario.camera, scenario.sensors
-        return cls(cam.focal_px, cam.width_px, cam.height_px, cam.pixel_noise_px,
-                   sen.range_max_m, sen.range_noise_m)
+        return cls(
+            cam.focal_px, cam.width_px, cam.height_px, cam.pixel_noise_px, sen.range_max_m, sen.range_noise_m
+        )
 
     @property
     def half_fov_deg(self) -> tuple[float, float]:
-        return (math.degrees(math.atan(self.width_px / 2 / self.focal_px)),
-                math.degrees(math.atan(self.height_px / 2 / self.focal_px)))
+        return (
+            math.degrees(math.atan(self.width_px / 2 / self.focal_px)),
+            math.degrees(math.atan(self.height_px / 2 / self.focal_px)),
+        )
 
     def in_view(self, p_cam: np.ndarray) -> bool:
         if p_cam[2] <= 0.0:  # behind the camera: nothing is imaged

@@ -1,0 +1,173 @@
+"""Command line (CONTRACTS.md). Exit status: 0 every requirement met, 1 a
+requirement failed, 2 bad input (one message, no traceback), 3 internal error."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import traceback
+from pathlib import Path
+
+from .scenario import ScenarioError, builtin_names, load_scenario
+
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
+PLANTS = ("pointmass",)
+VALIDATION_GEOMETRIES = ("mirror", "head-on", "slalom", "heading-off")
+
+
+class UsageError(Exception):
+    pass
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # exit 2 with one line, as for any bad input
+        raise UsageError(f"{self.prog}: {message}")
+
+
+def _controllers(text: str) -> list[str]:
+    from .closed_loop import CONTROLLERS
+
+    names = [c.strip() for c in text.split(",") if c.strip()]
+    bad = [c for c in names if c not in CONTROLLERS]
+    if not names or bad:
+        raise argparse.ArgumentTypeError(
+            f"expected one or more of {', '.join(CONTROLLERS)} separated by commas, got {text!r}"
+        )
+    return names
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="harness", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    run = sub.add_parser("run", help="one closed-loop run (or one per controller, overlaid)")
+    run.add_argument("scenario", help=f"built-in name ({', '.join(builtin_names())}) or TOML path")
+    run.add_argument("--plant", choices=PLANTS, default="pointmass")
+    run.add_argument(
+        "--controller",
+        type=_controllers,
+        default=["nmpc"],
+        help="nmpc, pid, or nmpc,pid to run both and overlay their figures",
+    )
+    run.add_argument("--out", type=Path, help="output folder (default reports/runs/SCENARIO-PLANT)")
+    run.add_argument("--seed", type=int)
+    run.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario key by its dotted path (repeatable)",
+    )
+    run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+
+    val = sub.add_parser("validate", help="the main job: paper scenario and held-out geometries")
+    val.add_argument("--out", type=Path, default=Path("reports/latest"))
+    val.add_argument("--quick", action="store_true", help="the paper scenario only")
+    return parser
+
+
+def _run_one(scenario, plant: str, controller: str, out_dir: Path):
+    from .closed_loop import run
+    from .outputs import write_run
+
+    result = run(scenario, plant, controller)
+    write_run(result, out_dir)
+    return result
+
+
+def _describe(summary: dict) -> str:
+    seps = ", ".join(f"{k} {v:.1f} m" for k, v in summary["min_separation_m"].items()) or "none"
+    vis = summary["visibility"]
+    failed = [k for k, ok in summary["requirements"].items() if not ok]
+    return (
+        f"{summary['controller']:>4} on {summary['plant']}: {summary['outcome']} "
+        f"at {summary['sim_time_s']:.1f} s | min separation {seps} | "
+        f"max LOS lat {vis['max_abs_lat_deg']:.1f} lon {vis['max_abs_lon_deg']:.1f} deg | "
+        f"effort {summary['control_effort']:.2f} | "
+        f"{'PASS' if summary['passed'] else 'FAIL: ' + ', '.join(failed)}"
+    )
+
+
+def cmd_run(args) -> int:
+    from .figures import write_figures
+
+    scenario = load_scenario(args.scenario, tuple(args.overrides), args.seed)
+    base = args.out or Path("reports/runs") / f"{scenario.name}-{args.plant}"
+    single = len(args.controller) == 1
+    results = {}
+    for controller in args.controller:
+        out_dir = base if single else base / controller
+        results[controller] = _run_one(scenario, args.plant, controller, out_dir)
+        print(_describe(results[controller].summary))
+        if not args.no_figures:
+            write_figures(scenario, {controller: results[controller].trace}, out_dir)
+    if not single and not args.no_figures:
+        write_figures(scenario, {c: r.trace for c, r in results.items()}, base)
+    if len(results) == 2:
+        ratio = results["nmpc"].summary["control_effort"] / max(
+            results["pid"].summary["control_effort"], 1e-12
+        )
+        print(f"control effort NMPC / PID = {ratio:.4f}")
+    print(f"outputs in {base}")
+    if any(r.outcome.value == "error" for r in results.values()):
+        return EXIT_INTERNAL
+    return EXIT_OK if all(r.summary["passed"] for r in results.values()) else EXIT_FAILED
+
+
+def cmd_validate(args) -> int:
+    from .figures import write_figures
+
+    names = ("paper",) if args.quick else ("paper", *VALIDATION_GEOMETRIES)
+    rows, nmpc_passed = [], True
+    for name in names:
+        scenario = load_scenario(name)
+        results = {
+            c: _run_one(scenario, "pointmass", c, args.out / name / f"pointmass-{c}") for c in ("nmpc", "pid")
+        }
+        write_figures(scenario, {c: r.trace for c, r in results.items()}, args.out / name)
+        nmpc_passed &= results["nmpc"].summary["passed"]
+        rows.append((name, results))
+    print(
+        f"{'scenario':<12} {'controller':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
+        f"{'effort':>7} {'saturated':>9} {'solve p99 [ms]':>14} {'passed':>6}"
+    )
+    for name, results in rows:
+        for c, r in results.items():
+            s = r.summary
+            print(
+                f"{name:<12} {c:<5} {s['outcome']:<9} {min(s['min_separation_m'].values(), default=0):>11.1f} "
+                f"{max(s['visibility']['max_abs_lat_deg'], s['visibility']['max_abs_lon_deg']):>13.1f} "
+                f"{s['control_effort']:>7.2f} {100 * s['inputs']['saturated_fraction']:>8.1f}% "
+                f"{s['solver']['p99_ms']:>14.2f} {str(s['passed']):>6}"
+            )
+        ratio = results["nmpc"].summary["control_effort"] / max(
+            results["pid"].summary["control_effort"], 1e-12
+        )
+        print(f"{'':<12} control effort NMPC / PID = {ratio:.4f} (paper, its scenario: 0.5334)")
+    print(
+        f"NMPC {'meets' if nmpc_passed else 'does NOT meet'} every requirement on "
+        f"{len(names)} scenario(s); the PID is the paper's baseline, reported, not required."
+    )
+    print(f"outputs in {args.out}")
+    return EXIT_OK if nmpc_passed else EXIT_FAILED
+
+
+def main(argv=None) -> int:
+    try:
+        args = build_parser().parse_args(argv)
+        return {"run": cmd_run, "validate": cmd_validate}[args.command](args)
+    except (ScenarioError, UsageError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+    except Exception:
+        print("internal error (please report):", file=sys.stderr)
+        traceback.print_exc()
+        return EXIT_INTERNAL
+
+
+if __name__ == "__main__":
+    sys.exit(main())

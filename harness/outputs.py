@@ -1,0 +1,64 @@
+"""Run directory: summary.json, trace.csv, scenario.json. Every file is written
+to a temporary name and renamed, so a reader never sees half a file."""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+
+def write_atomic(path: Path, data: str | bytes) -> None:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    mode = "wb" if isinstance(data, bytes) else "w"
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, mode) as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def _cell(value) -> str:
+    if isinstance(value, (float, np.floating)):
+        return f"{value:.9g}"
+    return str(value)
+
+
+def trace_csv(trace: dict[str, np.ndarray]) -> str:
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\n")
+    keys = list(trace)
+    writer.writerow(keys)
+    for i in range(len(trace[keys[0]]) if keys else 0):
+        writer.writerow([_cell(trace[k][i]) for k in keys])
+    return buf.getvalue()
+
+
+def write_run(result, out_dir: Path) -> None:
+    out_dir = Path(out_dir)
+    write_atomic(out_dir / "scenario.json", result.scenario.model_dump_json(indent=2) + "\n")
+    write_atomic(out_dir / "trace.csv", trace_csv(result.trace))
+    write_atomic(out_dir / "summary.json", json.dumps(result.summary, indent=2) + "\n")
+
+
+def read_trace(path: Path) -> dict[str, np.ndarray]:
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    header, body = rows[0], rows[1:]
+    out = {}
+    for j, key in enumerate(header):
+        column = [r[j] for r in body]
+        try:
+            out[key] = np.array([float(c) for c in column])
+        except ValueError:
+            out[key] = np.array(column)
+    return out

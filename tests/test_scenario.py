@@ -1,0 +1,112 @@
+"""Scenario files: defaults are the paper's (CONTRACTS.md), bad input exits 2
+with one message that names the file and the key."""
+
+import subprocess
+import sys
+
+import pytest
+
+from harness.scenario import ScenarioError, builtin_names, load_scenario
+
+
+def test_paper_defaults_match_the_contract():
+    s = load_scenario("paper")
+    assert s.name == "paper" and s.duration_s == 200.0 and s.seed == 0
+    assert (s.home.lat_deg, s.home.lon_deg, s.home.alt_msl_m) == (37.4599, 126.9519, 300.0)
+    assert s.uav.position_m == (-600.0, -40.0, 70.0) and s.uav.airspeed_mps == 5.0
+    assert (s.uav.heading_deg, s.uav.flight_path_deg) == (0.0, 0.0)
+    assert s.destination.position_m == (0.0, 0.0, 100.0)
+    assert (s.destination.arrival_radius_m, s.destination.terminal_range_m) == (10.0, 50.0)
+    assert [(o.name, o.position_m, o.velocity_mps, o.radius_m) for o in s.obstacles] == [
+        ("static", (-450.0, -30.0, 77.0), (0.0, 0.0, 0.0), 5.0),
+        ("moving", (-50.0, 225.0, 80.0), (-3.6, -4.4, 0.0), 5.0),
+    ]
+    assert (s.camera.focal_px, s.camera.width_px, s.camera.height_px, s.camera.rate_hz) == (
+        695.0,
+        640,
+        480,
+        20.0,
+    )
+    assert s.requirements.visibility_deg == 15.0
+    nm = s.nmpc  # Table II
+    assert (nm.horizon, nm.dt_s, nm.u_gamma_min_mps2, nm.u_gamma_max_mps2, nm.u_psi_max_mps2) == (
+        20,
+        0.05,
+        9.61,
+        10.1,
+        0.2,
+    )
+    assert (nm.los_sat_deg, nm.los_threshold_deg, nm.depth_threshold_m, nm.gravity_mps2) == (
+        10.0,
+        20.0,
+        200.0,
+        9.81,
+    )
+
+
+def test_file_gives_only_changes_and_obstacle_list_replaces(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text(
+        'name = "x"\n[uav]\nairspeed_mps = 6.0\n[[obstacles]]\nname = "a"\nposition_m = [1.0, 2.0, 3.0]\n'
+    )
+    s = load_scenario(str(f))
+    assert s.uav.airspeed_mps == 6.0 and s.uav.position_m == (-600.0, -40.0, 70.0)
+    assert [o.name for o in s.obstacles] == ["a"]
+    f.write_text("obstacles = []\n")
+    assert load_scenario(str(f)).obstacles == ()
+
+
+def test_set_overrides_and_seed():
+    s = load_scenario("paper", ("nmpc.horizon=30", "obstacles.1.radius_m=7", "name=custom"), seed=4)
+    assert s.nmpc.horizon == 30 and s.obstacles[1].radius_m == 7.0 and s.name == "custom" and s.seed == 4
+    with pytest.raises(ScenarioError, match="nmpc.horizn"):
+        load_scenario("paper", ("nmpc.horizn=30",))
+    with pytest.raises(ScenarioError, match="obstacles.5"):
+        load_scenario("paper", ("obstacles.5.radius_m=1",))
+
+
+def test_builtins_all_load():
+    for name in builtin_names():
+        load_scenario(name)
+
+
+BAD = {
+    "unknown key": ("[uav]\nairspeed = 5.0\n", "uav.airspeed", "unknown key"),
+    "wrong type": ('[camera]\nfocal_px = "wide"\n', "camera.focal_px", "number"),
+    "vector length": ("[uav]\nposition_m = [1.0, 2.0]\n", "uav.position_m", "3"),
+    "out of range": ("[uav]\nairspeed_mps = -5.0\n", "uav.airspeed_mps", "greater than 0"),
+    "nested unknown": ("[nmpc]\nmu_bogus = 1.0\n", "nmpc.mu_bogus", "unknown key"),
+    "obstacle field": ('[[obstacles]]\nname = "a"\n', "obstacles.0.position_m", "required"),
+    "malformed": ("[uav\nairspeed_mps = 5\n", None, "malformed TOML"),
+}
+
+
+def _cli(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "harness", *args], capture_output=True, text=True, timeout=120
+    )
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_scenario_file_exits_2_naming_file_and_key(tmp_path, case):
+    text, key, expected = BAD[case]
+    f = tmp_path / "bad.toml"
+    f.write_text(text)
+    out = tmp_path / "out"
+    proc = _cli("run", str(f), "--out", str(out), "--no-figures")
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "Traceback" not in proc.stderr
+    assert str(f) in lines[0] and expected in lines[0]
+    if key:
+        assert f"'{key}'" in lines[0]
+    assert not out.exists()  # nothing half-written
+
+
+def test_missing_file_and_bad_set_exit_2(tmp_path):
+    proc = _cli("run", str(tmp_path / "nope.toml"), "--no-figures")
+    assert proc.returncode == 2 and "nope.toml" in proc.stderr and "no such file" in proc.stderr
+    proc = _cli("run", "paper", "--set", "uav.airspeed_mps=fast", "--no-figures", "--out", str(tmp_path))
+    assert proc.returncode == 2 and "uav.airspeed_mps" in proc.stderr and "--set" in proc.stderr
+    proc = _cli("run", "paper", "--controller", "lqr")
+    assert proc.returncode == 2 and "lqr" in proc.stderr and "Traceback" not in proc.stderr
