@@ -14,13 +14,15 @@ import re
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from controllers.config_types import Vec3
 from controllers.nmpc import NmpcConfig
 from controllers.pid import PidConfig
+
+from .autopilot import AutopilotConfig
 
 
 class ScenarioError(ValueError):
@@ -81,6 +83,12 @@ class Camera(_Section):
     height_px: int = Field(480, gt=0)
     rate_hz: float = Field(20.0, gt=0.0, le=1000.0)
     pixel_noise_px: float = Field(0.0, ge=0.0, description="std of white image noise")
+    boresight: Literal["trim", "body"] = Field(
+        "trim", description="JSBSim: optical axis along the trimmed velocity, or along the body x axis")
+    stabilised_roll: bool = Field(False, description="JSBSim: a gimbal cancels the bank")
+    mount_pitch_deg: float = Field(0.0, ge=-45.0, le=45.0, description="misalignment, up")
+    mount_yaw_deg: float = Field(0.0, ge=-45.0, le=45.0, description="misalignment, right")
+    mount_roll_deg: float = Field(0.0, ge=-45.0, le=45.0, description="misalignment, clockwise")
 
 
 class Sensors(_Section):
@@ -99,6 +107,35 @@ class PointMass(_Section):
     substeps: int = Field(4, ge=1, le=100, description="RK4 steps per control tick")
 
 
+class Aircraft(_Section):
+    """The JSBSim airframe and its perturbations (1 and 0 are nominal)."""
+
+    model: str = Field("sparrow", description="folder under aircraft/")
+    mass_scale: float = Field(1.0, gt=0.2, lt=5.0)
+    inertia_scale: float = Field(1.0, gt=0.2, lt=5.0)
+    cg_shift_m: Vec3 = Field((0.0, 0.0, 0.0), description="body x forward, y right, z down")
+    lift_slope_scale: float = Field(1.0, gt=0.2, lt=5.0)
+    pitch_stiffness_scale: float = Field(1.0, gt=-2.0, lt=5.0)
+    pitch_damping_scale: float = Field(1.0, ge=0.0, lt=5.0)
+    control_scale: float = Field(1.0, gt=0.0, lt=5.0, description="all surfaces' effectiveness")
+    servo_rate_scale: float = Field(1.0, gt=0.0, lt=10.0)
+    servo_lag_scale: float = Field(1.0, gt=0.0, lt=20.0)
+    stall_alpha_deg: float = Field(14.0, gt=0.0, lt=45.0, description="envelope: beyond is a stall")
+    max_bank_deg: float = Field(70.0, gt=0.0, lt=180.0, description="envelope: beyond is an upset")
+    min_airspeed_mps: float = Field(3.0, ge=0.0, description="envelope: below is a stall")
+
+
+class Wind(_Section):
+    speed_mps: float = Field(0.0, ge=0.0, le=30.0)
+    direction_deg: float = Field(0.0, ge=-360.0, le=360.0, description="where it blows from")
+    turbulence: Literal["none", "milspec", "tustin"] = "none"
+    turbulence_severity: int = Field(3, ge=1, le=7, description="MIL-F-8785C probability of exceedance")
+
+
+class Jsbsim(_Section):
+    rate_hz: float = Field(120.0, ge=120.0, le=2000.0, description="JSBSim and autopilot rate")
+
+
 class Requirements(_Section):
     visibility_deg: float = Field(15.0, gt=0.0, lt=90.0)
 
@@ -115,6 +152,10 @@ class Scenario(_Section):
     sensors: Sensors = Sensors()
     tracker: Tracker = Tracker()
     pointmass: PointMass = PointMass()
+    aircraft: Aircraft = Aircraft()
+    wind: Wind = Wind()
+    jsbsim: Jsbsim = Jsbsim()
+    autopilot: AutopilotConfig = AutopilotConfig()
     requirements: Requirements = Requirements()
     nmpc: NmpcConfig = NmpcConfig()
     pid: PidConfig = PidConfig()

@@ -6,8 +6,9 @@ import math
 
 import numpy as np
 
-from controllers.design_model import GRAVITY_MPS2, camera_axes, vehicle_dynamics
+from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics
 
+from ..geometry import body_to_ned, camera_axes_from_frd
 from ..scenario import Scenario
 from .base import PlantState
 
@@ -19,6 +20,8 @@ class PointMassPlant:
         self.scenario = scenario
         self._x = np.zeros(6)
         self._t = 0.0
+        cam = scenario.camera
+        self._mount_rad = tuple(math.radians(a) for a in (cam.mount_pitch_deg, cam.mount_yaw_deg, cam.mount_roll_deg))
 
     def reset(self) -> PlantState:
         uav = self.scenario.uav
@@ -58,5 +61,6 @@ class PointMassPlant:
             psi_rad=float(psi),
             phi_rad=0.0,
             theta_rad=float(gam),
-            camera_axes_ned=camera_axes(gam, psi),  # along the velocity, eq. (7),
+            # along the velocity (eq. 7), then the mount's misalignment
+            camera_axes_ned=camera_axes_from_frd(body_to_ned(0.0, gam, psi), *self._mount_rad),
         )

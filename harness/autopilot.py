@@ -1,0 +1,147 @@
+"""Autopilot: the NMPC's accelerations [u_gamma, u_psi] (m/s^2) to elevator,
+aileron, rudder and throttle by successive loop closure, at the JSBSim rate.
+
+Lateral: the bank of a coordinated turn that gives the point-mass model's
+lateral and vertical accelerations, phi_c = atan2(u_psi, u_gamma), tracked
+with aileron (PI on bank; the airframe's own roll damping, L_p = -45 1/s, is
+ample); rudder damps yaw about the turn's yaw rate (g/V) sin(phi) and drives
+the sideslip to zero (P + I on beta).
+
+Longitudinal: the flight-path rate of eq. (1), gamma_dot_c = (u_gamma - g cos
+gamma)/V, is integrated into a flight-path reference gamma_r (held within
++-gamma_window of the flown gamma: anti-windup); the pitch-rate command is
+the rate a coordinated turn at that gamma_dot needs plus k_gamma (gamma_r -
+gamma), tracked with elevator (P + I on pitch rate). Airspeed is held with
+throttle: PI on the airspeed error plus the thrust that climbing at gamma_r
+needs (the energy-rate feed-forward of TECS).
+
+Every integrator is clamped, every output is limited to [-1, 1] ([0, 1] for
+throttle) around the trim values it starts from. Gains are derived in the
+README from the airframe's linear model; ``gain_scale`` scales all of them
+(a model-mismatch dimension).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from pydantic import BaseModel, ConfigDict, Field
+
+G = 9.81
+
+
+class AutopilotConfig(BaseModel):
+    """The scenario's ``[autopilot]`` section."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    bank_limit_deg: float = Field(30.0, gt=0.0, lt=80.0)
+    k_bank: float = Field(4.0, ge=0.0, description="aileron per rad of bank error")
+    ki_bank: float = Field(1.0, ge=0.0, description="aileron per rad s")
+    k_roll_rate: float = Field(0.0, ge=0.0, description="aileron per rad/s of roll rate")
+    k_yaw_rate: float = Field(0.5, ge=0.0, description="rudder per rad/s of yaw-rate error")
+    k_sideslip: float = Field(1.0, ge=0.0, description="rudder per rad of sideslip")
+    ki_sideslip: float = Field(1.0, ge=0.0, description="rudder per rad s of sideslip")
+    k_gamma: float = Field(1.5, ge=0.0, description="pitch-rate command per rad of flight-path error, 1/s")
+    gamma_window_deg: float = Field(5.0, gt=0.0)
+    k_pitch_rate: float = Field(0.5, ge=0.0, description="elevator per rad/s of pitch-rate error")
+    ki_pitch_rate: float = Field(2.0, ge=0.0, description="elevator per rad of integrated pitch-rate error")
+    k_airspeed: float = Field(0.15, ge=0.0, description="throttle per m/s of airspeed error")
+    ki_airspeed: float = Field(0.05, ge=0.0, description="throttle per m of integrated airspeed error")
+    integrator_limit: float = Field(0.5, gt=0.0, description="largest integrator contribution (norm)")
+    gain_scale: float = Field(1.0, gt=0.0, description="scales every gain (mismatch studies)")
+
+
+@dataclass(frozen=True)
+class Trim:
+    """What the autopilot starts from: the trim commands and the airframe's thrust per throttle."""
+
+    elevator_norm: float
+    throttle_norm: float
+    flight_path_rad: float
+    thrust_per_throttle_n: float
+    mass_kg: float
+
+
+@dataclass(frozen=True)
+class Measured:
+    """The autopilot's sensors (an AHRS, an air-data probe and GNSS velocity)."""
+
+    airspeed_mps: float
+    gamma_rad: float
+    phi_rad: float
+    p_rad_s: float
+    q_rad_s: float
+    r_rad_s: float
+    beta_rad: float
+
+
+@dataclass(frozen=True)
+class AutopilotState:
+    gamma_ref_rad: float
+    i_bank: float = 0.0
+    i_sideslip: float = 0.0
+    i_pitch_rate: float = 0.0
+    i_airspeed: float = 0.0
+
+
+@dataclass(frozen=True)
+class Surfaces:
+    elevator_norm: float
+    aileron_norm: float
+    rudder_norm: float
+    throttle_norm: float
+    bank_cmd_rad: float
+    gamma_dot_cmd_rad_s: float
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+class Autopilot:
+    def __init__(self, config: AutopilotConfig, trim: Trim, airspeed_cmd_mps: float):
+        self.config, self.trim, self.airspeed_cmd_mps = config, trim, airspeed_cmd_mps
+
+    def initial_state(self, gamma_rad: float) -> AutopilotState:
+        return AutopilotState(gamma_ref_rad=gamma_rad)
+
+    def step(self, u, m: Measured, state: AutopilotState, dt: float) -> tuple[Surfaces, AutopilotState]:
+        c, k, tr = self.config, self.config.gain_scale, self.trim
+        lim = c.integrator_limit
+        u_gamma, u_psi = float(u[0]), float(u[1])
+        V = max(m.airspeed_mps, 1.0)
+
+        # lateral: bank for the commanded turn; rudder coordinates
+        bank_limit = math.radians(c.bank_limit_deg)
+        phi_c = _clip(math.atan2(u_psi, u_gamma), -bank_limit, bank_limit)
+        e_phi = phi_c - m.phi_rad
+        i_bank = _clip(state.i_bank + k * c.ki_bank * e_phi * dt, -lim, lim)
+        aileron = _clip(k * c.k_bank * e_phi + i_bank - k * c.k_roll_rate * m.p_rad_s, -1.0, 1.0)
+        r_turn = G * math.sin(m.phi_rad) / V
+        i_beta = _clip(state.i_sideslip - k * c.ki_sideslip * m.beta_rad * dt, -lim, lim)
+        # positive rudder yaws the nose left (C_n_dr < 0)
+        rudder = _clip(k * c.k_yaw_rate * (m.r_rad_s - r_turn) - k * c.k_sideslip * m.beta_rad + i_beta,
+                       -1.0, 1.0)
+
+        # longitudinal: flight-path rate of eq. (1) through a flight-path reference
+        gamma_dot_c = (u_gamma - G * math.cos(m.gamma_rad)) / V
+        window = math.radians(c.gamma_window_deg)
+        gamma_ref = _clip(state.gamma_ref_rad + gamma_dot_c * dt, m.gamma_rad - window, m.gamma_rad + window)
+        cos_phi = math.cos(m.phi_rad)
+        q_turn = G * math.sin(m.phi_rad) * math.tan(m.phi_rad) / V
+        q_c = gamma_dot_c * cos_phi + q_turn + k * c.k_gamma * (gamma_ref - m.gamma_rad)
+        e_q = q_c - m.q_rad_s
+        i_q = _clip(state.i_pitch_rate + k * c.ki_pitch_rate * e_q * dt, -lim, lim)
+        # negative elevator is nose up
+        elevator = _clip(tr.elevator_norm - (k * c.k_pitch_rate * e_q + i_q), -1.0, 1.0)
+
+        # airspeed with throttle, plus the thrust for the climb angle (energy rate)
+        e_v = self.airspeed_cmd_mps - m.airspeed_mps
+        i_v = _clip(state.i_airspeed + k * c.ki_airspeed * e_v * dt, -lim, lim)
+        climb = tr.mass_kg * G * (math.sin(gamma_ref) - math.sin(tr.flight_path_rad)) / tr.thrust_per_throttle_n
+        throttle = _clip(tr.throttle_norm + climb + k * c.k_airspeed * e_v + i_v, 0.0, 1.0)
+
+        return (Surfaces(elevator, aileron, rudder, throttle, phi_c, gamma_dot_c),
+                AutopilotState(gamma_ref, i_bank, i_beta, i_q, i_v))
