@@ -45,6 +45,9 @@ class AutopilotConfig(BaseModel):
     ki_sideslip: float = Field(1.0, ge=0.0, description="rudder per rad s of sideslip")
     k_gamma: float = Field(1.5, ge=0.0, description="pitch-rate command per rad of flight-path error, 1/s")
     gamma_window_deg: float = Field(5.0, gt=0.0)
+    speed_protection: bool = Field(
+        True, description="hold the flight-path reference inside what the power can sustain")
+    speed_protection_margin_deg: float = Field(0.5, ge=0.0)
     k_pitch_rate: float = Field(0.5, ge=0.0, description="elevator per rad/s of pitch-rate error")
     ki_pitch_rate: float = Field(2.0, ge=0.0, description="elevator per rad of integrated pitch-rate error")
     k_airspeed: float = Field(0.15, ge=0.0, description="throttle per m/s of airspeed error")
@@ -60,8 +63,19 @@ class Trim:
     elevator_norm: float
     throttle_norm: float
     flight_path_rad: float
-    thrust_per_throttle_n: float
+    thrust_per_throttle_n: float  # slope at the trim
     mass_kg: float
+    thrust_idle_minus_trim_n: float  # T(0) - T(trim), at the trim airspeed
+    thrust_full_minus_trim_n: float  # T(1) - T(trim)
+
+    def steady_flight_path_range(self) -> tuple[float, float]:
+        """Steepest descent and climb held at the trim airspeed, power off and full power:
+        W sin(gamma) = T - D with the trim's drag D = T_trim - W sin(gamma_trim)."""
+        weight = self.mass_kg * G
+        excess_idle, excess_full = self.thrust_idle_minus_trim_n, self.thrust_full_minus_trim_n
+        base = math.sin(self.flight_path_rad)
+        return (math.asin(max(-1.0, base + excess_idle / weight)),
+                math.asin(min(1.0, base + excess_full / weight)))
 
 
 @dataclass(frozen=True)
@@ -100,9 +114,20 @@ def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else hi if x > hi else x
 
 
+def _pi(proportional: float, integral: float, increment: float, limit: float, lo: float, hi: float):
+    """Output and integrator of a PI law with clamping and conditional integration:
+    the integrator does not grow while the output is saturated in its direction."""
+    candidate = _clip(integral + increment, -limit, limit)
+    output = proportional + candidate
+    if (output > hi and increment > 0.0) or (output < lo and increment < 0.0):
+        candidate = integral
+    return _clip(proportional + candidate, lo, hi), candidate
+
+
 class Autopilot:
     def __init__(self, config: AutopilotConfig, trim: Trim, airspeed_cmd_mps: float):
         self.config, self.trim, self.airspeed_cmd_mps = config, trim, airspeed_cmd_mps
+        self._gamma_range = trim.steady_flight_path_range()
 
     def initial_state(self, gamma_rad: float) -> AutopilotState:
         return AutopilotState(gamma_ref_rad=gamma_rad)
@@ -117,31 +142,34 @@ class Autopilot:
         bank_limit = math.radians(c.bank_limit_deg)
         phi_c = _clip(math.atan2(u_psi, u_gamma), -bank_limit, bank_limit)
         e_phi = phi_c - m.phi_rad
-        i_bank = _clip(state.i_bank + k * c.ki_bank * e_phi * dt, -lim, lim)
-        aileron = _clip(k * c.k_bank * e_phi + i_bank - k * c.k_roll_rate * m.p_rad_s, -1.0, 1.0)
+        aileron, i_bank = _pi(k * c.k_bank * e_phi - k * c.k_roll_rate * m.p_rad_s, state.i_bank,
+                              k * c.ki_bank * e_phi * dt, lim, -1.0, 1.0)
         r_turn = G * math.sin(m.phi_rad) / V
-        i_beta = _clip(state.i_sideslip - k * c.ki_sideslip * m.beta_rad * dt, -lim, lim)
         # positive rudder yaws the nose left (C_n_dr < 0)
-        rudder = _clip(k * c.k_yaw_rate * (m.r_rad_s - r_turn) - k * c.k_sideslip * m.beta_rad + i_beta,
-                       -1.0, 1.0)
+        rudder, i_beta = _pi(k * c.k_yaw_rate * (m.r_rad_s - r_turn) - k * c.k_sideslip * m.beta_rad,
+                             state.i_sideslip, -k * c.ki_sideslip * m.beta_rad * dt, lim, -1.0, 1.0)
 
         # longitudinal: flight-path rate of eq. (1) through a flight-path reference
         gamma_dot_c = (u_gamma - G * math.cos(m.gamma_rad)) / V
         window = math.radians(c.gamma_window_deg)
         gamma_ref = _clip(state.gamma_ref_rad + gamma_dot_c * dt, m.gamma_rad - window, m.gamma_rad + window)
+        if c.speed_protection:  # a descent steeper than the power-off glide would gain speed
+            margin = math.radians(c.speed_protection_margin_deg)
+            gamma_ref = _clip(gamma_ref, self._gamma_range[0] + margin, self._gamma_range[1] - margin)
+            gamma_dot_c = gamma_dot_c if gamma_ref == state.gamma_ref_rad + gamma_dot_c * dt else 0.0
         cos_phi = math.cos(m.phi_rad)
         q_turn = G * math.sin(m.phi_rad) * math.tan(m.phi_rad) / V
         q_c = gamma_dot_c * cos_phi + q_turn + k * c.k_gamma * (gamma_ref - m.gamma_rad)
         e_q = q_c - m.q_rad_s
-        i_q = _clip(state.i_pitch_rate + k * c.ki_pitch_rate * e_q * dt, -lim, lim)
         # negative elevator is nose up
-        elevator = _clip(tr.elevator_norm - (k * c.k_pitch_rate * e_q + i_q), -1.0, 1.0)
+        elevator, i_q = _pi(tr.elevator_norm - k * c.k_pitch_rate * e_q, state.i_pitch_rate,
+                            -k * c.ki_pitch_rate * e_q * dt, lim, -1.0, 1.0)
 
         # airspeed with throttle, plus the thrust for the climb angle (energy rate)
         e_v = self.airspeed_cmd_mps - m.airspeed_mps
-        i_v = _clip(state.i_airspeed + k * c.ki_airspeed * e_v * dt, -lim, lim)
         climb = tr.mass_kg * G * (math.sin(gamma_ref) - math.sin(tr.flight_path_rad)) / tr.thrust_per_throttle_n
-        throttle = _clip(tr.throttle_norm + climb + k * c.k_airspeed * e_v + i_v, 0.0, 1.0)
+        throttle, i_v = _pi(tr.throttle_norm + climb + k * c.k_airspeed * e_v, state.i_airspeed,
+                            k * c.ki_airspeed * e_v * dt, lim, 0.0, 1.0)
 
         return (Surfaces(elevator, aileron, rudder, throttle, phi_c, gamma_dot_c),
                 AutopilotState(gamma_ref, i_bank, i_beta, i_q, i_v))

@@ -8,10 +8,11 @@ import sys
 import traceback
 from pathlib import Path
 
+from .closed_loop import PLANTS
+from .plants.jsbsim_model import AirframeError
 from .scenario import ScenarioError, builtin_names, load_scenario
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
-PLANTS = ("pointmass",)
 VALIDATION_GEOMETRIES = ("mirror", "head-on", "slalom", "heading-off")
 
 
@@ -157,7 +158,7 @@ def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
         return {"run": cmd_run, "validate": cmd_validate}[args.command](args)
-    except (ScenarioError, UsageError) as exc:
+    except (ScenarioError, UsageError, AirframeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -21,12 +21,14 @@ from controllers.types import VehicleState
 from .geometry import closest_approach
 from .metrics import summarize
 from .perception import build_scene, measured_positions
+from .plants.base import EnvelopeExit
 from .plants.base import PlantState
 from .scenario import Scenario
 from .sensors.camera import CameraSensor, camera_point
 from .tracker import update_tracks
 
 CONTROLLERS = ("nmpc", "pid")
+PLANTS = ("pointmass", "jsbsim")
 
 
 class Outcome(StrEnum):
@@ -62,7 +64,11 @@ def make_plant(scenario: Scenario, name: str):
         from .plants.pointmass import PointMassPlant
 
         return PointMassPlant(scenario)
-    raise ValueError(f"unknown plant {name!r}; expected pointmass")
+    if name == "jsbsim":
+        from .plants.jsbsim_plant import JsbsimPlant
+
+        return JsbsimPlant(scenario)
+    raise ValueError(f"unknown plant {name!r}; expected one of {', '.join(PLANTS)}")
 
 
 def obstacle_position(obstacle, time_s: float) -> np.ndarray:
@@ -149,7 +155,11 @@ def run(
             on_tick(state, result)
 
         previous = state
-        state = plant.step(result.u, dt)
+        try:
+            state = plant.step(result.u, dt)
+        except EnvelopeExit as exc:
+            outcome, reason = Outcome.DIVERGED, f"left the flight envelope: {exc}"
+            break
         if not state.finite:
             outcome, reason = (
                 Outcome.DIVERGED,
@@ -179,6 +189,8 @@ def run(
             )
             break
     wall_time = time.perf_counter() - wall_start
+    if hasattr(plant, "close"):
+        plant.close()
 
     trace = {key: np.array([r[key] for r in rows]) for key in rows[0]} if rows else {}
     summary = summarize(

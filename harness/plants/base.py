@@ -23,3 +23,7 @@ class PlantState:
     @property
     def finite(self) -> bool:
         return bool(np.all(np.isfinite(self.position_ned_m)) and np.isfinite(self.gamma_rad))
+
+
+class EnvelopeExit(Exception):
+    """The aircraft left its flight envelope (stall, upset, ground): the run ends as 'diverged'."""

@@ -25,6 +25,8 @@ os.environ.setdefault("JSBSIM_DEBUG", "0")  # no start-up banner for every FGFDM
 import jsbsim
 from scipy.optimize import least_squares
 
+from ..geometry import body_to_ned
+
 FT = 0.3048  # m per ft
 LBS_PER_N = 0.224809
 SLUG_FT2_PER_KG_M2 = 1.0 / 1.35581795
@@ -120,16 +122,22 @@ def apply_properties(fdm, perturbation: Perturbation) -> None:
 
 
 def set_initial_conditions(fdm, *, alt_msl_m, airspeed_mps, flight_path_rad, heading_rad=0.0,
-                           alpha_rad=0.0, lat_deg=0.0, lon_deg=0.0, phi_rad=0.0, beta_rad=0.0):
+                           alpha_rad=0.0, lat_deg=0.0, lon_deg=0.0, phi_rad=0.0, beta_rad=0.0,
+                           wind_ned_mps=(0.0, 0.0, 0.0)):
+    """Attitude (theta = alpha + gamma), then the ground velocity that gives the airspeed,
+    alpha and beta in the given wind (JSBSim's airspeed IC would keep the ground speed)."""
     fdm["ic/lat-geod-deg"] = lat_deg
     fdm["ic/long-gc-deg"] = lon_deg
     fdm["ic/h-sl-ft"] = alt_msl_m / FT
-    fdm["ic/vt-fps"] = airspeed_mps / FT
-    fdm["ic/alpha-rad"] = alpha_rad
-    fdm["ic/beta-rad"] = beta_rad
-    fdm["ic/gamma-rad"] = flight_path_rad
-    fdm["ic/phi-rad"] = phi_rad
-    fdm["ic/psi-true-rad"] = heading_rad
+    wn, we, _ = wind_ned_mps
+    fdm["ic/vw-mag-fps"] = math.hypot(wn, we) / FT
+    fdm["ic/vw-dir-deg"] = math.degrees(math.atan2(we, wn))  # where it blows to
+    theta = alpha_rad + flight_path_rad
+    fdm["ic/phi-rad"], fdm["ic/theta-rad"], fdm["ic/psi-true-rad"] = phi_rad, theta, heading_rad
+    air_body = airspeed_mps * np.array([math.cos(alpha_rad) * math.cos(beta_rad), math.sin(beta_rad),
+                                        math.sin(alpha_rad) * math.cos(beta_rad)])
+    ground = body_to_ned(phi_rad, theta, heading_rad) @ air_body + np.asarray(wind_ned_mps, float)
+    fdm["ic/vn-fps"], fdm["ic/ve-fps"], fdm["ic/vd-fps"] = ground / FT
     fdm["ic/p-rad_sec"] = fdm["ic/q-rad_sec"] = fdm["ic/r-rad_sec"] = 0.0
 
 
