@@ -41,6 +41,8 @@ class NmpcConfig(BaseModel):
     gate_width_m: float = Field(10.0, gt=0.0, description="smooth gate's ramp in depth")
     depth_floor_m: float = Field(1.0, gt=0.0, description="closer objects have passed the camera")
     gravity_mps2: float = GRAVITY_MPS2
+    speed: Literal["measured", "design"] = Field(
+        "measured", description="eq. (1)'s V: the navigation's speed at each solve, or the design airspeed")
     solver: Literal["gd"] = "gd"
     max_iterations: int = Field(100, ge=1)
     gradient_tol: float = Field(1e-6, gt=0.0)
@@ -115,6 +117,8 @@ class Nmpc:
     def solve(self, vehicle: VehicleState, scene: Scene, memory=None) -> ControlResult:
         t_start = time.perf_counter()
         cfg, p = self.config, self.params
+        if cfg.speed == "measured":
+            p = p._replace(airspeed=vehicle.speed_mps)
         s0, vel = initial_state(vehicle, scene, cfg.depth_floor_m)
         U, _, iterations, gnorm, status = gradient_descent(
             s0,

@@ -13,9 +13,15 @@ class VehicleState:
     """The navigation solution the guidance uses (eq. 1's state)."""
 
     airspeed_mps: float
-    gamma_rad: float
-    psi_rad: float
+    gamma_rad: float  # flight-path angle of the velocity over ground
+    psi_rad: float  # its course
     position_ned_m: tuple[float, float, float]
+    ground_speed_mps: float | None = None  # None: no wind, the airspeed
+
+    @property
+    def speed_mps(self) -> float:
+        """The speed of the camera through the scene: eq. (1)'s V."""
+        return self.airspeed_mps if self.ground_speed_mps is None else self.ground_speed_mps
 
 
 @dataclass(frozen=True)

@@ -38,10 +38,14 @@ class AutopilotConfig(BaseModel):
 
     bank_limit_deg: float = Field(30.0, gt=0.0, lt=80.0)
     k_bank: float = Field(4.0, ge=0.0, description="aileron per rad of bank error")
-    ki_bank: float = Field(1.0, ge=0.0, description="aileron per rad s")
+    ki_bank: float = Field(0.3, ge=0.0, description="aileron per rad s")
     k_roll_rate: float = Field(0.0, ge=0.0, description="aileron per rad/s of roll rate")
     k_yaw_rate: float = Field(0.5, ge=0.0, description="rudder per rad/s of yaw-rate error")
-    k_sideslip: float = Field(1.0, ge=0.0, description="rudder per rad of sideslip")
+    k_sideslip: float = Field(3.0, ge=0.0, description="rudder per rad of sideslip")
+    k_aileron_rudder: float = Field(0.83, description="rudder per aileron: cancels adverse yaw, -N_da/N_dr")
+    k_roll_rate_rudder: float = Field(0.80, description="rudder per rad/s of roll rate: cancels N_p, -N_p/N_dr")
+    k_turn_rudder: float = Field(0.82, description="rudder per rad/s of turn rate: holds N_r r, -N_r/N_dr")
+    k_yaw_rate_aileron: float = Field(0.25, description="aileron per rad/s of yaw rate: cancels L_r, L_r/L_da")
     ki_sideslip: float = Field(1.0, ge=0.0, description="rudder per rad s of sideslip")
     k_gamma: float = Field(1.5, ge=0.0, description="pitch-rate command per rad of flight-path error, 1/s")
     gamma_window_deg: float = Field(5.0, gt=0.0)
@@ -142,11 +146,14 @@ class Autopilot:
         bank_limit = math.radians(c.bank_limit_deg)
         phi_c = _clip(math.atan2(u_psi, u_gamma), -bank_limit, bank_limit)
         e_phi = phi_c - m.phi_rad
-        aileron, i_bank = _pi(k * c.k_bank * e_phi - k * c.k_roll_rate * m.p_rad_s, state.i_bank,
+        aileron, i_bank = _pi(k * c.k_bank * e_phi - k * c.k_roll_rate * m.p_rad_s
+                              - c.k_yaw_rate_aileron * m.r_rad_s, state.i_bank,
                               k * c.ki_bank * e_phi * dt, lim, -1.0, 1.0)
         r_turn = G * math.sin(m.phi_rad) / V
-        # positive rudder yaws the nose left (C_n_dr < 0)
-        rudder, i_beta = _pi(k * c.k_yaw_rate * (m.r_rad_s - r_turn) - k * c.k_sideslip * m.beta_rad,
+        # positive rudder yaws the nose left (C_n_dr < 0); the interconnect cancels the yaw
+        # that aileron and roll rate make (N_da, N_p < 0) so that the turn starts coordinated
+        interconnect = -c.k_aileron_rudder * aileron - c.k_roll_rate_rudder * m.p_rad_s - c.k_turn_rudder * r_turn
+        rudder, i_beta = _pi(interconnect + k * c.k_yaw_rate * (m.r_rad_s - r_turn) - k * c.k_sideslip * m.beta_rad,
                              state.i_sideslip, -k * c.ki_sideslip * m.beta_rad * dt, lim, -1.0, 1.0)
 
         # longitudinal: flight-path rate of eq. (1) through a flight-path reference

@@ -98,6 +98,8 @@ def test_variant_changes_mass_and_cg_not_the_committed_file(tmp_path):
     folder = write_variant("sparrow", Perturbation(mass_scale=1.2, cg_shift_m=(0.01, 0.0, 0.0)), tmp_path)
     fdm = new_fdm("sparrow", folder, 1 / 120)
     nominal = new_fdm("sparrow", AIRCRAFT_DIR, 1 / 120)
+    fdm.run_ic()
+    nominal.run_ic()  # the CG properties are computed on the first run
     assert fdm["inertia/mass-slugs"] == pytest.approx(1.2 * nominal["inertia/mass-slugs"], rel=1e-6)
     # CG 1 cm forward: structural x (aft) smaller by 1 cm
     assert fdm["inertia/cg-x-in"] == pytest.approx(nominal["inertia/cg-x-in"] - 1.0 / 2.54, abs=1e-6)

@@ -1,0 +1,74 @@
+"""Autopilot specifications, measured on the JSBSim airframe (README: autopilot).
+
+- bank: a step is followed with a time constant below 0.5 s;
+- flight-path rate: the commanded gamma-dot of eq. (1) is flown within 10 %;
+- sideslip: below 2 deg in turns at the NMPC's largest lateral acceleration;
+- airspeed: below 0.3 m/s RMS error during the paper run (test_jsbsim_closed_loop.py);
+- achieved accelerations follow the commanded ones.
+"""
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.plants.jsbsim_plant import JsbsimPlant
+from harness.scenario import load_scenario
+
+G = 9.81
+DT = 0.05
+
+
+def fly(commands, scenario=None):
+    """Hold each command [u_gamma, u_psi] for one control tick; return the plant states."""
+    plant = JsbsimPlant(scenario or load_scenario("paper", ("obstacles=[]",)))
+    states = [plant.reset()]
+    for u in commands:
+        states.append(plant.step(np.asarray(u, float), DT))
+    plant.close()
+    return states
+
+
+def test_bank_step_time_constant_below_half_a_second():
+    bank = math.radians(10.0)
+    commands = [(G, 0.0)] * 20 + [(G, G * math.tan(bank))] * 60  # phi_c = atan2(u_psi, u_gamma)
+    states = fly(commands)
+    t = np.array([s.time_s for s in states]) - states[20].time_s
+    phi = np.array([s.phi_rad for s in states])
+    reached = t[np.argmax((t > 0) & (phi >= 0.632 * bank))]
+    assert 0.0 < reached < 0.5, f"63 % of the bank step after {reached:.2f} s"
+    assert abs(phi[-1] - bank) < math.radians(1.0)  # and it settles on the command
+
+
+def test_flight_path_rate_follows_eq1():
+    du = 0.2  # m/s^2 above level flight: gamma-dot = 0.2 / 5 = 0.04 rad/s
+    states = fly([(G, 0.0)] * 20 + [(G + du, 0.0)] * 60)
+    gamma = np.array([s.gamma_rad for s in states])
+    speed = np.array([s.airspeed_mps for s in states])
+    # the flight path the command asks for: eq. (1)'s rate (u_gamma - g cos gamma) / V for
+    # the flown gamma and V (it grows as gamma does), integrated from the step
+    rate = ((G + du) - G * np.cos(gamma[20:-1])) / speed[20:-1]
+    reference = gamma[20] + np.concatenate([[0.0], np.cumsum(rate) * DT])
+    error_deg = np.degrees(np.abs(gamma[20:] - reference))
+    assert np.degrees(gamma[-1] - gamma[20]) > 5.0  # it does climb
+    assert error_deg[30:].max() < 0.75, f"flight path {error_deg[30:].max():.2f} deg off after 1.5 s"
+
+
+def test_sideslip_small_in_turns():
+    states = fly([(G, 0.2)] * 200 + [(G, -0.2)] * 200)
+    beta = np.array([s.extras["beta_deg"] for s in states])
+    assert np.max(np.abs(beta)) < 2.0
+
+
+def test_achieved_accelerations_follow_commands():
+    rng = np.random.default_rng(1)
+    commands = []
+    for _ in range(20):  # 1 s holds of random commands within Table II's ranges
+        commands += [(rng.uniform(9.65, 10.05), rng.uniform(-0.2, 0.2))] * 20
+    states = fly(commands)
+    ach = np.array([[s.extras["u_gamma_ach"], s.extras["u_psi_ach"]] for s in states[1:]])
+    cmd = np.array(commands)
+    # judged after each command had half a second to act
+    settled = np.array([k % 20 >= 10 for k in range(len(commands))])
+    err = np.abs(ach - cmd)[settled]
+    assert np.sqrt(np.mean(err[:, 0] ** 2)) < 0.05 and np.sqrt(np.mean(err[:, 1] ** 2)) < 0.05
