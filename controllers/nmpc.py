@@ -42,7 +42,8 @@ class NmpcConfig(BaseModel):
     depth_floor_m: float = Field(1.0, gt=0.0, description="closer objects have passed the camera")
     gravity_mps2: float = GRAVITY_MPS2
     speed: Literal["measured", "design"] = Field(
-        "measured", description="eq. (1)'s V: the navigation's speed at each solve, or the design airspeed")
+        "measured", description="eq. (1)'s V: the navigation's speed at each solve, or the design airspeed"
+    )
     solver: Literal["gd"] = "gd"
     max_iterations: int = Field(100, ge=1)
     gradient_tol: float = Field(1e-6, gt=0.0)

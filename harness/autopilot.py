@@ -43,14 +43,19 @@ class AutopilotConfig(BaseModel):
     k_yaw_rate: float = Field(0.5, ge=0.0, description="rudder per rad/s of yaw-rate error")
     k_sideslip: float = Field(3.0, ge=0.0, description="rudder per rad of sideslip")
     k_aileron_rudder: float = Field(0.83, description="rudder per aileron: cancels adverse yaw, -N_da/N_dr")
-    k_roll_rate_rudder: float = Field(0.80, description="rudder per rad/s of roll rate: cancels N_p, -N_p/N_dr")
+    k_roll_rate_rudder: float = Field(
+        0.80, description="rudder per rad/s of roll rate: cancels N_p, -N_p/N_dr"
+    )
     k_turn_rudder: float = Field(0.82, description="rudder per rad/s of turn rate: holds N_r r, -N_r/N_dr")
-    k_yaw_rate_aileron: float = Field(0.25, description="aileron per rad/s of yaw rate: cancels L_r, L_r/L_da")
+    k_yaw_rate_aileron: float = Field(
+        0.25, description="aileron per rad/s of yaw rate: cancels L_r, L_r/L_da"
+    )
     ki_sideslip: float = Field(1.0, ge=0.0, description="rudder per rad s of sideslip")
     k_gamma: float = Field(1.5, ge=0.0, description="pitch-rate command per rad of flight-path error, 1/s")
     gamma_window_deg: float = Field(5.0, gt=0.0)
     speed_protection: bool = Field(
-        True, description="hold the flight-path reference inside what the power can sustain")
+        True, description="hold the flight-path reference inside what the power can sustain"
+    )
     speed_protection_margin_deg: float = Field(0.5, ge=0.0)
     k_pitch_rate: float = Field(0.5, ge=0.0, description="elevator per rad/s of pitch-rate error")
     ki_pitch_rate: float = Field(2.0, ge=0.0, description="elevator per rad of integrated pitch-rate error")
@@ -78,8 +83,10 @@ class Trim:
         weight = self.mass_kg * G
         excess_idle, excess_full = self.thrust_idle_minus_trim_n, self.thrust_full_minus_trim_n
         base = math.sin(self.flight_path_rad)
-        return (math.asin(max(-1.0, base + excess_idle / weight)),
-                math.asin(min(1.0, base + excess_full / weight)))
+        return (
+            math.asin(max(-1.0, base + excess_idle / weight)),
+            math.asin(min(1.0, base + excess_full / weight)),
+        )
 
 
 @dataclass(frozen=True)
@@ -146,15 +153,28 @@ class Autopilot:
         bank_limit = math.radians(c.bank_limit_deg)
         phi_c = _clip(math.atan2(u_psi, u_gamma), -bank_limit, bank_limit)
         e_phi = phi_c - m.phi_rad
-        aileron, i_bank = _pi(k * c.k_bank * e_phi - k * c.k_roll_rate * m.p_rad_s
-                              - c.k_yaw_rate_aileron * m.r_rad_s, state.i_bank,
-                              k * c.ki_bank * e_phi * dt, lim, -1.0, 1.0)
+        aileron, i_bank = _pi(
+            k * c.k_bank * e_phi - k * c.k_roll_rate * m.p_rad_s - c.k_yaw_rate_aileron * m.r_rad_s,
+            state.i_bank,
+            k * c.ki_bank * e_phi * dt,
+            lim,
+            -1.0,
+            1.0,
+        )
         r_turn = G * math.sin(m.phi_rad) / V
         # positive rudder yaws the nose left (C_n_dr < 0); the interconnect cancels the yaw
         # that aileron and roll rate make (N_da, N_p < 0) so that the turn starts coordinated
-        interconnect = -c.k_aileron_rudder * aileron - c.k_roll_rate_rudder * m.p_rad_s - c.k_turn_rudder * r_turn
-        rudder, i_beta = _pi(interconnect + k * c.k_yaw_rate * (m.r_rad_s - r_turn) - k * c.k_sideslip * m.beta_rad,
-                             state.i_sideslip, -k * c.ki_sideslip * m.beta_rad * dt, lim, -1.0, 1.0)
+        interconnect = (
+            -c.k_aileron_rudder * aileron - c.k_roll_rate_rudder * m.p_rad_s - c.k_turn_rudder * r_turn
+        )
+        rudder, i_beta = _pi(
+            interconnect + k * c.k_yaw_rate * (m.r_rad_s - r_turn) - k * c.k_sideslip * m.beta_rad,
+            state.i_sideslip,
+            -k * c.ki_sideslip * m.beta_rad * dt,
+            lim,
+            -1.0,
+            1.0,
+        )
 
         # longitudinal: flight-path rate of eq. (1) through a flight-path reference
         gamma_dot_c = (u_gamma - G * math.cos(m.gamma_rad)) / V
@@ -169,14 +189,30 @@ class Autopilot:
         q_c = gamma_dot_c * cos_phi + q_turn + k * c.k_gamma * (gamma_ref - m.gamma_rad)
         e_q = q_c - m.q_rad_s
         # negative elevator is nose up
-        elevator, i_q = _pi(tr.elevator_norm - k * c.k_pitch_rate * e_q, state.i_pitch_rate,
-                            -k * c.ki_pitch_rate * e_q * dt, lim, -1.0, 1.0)
+        elevator, i_q = _pi(
+            tr.elevator_norm - k * c.k_pitch_rate * e_q,
+            state.i_pitch_rate,
+            -k * c.ki_pitch_rate * e_q * dt,
+            lim,
+            -1.0,
+            1.0,
+        )
 
         # airspeed with throttle, plus the thrust for the climb angle (energy rate)
         e_v = self.airspeed_cmd_mps - m.airspeed_mps
-        climb = tr.mass_kg * G * (math.sin(gamma_ref) - math.sin(tr.flight_path_rad)) / tr.thrust_per_throttle_n
-        throttle, i_v = _pi(tr.throttle_norm + climb + k * c.k_airspeed * e_v, state.i_airspeed,
-                            k * c.ki_airspeed * e_v * dt, lim, 0.0, 1.0)
+        climb = (
+            tr.mass_kg * G * (math.sin(gamma_ref) - math.sin(tr.flight_path_rad)) / tr.thrust_per_throttle_n
+        )
+        throttle, i_v = _pi(
+            tr.throttle_norm + climb + k * c.k_airspeed * e_v,
+            state.i_airspeed,
+            k * c.ki_airspeed * e_v * dt,
+            lim,
+            0.0,
+            1.0,
+        )
 
-        return (Surfaces(elevator, aileron, rudder, throttle, phi_c, gamma_dot_c),
-                AutopilotState(gamma_ref, i_bank, i_beta, i_q, i_v))
+        return (
+            Surfaces(elevator, aileron, rudder, throttle, phi_c, gamma_dot_c),
+            AutopilotState(gamma_ref, i_bank, i_beta, i_q, i_v),
+        )

@@ -8,6 +8,8 @@ import sys
 import traceback
 from pathlib import Path
 
+import numpy as np
+
 from .closed_loop import PLANTS
 from .plants.jsbsim_model import AirframeError
 from .scenario import ScenarioError, builtin_names, load_scenario
@@ -43,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="one closed-loop run (or one per controller, overlaid)")
     run.add_argument("scenario", help=f"built-in name ({', '.join(builtin_names())}) or TOML path")
-    run.add_argument("--plant", choices=PLANTS, default="pointmass")
+    run.add_argument("--plant", choices=PLANTS, default="jsbsim")
     run.add_argument(
         "--controller",
         type=_controllers,
@@ -116,6 +118,18 @@ def cmd_run(args) -> int:
     return EXIT_OK if all(r.summary["passed"] for r in results.values()) else EXIT_FAILED
 
 
+def max_deviation_m(a: dict, b: dict) -> float:
+    """Largest distance between two runs' positions at the same times."""
+    n = min(len(a["t_s"]), len(b["t_s"]))
+    pa = np.column_stack([a[k][:n] for k in ("x_m", "y_m", "z_m")])
+    pb = np.column_stack([b[k][:n] for k in ("x_m", "y_m", "z_m")])
+    return float(np.max(np.linalg.norm(pa - pb, axis=1))) if n else 0.0
+
+
+def _effort_ratio(results: dict) -> float:
+    return results["nmpc"].summary["control_effort"] / max(results["pid"].summary["control_effort"], 1e-12)
+
+
 def cmd_validate(args) -> int:
     from .figures import write_figures
 
@@ -123,32 +137,40 @@ def cmd_validate(args) -> int:
     rows, nmpc_passed = [], True
     for name in names:
         scenario = load_scenario(name)
-        results = {
-            c: _run_one(scenario, "pointmass", c, args.out / name / f"pointmass-{c}") for c in ("nmpc", "pid")
-        }
-        write_figures(scenario, {c: r.trace for c, r in results.items()}, args.out / name)
-        nmpc_passed &= results["nmpc"].summary["passed"]
-        rows.append((name, results))
+        for plant in PLANTS:
+            results = {
+                c: _run_one(scenario, plant, c, args.out / name / f"{plant}-{c}") for c in ("nmpc", "pid")
+            }
+            write_figures(scenario, {c: r.trace for c, r in results.items()}, args.out / name / plant)
+            nmpc_passed &= results["nmpc"].summary["passed"]
+            rows.append((name, plant, results))
     print(
-        f"{'scenario':<12} {'controller':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
-        f"{'effort':>7} {'saturated':>9} {'solve p99 [ms]':>14} {'passed':>6}"
+        f"{'scenario':<12} {'plant':<9} {'ctrl':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
+        f"{'effort':>7} {'saturated':>9} {'solve p99 [ms]':>14} {'RTF':>5} {'passed':>6}"
     )
-    for name, results in rows:
+    for name, plant, results in rows:
         for c, r in results.items():
             s = r.summary
             print(
-                f"{name:<12} {c:<5} {s['outcome']:<9} {min(s['min_separation_m'].values(), default=0):>11.1f} "
+                f"{name:<12} {plant:<9} {c:<5} {s['outcome']:<9} "
+                f"{min(s['min_separation_m'].values(), default=0):>11.1f} "
                 f"{max(s['visibility']['max_abs_lat_deg'], s['visibility']['max_abs_lon_deg']):>13.1f} "
                 f"{s['control_effort']:>7.2f} {100 * s['inputs']['saturated_fraction']:>8.1f}% "
-                f"{s['solver']['p99_ms']:>14.2f} {str(s['passed']):>6}"
+                f"{s['solver']['p99_ms']:>14.2f} {s['realtime_factor']:>5.0f} {s['passed']!s:>6}"
             )
-        ratio = results["nmpc"].summary["control_effort"] / max(
-            results["pid"].summary["control_effort"], 1e-12
+        print(
+            f"{'':<12} control effort NMPC / PID = {_effort_ratio(results):.4f} (paper, its scenario: 0.5334)"
         )
-        print(f"{'':<12} control effort NMPC / PID = {ratio:.4f} (paper, its scenario: 0.5334)")
+    by_key = {(name, plant): results for name, plant, results in rows}
+    for name in names:
+        pm, js = by_key[(name, "pointmass")]["nmpc"], by_key[(name, "jsbsim")]["nmpc"]
+        print(
+            f"{name}: NMPC on JSBSim deviates from its point-mass trajectory by at most "
+            f"{max_deviation_m(pm.trace, js.trace):.1f} m"
+        )
     print(
-        f"NMPC {'meets' if nmpc_passed else 'does NOT meet'} every requirement on "
-        f"{len(names)} scenario(s); the PID is the paper's baseline, reported, not required."
+        f"NMPC {'meets' if nmpc_passed else 'does NOT meet'} every requirement on {len(names)} scenario(s) "
+        f"x {len(PLANTS)} plants; the PID is the paper's baseline, reported, not required."
     )
     print(f"outputs in {args.out}")
     return EXIT_OK if nmpc_passed else EXIT_FAILED

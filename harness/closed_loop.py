@@ -110,7 +110,10 @@ def run(
         tracks = update_tracks(tracks, t, measured_positions(state, camera, detections), scenario.tracker)
         scene = build_scene(state, camera, dest_pos, dest_det, detections, tracks)
         vehicle = VehicleState(
-            state.airspeed_mps, state.gamma_rad, state.psi_rad, tuple(state.position_ned_m),
+            state.airspeed_mps,
+            state.gamma_rad,
+            state.psi_rad,
+            tuple(state.position_ned_m),
             float(np.linalg.norm(state.velocity_ned_mps)),
         )
         if memory is None and not warmed:  # load the compiled solver outside the timed call

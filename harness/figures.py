@@ -141,11 +141,52 @@ def inputs(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
     _save(fig, path)
 
 
+def autopilot(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
+    """JSBSim runs: commanded against achieved accelerations, airspeed, attitude, surfaces."""
+    fig, axes = plt.subplots(5, 1, figsize=(9, 11), sharex=True)
+    for label, tr in runs.items():
+        st = _style(label)
+        t = tr["t_s"]
+        axes[0].plot(
+            t, tr["u_gamma_cmd"], ls="--", lw=1, color=st.get("color"), label=f"{label.upper()} commanded"
+        )
+        axes[0].plot(
+            t, tr["u_gamma_ach"], lw=1, color=st.get("color"), alpha=0.6, label=f"{label.upper()} achieved"
+        )
+        axes[1].plot(t, tr["u_psi_cmd"], ls="--", lw=1, color=st.get("color"))
+        axes[1].plot(t, tr["u_psi_ach"], lw=1, color=st.get("color"), alpha=0.6)
+        axes[2].plot(t, tr["airspeed_mps"], lw=1, color=st.get("color"))
+        axes[3].plot(t, tr["phi_deg"], lw=1, color=st.get("color"), label=f"{label.upper()} bank")
+        axes[3].plot(t, tr["alpha_deg"], lw=1, ls=":", color=st.get("color"), label=f"{label.upper()} alpha")
+        axes[3].plot(
+            t, tr["beta_deg"], lw=1, ls="-.", color=st.get("color"), label=f"{label.upper()} sideslip"
+        )
+        for key, ls in (("elevator_deg", "-"), ("aileron_deg", "--"), ("rudder_deg", ":")):
+            axes[4].plot(t, tr[key], lw=1, ls=ls, color=st.get("color"), label=f"{label.upper()} {key[:-4]}")
+    axes[2].axhline(scenario.uav.airspeed_mps, color="gray", ls="--", lw=1)
+    for ax, ylabel in zip(
+        axes, ("u_gamma [m/s^2]", "u_psi [m/s^2]", "airspeed [m/s]", "angles [deg]", "surfaces [deg]")
+    ):
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7, loc="upper right")
+    axes[3].legend(fontsize=7, loc="upper right")
+    axes[4].legend(fontsize=7, loc="upper right")
+    axes[0].set_title("Autopilot: commanded (dashed) against achieved accelerations, attitude, surfaces")
+    axes[-1].set_xlabel("t [s]")
+    fig.tight_layout()
+    _save(fig, path)
+
+
 def write_figures(scenario: Scenario, runs: dict[str, dict], out_dir: Path) -> list[Path]:
-    """All four figures into out_dir; ``runs`` maps a label (controller) to its trace."""
+    """The paper's four figures into out_dir (and the autopilot's on JSBSim);
+    ``runs`` maps a label (controller) to its trace."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / name for name in FIGURES]
     for draw, p in zip((trajectory_3d, planes, los, inputs), paths):
         draw(scenario, runs, p)
+    if all("u_gamma_ach" in tr for tr in runs.values()):
+        paths.append(out_dir / "fig_autopilot.png")
+        autopilot(scenario, runs, paths[-1])
     return paths

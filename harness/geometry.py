@@ -27,15 +27,18 @@ def ned_to_geodetic(ned_m, lat0_deg: float, lon0_deg: float, alt0_m: float):
     return lat, lon, alt0_m - d
 
 
-def geodetic_to_ned(lat_deg: float, lon_deg: float, alt_msl_m: float, lat0_deg: float, lon0_deg: float,
-                    alt0_m: float) -> np.ndarray:
+def geodetic_to_ned(
+    lat_deg: float, lon_deg: float, alt_msl_m: float, lat0_deg: float, lon0_deg: float, alt0_m: float
+) -> np.ndarray:
     """Inverse of ``ned_to_geodetic``."""
     m_radius, n_radius = _radii(lat0_deg)
-    return np.array([
-        math.radians(lat_deg - lat0_deg) * m_radius,
-        math.radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
-        alt0_m - alt_msl_m,
-    ])
+    return np.array(
+        [
+            math.radians(lat_deg - lat0_deg) * m_radius,
+            math.radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
+            alt0_m - alt_msl_m,
+        ]
+    )
 
 
 def closest_approach(a0, a1, b0, b1) -> float:

@@ -84,7 +84,8 @@ class Camera(_Section):
     rate_hz: float = Field(20.0, gt=0.0, le=1000.0)
     pixel_noise_px: float = Field(0.0, ge=0.0, description="std of white image noise")
     boresight: Literal["trim", "body"] = Field(
-        "trim", description="JSBSim: optical axis along the trimmed velocity, or along the body x axis")
+        "trim", description="JSBSim: optical axis along the trimmed velocity, or along the body x axis"
+    )
     stabilised_roll: bool = Field(False, description="JSBSim: a gimbal cancels the bank")
     mount_pitch_deg: float = Field(0.0, ge=-45.0, le=45.0, description="misalignment, up")
     mount_yaw_deg: float = Field(0.0, ge=-45.0, le=45.0, description="misalignment, right")

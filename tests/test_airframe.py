@@ -34,8 +34,14 @@ def level_trim():
 
 @pytest.mark.parametrize("gamma_deg", [0.0, 3.0, -3.0])
 def test_trims_at_5_mps_level_climb_and_descent(gamma_deg):
-    t = trim("sparrow", AIRCRAFT_DIR, NOMINAL, alt_msl_m=ALT_M, airspeed_mps=5.0,
-             flight_path_rad=math.radians(gamma_deg))
+    t = trim(
+        "sparrow",
+        AIRCRAFT_DIR,
+        NOMINAL,
+        alt_msl_m=ALT_M,
+        airspeed_mps=5.0,
+        flight_path_rad=math.radians(gamma_deg),
+    )
     assert t.residual < 1e-6
     assert 0.0 < t.throttle_norm < 1.0 and abs(t.elevator_norm) < 0.5
     assert 0.0 < math.degrees(t.alpha_rad) < 10.0
@@ -46,13 +52,16 @@ def _coefficient(alpha_rad=0.05, beta_rad=0.0):
     fdm = new_fdm("sparrow", AIRCRAFT_DIR, 1 / 120)
     apply_properties(fdm, NOMINAL)
     fdm["aero/scale/pitch-damping"] = 0.0  # so alpha-dot does not enter Cm
-    set_initial_conditions(fdm, alt_msl_m=ALT_M, airspeed_mps=5.0, flight_path_rad=0.0,
-                           alpha_rad=alpha_rad, beta_rad=beta_rad)
+    set_initial_conditions(
+        fdm, alt_msl_m=ALT_M, airspeed_mps=5.0, flight_path_rad=0.0, alpha_rad=alpha_rad, beta_rad=beta_rad
+    )
     fdm.run_ic()
     qs = fdm["aero/qbar-psf"] * fdm["metrics/Sw-sqft"]
-    return (fdm["moments/m-aero-lbsft"] / (qs * fdm["metrics/cbarw-ft"]),
-            fdm["moments/l-aero-lbsft"] / (qs * fdm["metrics/bw-ft"]),
-            fdm["moments/n-aero-lbsft"] / (qs * fdm["metrics/bw-ft"]))
+    return (
+        fdm["moments/m-aero-lbsft"] / (qs * fdm["metrics/cbarw-ft"]),
+        fdm["moments/l-aero-lbsft"] / (qs * fdm["metrics/bw-ft"]),
+        fdm["moments/n-aero-lbsft"] / (qs * fdm["metrics/bw-ft"]),
+    )
 
 
 def test_statically_stable_in_pitch_yaw_and_roll():
@@ -79,8 +88,9 @@ def test_stall_below_4_5_mps():
 
 def test_hands_off_flight_holds_altitude(level_trim):
     fdm = new_fdm("sparrow", AIRCRAFT_DIR, 1 / 120)
-    set_initial_conditions(fdm, alt_msl_m=ALT_M, airspeed_mps=5.0, flight_path_rad=0.0,
-                           alpha_rad=level_trim.alpha_rad)
+    set_initial_conditions(
+        fdm, alt_msl_m=ALT_M, airspeed_mps=5.0, flight_path_rad=0.0, alpha_rad=level_trim.alpha_rad
+    )
     fdm["fcs/elevator-cmd-norm"] = level_trim.elevator_norm
     fdm["fcs/throttle-cmd-norm"] = level_trim.throttle_norm
     fdm.run_ic()
@@ -108,8 +118,10 @@ def test_variant_changes_mass_and_cg_not_the_committed_file(tmp_path):
 
 def test_committed_model_is_what_the_derivation_generates():
     folder = Path(AIRCRAFT_DIR) / "sparrow"
-    code = (f"import sys; sys.path.insert(0, {str(folder)!r}); import derivation; "
-            "print(derivation.render_xml(derivation.derive()), end='')")
+    code = (
+        f"import sys; sys.path.insert(0, {str(folder)!r}); import derivation; "
+        "print(derivation.render_xml(derivation.derive()), end='')"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out == (folder / "sparrow.xml").read_text()
 

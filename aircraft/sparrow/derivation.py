@@ -107,8 +107,13 @@ def derive() -> dict:
     eta = TAIL_EFFICIENCY
     mass, cg, ixx, iyy, izz, ixz = mass_properties()
     d.update(mass_kg=mass, ixx=ixx, iyy=iyy, izz=izz, ixz=ixz, cg_error_m=math.hypot(*cg))
-    d.update(wing_area_m2=WING_AREA_M2, aspect_ratio=AR, htail_area_m2=HTAIL_AREA_M2,
-             vtail_area_m2=VTAIL_AREA_M2, wing_loading_npm2=mass * G / WING_AREA_M2)
+    d.update(
+        wing_area_m2=WING_AREA_M2,
+        aspect_ratio=AR,
+        htail_area_m2=HTAIL_AREA_M2,
+        vtail_area_m2=VTAIL_AREA_M2,
+        wing_loading_npm2=mass * G / WING_AREA_M2,
+    )
     d.update(a_wing=a_w, a_htail=a_t, a_vtail=a_v, downwash=deps)
 
     # longitudinal
@@ -154,8 +159,11 @@ def derive() -> dict:
     d["thrust_static_n"] = RHO * MOTOR_MAX_RPS**2 * PROP_DIAMETER_M**4 * PROP_CT0
     drag_cruise = 0.5 * RHO * CRUISE_MPS**2 * WING_AREA_M2 * (CD0 + d["k_induced"] * cl_cruise**2)
     d["drag_cruise_n"] = drag_cruise
-    d["thrust_at_half_throttle_n"] = RHO * PROP_DIAMETER_M**4 * (
-        PROP_CT0 * n_trim_guess**2 - PROP_CT_SLOPE * n_trim_guess * CRUISE_MPS / PROP_DIAMETER_M)
+    d["thrust_at_half_throttle_n"] = (
+        RHO
+        * PROP_DIAMETER_M**4
+        * (PROP_CT0 * n_trim_guess**2 - PROP_CT_SLOPE * n_trim_guess * CRUISE_MPS / PROP_DIAMETER_M)
+    )
     return d
 
 
@@ -182,7 +190,17 @@ def cl_table(d) -> list[tuple[float, float]]:
 
 def cd_stall_table() -> list[tuple[float, float]]:
     """Extra drag of separated flow beyond the stall (flat-plate trend)."""
-    pts = ((-90, 1.2), (-30, 0.45), (-15, 0.05), (-12, 0.0), (12, 0.0), (14, 0.05), (20, 0.20), (30, 0.45), (90, 1.2))
+    pts = (
+        (-90, 1.2),
+        (-30, 0.45),
+        (-15, 0.05),
+        (-12, 0.0),
+        (12, 0.0),
+        (14, 0.05),
+        (20, 0.20),
+        (30, 0.45),
+        (90, 1.2),
+    )
     return [(math.radians(a), c) for a, c in pts]
 
 
@@ -190,13 +208,21 @@ def render_xml(d: dict) -> str:
     template = (Path(__file__).with_name("sparrow.xml.in")).read_text()
     values = {k: f"{v:.6g}" for k, v in d.items()}
     values["cl_table"] = "\n".join(f"                    {a:9.5f} {c:8.4f}" for a, c in cl_table(d))
-    values["cd_stall_table"] = "\n".join(f"                    {a:9.5f} {c:8.4f}" for a, c in cd_stall_table())
+    values["cd_stall_table"] = "\n".join(
+        f"                    {a:9.5f} {c:8.4f}" for a, c in cd_stall_table()
+    )
     constants = dict(
-        span_m=SPAN_M, chord_m=CHORD_M, tail_arm_m=TAIL_ARM_M,
-        elevator_max_rad=math.radians(ELEVATOR_MAX_DEG), aileron_max_rad=math.radians(AILERON_MAX_DEG),
-        rudder_max_rad=math.radians(RUDDER_MAX_DEG), servo_rate_rad_s=math.radians(SERVO_RATE_DEG_S),
-        servo_lag_inv_s=1 / SERVO_LAG_S, motor_lag_inv_s=1 / MOTOR_LAG_S,
-        motor_max_rps=MOTOR_MAX_RPS, prop_d4_ct0=RHO * PROP_DIAMETER_M**4 * PROP_CT0,
+        span_m=SPAN_M,
+        chord_m=CHORD_M,
+        tail_arm_m=TAIL_ARM_M,
+        elevator_max_rad=math.radians(ELEVATOR_MAX_DEG),
+        aileron_max_rad=math.radians(AILERON_MAX_DEG),
+        rudder_max_rad=math.radians(RUDDER_MAX_DEG),
+        servo_rate_rad_s=math.radians(SERVO_RATE_DEG_S),
+        servo_lag_inv_s=1 / SERVO_LAG_S,
+        motor_lag_inv_s=1 / MOTOR_LAG_S,
+        motor_max_rps=MOTOR_MAX_RPS,
+        prop_d4_ct0=RHO * PROP_DIAMETER_M**4 * PROP_CT0,
         prop_d3_ct1=RHO * PROP_DIAMETER_M**3 * PROP_CT_SLOPE,
     )
     values.update({k: f"{v:.6g}" for k, v in constants.items()})

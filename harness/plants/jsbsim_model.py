@@ -74,8 +74,9 @@ def model_path(model: str, aircraft_dir: Path = AIRCRAFT_DIR) -> Path:
     return path
 
 
-def write_variant(model: str, perturbation: Perturbation, folder: Path,
-                  aircraft_dir: Path = AIRCRAFT_DIR) -> Path:
+def write_variant(
+    model: str, perturbation: Perturbation, folder: Path, aircraft_dir: Path = AIRCRAFT_DIR
+) -> Path:
     """A copy of the model with mass, inertia and CG perturbed, in ``folder/<model>/``.
     The committed model is never edited."""
     tree = ET.parse(model_path(model, aircraft_dir))
@@ -100,6 +101,7 @@ def write_variant(model: str, perturbation: Perturbation, folder: Path,
 
 
 def new_fdm(model: str, aircraft_dir: Path, dt_s: float) -> jsbsim.FGFDMExec:
+    model_path(model, aircraft_dir)  # our message, not JSBSim's, for a missing file
     fdm = jsbsim.FGFDMExec(None)
     fdm.set_debug_level(0)
     fdm.set_aircraft_path(str(aircraft_dir))
@@ -121,9 +123,20 @@ def apply_properties(fdm, perturbation: Perturbation) -> None:
     fdm["fcs/servo-bandwidth-rad_sec"] = fdm["fcs/servo-bandwidth-rad_sec"] / perturbation.servo_lag_scale
 
 
-def set_initial_conditions(fdm, *, alt_msl_m, airspeed_mps, flight_path_rad, heading_rad=0.0,
-                           alpha_rad=0.0, lat_deg=0.0, lon_deg=0.0, phi_rad=0.0, beta_rad=0.0,
-                           wind_ned_mps=(0.0, 0.0, 0.0)):
+def set_initial_conditions(
+    fdm,
+    *,
+    alt_msl_m,
+    airspeed_mps,
+    flight_path_rad,
+    heading_rad=0.0,
+    alpha_rad=0.0,
+    lat_deg=0.0,
+    lon_deg=0.0,
+    phi_rad=0.0,
+    beta_rad=0.0,
+    wind_ned_mps=(0.0, 0.0, 0.0),
+):
     """Attitude (theta = alpha + gamma), then the ground velocity that gives the airspeed,
     alpha and beta in the given wind (JSBSim's airspeed IC would keep the ground speed)."""
     fdm["ic/lat-geod-deg"] = lat_deg
@@ -134,8 +147,13 @@ def set_initial_conditions(fdm, *, alt_msl_m, airspeed_mps, flight_path_rad, hea
     fdm["ic/vw-dir-deg"] = math.degrees(math.atan2(we, wn))  # where it blows to
     theta = alpha_rad + flight_path_rad
     fdm["ic/phi-rad"], fdm["ic/theta-rad"], fdm["ic/psi-true-rad"] = phi_rad, theta, heading_rad
-    air_body = airspeed_mps * np.array([math.cos(alpha_rad) * math.cos(beta_rad), math.sin(beta_rad),
-                                        math.sin(alpha_rad) * math.cos(beta_rad)])
+    air_body = airspeed_mps * np.array(
+        [
+            math.cos(alpha_rad) * math.cos(beta_rad),
+            math.sin(beta_rad),
+            math.sin(alpha_rad) * math.cos(beta_rad),
+        ]
+    )
     ground = body_to_ned(phi_rad, theta, heading_rad) @ air_body + np.asarray(wind_ned_mps, float)
     fdm["ic/vn-fps"], fdm["ic/ve-fps"], fdm["ic/vd-fps"] = ground / FT
     fdm["ic/p-rad_sec"] = fdm["ic/q-rad_sec"] = fdm["ic/r-rad_sec"] = 0.0
@@ -143,45 +161,89 @@ def set_initial_conditions(fdm, *, alt_msl_m, airspeed_mps, flight_path_rad, hea
 
 def _accelerations(fdm) -> np.ndarray:
     """Body accelerations [udot, vdot, wdot] (m/s^2) and [pdot, qdot, rdot] (rad/s^2)."""
-    return np.array([
-        fdm["accelerations/udot-ft_sec2"] * FT, fdm["accelerations/vdot-ft_sec2"] * FT,
-        fdm["accelerations/wdot-ft_sec2"] * FT, fdm["accelerations/pdot-rad_sec2"],
-        fdm["accelerations/qdot-rad_sec2"], fdm["accelerations/rdot-rad_sec2"],
-    ])
+    return np.array(
+        [
+            fdm["accelerations/udot-ft_sec2"] * FT,
+            fdm["accelerations/vdot-ft_sec2"] * FT,
+            fdm["accelerations/wdot-ft_sec2"] * FT,
+            fdm["accelerations/pdot-rad_sec2"],
+            fdm["accelerations/qdot-rad_sec2"],
+            fdm["accelerations/rdot-rad_sec2"],
+        ]
+    )
 
 
-def steady_accelerations(model, aircraft_dir, perturbation, *, alt_msl_m, airspeed_mps, flight_path_rad,
-                         alpha_rad, elevator_norm, throttle_norm, dt_s=1 / 120) -> np.ndarray:
+def steady_accelerations(
+    model,
+    aircraft_dir,
+    perturbation,
+    *,
+    alt_msl_m,
+    airspeed_mps,
+    flight_path_rad,
+    alpha_rad,
+    elevator_norm,
+    throttle_norm,
+    dt_s=1 / 120,
+) -> np.ndarray:
     fdm = new_fdm(model, aircraft_dir, dt_s)
     apply_properties(fdm, perturbation)
-    set_initial_conditions(fdm, alt_msl_m=alt_msl_m, airspeed_mps=airspeed_mps,
-                           flight_path_rad=flight_path_rad, alpha_rad=alpha_rad)
+    set_initial_conditions(
+        fdm,
+        alt_msl_m=alt_msl_m,
+        airspeed_mps=airspeed_mps,
+        flight_path_rad=flight_path_rad,
+        alpha_rad=alpha_rad,
+    )
     fdm["fcs/elevator-cmd-norm"] = elevator_norm
     fdm["fcs/throttle-cmd-norm"] = throttle_norm
     fdm.run_ic()
     return _accelerations(fdm)
 
 
-def trim(model: str, aircraft_dir: Path, perturbation: Perturbation, *, alt_msl_m: float,
-         airspeed_mps: float, flight_path_rad: float, tolerance: float = 1e-4) -> Trim:
+def trim(
+    model: str,
+    aircraft_dir: Path,
+    perturbation: Perturbation,
+    *,
+    alt_msl_m: float,
+    airspeed_mps: float,
+    flight_path_rad: float,
+    tolerance: float = 1e-4,
+) -> Trim:
     """Straight, wings-level flight at the given airspeed and flight-path angle."""
 
     def residual(x):
-        acc = steady_accelerations(model, aircraft_dir, perturbation, alt_msl_m=alt_msl_m,
-                                   airspeed_mps=airspeed_mps, flight_path_rad=flight_path_rad,
-                                   alpha_rad=x[0], elevator_norm=x[1], throttle_norm=x[2])
+        acc = steady_accelerations(
+            model,
+            aircraft_dir,
+            perturbation,
+            alt_msl_m=alt_msl_m,
+            airspeed_mps=airspeed_mps,
+            flight_path_rad=flight_path_rad,
+            alpha_rad=x[0],
+            elevator_norm=x[1],
+            throttle_norm=x[2],
+        )
         return acc[[0, 2, 4]]
 
-    sol = least_squares(residual, x0=[math.radians(4.0), 0.0, 0.5],
-                        bounds=([math.radians(-10), -1.0, 0.0], [math.radians(20), 1.0, 1.0]),
-                        xtol=1e-12, ftol=1e-12, gtol=1e-12, diff_step=1e-6)
+    sol = least_squares(
+        residual,
+        x0=[math.radians(4.0), 0.0, 0.5],
+        bounds=([math.radians(-10), -1.0, 0.0], [math.radians(20), 1.0, 1.0]),
+        xtol=1e-12,
+        ftol=1e-12,
+        gtol=1e-12,
+        diff_step=1e-6,
+    )
     worst = float(np.max(np.abs(sol.fun)))
     result = Trim(airspeed_mps, flight_path_rad, float(sol.x[0]), float(sol.x[1]), float(sol.x[2]), worst)
     if worst > tolerance:
         raise AirframeError(
             f"cannot trim {model!r} at {airspeed_mps:g} m/s and {math.degrees(flight_path_rad):+.1f} deg "
             f"of flight path (largest acceleration left {worst:.3g}; alpha {math.degrees(sol.x[0]):.1f} deg, "
-            f"elevator {sol.x[1]:+.2f}, throttle {sol.x[2]:.2f}): outside the airframe's envelope")
+            f"elevator {sol.x[1]:+.2f}, throttle {sol.x[2]:.2f}): outside the airframe's envelope"
+        )
     return result
 
 
@@ -219,8 +281,14 @@ def _body_accelerations(model, aircraft_dir, perturbation, alt_msl_m, state, con
     fdm["ic/h-sl-ft"] = alt_msl_m / FT
     # attitude first: JSBSim keeps the velocity in the local frame when the attitude changes
     fdm["ic/phi-rad"], fdm["ic/theta-rad"], fdm["ic/psi-true-rad"] = state["phi"], state["theta"], 0.0
-    for name, key, scale in (("u", "ic/u-fps", 1 / FT), ("v", "ic/v-fps", 1 / FT), ("w", "ic/w-fps", 1 / FT),
-                             ("p", "ic/p-rad_sec", 1), ("q", "ic/q-rad_sec", 1), ("r", "ic/r-rad_sec", 1)):
+    for name, key, scale in (
+        ("u", "ic/u-fps", 1 / FT),
+        ("v", "ic/v-fps", 1 / FT),
+        ("w", "ic/w-fps", 1 / FT),
+        ("p", "ic/p-rad_sec", 1),
+        ("q", "ic/q-rad_sec", 1),
+        ("r", "ic/r-rad_sec", 1),
+    ):
         fdm[key] = state[name] * scale
     for key, value in controls.items():
         fdm[key] = value
@@ -235,21 +303,39 @@ def _derivative(model, aircraft_dir, perturbation, alt_msl_m, state, controls):
     phi, theta = state["phi"], state["theta"]
     q, r, p = state["q"], state["r"], state["p"]
     return {
-        "u": acc[0], "v": acc[1], "w": acc[2], "p": acc[3], "q": acc[4], "r": acc[5],
+        "u": acc[0],
+        "v": acc[1],
+        "w": acc[2],
+        "p": acc[3],
+        "q": acc[4],
+        "r": acc[5],
         "theta": q * math.cos(phi) - r * math.sin(phi),
         "phi": p + math.tan(theta) * (q * math.sin(phi) + r * math.cos(phi)),
     }
 
 
-def linearize(model: str, aircraft_dir: Path, perturbation: Perturbation, trim_point: Trim,
-              alt_msl_m: float) -> LinearModel:
+def linearize(
+    model: str, aircraft_dir: Path, perturbation: Perturbation, trim_point: Trim, alt_msl_m: float
+) -> LinearModel:
     """Central differences of JSBSim's accelerations about the trim."""
     a, g = trim_point.alpha_rad, trim_point.flight_path_rad
     V = trim_point.airspeed_mps
-    x0 = {"u": V * math.cos(a), "v": 0.0, "w": V * math.sin(a), "p": 0.0, "q": 0.0, "r": 0.0,
-          "phi": 0.0, "theta": a + g}
-    c0 = {"fcs/elevator-cmd-norm": trim_point.elevator_norm, "fcs/throttle-cmd-norm": trim_point.throttle_norm,
-          "fcs/aileron-cmd-norm": 0.0, "fcs/rudder-cmd-norm": 0.0}
+    x0 = {
+        "u": V * math.cos(a),
+        "v": 0.0,
+        "w": V * math.sin(a),
+        "p": 0.0,
+        "q": 0.0,
+        "r": 0.0,
+        "phi": 0.0,
+        "theta": a + g,
+    }
+    c0 = {
+        "fcs/elevator-cmd-norm": trim_point.elevator_norm,
+        "fcs/throttle-cmd-norm": trim_point.throttle_norm,
+        "fcs/aileron-cmd-norm": 0.0,
+        "fcs/rudder-cmd-norm": 0.0,
+    }
     f = lambda x, c: _derivative(model, aircraft_dir, perturbation, alt_msl_m, x, c)
 
     def jac(states, inputs):
@@ -292,7 +378,10 @@ def modes(lin: LinearModel) -> dict[str, Mode]:
     """Short period, phugoid, roll, spiral and dutch roll from the linear model."""
     lon = sorted(np.linalg.eigvals(lin.A_lon), key=abs)
     lat = np.linalg.eigvals(lin.A_lat)
-    out = {"phugoid": Mode("phugoid", complex(lon[0])), "short_period": Mode("short_period", complex(lon[-1]))}
+    out = {
+        "phugoid": Mode("phugoid", complex(lon[0])),
+        "short_period": Mode("short_period", complex(lon[-1])),
+    }
     real = sorted((e for e in lat if abs(e.imag) < 1e-9), key=abs)
     cplx = [e for e in lat if abs(e.imag) >= 1e-9]
     if len(real) >= 2:

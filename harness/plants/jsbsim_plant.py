@@ -39,9 +39,17 @@ _G = 9.81
 
 def perturbation_of(scenario: Scenario) -> Perturbation:
     a = scenario.aircraft
-    return Perturbation(a.mass_scale, a.inertia_scale, a.cg_shift_m, a.lift_slope_scale,
-                        a.pitch_stiffness_scale, a.pitch_damping_scale, a.control_scale,
-                        a.servo_rate_scale, a.servo_lag_scale)
+    return Perturbation(
+        a.mass_scale,
+        a.inertia_scale,
+        a.cg_shift_m,
+        a.lift_slope_scale,
+        a.pitch_stiffness_scale,
+        a.pitch_damping_scale,
+        a.control_scale,
+        a.servo_rate_scale,
+        a.servo_lag_scale,
+    )
 
 
 def wind_ned_mps(scenario: Scenario) -> np.ndarray:
@@ -68,8 +76,14 @@ class JsbsimPlant:
         home = sc.home
         lat, lon, alt = ned_to_geodetic(sc.uav.position_m, home.lat_deg, home.lon_deg, home.alt_msl_m)
         gamma0 = math.radians(sc.uav.flight_path_deg)
-        self.trim = trim(model, folder, self.perturbation, alt_msl_m=alt,
-                         airspeed_mps=sc.uav.airspeed_mps, flight_path_rad=gamma0)
+        self.trim = trim(
+            model,
+            folder,
+            self.perturbation,
+            alt_msl_m=alt,
+            airspeed_mps=sc.uav.airspeed_mps,
+            flight_path_rad=gamma0,
+        )
 
         fdm = new_fdm(model, folder, self.dt_s)
         apply_properties(fdm, self.perturbation)
@@ -78,9 +92,17 @@ class JsbsimPlant:
             fdm["simulation/randomseed"] = sc.seed
             fdm["atmosphere/turbulence/milspec/severity"] = sc.wind.turbulence_severity
             fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = max(sc.wind.speed_mps, 1.0) / FT
-        set_initial_conditions(fdm, alt_msl_m=alt, airspeed_mps=sc.uav.airspeed_mps, flight_path_rad=gamma0,
-                               heading_rad=math.radians(sc.uav.heading_deg), alpha_rad=self.trim.alpha_rad,
-                               lat_deg=lat, lon_deg=lon, wind_ned_mps=wind_ned_mps(sc))
+        set_initial_conditions(
+            fdm,
+            alt_msl_m=alt,
+            airspeed_mps=sc.uav.airspeed_mps,
+            flight_path_rad=gamma0,
+            heading_rad=math.radians(sc.uav.heading_deg),
+            alpha_rad=self.trim.alpha_rad,
+            lat_deg=lat,
+            lon_deg=lon,
+            wind_ned_mps=wind_ned_mps(sc),
+        )
         fdm["fcs/elevator-cmd-norm"] = self.trim.elevator_norm
         fdm["fcs/throttle-cmd-norm"] = self.trim.throttle_norm
         fdm["fcs/aileron-cmd-norm"] = fdm["fcs/rudder-cmd-norm"] = 0.0
@@ -89,15 +111,22 @@ class JsbsimPlant:
         self.fdm = fdm
         self.mass_kg = fdm["inertia/mass-slugs"] * 14.5939029
         idle, full, slope = self._thrust_changes(folder, alt, self.mass_kg)
-        self.autopilot = Autopilot(sc.autopilot, AutopilotTrim(
-            self.trim.elevator_norm, self.trim.throttle_norm, gamma0, slope, self.mass_kg, idle, full),
-            sc.uav.airspeed_mps)
+        self.autopilot = Autopilot(
+            sc.autopilot,
+            AutopilotTrim(
+                self.trim.elevator_norm, self.trim.throttle_norm, gamma0, slope, self.mass_kg, idle, full
+            ),
+            sc.uav.airspeed_mps,
+        )
         self.ap_state = self.autopilot.initial_state(gamma0)
         self._surfaces = None
         self._boresight_pitch = -self.trim.alpha_rad if sc.camera.boresight == "trim" else 0.0
         cam = sc.camera
-        self._mount = (self._boresight_pitch + math.radians(cam.mount_pitch_deg),
-                       math.radians(cam.mount_yaw_deg), math.radians(cam.mount_roll_deg))
+        self._mount = (
+            self._boresight_pitch + math.radians(cam.mount_pitch_deg),
+            math.radians(cam.mount_yaw_deg),
+            math.radians(cam.mount_roll_deg),
+        )
         self._last = self.state(np.zeros(3))
         return self._last
 
@@ -105,22 +134,41 @@ class JsbsimPlant:
         """Thrust change from the trim (N) at throttle 0 and 1, and its slope at the trim,
         from the axial acceleration (the thrust line is the body x axis: du/dt changes by dT/m)."""
         tr = self.trim
+
         def udot(throttle):
-            return steady_accelerations(self.scenario.aircraft.model, folder, self.perturbation, alt_msl_m=alt,
-                                        airspeed_mps=tr.airspeed_mps, flight_path_rad=tr.flight_path_rad,
-                                        alpha_rad=tr.alpha_rad, elevator_norm=tr.elevator_norm,
-                                        throttle_norm=throttle)[0]
+            return steady_accelerations(
+                self.scenario.aircraft.model,
+                folder,
+                self.perturbation,
+                alt_msl_m=alt,
+                airspeed_mps=tr.airspeed_mps,
+                flight_path_rad=tr.flight_path_rad,
+                alpha_rad=tr.alpha_rad,
+                elevator_norm=tr.elevator_norm,
+                throttle_norm=throttle,
+            )[0]
+
         h = 0.02
         at_trim = udot(tr.throttle_norm)
         slope = (udot(tr.throttle_norm + h) - udot(tr.throttle_norm - h)) / (2 * h)
-        return (float(mass_kg * (udot(0.0) - at_trim)), float(mass_kg * (udot(1.0) - at_trim)), float(mass_kg * slope))
+        return (
+            float(mass_kg * (udot(0.0) - at_trim)),
+            float(mass_kg * (udot(1.0) - at_trim)),
+            float(mass_kg * slope),
+        )
 
     # -- running --------------------------------------------------------------------
     def _measure(self) -> Measured:
         f = self.fdm
-        return Measured(f["velocities/vt-fps"] * FT, f["flight-path/gamma-rad"], f["attitude/phi-rad"],
-                        f["velocities/p-rad_sec"], f["velocities/q-rad_sec"], f["velocities/r-rad_sec"],
-                        f["aero/beta-rad"])
+        return Measured(
+            f["velocities/vt-fps"] * FT,
+            f["flight-path/gamma-rad"],
+            f["attitude/phi-rad"],
+            f["velocities/p-rad_sec"],
+            f["velocities/q-rad_sec"],
+            f["velocities/r-rad_sec"],
+            f["aero/beta-rad"],
+        )
 
     def step(self, u, dt: float) -> PlantState:
         f = self.fdm
@@ -141,7 +189,10 @@ class JsbsimPlant:
 
     def _velocity_ned(self) -> np.ndarray:
         f = self.fdm
-        return np.array([f["velocities/v-north-fps"], f["velocities/v-east-fps"], f["velocities/v-down-fps"]]) * FT
+        return (
+            np.array([f["velocities/v-north-fps"], f["velocities/v-east-fps"], f["velocities/v-down-fps"]])
+            * FT
+        )
 
     def _check_envelope(self, st: PlantState) -> None:
         a, f = self.scenario.aircraft, self.fdm
@@ -151,15 +202,23 @@ class JsbsimPlant:
         if f["position/h-agl-ft"] * FT <= 0.0:
             raise EnvelopeExit(f"hit the ground at t = {st.time_s:.2f} s")
         if alpha > a.stall_alpha_deg or st.airspeed_mps < a.min_airspeed_mps:
-            raise EnvelopeExit(f"stalled at t = {st.time_s:.2f} s (angle of attack {alpha:.1f} deg, "
-                               f"airspeed {st.airspeed_mps:.2f} m/s)")
+            raise EnvelopeExit(
+                f"stalled at t = {st.time_s:.2f} s (angle of attack {alpha:.1f} deg, "
+                f"airspeed {st.airspeed_mps:.2f} m/s)"
+            )
         if abs(math.degrees(st.phi_rad)) > a.max_bank_deg:
             raise EnvelopeExit(f"upset at t = {st.time_s:.2f} s (bank {math.degrees(st.phi_rad):.0f} deg)")
 
     def state(self, accel_ned: np.ndarray) -> PlantState:
         f, sc = self.fdm, self.scenario
-        pos = geodetic_to_ned(f["position/lat-geod-deg"], f["position/long-gc-deg"], f["position/h-sl-ft"] * FT,
-                              sc.home.lat_deg, sc.home.lon_deg, sc.home.alt_msl_m)
+        pos = geodetic_to_ned(
+            f["position/lat-geod-deg"],
+            f["position/long-gc-deg"],
+            f["position/h-sl-ft"] * FT,
+            sc.home.lat_deg,
+            sc.home.lon_deg,
+            sc.home.alt_msl_m,
+        )
         vel = self._velocity_ned()
         phi, theta, psi = f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"]
         ground_speed = float(np.linalg.norm(vel))
@@ -168,13 +227,16 @@ class JsbsimPlant:
         cam_phi = 0.0 if sc.camera.stabilised_roll else phi
         camera = camera_axes_from_frd(body_to_ned(cam_phi, theta, psi), *self._mount)
         # achieved accelerations of the point-mass model: V gamma' + g cos(gamma), V cos(gamma) psi'
-        n_gamma = np.array([-math.sin(gamma) * math.cos(track), -math.sin(gamma) * math.sin(track), -math.cos(gamma)])
+        n_gamma = np.array(
+            [-math.sin(gamma) * math.cos(track), -math.sin(gamma) * math.sin(track), -math.cos(gamma)]
+        )
         n_psi = np.array([-math.sin(track), math.cos(track), 0.0])
         s = self._surfaces
         extras = {
             "u_gamma_ach": float(accel_ned @ n_gamma + _G * math.cos(gamma)),
             "u_psi_ach": float(accel_ned @ n_psi),
-            "alpha_deg": math.degrees(f["aero/alpha-rad"]), "beta_deg": math.degrees(f["aero/beta-rad"]),
+            "alpha_deg": math.degrees(f["aero/alpha-rad"]),
+            "beta_deg": math.degrees(f["aero/beta-rad"]),
             "bank_cmd_deg": math.degrees(s.bank_cmd_rad) if s else 0.0,
             "elevator_cmd": s.elevator_norm if s else self.trim.elevator_norm,
             "aileron_cmd": s.aileron_norm if s else 0.0,
@@ -185,15 +247,25 @@ class JsbsimPlant:
             "rudder_deg": math.degrees(f["fcs/rudder-pos-rad"]),
             "throttle_pos": f["fcs/throttle-pos-norm"],
             "thrust_n": f["propulsion/thrust-n"],
-            "lat_deg": f["position/lat-geod-deg"], "lon_deg": f["position/long-gc-deg"],
+            "lat_deg": f["position/lat-geod-deg"],
+            "lon_deg": f["position/long-gc-deg"],
             "alt_msl_m": f["position/h-sl-ft"] * FT,
-            "p_deg_s": math.degrees(f["velocities/p-rad_sec"]), "q_deg_s": math.degrees(f["velocities/q-rad_sec"]),
-            "r_deg_s": math.degrees(f["velocities/r-rad_sec"]), "psi_body_deg": math.degrees(psi),
+            "p_deg_s": math.degrees(f["velocities/p-rad_sec"]),
+            "q_deg_s": math.degrees(f["velocities/q-rad_sec"]),
+            "r_deg_s": math.degrees(f["velocities/r-rad_sec"]),
+            "psi_body_deg": math.degrees(psi),
         }
         return PlantState(
-            time_s=f["simulation/sim-time-sec"], position_ned_m=pos, velocity_ned_mps=vel,
-            airspeed_mps=f["velocities/vt-fps"] * FT, gamma_rad=gamma, psi_rad=track, phi_rad=phi,
-            theta_rad=theta, camera_axes_ned=camera, extras=extras,
+            time_s=f["simulation/sim-time-sec"],
+            position_ned_m=pos,
+            velocity_ned_mps=vel,
+            airspeed_mps=f["velocities/vt-fps"] * FT,
+            gamma_rad=gamma,
+            psi_rad=track,
+            phi_rad=phi,
+            theta_rad=theta,
+            camera_axes_ned=camera,
+            extras=extras,
         )
 
     def close(self) -> None:

@@ -21,7 +21,9 @@ class PointMassPlant:
         self._x = np.zeros(6)
         self._t = 0.0
         cam = scenario.camera
-        self._mount_rad = tuple(math.radians(a) for a in (cam.mount_pitch_deg, cam.mount_yaw_deg, cam.mount_roll_deg))
+        self._mount_rad = tuple(
+            math.radians(a) for a in (cam.mount_pitch_deg, cam.mount_yaw_deg, cam.mount_roll_deg)
+        )
 
     def reset(self) -> PlantState:
         uav = self.scenario.uav

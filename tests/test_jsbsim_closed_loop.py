@@ -1,0 +1,112 @@
+"""The NMPC flown on the JSBSim airframe through the autopilot (issue 3)."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from harness.closed_loop import run
+from harness.scenario import load_scenario
+
+JSBSIM_COLUMNS = (
+    "u_gamma_ach",
+    "u_psi_ach",
+    "elevator_cmd",
+    "aileron_cmd",
+    "rudder_cmd",
+    "throttle_cmd",
+    "elevator_deg",
+    "aileron_deg",
+    "rudder_deg",
+    "alpha_deg",
+    "beta_deg",
+    "phi_deg",
+)
+
+
+def _cli(*args, timeout=300):
+    return subprocess.run(
+        [sys.executable, "-m", "harness", *args], capture_output=True, text=True, timeout=timeout, check=False
+    )
+
+
+def assert_passes(summary):
+    assert summary["outcome"] == "reached", summary["reason"]
+    assert summary["passed"], summary["requirements"]
+
+
+@pytest.fixture(scope="module")
+def paper_jsbsim():
+    return run(load_scenario("paper"), "jsbsim", "nmpc")
+
+
+def test_paper_nmpc_on_jsbsim_calm_air(paper_jsbsim):
+    assert_passes(paper_jsbsim.summary)
+
+
+def test_airspeed_held_within_0_3_mps_rms_in_calm_air(paper_jsbsim):
+    v = paper_jsbsim.trace["airspeed_mps"]
+    assert np.sqrt(np.mean((v - 5.0) ** 2)) < 0.3
+
+
+def test_trace_has_autopilot_columns_and_achieved_accelerations(paper_jsbsim):
+    tr = paper_jsbsim.trace
+    for key in JSBSIM_COLUMNS:
+        assert key in tr and np.all(np.isfinite(tr[key]))
+    # achieved over a tick against what was commanded for it
+    err = tr["u_psi_ach"][1:] - tr["u_psi_cmd"][:-1]
+    assert np.sqrt(np.mean(err**2)) < 0.05
+
+
+@pytest.mark.parametrize("direction_deg", [0.0, 90.0, 270.0])
+def test_paper_nmpc_on_jsbsim_in_1_mps_wind(direction_deg):
+    sc = load_scenario("paper", ("wind.speed_mps=1.0", f"wind.direction_deg={direction_deg}"))
+    assert_passes(run(sc, "jsbsim", "nmpc").summary)
+
+
+def test_tailwind_collision_course_is_reported_not_hidden():
+    """A 1 m/s wind from the south (a tailwind) puts the moving obstacle on a constant-bearing
+    collision course about 20 deg off the nose, at the edge of eq. (26)'s gate; the paper's
+    threat term barely reacts there (the same happens on the point-mass plant at 6 m/s).
+    The harness must say so: outcome collision, exit status 1."""
+    sc = load_scenario("paper", ("wind.speed_mps=1.0", "wind.direction_deg=180"))
+    s = run(sc, "jsbsim", "nmpc").summary
+    assert s["outcome"] == "collision" and "moving" in s["reason"] and not s["passed"]
+
+
+@pytest.mark.parametrize("name", ["mirror", "head-on", "slalom", "heading-off"])
+def test_held_out_geometries_on_jsbsim(name):
+    assert_passes(run(load_scenario(name), "jsbsim", "nmpc").summary)
+
+
+def test_leaving_the_envelope_is_diverged_with_a_reason():
+    # a pitch-unstable airframe that the autopilot, at 1 % of its gains, cannot hold
+    sc = load_scenario("paper", ("aircraft.pitch_stiffness_scale=-1.5", "autopilot.gain_scale=0.01"))
+    s = run(sc, "jsbsim", "nmpc").summary
+    assert s["outcome"] == "diverged" and "envelope" in s["reason"]
+
+
+def test_cli_jsbsim_is_the_default_plant(tmp_path):
+    proc = _cli("run", "paper", "--out", str(tmp_path), "--set", "duration_s=5", "--no-figures")
+    assert proc.returncode == 1, proc.stderr  # 5 s: timeout, a requirement fails
+    assert json.loads((tmp_path / "summary.json").read_text())["plant"] == "jsbsim"
+
+
+@pytest.mark.parametrize(
+    "override, expected",
+    [
+        ("aircraft.model=nosuchplane", "no aircraft file"),
+        ("uav.airspeed_mps=2.5", "outside the airframe's envelope"),
+        ("uav.airspeed_mps=30", "outside the airframe's envelope"),
+    ],
+)
+def test_bad_airframe_inputs_exit_2(tmp_path, override, expected):
+    proc = _cli(
+        "run", "paper", "--plant", "jsbsim", "--set", override, "--out", str(tmp_path / "o"), "--no-figures"
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert expected in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists()
