@@ -21,8 +21,7 @@ from controllers.types import VehicleState
 from .geometry import closest_approach
 from .metrics import summarize
 from .perception import build_scene, measured_positions
-from .plants.base import EnvelopeExit
-from .plants.base import PlantState
+from .plants.base import EnvelopeExit, PlantState
 from .scenario import Scenario
 from .sensors.camera import CameraSensor, camera_point
 from .tracker import update_tracks

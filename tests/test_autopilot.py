@@ -10,7 +10,6 @@
 import math
 
 import numpy as np
-import pytest
 
 from harness.plants.jsbsim_plant import JsbsimPlant
 from harness.scenario import load_scenario
