@@ -110,3 +110,12 @@ def test_bad_airframe_inputs_exit_2(tmp_path, override, expected):
     assert expected in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.parametrize("kind", ["milspec", "tustin"])
+def test_turbulence_is_seeded(kind):
+    sets = ("duration_s=20", f'wind.turbulence="{kind}"', "wind.speed_mps=2")
+    a, b, c = (run(load_scenario("paper", sets, seed=s), "jsbsim", "nmpc").trace for s in (1, 1, 2))
+    np.testing.assert_array_equal(a["y_m"], b["y_m"])
+    assert np.abs(a["y_m"] - c["y_m"]).max() > 0.1
+    assert a["airspeed_mps"].std() > 0.02  # it does gust

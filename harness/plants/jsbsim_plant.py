@@ -87,11 +87,6 @@ class JsbsimPlant:
 
         fdm = new_fdm(model, folder, self.dt_s)
         apply_properties(fdm, self.perturbation)
-        fdm["atmosphere/turb-type"] = _TURBULENCE_TYPE[sc.wind.turbulence]
-        if sc.wind.turbulence != "none":
-            fdm["simulation/randomseed"] = sc.seed
-            fdm["atmosphere/turbulence/milspec/severity"] = sc.wind.turbulence_severity
-            fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = max(sc.wind.speed_mps, 1.0) / FT
         set_initial_conditions(
             fdm,
             alt_msl_m=alt,
@@ -108,6 +103,12 @@ class JsbsimPlant:
         fdm["fcs/aileron-cmd-norm"] = fdm["fcs/rudder-cmd-norm"] = 0.0
         if not fdm.run_ic():
             raise AirframeError(f"JSBSim rejected the initial conditions of {model!r}")
+        # after run_ic(): JSBSim's Tustin filters turn to NaN when initialised with dt = 0
+        fdm["atmosphere/turb-type"] = _TURBULENCE_TYPE[sc.wind.turbulence]
+        if sc.wind.turbulence != "none":
+            fdm["simulation/randomseed"] = sc.seed
+            fdm["atmosphere/turbulence/milspec/severity"] = sc.wind.turbulence_severity
+            fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = max(sc.wind.speed_mps, 1.0) / FT
         self.fdm = fdm
         self.mass_kg = fdm["inertia/mass-slugs"] * 14.5939029
         idle, full, slope = self._thrust_changes(folder, alt, self.mass_kg)
