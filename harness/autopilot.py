@@ -42,11 +42,11 @@ class AutopilotConfig(BaseModel):
     k_roll_rate: float = Field(0.0, ge=0.0, description="aileron per rad/s of roll rate")
     k_yaw_rate: float = Field(0.5, ge=0.0, description="rudder per rad/s of yaw-rate error")
     k_sideslip: float = Field(3.0, ge=0.0, description="rudder per rad of sideslip")
-    k_aileron_rudder: float = Field(0.83, description="rudder per aileron: cancels adverse yaw, -N_da/N_dr")
+    k_aileron_rudder: float = Field(0.83, description="rudder per aileron: cancels adverse yaw, N_da/N_dr")
     k_roll_rate_rudder: float = Field(
-        0.80, description="rudder per rad/s of roll rate: cancels N_p, -N_p/N_dr"
+        0.80, description="rudder per rad/s of roll rate: cancels N_p, N_p/N_dr"
     )
-    k_turn_rudder: float = Field(0.82, description="rudder per rad/s of turn rate: holds N_r r, -N_r/N_dr")
+    k_turn_rudder: float = Field(0.82, description="rudder per rad/s of turn rate: holds N_r r, N_r/N_dr")
     k_yaw_rate_aileron: float = Field(
         0.25, description="aileron per rad/s of yaw rate: cancels L_r, L_r/L_da"
     )

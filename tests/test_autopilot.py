@@ -10,6 +10,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from harness.plants.jsbsim_plant import JsbsimPlant
 from harness.scenario import load_scenario
@@ -71,3 +72,21 @@ def test_achieved_accelerations_follow_commands():
     settled = np.array([k % 20 >= 10 for k in range(len(commands))])
     err = np.abs(ach - cmd)[settled]
     assert np.sqrt(np.mean(err[:, 0] ** 2)) < 0.05 and np.sqrt(np.mean(err[:, 1] ** 2)) < 0.05
+
+
+def test_decoupling_gains_come_from_the_linear_model():
+    """README: the rudder and aileron cross-feeds cancel N_da, N_p, N_r and L_r of the
+    airframe's linear model at 5 m/s; the bank gain gives a 0.3 s roll time constant."""
+    from harness.autopilot import AutopilotConfig
+    from harness.plants.jsbsim_model import AIRCRAFT_DIR, Perturbation, linearize, trim
+
+    t = trim("sparrow", AIRCRAFT_DIR, Perturbation(), alt_msl_m=230.0, airspeed_mps=5.0, flight_path_rad=0.0)
+    lin = linearize("sparrow", AIRCRAFT_DIR, Perturbation(), t, 230.0)
+    (l_p, l_r), (n_p, n_r) = lin.A_lat[1, 1:3], lin.A_lat[2, 1:3]  # lateral state [v, p, r, phi]
+    (l_da, l_dr), (n_da, n_dr) = lin.B_lat[1], lin.B_lat[2]
+    c = AutopilotConfig()
+    assert c.k_aileron_rudder == pytest.approx(n_da / n_dr, rel=0.05)
+    assert c.k_roll_rate_rudder == pytest.approx(n_p / n_dr, rel=0.05)
+    assert c.k_turn_rudder == pytest.approx(n_r / n_dr, rel=0.05)
+    assert c.k_yaw_rate_aileron == pytest.approx(l_r / l_da, rel=0.05)
+    assert -l_p / (l_da * c.k_bank) < 0.5
