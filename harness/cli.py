@@ -63,6 +63,25 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a scenario key by its dotted path (repeatable)",
     )
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    _telemetry_arguments(run)
+    run.add_argument("--tlog", type=Path, help="telemetry record (default DIR/telemetry.tlog)")
+    run.add_argument(
+        "--sysid",
+        type=int,
+        default=1,
+        choices=range(1, 256),
+        metavar="1..255",
+        help="MAVLink system id (component id is 1)",
+    )
+    run.add_argument(
+        "--deterministic-tlog",
+        action="store_true",
+        help="leave the wall-clock solve time out of the telemetry: same seed, same bytes",
+    )
+
+    rep = sub.add_parser("replay", help="stream a recorded telemetry.tlog again")
+    rep.add_argument("tlog", type=Path)
+    _telemetry_arguments(rep)
 
     val = sub.add_parser("validate", help="the main job: paper scenario and held-out geometries")
     val.add_argument("--out", type=Path, default=Path("reports/latest"))
@@ -70,11 +89,57 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _run_one(scenario, plant: str, controller: str, out_dir: Path):
+def _telemetry_arguments(parser) -> None:
+    from .telemetry.link import DEFAULT_URL
+
+    parser.add_argument(
+        "--mavlink",
+        nargs="?",
+        const=DEFAULT_URL,
+        metavar="URL",
+        help=f"stream MAVLink to a pymavlink URL (udpout:, udpin:, tcp:; default {DEFAULT_URL})",
+    )
+    parser.add_argument(
+        "--realtime",
+        nargs="?",
+        type=float,
+        const=1.0,
+        metavar="FACTOR",
+        help="pace to the wall clock (FACTOR x real time; default 1); default: as fast as possible",
+    )
+
+
+def _run_one(
+    scenario,
+    plant: str,
+    controller: str,
+    out_dir: Path,
+    tlog: Path | None = None,
+    mavlink: str | None = None,
+    realtime: float | None = None,
+    sysid: int = 1,
+    wall_clock: bool = True,
+):
+    """One run with its outputs; every run records its telemetry."""
     from .closed_loop import run
     from .outputs import write_run
+    from .telemetry.pacing import Pacer
+    from .telemetry.stream import TelemetryStream
 
-    result = run(scenario, plant, controller)
+    stream = TelemetryStream(scenario, tlog or out_dir / "telemetry.tlog", mavlink, sysid, wall_clock)
+    pacer = Pacer(realtime) if realtime else None
+
+    def on_tick(state, result, row, scene):
+        stream.on_tick(state, result, row, scene)
+        if pacer is not None:
+            pacer.wait_until(state.time_s)
+
+    try:
+        result = run(scenario, plant, controller, on_tick)
+    except BaseException:
+        stream.discard()
+        raise
+    stream.close(result.summary)
     write_run(result, out_dir)
     return result
 
@@ -101,7 +166,22 @@ def cmd_run(args) -> int:
     results = {}
     for controller in args.controller:
         out_dir = base if single else base / controller
-        results[controller] = _run_one(scenario, args.plant, controller, out_dir)
+        tlog = (
+            args.tlog
+            if single or args.tlog is None
+            else args.tlog.with_stem(f"{args.tlog.stem}-{controller}")
+        )
+        results[controller] = _run_one(
+            scenario,
+            args.plant,
+            controller,
+            out_dir,
+            tlog,
+            args.mavlink,
+            args.realtime,
+            args.sysid,
+            not args.deterministic_tlog,
+        )
         print(_describe(results[controller].summary))
         if not args.no_figures:
             write_figures(scenario, {controller: results[controller].trace}, out_dir)
@@ -176,10 +256,22 @@ def cmd_validate(args) -> int:
     return EXIT_OK if nmpc_passed else EXIT_FAILED
 
 
+def cmd_replay(args) -> int:
+    from .telemetry.replay import replay
+
+    if not args.tlog.is_file():
+        raise UsageError(f"{args.tlog}: no such telemetry file")
+    if args.mavlink is None:
+        raise UsageError("replay needs --mavlink [URL]")
+    sent = replay(args.tlog, args.mavlink, args.realtime)
+    print(f"replayed {sent} messages from {args.tlog} to {args.mavlink}")
+    return EXIT_OK
+
+
 def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        return {"run": cmd_run, "validate": cmd_validate}[args.command](args)
+        return {"run": cmd_run, "validate": cmd_validate, "replay": cmd_replay}[args.command](args)
     except (ScenarioError, UsageError, AirframeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

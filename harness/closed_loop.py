@@ -82,7 +82,8 @@ def _los_deg(p_cam) -> tuple[float, float]:
 def run(
     scenario: Scenario, plant_name: str = "pointmass", controller_name: str = "nmpc", on_tick=None
 ) -> RunResult:
-    """Fly one scenario. ``on_tick(state, result)`` is called every control step (telemetry)."""
+    """Fly one scenario. ``on_tick(state, result, row, scene)`` is called every control step
+    (telemetry, pacing); it observes, it cannot change the run."""
     controller = make_controller(scenario, controller_name)
     plant = make_plant(scenario, plant_name)
     camera = CameraSensor.from_scenario(scenario)
@@ -155,7 +156,7 @@ def run(
         row.update(state.extras)
         rows.append(row)
         if on_tick is not None:
-            on_tick(state, result)
+            on_tick(state, result, row, scene)
 
         previous = state
         try:

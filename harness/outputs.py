@@ -21,6 +21,7 @@ def write_atomic(path: Path, data: str | bytes) -> None:
     try:
         with os.fdopen(fd, mode) as fh:
             fh.write(data)
+        os.chmod(tmp, 0o644)  # mkstemp's 0600 is for the temporary name only
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
@@ -29,7 +30,7 @@ def write_atomic(path: Path, data: str | bytes) -> None:
 
 def _cell(value) -> str:
     if isinstance(value, (float, np.floating)):
-        return f"{value:.9g}"
+        return f"{value:.15g}"
     return str(value)
 
 

@@ -83,7 +83,7 @@ def test_decoupling_gains_come_from_the_linear_model():
     t = trim("sparrow", AIRCRAFT_DIR, Perturbation(), alt_msl_m=230.0, airspeed_mps=5.0, flight_path_rad=0.0)
     lin = linearize("sparrow", AIRCRAFT_DIR, Perturbation(), t, 230.0)
     (l_p, l_r), (n_p, n_r) = lin.A_lat[1, 1:3], lin.A_lat[2, 1:3]  # lateral state [v, p, r, phi]
-    (l_da, l_dr), (n_da, n_dr) = lin.B_lat[1], lin.B_lat[2]
+    l_da, (n_da, n_dr) = lin.B_lat[1, 0], lin.B_lat[2]  # inputs [aileron, rudder]
     c = AutopilotConfig()
     assert c.k_aileron_rudder == pytest.approx(n_da / n_dr, rel=0.05)
     assert c.k_roll_rate_rudder == pytest.approx(n_p / n_dr, rel=0.05)
