@@ -4,6 +4,7 @@ requirement failed, 2 bad input (one message, no traceback), 3 internal error.""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 import traceback
 from pathlib import Path
@@ -126,7 +127,9 @@ def _run_one(
     from .telemetry.pacing import Pacer
     from .telemetry.stream import TelemetryStream
 
-    stream = TelemetryStream(scenario, tlog or out_dir / "telemetry.tlog", mavlink, sysid, wall_clock)
+    tlog = tlog or out_dir / "telemetry.tlog"
+    created = [p for p in (tlog.parent, *tlog.parent.parents) if not p.exists()]
+    stream = TelemetryStream(scenario, tlog, mavlink, sysid, wall_clock)
     pacer = Pacer(realtime) if realtime else None
 
     def on_tick(state, result, row, scene):
@@ -136,8 +139,11 @@ def _run_one(
 
     try:
         result = run(scenario, plant, controller, on_tick)
-    except BaseException:
+    except BaseException:  # bad input found by the plant (trim), an interrupt: leave nothing behind
         stream.discard()
+        for folder in created:  # innermost first
+            with contextlib.suppress(OSError):
+                folder.rmdir()
         raise
     stream.close(result.summary)
     write_run(result, out_dir)

@@ -31,6 +31,7 @@ PERIOD_S = {
     "NAMED_VALUE_FLOAT": 0.2,
     "ADSB_VEHICLE": 0.5,
 }
+INBOUND_POLL_S = 0.2  # ground-station requests are answered within this
 _SENSORS = (
     mav.MAV_SYS_STATUS_SENSOR_3D_GYRO
     | mav.MAV_SYS_STATUS_SENSOR_3D_ACCEL
@@ -104,6 +105,7 @@ class TelemetryStream:
         self.params = run_parameters(scenario)
         self.sent = Counter()
         self._due = dict.fromkeys(PERIOD_S, 0.0)
+        self._next_poll = 0.0
         self._time = 0.0
         self._seen: set[str] = set()
         self._avoiding = False
@@ -254,7 +256,8 @@ class TelemetryStream:
         if self._due_now("ADSB_VEHICLE"):
             self._obstacles(row)
         self._events(result, row, scene)
-        if self.link is not None:
+        if self.link is not None and t + 1e-9 >= self._next_poll:
+            self._next_poll = t + INBOUND_POLL_S
             for reply in self.link.poll():
                 self._send(reply)
 
