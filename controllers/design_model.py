@@ -90,7 +90,16 @@ def line_of_sight(U, V, f):
 
 @njit(cache=True)
 def state_dynamics(s, u, vel, airspeed, g, f, depth_floor):
-    """Continuous dynamics of the NMPC state s = [gam, psi, (U, V, Z) per object].
+    """Continuous dynamics of the NMPC state s = [gam, psi, (U, V, Z) per object];
+    see ``state_dynamics_into``."""
+    out = np.empty_like(s)
+    state_dynamics_into(s, u, vel, airspeed, g, f, depth_floor, out)
+    return out
+
+
+@njit(cache=True)
+def state_dynamics_into(s, u, vel, airspeed, g, f, depth_floor, out):
+    """Continuous dynamics of the NMPC state s = [gam, psi, (U, V, Z) per object], into ``out``.
 
     Eq. (1) for the angles and eq. (8) generalised to a moving object: the
     point's velocity relative to the camera is T - C v_obj with T = [0, 0, V],
@@ -103,7 +112,7 @@ def state_dynamics(s, u, vel, airspeed, g, f, depth_floor):
     wx = (u[0] - g * cg) / airspeed  # gam_dot
     wy = u[1] / airspeed  # psi_dot cos(gam)
     wz = -u[1] * sg / (airspeed * cg)  # -psi_dot sin(gam)
-    out = np.zeros_like(s)
+    out[:] = 0.0
     out[GAMMA] = wx
     out[PSI] = u[1] / (airspeed * cg)
     for j in range(vel.shape[0]):
@@ -118,12 +127,20 @@ def state_dynamics(s, u, vel, airspeed, g, f, depth_floor):
         out[i] = (-f * tx + U * tz) / Z + U * V / f * wx - (f + U * U / f) * wy + V * wz
         out[i + 1] = (-f * ty + V * tz) / Z + (f + V * V / f) * wx - U * V / f * wy - U * wz
         out[i + 2] = Z * (U * wy - V * wx) / f - tz
-    return out
 
 
 @njit(cache=True)
 def state_dynamics_vjp(s, u, vel, lam, airspeed, g, f, depth_floor):
-    """Vector-Jacobian products lam^T df/ds and lam^T df/du of ``state_dynamics``.
+    """Vector-Jacobian products lam^T df/ds and lam^T df/du of ``state_dynamics``."""
+    ds = np.zeros_like(s)
+    du = np.zeros(2)
+    state_dynamics_vjp_into(s, u, vel, lam, airspeed, g, f, depth_floor, ds, du)
+    return ds, du
+
+
+@njit(cache=True)
+def state_dynamics_vjp_into(s, u, vel, lam, airspeed, g, f, depth_floor, ds, du):
+    """Adds lam^T df/ds to ``ds`` and lam^T df/du to ``du``.
 
     Hand-derived, term by term from the expressions above; the costate
     recursion (eq. 34, 36) needs exactly these.
@@ -137,12 +154,10 @@ def state_dynamics_vjp(s, u, vel, lam, airspeed, g, f, depth_floor):
     dwz_dgam = -u[1] / (airspeed * cg * cg)
     dwz_dupsi = -sg / (airspeed * cg)
 
-    ds = np.zeros_like(s)
-    du = np.zeros(2)
     lg, lp = lam[GAMMA], lam[PSI]
-    ds[GAMMA] = lg * dwx_dgam + lp * u[1] * sg / (airspeed * cg * cg)
-    du[0] = lg / airspeed
-    du[1] = lp / (airspeed * cg)
+    ds[GAMMA] += lg * dwx_dgam + lp * u[1] * sg / (airspeed * cg * cg)
+    du[0] += lg / airspeed
+    du[1] += lp / (airspeed * cg)
 
     for j in range(vel.shape[0]):
         i = VEHICLE_SIZE + OBJECT_SIZE * j
@@ -169,9 +184,9 @@ def state_dynamics_vjp(s, u, vel, lam, airspeed, g, f, depth_floor):
         g_wy = -lU * (f + U * U / f) - lV * U * V / f + lZ * Z * U / f
         g_wz = lU * V - lV * U
 
-        ds[i] = lU * (tz / Z + V * wx / f - 2.0 * U * wy / f) + lV * (-V * wy / f - wz) + lZ * Z * wy / f
-        ds[i + 1] = lU * (U * wx / f + wz) + lV * (tz / Z + 2.0 * V * wx / f - U * wy / f) - lZ * Z * wx / f
-        ds[i + 2] = (
+        ds[i] += lU * (tz / Z + V * wx / f - 2.0 * U * wy / f) + lV * (-V * wy / f - wz) + lZ * Z * wy / f
+        ds[i + 1] += lU * (U * wx / f + wz) + lV * (tz / Z + 2.0 * V * wx / f - U * wy / f) - lZ * Z * wx / f
+        ds[i + 2] += (
             -lU * (-f * tx + U * tz) / (Z * Z)
             - lV * (-f * ty + V * tz) / (Z * Z)
             + lZ * (U * wy - V * wx) / f
@@ -180,7 +195,6 @@ def state_dynamics_vjp(s, u, vel, lam, airspeed, g, f, depth_floor):
         ds[PSI] += g_tx * dtx_dpsi + g_ty * dty_dpsi + g_tz * dtz_dpsi
         du[0] += g_wx / airspeed
         du[1] += g_wy / airspeed + g_wz * dwz_dupsi
-    return ds, du
 
 
 @njit(cache=True)

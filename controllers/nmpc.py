@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 import time
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -12,7 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field
 from .config_types import Pair
 from .design_model import GRAVITY_MPS2, OBJECT_SIZE, VEHICLE_SIZE
 from .ocp import TERM_NAMES, OcpParams, cost_terms, rollout
-from .solvers import NONFINITE, STATUS_NAMES, gradient_descent
+from .solvers import NONFINITE, STATUS_NAMES, bfgs, gradient_descent, shift_inverse_hessian
 from .types import ControlResult, Scene, VehicleState
 
 
@@ -44,7 +45,8 @@ class NmpcConfig(BaseModel):
     speed: Literal["measured", "design"] = Field(
         "measured", description="eq. (1)'s V: the navigation's speed at each solve, or the design airspeed"
     )
-    solver: Literal["gd"] = "gd"
+    solver: Literal["gd", "bfgs"] = Field(
+        "gd", description="the paper's gradient descent, or quasi-Newton (BFGS) on the same cost")
     max_iterations: int = Field(100, ge=1)
     gradient_tol: float = Field(1e-6, gt=0.0)
     initial_step: float = Field(1.0, gt=0.0)
@@ -94,6 +96,18 @@ def initial_state(vehicle: VehicleState, scene: Scene, depth_floor_m: float):
     return s0, vel
 
 
+_NO_HESSIAN = np.zeros((0, 0))
+
+
+@dataclass(frozen=True)
+class NmpcMemory:
+    """What the NMPC carries from one solve to the next: its input sequence and,
+    with BFGS, its inverse-Hessian approximation."""
+
+    inputs: np.ndarray
+    inverse_hessian: np.ndarray | None = None
+
+
 class Nmpc:
     """The paper's controller. ``solve`` is pure: the warm start travels in ``memory``."""
 
@@ -106,33 +120,43 @@ class Nmpc:
     def initial_memory(self):
         return None
 
-    def _warm_start(self, vehicle: VehicleState, memory) -> np.ndarray:
+    def warm_start(self, vehicle: VehicleState, memory: NmpcMemory | None):
+        """(U0, H0): the previous solution and inverse Hessian shifted by one stage, or
+        level flight and no Hessian on the first call."""
         N = self.config.horizon
         if memory is None:
             U0 = np.empty((N, 2))
             U0[:, 0] = self.config.gravity_mps2 * math.cos(vehicle.gamma_rad)
             U0[:, 1] = 0.0
-            return U0
-        return np.vstack([memory[1:], memory[-1:]])  # shifted previous solution
+            return U0, None
+        U0 = np.vstack([memory.inputs[1:], memory.inputs[-1:]])
+        H0 = None if memory.inverse_hessian is None else shift_inverse_hessian(memory.inverse_hessian)
+        return U0, H0
+
+    def optimize(self, s0, U0, H0, vel, p):
+        """(U, J, iterations, gradient norm, status code, inverse Hessian or None) of the
+        configured solver; ``H0`` warm-starts BFGS (None: a scaled identity)."""
+        cfg = self.config
+        if cfg.solver == "bfgs":
+            H0 = _NO_HESSIAN if H0 is None else H0
+            return bfgs(s0, U0, vel, p, H0, cfg.max_iterations, cfg.gradient_tol, cfg.armijo_c)
+        out = gradient_descent(s0, U0, vel, p, cfg.max_iterations, cfg.gradient_tol, cfg.initial_step,
+                               cfg.armijo_c)
+        return (*out, None)
+
+    def params_for(self, vehicle: VehicleState) -> OcpParams:
+        """The OCP's numbers for this solve: eq. (1)'s V from the navigation when so configured."""
+        if self.config.speed == "measured":
+            return self.params._replace(airspeed=vehicle.speed_mps)
+        return self.params
 
     def solve(self, vehicle: VehicleState, scene: Scene, memory=None) -> ControlResult:
         t_start = time.perf_counter()
-        cfg, p = self.config, self.params
-        if cfg.speed == "measured":
-            p = p._replace(airspeed=vehicle.speed_mps)
+        cfg, p = self.config, self.params_for(vehicle)
         s0, vel = initial_state(vehicle, scene, cfg.depth_floor_m)
-        U, _, iterations, gnorm, status = gradient_descent(
-            s0,
-            self._warm_start(vehicle, memory),
-            vel,
-            p,
-            cfg.max_iterations,
-            cfg.gradient_tol,
-            cfg.initial_step,
-            cfg.armijo_c,
-        )
+        U, _, iterations, gnorm, status, H = self.optimize(s0, *self.warm_start(vehicle, memory), vel, p)
         if status == NONFINITE or not np.all(np.isfinite(U)):
-            U = self._warm_start(vehicle, None)
+            U, H = self.warm_start(vehicle, None)
             status = NONFINITE
         u_requested = U[0].copy()
         u = np.clip(u_requested, self._lo, self._hi)  # last guard; counted by the caller
@@ -152,5 +176,5 @@ class Nmpc:
             predicted_states=S,
             predicted_features=los,
             threat=float(terms[TERM_NAMES.index("obstacle")]),
-            memory=U,
+            memory=NmpcMemory(U, H),
         )

@@ -31,7 +31,7 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
-from .design_model import OBJECT_SIZE, VEHICLE_SIZE, state_dynamics, state_dynamics_vjp
+from .design_model import OBJECT_SIZE, VEHICLE_SIZE, state_dynamics_into, state_dynamics_vjp_into
 
 TERM_NAMES = ("tracking", "effort", "saturation", "visibility", "obstacle", "terminal")
 N_TERMS = len(TERM_NAMES)
@@ -170,9 +170,11 @@ def rollout(s0, U, vel, p):
     """Predicted states s_0 .. s_N under the input sequence U (N x 2), eq. (21)."""
     N = U.shape[0]
     S = np.empty((N + 1, s0.shape[0]))
+    f = np.empty(s0.shape[0])
     S[0] = s0
     for k in range(N):
-        S[k + 1] = S[k] + p.dt * state_dynamics(S[k], U[k], vel, p.airspeed, p.g, p.focal, p.depth_floor)
+        state_dynamics_into(S[k], U[k], vel, p.airspeed, p.g, p.focal, p.depth_floor, f)
+        S[k + 1] = S[k] + p.dt * f
     return S
 
 
@@ -197,17 +199,22 @@ def cost(s0, U, vel, p):
 @njit(cache=True)
 def cost_and_gradient(s0, U, vel, p):
     """J and dJ/dU (N x 2) by the costate recursion, eq. (31)-(36)."""
-    N = U.shape[0]
+    N, n = U.shape[0], s0.shape[0]
     S = rollout(s0, U, vel, p)
     terms = np.zeros(N_TERMS)
-    lam = np.zeros(s0.shape[0])
+    lam = np.zeros(n)
     terminal_cost(S[N], p, terms, lam)  # eq. (33)
     grad = np.empty((N, 2))
+    ds, du, vs, vu = np.empty(n), np.empty(2), np.empty(n), np.empty(2)
     for k in range(N - 1, -1, -1):
-        ds = np.zeros(s0.shape[0])
-        du = np.zeros(2)
+        ds[:] = 0.0
+        du[:] = 0.0
+        vs[:] = 0.0
+        vu[:] = 0.0
         stage_cost(S[k], U[k], p, terms, ds, du)
-        vs, vu = state_dynamics_vjp(S[k], U[k], vel, lam, p.airspeed, p.g, p.focal, p.depth_floor)
-        grad[k] = du + p.dt * vu  # eq. (36)
-        lam = ds + lam + p.dt * vs  # eq. (34), with df_d/ds = I + dt df/ds
+        state_dynamics_vjp_into(S[k], U[k], vel, lam, p.airspeed, p.g, p.focal, p.depth_floor, vs, vu)
+        grad[k, 0] = du[0] + p.dt * vu[0]  # eq. (36)
+        grad[k, 1] = du[1] + p.dt * vu[1]
+        for i in range(n):  # eq. (34), with df_d/ds = I + dt df/ds
+            lam[i] = ds[i] + lam[i] + p.dt * vs[i]
     return terms.sum(), grad

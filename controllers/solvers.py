@@ -9,6 +9,7 @@ from numba import njit
 from .ocp import cost, cost_and_gradient
 
 CONVERGED, MAX_ITERATIONS, STALLED, NONFINITE = 0, 1, 2, 3
+_STAGNATION = 1e-10  # relative cost decrease below which a tiny step counts as no progress
 STATUS_NAMES = ("converged", "max_iterations", "line_search_stalled", "nonfinite")
 
 
@@ -44,3 +45,89 @@ def gradient_descent(s0, U0, vel, p, max_iterations, gradient_tol, initial_step,
         J, G = cost_and_gradient(s0, U, vel, p)
         t *= 2.0
     return U, J, max_iterations, np.sqrt((G * G).sum()), MAX_ITERATIONS
+
+
+@njit(cache=True)
+def bfgs(s0, U0, vel, p, H0, max_iterations, gradient_tol, armijo_c):
+    """Quasi-Newton over the same cost and costate gradient: BFGS on the inverse
+    Hessian (dense, 2N x 2N), Armijo backtracking from the unit step.
+
+    ``H0`` is the starting inverse Hessian: the previous solve's, shifted by one
+    stage (``shift_inverse_hessian``), or an empty array for the identity scaled
+    by s'y / y'y after the first step (Nocedal & Wright, eq. 6.20). A direction
+    that is not a descent direction restarts from that scaled identity. Same
+    stopping rules and status codes as ``gradient_descent``; returns the final
+    inverse Hessian as a sixth value.
+    """
+    N = U0.shape[0]
+    n = 2 * N
+    x = U0.copy().reshape(n)
+    J, G = cost_and_gradient(s0, x.reshape(N, 2), vel, p)
+    g = G.reshape(n).copy()
+    if not np.isfinite(J):
+        return x.reshape(N, 2), J, 0, np.inf, NONFINITE, np.eye(n)
+    warm = H0.shape[0] == n
+    H = H0.copy() if warm else np.eye(n)
+    scale = 1.0
+    first = not warm
+    stagnant = 0
+    for it in range(max_iterations):
+        gnorm = np.sqrt(g @ g)
+        if gnorm < gradient_tol:
+            return x.reshape(N, 2), J, it, gnorm, CONVERGED, H
+        d = -(H @ g)
+        slope = g @ d
+        if slope >= 0.0:  # not a descent direction: restart
+            H = np.eye(n) * scale
+            d = -scale * g
+            slope = g @ d
+        t = 1.0
+        while True:
+            trial = x + t * d
+            J_trial = cost(s0, trial.reshape(N, 2), vel, p)
+            if np.isfinite(J_trial) and J_trial <= J + armijo_c * t * slope:
+                break
+            # minimiser of the quadratic through J, slope and J_trial, kept in [0.1 t, 0.5 t]:
+            # a jump of the cost (the paper's gate) shrinks the step in one go
+            curvature = J_trial - J - slope * t if np.isfinite(J_trial) else np.inf
+            t_quad = -slope * t * t / (2.0 * curvature) if curvature > 0.0 else 0.5 * t
+            t = min(0.5 * t, max(0.1 * t, t_quad))
+            if t < 1e-10:
+                return x.reshape(N, 2), J, it, gnorm, STALLED, H
+        J_new, G_new = cost_and_gradient(s0, trial.reshape(N, 2), vel, p)
+        g_new = G_new.reshape(n).copy()
+        step = trial - x
+        y = g_new - g
+        sy = step @ y
+        if sy > 1e-12 * np.sqrt((step @ step) * (y @ y)):
+            if first:
+                scale = sy / (y @ y)
+                H = np.eye(n) * scale
+                first = False
+            rho = 1.0 / sy
+            Hy = H @ y
+            yHy = y @ Hy
+            # H+ = (I - rho s y') H (I - rho y s') + rho s s'
+            H += (rho * rho * yHy + rho) * np.outer(step, step) - rho * (np.outer(Hy, step) + np.outer(step, Hy))
+        # stagnation: on the paper's gate the infimum sits on a jump of the cost and is not
+        # attained; the steps shrink towards it without gaining anything
+        if J - J_new <= _STAGNATION * max(1.0, abs(J)) and t < 1e-3:
+            stagnant += 1
+            if stagnant >= 3:
+                return trial.reshape(N, 2), J_new, it + 1, np.sqrt(g_new @ g_new), STALLED, H
+        else:
+            stagnant = 0
+        x, g, J = trial, g_new, J_new
+    return x.reshape(N, 2), J, max_iterations, np.sqrt(g @ g), MAX_ITERATIONS, H
+
+
+@njit(cache=True)
+def shift_inverse_hessian(H):
+    """The previous solve's inverse Hessian moved one stage on, as the shifted
+    input sequence is: the last stage gets the mean of the diagonal, uncoupled."""
+    n = H.shape[0]
+    out = np.zeros_like(H)
+    out[: n - 2, : n - 2] = H[2:, 2:]
+    fill = np.trace(H) / n
+    out[n - 2, n - 2] = out[n - 1, n - 1] = fill
+    return out

@@ -116,8 +116,8 @@ def run(
             tuple(state.position_ned_m),
             float(np.linalg.norm(state.velocity_ned_mps)),
         )
-        if memory is None and not warmed:  # load the compiled solver outside the timed call
-            controller.solve(vehicle, scene, memory)
+        if memory is None and not warmed:  # load the compiled solver (both paths) outside the timed calls
+            controller.solve(vehicle, scene, controller.solve(vehicle, scene, memory).memory)
             warmed = True
         result = controller.solve(vehicle, scene, memory)
         memory = result.memory

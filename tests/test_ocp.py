@@ -122,13 +122,15 @@ def test_solve_returns_named_terms_predictions_and_warm_start():
     res = nmpc.solve(vehicle, scene(), None)
     assert set(res.cost_terms) == set(TERM_NAMES)
     assert res.predicted_states.shape == (21, 5) and res.predicted_features.shape == (21, 2)
-    assert res.memory.shape == (20, 2) and res.status in ("converged", "max_iterations")
+    assert res.memory.inputs.shape == (20, 2) and res.status in ("converged", "max_iterations")
     assert res.u[1] > 0.0  # destination to the right: turn right
     # solve is pure: the same inputs give the same answer
     again = nmpc.solve(vehicle, scene(), None)
     np.testing.assert_array_equal(res.u, again.u)
     # a warm start from its own solution needs no more iterations
-    warm = nmpc.solve(vehicle, scene(), np.vstack([res.memory[:1], res.memory[:-1]]))
+    from controllers.nmpc import NmpcMemory
+
+    warm = nmpc.solve(vehicle, scene(), NmpcMemory(np.vstack([res.memory.inputs[:1], res.memory.inputs[:-1]])))
     assert warm.iterations <= res.iterations
 
 
@@ -136,7 +138,7 @@ def test_solver_decreases_cost_from_the_warm_start():
     s0, U, vel, p = active_problem("paper")
     from controllers.solvers import gradient_descent
 
-    U_opt, J, it, gnorm, status = gradient_descent(s0, U, vel, p, 200, 1e-8, 1.0, 1e-4)
+    _, J, _, gnorm, _ = gradient_descent(s0, U, vel, p, 200, 1e-8, 1.0, 1e-4)
     assert cost(s0, U, vel, p) > J
     assert gnorm < np.linalg.norm(cost_and_gradient(s0, U, vel, p)[1])
 
