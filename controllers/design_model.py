@@ -55,6 +55,19 @@ def vehicle_dynamics(x, u, g):
 
 
 @njit(cache=True)
+def vehicle_rk4(x, u, g, dt, steps):
+    """Eq. (1) integrated over ``dt`` with ``steps`` classic Runge-Kutta steps, u held."""
+    h = dt / steps
+    for _ in range(steps):
+        k1 = vehicle_dynamics(x, u, g)
+        k2 = vehicle_dynamics(x + 0.5 * h * k1, u, g)
+        k3 = vehicle_dynamics(x + 0.5 * h * k2, u, g)
+        k4 = vehicle_dynamics(x + h * k3, u, g)
+        x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+    return x
+
+
+@njit(cache=True)
 def camera_axes(gam, psi):
     """Rows are the camera's x (right), y (down), z (forward) axes in NED."""
     sg, cg, sp, cp = math.sin(gam), math.cos(gam), math.sin(psi), math.cos(psi)

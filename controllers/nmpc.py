@@ -12,7 +12,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from .config_types import Pair
 from .design_model import GRAVITY_MPS2, OBJECT_SIZE, VEHICLE_SIZE
-from .ocp import TERM_NAMES, OcpParams, cost_terms, rollout
+from .ocp import TERM_NAMES, OcpParams, report
 from .solvers import NONFINITE, STATUS_NAMES, bfgs, gradient_descent, shift_inverse_hessian
 from .types import ControlResult, Scene, VehicleState
 
@@ -45,10 +45,11 @@ class NmpcConfig(BaseModel):
     speed: Literal["measured", "design"] = Field(
         "measured", description="eq. (1)'s V: the navigation's speed at each solve, or the design airspeed"
     )
-    solver: Literal["gd", "bfgs"] = Field(
-        "gd", description="the paper's gradient descent, or quasi-Newton (BFGS) on the same cost")
+    solver: Literal["bfgs", "gd"] = Field(
+        "bfgs", description="quasi-Newton (BFGS) on the paper's cost, or the paper's gradient descent"
+    )
     max_iterations: int = Field(100, ge=1)
-    gradient_tol: float = Field(1e-6, gt=0.0)
+    gradient_tol: float = Field(1e-8, gt=0.0, description="stop at |dJ/dU| below this")
     initial_step: float = Field(1.0, gt=0.0)
     armijo_c: float = Field(1e-4, gt=0.0, lt=1.0)
 
@@ -140,8 +141,9 @@ class Nmpc:
         if cfg.solver == "bfgs":
             H0 = _NO_HESSIAN if H0 is None else H0
             return bfgs(s0, U0, vel, p, H0, cfg.max_iterations, cfg.gradient_tol, cfg.armijo_c)
-        out = gradient_descent(s0, U0, vel, p, cfg.max_iterations, cfg.gradient_tol, cfg.initial_step,
-                               cfg.armijo_c)
+        out = gradient_descent(
+            s0, U0, vel, p, cfg.max_iterations, cfg.gradient_tol, cfg.initial_step, cfg.armijo_c
+        )
         return (*out, None)
 
     def params_for(self, vehicle: VehicleState) -> OcpParams:
@@ -159,15 +161,14 @@ class Nmpc:
             U, H = self.warm_start(vehicle, None)
             status = NONFINITE
         u_requested = U[0].copy()
-        u = np.clip(u_requested, self._lo, self._hi)  # last guard; counted by the caller
+        u = np.array([min(max(u_requested[i], self._lo[i]), self._hi[i]) for i in range(2)])  # last guard
         solve_time = time.perf_counter() - t_start
-        terms = cost_terms(s0, U, vel, p)
-        S = rollout(s0, U, vel, p)
+        terms, S = report(s0, U, vel, p)
         los = np.arctan(S[:, VEHICLE_SIZE : VEHICLE_SIZE + 2] / p.focal)  # eq. (20)
         return ControlResult(
             u=u,
             u_requested=u_requested,
-            clipped=bool(np.any(u != u_requested)),
+            clipped=bool(u[0] != u_requested[0] or u[1] != u_requested[1]),
             status=STATUS_NAMES[status],
             solve_time_s=solve_time,
             iterations=int(iterations),

@@ -192,6 +192,12 @@ def cost_terms(s0, U, vel, p):
 
 
 @njit(cache=True)
+def report(s0, U, vel, p):
+    """(cost terms, predicted states) of a solution: one call for the result object."""
+    return cost_terms(s0, U, vel, p), rollout(s0, U, vel, p)
+
+
+@njit(cache=True)
 def cost(s0, U, vel, p):
     return cost_terms(s0, U, vel, p).sum()
 

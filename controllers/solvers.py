@@ -106,9 +106,12 @@ def bfgs(s0, U0, vel, p, H0, max_iterations, gradient_tol, armijo_c):
                 first = False
             rho = 1.0 / sy
             Hy = H @ y
-            yHy = y @ Hy
-            # H+ = (I - rho s y') H (I - rho y s') + rho s s'
-            H += (rho * rho * yHy + rho) * np.outer(step, step) - rho * (np.outer(Hy, step) + np.outer(step, Hy))
+            a = rho * rho * (y @ Hy) + rho
+            # H+ = (I - rho s y') H (I - rho y s') + rho s s', in place
+            for i in range(n):
+                si, hi = step[i], Hy[i]
+                for j in range(n):
+                    H[i, j] += a * si * step[j] - rho * (hi * step[j] + si * Hy[j])
         # stagnation: on the paper's gate the infimum sits on a jump of the cost and is not
         # attained; the steps shrink towards it without gaining anything
         if J - J_new <= _STAGNATION * max(1.0, abs(J)) and t < 1e-3:

@@ -38,7 +38,7 @@ def _dynamics(ca, s, u, vel, V, p: OcpParams, n_obj):
         du = (-f * tx + U * tz) / Z + U * Vs / f * wx - (f + U * U / f) * wy + Vs * wz
         dv = (-f * ty + Vs * tz) / Z + (f + Vs * Vs / f) * wx - U * Vs / f * wy - U * wz
         dz = Z * (U * wy - Vs * wx) / f - tz
-        live = Z > p.depth_floor
+        live = p.depth_floor < Z
         out += [ca.if_else(live, du, 0), ca.if_else(live, dv, 0), ca.if_else(live, dz, 0)]
     return ca.vertcat(*out)
 
@@ -47,10 +47,14 @@ def _threat(ca, U, V, Z, p: OcpParams):
     rho = ca.sqrt(U * U + V * V + _RHO_SMOOTHING_PX**2)
     l = ca.atan(rho / p.focal)
     if p.gate == 0:
-        w = ca.if_else(ca.logic_and(l < p.los_th, Z < p.depth_th), 1, 0)
+        w = ca.if_else(ca.logic_and(l < p.los_th, p.depth_th > Z), 1, 0)
     else:
-        w = 1 / (1 + ca.exp(-(p.los_th - l) / p.gate_width_rad)) / (1 + ca.exp(-(p.depth_th - Z) / p.gate_width_m))
-    return ca.if_else(Z > p.depth_floor, w / ((l + p.eps) * (Z + p.eps)), 0)
+        w = (
+            1
+            / (1 + ca.exp(-(p.los_th - l) / p.gate_width_rad))
+            / (1 + ca.exp(-(p.depth_th - Z) / p.gate_width_m))
+        )
+    return ca.if_else(p.depth_floor < Z, w / ((l + p.eps) * (Z + p.eps)), 0)
 
 
 def _stage(ca, s, u, p: OcpParams, n_obj):
@@ -87,8 +91,13 @@ class IpoptReference:
             J += _stage(ca, s, u, p, n_obj)
             s = s + p.dt * _dynamics(ca, s, u, vel, V, p, n_obj)
         J += 0.5 * (p.p_lat * ca.atan(s[2] / p.focal) ** 2 + p.p_lon * ca.atan(s[3] / p.focal) ** 2)
-        opts = {"ipopt.print_level": 0, "print_time": 0, "ipopt.tol": self.tol, "ipopt.max_iter": 3000,
-                "ipopt.sb": "yes"}
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": 0,
+            "ipopt.tol": self.tol,
+            "ipopt.max_iter": 3000,
+            "ipopt.sb": "yes",
+        }
         self._solvers[n_obj] = ca.nlpsol("ocp", "ipopt", {"x": Uv, "p": par, "f": J}, opts)
         self._cost_functions[n_obj] = ca.Function("J", [Uv, par], [J])
 
@@ -111,5 +120,10 @@ class IpoptReference:
         sol = solver(x0=np.asarray(U0).ravel(), p=self._par(s0, vel, airspeed))
         seconds = time.perf_counter() - start
         stats = solver.stats()
-        return (np.array(sol["x"]).reshape(-1, 2), float(sol["f"]), int(stats.get("iter_count", 0)),
-                bool(stats.get("success", False)), seconds)
+        return (
+            np.array(sol["x"]).reshape(-1, 2),
+            float(sol["f"]),
+            int(stats.get("iter_count", 0)),
+            bool(stats.get("success", False)),
+            seconds,
+        )

@@ -80,6 +80,10 @@ def build_parser() -> argparse.ArgumentParser:
         help="leave the wall-clock solve time out of the telemetry: same seed, same bytes",
     )
 
+    ben = sub.add_parser("bench", help="solver and closed-loop benchmarks")
+    ben.add_argument("--json", action="store_true", help="print the results as JSON")
+    ben.add_argument("--no-ipopt", action="store_true", help="skip CasADi + IPOPT even if installed")
+
     rep = sub.add_parser("replay", help="stream a recorded telemetry.tlog again")
     rep.add_argument("tlog", type=Path)
     _telemetry_arguments(rep)
@@ -262,6 +266,16 @@ def cmd_validate(args) -> int:
     return EXIT_OK if nmpc_passed else EXIT_FAILED
 
 
+def cmd_bench(args) -> int:
+    import json
+
+    from .bench import bench, table
+
+    result = bench(with_ipopt=not args.no_ipopt)
+    print(json.dumps(result, indent=2) if args.json else table(result))
+    return EXIT_OK
+
+
 def cmd_replay(args) -> int:
     from .telemetry.replay import replay
 
@@ -277,7 +291,9 @@ def cmd_replay(args) -> int:
 def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        return {"run": cmd_run, "validate": cmd_validate, "replay": cmd_replay}[args.command](args)
+        return {"run": cmd_run, "validate": cmd_validate, "replay": cmd_replay, "bench": cmd_bench}[
+            args.command
+        ](args)
     except (ScenarioError, UsageError, AirframeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

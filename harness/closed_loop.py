@@ -70,8 +70,20 @@ def make_plant(scenario: Scenario, name: str):
     raise ValueError(f"unknown plant {name!r}; expected one of {', '.join(PLANTS)}")
 
 
-def obstacle_position(obstacle, time_s: float) -> np.ndarray:
-    return np.asarray(obstacle.position_m) + np.asarray(obstacle.velocity_mps) * time_s
+def vehicle_estimate(state: PlantState) -> VehicleState:
+    """The navigation solution the controllers get (the truth: navigation errors are not modelled)."""
+    return VehicleState(
+        state.airspeed_mps,
+        state.gamma_rad,
+        state.psi_rad,
+        tuple(state.position_ned_m),
+        math.hypot(*state.velocity_ned_mps),
+    )
+
+
+def obstacle_position(obstacle, time_s: float) -> tuple[float, float, float]:
+    p, v = obstacle.position_m, obstacle.velocity_mps
+    return (p[0] + v[0] * time_s, p[1] + v[1] * time_s, p[2] + v[2] * time_s)
 
 
 def _los_deg(p_cam) -> tuple[float, float]:
@@ -109,13 +121,7 @@ def run(
                 detections[name] = det
         tracks = update_tracks(tracks, t, measured_positions(state, camera, detections), scenario.tracker)
         scene = build_scene(state, camera, dest_pos, dest_det, detections, tracks)
-        vehicle = VehicleState(
-            state.airspeed_mps,
-            state.gamma_rad,
-            state.psi_rad,
-            tuple(state.position_ned_m),
-            float(np.linalg.norm(state.velocity_ned_mps)),
-        )
+        vehicle = vehicle_estimate(state)
         if memory is None and not warmed:  # load the compiled solver (both paths) outside the timed calls
             controller.solve(vehicle, scene, controller.solve(vehicle, scene, memory).memory)
             warmed = True
@@ -141,7 +147,7 @@ def run(
             "clipped": int(result.clipped),
             "dest_lat_deg": lat,
             "dest_lon_deg": lon,
-            "dest_range_m": float(np.linalg.norm(dest_pos - state.position_ned_m)),
+            "dest_range_m": math.dist(dest_pos, state.position_ned_m),
             "dest_visible": int(dest_det is not None),
             "obstacles_seen": len(scene.obstacles),
             "solve_ms": result.solve_time_s * 1e3,
@@ -151,7 +157,7 @@ def run(
             "threat": result.threat,
         }
         for name, pos in obstacles_now.items():
-            row[f"sep_{name}_m"] = float(np.linalg.norm(pos - state.position_ned_m))
+            row[f"sep_{name}_m"] = math.dist(pos, state.position_ned_m)
             row[f"obs_{name}_x_m"], row[f"obs_{name}_y_m"], row[f"obs_{name}_z_m"] = pos
         row.update(state.extras)
         rows.append(row)

@@ -44,11 +44,11 @@ def geodetic_to_ned(
 def closest_approach(a0, a1, b0, b1) -> float:
     """Smallest distance between two points moving linearly from a0->a1 and b0->b1
     over the same interval (so nothing is missed between control ticks)."""
-    r0 = np.asarray(b0, float) - np.asarray(a0, float)
-    dr = (np.asarray(b1, float) - np.asarray(a1, float)) - r0
-    dd = float(dr @ dr)
-    tau = 0.0 if dd == 0.0 else min(1.0, max(0.0, -float(r0 @ dr) / dd))
-    return float(np.linalg.norm(r0 + tau * dr))
+    r0 = [float(b0[i]) - float(a0[i]) for i in range(3)]
+    dr = [float(b1[i]) - float(a1[i]) - r0[i] for i in range(3)]
+    dd = dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2]
+    tau = 0.0 if dd == 0.0 else min(1.0, max(0.0, -(r0[0] * dr[0] + r0[1] * dr[1] + r0[2] * dr[2]) / dd))
+    return math.sqrt(sum((r0[i] + tau * dr[i]) ** 2 for i in range(3)))
 
 
 def rotation_x(a: float) -> np.ndarray:

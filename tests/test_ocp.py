@@ -130,7 +130,9 @@ def test_solve_returns_named_terms_predictions_and_warm_start():
     # a warm start from its own solution needs no more iterations
     from controllers.nmpc import NmpcMemory
 
-    warm = nmpc.solve(vehicle, scene(), NmpcMemory(np.vstack([res.memory.inputs[:1], res.memory.inputs[:-1]])))
+    warm = nmpc.solve(
+        vehicle, scene(), NmpcMemory(np.vstack([res.memory.inputs[:1], res.memory.inputs[:-1]]))
+    )
     assert warm.iterations <= res.iterations
 
 

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics
+from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics, vehicle_rk4
 
 from ..geometry import body_to_ned, camera_axes_from_frd
 from ..scenario import Scenario
@@ -39,16 +39,10 @@ class PointMassPlant:
         return self.state()
 
     def step(self, u, dt: float) -> PlantState:
-        u = np.asarray(u, float)
-        h = dt / self.scenario.pointmass.substeps
-        x = self._x
-        for _ in range(self.scenario.pointmass.substeps):
-            k1 = vehicle_dynamics(x, u, GRAVITY_MPS2)
-            k2 = vehicle_dynamics(x + 0.5 * h * k1, u, GRAVITY_MPS2)
-            k3 = vehicle_dynamics(x + 0.5 * h * k2, u, GRAVITY_MPS2)
-            k4 = vehicle_dynamics(x + h * k3, u, GRAVITY_MPS2)
-            x = x + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        self._x, self._t = x, self._t + dt
+        self._x = vehicle_rk4(
+            self._x, np.asarray(u, float), GRAVITY_MPS2, dt, self.scenario.pointmass.substeps
+        )
+        self._t += dt
         return self.state()
 
     def state(self) -> PlantState:

@@ -64,7 +64,7 @@ class CameraSensor:
         v = self.focal_px * p_cam[1] / p_cam[2]
         if self.pixel_noise_px > 0.0:
             u, v = u + rng.normal(0.0, self.pixel_noise_px), v + rng.normal(0.0, self.pixel_noise_px)
-        distance = float(np.linalg.norm(p_cam))
+        distance = math.hypot(*p_cam)
         rng_m = None
         if distance <= self.range_max_m:
             rng_m = distance + (rng.normal(0.0, self.range_noise_m) if self.range_noise_m > 0 else 0.0)

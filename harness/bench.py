@@ -1,0 +1,242 @@
+"""``harness bench``: the NMPC's solvers side by side on a bank of OCP instances
+taken along closed-loop runs, and the closed loop's realtime factors.
+
+    closed-loop runs (point-mass: paper, mirror, head-on, slalom, heading-off;
+    JSBSim: paper) -> every OCP the NMPC solved there, with its warm start
+    -> a bank: the instances with active obstacle, visibility or saturation
+       terms, and a sample of the others
+    -> each solver on each instance (best of REPEATS timings)
+    -> cost against IPOPT's converged solution of the same OCP (CasADi, the
+       ``bench`` extra), or against a tightly converged BFGS without it
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from controllers.nmpc import Nmpc, initial_state
+from controllers.ocp import TERM_NAMES, OcpParams, cost, cost_terms
+from controllers.solvers import NONFINITE, STATUS_NAMES
+
+from .closed_loop import run, vehicle_estimate
+from .scenario import load_scenario
+
+BANK_RUNS = (
+    ("paper", "pointmass", ()),
+    ("mirror", "pointmass", ()),
+    ("head-on", "pointmass", ()),
+    ("slalom", "pointmass", ()),
+    ("heading-off", "pointmass", ()),
+    ("paper", "jsbsim", ()),
+    # a start 18 deg off the destination: the visibility penalty acts for seconds
+    ("heading-off", "pointmass", ("uav.heading_deg=-14",)),
+)
+PER_TERM_PER_RUN, OTHERS_PER_RUN = 15, 10
+REPEATS = 3
+
+
+@dataclass(frozen=True)
+class Instance:
+    source: str
+    s0: np.ndarray
+    vel: np.ndarray
+    U0: np.ndarray
+    H0: np.ndarray | None
+    params: OcpParams
+    active: tuple[str, ...]  # the penalty terms active at the driving run's solution
+
+
+@dataclass
+class SolverStats:
+    times_ms: list = field(default_factory=list)
+    costs: list = field(default_factory=list)
+    iterations: list = field(default_factory=list)
+    ok: list = field(default_factory=list)
+
+
+def _active_terms(terms: np.ndarray) -> tuple[str, ...]:
+    return tuple(n for n in ("saturation", "visibility", "obstacle") if terms[TERM_NAMES.index(n)] > 0.0)
+
+
+def collect(scenario_name: str, plant: str, overrides=()) -> list[Instance]:
+    """Every OCP the NMPC solves along one closed-loop run, with its warm start."""
+    scenario = load_scenario(scenario_name, ('nmpc.solver="bfgs"', *overrides))
+    nmpc = Nmpc(scenario.nmpc, scenario.uav.airspeed_mps, scenario.camera.focal_px)
+    out: list[Instance] = []
+    memory = [None]
+
+    def on_tick(state, result, row, scene):
+        vehicle = vehicle_estimate(state)
+        s0, vel = initial_state(vehicle, scene, scenario.nmpc.depth_floor_m)
+        U0, H0 = nmpc.warm_start(vehicle, memory[0])
+        p = nmpc.params_for(vehicle)
+        active = _active_terms(cost_terms(s0, result.memory.inputs, vel, p))
+        out.append(Instance(f"{scenario_name}/{plant}", s0, vel, U0, H0, p, active))
+        memory[0] = result.memory
+
+    run(scenario, plant, "nmpc", on_tick)
+    return out
+
+
+def build_bank(seed: int = 0) -> list[Instance]:
+    rng = np.random.default_rng(seed)
+    bank = []
+    for name, plant, overrides in BANK_RUNS:
+        instances = collect(name, plant, overrides)[1:]  # the first has no warm start
+        groups = [
+            [j for j, i in enumerate(instances) if term in i.active]
+            for term in ("saturation", "visibility", "obstacle")
+        ]
+        groups.append([j for j, i in enumerate(instances) if not i.active])
+        chosen: set[int] = set()
+        for group, k in zip(groups, (PER_TERM_PER_RUN,) * 3 + (OTHERS_PER_RUN,)):
+            candidates = [j for j in group if j not in chosen]
+            if candidates:
+                chosen.update(rng.choice(candidates, size=min(k, len(candidates)), replace=False).tolist())
+        bank += [instances[j] for j in sorted(chosen)]
+    return bank
+
+
+def _time_best(fn, repeats=REPEATS):
+    best, out = math.inf, None
+    for _ in range(repeats):
+        start = time.perf_counter()
+        out = fn()
+        best = min(best, time.perf_counter() - start)
+    return best * 1e3, out
+
+
+def run_solvers(bank: list[Instance], with_ipopt: bool = True) -> tuple[dict[str, SolverStats], str]:
+    """Each solver on each instance; returns the stats and the name of the cost reference."""
+    scenario = load_scenario("paper")
+    stats: dict[str, SolverStats] = {}
+    for name, solver in (("bfgs", "bfgs"), ("paper-gd", "gd")):
+        cfg = scenario.nmpc.model_copy(update={"solver": solver})
+        nmpc = Nmpc(cfg, scenario.uav.airspeed_mps, scenario.camera.focal_px)
+        st = stats[name] = SolverStats()
+        for inst in bank:
+            H0 = inst.H0 if solver == "bfgs" else None
+            ms, (U, J, it, _, status, _) = _time_best(
+                lambda inst=inst, H0=H0, nmpc=nmpc: nmpc.optimize(inst.s0, inst.U0, H0, inst.vel, inst.params)
+            )
+            st.times_ms.append(ms)
+            st.costs.append(cost(inst.s0, U, inst.vel, inst.params))
+            st.iterations.append(it)
+            st.ok.append(status != NONFINITE and STATUS_NAMES[status] != "nonfinite")
+    reference = "ipopt"
+    try:
+        if not with_ipopt:
+            raise ImportError("IPOPT not asked for")
+        from .bench_ipopt import IpoptReference
+
+        by_params: dict[OcpParams, IpoptReference] = {}
+        st = stats["ipopt"] = SolverStats()
+        for inst in bank:
+            key = inst.params._replace(airspeed=0.0)  # one solver per OCP shape; V is a parameter
+            ref = by_params.setdefault(key, IpoptReference(inst.params))
+            U, _, it, success, seconds = ref.solve(inst.s0, inst.U0, inst.vel, inst.params.airspeed)
+            st.times_ms.append(seconds * 1e3)
+            st.costs.append(cost(inst.s0, U, inst.vel, inst.params))  # judged by the one cost function
+            st.iterations.append(it)
+            st.ok.append(success)
+    except ImportError:
+        reference = "bfgs-tight"
+        cfg = scenario.nmpc.model_copy(
+            update={"solver": "bfgs", "max_iterations": 5000, "gradient_tol": 1e-10}
+        )
+        nmpc = Nmpc(cfg, scenario.uav.airspeed_mps, scenario.camera.focal_px)
+        st = stats[reference] = SolverStats()
+        for inst in bank:
+            ms, (U, J, it, _, status, _) = _time_best(
+                lambda inst=inst: nmpc.optimize(inst.s0, inst.U0, None, inst.vel, inst.params), 1
+            )
+            st.times_ms.append(ms)
+            st.costs.append(J)
+            st.iterations.append(it)
+            st.ok.append(status != NONFINITE)
+    return stats, reference
+
+
+def summarize_solvers(stats: dict[str, SolverStats], reference: str) -> dict:
+    ref = np.asarray(stats[reference].costs)
+    best = np.minimum.reduce([np.asarray(s.costs) for s in stats.values()])
+    out = {}
+    for name, st in stats.items():
+        t = np.asarray(st.times_ms)
+        ratio = np.asarray(st.costs) / np.maximum(ref, 1e-300)
+        out[name] = {
+            "median_ms": float(np.median(t)),
+            "p99_ms": float(np.percentile(t, 99)),
+            "max_ms": float(t.max()),
+            "cost_ratio_p99": float(np.percentile(ratio, 99)),
+            "cost_ratio_median": float(np.median(ratio)),
+            "within_0.1pct_of_reference": float(np.mean(ratio <= 1.001)),
+            "better_than_reference": float(np.mean(np.asarray(st.costs) < ref * (1 - 1e-9))),
+            "gap_to_best_p99": float(np.percentile(np.asarray(st.costs) / np.maximum(best, 1e-300), 99)),
+            "median_iterations": float(np.median(st.iterations)),
+            "success_rate": float(np.mean(st.ok)),
+        }
+    return out
+
+
+def closed_loop_rtf(plant: str, repeats: int = 3) -> float:
+    scenario = load_scenario("paper", ('nmpc.solver="bfgs"',))
+    run(scenario, plant, "nmpc")  # load everything once
+    return max(run(scenario, plant, "nmpc").summary["realtime_factor"] for _ in range(repeats))
+
+
+def bench(with_ipopt: bool = True) -> dict:
+    start = time.perf_counter()
+    bank = build_bank()
+    stats, reference = run_solvers(bank, with_ipopt)
+    result = {
+        "solvers": summarize_solvers(stats, reference),
+        "closed_loop": {
+            "pointmass_rtf": closed_loop_rtf("pointmass"),
+            "jsbsim_rtf": closed_loop_rtf("jsbsim"),
+        },
+        "bank": {
+            "instances": len(bank),
+            "with_obstacle": sum("obstacle" in i.active for i in bank),
+            "with_visibility": sum("visibility" in i.active for i in bank),
+            "with_saturation": sum("saturation" in i.active for i in bank),
+            "sources": sorted({i.source for i in bank}),
+        },
+        "reference": reference,
+        "timing": f"best of {REPEATS} per instance for bfgs and paper-gd, one call for ipopt",
+        "seconds": time.perf_counter() - start,
+    }
+    return result
+
+
+def table(result: dict) -> str:
+    lines = [
+        f"bank: {result['bank']['instances']} OCP instances ({result['bank']['with_obstacle']} with the "
+        f"obstacle term active, {result['bank']['with_visibility']} visibility, "
+        f"{result['bank']['with_saturation']} saturation); cost reference: {result['reference']}",
+        f"{'solver':<11} {'median ms':>9} {'p99 ms':>8} {'max ms':>8} {'cost/ref p99':>12} "
+        f"{'<=1.001':>8} {'iters':>6} {'success':>8}",
+    ]
+    for name, s in result["solvers"].items():
+        lines.append(
+            f"{name:<11} {s['median_ms']:>9.3f} {s['p99_ms']:>8.3f} {s['max_ms']:>8.2f} "
+            f"{s['cost_ratio_p99']:>12.6f} {100 * s['within_0.1pct_of_reference']:>7.1f}% "
+            f"{s['median_iterations']:>6.0f} {100 * s['success_rate']:>7.1f}%"
+        )
+    ref = result["solvers"].get(result["reference"])
+    fast = result["solvers"]["bfgs"]
+    if ref is not None and result["reference"] == "ipopt":
+        lines.append(
+            f"bfgs is {ref['median_ms'] / fast['median_ms']:.0f}x faster than IPOPT at the median, "
+            f"{ref['p99_ms'] / fast['p99_ms']:.0f}x at p99"
+        )
+    cl = result["closed_loop"]
+    lines.append(
+        f"closed loop, paper scenario, one core: point-mass {cl['pointmass_rtf']:.0f}x real time, "
+        f"JSBSim {cl['jsbsim_rtf']:.0f}x"
+    )
+    return "\n".join(lines)
