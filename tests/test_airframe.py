@@ -136,3 +136,22 @@ def test_derived_airframe_is_a_slow_flyer():
     d = derivation.derive()
     assert d["wing_loading_npm2"] <= 15.0 and d["stall_speed_mps"] < 4.5
     assert np.isclose(d["wing_area_m2"], derivation.SPAN_M * derivation.CHORD_M)
+
+
+@pytest.mark.parametrize("field, prop", [
+    ("lift_slope_scale", "aero/force/lift"),
+    ("pitch_stiffness_scale", "aero/moment/pitch"),
+    ("control_scale", "aero/moment/roll"),
+])
+def test_aerodynamic_perturbations_act_through_properties(field, prop):
+    """A 20 % scale changes the force or moment it should (the committed file untouched)."""
+    def value(perturbation):
+        fdm = new_fdm("sparrow", AIRCRAFT_DIR, 1 / 120)
+        apply_properties(fdm, perturbation)
+        set_initial_conditions(fdm, alt_msl_m=ALT_M, airspeed_mps=5.0, flight_path_rad=0.0, alpha_rad=0.12)
+        fdm["fcs/aileron-cmd-norm"] = 0.5
+        fdm.run_ic()
+        return fdm[prop]
+
+    nominal, scaled = value(NOMINAL), value(Perturbation(**{field: 1.2}))
+    assert scaled != pytest.approx(nominal, rel=0.02)
