@@ -42,6 +42,7 @@ class NmpcConfig(BaseModel):
     gate_width_m: float = Field(10.0, gt=0.0, description="smooth gate's ramp in depth")
     depth_floor_m: float = Field(1.0, gt=0.0, description="closer objects have passed the camera")
     gravity_mps2: float = GRAVITY_MPS2
+    speed_offset_mps: float = Field(0.0, ge=-4.0, le=10.0, description="model mismatch: V assumed + this")
     speed: Literal["measured", "design"] = Field(
         "measured", description="eq. (1)'s V: the navigation's speed at each solve, or the design airspeed"
     )
@@ -148,9 +149,10 @@ class Nmpc:
 
     def params_for(self, vehicle: VehicleState) -> OcpParams:
         """The OCP's numbers for this solve: eq. (1)'s V from the navigation when so configured."""
-        if self.config.speed == "measured":
-            return self.params._replace(airspeed=vehicle.speed_mps)
-        return self.params
+        base = vehicle.speed_mps if self.config.speed == "measured" else self.params.airspeed
+        if self.config.speed == "design" and self.config.speed_offset_mps == 0.0:
+            return self.params
+        return self.params._replace(airspeed=base + self.config.speed_offset_mps)
 
     def solve(self, vehicle: VehicleState, scene: Scene, memory=None) -> ControlResult:
         t_start = time.perf_counter()

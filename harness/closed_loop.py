@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -51,10 +52,11 @@ class RunResult:
 
 
 def make_controller(scenario: Scenario, name: str):
+    focal = scenario.camera.focal_px * scenario.camera.focal_error_scale  # what the controller believes
     if name == "nmpc":
-        return Nmpc(scenario.nmpc, scenario.uav.airspeed_mps, scenario.camera.focal_px)
+        return Nmpc(scenario.nmpc, scenario.uav.airspeed_mps, focal)
     if name == "pid":
-        return Pid(scenario.pid, scenario.nmpc, scenario.camera.focal_px, scenario.control_dt_s)
+        return Pid(scenario.pid, scenario.nmpc, focal, scenario.control_dt_s)
     raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
 
 
@@ -68,6 +70,26 @@ def make_plant(scenario: Scenario, name: str):
 
         return JsbsimPlant(scenario)
     raise ValueError(f"unknown plant {name!r}; expected one of {', '.join(PLANTS)}")
+
+
+class FrameDelivery:
+    """Camera latency and frame drops between the sensors and the controller: the scene
+    delivered is ``delay`` ticks old; a dropped frame delivers the previous one again."""
+
+    def __init__(self, delay_ticks: int, drop_rate: float):
+        self.delay, self.drop_rate = delay_ticks, drop_rate
+        self._queue: deque = deque()
+        self._last = None
+
+    def deliver(self, scene, rng):
+        self._queue.append(scene)
+        if len(self._queue) > self.delay + 1:
+            self._queue.popleft()
+        fresh = self._queue[0]
+        if self._last is not None and self.drop_rate > 0.0 and rng.random() < self.drop_rate:
+            return self._last
+        self._last = fresh
+        return fresh
 
 
 def vehicle_estimate(state: PlantState) -> VehicleState:
@@ -107,6 +129,7 @@ def run(
     rows: list[dict] = []
     min_sep = {o.name: math.inf for o in scenario.obstacles}
     memory, tracks, warmed = controller.initial_memory(), {}, False
+    frames = FrameDelivery(round(scenario.camera.latency_s / dt), scenario.camera.drop_rate)
     outcome, reason = Outcome.TIMEOUT, f"destination not reached within {scenario.duration_s:g} s"
     wall_start = time.perf_counter()
     state = plant.reset()
@@ -120,7 +143,7 @@ def run(
             if det is not None:
                 detections[name] = det
         tracks = update_tracks(tracks, t, measured_positions(state, camera, detections), scenario.tracker)
-        scene = build_scene(state, camera, dest_pos, dest_det, detections, tracks)
+        scene = frames.deliver(build_scene(state, camera, dest_pos, dest_det, detections, tracks), rng)
         vehicle = vehicle_estimate(state)
         if memory is None and not warmed:  # load the compiled solver (both paths) outside the timed calls
             controller.solve(vehicle, scene, controller.solve(vehicle, scene, memory).memory)

@@ -34,12 +34,14 @@ class CameraSensor:
     pixel_noise_px: float
     range_max_m: float
     range_noise_m: float
+    range_bias_m: float = 0.0
 
     @classmethod
     def from_scenario(cls, scenario: Scenario) -> CameraSensor:
         cam, sen = scenario.camera, scenario.sensors
         return cls(
-            cam.focal_px, cam.width_px, cam.height_px, cam.pixel_noise_px, sen.range_max_m, sen.range_noise_m
+            cam.focal_px, cam.width_px, cam.height_px, cam.pixel_noise_px, sen.range_max_m, sen.range_noise_m,
+            sen.range_bias_m,
         )
 
     @property
@@ -67,7 +69,8 @@ class CameraSensor:
         distance = math.hypot(*p_cam)
         rng_m = None
         if distance <= self.range_max_m:
-            rng_m = distance + (rng.normal(0.0, self.range_noise_m) if self.range_noise_m > 0 else 0.0)
+            noise = rng.normal(0.0, self.range_noise_m) if self.range_noise_m > 0 else 0.0
+            rng_m = max(0.0, distance + self.range_bias_m + noise)
         return Detection(name, float(u), float(v), rng_m)
 
     def detection_to_camera(self, det: Detection) -> np.ndarray:
