@@ -80,6 +80,13 @@ def build_parser() -> argparse.ArgumentParser:
         help="leave the wall-clock solve time out of the telemetry: same seed, same bytes",
     )
 
+    bat = sub.add_parser("batch", help="a campaign over model mismatch (local processes or Dask)")
+    bat.add_argument("sweep", help="built-in sweep name or a sweep TOML file")
+    bat.add_argument("--out", type=Path, help="campaign folder (default reports/campaigns/NAME)")
+    bat.add_argument("--workers", type=int, help="local worker processes (default: every core)")
+    bat.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786")
+    bat.add_argument("--resume", action="store_true", help="complete an interrupted campaign in --out")
+
     ben = sub.add_parser("bench", help="solver and closed-loop benchmarks")
     ben.add_argument("--json", action="store_true", help="print the results as JSON")
     ben.add_argument("--no-ipopt", action="store_true", help="skip CasADi + IPOPT even if installed")
@@ -266,6 +273,34 @@ def cmd_validate(args) -> int:
     return EXIT_OK if nmpc_passed else EXIT_FAILED
 
 
+def cmd_batch(args) -> int:
+    from .batch import batch
+    from .sweep import load_sweep
+
+    sweep, source, scenario_spec = load_sweep(args.sweep)
+    out = args.out or Path("reports/campaigns") / sweep.name
+    if args.workers is not None and args.workers < 1:
+        raise UsageError("--workers: expected a positive number")
+    try:
+        campaign = batch(sweep, scenario_spec, out, args.workers, args.scheduler, args.resume)
+    except FileExistsError as exc:
+        raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        print(f"interrupted: the finished runs are in {out}; complete the campaign with\n"
+              f"  harness batch {args.sweep} --out {out} --resume", file=sys.stderr)
+        return 130
+    failed, total = campaign["runs_failed"], campaign["runs_finished"]
+    print(f"campaign '{sweep.name}' ({source}): {total} runs, {failed} failed a requirement, "
+          f"{campaign['time_taken_s']:.0f} s")
+    for point in campaign["points"]:
+        lo, hi = point["success_ci95"]
+        values = ", ".join(f"{k}={v}" for k, v in point["values"].items()) or "nominal"
+        print(f"  {values:<40} {point['plant']:<9} {point['controller']:<5} success "
+              f"{100 * point['success_rate']:5.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] of {point['runs']}")
+    print(f"outputs in {out} (summary.csv, campaign.json, runs/)")
+    return EXIT_OK if failed == 0 else EXIT_FAILED
+
+
 def cmd_bench(args) -> int:
     import json
 
@@ -291,7 +326,8 @@ def cmd_replay(args) -> int:
 def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        return {"run": cmd_run, "validate": cmd_validate, "replay": cmd_replay, "bench": cmd_bench}[
+        return {"run": cmd_run, "validate": cmd_validate, "replay": cmd_replay, "bench": cmd_bench,
+                "batch": cmd_batch}[
             args.command
         ](args)
     except (ScenarioError, UsageError, AirframeError) as exc:

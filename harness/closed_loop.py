@@ -114,10 +114,12 @@ def _los_deg(p_cam) -> tuple[float, float]:
 
 
 def run(
-    scenario: Scenario, plant_name: str = "pointmass", controller_name: str = "nmpc", on_tick=None
+    scenario: Scenario, plant_name: str = "pointmass", controller_name: str = "nmpc", on_tick=None,
+    deadline_s: float | None = None,
 ) -> RunResult:
     """Fly one scenario. ``on_tick(state, result, row, scene)`` is called every control step
-    (telemetry, pacing); it observes, it cannot change the run."""
+    (telemetry, pacing); it observes, it cannot change the run. ``deadline_s`` is a wall-clock
+    limit, checked every step: past it the run ends with outcome ``error``."""
     controller = make_controller(scenario, controller_name)
     plant = make_plant(scenario, plant_name)
     camera = CameraSensor.from_scenario(scenario)
@@ -187,6 +189,9 @@ def run(
         if on_tick is not None:
             on_tick(state, result, row, scene)
 
+        if deadline_s is not None and time.perf_counter() - wall_start > deadline_s:
+            outcome, reason = Outcome.ERROR, f"cut off after the per-run timeout of {deadline_s:g} s (wall clock)"
+            break
         previous = state
         try:
             state = plant.step(result.u, dt)
