@@ -239,6 +239,8 @@ def batch(sweep: Sweep, scenario_spec: str, out: Path, workers: int | None = Non
                               f"or choose another --out")
     todo = [s for s in specs if s.run_id not in done]
     out.mkdir(parents=True, exist_ok=True)
+    for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
+        shutil.rmtree(stale, ignore_errors=True)  # half-written by a killed campaign
     started = time.time()
     failures = sum(not s["passed"] for s in done.values())
     bar = _progress(len(specs), len(specs) - len(todo))
