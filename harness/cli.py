@@ -97,7 +97,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     val = sub.add_parser("validate", help="the main job: paper scenario and held-out geometries")
     val.add_argument("--out", type=Path, default=Path("reports/latest"))
-    val.add_argument("--quick", action="store_true", help="the paper scenario only")
+    val.add_argument("--quick", action="store_true", help="the paper scenario only, no campaign")
     return parser
 
 
@@ -227,6 +227,29 @@ def _effort_ratio(results: dict) -> float:
     return results["nmpc"].summary["control_effort"] / max(results["pid"].summary["control_effort"], 1e-12)
 
 
+def _validation_campaign(out: Path) -> None:
+    """The built-in paper-robustness campaign, afresh; its failures are findings, reported."""
+    import shutil
+
+    from .batch import batch
+    from .sweep import load_sweep
+
+    sweep, _, scenario_spec = load_sweep("paper-robustness")
+    shutil.rmtree(out, ignore_errors=True)
+    campaign = batch(sweep, scenario_spec, out)
+    print(
+        f"campaign '{sweep.name}': {campaign['runs_finished']} runs in {campaign['time_taken_s']:.0f} s, "
+        f"{campaign['runs_failed']} failed a requirement"
+    )
+    for point in campaign["points"]:
+        lo, hi = point["success_ci95"]
+        values = ", ".join(f"{k}={v:g}" for k, v in point["values"].items())
+        print(
+            f"  {values:<40} {point['controller']:<5} success {100 * point['success_rate']:5.1f} % "
+            f"[{100 * lo:.0f}, {100 * hi:.0f}]"
+        )
+
+
 def cmd_validate(args) -> int:
     from .figures import write_figures
 
@@ -265,6 +288,8 @@ def cmd_validate(args) -> int:
             f"{name}: NMPC on JSBSim deviates from its point-mass trajectory by at most "
             f"{max_deviation_m(pm.trace, js.trace):.1f} m"
         )
+    if not args.quick:
+        _validation_campaign(args.out / "campaign")
     print(
         f"NMPC {'meets' if nmpc_passed else 'does NOT meet'} every requirement on {len(names)} scenario(s) "
         f"x {len(PLANTS)} plants; the PID is the paper's baseline, reported, not required."
@@ -286,17 +311,24 @@ def cmd_batch(args) -> int:
     except FileExistsError as exc:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
-        print(f"interrupted: the finished runs are in {out}; complete the campaign with\n"
-              f"  harness batch {args.sweep} --out {out} --resume", file=sys.stderr)
+        print(
+            f"interrupted: the finished runs are in {out}; complete the campaign with\n"
+            f"  harness batch {args.sweep} --out {out} --resume",
+            file=sys.stderr,
+        )
         return 130
     failed, total = campaign["runs_failed"], campaign["runs_finished"]
-    print(f"campaign '{sweep.name}' ({source}): {total} runs, {failed} failed a requirement, "
-          f"{campaign['time_taken_s']:.0f} s")
+    print(
+        f"campaign '{sweep.name}' ({source}): {total} runs, {failed} failed a requirement, "
+        f"{campaign['time_taken_s']:.0f} s"
+    )
     for point in campaign["points"]:
         lo, hi = point["success_ci95"]
         values = ", ".join(f"{k}={v}" for k, v in point["values"].items()) or "nominal"
-        print(f"  {values:<40} {point['plant']:<9} {point['controller']:<5} success "
-              f"{100 * point['success_rate']:5.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] of {point['runs']}")
+        print(
+            f"  {values:<40} {point['plant']:<9} {point['controller']:<5} success "
+            f"{100 * point['success_rate']:5.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] of {point['runs']}"
+        )
     print(f"outputs in {out} (summary.csv, campaign.json, runs/)")
     return EXIT_OK if failed == 0 else EXIT_FAILED
 
@@ -326,10 +358,13 @@ def cmd_replay(args) -> int:
 def main(argv=None) -> int:
     try:
         args = build_parser().parse_args(argv)
-        return {"run": cmd_run, "validate": cmd_validate, "replay": cmd_replay, "bench": cmd_bench,
-                "batch": cmd_batch}[
-            args.command
-        ](args)
+        return {
+            "run": cmd_run,
+            "validate": cmd_validate,
+            "replay": cmd_replay,
+            "bench": cmd_bench,
+            "batch": cmd_batch,
+        }[args.command](args)
     except (ScenarioError, UsageError, AirframeError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT

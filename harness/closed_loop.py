@@ -114,7 +114,10 @@ def _los_deg(p_cam) -> tuple[float, float]:
 
 
 def run(
-    scenario: Scenario, plant_name: str = "pointmass", controller_name: str = "nmpc", on_tick=None,
+    scenario: Scenario,
+    plant_name: str = "pointmass",
+    controller_name: str = "nmpc",
+    on_tick=None,
     deadline_s: float | None = None,
 ) -> RunResult:
     """Fly one scenario. ``on_tick(state, result, row, scene)`` is called every control step
@@ -190,7 +193,10 @@ def run(
             on_tick(state, result, row, scene)
 
         if deadline_s is not None and time.perf_counter() - wall_start > deadline_s:
-            outcome, reason = Outcome.ERROR, f"cut off after the per-run timeout of {deadline_s:g} s (wall clock)"
+            outcome, reason = (
+                Outcome.ERROR,
+                f"cut off after the per-run timeout of {deadline_s:g} s (wall clock)",
+            )
             break
         previous = state
         try:

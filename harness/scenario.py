@@ -92,7 +92,9 @@ class Camera(_Section):
     mount_roll_deg: float = Field(0.0, ge=-45.0, le=45.0, description="misalignment, clockwise")
     focal_error_scale: float = Field(1.0, gt=0.5, lt=2.0, description="the controllers assume focal x this")
     latency_s: float = Field(0.0, ge=0.0, le=2.0, description="age of the image the controller gets")
-    drop_rate: float = Field(0.0, ge=0.0, lt=1.0, description="chance a frame is lost (the last one is reused)")
+    drop_rate: float = Field(
+        0.0, ge=0.0, lt=1.0, description="chance a frame is lost (the last one is reused)"
+    )
 
 
 class Sensors(_Section):

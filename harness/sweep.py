@@ -137,8 +137,10 @@ class RunSpec:
     @property
     def command(self) -> str:
         sets = " ".join(f"--set '{o}'" for o in self.overrides)
-        return (f"harness run {self.scenario} --plant {self.plant} --controller {self.controller} "
-                f"--seed {self.seed} {sets}").strip()
+        return (
+            f"harness run {self.scenario} --plant {self.plant} --controller {self.controller} "
+            f"--seed {self.seed} {sets}"
+        ).strip()
 
 
 def expand(sweep: Sweep, scenario_spec: str) -> list[RunSpec]:
@@ -168,7 +170,9 @@ def load_sweep(spec: str) -> tuple[Sweep, str, str]:
     else:
         path = Path(spec)
         if not path.is_file():
-            raise ScenarioError(str(path), None, f"no such sweep file (built-ins: {', '.join(builtin_sweeps())})")
+            raise ScenarioError(
+                str(path), None, f"no such sweep file (built-ins: {', '.join(builtin_sweeps())})"
+            )
         source, text, base = str(path), path.read_text(), path.parent
     try:
         data = tomllib.loads(text)

@@ -138,13 +138,17 @@ def test_derived_airframe_is_a_slow_flyer():
     assert np.isclose(d["wing_area_m2"], derivation.SPAN_M * derivation.CHORD_M)
 
 
-@pytest.mark.parametrize("field, prop", [
-    ("lift_slope_scale", "aero/force/lift"),
-    ("pitch_stiffness_scale", "aero/moment/pitch"),
-    ("control_scale", "aero/moment/roll"),
-])
+@pytest.mark.parametrize(
+    "field, prop",
+    [
+        ("lift_slope_scale", "aero/force/lift"),
+        ("pitch_stiffness_scale", "aero/moment/pitch"),
+        ("control_scale", "aero/moment/roll"),
+    ],
+)
 def test_aerodynamic_perturbations_act_through_properties(field, prop):
     """A 20 % scale changes the force or moment it should (the committed file untouched)."""
+
     def value(perturbation):
         fdm = new_fdm("sparrow", AIRCRAFT_DIR, 1 / 120)
         apply_properties(fdm, perturbation)

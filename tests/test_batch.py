@@ -39,8 +39,14 @@ def sweep_file(tmp_path, samples=2, timeout=120, duration=200.0, name="sweep.tom
 
 
 def harness(*args, timeout=600, **kw):
-    return subprocess.run([sys.executable, "-m", "harness", *args], capture_output=True, text=True,
-                          timeout=timeout, check=False, **kw)
+    return subprocess.run(
+        [sys.executable, "-m", "harness", *args],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+        **kw,
+    )
 
 
 def rows(path: Path, drop=TIMING_COLUMNS):
@@ -105,17 +111,43 @@ def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path):
     out, sweep = local_campaign
     port = free_port()
     env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    scheduler = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_scheduler", "--host", "127.0.0.1",
-                                  "--port", str(port), "--no-dashboard"], stdout=subprocess.DEVNULL,
-                                 stderr=subprocess.DEVNULL, env=env)
+    scheduler = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            "--no-dashboard",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
     time.sleep(3)
-    worker = subprocess.Popen([sys.executable, "-m", "distributed.cli.dask_worker", f"tcp://127.0.0.1:{port}",
-                               "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    worker = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_worker",
+            f"tcp://127.0.0.1:{port}",
+            "--nworkers",
+            "2",
+            "--nthreads",
+            "1",
+            "--no-dashboard",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
     try:
         time.sleep(5)
-        proc = harness("batch", str(sweep), "--out", str(tmp_path / "dask"), "--scheduler",
-                       f"tcp://127.0.0.1:{port}")
+        proc = harness(
+            "batch", str(sweep), "--out", str(tmp_path / "dask"), "--scheduler", f"tcp://127.0.0.1:{port}"
+        )
         assert proc.returncode == 0, proc.stderr
     finally:
         for p in (worker, scheduler):
@@ -127,9 +159,12 @@ def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path):
 def test_sigkill_halfway_then_resume(tmp_path):
     sweep = sweep_file(tmp_path, samples=3)  # 12 runs
     out = tmp_path / "out"
-    proc = subprocess.Popen([sys.executable, "-m", "harness", "batch", str(sweep), "--out", str(out),
-                             "--workers", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
-                            start_new_session=True)
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "harness", "batch", str(sweep), "--out", str(out), "--workers", "1"],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        start_new_session=True,
+    )
     deadline = time.time() + 240
     while time.time() < deadline:
         done = [d for d in (out / "runs").glob("p*")] if (out / "runs").is_dir() else []
@@ -156,9 +191,11 @@ def test_sigkill_halfway_then_resume(tmp_path):
 
 def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
     path = tmp_path / "hang.toml"
-    path.write_text('name = "hang"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\ntimeout_s = 4\n'
-                    '[grid]\n"nmpc.solver" = ["gd"]\n"nmpc.max_iterations" = [100000000]\n'
-                    '"nmpc.gradient_tol" = [1e-300]\n')
+    path.write_text(
+        'name = "hang"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\ntimeout_s = 4\n'
+        '[grid]\n"nmpc.solver" = ["gd"]\n"nmpc.max_iterations" = [100000000]\n'
+        '"nmpc.gradient_tol" = [1e-300]\n'
+    )
     start = time.time()
     proc = harness("batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1")
     assert time.time() - start < 60
@@ -167,14 +204,17 @@ def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
     assert row["outcome"] == "error" and "timeout" in row["reason"]
 
 
-@pytest.mark.parametrize("text, key", [
-    ('name = "x"\n[grid]\n"wind.sped_mps" = [1.0]\n', "grid.wind.sped_mps"),
-    ('name = "x"\n[random]\n"wind.speed_mps" = {dist = "gauss", mean = 0.0}\n', "random"),
-    ('name = "x"\n[random]\n"wind.speed_mps" = {dist = "uniform", low = 1.0}\n', "random"),
-    ('name = "x"\n[grid]\n"wind.speed_mps" = []\n', "grid"),
-    ('name = "x"\nsampels = 3\n', "sampels"),
-    ('name = "x"\n[grid]\n"wind.speed_mps" = [-1.0]\n', "grid.wind.speed_mps"),
-])
+@pytest.mark.parametrize(
+    "text, key",
+    [
+        ('name = "x"\n[grid]\n"wind.sped_mps" = [1.0]\n', "grid.wind.sped_mps"),
+        ('name = "x"\n[random]\n"wind.speed_mps" = {dist = "gauss", mean = 0.0}\n', "random"),
+        ('name = "x"\n[random]\n"wind.speed_mps" = {dist = "uniform", low = 1.0}\n', "random"),
+        ('name = "x"\n[grid]\n"wind.speed_mps" = []\n', "grid"),
+        ('name = "x"\nsampels = 3\n', "sampels"),
+        ('name = "x"\n[grid]\n"wind.speed_mps" = [-1.0]\n', "grid.wind.speed_mps"),
+    ],
+)
 def test_bad_sweep_file_exits_2(tmp_path, text, key):
     path = tmp_path / "bad.toml"
     path.write_text(text)

@@ -40,7 +40,12 @@ class CameraSensor:
     def from_scenario(cls, scenario: Scenario) -> CameraSensor:
         cam, sen = scenario.camera, scenario.sensors
         return cls(
-            cam.focal_px, cam.width_px, cam.height_px, cam.pixel_noise_px, sen.range_max_m, sen.range_noise_m,
+            cam.focal_px,
+            cam.width_px,
+            cam.height_px,
+            cam.pixel_noise_px,
+            sen.range_max_m,
+            sen.range_noise_m,
             sen.range_bias_m,
         )
 

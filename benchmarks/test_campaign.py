@@ -1,0 +1,65 @@
+"""Campaign throughput and memory (issue 6), apart from the unit tests:
+
+    pytest benchmarks/test_campaign.py -s
+
+A 500-run point-mass campaign on two workers: peak memory of the whole process
+tree below 1 GB; the throughput is printed (runs per minute).
+"""
+
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+SWEEP = """
+name = "mem500"
+plants = ["pointmass"]
+controllers = ["nmpc", "pid"]
+samples = 125
+[grid]
+"wind.speed_mps" = [0.0, 1.0]
+[random]
+"camera.pixel_noise_px" = {dist = "uniform", low = 0.0, high = 1.0}
+"""
+
+
+def tree_rss_mb(pid: int) -> float:
+    """Resident memory of a process and all its descendants, from /proc."""
+    out = subprocess.run(["ps", "-e", "-o", "pid=,ppid=,rss="], capture_output=True, text=True).stdout
+    children, rss = {}, {}
+    for line in out.split("\n"):
+        if line.strip():
+            p, pp, r = map(int, line.split())
+            children.setdefault(pp, []).append(p)
+            rss[p] = r
+    total, stack = 0, [pid]
+    while stack:
+        p = stack.pop()
+        total += rss.get(p, 0)
+        stack += children.get(p, [])
+    return total / 1024
+
+
+def test_500_run_campaign_memory_and_throughput(tmp_path: Path):
+    sweep = tmp_path / "mem500.toml"
+    sweep.write_text(SWEEP)
+    start = time.time()
+    proc = subprocess.Popen([sys.executable, "-m", "harness", "batch", str(sweep), "--out", str(tmp_path / "out"),
+                             "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    peak = [0.0]
+
+    def sample():
+        while proc.poll() is None:
+            peak[0] = max(peak[0], tree_rss_mb(proc.pid))
+            time.sleep(0.5)
+
+    sampler = threading.Thread(target=sample, daemon=True)
+    sampler.start()
+    out = proc.communicate()[0]
+    sampler.join()
+    minutes = (time.time() - start) / 60
+    print(f"\n500 point-mass runs on 2 workers: {minutes * 60:.0f} s, {500 / minutes:.0f} runs/minute, "
+          f"peak memory of the process tree {peak[0]:.0f} MB")
+    assert "500 runs" in out
+    assert peak[0] < 1024
