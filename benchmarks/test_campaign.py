@@ -45,8 +45,22 @@ def test_500_run_campaign_memory_and_throughput(tmp_path: Path):
     sweep = tmp_path / "mem500.toml"
     sweep.write_text(SWEEP)
     start = time.time()
-    proc = subprocess.Popen([sys.executable, "-m", "harness", "batch", str(sweep), "--out", str(tmp_path / "out"),
-                             "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    proc = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "harness",
+            "batch",
+            str(sweep),
+            "--out",
+            str(tmp_path / "out"),
+            "--workers",
+            "2",
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.DEVNULL,
+        text=True,
+    )
     peak = [0.0]
 
     def sample():
@@ -59,7 +73,9 @@ def test_500_run_campaign_memory_and_throughput(tmp_path: Path):
     out = proc.communicate()[0]
     sampler.join()
     minutes = (time.time() - start) / 60
-    print(f"\n500 point-mass runs on 2 workers: {minutes * 60:.0f} s, {500 / minutes:.0f} runs/minute, "
-          f"peak memory of the process tree {peak[0]:.0f} MB")
+    print(
+        f"\n500 point-mass runs on 2 workers: {minutes * 60:.0f} s, {500 / minutes:.0f} runs/minute, "
+        f"peak memory of the process tree {peak[0]:.0f} MB"
+    )
     assert "500 runs" in out
     assert peak[0] < 1024

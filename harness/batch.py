@@ -30,6 +30,7 @@ from . import __version__
 from .sweep import RunSpec, Sweep, expand
 
 RUNS = "runs"
+REQUIREMENT_KEYS = ("reached", "no_collision", "visibility", "input_bounds", "solver")
 
 
 def _write_run_dir(out: Path, spec: RunSpec, summary: dict, trace_csv: str | None) -> None:
@@ -123,6 +124,7 @@ def _row(s: dict, keys: list[str]) -> dict:
             "outcome": s["outcome"],
             "passed": s["passed"],
             "reason": s.get("reason", ""),
+            **{f"req_{k}": s.get("requirements", {}).get(k, False) for k in REQUIREMENT_KEYS},
             "min_separation_m": min(seps.values()) if seps else "",
             "max_abs_los_deg": max(vis.get("max_abs_lat_deg", 0.0), vis.get("max_abs_lon_deg", 0.0))
             if vis
@@ -142,7 +144,11 @@ TIMING_COLUMNS = ("solve_median_ms", "wall_time_s")
 
 
 def rebuild_summaries(
-    out: Path, sweep: Sweep, started: float | None = None, expected: int | None = None
+    out: Path,
+    sweep: Sweep,
+    started: float | None = None,
+    expected: int | None = None,
+    scenario_spec: str | None = None,
 ) -> dict:
     runs = finished_runs(out)
     keys = list(sweep.grid) + sorted(sweep.random)
@@ -190,6 +196,7 @@ def rebuild_summaries(
         "name": sweep.name,
         "sweep": sweep.model_dump(mode="json"),
         "version": __version__,
+        "scenario_spec": scenario_spec or sweep.scenario,
         "runs_expected": expected,
         "runs_finished": len(runs),
         "runs_failed": sum(not s["passed"] for s in runs.values()),
@@ -347,5 +354,5 @@ def batch(
             run_local(todo, out, sweep, workers or os.cpu_count() or 1, on_done)
     finally:
         bar.close()
-        campaign = rebuild_summaries(out, sweep, started, len(specs))
+        campaign = rebuild_summaries(out, sweep, started, len(specs), scenario_spec)
     return campaign

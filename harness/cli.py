@@ -87,6 +87,12 @@ def build_parser() -> argparse.ArgumentParser:
     bat.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786")
     bat.add_argument("--resume", action="store_true", help="complete an interrupted campaign in --out")
 
+    rpt = sub.add_parser("report", help="HTML and PDF report of a run or campaign folder")
+    rpt.add_argument(
+        "dir", type=Path, help="a run folder, a folder of runs (nmpc/, pid/) or a campaign folder"
+    )
+    rpt.add_argument("--out", type=Path, help="where report.html and report.pdf go (default DIR/report)")
+
     ben = sub.add_parser("bench", help="solver and closed-loop benchmarks")
     ben.add_argument("--json", action="store_true", help="print the results as JSON")
     ben.add_argument("--no-ipopt", action="store_true", help="skip CasADi + IPOPT even if installed")
@@ -288,13 +294,21 @@ def cmd_validate(args) -> int:
             f"{name}: NMPC on JSBSim deviates from its point-mass trajectory by at most "
             f"{max_deviation_m(pm.trace, js.trace):.1f} m"
         )
+    from .report import build_report
+
+    reports = [
+        build_report(args.out / "paper", args.out / "report" / "paper")
+    ]  # both plants, both controllers
     if not args.quick:
         _validation_campaign(args.out / "campaign")
+        reports.insert(0, build_report(args.out / "campaign", args.out / "report"))
     print(
         f"NMPC {'meets' if nmpc_passed else 'does NOT meet'} every requirement on {len(names)} scenario(s) "
         f"x {len(PLANTS)} plants; the PID is the paper's baseline, reported, not required."
     )
     print(f"outputs in {args.out}")
+    for html_path, pdf_path in reports:
+        print(f"report: {html_path} (and {pdf_path.name})")
     return EXIT_OK if nmpc_passed else EXIT_FAILED
 
 
@@ -333,6 +347,19 @@ def cmd_batch(args) -> int:
     return EXIT_OK if failed == 0 else EXIT_FAILED
 
 
+def cmd_report(args) -> int:
+    from .report import build_report
+
+    if not args.dir.is_dir():
+        raise UsageError(f"{args.dir}: no such folder")
+    try:
+        html_path, pdf_path = build_report(args.dir, args.out or args.dir / "report")
+    except FileNotFoundError as exc:
+        raise UsageError(str(exc)) from None
+    print(f"report: {html_path}\n        {pdf_path}")
+    return EXIT_OK
+
+
 def cmd_bench(args) -> int:
     import json
 
@@ -364,6 +391,7 @@ def main(argv=None) -> int:
             "replay": cmd_replay,
             "bench": cmd_bench,
             "batch": cmd_batch,
+            "report": cmd_report,
         }[args.command](args)
     except (ScenarioError, UsageError, AirframeError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -42,7 +42,7 @@ def _marks(trace: dict) -> np.ndarray:
     return np.searchsorted(t, np.arange(0.0, t[-1] + 1e-9, _OBSTACLE_MARK_S))
 
 
-def trajectory_3d(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
+def trajectory_3d(scenario: Scenario, runs: dict[str, dict]):
     fig = plt.figure(figsize=(8, 6))
     ax = fig.add_subplot(projection="3d")
     for label, tr in runs.items():
@@ -63,10 +63,10 @@ def trajectory_3d(scenario: Scenario, runs: dict[str, dict], path: Path) -> None
     ax.set_title(f"Fig. 7b: trajectories, scenario '{scenario.name}'")
     ax.legend(loc="upper left")
     fig.tight_layout()
-    _save(fig, path)
+    return fig
 
 
-def planes(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
+def planes(scenario: Scenario, runs: dict[str, dict]):
     fig, (ax_xy, ax_xz) = plt.subplots(2, 1, figsize=(9, 8))
     for label, tr in runs.items():
         ax_xy.plot(tr["x_m"], tr["y_m"], label=label.upper(), **_style(label))
@@ -94,10 +94,10 @@ def planes(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
     ax_xy.set_title(f"Fig. 8: x-y and x-z planes (circles: obstacles every {_OBSTACLE_MARK_S:g} s)")
     ax_xy.legend()
     fig.tight_layout()
-    _save(fig, path)
+    return fig
 
 
-def los(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
+def los(scenario: Scenario, runs: dict[str, dict]):
     bound = scenario.requirements.visibility_deg
     sat = scenario.nmpc.los_sat_deg
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
@@ -115,10 +115,10 @@ def los(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
     axes[0].set_title("Fig. 9: destination line of sight")
     axes[1].set_xlabel("t [s]")
     fig.tight_layout()
-    _save(fig, path)
+    return fig
 
 
-def inputs(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
+def inputs(scenario: Scenario, runs: dict[str, dict]):
     nm = scenario.nmpc
     fig, axes = plt.subplots(2, 1, figsize=(9, 6), sharex=True)
     for label, tr in runs.items():
@@ -138,10 +138,10 @@ def inputs(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
     axes[0].set_title("Fig. 10: input histories (dashed: Table II ranges)")
     axes[1].set_xlabel("t [s]")
     fig.tight_layout()
-    _save(fig, path)
+    return fig
 
 
-def autopilot(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
+def autopilot(scenario: Scenario, runs: dict[str, dict]):
     """JSBSim runs: commanded against achieved accelerations, airspeed, attitude, surfaces."""
     fig, axes = plt.subplots(5, 1, figsize=(9, 11), sharex=True)
     for label, tr in runs.items():
@@ -175,7 +175,7 @@ def autopilot(scenario: Scenario, runs: dict[str, dict], path: Path) -> None:
     axes[0].set_title("Autopilot: commanded (dashed) against achieved accelerations, attitude, surfaces")
     axes[-1].set_xlabel("t [s]")
     fig.tight_layout()
-    _save(fig, path)
+    return fig
 
 
 def write_figures(scenario: Scenario, runs: dict[str, dict], out_dir: Path) -> list[Path]:
@@ -185,8 +185,21 @@ def write_figures(scenario: Scenario, runs: dict[str, dict], out_dir: Path) -> l
     out_dir.mkdir(parents=True, exist_ok=True)
     paths = [out_dir / name for name in FIGURES]
     for draw, p in zip((trajectory_3d, planes, los, inputs), paths):
-        draw(scenario, runs, p)
+        _save(draw(scenario, runs), p)
     if all("u_gamma_ach" in tr for tr in runs.values()):
         paths.append(out_dir / "fig_autopilot.png")
-        autopilot(scenario, runs, paths[-1])
+        _save(autopilot(scenario, runs), paths[-1])
     return paths
+
+
+def paper_figures(scenario: Scenario, runs: dict[str, dict]) -> list[tuple[str, object]]:
+    """(caption, matplotlib figure) of every figure for these runs, for reports."""
+    out = [
+        ("Fig. 7b: trajectories", trajectory_3d(scenario, runs)),
+        ("Fig. 8: x-y and x-z planes with the obstacles", planes(scenario, runs)),
+        ("Fig. 9: destination line of sight, valid area and saturation", los(scenario, runs)),
+        ("Fig. 10: inputs and their ranges", inputs(scenario, runs)),
+    ]
+    if all("u_gamma_ach" in tr for tr in runs.values()):
+        out.append(("Autopilot: commanded against achieved", autopilot(scenario, runs)))
+    return out

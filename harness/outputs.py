@@ -4,6 +4,7 @@ to a temporary name and renamed, so a reader never sees half a file."""
 from __future__ import annotations
 
 import csv
+import gzip
 import io
 import json
 import os
@@ -52,7 +53,9 @@ def write_run(result, out_dir: Path) -> None:
 
 
 def read_trace(path: Path) -> dict[str, np.ndarray]:
-    with open(path, newline="") as fh:
+    """A trace.csv (or trace.csv.gz, as campaigns keep them) as columns."""
+    opener = gzip.open if str(path).endswith(".gz") else open
+    with opener(path, "rt", newline="") as fh:
         rows = list(csv.reader(fh))
     header, body = rows[0], rows[1:]
     out = {}

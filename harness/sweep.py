@@ -109,13 +109,13 @@ def draw(sweep: Sweep, point: int, sample: int) -> dict[str, Any]:
     return out
 
 
-def _toml_value(value: Any) -> str:
+def toml_value(value: Any) -> str:
     if isinstance(value, str):
         return json.dumps(value)  # a TOML basic string
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
-        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+        return "[" + ", ".join(toml_value(v) for v in value) + "]"
     return repr(float(value)) if isinstance(value, float) else str(value)
 
 
@@ -132,7 +132,7 @@ class RunSpec:
 
     @property
     def overrides(self) -> tuple[str, ...]:
-        return tuple(f"{k}={_toml_value(v)}" for k, v in self.values.items())
+        return tuple(f"{k}={toml_value(v)}" for k, v in self.values.items())
 
     @property
     def command(self) -> str:
@@ -206,7 +206,7 @@ def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
 
 
 def _try(scenario_spec, values, source, label):
-    overrides = tuple(f"{k}={_toml_value(v)}" for k, v in values.items())
+    overrides = tuple(f"{k}={toml_value(v)}" for k, v in values.items())
     try:
         load_scenario(scenario_spec, overrides)
     except ScenarioError as exc:

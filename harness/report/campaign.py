@@ -1,0 +1,315 @@
+"""The report on a campaign: where the design meets its requirements and where
+it stops, over what was swept."""
+
+from __future__ import annotations
+
+import csv
+import json
+from collections import defaultdict
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ..batch import REQUIREMENT_KEYS, wilson_interval
+from ..figures import los, planes
+from ..scenario import load_scenario
+from ..sweep import toml_value
+from .document import Document, Figure, Section, Table, fmt
+from .run import trace_of
+
+WORST_RUNS = 5
+FAILED_ROWS = 100
+_LABEL = {
+    "reached": "reaching the destination",
+    "no_collision": "collision avoidance",
+    "visibility": "visibility",
+    "input_bounds": "the input bounds",
+    "solver": "the solver",
+}
+
+
+def is_campaign(folder: Path) -> bool:
+    return (Path(folder) / "campaign.json").is_file()
+
+
+def _value(text: str):
+    try:
+        return float(text)
+    except ValueError:
+        return text
+
+
+def read_summary(folder: Path) -> list[dict]:
+    with open(folder / "summary.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    for r in rows:
+        r["passed"] = r["passed"] == "True"
+        for k in REQUIREMENT_KEYS:
+            r[f"req_{k}"] = r.get(f"req_{k}") == "True"
+    return rows
+
+
+def _groups(rows, key):
+    out = defaultdict(list)
+    for r in rows:
+        out[(r["plant"], r["controller"], _value(r[key]))].append(r)
+    return out
+
+
+def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
+    """Sentences: per controller and plant, for each requirement, the swept values where it fails."""
+    sentences = []
+    combos = sorted({(r["plant"], r["controller"]) for r in rows})
+    for plant, controller in combos:
+        mine = [r for r in rows if r["plant"] == plant and r["controller"] == controller]
+        n_ok = sum(r["passed"] for r in mine)
+        lo, hi = wilson_interval(n_ok, len(mine))
+        who = f"{controller.upper()} on {plant}"
+        sentences.append(
+            f"{who}: {n_ok} of {len(mine)} runs meet every requirement "
+            f"({100 * n_ok / len(mine):.0f} %, 95 % interval {100 * lo:.0f} to {100 * hi:.0f} %)."
+        )
+        for req in REQUIREMENT_KEYS:
+            failing = [r for r in mine if not r[f"req_{req}"]]
+            if not failing:
+                continue
+            located = False
+            for key in grid_keys:
+                by_value = defaultdict(list)
+                for r in mine:
+                    by_value[_value(r[key])].append(r[f"req_{req}"])
+                rates = {v: np.mean(oks) for v, oks in by_value.items()}
+                bad = [
+                    v
+                    for v, rate in sorted(
+                        rates.items(), key=lambda kv: str(kv[0]) if isinstance(kv[0], str) else kv[0]
+                    )
+                    if rate < 1.0
+                ]
+                good = [v for v in rates if rates[v] == 1.0]
+                if bad and good:
+                    numeric = all(isinstance(v, float) for v in rates)
+                    if numeric and all(b > max(good) for b in bad):
+                        where = f"above {key} = {fmt(max(good))} (from {fmt(min(bad))} on)"
+                    elif numeric and all(b < min(good) for b in bad):
+                        where = f"below {key} = {fmt(min(good))}"
+                    else:
+                        where = f"at {key} = " + ", ".join(fmt(v) for v in bad)
+                    worst = min(bad, key=lambda v: rates[v])
+                    sentences.append(
+                        f"{who}: {_LABEL[req]} fails {where}; it holds in "
+                        f"{100 * rates[worst]:.0f} % of the runs at {key} = {fmt(worst)}."
+                    )
+                    located = True
+            if not located:
+                sentences.append(
+                    f"{who}: {_LABEL[req]} fails in {len(failing)} of {len(mine)} runs, "
+                    "not tied to one swept value."
+                )
+    return sentences
+
+
+def success_figure(rows, key) -> Figure:
+    fig, ax = plt.subplots(figsize=(8, 3.4))
+    for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
+        groups = _groups([r for r in rows if r["plant"] == plant and r["controller"] == controller], key)
+        values = sorted({v for (_, _, v) in groups}, key=lambda v: (isinstance(v, str), v))
+        x = np.arange(len(values)) if any(isinstance(v, str) for v in values) else np.asarray(values, float)
+        rate, lo, hi = [], [], []
+        for v in values:
+            members = groups[(plant, controller, v)]
+            k = sum(m["passed"] for m in members)
+            a, b = wilson_interval(k, len(members))
+            rate.append(k / len(members))
+            lo.append(a)
+            hi.append(b)
+        (line,) = ax.plot(x, rate, "o-", label=f"{controller.upper()} ({plant})")
+        ax.fill_between(x, lo, hi, alpha=0.15, color=line.get_color())
+        if any(isinstance(v, str) for v in values):
+            ax.set_xticks(x, [str(v) for v in values])
+    ax.set_ylim(-0.05, 1.05)
+    ax.set_xlabel(key)
+    ax.set_ylabel("runs meeting every requirement")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    return Figure(f"success rate against {key}, with its 95 % Wilson band (other swept values pooled)", fig)
+
+
+def heatmaps(rows, keys) -> Figure:
+    combos = sorted({(r["plant"], r["controller"]) for r in rows})
+    a_vals = sorted({_value(r[keys[0]]) for r in rows}, key=str)
+    b_vals = sorted({_value(r[keys[1]]) for r in rows}, key=str)
+    if all(isinstance(v, float) for v in a_vals):
+        a_vals = sorted(a_vals)
+    if all(isinstance(v, float) for v in b_vals):
+        b_vals = sorted(b_vals)
+    fig, axes = plt.subplots(1, len(combos), figsize=(4.2 * len(combos), 3.6), squeeze=False)
+    for ax, (plant, controller) in zip(axes[0], combos):
+        grid = np.full((len(b_vals), len(a_vals)), np.nan)
+        for i, b in enumerate(b_vals):
+            for j, a in enumerate(a_vals):
+                m = [
+                    r
+                    for r in rows
+                    if r["plant"] == plant
+                    and r["controller"] == controller
+                    and _value(r[keys[0]]) == a
+                    and _value(r[keys[1]]) == b
+                ]
+                if m:
+                    grid[i, j] = np.mean([r["passed"] for r in m])
+        im = ax.imshow(grid, vmin=0, vmax=1, cmap="RdYlGn", origin="lower", aspect="auto")
+        ax.set_xticks(range(len(a_vals)), [fmt(v) for v in a_vals], fontsize=7)
+        ax.set_yticks(range(len(b_vals)), [fmt(v) for v in b_vals], fontsize=7)
+        ax.set_xlabel(keys[0], fontsize=8)
+        ax.set_ylabel(keys[1], fontsize=8)
+        ax.set_title(f"{controller.upper()} on {plant}", fontsize=9)
+        for i in range(len(b_vals)):
+            for j in range(len(a_vals)):
+                if not np.isnan(grid[i, j]):
+                    ax.text(j, i, f"{100 * grid[i, j]:.0f}", ha="center", va="center", fontsize=7)
+    fig.colorbar(im, ax=axes[0].tolist(), shrink=0.8, label="success rate")
+    return Figure(f"success rate (%) over {keys[0]} and {keys[1]}", fig)
+
+
+def distributions(rows) -> Figure:
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
+    for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
+        mine = [r for r in rows if r["plant"] == plant and r["controller"] == controller]
+        sep = [float(r["min_separation_m"]) for r in mine if r["min_separation_m"] not in ("", None)]
+        los_ = [float(r["max_abs_los_deg"]) for r in mine if r["max_abs_los_deg"] not in ("", None)]
+        a.hist(sep, bins=30, alpha=0.5, label=f"{controller.upper()} ({plant})")
+        b.hist(los_, bins=30, alpha=0.5, label=f"{controller.upper()} ({plant})")
+    a.set_xlabel("closest approach to any obstacle [m]")
+    b.set_xlabel("largest destination LOS [deg]")
+    for ax in (a, b):
+        ax.set_ylabel("runs")
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    return Figure("distributions over the campaign", fig)
+
+
+def _badness(r) -> tuple:
+    sep = float(r["min_separation_m"]) if r["min_separation_m"] not in ("", None) else -1.0
+    return (r["passed"], sep)
+
+
+def campaign_document(folder: Path) -> Document:
+    folder = Path(folder)
+    campaign = json.loads((folder / "campaign.json").read_text())
+    rows = read_summary(folder)
+    sweep = campaign["sweep"]
+    grid_keys = list(sweep["grid"])
+    sections = [Section("Executive summary", executive_summary(rows, grid_keys) or ["No finished runs."])]
+    swept = [[k, ", ".join(fmt(v) for v in vs)] for k, vs in sweep["grid"].items()]
+    swept += [[k, ", ".join(f"{p} {fmt(v)}" for p, v in d.items())] for k, d in sweep["random"].items()]
+    held = (
+        f"Everything else is held at the scenario '{sweep['scenario']}': plants {', '.join(sweep['plants'])}, "
+        f"controllers {', '.join(sweep['controllers'])}, {sweep['samples']} sample(s) per grid point, "
+        f"campaign seed {sweep['seed']}."
+    )
+    sections.append(
+        Section("What was swept and what was held", [held, Table(["key", "values or distribution"], swept)])
+    )
+    by_param = Section("Success against each swept parameter")
+    for key in grid_keys:
+        by_param.blocks.append(success_figure(rows, key))
+    if len(grid_keys) == 2:
+        by_param.blocks.append(heatmaps(rows, grid_keys))
+    if not grid_keys:
+        by_param.blocks.append("Nothing was swept on a grid.")
+    sections.append(by_param)
+    sections.append(Section("Distributions", [distributions(rows)]))
+
+    table = []
+    for p in campaign["points"]:
+        values = ", ".join(f"{k}={fmt(v)}" for k, v in p["values"].items()) or "nominal"
+        table.append(
+            [
+                values,
+                p["plant"],
+                p["controller"],
+                p["runs"],
+                p["success_rate"],
+                f"{fmt(p['success_ci95'][0])} - {fmt(p['success_ci95'][1])}",
+                p["min_separation_m"].get("median", float("nan")),
+                p["max_abs_los_deg"].get("max", float("nan")),
+                p["control_effort"].get("median", float("nan")),
+            ]
+        )
+    sections.append(
+        Section(
+            "NMPC against PID, per grid point",
+            [
+                Table(
+                    [
+                        "grid point",
+                        "plant",
+                        "controller",
+                        "runs",
+                        "success rate",
+                        "95 % interval",
+                        "median closest approach [m]",
+                        "largest LOS [deg]",
+                        "median effort",
+                    ],
+                    table,
+                )
+            ],
+        )
+    )
+
+    failed = [r for r in rows if not r["passed"]]
+    failed_rows = [
+        [r["run_id"], r["outcome"], ", ".join(k for k in REQUIREMENT_KEYS if not r[f"req_{k}"]), r["reason"]]
+        for r in failed[:FAILED_ROWS]
+    ]
+    blocks = [
+        f"{len(failed)} of {len(rows)} runs failed a requirement."
+        + (f" The first {FAILED_ROWS} are listed." if len(failed) > FAILED_ROWS else "")
+    ]
+    if failed_rows:
+        blocks.append(Table(["run", "outcome", "failed", "reason"], failed_rows))
+    sections.append(Section("Failed runs", blocks))
+
+    scenario_cache = {}
+    for rank, r in enumerate(sorted(rows, key=_badness)[:WORST_RUNS], 1):
+        run_dir = folder / "runs" / r["run_id"]
+        s = Section(
+            f"Worst run {rank}: {r['run_id']}",
+            [
+                f"{r['controller'].upper()} on {r['plant']}: {r['outcome']} ({r['reason']}).",
+                f"Repeat it alone: {r['command']}",
+                Table(
+                    ["quantity", "value"],
+                    [
+                        ["closest approach [m]", _value(r["min_separation_m"])],
+                        ["largest LOS [deg]", _value(r["max_abs_los_deg"])],
+                        ["control effort", _value(r["control_effort"])],
+                        ["seed", r["seed"]],
+                    ],
+                ),
+            ],
+        )
+        trace = trace_of(run_dir) if (run_dir / "summary.json").is_file() else None
+        if trace is None:
+            s.blocks.append("No trace was recorded for this run.")
+        else:
+            values = json.loads((run_dir / "summary.json").read_text()).get("values", {})
+            overrides = tuple(f"{k}={toml_value(v)}" for k, v in values.items())
+            if overrides not in scenario_cache:
+                scenario_cache[overrides] = load_scenario(
+                    campaign.get("scenario_spec", sweep["scenario"]), overrides
+                )
+            sc = scenario_cache[overrides]
+            s.blocks.append(Figure("x-y and x-z planes", planes(sc, {r["controller"]: trace})))
+            s.blocks.append(Figure("destination line of sight", los(sc, {r["controller"]: trace})))
+        sections.append(s)
+    title = f"Campaign report: '{campaign['name']}'"
+    subtitle = (
+        f"{campaign['runs_finished']} runs ({campaign['runs_failed']} failed a requirement) in "
+        f"{campaign['time_taken_s']:.0f} s; harness {campaign['version']}; from {folder}"
+    )
+    return Document(title, subtitle, sections)

@@ -1,0 +1,151 @@
+"""The report on one run, or on several runs of one scenario side by side
+(``harness run --controller nmpc,pid`` writes DIR/nmpc and DIR/pid)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+
+from ..figures import paper_figures
+from ..outputs import read_trace
+from ..scenario import Scenario
+from .document import Document, Figure, Section, Table
+
+REQUIREMENTS = ("reached", "no_collision", "visibility", "input_bounds", "solver")
+
+
+def find_runs(folder: Path) -> dict[str, Path]:
+    """label -> run folder: the folder itself, or its sub-folders that hold a summary.json."""
+    if (folder / "summary.json").is_file():
+        return {json.loads((folder / "summary.json").read_text())["controller"]: folder}
+    runs = {d.name: d for d in sorted(folder.iterdir()) if d.is_dir() and (d / "summary.json").is_file()}
+    if not runs:
+        raise FileNotFoundError(f"{folder}: no summary.json here or in its sub-folders, and no campaign.json")
+    return runs
+
+
+def trace_of(folder: Path) -> dict | None:
+    for name in ("trace.csv", "trace.csv.gz"):
+        if (folder / name).is_file():
+            return read_trace(folder / name)
+    return None
+
+
+def _flatten(node, prefix="") -> list[tuple[str, str]]:
+    if isinstance(node, dict):
+        return [kv for k, v in node.items() for kv in _flatten(v, f"{prefix}{k}.")]
+    if isinstance(node, list) and node and isinstance(node[0], dict):
+        return [kv for i, v in enumerate(node) for kv in _flatten(v, f"{prefix}{i}.")]
+    return [(prefix[:-1], json.dumps(node) if isinstance(node, list) else node)]
+
+
+def key_numbers(summaries: dict[str, dict]) -> Table:
+    labels = list(summaries)
+    rows = []
+
+    def add(name, get):
+        rows.append([name] + [get(summaries[c]) for c in labels])
+
+    add("outcome", lambda s: s["outcome"])
+    add("reason", lambda s: s.get("reason", ""))
+    add("simulated time [s]", lambda s: s["sim_time_s"])
+    add("final distance to the destination [m]", lambda s: s["final_distance_m"])
+    for obstacle in summaries[labels[0]].get("min_separation_m", {}):
+        add(
+            f"closest approach to '{obstacle}' [m]",
+            lambda s, o=obstacle: s["min_separation_m"].get(o, float("nan")),
+        )
+    add("largest lateral LOS [deg]", lambda s: s["visibility"]["max_abs_lat_deg"])
+    add("largest longitudinal LOS [deg]", lambda s: s["visibility"]["max_abs_lon_deg"])
+    add("time outside the valid area [s]", lambda s: s["visibility"]["time_outside_s"])
+    add("control effort", lambda s: s["control_effort"])
+    add(
+        "u_gamma min / max [m/s^2]",
+        lambda s: f"{s['inputs']['u_gamma_min']:.4g} / {s['inputs']['u_gamma_max']:.4g}",
+    )
+    add("largest |u_psi| [m/s^2]", lambda s: s["inputs"]["u_psi_max_abs"])
+    add("time at an input limit [%]", lambda s: 100 * s["inputs"]["saturated_fraction"])
+    add(
+        "solve time median / p99 / max [ms]",
+        lambda s: (
+            f"{s['solver']['median_ms']:.3g} / {s['solver']['p99_ms']:.3g} / {s['solver']['max_ms']:.3g}"
+        ),
+    )
+    add("solver failures", lambda s: s["solver"]["failures"])
+    add("realtime factor", lambda s: s["realtime_factor"])
+    return Table(["quantity"] + labels, rows)
+
+
+def solver_histogram(traces: dict[str, dict]) -> Figure:
+    fig, ax = plt.subplots(figsize=(8, 3.2))
+    for label, tr in traces.items():
+        t = np.asarray(tr["solve_ms"], float)
+        ax.hist(
+            t,
+            bins=np.logspace(np.log10(max(t.min(), 1e-3)), np.log10(t.max() + 1e-9), 40),
+            alpha=0.6,
+            label=label.upper(),
+        )
+    ax.set_xscale("log")
+    ax.set_xlabel("solve time per control step [ms]")
+    ax.set_ylabel("steps")
+    ax.legend()
+    fig.tight_layout()
+    return Figure("controller time per control step", fig)
+
+
+def run_document(folder: Path) -> Document:
+    runs = find_runs(folder)
+    summaries = {label: json.loads((d / "summary.json").read_text()) for label, d in runs.items()}
+    first = next(iter(runs.values()))
+    scenario = (
+        Scenario.model_validate_json((first / "scenario.json").read_text())
+        if (first / "scenario.json").is_file()
+        else None
+    )
+    s0 = next(iter(summaries.values()))
+    verdict = [
+        f"{label.upper()}: {'meets every requirement' if s['passed'] else 'FAILS: ' + ', '.join(k for k, ok in s['requirements'].items() if not ok)} "
+        f"({s['outcome']}: {s.get('reason', '')})."
+        for label, s in summaries.items()
+    ]
+    sections = [Section("Verdict", verdict)]
+    sections.append(
+        Section(
+            "Requirements",
+            [
+                Table(
+                    ["requirement"] + list(summaries),
+                    [
+                        [r] + [s["requirements"].get(r, False) for s in summaries.values()]
+                        for r in REQUIREMENTS
+                    ],
+                    "Reached: within the arrival radius. No collision: every obstacle's centre farther than its radius, "
+                    "checked between ticks. Visibility: the destination in view and within the valid area while farther "
+                    "than the terminal range. Input bounds: Table II's ranges. Solver: no failure.",
+                )
+            ],
+        )
+    )
+    sections.append(Section("Key numbers", [key_numbers(summaries)]))
+    traces = {label: tr for label, d in runs.items() if (tr := trace_of(d)) is not None}
+    missing = [label for label in runs if label not in traces]
+    figures = Section("Figures", [f"No trace was recorded for {', '.join(missing)}."] if missing else [])
+    if traces and scenario is not None:
+        figures.blocks += [Figure(caption, fig) for caption, fig in paper_figures(scenario, traces)]
+        figures.blocks.append(solver_histogram(traces))
+    sections.append(figures)
+    if scenario is not None:
+        sections.append(
+            Section(
+                "Scenario parameters",
+                [Table(["key", "value"], [[k, v] for k, v in _flatten(scenario.model_dump(mode="json"))])],
+            )
+        )
+    plants = sorted({s["plant"] for s in summaries.values()})
+    title = f"Run report: scenario '{s0['scenario']}' on {', '.join(plants)}"
+    subtitle = f"{', '.join(c.upper() for c in summaries)}; seed {s0['seed']}; from {folder}"
+    return Document(title, subtitle, sections)
