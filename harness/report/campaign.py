@@ -75,6 +75,21 @@ def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
             if not failing:
                 continue
             located = False
+            by_point = defaultdict(list)
+            for r in mine:
+                by_point[tuple(_value(r[k]) for k in grid_keys)].append(r[f"req_{req}"])
+            bad_points = {p: float(np.mean(v)) for p, v in by_point.items() if np.mean(v) < 1.0}
+            if grid_keys and len(by_point) >= 4 and len(bad_points) <= 3:
+                where = "; ".join(
+                    ", ".join(f"{k} = {fmt(v)}" for k, v in zip(grid_keys, p))
+                    + f" ({100 * rate:.0f} % hold there)"
+                    for p, rate in sorted(bad_points.items())
+                )
+                sentences.append(
+                    f"{who}: {_LABEL[req]} fails only at {where}; it holds at the other "
+                    f"{len(by_point) - len(bad_points)} grid points."
+                )
+                continue
             for key in grid_keys:
                 by_value = defaultdict(list)
                 for r in mine:
