@@ -47,6 +47,20 @@ def _write_run_dir(out: Path, spec: RunSpec, summary: dict, trace_csv: str | Non
     os.replace(tmp, final)
 
 
+def _identify(summary: dict, spec: RunSpec) -> dict:
+    """Add what places a run in its campaign (and repeats it alone) to its summary."""
+    summary.update(
+        run_id=spec.run_id, point=spec.point, sample=spec.sample, values=spec.values, command=spec.command
+    )
+    return summary
+
+
+def _record_failure(out: Path, spec: RunSpec, reason: str, wall_time_s: float) -> dict:
+    summary = _identify(_failed_summary(spec, reason, wall_time_s), spec)
+    _write_run_dir(out, spec, summary, None)
+    return summary
+
+
 def _failed_summary(spec: RunSpec, reason: str, wall_time_s: float) -> dict:
     return {
         "scenario": spec.scenario,
@@ -77,10 +91,7 @@ def execute_run(spec: RunSpec, out: str, keep_trace: bool, timeout_s: float | No
             _failed_summary(spec, f"{type(exc).__name__}: {exc}", time.perf_counter() - start),
             None,
         )
-    summary.update(
-        run_id=spec.run_id, point=spec.point, sample=spec.sample, values=spec.values, command=spec.command
-    )
-    _write_run_dir(Path(out), spec, summary, trace)
+    _write_run_dir(Path(out), spec, _identify(summary, spec), trace)
     return summary
 
 
@@ -266,29 +277,16 @@ def run_local(todo: list[RunSpec], out: Path, sweep: Sweep, workers: int, on_don
             try:
                 on_done(future.result())
             except FutureTimeout:
-                summary = _failed_summary(
-                    spec, f"hung: cut off after the per-run timeout of {sweep.timeout_s:g} s", sweep.timeout_s
+                on_done(
+                    _record_failure(
+                        out,
+                        spec,
+                        f"hung: cut off after the per-run timeout of {sweep.timeout_s:g} s",
+                        sweep.timeout_s,
+                    )
                 )
-                summary.update(
-                    run_id=spec.run_id,
-                    point=spec.point,
-                    sample=spec.sample,
-                    values=spec.values,
-                    command=spec.command,
-                )
-                _write_run_dir(out, spec, summary, None)
-                on_done(summary)
             except Exception as exc:  # a crashed worker: a failed run, not a failed campaign
-                summary = _failed_summary(spec, f"worker failed: {exc}", 0.0)
-                summary.update(
-                    run_id=spec.run_id,
-                    point=spec.point,
-                    sample=spec.sample,
-                    values=spec.values,
-                    command=spec.command,
-                )
-                _write_run_dir(out, spec, summary, None)
-                on_done(summary)
+                on_done(_record_failure(out, spec, f"worker failed: {exc}", 0.0))
     except BaseException:  # Ctrl-C: stop the workers now; finished runs are on disk already
         pool.stop()
         raise

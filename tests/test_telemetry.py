@@ -9,6 +9,7 @@ import subprocess
 import sys
 import threading
 import time
+from collections import Counter
 from pathlib import Path
 
 import numpy as np
@@ -38,6 +39,11 @@ LISTED = (
     "STATUSTEXT",
     "ADSB_VEHICLE",
 )
+
+
+def message_counts(path) -> dict[str, int]:
+    """How many of each message type a tlog holds."""
+    return dict(Counter(msg.get_type() for _, msg in read_messages(path)))
 
 
 def free_port() -> int:
@@ -111,9 +117,7 @@ def test_positions_and_attitude_equal_the_trace(received):
 
 def test_live_stream_equals_the_tlog(received):
     _, data, _, out = received
-    recorded = {}
-    for _, msg in read_messages(out / "telemetry.tlog"):
-        recorded[msg.get_type()] = recorded.get(msg.get_type(), 0) + 1
+    recorded = message_counts(out / "telemetry.tlog")
     assert recorded == data["counts"]  # loopback UDP: nothing lost at this pace
 
 
@@ -294,9 +298,7 @@ def test_replay_streams_the_recording(tmp_path):
     run = harness("replay", str(path), "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "20")
     data = json.loads(peer.communicate(timeout=90)[0])
     assert run.returncode == 0, run.stderr
-    recorded = {}
-    for _, m in read_messages(path):
-        recorded[m.get_type()] = recorded.get(m.get_type(), 0) + 1
+    recorded = message_counts(path)
     assert data["counts"] == recorded
 
 
