@@ -27,7 +27,6 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
-from .closed_loop import CONTROLLERS, PLANTS
 from .scenario import ScenarioError, load_scenario, resolve_path
 
 
@@ -212,5 +211,3 @@ def _try(scenario_spec, values, source, label):
     except ScenarioError as exc:
         raise ScenarioError(source, label, exc.message) from None
 
-
-__all__ = ["CONTROLLERS", "PLANTS", "RunSpec", "Sweep", "expand", "load_sweep", "builtin_sweeps"]
