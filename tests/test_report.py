@@ -45,6 +45,7 @@ def campaign(tmp_path_factory):
         'name = "<script>alert(1)</script>"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
         'samples = 2\ntimeout_s = 6\n[grid]\n"uav.airspeed_mps" = [5.0, 6.0]\n'
         '"nmpc.max_iterations" = [100, 100000000]\n"nmpc.gradient_tol" = [1e-300]\n'
+        '"nmpc.solver" = ["gd"]\n'
     )
     proc = harness("batch", str(sweep), "--out", str(tmp / "out"), "--workers", "2")
     assert proc.returncode == 1, proc.stderr
