@@ -34,12 +34,6 @@ VEHICLE_SIZE = 2
 OBJECT_SIZE = 3  # U_s [px], V_s [px], Z_c [m]
 
 
-def object_slice(j: int) -> slice:
-    """Slice of object j's (U, V, Z) in the state vector (j = 0 is the destination)."""
-    start = VEHICLE_SIZE + OBJECT_SIZE * j
-    return slice(start, start + OBJECT_SIZE)
-
-
 @njit(cache=True)
 def vehicle_dynamics(x, u, g):
     """Eq. (1): x = [V, gam, psi, X, Y, Z] (NED), u = [u_gam, u_psi] (m/s^2)."""
@@ -76,12 +70,6 @@ def camera_axes(gam, psi):
     C[1, 0], C[1, 1], C[1, 2] = sg * cp, sg * sp, cg
     C[2, 0], C[2, 1], C[2, 2] = cg * cp, cg * sp, -sg
     return C
-
-
-@njit(cache=True)
-def project(point_cam, focal_px):
-    """Eq. (2): camera-frame point -> image point (U_s, V_s) in px."""
-    return focal_px * point_cam[0] / point_cam[2], focal_px * point_cam[1] / point_cam[2]
 
 
 @njit(cache=True)
@@ -208,9 +196,3 @@ def state_dynamics_vjp_into(s, u, vel, lam, airspeed, g, f, depth_floor, ds, du)
         ds[PSI] += g_tx * dtx_dpsi + g_ty * dty_dpsi + g_tz * dtz_dpsi
         du[0] += g_wx / airspeed
         du[1] += g_wy / airspeed + g_wz * dwz_dupsi
-
-
-@njit(cache=True)
-def euler_step(s, u, vel, airspeed, g, f, depth_floor, dt):
-    """Eq. (21): x_{k+1} = f_d(x_k, u_k) = x_k + dt f(x_k, u_k)."""
-    return s + dt * state_dynamics(s, u, vel, airspeed, g, f, depth_floor)

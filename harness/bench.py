@@ -20,7 +20,7 @@ import numpy as np
 
 from controllers.nmpc import Nmpc, initial_state
 from controllers.ocp import TERM_NAMES, OcpParams, cost, cost_terms
-from controllers.solvers import NONFINITE, STATUS_NAMES
+from controllers.solvers import NONFINITE
 
 from .closed_loop import run, vehicle_estimate
 from .scenario import load_scenario
@@ -126,7 +126,7 @@ def run_solvers(bank: list[Instance], with_ipopt: bool = True) -> tuple[dict[str
             st.times_ms.append(ms)
             st.costs.append(cost(inst.s0, U, inst.vel, inst.params))
             st.iterations.append(it)
-            st.ok.append(status != NONFINITE and STATUS_NAMES[status] != "nonfinite")
+            st.ok.append(status != NONFINITE)
     reference = "ipopt"
     try:
         if not with_ipopt:

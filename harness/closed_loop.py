@@ -215,7 +215,7 @@ def run(
             sep = closest_approach(
                 previous.position_ned_m,
                 state.position_ned_m,
-                obstacle_position(o, previous.time_s),
+                obstacles_now[o.name],  # where it was at the previous tick
                 obstacle_position(o, state.time_s),
             )
             min_sep[o.name] = min(min_sep[o.name], sep)

@@ -16,11 +16,16 @@ from .tracker import Track
 _MIN_DEPTH_M = 1.0  # an object behind the camera is pinned here (LOS near +-90 deg)
 
 
-def _predicted(name, state: PlantState, camera: CameraSensor, point, velocity, visible=False):
-    p = camera_point(state.camera_axes_ned, state.position_ned_m, point)
-    z = max(float(p[2]), _MIN_DEPTH_M)
+def _image_object(name, camera: CameraSensor, p_cam, velocity, visible=False) -> ImageObject:
+    """An object seen at a camera-frame point (a point behind the camera pinned at the minimum depth)."""
+    z = max(float(p_cam[2]), _MIN_DEPTH_M)
     return ImageObject(
-        name, camera.focal_px * p[0] / z, camera.focal_px * p[1] / z, z, tuple(map(float, velocity)), visible
+        name,
+        camera.focal_px * p_cam[0] / z,
+        camera.focal_px * p_cam[1] / z,
+        z,
+        tuple(map(float, velocity)),
+        visible,
     )
 
 
@@ -32,7 +37,12 @@ def build_scene(
     detections: dict[str, Detection],
     tracks: dict[str, Track],
 ) -> Scene:
-    dest = _predicted("destination", state, camera, destination_ned, (0.0, 0.0, 0.0))
+    dest = _image_object(
+        "destination",
+        camera,
+        camera_point(state.camera_axes_ned, state.position_ned_m, destination_ned),
+        (0.0, 0.0, 0.0),
+    )
     if dest_det is not None:
         dest = ImageObject("destination", dest_det.u_px, dest_det.v_px, dest.depth_m, visible=True)
     obstacles = []
@@ -48,11 +58,7 @@ def build_scene(
                 state.camera_axes_ned, state.position_ned_m, track.predicted_position(state.time_s)
             )
             if p_cam[2] > _MIN_DEPTH_M:
-                obstacles.append(
-                    _predicted(
-                        name, state, camera, track.predicted_position(state.time_s), track.velocity_ned_mps
-                    )
-                )
+                obstacles.append(_image_object(name, camera, p_cam, track.velocity_ned_mps))
     return Scene(dest, tuple(obstacles))
 
 

@@ -210,4 +210,3 @@ def _try(scenario_spec, values, source, label):
         load_scenario(scenario_spec, overrides)
     except ScenarioError as exc:
         raise ScenarioError(source, label, exc.message) from None
-

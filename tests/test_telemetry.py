@@ -58,28 +58,35 @@ def harness(*args, timeout=300):
     )
 
 
+def start_peer(port: int) -> subprocess.Popen:
+    """The pymavlink receiver of mavlink_peer.py on ``port``; its JSON comes on stdout."""
+    return subprocess.Popen([sys.executable, str(PEER), str(port), "60"], stdout=subprocess.PIPE, text=True)
+
+
+def run_paper(plant: str, out, duration_s: float, *extra: str):
+    """``harness run paper`` for ``duration_s`` of simulation, without figures."""
+    return harness(
+        "run",
+        "paper",
+        "--plant",
+        plant,
+        "--out",
+        str(out),
+        "--no-figures",
+        "--set",
+        f"duration_s={duration_s:g}",
+        *extra,
+    )
+
+
 @pytest.fixture(scope="module")
 def received(tmp_path_factory):
     """A JSBSim run streamed to a pymavlink receiver in another process."""
     out = tmp_path_factory.mktemp("live")
     port = free_port()
-    peer = subprocess.Popen([sys.executable, str(PEER), str(port), "60"], stdout=subprocess.PIPE, text=True)
+    peer = start_peer(port)
     time.sleep(1.0)  # the peer binds its port
-    run = harness(
-        "run",
-        "paper",
-        "--plant",
-        "jsbsim",
-        "--out",
-        str(out),
-        "--no-figures",
-        "--set",
-        "duration_s=30",
-        "--mavlink",
-        f"udpout:127.0.0.1:{port}",
-        "--realtime",
-        "10",
-    )
+    run = run_paper("jsbsim", out, 30, "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "10")
     data = json.loads(peer.communicate(timeout=90)[0])
     return run, data, read_trace(out / "trace.csv"), out
 
@@ -271,19 +278,7 @@ def test_inbound_fuzz_changes_nothing_and_requests_are_answered(tmp_path):
 @pytest.mark.parametrize("url", ["udpout:127.0.0.1:{port}", "tcp:127.0.0.1:{port}"])
 def test_absent_receiver_never_fails_the_run(tmp_path, url):
     port = free_port()  # nobody listens there
-    run = harness(
-        "run",
-        "paper",
-        "--plant",
-        "pointmass",
-        "--out",
-        str(tmp_path),
-        "--no-figures",
-        "--set",
-        "duration_s=10",
-        "--mavlink",
-        url.format(port=port),
-    )
+    run = run_paper("pointmass", tmp_path, 10, "--mavlink", url.format(port=port))
     assert run.returncode == 1, run.stderr  # a 10 s timeout, as without telemetry
     assert json.loads((tmp_path / "summary.json").read_text())["sim_time_s"] == pytest.approx(10.0)
     assert run.stderr.count("warning") <= 1 and "Traceback" not in run.stderr
@@ -293,7 +288,7 @@ def test_absent_receiver_never_fails_the_run(tmp_path, url):
 def test_replay_streams_the_recording(tmp_path):
     _, path = _record(tmp_path, "a")
     port = free_port()
-    peer = subprocess.Popen([sys.executable, str(PEER), str(port), "60"], stdout=subprocess.PIPE, text=True)
+    peer = start_peer(port)
     time.sleep(1.0)
     run = harness("replay", str(path), "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "20")
     data = json.loads(peer.communicate(timeout=90)[0])
@@ -320,24 +315,10 @@ def test_mavproxy_detects_the_vehicle_and_its_position(tmp_path):
         stderr=subprocess.STDOUT,
         text=True,
     )
-    peer = subprocess.Popen(
-        [sys.executable, str(PEER), str(forward), "60"], stdout=subprocess.PIPE, text=True
-    )
+    peer = start_peer(forward)
     time.sleep(3.0)  # both bind their ports
-    run = harness(
-        "run",
-        "paper",
-        "--plant",
-        "pointmass",
-        "--out",
-        str(tmp_path / "run"),
-        "--no-figures",
-        "--set",
-        "duration_s=20",
-        "--mavlink",
-        f"udpout:127.0.0.1:{master}",
-        "--realtime",
-        "10",
+    run = run_paper(
+        "pointmass", tmp_path / "run", 20, "--mavlink", f"udpout:127.0.0.1:{master}", "--realtime", "10"
     )
     forwarded = json.loads(peer.communicate(timeout=90)[0])
     proxy.terminate()

@@ -28,8 +28,6 @@ from scipy.optimize import least_squares
 from ..geometry import body_to_ned
 
 FT = 0.3048  # m per ft
-LBS_PER_N = 0.224809
-SLUG_FT2_PER_KG_M2 = 1.0 / 1.35581795
 AIRCRAFT_DIR = Path(os.environ.get("HARNESS_AIRCRAFT_DIR", Path(__file__).resolve().parents[2] / "aircraft"))
 
 

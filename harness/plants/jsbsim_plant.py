@@ -121,15 +121,14 @@ class JsbsimPlant:
         )
         self.ap_state = self.autopilot.initial_state(gamma0)
         self._surfaces = None
-        self._boresight_pitch = -self.trim.alpha_rad if sc.camera.boresight == "trim" else 0.0
+        boresight_pitch = -self.trim.alpha_rad if sc.camera.boresight == "trim" else 0.0
         cam = sc.camera
         self._mount = (
-            self._boresight_pitch + math.radians(cam.mount_pitch_deg),
+            boresight_pitch + math.radians(cam.mount_pitch_deg),
             math.radians(cam.mount_yaw_deg),
             math.radians(cam.mount_roll_deg),
         )
-        self._last = self.state(np.zeros(3))
-        return self._last
+        return self.state(np.zeros(3))
 
     def _thrust_changes(self, folder, alt, mass_kg) -> tuple[float, float, float]:
         """Thrust change from the trim (N) at throttle 0 and 1, and its slope at the trim,
@@ -184,9 +183,9 @@ class JsbsimPlant:
             f.run()
         self._surfaces = s
         accel = (self._velocity_ned() - v0) / (n * self.dt_s)
-        self._last = self.state(accel)
-        self._check_envelope(self._last)
-        return self._last
+        state = self.state(accel)
+        self._check_envelope(state)
+        return state
 
     def _velocity_ned(self) -> np.ndarray:
         f = self.fdm
