@@ -3,9 +3,12 @@
     pytest benchmarks/test_campaign.py -s
 
 A 500-run point-mass campaign on two workers: peak memory of the whole process
-tree below 1 GB; the throughput is printed (runs per minute).
+tree below 1 GB; the throughput is printed (runs per minute). Expanding a
+2-million-run sweep (lazily, one run spec at a time): peak memory of the
+process below 200 MB.
 """
 
+import resource
 import subprocess
 import sys
 import threading
@@ -79,3 +82,37 @@ def test_500_run_campaign_memory_and_throughput(tmp_path: Path):
     )
     assert "500 runs" in out
     assert peak[0] < 1024
+
+
+def test_2_million_run_sweep_expands_in_constant_memory(benchmark):
+    from harness.sweep import Sweep, expand
+
+    sweep = Sweep.model_validate(
+        {
+            "plants": ["pointmass", "jsbsim"],
+            "controllers": ["nmpc", "pid"],
+            "samples": 500,
+            "grid": {"wind.speed_mps": [0.003 * i for i in range(1000)]},
+            "random": {"camera.pixel_noise_px": {"dist": "uniform", "low": 0.0, "high": 1.0}},
+        }
+    )
+    assert sweep.run_count == 2_000_000
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+    def expand_all():
+        ids = set()  # a sample of the ids, to check they are distinct
+        n = 0
+        for spec in expand(sweep, "paper"):
+            n += 1
+            if n % 1000 == 0:
+                ids.add(spec.run_id)
+        return n, len(ids)
+
+    count, distinct = benchmark.pedantic(expand_all, rounds=1, iterations=1)
+    peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(
+        f"\nexpanded {count:,} run specs in {benchmark.stats.stats.max:.1f} s; peak memory of the process "
+        f"{peak:.0f} MB ({before:.0f} MB before)"
+    )
+    assert count == 2_000_000 and distinct == 2000
+    assert peak < 200

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 from typing import Annotated
 
-from pydantic import BeforeValidator, NonNegativeFloat
+from pydantic import BeforeValidator, Field, NonNegativeFloat
+
+POSITION_LIMIT_M = 1e5  # |coordinate| of a scenario's positions: the local tangent plane's reach
+SPEED_LIMIT_MPS = 1e3  # |component| of a scenario's velocities
 
 
 def _length(n: int):
@@ -18,4 +21,8 @@ def _length(n: int):
 
 
 Vec3 = Annotated[tuple[float, float, float], _length(3)]
+_Coordinate = Annotated[float, Field(ge=-POSITION_LIMIT_M, le=POSITION_LIMIT_M)]
+Position3 = Annotated[tuple[_Coordinate, _Coordinate, _Coordinate], _length(3)]  # NED, m
+_Speed = Annotated[float, Field(ge=-SPEED_LIMIT_MPS, le=SPEED_LIMIT_MPS)]
+Velocity3 = Annotated[tuple[_Speed, _Speed, _Speed], _length(3)]  # NED, m/s
 Pair = Annotated[tuple[NonNegativeFloat, NonNegativeFloat], _length(2)]  # [lateral, longitudinal]

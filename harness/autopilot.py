@@ -28,13 +28,15 @@ from dataclasses import dataclass
 
 from pydantic import BaseModel, ConfigDict, Field
 
-G = 9.81
+from controllers.design_model import GRAVITY_MPS2
+
+G = GRAVITY_MPS2  # one gravity for the design model, the plants and the autopilot
 
 
 class AutopilotConfig(BaseModel):
     """The scenario's ``[autopilot]`` section."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     bank_limit_deg: float = Field(30.0, gt=0.0, lt=80.0)
     k_bank: float = Field(4.0, ge=0.0, description="aileron per rad of bank error")

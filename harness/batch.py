@@ -1,12 +1,15 @@
 """``harness batch``: a campaign of runs on local processes or a Dask cluster.
 
 sweep -> RunSpecs (ids and seeds from the campaign alone)
-      -> skip those finished on disk (--resume)
-      -> execute_run in workers: local processes (pebble: a run past its
+      -> skip those finished on disk (--resume, refused if the sweep or its
+         scenario changed since campaign.json, which is written at the start)
+      -> execute_run in workers, a bounded window of runs in flight at a time
+         (runs are expanded lazily): local processes (pebble: a run past its
          timeout is killed with its worker) or Dask (the run stops itself
          at its deadline, checked every control step)
       -> DIR/runs/<run_id>/ written to a temporary folder and renamed:
-         a run is on disk whole or not at all
+         a run is on disk whole or not at all (a folder that cannot be
+         written fails that run, in the summaries, and the campaign goes on)
       -> summary.csv and campaign.json rebuilt from the runs on disk
 """
 
@@ -15,6 +18,7 @@ from __future__ import annotations
 import csv
 import gzip
 import io
+import itertools
 import json
 import math
 import os
@@ -22,15 +26,22 @@ import shutil
 import sys
 import time
 from collections import defaultdict
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
 
 from . import __version__
+from .verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 from .sweep import RunSpec, Sweep, expand
 
 RUNS = "runs"
-REQUIREMENT_KEYS = ("reached", "no_collision", "visibility", "input_bounds", "solver")
+WINDOW_PER_WORKER = 4  # runs scheduled ahead per worker: memory does not grow with the campaign
+REQUIREMENT_KEYS = REQUIREMENT_NAMES  # the old spelling, for scripts that import it
+
+
+class CampaignError(ValueError):
+    """A campaign folder that does not fit the request (a changed sweep on --resume)."""
 
 
 def _write_run_dir(out: Path, spec: RunSpec, summary: dict, trace_csv: str | None) -> None:
@@ -38,13 +49,17 @@ def _write_run_dir(out: Path, spec: RunSpec, summary: dict, trace_csv: str | Non
     final = out / RUNS / spec.run_id
     tmp = out / RUNS / f".tmp-{spec.run_id}-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
-    if trace_csv is not None:
-        with gzip.open(tmp / "trace.csv.gz", "wt") as fh:
-            fh.write(trace_csv)
-    shutil.rmtree(final, ignore_errors=True)  # a duplicate from a run that was killed late
-    os.replace(tmp, final)
+    try:
+        tmp.mkdir(parents=True)
+        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        if trace_csv is not None:
+            with gzip.open(tmp / "trace.csv.gz", "wt") as fh:
+                fh.write(trace_csv)
+        shutil.rmtree(final, ignore_errors=True)  # a duplicate from a run killed late, or unreadable
+        os.replace(tmp, final)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
 
 
 def _identify(summary: dict, spec: RunSpec) -> dict:
@@ -55,9 +70,13 @@ def _identify(summary: dict, spec: RunSpec) -> dict:
     return summary
 
 
-def _record_failure(out: Path, spec: RunSpec, reason: str, wall_time_s: float) -> dict:
+def _record_failure(out: Path, spec: RunSpec, reason: str, wall_time_s: float, unwritten: dict) -> dict:
+    """A failed run's summary, on disk, or in `unwritten` when its folder cannot be written."""
     summary = _identify(_failed_summary(spec, reason, wall_time_s), spec)
-    _write_run_dir(out, spec, summary, None)
+    try:
+        _write_run_dir(out, spec, summary, None)
+    except OSError:
+        unwritten[spec.run_id] = summary
     return summary
 
 
@@ -84,7 +103,7 @@ def execute_run(spec: RunSpec, out: str, keep_trace: bool, timeout_s: float | No
     try:
         scenario = load_scenario(spec.scenario, spec.overrides, spec.seed)
         result = run(scenario, spec.plant, spec.controller, deadline_s=timeout_s)
-        summary = dict(result.summary)
+        summary = result.summary.model_dump(mode="json")
         trace = trace_csv(result.trace) if keep_trace and result.trace else None
     except Exception as exc:  # the campaign records it and goes on
         summary, trace = (
@@ -95,14 +114,32 @@ def execute_run(spec: RunSpec, out: str, keep_trace: bool, timeout_s: float | No
     return summary
 
 
+SUMMARY_IDENTITY = ("run_id", "point", "sample", "values", "command", "outcome", "passed")
+
+
+def _run_dirs(out: Path) -> list[Path]:
+    folder = Path(out) / RUNS
+    return sorted(d for d in folder.iterdir() if not d.name.startswith(".")) if folder.is_dir() else []
+
+
+def _read_run(d: Path) -> dict | None:
+    """A run folder's summary, or None when it is missing, truncated or not a campaign run's."""
+    try:
+        s = json.loads((d / "summary.json").read_text())
+    except (OSError, ValueError):
+        return None
+    ok = isinstance(s, dict) and s.get("run_id") == d.name and all(k in s for k in SUMMARY_IDENTITY)
+    return s if ok else None
+
+
 def finished_runs(out: Path) -> dict[str, dict]:
-    runs = {}
-    folder = out / RUNS
-    if folder.is_dir():
-        for d in sorted(folder.iterdir()):
-            if not d.name.startswith(".") and (d / "summary.json").is_file():
-                runs[d.name] = json.loads((d / "summary.json").read_text())
-    return runs
+    """The runs on disk with a readable summary.json, by id; any other is unfinished (redone on resume)."""
+    return {d.name: s for d in _run_dirs(out) if (s := _read_run(d)) is not None}
+
+
+def unreadable_runs(out: Path) -> list[Path]:
+    """The entries of DIR/runs that are not a run with a readable summary.json."""
+    return [d for d in _run_dirs(out) if _read_run(d) is None]
 
 
 # -- summaries -----------------------------------------------------------------------------
@@ -119,8 +156,9 @@ def wilson_interval(successes: int, n: int, z: float = 1.959964) -> tuple[float,
 
 
 def _row(s: dict, keys: list[str]) -> dict:
-    vis = s.get("visibility", {})
-    seps = s.get("min_separation_m", {})
+    vis = s.get("visibility") or {}
+    seps = s.get("min_separation_m") or {}
+    margins = s.get("robustness") or {}
     row = {
         "run_id": s["run_id"],
         "point": s["point"],
@@ -135,7 +173,9 @@ def _row(s: dict, keys: list[str]) -> dict:
             "outcome": s["outcome"],
             "passed": s["passed"],
             "reason": s.get("reason", ""),
-            **{f"req_{k}": s.get("requirements", {}).get(k, False) for k in REQUIREMENT_KEYS},
+            "explanation": s.get("explanation", ""),
+            **{f"req_{k}": s.get("requirements", {}).get(k, False) for k in REQUIREMENT_NAMES},
+            **{k: _blank(margins.get(k)) for k in MARGIN_NAMES},
             "min_separation_m": min(seps.values()) if seps else "",
             "max_abs_los_deg": max(vis.get("max_abs_lat_deg", 0.0), vis.get("max_abs_lon_deg", 0.0))
             if vis
@@ -143,12 +183,16 @@ def _row(s: dict, keys: list[str]) -> dict:
             "time_outside_s": vis.get("time_outside_s", ""),
             "control_effort": s.get("control_effort", ""),
             "sim_time_s": s.get("sim_time_s", ""),
-            "solve_median_ms": s.get("solver", {}).get("median_ms", ""),
+            "solve_median_ms": (s.get("solver") or {}).get("median_ms", ""),
             "wall_time_s": s.get("wall_time_s", ""),
             "command": s["command"],
         }
     )
     return row
+
+
+def _blank(value):
+    return "" if value is None else value
 
 
 TIMING_COLUMNS = ("solve_median_ms", "wall_time_s")
@@ -160,8 +204,10 @@ def rebuild_summaries(
     started: float | None = None,
     expected: int | None = None,
     scenario_spec: str | None = None,
+    unwritten: dict[str, dict] | None = None,
 ) -> dict:
-    runs = finished_runs(out)
+    """`unwritten`: failed runs whose folder could not be written, counted in with those on disk."""
+    runs = dict(sorted({**finished_runs(out), **(unwritten or {})}.items()))
     keys = list(sweep.grid) + sorted(sweep.random)
     rows = [_row(s, keys) for s in runs.values()]
     buf = io.StringIO()
@@ -181,9 +227,13 @@ def rebuild_summaries(
         los = [
             max(m["visibility"]["max_abs_lat_deg"], m["visibility"]["max_abs_lon_deg"])
             for m in members
-            if "visibility" in m
+            if m.get("visibility")
         ]
-        effort = [m["control_effort"] for m in members if "control_effort" in m]
+        effort = [m["control_effort"] for m in members if m.get("control_effort") is not None]
+        margins = {
+            k: _stats([m["robustness"][k] for m in members if (m.get("robustness") or {}).get(k) is not None])
+            for k in MARGIN_NAMES
+        }
         lo, hi = wilson_interval(ok, len(members))
         points.append(
             {
@@ -201,6 +251,7 @@ def rebuild_summaries(
                 "min_separation_m": _stats(seps),
                 "max_abs_los_deg": _stats(los),
                 "control_effort": _stats(effort),
+                "robustness": margins,
             }
         )
     campaign = {
@@ -208,6 +259,7 @@ def rebuild_summaries(
         "sweep": sweep.model_dump(mode="json"),
         "version": __version__,
         "scenario_spec": scenario_spec or sweep.scenario,
+        "scenario": _resolved_scenario(scenario_spec),
         "runs_expected": expected,
         "runs_finished": len(runs),
         "runs_failed": sum(not s["passed"] for s in runs.values()),
@@ -220,6 +272,18 @@ def rebuild_summaries(
     campaign["time_taken_s"] = elapsed
     _atomic_text(previous, json.dumps(campaign, indent=2) + "\n")
     return campaign
+
+
+def _resolved_scenario(scenario_spec: str | None) -> dict | None:
+    """The scenario the runs start from, as JSON reads it back (a resume compares it)."""
+    from .scenario import ScenarioError, load_scenario
+
+    if scenario_spec is None:
+        return None
+    try:
+        return json.loads(json.dumps(load_scenario(scenario_spec).model_dump(mode="json")))
+    except ScenarioError:
+        return None
 
 
 def _stats(values: list[float]) -> dict:
@@ -258,35 +322,40 @@ def _progress(total: int, initial: int):
     )
 
 
-def run_local(todo: list[RunSpec], out: Path, sweep: Sweep, workers: int, on_done) -> None:
+def _failure_reason(exc: BaseException, timeout_s: float) -> tuple[str, float]:
+    """A run that did not return: its reason and wall time."""
     from concurrent.futures import TimeoutError as FutureTimeout
-    from concurrent.futures import as_completed
+
+    if isinstance(exc, FutureTimeout):
+        return f"hung: cut off after the per-run timeout of {timeout_s:g} s", timeout_s
+    if isinstance(exc, OSError):  # execute_run raises only on writing its folder
+        return f"could not write its run folder: {type(exc).__name__}: {exc}", 0.0
+    return f"worker failed: {exc}", 0.0  # a crashed worker: a failed run, not a failed campaign
+
+
+def run_local(todo: Iterable[RunSpec], out: Path, sweep: Sweep, workers: int, on_done, on_failed) -> None:
+    """Runs in a pebble pool, at most WINDOW_PER_WORKER per worker scheduled at a time."""
+    from concurrent.futures import FIRST_COMPLETED, wait
 
     from pebble import ProcessPool
 
+    todo, pending = iter(todo), {}
     pool = ProcessPool(max_workers=workers)
     try:
-        futures = {
-            pool.schedule(
-                execute_run, args=(spec, str(out), sweep.traces, None), timeout=sweep.timeout_s
-            ): spec
-            for spec in todo
-        }
-        for future in as_completed(futures):
-            spec = futures[future]
-            try:
-                on_done(future.result())
-            except FutureTimeout:
-                on_done(
-                    _record_failure(
-                        out,
-                        spec,
-                        f"hung: cut off after the per-run timeout of {sweep.timeout_s:g} s",
-                        sweep.timeout_s,
-                    )
-                )
-            except Exception as exc:  # a crashed worker: a failed run, not a failed campaign
-                on_done(_record_failure(out, spec, f"worker failed: {exc}", 0.0))
+        while True:
+            for spec in itertools.islice(todo, WINDOW_PER_WORKER * workers - len(pending)):
+                args = (spec, str(out), sweep.traces, None)
+                pending[pool.schedule(execute_run, args=args, timeout=sweep.timeout_s)] = spec
+            if not pending:
+                break
+            finished, _ = wait(pending, return_when=FIRST_COMPLETED)
+            for future in finished:
+                spec = pending.pop(future)
+                try:
+                    summary = future.result()
+                except Exception as exc:
+                    summary = on_failed(spec, *_failure_reason(exc, sweep.timeout_s))
+                on_done(summary)
     except BaseException:  # Ctrl-C: stop the workers now; finished runs are on disk already
         pool.stop()
         raise
@@ -295,24 +364,55 @@ def run_local(todo: list[RunSpec], out: Path, sweep: Sweep, workers: int, on_don
         pool.join()
 
 
-def run_dask(todo: list[RunSpec], out: Path, sweep: Sweep, scheduler: str, on_done) -> None:
+def run_dask(todo: Iterable[RunSpec], out: Path, sweep: Sweep, scheduler: str, on_done, on_failed) -> None:
+    """Runs on a Dask cluster, at most WINDOW_PER_WORKER per worker thread submitted at a time."""
     from distributed import Client, as_completed
 
     with Client(scheduler, timeout=30) as client:
-        futures = [
-            client.submit(
-                execute_run,
-                spec,
-                str(out.resolve()),
-                sweep.traces,
-                sweep.timeout_s,
-                key=f"{sweep.name}-{spec.run_id}",
-                pure=False,
-            )
-            for spec in todo
-        ]
-        for future in as_completed(futures):
-            on_done(future.result())
+        todo, pending = iter(todo), {}
+
+        def submit(specs):
+            for spec in specs:
+                future = client.submit(
+                    execute_run,
+                    spec,
+                    str(out.resolve()),
+                    sweep.traces,
+                    sweep.timeout_s,
+                    key=f"{sweep.name}-{spec.run_id}",
+                    pure=False,
+                )
+                pending[future] = spec
+                yield future
+
+        window = WINDOW_PER_WORKER * max(4, sum(client.nthreads().values()))
+        queue = as_completed(list(submit(itertools.islice(todo, window))))
+        for future in queue:
+            spec = pending.pop(future)
+            try:
+                summary = future.result()
+            except Exception as exc:
+                summary = on_failed(spec, *_failure_reason(exc, sweep.timeout_s))
+            on_done(summary)
+            queue.update(list(submit(itertools.islice(todo, 1))))
+
+
+def _check_resume(out: Path, sweep: Sweep, scenario_spec: str) -> None:
+    """Refuse to complete a campaign whose sweep or scenario has changed since it started."""
+    try:
+        old = json.loads((out / "campaign.json").read_text())
+    except (OSError, ValueError):
+        return  # started before campaign.json was written at the start: nothing to compare
+    new = json.loads(json.dumps(sweep.model_dump(mode="json")))
+    old_sweep = old.get("sweep") or {}
+    changed = [k for k in {**old_sweep, **new} if old_sweep.get(k) != new.get(k)]
+    if "scenario" not in changed and old.get("scenario") not in (None, _resolved_scenario(scenario_spec)):
+        changed.append("scenario (its content)")
+    if changed:
+        raise CampaignError(
+            f"{out}: --resume with a changed sweep ({', '.join(changed)} differ from {out}/campaign.json); "
+            f"restore it or choose another --out"
+        )
 
 
 def batch(
@@ -324,20 +424,27 @@ def batch(
     resume: bool = False,
 ) -> dict:
     out = Path(out)
-    specs = expand(sweep, scenario_spec)
-    done = finished_runs(out)
+    done, failures = set(), 0  # ids only: memory does not grow with the summaries
+    for d in _run_dirs(out):
+        if (s := _read_run(d)) is not None:
+            done.add(d.name)
+            failures += not s["passed"]
     if done and not resume:
         raise FileExistsError(
             f"{out} holds {len(done)} finished runs; pass --resume to complete that campaign "
             f"or choose another --out"
         )
-    todo = [s for s in specs if s.run_id not in done]
+    if resume:
+        _check_resume(out, sweep, scenario_spec)
     out.mkdir(parents=True, exist_ok=True)
     for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
         shutil.rmtree(stale, ignore_errors=True)  # half-written by a killed campaign
+    total = sweep.run_count
+    rebuild_summaries(out, sweep, None, total, scenario_spec)  # campaign.json from the start, for --resume
     started = time.time()
-    failures = sum(not s["passed"] for s in done.values())
-    bar = _progress(len(specs), len(specs) - len(todo))
+    todo = expand(sweep, scenario_spec, skip=done)
+    bar = _progress(total, min(len(done), total))
+    unwritten: dict[str, dict] = {}
 
     def on_done(summary):
         nonlocal failures
@@ -345,12 +452,15 @@ def batch(
         bar.set_postfix(failed=failures, refresh=False)
         bar.update(1)
 
+    def on_failed(spec, reason, wall_time_s):
+        return _record_failure(out, spec, reason, wall_time_s, unwritten)
+
     try:
         if scheduler:
-            run_dask(todo, out, sweep, scheduler, on_done)
+            run_dask(todo, out, sweep, scheduler, on_done, on_failed)
         else:
-            run_local(todo, out, sweep, workers or os.cpu_count() or 1, on_done)
+            run_local(todo, out, sweep, workers or os.cpu_count() or 1, on_done, on_failed)
     finally:
         bar.close()
-        campaign = rebuild_summaries(out, sweep, started, len(specs), scenario_spec)
+        campaign = rebuild_summaries(out, sweep, started, total, scenario_spec, unwritten)
     return campaign

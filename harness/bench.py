@@ -186,7 +186,7 @@ def summarize_solvers(stats: dict[str, SolverStats], reference: str) -> dict:
 def closed_loop_rtf(plant: str, repeats: int = 3) -> float:
     scenario = load_scenario("paper", ('nmpc.solver="bfgs"',))
     run(scenario, plant, "nmpc")  # load everything once
-    return max(run(scenario, plant, "nmpc").summary["realtime_factor"] for _ in range(repeats))
+    return max(run(scenario, plant, "nmpc").summary.realtime_factor for _ in range(repeats))
 
 
 def bench(with_ipopt: bool = True) -> dict:

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import sys
 import traceback
 from pathlib import Path
@@ -40,6 +41,67 @@ def _controllers(text: str) -> list[str]:
     return names
 
 
+def _first_existing(path: Path) -> Path | None:
+    return next((p for p in (path, *path.parents) if p.exists()), None)
+
+
+def _out_folder(text: str) -> Path:
+    """An output folder: an existing folder, or one that can be made (no file in the way)."""
+    path = Path(text)
+    found = _first_existing(path)
+    if found is not None and not found.is_dir():
+        raise argparse.ArgumentTypeError(f"expected a folder, but {found} is a file")
+    return path
+
+
+def _tlog_file(text: str) -> Path:
+    """A telemetry file name: not a folder, and no file in the way of its folder."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f"expected a file name, but {path} is a folder")
+    found = _first_existing(path.parent)
+    if found is not None and not found.is_dir():
+        raise argparse.ArgumentTypeError(f"expected a file in a folder, but {found} is a file")
+    return path
+
+
+def _factor(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"expected a positive factor of real time, got {text!r}")
+    return value
+
+
+def _mavlink_url(text: str) -> str:
+    from .telemetry.link import network_address
+
+    try:
+        network_address(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+    return text
+
+
+def _scheduler_address(text: str) -> str:
+    """A Dask scheduler address: tcp://, tls://, ucx:// HOST:PORT, inproc://..., or HOST:PORT."""
+    scheme, sep, rest = text.partition("://")
+    if not sep:
+        scheme, rest = "tcp", text
+    if scheme == "inproc":
+        ok = bool(rest)
+    else:
+        host, _, port = rest.rpartition(":")
+        ok = scheme in ("tcp", "tls", "ucx") and bool(host) and port.isdigit() and 1 <= int(port) <= 65535
+    if not ok:
+        raise argparse.ArgumentTypeError(
+            f"expected tcp://HOST:PORT (or tls://, ucx://, inproc://) or HOST:PORT, got {text!r}"
+        )
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="harness", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -53,7 +115,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=["nmpc"],
         help="nmpc, pid, or nmpc,pid to run both and overlay their figures",
     )
-    run.add_argument("--out", type=Path, help="output folder (default reports/runs/SCENARIO-PLANT)")
+    run.add_argument("--out", type=_out_folder, help="output folder (default reports/runs/SCENARIO-PLANT)")
     run.add_argument("--seed", type=int)
     run.add_argument(
         "--set",
@@ -65,7 +127,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     _telemetry_arguments(run)
-    run.add_argument("--tlog", type=Path, help="telemetry record (default DIR/telemetry.tlog)")
+    run.add_argument("--tlog", type=_tlog_file, help="telemetry record (default DIR/telemetry.tlog)")
     run.add_argument(
         "--sysid",
         type=int,
@@ -84,14 +146,15 @@ def build_parser() -> argparse.ArgumentParser:
     bat.add_argument("sweep", help="built-in sweep name or a sweep TOML file")
     bat.add_argument("--out", type=Path, help="campaign folder (default reports/campaigns/NAME)")
     bat.add_argument("--workers", type=int, help="local worker processes (default: every core)")
-    bat.add_argument("--scheduler", metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786")
+    bat.add_argument("--scheduler", type=_scheduler_address, metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786")
     bat.add_argument("--resume", action="store_true", help="complete an interrupted campaign in --out")
+    bat.add_argument("--yes", action="store_true", help="run a campaign larger than the limit of 100,000 runs")
 
     rpt = sub.add_parser("report", help="HTML and PDF report of a run or campaign folder")
     rpt.add_argument(
         "dir", type=Path, help="a run folder, a folder of runs (nmpc/, pid/) or a campaign folder"
     )
-    rpt.add_argument("--out", type=Path, help="where report.html and report.pdf go (default DIR/report)")
+    rpt.add_argument("--out", type=_out_folder, help="where report.html and report.pdf go (default DIR/report)")
 
     ben = sub.add_parser("bench", help="solver and closed-loop benchmarks")
     ben.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -102,8 +165,13 @@ def build_parser() -> argparse.ArgumentParser:
     _telemetry_arguments(rep)
 
     val = sub.add_parser("validate", help="the main job: paper scenario and held-out geometries")
-    val.add_argument("--out", type=Path, default=Path("reports/latest"))
-    val.add_argument("--quick", action="store_true", help="the paper scenario only, no campaign")
+    val.add_argument("--out", type=_out_folder, default=Path("reports/latest"))
+    val.add_argument(
+        "--quick", action="store_true", help="the paper scenario only, and no campaign unless --sweep is given"
+    )
+    val.add_argument(
+        "--sweep", metavar="SWEEP", help="the campaign to judge (built-in name or file; default paper-robustness)"
+    )
     return parser
 
 
@@ -114,13 +182,14 @@ def _telemetry_arguments(parser) -> None:
         "--mavlink",
         nargs="?",
         const=DEFAULT_URL,
+        type=_mavlink_url,
         metavar="URL",
         help=f"stream MAVLink to a pymavlink URL (udpout:, udpin:, tcp:; default {DEFAULT_URL})",
     )
     parser.add_argument(
         "--realtime",
         nargs="?",
-        type=float,
+        type=_factor,
         const=1.0,
         metavar="FACTOR",
         help="pace to the wall clock (FACTOR x real time; default 1); default: as fast as possible",
@@ -185,6 +254,10 @@ def cmd_run(args) -> int:
 
     scenario = load_scenario(args.scenario, tuple(args.overrides), args.seed)
     base = args.out or Path("reports/runs") / f"{scenario.name}-{args.plant}"
+    try:
+        _out_folder(str(base))
+    except argparse.ArgumentTypeError as exc:
+        raise UsageError(f"output folder: {exc}") from None
     single = len(args.controller) == 1
     results = {}
     for controller in args.controller:
@@ -216,6 +289,9 @@ def cmd_run(args) -> int:
         )
         print(f"control effort NMPC / PID = {ratio:.4f}")
     print(f"outputs in {base}")
+    for controller, r in results.items():  # the last lines: why a run failed
+        if not r.summary.passed:
+            print(f"{controller} FAILED: {r.summary.explanation}")
     if any(r.outcome.value == "error" for r in results.values()):
         return EXIT_INTERNAL
     return EXIT_OK if all(r.summary["passed"] for r in results.values()) else EXIT_FAILED
@@ -233,14 +309,14 @@ def _effort_ratio(results: dict) -> float:
     return results["nmpc"].summary["control_effort"] / max(results["pid"].summary["control_effort"], 1e-12)
 
 
-def _validation_campaign(out: Path) -> None:
-    """The built-in paper-robustness campaign, afresh; its failures are findings, reported."""
+def _validation_campaign(spec: str, out: Path) -> tuple[dict, list[dict]]:
+    """A campaign afresh (default: the built-in paper-robustness); its failures are findings."""
     import shutil
 
-    from .batch import batch
+    from .batch import batch, finished_runs
     from .sweep import load_sweep
 
-    sweep, _, scenario_spec = load_sweep("paper-robustness")
+    sweep, _, scenario_spec = load_sweep(spec)
     shutil.rmtree(out, ignore_errors=True)
     campaign = batch(sweep, scenario_spec, out)
     print(
@@ -249,18 +325,21 @@ def _validation_campaign(out: Path) -> None:
     )
     for point in campaign["points"]:
         lo, hi = point["success_ci95"]
-        values = ", ".join(f"{k}={v:g}" for k, v in point["values"].items())
+        values = ", ".join(f"{k}={v:g}" for k, v in point["values"].items()) or "nominal"
         print(
             f"  {values:<40} {point['controller']:<5} success {100 * point['success_rate']:5.1f} % "
             f"[{100 * lo:.0f}, {100 * hi:.0f}]"
         )
+    return campaign, list(finished_runs(out).values())
 
 
 def cmd_validate(args) -> int:
     from .figures import write_figures
+    from .report import build_report
+    from .verdict.readiness import readiness
 
     names = ("paper",) if args.quick else ("paper", *VALIDATION_GEOMETRIES)
-    rows, nmpc_passed = [], True
+    rows = []
     for name in names:
         scenario = load_scenario(name)
         for plant in PLANTS:
@@ -268,21 +347,20 @@ def cmd_validate(args) -> int:
                 c: _run_one(scenario, plant, c, args.out / name / f"{plant}-{c}") for c in ("nmpc", "pid")
             }
             write_figures(scenario, {c: r.trace for c, r in results.items()}, args.out / name / plant)
-            nmpc_passed &= results["nmpc"].summary["passed"]
             rows.append((name, plant, results))
     print(
         f"{'scenario':<12} {'plant':<9} {'ctrl':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
-        f"{'effort':>7} {'saturated':>9} {'solve p99 [ms]':>14} {'RTF':>5} {'passed':>6}"
+        f"{'effort':>7} {'saturated':>9} {'solve p99 [ms]':>14} {'overall':>7} {'passed':>6}"
     )
     for name, plant, results in rows:
         for c, r in results.items():
             s = r.summary
             print(
-                f"{name:<12} {plant:<9} {c:<5} {s['outcome']:<9} "
-                f"{min(s['min_separation_m'].values(), default=0):>11.1f} "
-                f"{max(s['visibility']['max_abs_lat_deg'], s['visibility']['max_abs_lon_deg']):>13.1f} "
-                f"{s['control_effort']:>7.2f} {100 * s['inputs']['saturated_fraction']:>8.1f}% "
-                f"{s['solver']['p99_ms']:>14.2f} {s['realtime_factor']:>5.0f} {s['passed']!s:>6}"
+                f"{name:<12} {plant:<9} {c:<5} {s.outcome:<9} "
+                f"{min(s.min_separation_m.values(), default=0):>11.1f} "
+                f"{max(s.visibility.max_abs_lat_deg, s.visibility.max_abs_lon_deg):>13.1f} "
+                f"{s.control_effort:>7.2f} {100 * s.inputs.saturated_fraction:>8.1f}% "
+                f"{s.solver.p99_ms:>14.2f} {s.robustness.overall:>7.2f} {s.passed!s:>6}"
             )
         print(
             f"{'':<12} control effort NMPC / PID = {_effort_ratio(results):.4f} (paper, its scenario: 0.5334)"
@@ -294,35 +372,36 @@ def cmd_validate(args) -> int:
             f"{name}: NMPC on JSBSim deviates from its point-mass trajectory by at most "
             f"{max_deviation_m(pm.trace, js.trace):.1f} m"
         )
-    from .report import build_report
-
-    reports = [
-        build_report(args.out / "paper", args.out / "report" / "paper")
-    ]  # both plants, both controllers
-    if not args.quick:
-        _validation_campaign(args.out / "campaign")
+    reports = [build_report(args.out / "paper", args.out / "report" / "paper")]  # both plants and laws
+    campaign, campaign_runs = None, []
+    if args.sweep or not args.quick:
+        campaign, campaign_runs = _validation_campaign(args.sweep or "paper-robustness", args.out / "campaign")
         reports.insert(0, build_report(args.out / "campaign", args.out / "report"))
-    print(
-        f"NMPC {'meets' if nmpc_passed else 'does NOT meet'} every requirement on {len(names)} scenario(s) "
-        f"x {len(PLANTS)} plants; the PID is the paper's baseline, reported, not required."
-    )
     print(f"outputs in {args.out}")
     for html_path, pdf_path in reports:
         print(f"report: {html_path} (and {pdf_path.name})")
-    return EXIT_OK if nmpc_passed else EXIT_FAILED
+    verdict = readiness(
+        "nmpc",
+        {f"{name} on {plant}": results["nmpc"].summary.model_dump() for name, plant, results in rows},
+        campaign,
+        campaign_runs,
+    )
+    print("the PID is the paper's baseline: reported above, not required to pass")
+    print("\n".join(verdict.lines))
+    return EXIT_OK if verdict.ready else EXIT_FAILED
 
 
 def cmd_batch(args) -> int:
-    from .batch import batch
-    from .sweep import load_sweep
+    from .batch import CampaignError, batch
+    from .sweep import MAX_RUNS, load_sweep
 
-    sweep, source, scenario_spec = load_sweep(args.sweep)
+    sweep, source, scenario_spec = load_sweep(args.sweep, max_runs=None if args.yes else MAX_RUNS)
     out = args.out or Path("reports/campaigns") / sweep.name
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers: expected a positive number")
     try:
         campaign = batch(sweep, scenario_spec, out, args.workers, args.scheduler, args.resume)
-    except FileExistsError as exc:
+    except (FileExistsError, CampaignError) as exc:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
         print(
@@ -348,13 +427,13 @@ def cmd_batch(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report import build_report
+    from .report import ReportInputError, build_report
 
     if not args.dir.is_dir():
         raise UsageError(f"{args.dir}: no such folder")
     try:
         html_path, pdf_path = build_report(args.dir, args.out or args.dir / "report")
-    except FileNotFoundError as exc:
+    except (FileNotFoundError, ReportInputError) as exc:
         raise UsageError(str(exc)) from None
     print(f"report: {html_path}\n        {pdf_path}")
     return EXIT_OK
@@ -371,13 +450,17 @@ def cmd_bench(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from .telemetry.replay import replay
+    from .telemetry.link import LinkError
+    from .telemetry.replay import ReplayError, replay
 
     if not args.tlog.is_file():
         raise UsageError(f"{args.tlog}: no such telemetry file")
     if args.mavlink is None:
         raise UsageError("replay needs --mavlink [URL]")
-    sent = replay(args.tlog, args.mavlink, args.realtime)
+    try:
+        sent = replay(args.tlog, args.mavlink, args.realtime)
+    except (ReplayError, LinkError) as exc:
+        raise UsageError(str(exc)) from None
     print(f"replayed {sent} messages from {args.tlog} to {args.mavlink}")
     return EXIT_OK
 

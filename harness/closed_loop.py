@@ -1,31 +1,37 @@
 """One closed-loop run at the camera rate:
 
-    plant state -> camera + range sensor -> tracker -> scene -> controller -> u -> plant
+    plant state -> perception (camera + range sensor -> tracker -> scene) -> controller -> u -> plant
+    every tick -> trace row (trace_schema.py) + truth -> verdict (margins, summary, explanation)
 
-Ground truth is used only for the plant, the sensors and the metrics.
+Plant, perception and controller are objects behind small protocols (``Plant``
+in plants/base.py, ``Perception`` and ``Controller`` below), so a rendered
+camera or a new law plugs in without editing the loop. Ground truth is used only
+for the plant, the sensors and the verdict.
 """
 
 from __future__ import annotations
 
 import math
 import time
-from collections import deque
 from dataclasses import dataclass
 from enum import StrEnum
+from typing import Any, Protocol
 
 import numpy as np
 
 from controllers.nmpc import Nmpc
 from controllers.pid import Pid
-from controllers.types import VehicleState
+from controllers.types import ControlResult, Scene, VehicleState
 
 from .geometry import closest_approach
-from .metrics import summarize
-from .perception import build_scene, measured_positions
-from .plants.base import EnvelopeExit, PlantState
+from .perception import GeometricPerception, Perceived, World
+from .plants.base import EnvelopeExit, Plant, PlantState
 from .scenario import Scenario
-from .sensors.camera import CameraSensor, camera_point
-from .tracker import update_tracks
+from .sensors.camera import camera_point
+from .trace_schema import columns
+from .verdict.explain import explain
+from .verdict.margins import Truth, robustness
+from .verdict.summary import RunSummary, summarize
 
 CONTROLLERS = ("nmpc", "pid")
 PLANTS = ("pointmass", "jsbsim")
@@ -39,6 +45,18 @@ class Outcome(StrEnum):
     ERROR = "error"
 
 
+class Perception(Protocol):
+    def reset(self) -> None: ...
+
+    def perceive(self, state: PlantState, world: World) -> Perceived: ...
+
+
+class Controller(Protocol):
+    def initial_memory(self) -> Any: ...
+
+    def solve(self, vehicle: VehicleState, scene: Scene, memory: Any) -> ControlResult: ...
+
+
 @dataclass(frozen=True)
 class RunResult:
     scenario: Scenario
@@ -47,11 +65,12 @@ class RunResult:
     outcome: Outcome
     reason: str
     trace: dict[str, np.ndarray]
-    summary: dict
+    summary: RunSummary
     final_state: PlantState
+    truth: Truth
 
 
-def make_controller(scenario: Scenario, name: str):
+def make_controller(scenario: Scenario, name: str) -> Controller:
     focal = scenario.camera.focal_px * scenario.camera.focal_error_scale  # what the controller believes
     if name == "nmpc":
         return Nmpc(scenario.nmpc, scenario.uav.airspeed_mps, focal)
@@ -60,7 +79,7 @@ def make_controller(scenario: Scenario, name: str):
     raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
 
 
-def make_plant(scenario: Scenario, name: str):
+def make_plant(scenario: Scenario, name: str) -> Plant:
     if name == "pointmass":
         from .plants.pointmass import PointMassPlant
 
@@ -70,26 +89,6 @@ def make_plant(scenario: Scenario, name: str):
 
         return JsbsimPlant(scenario)
     raise ValueError(f"unknown plant {name!r}; expected one of {', '.join(PLANTS)}")
-
-
-class FrameDelivery:
-    """Camera latency and frame drops between the sensors and the controller: the scene
-    delivered is ``delay`` ticks old; a dropped frame delivers the previous one again."""
-
-    def __init__(self, delay_ticks: int, drop_rate: float):
-        self.delay, self.drop_rate = delay_ticks, drop_rate
-        self._queue: deque = deque()
-        self._last = None
-
-    def deliver(self, scene, rng):
-        self._queue.append(scene)
-        if len(self._queue) > self.delay + 1:
-            self._queue.popleft()
-        fresh = self._queue[0]
-        if self._last is not None and self.drop_rate > 0.0 and rng.random() < self.drop_rate:
-            return self._last
-        self._last = fresh
-        return fresh
 
 
 def vehicle_estimate(state: PlantState) -> VehicleState:
@@ -113,131 +112,170 @@ def _los_deg(p_cam) -> tuple[float, float]:
     return math.degrees(math.atan2(p_cam[0], p_cam[2])), math.degrees(math.atan2(p_cam[1], p_cam[2]))
 
 
+def _off_axis_deg(p_cam) -> float:
+    return math.degrees(math.atan2(math.hypot(p_cam[0], p_cam[1]), p_cam[2]))
+
+
+def _wrap_deg(a: float) -> float:
+    return (a + 180.0) % 360.0 - 180.0
+
+
+def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: World) -> dict:
+    p_dest = camera_point(state.camera_axes_ned, state.position_ned_m, world.destination_ned_m)
+    lat, lon = _los_deg(p_dest)
+    tracked = {o.name for o in perceived.scene.obstacles}
+    row = {
+        "t_s": state.time_s,
+        "x_m": state.position_ned_m[0],
+        "y_m": state.position_ned_m[1],
+        "z_m": state.position_ned_m[2],
+        "airspeed_mps": state.airspeed_mps,
+        "gamma_deg": math.degrees(state.gamma_rad),
+        "psi_deg": math.degrees(state.psi_rad),
+        "heading_deg": math.degrees(state.heading_rad),
+        "crab_deg": _wrap_deg(math.degrees(state.heading_rad - state.psi_rad)),
+        "phi_deg": math.degrees(state.phi_rad),
+        "theta_deg": math.degrees(state.theta_rad),
+        "u_gamma_cmd": result.u[0],
+        "u_psi_cmd": result.u[1],
+        "u_gamma_req": result.u_requested[0],
+        "u_psi_req": result.u_requested[1],
+        "clipped": int(result.clipped),
+        "dest_lat_deg": lat,
+        "dest_lon_deg": lon,
+        "dest_range_m": math.dist(world.destination_ned_m, state.position_ned_m),
+        "dest_visible": int(perceived.destination_detected),
+        "obstacles_seen": len(perceived.scene.obstacles),
+        "solve_ms": result.solve_time_s * 1e3,
+        "iterations": result.iterations,
+        "status": result.status,
+        "cost": result.cost,
+        "threat": result.threat,
+    }
+    for name, pos in world.obstacles_ned_m.items():
+        row[f"sep_{name}_m"] = math.dist(pos, state.position_ned_m)
+        row[f"obs_{name}_x_m"], row[f"obs_{name}_y_m"], row[f"obs_{name}_z_m"] = pos
+        row[f"obs_{name}_offaxis_deg"] = _off_axis_deg(
+            camera_point(state.camera_axes_ned, state.position_ned_m, pos)
+        )
+        row[f"obs_{name}_tracked"] = int(name in tracked)
+    row.update(state.extras)
+    return row
+
+
 def run(
     scenario: Scenario,
-    plant_name: str = "pointmass",
-    controller_name: str = "nmpc",
+    plant: str | Plant = "pointmass",
+    controller: str | Controller = "nmpc",
     on_tick=None,
     deadline_s: float | None = None,
+    perception: Perception | None = None,
 ) -> RunResult:
-    """Fly one scenario. ``on_tick(state, result, row, scene)`` is called every control step
-    (telemetry, pacing); it observes, it cannot change the run. ``deadline_s`` is a wall-clock
-    limit, checked every step: past it the run ends with outcome ``error``."""
-    controller = make_controller(scenario, controller_name)
-    plant = make_plant(scenario, plant_name)
-    camera = CameraSensor.from_scenario(scenario)
-    rng = np.random.default_rng(scenario.seed)
+    """Fly one scenario. ``plant`` and ``controller`` are names (PLANTS, CONTROLLERS) or
+    objects; ``perception`` defaults to the geometric camera. ``on_tick(state, result, row,
+    scene)`` is called every control step (telemetry, pacing); it observes, it cannot change
+    the run. ``deadline_s`` is a wall-clock limit, checked every step: past it the run ends
+    with outcome ``error``."""
+    plant_name = plant if isinstance(plant, str) else getattr(plant, "name", type(plant).__name__)
+    controller_name = controller if isinstance(controller, str) else type(controller).__name__.lower()
+    controller = make_controller(scenario, controller) if isinstance(controller, str) else controller
+    plant = make_plant(scenario, plant) if isinstance(plant, str) else plant
+    perception = perception or GeometricPerception(scenario)
+    perception.reset()
     dt = scenario.control_dt_s
     dest_pos = np.asarray(scenario.destination.position_m, float)
     n_steps = int(round(scenario.duration_s / dt))
 
     rows: list[dict] = []
-    min_sep = {o.name: math.inf for o in scenario.obstacles}
-    memory, tracks, warmed = controller.initial_memory(), {}, False
-    frames = FrameDelivery(round(scenario.camera.latency_s / dt), scenario.camera.drop_rate)
+    memory, warmed = controller.initial_memory(), False
     outcome, reason = Outcome.TIMEOUT, f"destination not reached within {scenario.duration_s:g} s"
     wall_start = time.perf_counter()
     state = plant.reset()
-    for _ in range(n_steps):
-        t = state.time_s
-        obstacles_now = {o.name: obstacle_position(o, t) for o in scenario.obstacles}
-        dest_det = camera.observe("destination", state.camera_axes_ned, state.position_ned_m, dest_pos, rng)
-        detections = {}
-        for name, pos in obstacles_now.items():
-            det = camera.observe(name, state.camera_axes_ned, state.position_ned_m, pos, rng)
-            if det is not None:
-                detections[name] = det
-        tracks = update_tracks(tracks, t, measured_positions(state, camera, detections), scenario.tracker)
-        scene = frames.deliver(build_scene(state, camera, dest_pos, dest_det, detections, tracks), rng)
-        vehicle = vehicle_estimate(state)
-        if memory is None and not warmed:  # load the compiled solver (both paths) outside the timed calls
-            controller.solve(vehicle, scene, controller.solve(vehicle, scene, memory).memory)
-            warmed = True
-        result = controller.solve(vehicle, scene, memory)
-        memory = result.memory
+    schema = columns([o.name for o in scenario.obstacles], state.extras)
+    times, uav, obstacles = [], [], {o.name: [] for o in scenario.obstacles}
+    try:
+        for _ in range(n_steps):
+            world = World(
+                state.time_s, dest_pos, {o.name: obstacle_position(o, state.time_s) for o in scenario.obstacles}
+            )
+            times.append(state.time_s)
+            uav.append(state.position_ned_m)
+            for name, pos in world.obstacles_ned_m.items():
+                obstacles[name].append(pos)
+            perceived = perception.perceive(state, world)
+            vehicle = vehicle_estimate(state)
+            if memory is None and not warmed:  # load the compiled solver (both paths) outside the timed calls
+                controller.solve(vehicle, perceived.scene, controller.solve(vehicle, perceived.scene, memory).memory)
+                warmed = True
+            result = controller.solve(vehicle, perceived.scene, memory)
+            memory = result.memory
+            row = _row(state, result, perceived, world)
+            if len(row) != len(schema):
+                raise RuntimeError(f"trace row columns {sorted(set(row) ^ set(schema))} outside the schema")
+            rows.append(row)
+            if on_tick is not None:
+                on_tick(state, result, row, perceived.scene)
 
-        p_dest = camera_point(state.camera_axes_ned, state.position_ned_m, dest_pos)
-        lat, lon = _los_deg(p_dest)
-        row = {
-            "t_s": t,
-            "x_m": state.position_ned_m[0],
-            "y_m": state.position_ned_m[1],
-            "z_m": state.position_ned_m[2],
-            "airspeed_mps": state.airspeed_mps,
-            "gamma_deg": math.degrees(state.gamma_rad),
-            "psi_deg": math.degrees(state.psi_rad),
-            "phi_deg": math.degrees(state.phi_rad),
-            "theta_deg": math.degrees(state.theta_rad),
-            "u_gamma_cmd": result.u[0],
-            "u_psi_cmd": result.u[1],
-            "u_gamma_req": result.u_requested[0],
-            "u_psi_req": result.u_requested[1],
-            "clipped": int(result.clipped),
-            "dest_lat_deg": lat,
-            "dest_lon_deg": lon,
-            "dest_range_m": math.dist(dest_pos, state.position_ned_m),
-            "dest_visible": int(dest_det is not None),
-            "obstacles_seen": len(scene.obstacles),
-            "solve_ms": result.solve_time_s * 1e3,
-            "iterations": result.iterations,
-            "status": result.status,
-            "cost": result.cost,
-            "threat": result.threat,
-        }
-        for name, pos in obstacles_now.items():
-            row[f"sep_{name}_m"] = math.dist(pos, state.position_ned_m)
-            row[f"obs_{name}_x_m"], row[f"obs_{name}_y_m"], row[f"obs_{name}_z_m"] = pos
-        row.update(state.extras)
-        rows.append(row)
-        if on_tick is not None:
-            on_tick(state, result, row, scene)
-
-        if deadline_s is not None and time.perf_counter() - wall_start > deadline_s:
-            outcome, reason = (
-                Outcome.ERROR,
-                f"cut off after the per-run timeout of {deadline_s:g} s (wall clock)",
+            if deadline_s is not None and time.perf_counter() - wall_start > deadline_s:
+                outcome, reason = (
+                    Outcome.ERROR,
+                    f"cut off after the per-run timeout of {deadline_s:g} s (wall clock)",
+                )
+                break
+            previous = state
+            try:
+                state = plant.step(result.u, dt)
+            except EnvelopeExit as exc:
+                outcome, reason = Outcome.DIVERGED, f"left the flight envelope: {exc}"
+                break
+            if not state.finite:
+                outcome, reason = (
+                    Outcome.DIVERGED,
+                    f"the plant state became non-finite at t = {state.time_s:.2f} s",
+                )
+                break
+            hit = next(
+                (
+                    o
+                    for o in scenario.obstacles
+                    if closest_approach(
+                        previous.position_ned_m,
+                        state.position_ned_m,
+                        world.obstacles_ned_m[o.name],  # where it was at the previous tick
+                        obstacle_position(o, state.time_s),
+                    )
+                    < o.radius_m
+                ),
+                None,
             )
-            break
-        previous = state
-        try:
-            state = plant.step(result.u, dt)
-        except EnvelopeExit as exc:
-            outcome, reason = Outcome.DIVERGED, f"left the flight envelope: {exc}"
-            break
-        if not state.finite:
-            outcome, reason = (
-                Outcome.DIVERGED,
-                f"the plant state became non-finite at t = {state.time_s:.2f} s",
-            )
-            break
-        hit = None
-        for o in scenario.obstacles:
-            sep = closest_approach(
-                previous.position_ned_m,
-                state.position_ned_m,
-                obstacles_now[o.name],  # where it was at the previous tick
-                obstacle_position(o, state.time_s),
-            )
-            min_sep[o.name] = min(min_sep[o.name], sep)
-            if sep < o.radius_m and hit is None:
-                hit = o
-        if hit is not None:
-            outcome = Outcome.COLLISION
-            reason = f"hit obstacle '{hit.name}' (radius {hit.radius_m:g} m) at t = {state.time_s:.2f} s"
-            break
-        arrival = closest_approach(previous.position_ned_m, state.position_ned_m, dest_pos, dest_pos)
-        if arrival < scenario.destination.arrival_radius_m:
-            outcome, reason = (
-                Outcome.REACHED,
-                f"within {arrival:.1f} m of the destination at t = {state.time_s:.2f} s",
-            )
-            break
-    wall_time = time.perf_counter() - wall_start
-    if hasattr(plant, "close"):
+            if hit is not None:
+                outcome = Outcome.COLLISION
+                reason = f"hit obstacle '{hit.name}' (radius {hit.radius_m:g} m) at t = {state.time_s:.2f} s"
+                break
+            arrival = closest_approach(previous.position_ned_m, state.position_ned_m, dest_pos, dest_pos)
+            if arrival <= scenario.destination.arrival_radius_m:
+                outcome, reason = (
+                    Outcome.REACHED,
+                    f"within {arrival:.1f} m of the destination at t = {state.time_s:.2f} s",
+                )
+                break
+    finally:
         plant.close()
+    wall_time = time.perf_counter() - wall_start
 
-    trace = {key: np.array([r[key] for r in rows]) for key in rows[0]} if rows else {}
+    if state.finite:  # the final state closes the last interval (a non-finite one judges nothing)
+        times.append(state.time_s)
+        uav.append(state.position_ned_m)
+        for o in scenario.obstacles:
+            obstacles[o.name].append(obstacle_position(o, state.time_s))
+    truth = Truth(np.array(times), np.array(uav), {k: np.array(v) for k, v in obstacles.items()})
+    trace = {key: np.array([r[key] for r in rows]) for key in schema} if rows else {}
+    if not rows:
+        raise ValueError(f"duration_s = {scenario.duration_s:g} s holds no control step of {dt:g} s")
+    margins = robustness(truth, trace, scenario, outcome is Outcome.REACHED)
     summary = summarize(
-        scenario, plant_name, controller_name, outcome.value, reason, trace, state, min_sep, wall_time
+        scenario, plant_name, controller_name, outcome.value, reason, trace, truth, margins, wall_time
     )
-    return RunResult(scenario, plant_name, controller_name, outcome, reason, trace, summary, state)
+    if not summary.passed:
+        summary = summary.model_copy(update={"explanation": explain(summary, trace, truth, scenario)})
+    return RunResult(scenario, plant_name, controller_name, outcome, reason, trace, summary, state, truth)

@@ -6,7 +6,6 @@ from __future__ import annotations
 import csv
 import gzip
 import io
-import json
 import os
 import tempfile
 from pathlib import Path
@@ -49,7 +48,7 @@ def write_run(result, out_dir: Path) -> None:
     out_dir = Path(out_dir)
     write_atomic(out_dir / "scenario.json", result.scenario.model_dump_json(indent=2) + "\n")
     write_atomic(out_dir / "trace.csv", trace_csv(result.trace))
-    write_atomic(out_dir / "summary.json", json.dumps(result.summary, indent=2) + "\n")
+    result.summary.write(out_dir / "summary.json")
 
 
 def read_trace(path: Path) -> dict[str, np.ndarray]:

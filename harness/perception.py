@@ -1,17 +1,28 @@
-"""Measurements -> the controller's Scene. The destination is a mission waypoint:
-its image point is measured when in view (else predicted from the waypoint),
-its depth comes from the waypoint and the navigation solution. Obstacles come
-only from tracks, so an unseen obstacle does not exist for the controllers."""
+"""Perception: the truth of one tick -> measurements -> tracks -> the controller's Scene.
+
+    World (truth at t) -> camera + range sensor -> tracker -> build_scene
+                       -> frame delivery (latency, drops) -> Perceived
+
+The destination is a mission waypoint: its image point is measured when in view
+(else predicted from the waypoint), its depth comes from the waypoint and the
+navigation solution. Obstacles come only from tracks, so an unseen obstacle does
+not exist for the controllers. ``GeometricPerception`` is the pinhole pipeline;
+any object with ``reset()`` and ``perceive(state, world)`` plugs into the loop.
+"""
 
 from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
 
 import numpy as np
 
 from controllers.types import ImageObject, Scene
 
 from .plants.base import PlantState
+from .random_streams import stream
 from .sensors.camera import CameraSensor, Detection, camera_point
-from .tracker import Track
+from .tracker import Track, update_tracks
 
 _MIN_DEPTH_M = 1.0  # an object behind the camera is pinned here (LOS near +-90 deg)
 
@@ -71,3 +82,72 @@ def measured_positions(
         for name, det in detections.items()
         if det.range_m is not None
     }
+
+
+@dataclass(frozen=True)
+class World:
+    """The truth at one tick, for the sensors only (NED, metres)."""
+
+    time_s: float
+    destination_ned_m: np.ndarray
+    obstacles_ned_m: dict[str, tuple[float, float, float]]
+
+
+@dataclass(frozen=True)
+class Perceived:
+    """What perception hands the controller this tick, and what it detected in this frame."""
+
+    scene: Scene
+    destination_detected: bool
+
+
+class FrameDelivery:
+    """Camera latency and frame drops between the sensors and the controller: the scene
+    delivered is ``delay`` ticks old; a dropped frame delivers the previous one again."""
+
+    def __init__(self, delay_ticks: int, drop_rate: float, rng: np.random.Generator):
+        self.delay, self.drop_rate, self.rng = delay_ticks, drop_rate, rng
+        self._queue: deque = deque()
+        self._last = None
+
+    def deliver(self, scene):
+        self._queue.append(scene)
+        if len(self._queue) > self.delay + 1:
+            self._queue.popleft()
+        fresh = self._queue[0]
+        if self._last is not None and self.drop_rate > 0.0 and self.rng.random() < self.drop_rate:
+            return self._last
+        self._last = fresh
+        return fresh
+
+
+class GeometricPerception:
+    """Pinhole projection of each object's centre (eq. 2), range sensor, CV tracker.
+    Its memory (tracks, queued frames) is reset by ``reset`` and visible as attributes."""
+
+    def __init__(self, scenario):
+        self.scenario = scenario
+        self.camera = CameraSensor.from_scenario(scenario)
+        self.reset()
+
+    def reset(self) -> None:
+        sc, seed = self.scenario, self.scenario.seed
+        self.pixel_rng, self.range_rng = stream(seed, "pixel_noise"), stream(seed, "range_noise")
+        self.frames = FrameDelivery(
+            round(sc.camera.latency_s / sc.control_dt_s), sc.camera.drop_rate, stream(seed, "frame_drops")
+        )
+        self.tracks: dict[str, Track] = {}
+
+    def perceive(self, state: PlantState, world: World) -> Perceived:
+        cam, axes, pos = self.camera, state.camera_axes_ned, state.position_ned_m
+        dest_det = cam.observe("destination", axes, pos, world.destination_ned_m, self.pixel_rng, self.range_rng)
+        detections = {}
+        for name, p in world.obstacles_ned_m.items():
+            det = cam.observe(name, axes, pos, p, self.pixel_rng, self.range_rng)
+            if det is not None:
+                detections[name] = det
+        self.tracks = update_tracks(
+            self.tracks, world.time_s, measured_positions(state, cam, detections), self.scenario.tracker
+        )
+        scene = build_scene(state, cam, world.destination_ned_m, dest_det, detections, self.tracks)
+        return Perceived(self.frames.deliver(scene), dest_det is not None)

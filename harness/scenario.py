@@ -16,9 +16,9 @@ from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from controllers.config_types import Vec3
+from controllers.config_types import POSITION_LIMIT_M, Position3, Vec3, Velocity3
 from controllers.nmpc import NmpcConfig
 from controllers.pid import PidConfig
 
@@ -30,37 +30,48 @@ class ScenarioError(ValueError):
 
     def __init__(self, source: str, key: str | None, message: str):
         self.source, self.key, self.message = source, key, message
-        where = f"{source}: key '{key}'" if key else source
+        where = f"{source}: key '{_clip(key)}'" if key else source
         super().__init__(f"{where}: {message}")
 
 
+def _clip(text: str, limit: int = 200) -> str:
+    """Echoed input, cut: a message names what was wrong, it does not repeat 50 MB of it."""
+    text = str(text)
+    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+
+
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 class Home(_Section):
-    lat_deg: float = Field(37.4599, ge=-90.0, le=90.0)
+    lat_deg: float = Field(
+        37.4599,
+        ge=-85.0,
+        le=85.0,
+        description="away from the poles, where the local tangent plane's east axis degenerates",
+    )
     lon_deg: float = Field(126.9519, ge=-180.0, le=180.0)
-    alt_msl_m: float = 300.0
+    alt_msl_m: float = Field(300.0, ge=-POSITION_LIMIT_M, le=POSITION_LIMIT_M)
 
 
 class Uav(_Section):
-    position_m: Vec3 = (-600.0, -40.0, 70.0)
+    position_m: Position3 = (-600.0, -40.0, 70.0)
     airspeed_mps: float = Field(5.0, gt=0.0)
     heading_deg: float = Field(0.0, ge=-360.0, le=360.0)
     flight_path_deg: float = Field(0.0, gt=-90.0, lt=90.0)
 
 
 class Destination(_Section):
-    position_m: Vec3 = (0.0, 0.0, 100.0)
+    position_m: Position3 = (0.0, 0.0, 100.0)
     arrival_radius_m: float = Field(10.0, gt=0.0)
     terminal_range_m: float = Field(50.0, ge=0.0)
 
 
 class Obstacle(_Section):
     name: str
-    position_m: Vec3
-    velocity_mps: Vec3 = (0.0, 0.0, 0.0)
+    position_m: Position3
+    velocity_mps: Velocity3 = (0.0, 0.0, 0.0)
     radius_m: float = Field(5.0, gt=0.0)
 
     @field_validator("name")
@@ -144,12 +155,23 @@ class Jsbsim(_Section):
 
 
 class Requirements(_Section):
-    visibility_deg: float = Field(15.0, gt=0.0, lt=90.0)
+    """The mission's bounds, judged on every run whatever the controller's own limits are."""
+
+    visibility_deg: float = Field(15.0, gt=0.0, lt=90.0, description="valid area of the LOS, +-")
+    u_gamma_min_mps2: float = Field(9.61, description="Table II's box on u_gamma")
+    u_gamma_max_mps2: float = Field(10.1, description="Table II's box on u_gamma")
+    u_psi_max_mps2: float = Field(0.2, gt=0.0, description="Table II's box on |u_psi|")
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        if self.u_gamma_min_mps2 >= self.u_gamma_max_mps2:
+            raise ValueError("expected u_gamma_min_mps2 below u_gamma_max_mps2")
+        return self
 
 
 class Scenario(_Section):
-    name: str = "paper"
-    duration_s: float = Field(200.0, gt=0.0, le=36000.0)
+    name: str = Field("paper", description="also the default output folder's name")
+    duration_s: float = Field(200.0, gt=0.0, le=36000.0, description="at least one control step")
     seed: int = Field(0, ge=0)
     home: Home = Home()
     uav: Uav = Uav()
@@ -175,6 +197,24 @@ class Scenario(_Section):
             raise ValueError(f"obstacle names must be unique, got {names}")
         return obstacles
 
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, name: str) -> str:
+        if not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}", name):
+            raise ValueError(
+                "expected at most 64 letters, digits, '_', '-' or '.', not starting with '.'"
+            )
+        return name
+
+    @model_validator(mode="after")
+    def _one_step(self):
+        if self.duration_s < self.control_dt_s:
+            raise ValueError(
+                f"expected duration_s of at least one control step ({self.control_dt_s:g} s "
+                f"at camera.rate_hz {self.camera.rate_hz:g}); got {self.duration_s:g}"
+            )
+        return self
+
     @property
     def control_dt_s(self) -> float:
         return 1.0 / self.camera.rate_hz
@@ -189,8 +229,8 @@ def _describe(err: dict) -> str:
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         return "unknown key"
-    if "input" in err and err["type"] not in ("missing",):
-        return f"{msg}; got {err['input']!r}"
+    if "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
+        return f"{_clip(msg)}; got {_clip(repr(err['input']))}"
     return msg
 
 
@@ -215,6 +255,8 @@ def _apply_override(data: dict, assignment: str) -> None:
         raise ScenarioError("--set", assignment, "expected KEY=VALUE")
     key, text = assignment.split("=", 1)
     parts = key.strip().split(".")
+    if not all(parts):
+        raise ScenarioError("--set", None, f"expected KEY=VALUE with a dotted key, got {_clip(assignment)!r}")
     node: Any = data
     for depth, part in enumerate(parts):
         last = depth == len(parts) - 1
@@ -225,7 +267,10 @@ def _apply_override(data: dict, assignment: str) -> None:
         elif not isinstance(node, dict):
             raise ScenarioError("--set", key, "expected a section or list before the last dot")
         if last:
-            node[part] = _parse_value(text.strip())
+            try:
+                node[part] = _parse_value(text.strip())
+            except RecursionError:
+                raise ScenarioError("--set", key, "malformed value: nested too deeply") from None
         else:
             if isinstance(node, dict) and part not in node:
                 raise ScenarioError("--set", key, f"unknown key '{part}'")
@@ -258,6 +303,8 @@ def load_scenario(spec: str, overrides: tuple[str, ...] = (), seed: int | None =
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, None, f"malformed TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(source, None, "malformed TOML: nested too deeply") from None
     scenario = _validate(data, source)
     if not overrides and seed is None:
         return scenario

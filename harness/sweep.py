@@ -8,30 +8,61 @@ whose ids and seeds follow from the campaign alone.
     [grid]    "wind.speed_mps" = [0.0, 1.0, 2.0]
     [random]  "aircraft.mass_scale" = {dist = "uniform", low = 0.8, high = 1.2}
 
-Distributions: uniform (low, high), normal (mean, std), loguniform (low, high,
-both > 0), choice (values). A sample's draws and seed depend on the grid point
-and the sample index, not on the plant or controller: NMPC and PID fly the
-same draws.
+Distributions: uniform (low, high), normal (mean, std, and optional low, high:
+a truncated normal, drawn by rejection from the same generator), loguniform
+(low, high, both > 0), choice (values). Numbers must be finite and low <= high.
+Before anything runs, every distribution's support is checked against the
+scenario key's bounds (the ge/gt/le/lt of its field: a normal on a bounded key
+needs low and high), both ends of it and every grid and choice value go
+through the scenario's validation, and a key that takes integers is only
+gridded or chosen. A sample's draws and seed depend on the grid point and the
+sample index, not on the plant or controller: NMPC and PID fly the same draws.
+
+A grid or random key ``seed`` sets the runs' seed (the scenario's seed, the
+csv's seed column and the repeat command's ``--seed``); without it each
+sample's seed derives from the campaign's seed.
+
+Runs are expanded lazily (``expand`` is a generator, ``Sweep.run_count``
+arithmetic), so memory does not grow with their number; ``load_sweep`` refuses
+more than ``max_runs`` (``harness batch``: MAX_RUNS unless ``--yes``).
 """
 
 from __future__ import annotations
 
 import itertools
 import json
+import math
+import shlex
 import tomllib
+from collections.abc import Container, Iterator
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .scenario import ScenarioError, load_scenario, resolve_path
+from .scenario import Scenario, ScenarioError, load_scenario, resolve_path
+
+MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
 
 
 class _Dist(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _ordered(self):
+        low, high = getattr(self, "low", None), getattr(self, "high", None)
+        if low is not None and high is not None and low > high:
+            raise ValueError(f"expected low <= high, got low = {low:g}, high = {high:g}")
+        return self
+
+    @property
+    def support(self) -> tuple[float, float]:
+        """The closed interval the draws fall in."""
+        low, high = getattr(self, "low", None), getattr(self, "high", None)
+        return (-math.inf if low is None else low, math.inf if high is None else high)
 
 
 class Uniform(_Dist):
@@ -44,6 +75,21 @@ class Normal(_Dist):
     dist: Literal["normal"]
     mean: float
     std: float = Field(ge=0.0)
+    low: float | None = None  # truncated at low and high when given
+    high: float | None = None
+
+    @model_validator(mode="after")
+    def _mass(self):
+        lo, hi = self.support
+        scale = self.std * math.sqrt(2)
+        kept = (
+            0.5 * (math.erf((hi - self.mean) / scale) - math.erf((lo - self.mean) / scale))
+            if self.std
+            else float(lo <= self.mean <= hi)
+        )
+        if kept < 0.01:
+            raise ValueError(f"low and high keep {100 * kept:.2g} % of the normal; widen them or use uniform")
+        return self
 
 
 class LogUniform(_Dist):
@@ -82,10 +128,13 @@ class Sweep(BaseModel):
                 raise ValueError(f"grid key '{key}' has no values")
         return grid
 
+    def grid_points(self) -> Iterator[dict[str, Any]]:
+        return (dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values()))
+
     @property
-    def grid_points(self) -> list[dict[str, Any]]:
-        keys = list(self.grid)
-        return [dict(zip(keys, combo)) for combo in itertools.product(*(self.grid[k] for k in keys))]
+    def run_count(self) -> int:
+        points = math.prod(len(values) for values in self.grid.values())
+        return points * self.samples * len(self.plants) * len(self.controllers)
 
 
 def _seed(campaign_seed: int, point: int, sample: int, stream: int) -> np.random.SeedSequence:
@@ -93,6 +142,8 @@ def _seed(campaign_seed: int, point: int, sample: int, stream: int) -> np.random
 
 
 def draw(sweep: Sweep, point: int, sample: int) -> dict[str, Any]:
+    if not sweep.random:
+        return {}
     rng = np.random.default_rng(_seed(sweep.seed, point, sample, 1))
     out = {}
     for key in sorted(sweep.random):
@@ -100,7 +151,11 @@ def draw(sweep: Sweep, point: int, sample: int) -> dict[str, Any]:
         if isinstance(d, Uniform):
             out[key] = float(rng.uniform(d.low, d.high))
         elif isinstance(d, Normal):
-            out[key] = float(rng.normal(d.mean, d.std))
+            lo, hi = d.support
+            x = rng.normal(d.mean, d.std)
+            while not lo <= x <= hi:  # truncated: _mass keeps at least 1 % of the draws
+                x = rng.normal(d.mean, d.std)
+            out[key] = float(x)
         elif isinstance(d, LogUniform):
             out[key] = float(np.exp(rng.uniform(np.log(d.low), np.log(d.high))))
         else:
@@ -131,28 +186,37 @@ class RunSpec:
 
     @property
     def overrides(self) -> tuple[str, ...]:
-        return tuple(f"{k}={toml_value(v)}" for k, v in self.values.items())
+        """--set assignments of the values; a `seed` key goes as the run's seed instead."""
+        return tuple(f"{k}={toml_value(v)}" for k, v in self.values.items() if k != "seed")
 
     @property
     def command(self) -> str:
-        sets = " ".join(f"--set '{o}'" for o in self.overrides)
+        sets = "".join(f" --set {shlex.quote(o)}" for o in self.overrides)
         return (
-            f"harness run {self.scenario} --plant {self.plant} --controller {self.controller} "
-            f"--seed {self.seed} {sets}"
-        ).strip()
+            f"harness run {shlex.quote(self.scenario)} --plant {self.plant} --controller {self.controller} "
+            f"--seed {self.seed}{sets}"
+        )
 
 
-def expand(sweep: Sweep, scenario_spec: str) -> list[RunSpec]:
-    runs = []
-    for p, point in enumerate(sweep.grid_points):
+def expand(sweep: Sweep, scenario_spec: str, skip: Container[str] = ()) -> Iterator[RunSpec]:
+    """The sweep's runs, one at a time; ids in `skip` are left out (and their draws not made)."""
+    for p, point in enumerate(sweep.grid_points()):
         for s in range(sweep.samples):
-            seed = int(_seed(sweep.seed, p, s, 0).generate_state(1)[0] % 2**31)
+            runs = [
+                (f"p{p:03d}-s{s:04d}-{plant}-{controller}", plant, controller)
+                for plant in sweep.plants
+                for controller in sweep.controllers
+            ]
+            runs = [r for r in runs if r[0] not in skip]
+            if not runs:
+                continue
             values = {**point, **draw(sweep, p, s)}
-            for plant in sweep.plants:
-                for controller in sweep.controllers:
-                    run_id = f"p{p:03d}-s{s:04d}-{plant}-{controller}"
-                    runs.append(RunSpec(run_id, scenario_spec, plant, controller, seed, p, s, values))
-    return runs
+            if "seed" in values:
+                seed = int(values["seed"])
+            else:
+                seed = int(_seed(sweep.seed, p, s, 0).generate_state(1)[0] % 2**31)
+            for run_id, plant, controller in runs:
+                yield RunSpec(run_id, scenario_spec, plant, controller, seed, p, s, values)
 
 
 def builtin_sweeps() -> list[str]:
@@ -160,9 +224,9 @@ def builtin_sweeps() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def load_sweep(spec: str) -> tuple[Sweep, str, str]:
+def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:
     """(sweep, its source label, the scenario spec its runs load) from a built-in name or a path.
-    A scenario path is taken relative to the sweep file."""
+    A scenario path is taken relative to the sweep file; more runs than `max_runs` are refused."""
     if spec in builtin_sweeps():
         text = (resources.files("harness") / "sweeps" / f"{spec}.toml").read_text()
         source, base = f"built-in sweep '{spec}'", None
@@ -172,11 +236,19 @@ def load_sweep(spec: str) -> tuple[Sweep, str, str]:
             raise ScenarioError(
                 str(path), None, f"no such sweep file (built-ins: {', '.join(builtin_sweeps())})"
             )
-        source, text, base = str(path), path.read_text(), path.parent
+        source, base = str(path), path.parent
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise ScenarioError(source, None, "not a text file: expected TOML in UTF-8") from None
+        except OSError as exc:
+            raise ScenarioError(source, None, f"cannot read: {exc.strerror or exc}") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(source, None, f"malformed TOML: {exc}") from None
+    except RecursionError:
+        raise ScenarioError(source, None, "malformed TOML: nested too deeply") from None
     try:
         sweep = Sweep.model_validate(data)
     except ValidationError as exc:
@@ -184,6 +256,9 @@ def load_sweep(spec: str) -> tuple[Sweep, str, str]:
         key = ".".join(str(p) for p in err["loc"]) or None
         msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"].removeprefix("Value error, ")
         raise ScenarioError(source, key, msg) from None
+    if max_runs is not None and sweep.run_count > max_runs:
+        message = f"{sweep.run_count:,} runs, more than the limit of {max_runs:,}; pass --yes to run them"
+        raise ScenarioError(source, None, message)
     scenario_spec = sweep.scenario
     if base is not None and (base / scenario_spec).is_file():
         scenario_spec = str(base / scenario_spec)
@@ -196,12 +271,65 @@ def load_sweep(spec: str) -> tuple[Sweep, str, str]:
 
 
 def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
-    """Every grid value and a draw of every distribution must make a valid scenario."""
+    """Every grid value and choice, and every distribution's support, must make valid scenarios."""
     for key, values in sweep.grid.items():
         for value in values:
             _try(scenario_spec, {key: value}, source, f"grid.{key}")
-    for key in sweep.random:
-        _try(scenario_spec, {key: draw(sweep, 0, 0)[key]}, source, f"random.{key}")
+    for key, d in sweep.random.items():
+        label = f"random.{key}"
+        if isinstance(d, Choice):
+            for value in d.values:
+                _try(scenario_spec, {key: value}, source, label)
+            continue
+        _check_support(d, _field(key), source, label)
+        ends = [x for x in d.support if math.isfinite(x)] or [d.mean]
+        for x in ends:
+            _try(scenario_spec, {key: x}, source, label)
+
+
+def _field(key: str):
+    """The pydantic field of a dotted scenario key (list items by index), or None."""
+    model, info = Scenario, None
+    for part in key.split("."):
+        if part.isdigit() and get_args(model):
+            model, info = get_args(model)[0], None
+            continue
+        fields = getattr(model, "model_fields", None)
+        if not isinstance(fields, dict) or part not in fields:
+            return None
+        info = fields[part]
+        model = info.annotation
+    return info
+
+
+def _check_support(d: _Dist, info, source: str, label: str) -> None:
+    """A continuous distribution's draws must stay inside the key's ge/gt/le/lt bounds."""
+    if info is None:
+        return
+    if info.annotation in (int, bool):
+        message = f"the key takes {info.annotation.__name__} values, {d.dist} draws fractions: use choice"
+        raise ScenarioError(source, label, message)
+    lo, hi, lo_open, hi_open = -math.inf, math.inf, False, False
+    for m in info.metadata:
+        if getattr(m, "ge", None) is not None:
+            lo = m.ge
+        if getattr(m, "gt", None) is not None:
+            lo, lo_open = m.gt, True
+        if getattr(m, "le", None) is not None:
+            hi = m.le
+        if getattr(m, "lt", None) is not None:
+            hi, hi_open = m.lt, True
+    dlo, dhi = d.support
+    if dlo < lo or dhi > hi or (lo_open and dlo == lo) or (hi_open and dhi == hi):
+        allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        allowed = allowed.replace("[-inf", "(-inf").replace("inf]", "inf)")
+        if isinstance(d, Normal) and not (math.isfinite(dlo) and math.isfinite(dhi)):
+            raise ScenarioError(
+                source, label, f"a normal draws outside the key's range {allowed}: give it low and high"
+            )
+        raise ScenarioError(
+            source, label, f"{d.dist} draws from [{dlo:g}, {dhi:g}], outside the key's range {allowed}"
+        )
 
 
 def _try(scenario_spec, values, source, label):

@@ -2,12 +2,13 @@
 HTML renders in headless Chromium and the PDF converts with pdftoppm."""
 
 import csv
-import html
 import json
-import re
+import math
 import shutil
+import statistics
 import subprocess
 import sys
+from html.parser import HTMLParser
 
 import pytest
 
@@ -21,8 +22,82 @@ def harness(*args, timeout=600):
     )
 
 
-def cells(page: str) -> list[str]:
-    return [html.unescape(c) for c in re.findall(r"<td[^>]*>(.*?)</td>", page, flags=re.S)]
+class _Tables(HTMLParser):
+    """The tables of a report page: for each, the title of its section (the <h2> above it),
+    its header and its rows of cell texts (unescaped)."""
+
+    def __init__(self):
+        super().__init__(convert_charrefs=True)
+        self.tables: list[dict] = []
+        self.sections: dict[str, str] = {}  # section title -> its text, "<img>" for each figure
+        self._section, self._text, self._row, self._in_head = "", None, None, False
+
+    def handle_starttag(self, tag, attrs):
+        if tag in ("h2", "td", "th"):
+            self._text = []
+        elif tag == "table":
+            self.tables.append({"section": self._section, "header": [], "rows": []})
+        elif tag == "thead":
+            self._in_head = True
+        elif tag == "tr":
+            self._row = []
+        if self._section and tag == "img":
+            self.sections[self._section] += "<img>"
+
+    def handle_data(self, data):
+        if self._text is not None:
+            self._text.append(data)
+        if self._section:
+            self.sections[self._section] += data
+
+    def handle_endtag(self, tag):
+        if tag == "h2":
+            self._section = "".join(self._text).strip()
+            self.sections[self._section] = ""
+            self._text = None
+        elif tag in ("td", "th"):
+            self._row.append("".join(self._text))
+            self._text = None
+        elif tag == "thead":
+            self._in_head = False
+        elif tag == "tr":
+            table = self.tables[-1]
+            if self._in_head:
+                table["header"] = self._row
+            else:
+                table["rows"].append(self._row)
+
+
+def parse(page: str) -> _Tables:
+    parser = _Tables()
+    parser.feed(page)
+    parser.close()
+    return parser
+
+
+def table(parsed: _Tables, section: str, first_column: str) -> list[dict[str, str]]:
+    """The rows, as {header: cell}, of the table in ``section`` whose first column is
+    ``first_column`` (looked up by name, so that added columns do not break the tests)."""
+    found = [
+        t for t in parsed.tables if t["section"] == section and t["header"][:1] == [first_column]
+    ]
+    assert len(found) == 1, (section, first_column, [(t["section"], t["header"]) for t in parsed.tables])
+    return [dict(zip(found[0]["header"], row)) for row in found[0]["rows"]]
+
+
+def row_of(rows: list[dict[str, str]], column: str, starts_with: str) -> dict[str, str]:
+    hits = [r for r in rows if r[column].startswith(starts_with)]
+    assert len(hits) == 1, (starts_with, [r[column] for r in rows])
+    return hits[0]
+
+
+def wilson(k: int, n: int, z: float = 1.959964) -> tuple[float, float]:
+    """The textbook 95 % Wilson score interval, written out here so that the report's
+    interval column is checked against an independent computation."""
+    p = k / n
+    centre = (p + z * z / (2 * n)) / (1 + z * z / n)
+    half = z / (1 + z * z / n) * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n))
+    return max(0.0, centre - half), min(1.0, centre + half)
 
 
 @pytest.fixture(scope="module")
@@ -38,57 +113,117 @@ def compared_runs(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def campaign(tmp_path_factory):
-    """A small campaign with a failing run (a collision) and a run with no trace (a hang)."""
+    """A small campaign with a passing run (5 m/s), a failing run (a collision at 6 m/s) and
+    runs with no trace (the paper's gradient descent with no stopping tolerance hangs).
+
+    One sample per point: the point-mass plant has no noise, so more samples repeat the
+    same run. The per-run timeout is the hangs' cost; 12 s leaves the runs that finish
+    (about 5 s each alone) room on a loaded machine, where 6 s turned all of them into hangs
+    and left the report with nothing but zeros to check."""
     tmp = tmp_path_factory.mktemp("campaign")
     sweep = tmp / "sweep.toml"
     sweep.write_text(
         'name = "<script>alert(1)</script>"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
-        'samples = 2\ntimeout_s = 6\n[grid]\n"uav.airspeed_mps" = [5.0, 6.0]\n'
+        'samples = 1\ntimeout_s = 12\n[grid]\n"uav.airspeed_mps" = [5.0, 6.0]\n'
         '"nmpc.max_iterations" = [100, 100000000]\n"nmpc.gradient_tol" = [1e-300]\n'
         '"nmpc.solver" = ["gd"]\n'
     )
     proc = harness("batch", str(sweep), "--out", str(tmp / "out"), "--workers", "2")
     assert proc.returncode == 1, proc.stderr
+    with open(tmp / "out" / "summary.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    outcomes = sorted((r["uav.airspeed_mps"], r["nmpc.max_iterations"], r["outcome"]) for r in rows)
+    # the campaign the tests below rely on: one run of each kind
+    assert [o for *_, o in outcomes] == ["reached", "error", "collision", "error"], outcomes
     html_path, pdf_path = build_report(tmp / "out", tmp / "report")
     return tmp / "out", html_path, pdf_path
 
 
 def test_run_report_numbers_equal_the_summaries(compared_runs):
+    """Each cell of the requirements and key-numbers tables, in its controller's column,
+    holds the number of that controller's summary.json."""
     out, html_path, _ = compared_runs
-    page_cells = cells(html_path.read_text())
-    for controller in ("nmpc", "pid"):
-        s = json.loads((out / controller / "summary.json").read_text())
-        for value in (
-            s["min_separation_m"]["static"],
-            s["min_separation_m"]["moving"],
-            s["visibility"]["max_abs_lat_deg"],
-            s["control_effort"],
-            s["final_distance_m"],
-        ):
-            assert fmt(value) in page_cells, (controller, value)
-        assert page_cells.count("pass") >= sum(s["requirements"].values())
+    parsed = parse(html_path.read_text())
+    requirements = table(parsed, "Requirements", "requirement")
+    numbers = table(parsed, "Key numbers", "quantity")
+    summaries = {c: json.loads((out / c / "summary.json").read_text()) for c in ("nmpc", "pid")}
+    # the two laws fly differently: a swapped column would show
+    assert fmt(summaries["nmpc"]["control_effort"]) != fmt(summaries["pid"]["control_effort"])
+    for controller, s in summaries.items():
+        for name, ok in s["requirements"].items():
+            assert row_of(requirements, "requirement", name)[controller] == fmt(ok), (controller, name)
+        expected = {
+            "outcome": s["outcome"],
+            "simulated time": fmt(s["sim_time_s"]),
+            "final distance to the destination": fmt(s["final_distance_m"]),
+            "closest approach to 'static'": fmt(s["min_separation_m"]["static"]),
+            "closest approach to 'moving'": fmt(s["min_separation_m"]["moving"]),
+            "largest lateral LOS": fmt(s["visibility"]["max_abs_lat_deg"]),
+            "largest longitudinal LOS": fmt(s["visibility"]["max_abs_lon_deg"]),
+            "control effort": fmt(s["control_effort"]),
+            "largest |u_psi|": fmt(s["inputs"]["u_psi_max_abs"]),
+            "solver failures": fmt(s["solver"]["failures"]),
+        }
+        for label, value in expected.items():
+            assert row_of(numbers, "quantity", label)[controller] == value, (controller, label)
     assert html_path.read_text().count('src="data:image/png;base64,') >= 5  # figures embedded
     assert "http://" not in html_path.read_text() and "https://" not in html_path.read_text()
 
 
 def test_campaign_report_numbers_names_failures_and_escapes(campaign):
+    """The per-point, failed-run and worst-run tables hold what summary.csv says of the runs
+    they were built from (recomputed here from the csv rows, not read back from campaign.json)."""
     out, html_path, _ = campaign
     page = html_path.read_text()
     assert "<script>alert" not in page and "&lt;script&gt;alert(1)&lt;/script&gt;" in page
-    page_cells = cells(page)
+    parsed = parse(page)
     with open(out / "summary.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
+    requirement_names = [c.removeprefix("req_") for c in rows[0] if c.startswith("req_")]
     points = json.loads((out / "campaign.json").read_text())["points"]
+    per_point = table(parsed, "NMPC against PID, per grid point", "grid point")
+    assert len(per_point) == len(points)
     for p in points:
         members = [r for r in rows if int(r["point"]) == p["point"]]
-        rate = sum(r["passed"] == "True" for r in members) / len(members)
-        assert fmt(rate) in page_cells and rate == p["success_rate"]
+        label = ", ".join(f"{k}={fmt(v)}" for k, v in p["values"].items())
+        row = row_of(per_point, "grid point", label)
+        n, k = len(members), sum(r["passed"] == "True" for r in members)
+        seps = [float(r["min_separation_m"]) for r in members if r["min_separation_m"] != ""]
+        los = [float(r["max_abs_los_deg"]) for r in members if r["max_abs_los_deg"] != ""]
+        lo, hi = wilson(k, n)
+        assert (row["plant"], row["controller"]) == (members[0]["plant"], members[0]["controller"])
+        assert row["runs"] == str(n)
+        assert row["success rate"] == fmt(k / n), (label, row)
+        assert row["95 % interval"] == f"{fmt(lo)} - {fmt(hi)}", (label, row)
+        assert row["median closest approach [m]"] == (fmt(statistics.median(seps)) if seps else "-")
+        assert row["largest LOS [deg]"] == (fmt(max(los)) if los else "-")
+    assert {r["success rate"] for r in per_point} == {fmt(1.0), fmt(0.0)}  # not all zeros: a pass is there
+
     failed = [r for r in rows if r["passed"] != "True"]
-    assert failed
+    assert f"{len(failed)} of {len(rows)} runs failed a requirement." in page
+    listed = table(parsed, "Failed runs", "run")
+    assert sorted(r["run"] for r in listed) == sorted(r["run_id"] for r in failed)
     for r in failed:
-        assert r["run_id"] in page_cells
-    assert "No trace was recorded for this run." in page
-    assert "collision" in page or "hung" in page
+        row = row_of(listed, "run", r["run_id"])
+        assert row["outcome"] == r["outcome"]
+        assert set(row["failed"].split(", ")) == {k for k in requirement_names if r[f"req_{k}"] != "True"}
+
+    # the worst runs: every failed one before the one that passed, each with its own numbers;
+    # a figure where there is a trace, a sentence where the run hung
+    worst = [(title.split(": ", 1)[1], title) for title in parsed.sections if title.startswith("Worst run")]
+    by_id = {r["run_id"]: r for r in rows}
+    assert [by_id[run_id]["passed"] for run_id, _ in worst] == ["False"] * len(failed) + ["True"]
+    for run_id, title in worst:
+        r = by_id[run_id]
+        numbers = table(parsed, title, "quantity")
+        sep = row_of(numbers, "quantity", "closest approach")["value"]
+        assert sep == (fmt(float(r["min_separation_m"])) if r["min_separation_m"] else "")
+        assert row_of(numbers, "quantity", "seed")["value"] == r["seed"]
+        hung = r["outcome"] == "error"
+        assert ("No trace was recorded for this run." in parsed.sections[title]) == hung, title
+        assert ("<img>" in parsed.sections[title]) != hung, title
+    collision = next(r for r in rows if r["outcome"] == "collision")
+    assert float(collision["min_separation_m"]) < 5.0  # inside the moving obstacle's 5 m radius
 
 
 def test_html_renders_in_headless_chromium(compared_runs, tmp_path):

@@ -25,26 +25,26 @@ def test_field_of_view_from_image_size(camera):
     rng = np.random.default_rng(0)
     for bearing, seen in ((half_w - 0.1, True), (half_w + 0.1, False)):
         p = 100 * np.array([math.cos(math.radians(bearing)), math.sin(math.radians(bearing)), 0.0])
-        assert (camera.observe("o", LEVEL_NORTH, ORIGIN, p, rng) is not None) is seen
+        assert (camera.observe("o", LEVEL_NORTH, ORIGIN, p, rng, rng) is not None) is seen
     for elevation, seen in ((half_h - 0.1, True), (half_h + 0.1, False)):
         p = 100 * np.array([math.cos(math.radians(elevation)), 0.0, math.sin(math.radians(elevation))])
-        assert (camera.observe("o", LEVEL_NORTH, ORIGIN, p, rng) is not None) is seen
+        assert (camera.observe("o", LEVEL_NORTH, ORIGIN, p, rng, rng) is not None) is seen
 
 
 def test_nothing_behind_the_camera(camera):
     rng = np.random.default_rng(0)
     # behind: the pinhole formula alone would put this point at the image centre
-    assert camera.observe("o", LEVEL_NORTH, ORIGIN, np.array([-100.0, 0.0, 0.0]), rng) is None
-    assert camera.observe("o", LEVEL_NORTH, ORIGIN, np.array([0.0, 0.0, 0.0]), rng) is None
+    assert camera.observe("o", LEVEL_NORTH, ORIGIN, np.array([-100.0, 0.0, 0.0]), rng, rng) is None
+    assert camera.observe("o", LEVEL_NORTH, ORIGIN, np.array([0.0, 0.0, 0.0]), rng, rng) is None
 
 
 def test_image_point_and_range(camera):
     rng = np.random.default_rng(0)
-    det = camera.observe("o", LEVEL_NORTH, ORIGIN, np.array([100.0, 10.0, -5.0]), rng)
+    det = camera.observe("o", LEVEL_NORTH, ORIGIN, np.array([100.0, 10.0, -5.0]), rng, rng)
     assert det.u_px == pytest.approx(69.5) and det.v_px == pytest.approx(-34.75)
     assert det.range_m == pytest.approx(math.sqrt(100**2 + 10**2 + 5**2))
     np.testing.assert_allclose(camera.detection_to_camera(det), [10.0, -5.0, 100.0])
-    far = camera.observe("o", LEVEL_NORTH, ORIGIN, np.array([400.0, 0.0, 0.0]), rng)
+    far = camera.observe("o", LEVEL_NORTH, ORIGIN, np.array([400.0, 0.0, 0.0]), rng, rng)
     assert far is not None and far.range_m is None  # seen, beyond the range sensor
 
 

@@ -1,6 +1,7 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -18,11 +19,22 @@ class PlantState:
     phi_rad: float
     theta_rad: float
     camera_axes_ned: np.ndarray  # rows: camera right, down, forward in NED
+    heading_rad: float  # where the nose points; psi_rad is the course over ground
     extras: dict = field(default_factory=dict)  # plant-specific trace columns
 
     @property
     def finite(self) -> bool:
         return bool(np.all(np.isfinite(self.position_ned_m)) and np.isfinite(self.gamma_rad))
+
+
+class Plant(Protocol):
+    """The truth the loop flies: ``reset`` to the scenario's start, ``step`` by one control tick."""
+
+    def reset(self) -> PlantState: ...
+
+    def step(self, u, dt: float) -> PlantState: ...
+
+    def close(self) -> None: ...
 
 
 class EnvelopeExit(Exception):

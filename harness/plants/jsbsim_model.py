@@ -1,5 +1,5 @@
 """JSBSim adapter: loading an airframe (or a perturbed variant of it), trim,
-and the linear model. The only module that speaks feet, knots and slugs.
+and the linear model. With jsbsim_plant.py, the only code that speaks feet, knots and slugs.
 
 Why our own trim: JSBSim's ``do_simple_trim`` does not converge on a 0.5 kg
 airframe at 5 m/s (DESIGN.md). We solve for angle of attack, elevator and
@@ -28,6 +28,7 @@ from scipy.optimize import least_squares
 from ..geometry import body_to_ned
 
 FT = 0.3048  # m per ft
+SLUG = 14.5939029  # kg per slug
 AIRCRAFT_DIR = Path(os.environ.get("HARNESS_AIRCRAFT_DIR", Path(__file__).resolve().parents[2] / "aircraft"))
 
 

@@ -16,13 +16,17 @@ import math
 
 import numpy as np
 
+from controllers.design_model import GRAVITY_MPS2
+
 from ..autopilot import Autopilot, Measured
 from ..autopilot import Trim as AutopilotTrim
 from ..geometry import body_to_ned, camera_axes_from_frd, geodetic_to_ned, ned_to_geodetic
+from ..random_streams import stream_seed
 from ..scenario import Scenario
 from .base import EnvelopeExit, PlantState
 from .jsbsim_model import (
     FT,
+    SLUG,
     AirframeError,
     Perturbation,
     apply_properties,
@@ -34,7 +38,6 @@ from .jsbsim_model import (
 )
 
 _TURBULENCE_TYPE = {"none": 0, "milspec": 3, "tustin": 4}
-_G = 9.81
 
 
 def perturbation_of(scenario: Scenario) -> Perturbation:
@@ -106,11 +109,11 @@ class JsbsimPlant:
         # after run_ic(): JSBSim's Tustin filters turn to NaN when initialised with dt = 0
         fdm["atmosphere/turb-type"] = _TURBULENCE_TYPE[sc.wind.turbulence]
         if sc.wind.turbulence != "none":
-            fdm["simulation/randomseed"] = sc.seed
+            fdm["simulation/randomseed"] = stream_seed(sc.seed, "turbulence")
             fdm["atmosphere/turbulence/milspec/severity"] = sc.wind.turbulence_severity
             fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = max(sc.wind.speed_mps, 1.0) / FT
         self.fdm = fdm
-        self.mass_kg = fdm["inertia/mass-slugs"] * 14.5939029
+        self.mass_kg = fdm["inertia/mass-slugs"] * SLUG
         idle, full, slope = self._thrust_changes(folder, alt, self.mass_kg)
         self.autopilot = Autopilot(
             sc.autopilot,
@@ -233,7 +236,7 @@ class JsbsimPlant:
         n_psi = np.array([-math.sin(track), math.cos(track), 0.0])
         s = self._surfaces
         extras = {
-            "u_gamma_ach": float(accel_ned @ n_gamma + _G * math.cos(gamma)),
+            "u_gamma_ach": float(accel_ned @ n_gamma + GRAVITY_MPS2 * math.cos(gamma)),
             "u_psi_ach": float(accel_ned @ n_psi),
             "alpha_deg": math.degrees(f["aero/alpha-rad"]),
             "beta_deg": math.degrees(f["aero/beta-rad"]),
@@ -264,6 +267,7 @@ class JsbsimPlant:
             psi_rad=track,
             phi_rad=phi,
             theta_rad=theta,
+            heading_rad=psi,
             camera_axes_ned=camera,
             extras=extras,
         )

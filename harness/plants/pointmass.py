@@ -57,6 +57,10 @@ class PointMassPlant:
             psi_rad=float(psi),
             phi_rad=0.0,
             theta_rad=float(gam),
+            heading_rad=float(psi),
             # along the velocity (eq. 7), then the mount's misalignment
             camera_axes_ned=camera_axes_from_frd(body_to_ned(0.0, gam, psi), *self._mount_rad),
         )
+
+    def close(self) -> None:
+        pass

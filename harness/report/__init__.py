@@ -8,6 +8,10 @@ HTML file and a PDF with the same content.
 from pathlib import Path
 
 
+class ReportInputError(ValueError):
+    """A file in the report's source folder that cannot be read: names the file."""
+
+
 def build_report(source: Path, out_dir: Path) -> tuple[Path, Path]:
     """Report on a run folder, a folder of runs (nmpc/, pid/), or a campaign folder."""
     from .campaign import campaign_document, is_campaign

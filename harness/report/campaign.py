@@ -4,29 +4,24 @@ it stops, over what was swept."""
 from __future__ import annotations
 
 import csv
-import json
+import math
 from collections import defaultdict
 from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..batch import REQUIREMENT_KEYS, wilson_interval
+from ..batch import wilson_interval
 from ..figures import los, planes
 from ..scenario import load_scenario
 from ..sweep import toml_value
+from ..verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
 from .document import Document, Figure, Section, Table, fmt
-from .run import trace_of
+from . import ReportInputError
+from .run import read_json, trace_of
 
 WORST_RUNS = 5
 FAILED_ROWS = 100
-_LABEL = {
-    "reached": "reaching the destination",
-    "no_collision": "collision avoidance",
-    "visibility": "visibility",
-    "input_bounds": "the input bounds",
-    "solver": "the solver",
-}
 
 
 def is_campaign(folder: Path) -> bool:
@@ -41,11 +36,23 @@ def _value(text: str):
 
 
 def read_summary(folder: Path) -> list[dict]:
-    with open(folder / "summary.csv", newline="") as fh:
-        rows = list(csv.DictReader(fh))
+    """summary.csv's rows, or ReportInputError naming the file."""
+    path = folder / "summary.csv"
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            rows, header = list(reader), reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ReportInputError(f"{path}: expected a CSV table ({exc})") from None
+    missing = [k for k in ("run_id", "plant", "controller", "passed") if k not in header]
+    if missing:
+        raise ReportInputError(f"{path}: expected the column(s) {', '.join(missing)}")
+    ragged = next((i for i, r in enumerate(rows, 1) if None in r or None in r.values()), None)
+    if ragged is not None:
+        raise ReportInputError(f"{path}: row {ragged}: expected one field per column of the header")
     for r in rows:
         r["passed"] = r["passed"] == "True"
-        for k in REQUIREMENT_KEYS:
+        for k in REQUIREMENT_NAMES:
             r[f"req_{k}"] = r.get(f"req_{k}") == "True"
     return rows
 
@@ -70,7 +77,7 @@ def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
             f"{who}: {n_ok} of {len(mine)} runs meet every requirement "
             f"({100 * n_ok / len(mine):.0f} %, 95 % interval {100 * lo:.0f} to {100 * hi:.0f} %)."
         )
-        for req in REQUIREMENT_KEYS:
+        for req in REQUIREMENT_NAMES:
             failing = [r for r in mine if not r[f"req_{req}"]]
             if not failing:
                 continue
@@ -86,7 +93,7 @@ def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
                     for p, rate in sorted(bad_points.items())
                 )
                 sentences.append(
-                    f"{who}: {_LABEL[req]} fails only at {where}; it holds at the other "
+                    f"{who}: {LABELS[req]} fails only at {where}; it holds at the other "
                     f"{len(by_point) - len(bad_points)} grid points."
                 )
                 continue
@@ -113,13 +120,13 @@ def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
                         where = f"at {key} = " + ", ".join(fmt(v) for v in bad)
                     worst = min(bad, key=lambda v: rates[v])
                     sentences.append(
-                        f"{who}: {_LABEL[req]} fails {where}; it holds in "
+                        f"{who}: {LABELS[req]} fails {where}; it holds in "
                         f"{100 * rates[worst]:.0f} % of the runs at {key} = {fmt(worst)}."
                     )
                     located = True
             if not located:
                 sentences.append(
-                    f"{who}: {_LABEL[req]} fails in {len(failing)} of {len(mine)} runs, "
+                    f"{who}: {LABELS[req]} fails in {len(failing)} of {len(mine)} runs, "
                     "not tied to one swept value."
                 )
     return sentences
@@ -206,14 +213,59 @@ def distributions(rows) -> Figure:
     return Figure("distributions over the campaign", fig)
 
 
-def _badness(r) -> tuple:
-    sep = float(r["min_separation_m"]) if r["min_separation_m"] not in ("", None) else -1.0
-    return (r["passed"], sep)
+def _margin(r, key) -> float:
+    """A run's margin from summary.csv; a run without one (an error) counts as -inf."""
+    text = r.get(key, "")
+    return float(text) if text not in ("", None) else -math.inf
+
+
+def margin_figure(rows) -> Figure:
+    keys = [k for k in MARGIN_NAMES if any(r.get(k, "") != "" for r in rows)]
+    fig, axes = plt.subplots(1, len(keys), figsize=(2.3 * len(keys), 2.9), squeeze=False)
+    for ax, key in zip(axes[0], keys):
+        for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
+            values = [_margin(r, key) for r in rows if (r["plant"], r["controller"]) == (plant, controller)]
+            values = [v for v in values if math.isfinite(v)]
+            if values:
+                ax.hist(values, bins=20, alpha=0.5, label=f"{controller.upper()} ({plant})")
+        ax.axvline(0.0, color="k", lw=1)
+        ax.set_xlabel(key, fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes[0][0].set_ylabel("runs")
+    axes[0][0].legend(fontsize=6)
+    fig.tight_layout()
+    return Figure("robustness margins over the campaign: left of the black line a requirement fails", fig)
+
+
+def margin_tables(rows) -> list:
+    """The smallest margins per plant and law, and the runs with the smallest overall margin."""
+    stats = []
+    for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
+        mine = [r for r in rows if (r["plant"], r["controller"]) == (plant, controller)]
+        for key in MARGIN_NAMES:
+            values = np.array([_margin(r, key) for r in mine if r.get(key, "") != ""])
+            if values.size:
+                stats.append(
+                    [f"{controller.upper()} on {plant}", key, values.min(), np.percentile(values, 5),
+                     np.median(values), int((values < 0).sum())]
+                )
+    scales = ", ".join(f"{k} / {fmt(BY_MARGIN[k].scale)}" for k in BY_MARGIN)
+    smallest = sorted(rows, key=lambda r: _margin(r, "overall"))[:WORST_RUNS]
+    return [
+        "A margin is >= 0 exactly where its requirement holds (metres, degrees, m/s^2); `overall` is the "
+        f"smallest of {scales} (an input on the box's edge does not lower it). The smallest margins say "
+        "how close the runs that passed came to failing.",
+        Table(["law", "margin", "smallest", "5th percentile", "median", "runs below 0"], stats),
+        Table(
+            ["run", "overall", "outcome", "explanation"],
+            [[r["run_id"], _margin(r, "overall"), r["outcome"], r.get("explanation", "")] for r in smallest],
+        ),
+    ]
 
 
 def campaign_document(folder: Path) -> Document:
     folder = Path(folder)
-    campaign = json.loads((folder / "campaign.json").read_text())
+    campaign = read_json(folder / "campaign.json", ("name", "sweep", "points"))
     rows = read_summary(folder)
     sweep = campaign["sweep"]
     grid_keys = list(sweep["grid"])
@@ -237,6 +289,8 @@ def campaign_document(folder: Path) -> Document:
         by_param.blocks.append("Nothing was swept on a grid.")
     sections.append(by_param)
     sections.append(Section("Distributions", [distributions(rows)]))
+    if any(r.get("overall", "") != "" for r in rows):
+        sections.append(Section("Robustness margins", [margin_figure(rows), *margin_tables(rows)]))
 
     table = []
     for p in campaign["points"]:
@@ -278,7 +332,12 @@ def campaign_document(folder: Path) -> Document:
 
     failed = [r for r in rows if not r["passed"]]
     failed_rows = [
-        [r["run_id"], r["outcome"], ", ".join(k for k in REQUIREMENT_KEYS if not r[f"req_{k}"]), r["reason"]]
+        [
+            r["run_id"],
+            r["outcome"],
+            ", ".join(k for k in REQUIREMENT_NAMES if not r[f"req_{k}"]),
+            r.get("explanation") or r["reason"],
+        ]
         for r in failed[:FAILED_ROWS]
     ]
     blocks = [
@@ -286,20 +345,22 @@ def campaign_document(folder: Path) -> Document:
         + (f" The first {FAILED_ROWS} are listed." if len(failed) > FAILED_ROWS else "")
     ]
     if failed_rows:
-        blocks.append(Table(["run", "outcome", "failed", "reason"], failed_rows))
+        blocks.append(Table(["run", "outcome", "failed", "explanation"], failed_rows))
     sections.append(Section("Failed runs", blocks))
 
     scenario_cache = {}
-    for rank, r in enumerate(sorted(rows, key=_badness)[:WORST_RUNS], 1):
+    for rank, r in enumerate(sorted(rows, key=lambda r: (r["passed"], _margin(r, "overall")))[:WORST_RUNS], 1):
         run_dir = folder / "runs" / r["run_id"]
         s = Section(
             f"Worst run {rank}: {r['run_id']}",
             [
-                f"{r['controller'].upper()} on {r['plant']}: {r['outcome']} ({r['reason']}).",
+                f"{r['controller'].upper()} on {r['plant']}: {r['outcome']} ({r['reason']}). "
+                + (r.get("explanation") or ""),
                 f"Repeat it alone: {r['command']}",
                 Table(
                     ["quantity", "value"],
                     [
+                        ["overall margin", _value(r.get("overall", ""))],
                         ["closest approach [m]", _value(r["min_separation_m"])],
                         ["largest LOS [deg]", _value(r["max_abs_los_deg"])],
                         ["control effort", _value(r["control_effort"])],
@@ -312,7 +373,7 @@ def campaign_document(folder: Path) -> Document:
         if trace is None:
             s.blocks.append("No trace was recorded for this run.")
         else:
-            values = json.loads((run_dir / "summary.json").read_text()).get("values", {})
+            values = read_json(run_dir / "summary.json").get("values", {})
             overrides = tuple(f"{k}={toml_value(v)}" for k, v in values.items())
             if overrides not in scenario_cache:
                 scenario_cache[overrides] = load_scenario(

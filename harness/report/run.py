@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import csv
+import gzip
 import json
 from pathlib import Path
 
@@ -11,16 +13,73 @@ import numpy as np
 
 from ..figures import paper_figures
 from ..outputs import read_trace
-from ..scenario import Scenario
+from ..scenario import ScenarioError, _validate
+from . import ReportInputError
 from .document import Document, Figure, Section, Table
 
 REQUIREMENTS = ("reached", "no_collision", "visibility", "input_bounds", "solver")
+SUMMARY_KEYS = ("scenario", "plant", "controller", "seed", "outcome", "passed", "requirements")
+TRACE_COLUMNS = (  # CONTRACTS.md, trace.csv: numbers in every row (and sep_<obstacle>_m)
+    "t_s x_m y_m z_m airspeed_mps gamma_deg psi_deg phi_deg theta_deg u_gamma_cmd u_psi_cmd "
+    "dest_lat_deg dest_lon_deg dest_visible solve_ms"
+).split()
+
+
+def read_json(path: Path, keys: tuple[str, ...] = ()) -> dict:
+    """A JSON object with at least ``keys``, or ReportInputError naming the file."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise ReportInputError(f"{path}: expected a JSON file ({exc})") from None
+    if not isinstance(data, dict):
+        raise ReportInputError(f"{path}: expected a JSON object, got a {type(data).__name__}")
+    missing = [k for k in keys if k not in data]
+    if missing:
+        raise ReportInputError(f"{path}: expected the key(s) {', '.join(missing)}")
+    return data
+
+
+def read_summary_json(path: Path) -> dict:
+    return read_json(path, SUMMARY_KEYS)
+
+
+def read_scenario_json(path: Path):
+    try:
+        return _validate(read_json(path), str(path))
+    except ScenarioError as exc:
+        raise ReportInputError(str(exc)) from None
+
+
+def read_run_trace(path: Path) -> dict:
+    """A trace.csv(.gz) as columns, or ReportInputError naming the file: one header,
+    every row as long as it, the contract's columns numbers."""
+    opener = gzip.open if str(path).endswith(".gz") else open
+    try:
+        with opener(path, "rt", newline="") as fh:
+            rows = list(csv.reader(fh))
+    except (OSError, EOFError, UnicodeDecodeError, csv.Error) as exc:
+        raise ReportInputError(f"{path}: expected a CSV trace ({exc})") from None
+    if len(rows) < 2:
+        raise ReportInputError(f"{path}: expected a header and one row per control step")
+    ragged = next((i for i, r in enumerate(rows[1:], 2) if len(r) != len(rows[0])), None)
+    if ragged is not None:
+        raise ReportInputError(
+            f"{path}: line {ragged} has {len(rows[ragged - 1])} fields, expected {len(rows[0])} as in the header"
+        )
+    trace = read_trace(path)
+    required = [*TRACE_COLUMNS, *(k for k in trace if k.startswith("sep_"))]
+    for key in required:
+        if key not in trace:
+            raise ReportInputError(f"{path}: expected a column '{key}'")
+        if trace[key].dtype.kind not in "fiub":
+            raise ReportInputError(f"{path}: column '{key}': expected numbers in every row")
+    return trace
 
 
 def find_runs(folder: Path) -> dict[str, Path]:
     """label -> run folder: the folder itself, or its sub-folders that hold a summary.json."""
     if (folder / "summary.json").is_file():
-        return {json.loads((folder / "summary.json").read_text())["controller"]: folder}
+        return {read_summary_json(folder / "summary.json")["controller"]: folder}
     runs = {d.name: d for d in sorted(folder.iterdir()) if d.is_dir() and (d / "summary.json").is_file()}
     if not runs:
         raise FileNotFoundError(f"{folder}: no summary.json here or in its sub-folders, and no campaign.json")
@@ -30,7 +89,7 @@ def find_runs(folder: Path) -> dict[str, Path]:
 def trace_of(folder: Path) -> dict | None:
     for name in ("trace.csv", "trace.csv.gz"):
         if (folder / name).is_file():
-            return read_trace(folder / name)
+            return read_run_trace(folder / name)
     return None
 
 
@@ -99,13 +158,9 @@ def solver_histogram(traces: dict[str, dict]) -> Figure:
 
 def run_document(folder: Path) -> Document:
     runs = find_runs(folder)
-    summaries = {label: json.loads((d / "summary.json").read_text()) for label, d in runs.items()}
+    summaries = {label: read_summary_json(d / "summary.json") for label, d in runs.items()}
     first = next(iter(runs.values()))
-    scenario = (
-        Scenario.model_validate_json((first / "scenario.json").read_text())
-        if (first / "scenario.json").is_file()
-        else None
-    )
+    scenario = read_scenario_json(first / "scenario.json") if (first / "scenario.json").is_file() else None
     s0 = next(iter(summaries.values()))
     verdict = [
         f"{label.upper()}: {'meets every requirement' if s['passed'] else 'FAILS: ' + ', '.join(k for k, ok in s['requirements'].items() if not ok)} "

@@ -62,19 +62,22 @@ class CameraSensor:
         u, v = self.focal_px * p_cam[0] / p_cam[2], self.focal_px * p_cam[1] / p_cam[2]
         return abs(u) <= self.width_px / 2 and abs(v) <= self.height_px / 2
 
-    def observe(self, name, camera_axes_ned, camera_pos_ned, point_ned, rng) -> Detection | None:
-        """The detection of one object, or None when it is outside the image."""
+    def observe(
+        self, name, camera_axes_ned, camera_pos_ned, point_ned, pixel_rng, range_rng
+    ) -> Detection | None:
+        """The detection of one object, or None when it is outside the image. Pixel and
+        range noise come from their own generators (harness.random_streams)."""
         p_cam = camera_point(camera_axes_ned, camera_pos_ned, point_ned)
         if not self.in_view(p_cam):
             return None
         u = self.focal_px * p_cam[0] / p_cam[2]
         v = self.focal_px * p_cam[1] / p_cam[2]
         if self.pixel_noise_px > 0.0:
-            u, v = u + rng.normal(0.0, self.pixel_noise_px), v + rng.normal(0.0, self.pixel_noise_px)
+            u, v = u + pixel_rng.normal(0.0, self.pixel_noise_px), v + pixel_rng.normal(0.0, self.pixel_noise_px)
         distance = math.hypot(*p_cam)
         rng_m = None
         if distance <= self.range_max_m:
-            noise = rng.normal(0.0, self.range_noise_m) if self.range_noise_m > 0 else 0.0
+            noise = range_rng.normal(0.0, self.range_noise_m) if self.range_noise_m > 0 else 0.0
             rng_m = max(0.0, distance + self.range_bias_m + noise)
         return Detection(name, float(u), float(v), rng_m)
 

@@ -362,12 +362,12 @@ class TelemetryStream:
             ]
         return []
 
-    def close(self, summary: dict | None = None) -> None:
+    def close(self, summary=None) -> None:
+        """Send the outcome (from a RunSummary) and close the record and the link."""
         if summary is not None:
-            ok = summary.get("passed")
             self.statustext(
-                f"outcome: {summary['outcome']}: {summary.get('reason', '')}",
-                mav.MAV_SEVERITY_INFO if ok else mav.MAV_SEVERITY_CRITICAL,
+                f"outcome: {summary.outcome}: {summary.reason}",
+                mav.MAV_SEVERITY_INFO if summary.passed else mav.MAV_SEVERITY_CRITICAL,
             )
         self.tlog.close()
         if self.link is not None:

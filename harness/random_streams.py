@@ -1,0 +1,22 @@
+"""One random generator per noise source, spawned from the run's seed: switching
+one source on (or adding a new one) leaves every other source's draws unchanged.
+
+A stream's generator is the child ``index`` of ``SeedSequence(seed)``, so it is
+the same whichever other streams a run uses."""
+
+from __future__ import annotations
+
+import numpy as np
+
+# append only: a stream's index is its identity
+STREAMS = ("pixel_noise", "range_noise", "frame_drops", "turbulence", "tracker")
+
+
+def stream(seed: int, name: str) -> np.random.Generator:
+    return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(STREAMS.index(name),)))
+
+
+def stream_seed(seed: int, name: str) -> int:
+    """A 31-bit seed for a generator outside numpy (JSBSim's turbulence)."""
+    ss = np.random.SeedSequence(seed, spawn_key=(STREAMS.index(name),))
+    return int(ss.generate_state(1)[0] % 2**31)

@@ -1,0 +1,226 @@
+"""A failed run's explanation: what failed, when, and the circumstances that
+explain it, in a flight-test engineer's words, derived from the trace and the
+truth alone (nothing here changes a verdict).
+
+Each failed requirement has a function that returns its sentences; the
+outcome's failure comes first, then at most one sentence for each further
+failure: three sentences, unless more than two requirements fail (each is named)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .margins import closest_approach_m, segment_distances
+
+_LOOKBACK_S = 30.0  # the history a collision is explained by
+_CONSTANT_BEARING_DEG = 3.0  # drift of the off-axis angle below which a bearing is "near-constant"
+_TURNING_FRACTION = 0.25  # |u_psi| above this share of the box counts as turning
+
+
+def _wind(scenario) -> str:
+    w = scenario.wind
+    if w.speed_mps <= 0.0:
+        return "in still air"
+    text = f"in a {w.speed_mps:g} m/s wind from {w.direction_deg % 360:g} deg"
+    return text + (f" with {w.turbulence} turbulence" if w.turbulence != "none" else "")
+
+
+def _at(trace: dict, key: str, k: int, default: float = 0.0) -> float:
+    column = trace.get(key)
+    return float(column[min(k, len(column) - 1)]) if column is not None and len(column) else default
+
+
+def _ground_speed_mps(truth) -> np.ndarray:
+    return np.linalg.norm(np.diff(truth.uav_ned_m, axis=0), axis=1) / np.maximum(np.diff(truth.time_s), 1e-9)
+
+
+def collision(summary, trace, truth, scenario) -> list[str]:
+    margins = summary.robustness.no_collision_by_obstacle_m
+    name = min(margins, key=margins.get)
+    obstacle = next(o for o in scenario.obstacles if o.name == name)
+    d_min, k = closest_approach_m(truth.uav_ned_m, truth.obstacles_ned_m[name])
+    t_hit = float(truth.time_s[min(k + 1, len(truth.time_s) - 1)])
+    verb = "hit" if d_min < obstacle.radius_m else "came within"
+    sentences = [
+        f"It {verb} '{name}' (radius {obstacle.radius_m:g} m, closest {d_min:.1f} m between centres) "
+        f"at t = {t_hit:.1f} s, {_wind(scenario)}."
+    ]
+    t = trace["t_s"]
+    window = (t >= t_hit - _LOOKBACK_S) & (t <= t_hit)
+    off = trace.get(f"obs_{name}_offaxis_deg")
+    gate = scenario.nmpc.los_threshold_deg
+    if off is not None and window.any():
+        in_front = window & (off < 90.0)
+        seen = trace.get(f"obs_{name}_tracked", np.ones_like(t))
+        span = float(t_hit - t[window][0])
+        if not np.any(seen[window] > 0):
+            sentences.append(
+                f"The controller had no track of it in the {span:.0f} s before: it was outside the "
+                f"camera's view or not detected."
+            )
+        elif in_front.any():
+            lo, hi = float(off[in_front].min()), float(off[in_front].max())
+            inside = in_front & (off < gate)
+            if not inside.any():
+                bearing = ", on a near-constant bearing" if hi - lo < _CONSTANT_BEARING_DEG else ""
+                sentences.append(
+                    f"Over the {span:.0f} s before, it stayed {lo:.1f}-{hi:.1f} deg off the image centre, "
+                    f"outside the {gate:g} deg gate of eq. (26){bearing}, so the threat term barely saw it."
+                )
+            else:
+                k_in = int(np.argmax(inside))
+                sep = _at(trace, f"sep_{name}_m", k_in)
+                sentences.append(
+                    f"It entered the {gate:g} deg gate at t = {t[k_in]:.1f} s, {t_hit - t[k_in]:.1f} s "
+                    f"before the hit, {sep:.0f} m away."
+                )
+    sentences.append(_avoidance(trace, scenario, window, t_hit))
+    return sentences
+
+
+def _avoidance(trace, scenario, window, t_hit) -> str:
+    t, threat, up = trace["t_s"], trace["threat"], np.abs(trace["u_psi_cmd"])
+    limit = scenario.requirements.u_psi_max_mps2
+    turn = float(up[window].max()) if window.any() else 0.0
+    active = window & (threat > 0.0)
+    if not active.any():
+        return f"The threat term stayed zero until the hit; the turn command reached {turn:.2f} m/s^2 at most."
+    t0 = float(t[active][0])
+    hard = ", the limit" if turn >= limit - 1e-6 else f" of the {limit:g} allowed"
+    return (
+        f"Avoidance started at t = {t0:.1f} s, {t_hit - t0:.1f} s before the hit, and turned at most "
+        f"{turn:.2f} m/s^2{hard}."
+    )
+
+
+def not_reached(summary, trace, truth, scenario) -> list[str]:
+    dest = np.asarray(scenario.destination.position_m, float)
+    radius = scenario.destination.arrival_radius_m
+    d = segment_distances(truth.uav_ned_m, np.broadcast_to(dest, truth.uav_ned_m.shape))
+    k = int(np.argmin(d))
+    t_min, end = float(truth.time_s[k]), float(truth.time_s[-1])
+    crab = _at(trace, "crab_deg", k)
+    r_end = float(np.linalg.norm(truth.uav_ned_m[-1] - dest))
+    if summary.outcome != "timeout":
+        return [f"It did not reach the destination: closest {d[k]:.1f} m at t = {t_min:.1f} s."]
+    tail = truth.time_s >= end - 10.0
+    closing = -np.polyfit(truth.time_s[tail], np.linalg.norm(truth.uav_ned_m[tail] - dest, axis=1), 1)[0]
+    ground = _ground_speed_mps(truth)
+    if closing > 0.1 and k >= len(d) - 2:
+        return [
+            f"It was still {r_end:.0f} m from the destination and closing at {closing:.1f} m/s when the run "
+            f"ended at {end:g} s: too slow to arrive in time, {_wind(scenario)}.",
+            f"Its ground speed averaged {ground.mean():.1f} m/s at {scenario.uav.airspeed_mps:g} m/s airspeed; "
+            f"at that closing rate it needed about {r_end / closing:.0f} s more.",
+        ]
+    sentences = [
+        f"It passed {d[k]:.1f} m from the destination (arrival radius {radius:g} m) at t = {t_min:.1f} s "
+        f"with a crab angle of {abs(crab):.0f} deg, {_wind(scenario)}."
+    ]
+    after = trace["t_s"] > t_min
+    worst = np.maximum(np.abs(trace["dest_lat_deg"]), np.abs(trace["dest_lon_deg"]))
+    lost = after & (trace["dest_visible"] == 0) if "dest_visible" in trace else after & (worst > 25.0)
+    turned = np.abs(np.diff(np.unwrap(np.radians(trace["psi_deg"][after])))).sum() if after.sum() > 1 else 0.0
+    if np.degrees(turned) > 300.0:
+        what = f"then orbited, turning through {np.degrees(turned):.0f} deg without closing in"
+    elif lost.any():
+        t_lost = float(trace["t_s"][lost][0])
+        what = f"lost the destination from view at t = {t_lost:.1f} s and flew on"
+    else:
+        what = "kept it in view but did not come back to it"
+    sentences.append(f"It {what}; it was {r_end:.0f} m away when the run ended at {end:g} s.")
+    return sentences
+
+
+def visibility(summary, trace, truth, scenario) -> list[str]:
+    bound = scenario.requirements.visibility_deg
+    judged = trace["dest_range_m"] > scenario.destination.terminal_range_m
+    lat, lon = np.abs(trace["dest_lat_deg"]), np.abs(trace["dest_lon_deg"])
+    worst = np.where(judged, np.maximum(lat, lon), -np.inf)
+    t = trace["t_s"]
+    k1, kw = int(np.argmax(worst > bound)), int(np.argmax(worst))
+    axis = "lateral" if lat[kw] >= lon[kw] else "longitudinal"
+    reasons = ["already at the start of the run"] if k1 == 0 else []
+    if np.any(trace["threat"][max(0, kw - 40) : kw + 1] > 0.0):
+        reasons.append("while the law was turning away from an obstacle")
+    crab = _at(trace, "crab_deg", kw)
+    if abs(crab) > 5.0:
+        reasons.append(f"in a {abs(crab):.0f} deg crab")
+    bank = _at(trace, "phi_deg", kw)
+    if abs(bank) > 15.0:
+        reasons.append(f"banked {abs(bank):.0f} deg")
+    why = " and ".join(reasons) or "with no obstacle, crab or bank to explain it"
+    return [
+        f"The destination left the +-{bound:g} deg valid area at t = {t[k1]:.1f} s and reached "
+        f"{worst[kw]:.1f} deg ({axis}) at t = {t[kw]:.1f} s, {why}."
+    ]
+
+
+def diverged(summary, trace, truth, scenario) -> list[str]:
+    end = float(truth.time_s[-1])
+    span = min(5.0, end)
+    recent = trace["t_s"] >= end - span
+    parts = [f"bank up to {np.abs(trace['phi_deg'][recent]).max():.0f} deg"]
+    parts.append(f"airspeed down to {trace['airspeed_mps'][recent].min():.2f} m/s")
+    if "alpha_deg" in trace:
+        parts.append(f"angle of attack up to {trace['alpha_deg'][recent].max():.1f} deg")
+    limit = scenario.requirements.u_psi_max_mps2
+    share = float(np.mean(np.abs(trace["u_psi_cmd"][recent]) >= limit - 1e-6))
+    if share > 0:
+        parts.append(f"the turn command at its limit {100 * share:.0f} % of the time")
+    reason = summary.reason.removeprefix("left the flight envelope: ")
+    return [
+        f"It left the flight envelope ({reason}), {_wind(scenario)}.",
+        f"In the {span:.2g} s before: {', '.join(parts)}.",
+    ]
+
+
+def input_bounds(summary, trace, truth, scenario) -> list[str]:
+    req = scenario.requirements
+    ug, up = trace["u_gamma_cmd"], trace["u_psi_cmd"]
+    excess = np.maximum.reduce([req.u_gamma_min_mps2 - ug, ug - req.u_gamma_max_mps2, np.abs(up) - req.u_psi_max_mps2])
+    k = int(np.argmax(excess > 1e-9))
+    return [
+        f"It issued inputs outside the mission's box from t = {trace['t_s'][k]:.1f} s, by up to "
+        f"{excess.max():.3f} m/s^2 (box: u_gamma {req.u_gamma_min_mps2:g}-{req.u_gamma_max_mps2:g}, "
+        f"|u_psi| {req.u_psi_max_mps2:g} m/s^2)."
+    ]
+
+
+def solver(summary, trace, truth, scenario) -> list[str]:
+    bad = trace["status"] == "nonfinite"
+    return [
+        f"{int(bad.sum())} of {len(bad)} solves returned a non-finite result, the first at "
+        f"t = {trace['t_s'][np.argmax(bad)]:.1f} s."
+    ]
+
+
+_BY_REQUIREMENT = {
+    "no_collision": collision,
+    "reached": not_reached,
+    "visibility": visibility,
+    "input_bounds": input_bounds,
+    "solver": solver,
+}
+
+
+def explain(summary, trace: dict, truth, scenario) -> str:
+    """One to three sentences on why ``summary`` failed ("" when it passed)."""
+    if summary.passed:
+        return ""
+    if summary.outcome == "error":
+        return f"The run did not complete: {summary.reason}."
+    failed = summary.failed_requirements
+    if summary.outcome == "diverged":
+        first = diverged
+    elif summary.outcome == "collision" or "no_collision" in failed:
+        first = collision
+    else:
+        first = _BY_REQUIREMENT[failed[0]]
+    further = [
+        _BY_REQUIREMENT[name]
+        for name in failed
+        if _BY_REQUIREMENT[name] is not first and not (name == "reached" and first in (collision, diverged))
+    ]
+    sentences = first(summary, trace, truth, scenario)[: max(1, 3 - len(further))]
+    return " ".join(sentences + [f(summary, trace, truth, scenario)[0] for f in further])

@@ -1,0 +1,233 @@
+"""RunSummary: summary.json as a validated model, built, written and read here only
+(CONTRACTS.md "summary.json"; DESIGN.md errata 9 and 10).
+
+The metrics describe what the controller issued and what the truth did; the
+requirements are read from the margins (margins.py), so a requirement and its
+margin cannot disagree."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from controllers.design_model import GRAVITY_MPS2
+
+from .requirements import REQUIREMENT_NAMES
+
+OUTCOMES = ("reached", "collision", "timeout", "diverged", "error")
+
+
+class SummaryError(ValueError):
+    """A summary.json that cannot be read: names the file and what is wrong."""
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    def __getitem__(self, key: str):
+        """``summary["visibility"]["bound_deg"]`` reads as the JSON does."""
+        return getattr(self, key)
+
+
+class Visibility(_Model):
+    bound_deg: float
+    max_abs_lat_deg: float
+    max_abs_lon_deg: float
+    time_outside_s: float
+
+
+class Inputs(_Model):
+    u_gamma_min: float
+    u_gamma_max: float
+    u_psi_max_abs: float
+    within_bounds: bool
+    clipped_steps: int
+    saturated_fraction: float
+
+
+class SolverStats(_Model):
+    calls: int
+    median_ms: float
+    p99_ms: float
+    max_ms: float
+    failures: int
+    not_converged: int
+    mean_iterations: float
+
+
+class Robustness(_Model):
+    """Signed margins, >= 0 exactly where the requirement holds (README, "Margins")."""
+
+    no_collision_m: float | None  # None: the scenario has no obstacles
+    visibility_deg: float
+    reached_m: float
+    input_bounds_mps2: float
+    overall: float
+    no_collision_by_obstacle_m: dict[str, float] = Field(default_factory=dict)
+
+
+class RunSummary(_Model):
+    scenario: str
+    plant: str
+    controller: str
+    seed: int
+    outcome: str = Field(pattern="^(" + "|".join(OUTCOMES) + ")$")
+    reason: str
+    explanation: str = ""  # what happened, in words; empty for a run that passed
+    sim_time_s: float | None = None
+    wall_time_s: float
+    realtime_factor: float | None = None
+    final_distance_m: float | None = None
+    min_separation_m: dict[str, float] = Field(default_factory=dict)
+    visibility: Visibility | None = None
+    inputs: Inputs | None = None
+    control_effort: float | None = None
+    solver: SolverStats | None = None
+    robustness: Robustness | None = None
+    requirements: dict[str, bool] = Field(default_factory=lambda: dict.fromkeys(REQUIREMENT_NAMES, False))
+    passed: bool
+    # where the run sits in a campaign, and how to repeat it alone
+    run_id: str | None = None
+    point: int | None = None
+    sample: int | None = None
+    values: dict[str, Any] = Field(default_factory=dict)
+    command: str | None = None
+
+    def to_json(self) -> str:
+        return json.dumps(self.model_dump(mode="json"), indent=2, allow_nan=False) + "\n"
+
+    def write(self, path: Path) -> None:
+        from ..outputs import write_atomic
+
+        write_atomic(Path(path), self.to_json())
+
+    @property
+    def failed_requirements(self) -> list[str]:
+        return [k for k in REQUIREMENT_NAMES if not self.requirements.get(k, False)]
+
+
+def read_summary(path: Path) -> RunSummary:
+    """A summary.json, validated; SummaryError naming the file if it is not one."""
+    path = Path(path)
+    try:
+        return RunSummary.model_validate_json(path.read_bytes())
+    except OSError as exc:
+        raise SummaryError(f"{path}: cannot read ({exc.strerror or exc})") from None
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        where = ".".join(str(p) for p in err["loc"])
+        what = "not JSON (truncated?)" if err["type"] == "json_invalid" else f"key '{where}': {err['msg']}"
+        raise SummaryError(f"{path}: not a valid run summary: {what}") from None
+
+
+def error_summary(scenario: str, plant: str, controller: str, seed: int, reason: str, wall_time_s: float):
+    """The summary of a run that could not be flown (bad input found late, a crash, a hang)."""
+    return RunSummary(
+        scenario=scenario,
+        plant=plant,
+        controller=controller,
+        seed=seed,
+        outcome="error",
+        reason=reason,
+        explanation=f"The run did not complete: {reason}.",
+        wall_time_s=wall_time_s,
+        passed=False,
+    )
+
+
+def control_effort(trace: dict, dt: float) -> float:
+    """Erratum 9: integral of |u_gam - g cos gam| + |u_psi| over the run (zero-order hold)."""
+    trim = GRAVITY_MPS2 * np.cos(np.radians(trace["gamma_deg"]))
+    return float(np.sum(np.abs(trace["u_gamma_cmd"] - trim) + np.abs(trace["u_psi_cmd"])) * dt)
+
+
+def _percentile(values, q) -> float:
+    return float(np.percentile(values, q)) if len(values) else 0.0
+
+
+def summarize(
+    scenario,
+    plant: str,
+    controller: str,
+    outcome: str,
+    reason: str,
+    trace: dict,
+    truth,
+    robustness: dict,
+    wall_time_s: float,
+    explanation: str = "",
+) -> RunSummary:
+    dt = scenario.control_dt_s
+    req = scenario.requirements
+    sim_time = float(truth.time_s[-1])
+    final_distance = float(np.linalg.norm(np.asarray(scenario.destination.position_m) - truth.uav_ned_m[-1]))
+
+    judged = trace["dest_range_m"] > scenario.destination.terminal_range_m  # erratum 10
+    worst = np.maximum(np.abs(trace["dest_lat_deg"]), np.abs(trace["dest_lon_deg"]))
+    lat, lon = np.abs(trace["dest_lat_deg"][judged]), np.abs(trace["dest_lon_deg"][judged])
+    visibility = Visibility(
+        bound_deg=req.visibility_deg,
+        max_abs_lat_deg=float(lat.max()) if lat.size else 0.0,
+        max_abs_lon_deg=float(lon.max()) if lon.size else 0.0,
+        time_outside_s=float((judged & (worst > req.visibility_deg)).sum() * dt),
+    )
+
+    ug, up = trace["u_gamma_cmd"], trace["u_psi_cmd"]
+    box = (req.u_gamma_min_mps2, req.u_gamma_max_mps2, req.u_psi_max_mps2)
+    at_bound = (np.abs(ug - box[0]) < 1e-6) | (np.abs(ug - box[1]) < 1e-6) | (np.abs(np.abs(up) - box[2]) < 1e-6)
+    inputs = Inputs(
+        u_gamma_min=float(ug.min()),
+        u_gamma_max=float(ug.max()),
+        u_psi_max_abs=float(np.abs(up).max()),
+        within_bounds=robustness["input_bounds_mps2"] >= 0.0,
+        clipped_steps=int(trace["clipped"].sum()),
+        saturated_fraction=float(at_bound.mean()),
+    )
+
+    solve_ms, status = trace["solve_ms"], trace["status"]
+    solver = SolverStats(
+        calls=int(len(solve_ms)),
+        median_ms=_percentile(solve_ms, 50),
+        p99_ms=_percentile(solve_ms, 99),
+        max_ms=float(solve_ms.max()) if len(solve_ms) else 0.0,
+        failures=int(np.sum(status == "nonfinite")),
+        not_converged=int(np.sum(status == "max_iterations")),
+        mean_iterations=float(np.mean(trace["iterations"])) if len(solve_ms) else 0.0,
+    )
+
+    margin = Robustness(**robustness)
+    requirements = {
+        "reached": margin.reached_m >= 0.0,
+        "no_collision": margin.no_collision_m is None or margin.no_collision_m >= 0.0,
+        "visibility": margin.visibility_deg >= 0.0,
+        "input_bounds": margin.input_bounds_mps2 >= 0.0,
+        "solver": solver.failures == 0,
+    }
+    passed = all(requirements.values())
+    per_obstacle = robustness["no_collision_by_obstacle_m"]
+    radii = {o.name: o.radius_m for o in scenario.obstacles}
+    return RunSummary(
+        scenario=scenario.name,
+        plant=plant,
+        controller=controller,
+        seed=scenario.seed,
+        outcome=outcome,
+        reason=reason,
+        explanation="" if passed else explanation,
+        sim_time_s=sim_time,
+        wall_time_s=wall_time_s,
+        realtime_factor=sim_time / wall_time_s if wall_time_s > 0 else None,
+        final_distance_m=final_distance,
+        min_separation_m={k: v + radii[k] for k, v in per_obstacle.items()},
+        visibility=visibility,
+        inputs=inputs,
+        control_effort=control_effort(trace, dt),
+        solver=solver,
+        robustness=margin,
+        requirements=requirements,
+        passed=passed,
+    )

@@ -1,0 +1,181 @@
+"""Bad input ends in exit 2 with one line on stderr naming the file or flag, the key
+and what was expected: no traceback, and nothing written by a run that refused it."""
+
+import json
+import shutil
+import time
+
+import pytest
+
+from harness.cli import main
+
+RUN = ["run", "paper", "--plant", "pointmass", "--no-figures", "--set", "duration_s=1"]
+DEEP = "[" * 100_000 + "]" * 100_000
+BIG = "[" + ", ".join(["1.0"] * 200_000) + "]"
+
+
+@pytest.fixture(autouse=True)
+def _in_tmp(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # default output folders land here, if anything is written
+
+
+def refused(capsys, argv) -> str:
+    """main(argv)'s one-line message, after checking exit 2 and no traceback."""
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: ") and err.count("\n") == 1 and "Traceback" not in err, err
+    return err
+
+
+SCENARIO_CASES = {
+    "nan position": (["--set", "uav.position_m=[nan,0.0,70.0]"], "key 'uav.position_m.0': Input should be a finite number"),
+    "inf altitude": (["--set", "home.alt_msl_m=inf"], "key 'home.alt_msl_m': Input should be a finite number"),
+    "nan destination": (["--set", "destination.position_m=[0.0,nan,100.0]"], "key 'destination.position_m.1'"),
+    "nan nmpc": (["--set", "nmpc.mu_obs=nan"], "key 'nmpc.mu_obs': Input should be a finite number"),
+    "inf pid": (["--set", "pid.kp=[inf,1.0]"], "key 'pid.kp.0': Input should be a finite number"),
+    "nan autopilot": (["--set", "autopilot.k_bank=nan"], "key 'autopilot.k_bank': Input should be a finite number"),
+    "pole": (["--set", "home.lat_deg=90"], "key 'home.lat_deg': Input should be less than or equal to 85"),
+    "no control step": (["--set", "duration_s=0.01"], "expected duration_s of at least one control step (0.05 s"),
+    "far position": (["--set", "uav.position_m=[1e300,0.0,70.0]"], "key 'uav.position_m.0': Input should be less than or equal to 100000"),
+    "far obstacle": (["--set", "obstacles.1.position_m=[0.0,-1e300,70.0]"], "key 'obstacles.1.position_m.1'"),
+    "fast obstacle": (["--set", "obstacles.1.velocity_mps=[1e300,0.0,0.0]"], "key 'obstacles.1.velocity_mps.0'"),
+    "deep value": (["--set", f"uav.position_m={DEEP}"], "--set: key 'uav.position_m': malformed value: nested too deeply"),
+    "big value": (["--set", f"uav.position_m={BIG}"], "expected a list of 3 numbers, got 200000; got [1.0, 1.0"),
+    "empty key": (["--set", "=5"], "--set: expected KEY=VALUE with a dotted key, got '=5'"),
+    "absolute name": (["--set", "name=/tmp/elsewhere"], "key 'name': expected at most 64 letters, digits, '_', '-' or '.'"),
+    "dot name": (["--set", "name=..."], "key 'name': expected at most 64 letters"),
+    "out under a file": (["--out", "afile/sub"], "argument --out: expected a folder, but afile is a file"),
+    "out is a file": (["--out", "afile"], "argument --out: expected a folder, but afile is a file"),
+    "tlog under a file": (["--tlog", "afile/t.tlog"], "argument --tlog: expected a file in a folder, but afile is a file"),
+    "tlog is a folder": (["--tlog", "adir"], "argument --tlog: expected a file name, but adir is a folder"),
+    "realtime negative": (["--realtime", "-1"], "argument --realtime: expected a positive factor of real time, got '-1'"),
+    "realtime zero": (["--realtime", "0"], "argument --realtime: expected a positive factor of real time, got '0'"),
+    "mavlink port": (["--mavlink", "udpout:127.0.0.1:99999"], "argument --mavlink: expected udpout:HOST:PORT with a port from 1 to 65535"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("extra, message", SCENARIO_CASES.values(), ids=SCENARIO_CASES.keys())
+def test_bad_run_input_is_refused_before_the_run(tmp_path, capsys, extra, message):
+    (tmp_path / "afile").write_text("x")
+    (tmp_path / "adir").mkdir()
+    err = refused(capsys, [*RUN, *extra])
+    assert message in err
+    assert len(err) < 600  # no echo of a 1 MB value
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["adir", "afile"]  # no reports/, no out folder
+    assert list((tmp_path / "adir").iterdir()) == []  # no temporary tlog
+    assert (tmp_path / "afile").read_text() == "x"
+
+
+FILE_CASES = {
+    "nan in a file": ("[destination]\nposition_m = [nan, 0.0, 100.0]\n", "key 'destination.position_m.0': Input should be a finite number"),
+    "inf in a file": ("[home]\nalt_msl_m = -inf\n", "key 'home.alt_msl_m': Input should be a finite number"),
+    "deep TOML": (f"a = {DEEP}\n", "malformed TOML: nested too deeply"),
+    "big array": (f"[uav]\nposition_m = {BIG}\n", "key 'uav.position_m': expected a list of 3 numbers, got 200000"),
+    "name outside reports": ('name = "../../elsewhere"\n', "key 'name': expected at most 64 letters"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("text, message", FILE_CASES.values(), ids=FILE_CASES.keys())
+def test_bad_scenario_file_is_refused(tmp_path, capsys, text, message):
+    (tmp_path / "s.toml").write_text(text)
+    err = refused(capsys, ["run", "s.toml", "--plant", "pointmass", "--no-figures"])
+    assert err.startswith("error: s.toml: ") and message in err and len(err) < 600
+    assert [p.name for p in tmp_path.iterdir()] == ["s.toml"]
+
+
+@pytest.mark.parametrize("address", ["garbage://x", "tcp://host", "tcp://host:99999", "nonsense"])
+def test_bad_scheduler_address_is_refused(capsys, address):
+    err = refused(capsys, ["batch", "paper-robustness", "--scheduler", address])
+    assert "argument --scheduler: expected tcp://HOST:PORT (or tls://, ucx://, inproc://) or HOST:PORT" in err
+
+
+def test_unresolvable_host_warns_once_and_the_run_completes(tmp_path, capsys):
+    start = time.monotonic()
+    code = main([*RUN, "--out", "out", "--mavlink", "udpout:nohost.invalid:14550"])
+    assert time.monotonic() - start < 30
+    err = capsys.readouterr().err
+    assert code == 1  # a 1 s timeout, as without telemetry
+    assert err.count("warning") == 1 and "cannot resolve host 'nohost.invalid'" in err
+    assert (tmp_path / "out" / "telemetry.tlog").stat().st_size > 0
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory):
+    """One short run's folder, for the replay and the report."""
+    out = tmp_path_factory.mktemp("run") / "run"
+    assert main([*RUN, "--out", str(out)]) == 1
+    return out
+
+
+@pytest.mark.parametrize("content", [b"", b"not a telemetry log\n" * 100], ids=["empty", "text"])
+def test_replay_of_a_file_without_packets_is_refused(tmp_path, capsys, content):
+    (tmp_path / "x.tlog").write_bytes(content)
+    err = refused(capsys, ["replay", "x.tlog", "--mavlink"])
+    assert "error: x.tlog: holds no MAVLink packets" in err
+
+
+def test_replay_with_a_bad_link_is_refused(run_dir, capsys):
+    tlog = str(run_dir / "telemetry.tlog")
+    err = refused(capsys, ["replay", tlog, "--mavlink", "udpout:nohost.invalid:14550"])
+    assert "--mavlink udpout:nohost.invalid:14550: link unavailable" in err and "the run" not in err
+    err = refused(capsys, ["replay", tlog, "--mavlink", "udpout:127.0.0.1:0"])
+    assert "argument --mavlink: expected udpout:HOST:PORT" in err
+
+
+def _truncate(path):
+    path.write_text(path.read_text()[:100])
+
+
+def _ragged(path):
+    lines = path.read_text().splitlines()
+    lines[3] += ",1,2"
+    path.write_text("\n".join(lines) + "\n")
+
+
+def _junk(path):
+    lines = path.read_text().splitlines()
+    cells = lines[3].split(",")
+    cells[1] = "junk"
+    lines[3] = ",".join(cells)
+    path.write_text("\n".join(lines) + "\n")
+
+
+REPORT_CASES = {
+    "truncated summary": ("summary.json", _truncate, "summary.json: expected a JSON file"),
+    "non-JSON summary": ("summary.json", lambda p: p.write_text("hello\n"), "summary.json: expected a JSON file"),
+    "summary not an object": ("summary.json", lambda p: p.write_text("[1, 2]\n"), "summary.json: expected a JSON object"),
+    "ragged trace": ("trace.csv", _ragged, "trace.csv: line 4 has"),
+    "junk in the trace": ("trace.csv", _junk, "trace.csv: column 'x_m': expected numbers in every row"),
+    "empty trace": ("trace.csv", lambda p: p.write_text(""), "trace.csv: expected a header and one row"),
+    "invalid scenario": ("scenario.json", lambda p: p.write_text('{"duration_s": -1}'), "scenario.json: key 'duration_s'"),
+    "non-JSON scenario": ("scenario.json", _truncate, "scenario.json: expected a JSON file"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("name, spoil, message", REPORT_CASES.values(), ids=REPORT_CASES.keys())
+def test_report_on_malformed_run_files_names_the_file(run_dir, tmp_path, capsys, name, spoil, message):
+    folder = tmp_path / "run"
+    shutil.copytree(run_dir, folder)
+    spoil(folder / name)
+    err = refused(capsys, ["report", "run"])
+    assert message in err
+    assert not (folder / "report").exists()
+
+
+CAMPAIGN = {"name": "c", "sweep": {"grid": {}, "random": {}}, "points": []}
+CAMPAIGN_CASES = {
+    "broken campaign.json": ('{"name": "c", "swe', "run_id,plant,controller,passed\n", "campaign.json: expected a JSON file"),
+    "campaign.json without points": ('{"name": "c"}', "run_id,plant,controller,passed\n", "campaign.json: expected the key(s) sweep, points"),
+    "ragged summary.csv": (json.dumps(CAMPAIGN), "run_id,plant,controller,passed\na,pointmass\n", "summary.csv: row 1: expected one field per column"),
+    "summary.csv without columns": (json.dumps(CAMPAIGN), "x,y\n1,2\n", "summary.csv: expected the column(s) run_id, plant, controller, passed"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("campaign, summary, message", CAMPAIGN_CASES.values(), ids=CAMPAIGN_CASES.keys())
+def test_report_on_malformed_campaign_files_names_the_file(tmp_path, capsys, campaign, summary, message):
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "campaign.json").write_text(campaign)
+    (tmp_path / "c" / "summary.csv").write_text(summary)
+    err = refused(capsys, ["report", "c"])
+    assert message in err
+    assert not (tmp_path / "c" / "report").exists()

@@ -1,0 +1,251 @@
+"""Verdicts: margins against constructed geometry, their signs against the
+requirements over runs of every kind, explanations that name the cause,
+independent random streams, the mission's bounds (issue 10)."""
+
+import csv
+import math
+import re
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from harness.closed_loop import run
+from harness.perception import GeometricPerception, World
+from harness.random_streams import STREAMS, stream
+from harness.scenario import load_scenario
+from harness.verdict.margins import (
+    input_margin_mps2,
+    no_collision_margins,
+    reached_margin_m,
+    segment_distances,
+    visibility_margin_deg,
+)
+from harness.verdict.requirements import BY_MARGIN, overall
+from harness.verdict.summary import SummaryError, read_summary
+
+# -- margins on constructed traces --------------------------------------------------------
+
+
+def test_closest_approach_between_ticks():
+    # the UAV passes 3 m from a static obstacle half-way between two ticks 20 m apart
+    uav = np.array([[-10.0, 3.0, 0.0], [10.0, 3.0, 0.0]])
+    obstacle = np.zeros((2, 3))
+    assert segment_distances(uav, obstacle) == pytest.approx([3.0])
+    assert no_collision_margins(uav, {"o": obstacle}, {"o": 5.0}) == {"o": pytest.approx(-2.0)}
+    # both moving: head-on along x, offset 4 m in z, crossing at t = 0.25 of the interval
+    a = np.array([[0.0, 0.0, 0.0], [10.0, 0.0, 0.0]])
+    b = np.array([[10.0, 0.0, 4.0], [-30.0, 0.0, 4.0]])
+    assert segment_distances(a, b) == pytest.approx([4.0])
+    assert no_collision_margins(a, {"b": b}, {"b": 1.0})["b"] == pytest.approx(3.0)
+
+
+def test_visibility_margin_counts_out_of_view_and_behind():
+    lat = np.array([1.0, -9.0, 40.0, 170.0])
+    lon = np.array([2.0, 3.0, 0.0, 0.0])
+    judged = np.array([True, True, False, False])
+    assert visibility_margin_deg(lat, lon, judged, 15.0) == pytest.approx(6.0)
+    judged[2] = True  # 40 deg off: outside the 24.7 deg image, 25 deg past the bound
+    assert visibility_margin_deg(lat, lon, judged, 15.0) == pytest.approx(-25.0)
+    judged[3] = True  # behind the camera
+    assert visibility_margin_deg(lat, lon, judged, 15.0) == pytest.approx(-155.0)
+    assert visibility_margin_deg(lat, lon, np.zeros(4, bool), 15.0) == 15.0
+
+
+def test_reached_margin_is_the_final_track_on_arrival():
+    dest = (0.0, 0.0, 0.0)
+    # flying along y = 4 towards x = 0: closest approach 4 m, reached with a 6 m margin
+    uav = np.array([[-20.0, 4.0, 0.0], [-9.0, 4.0, 0.0]])
+    assert reached_margin_m(uav, dest, 10.0, arrived=True) == pytest.approx(6.0)
+    # the same samples, not an arrival (the run ended otherwise): the samples alone judge
+    assert reached_margin_m(uav, dest, 10.0, arrived=False) == pytest.approx(10.0 - math.hypot(9.0, 4.0))
+    # a miss: passes 17 m abeam
+    miss = np.array([[-50.0, 17.0, 0.0], [50.0, 17.0, 0.0]])
+    assert reached_margin_m(miss, dest, 10.0, arrived=False) == pytest.approx(-7.0)
+
+
+def test_input_margin_against_the_box():
+    box = (9.61, 10.1, 0.2)
+    assert input_margin_mps2([9.8, 9.9], [0.05, -0.1], box) == pytest.approx(0.1)
+    assert input_margin_mps2([9.61, 9.9], [0.0, 0.0], box) == 0.0  # on the edge
+    assert input_margin_mps2([9.61 - 1e-12], [0.0], box) == 0.0  # clipped: within rounding
+    assert input_margin_mps2([9.8], [0.25], box) == pytest.approx(-0.05)
+    assert input_margin_mps2([10.3], [0.0], box) == pytest.approx(-0.2)
+
+
+def test_overall_scales_and_choices():
+    m = {"no_collision_m": 7.0, "visibility_deg": 9.0, "reached_m": 8.0, "input_bounds_mps2": 0.0}
+    assert overall(m) == pytest.approx(min(7 / 10, 9 / 15, 8 / 10))
+    assert BY_MARGIN["visibility_deg"].scale == 15.0
+    assert overall({**m, "input_bounds_mps2": -0.05}) == pytest.approx(-0.5)
+    assert overall({**m, "no_collision_m": None}) == pytest.approx(0.6)
+    assert overall({**m, "reached_m": -3.0}) == pytest.approx(-0.3)
+
+
+# -- signs over runs of every kind ---------------------------------------------------------
+
+MARGIN_OF = {
+    "no_collision": "no_collision_m",
+    "visibility": "visibility_deg",
+    "reached": "reached_m",
+    "input_bounds": "input_bounds_mps2",
+}
+
+
+def _assert_signs_agree(requirements: dict, margins: dict):
+    for req, key in MARGIN_OF.items():
+        assert (float(margins[key]) >= 0.0) == requirements[req], (req, margins[key])
+    assert (float(margins["overall"]) >= 0.0) == all(requirements[r] for r in MARGIN_OF)
+
+
+CAMPAIGN = """
+name = "kinds"
+scenario = "paper"
+plants = ["pointmass"]
+controllers = ["nmpc"]
+[grid]
+"requirements.visibility_deg" = [15.0, 3.0]
+"requirements.u_psi_max_mps2" = [0.2, 0.1]
+"duration_s" = [200.0, 30.0]
+"""
+
+
+@pytest.fixture(scope="module")
+def kinds_campaign(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("kinds")
+    (tmp / "kinds.toml").write_text(CAMPAIGN)
+    proc = subprocess.run(
+        [sys.executable, "-m", "harness", "batch", str(tmp / "kinds.toml"), "--out", str(tmp / "out")],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=False,
+    )
+    assert proc.returncode == 1, proc.stderr  # some runs fail: exit 1
+    with open(tmp / "out" / "summary.csv", newline="") as fh:
+        return tmp / "out", list(csv.DictReader(fh))
+
+
+def test_campaign_margins_agree_with_requirements(kinds_campaign):
+    out, rows = kinds_campaign
+    assert len(rows) == 8
+    failures = set()
+    for r in rows:
+        requirements = {k: r[f"req_{k}"] == "True" for k in MARGIN_OF}
+        _assert_signs_agree(requirements, r)
+        failures |= {k for k, ok in requirements.items() if not ok}
+        assert (r["passed"] == "True") == all(requirements.values())
+        assert (r["explanation"] != "") == (r["passed"] != "True")
+        s = read_summary(out / "runs" / r["run_id"] / "summary.json")
+        assert s.robustness.overall == pytest.approx(float(r["overall"]))
+    assert failures == {"visibility", "input_bounds", "reached"}
+
+
+def test_mission_bounds_not_the_controllers(kinds_campaign):
+    """The requirement reads [requirements]: the NMPC's own box is unchanged at 0.2, the
+    mission's 0.1 makes its 0.18 m/s^2 turns a failure, by the margin it exceeds."""
+    _, rows = kinds_campaign
+    strict = [r for r in rows if float(r["requirements.u_psi_max_mps2"]) == 0.1]
+    assert strict and all(r["req_input_bounds"] == "False" for r in strict)
+    for r in strict:
+        assert -0.1 < float(r["input_bounds_mps2"]) < 0.0
+        assert "outside the mission's box" in r["explanation"]
+
+
+def test_sweeping_the_controllers_limit_does_not_move_the_bar():
+    loose = load_scenario("heading-off", ("nmpc.u_psi_max_mps2=0.4", "duration_s=30"))
+    s = run(loose, "pointmass", "nmpc").summary
+    assert s.inputs.u_psi_max_abs > 0.2  # the law used its wider box ...
+    assert not s.requirements["input_bounds"]  # ... which the mission does not allow
+    assert s.robustness.input_bounds_mps2 == pytest.approx(0.2 - s.inputs.u_psi_max_abs)
+
+
+def test_collision_margin_and_explanation():
+    sc = load_scenario("blind-collision")
+    s = run(sc, "pointmass", "nmpc").summary
+    assert s.outcome == "collision"
+    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    name = min(s.robustness.no_collision_by_obstacle_m, key=s.robustness.no_collision_by_obstacle_m.get)
+    assert s.robustness.no_collision_m < 0 and f"'{name}'" in s.explanation
+
+
+@pytest.mark.slow
+def test_diverged_run_is_explained():
+    sc = load_scenario("paper", ("uav.heading_deg=20", "aircraft.max_bank_deg=1", "duration_s=30"))
+    s = run(sc, "jsbsim", "nmpc").summary
+    assert s.outcome == "diverged"
+    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    assert s.explanation.startswith("It left the flight envelope (upset")
+    assert "s before: bank up to" in s.explanation
+
+
+# -- explanations of the findings ----------------------------------------------------------
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("wind", "expected"),
+    [
+        ((1.0, 180.0), ("hit 'moving'", "outside the 20 deg gate", "near-constant bearing")),
+        ((2.0, 135.0), ("passed 17", "crab angle of 2", "lost the destination from view")),
+        ((2.5, 0.0), ("too slow to arrive in time", "closing at")),
+    ],
+)
+def test_explanations_name_the_cause(wind, expected):
+    sc = load_scenario("paper", (f"wind.speed_mps={wind[0]}", f"wind.direction_deg={wind[1]}"))
+    s = run(sc, "jsbsim", "nmpc").summary
+    assert not s.passed
+    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    for phrase in expected:
+        assert phrase in s.explanation, s.explanation
+    assert 1 <= len(re.findall(r"\.\s+[A-Z]", s.explanation)) + 1 <= 3
+
+
+def test_summary_round_trip_and_truncation(tmp_path):
+    s = run(load_scenario("paper", ("duration_s=5",)), "pointmass", "nmpc").summary
+    s.write(tmp_path / "summary.json")
+    assert read_summary(tmp_path / "summary.json") == s
+    (tmp_path / "summary.json").write_text(s.to_json()[:200])
+    with pytest.raises(SummaryError, match="summary.json: not a valid run summary"):
+        read_summary(tmp_path / "summary.json")
+
+
+# -- random streams ------------------------------------------------------------------------
+
+
+def _ranges(scenario, ticks=40):
+    """Range measurements of every obstacle over a straight flight, through the perception."""
+    from harness.plants.pointmass import PointMassPlant
+
+    plant, perception = PointMassPlant(scenario), GeometricPerception(scenario)
+    state, out = plant.reset(), []
+    for _ in range(ticks):
+        world = World(state.time_s, np.zeros(3), {o.name: o.position_m for o in scenario.obstacles})
+        perception.perceive(state, world)
+        out.append(perception.range_rng.bit_generator.state["state"]["state"])
+        state = plant.step((9.81, 0.0), 0.05)
+    return out, perception
+
+
+def test_switching_one_noise_source_leaves_the_others_unchanged():
+    base = ("sensors.range_noise_m=2.0", "camera.drop_rate=0.3", "uav.position_m=[-500.0, -40.0, 75.0]")
+    quiet = load_scenario("paper", base)
+    noisy = load_scenario("paper", (*base, "camera.pixel_noise_px=1.5"))
+    ranges_quiet, pq = _ranges(quiet)
+    ranges_noisy, pn = _ranges(noisy)
+    assert ranges_quiet == ranges_noisy  # the range stream drew the same numbers
+    assert pq.frames.rng.random() == pn.frames.rng.random()  # so did the frame drops
+    assert pq.pixel_rng.random() != pn.pixel_rng.random()  # only the pixel stream moved on
+    # and the measured ranges themselves are the same with and without pixel noise
+    cam_q, cam_n = pq.camera, pn.camera
+    p, axes = np.array([100.0, 5.0, -3.0]), np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
+    a = cam_q.observe("o", axes, np.zeros(3), p, stream(7, "pixel_noise"), stream(7, "range_noise"))
+    b = cam_n.observe("o", axes, np.zeros(3), p, stream(7, "pixel_noise"), stream(7, "range_noise"))
+    assert a.range_m == b.range_m and a.u_px != b.u_px
+
+
+def test_streams_are_children_of_the_run_seed():
+    for i, name in enumerate(STREAMS):
+        child = np.random.SeedSequence(11).spawn(len(STREAMS))[i]
+        assert stream(11, name).random() == np.random.default_rng(child).random()
