@@ -8,7 +8,7 @@ from typing import Annotated
 from pydantic import BeforeValidator, Field, NonNegativeFloat
 
 POSITION_LIMIT_M = 1e5  # |coordinate| of a scenario's positions: the local tangent plane's reach
-SPEED_LIMIT_MPS = 1e3  # |component| of a scenario's velocities
+SPEED_LIMIT_MPS = 100.0  # a scenario's speeds (MAVLink carries them as int16 cm/s: 327 m/s at most)
 
 
 def _length(n: int):

@@ -79,9 +79,14 @@ def _mavlink_url(text: str) -> str:
     from .telemetry.link import network_address
 
     try:
-        network_address(text)
+        address = network_address(text)
     except ValueError as exc:
         raise argparse.ArgumentTypeError(str(exc)) from None
+    # pymavlink would start a program given as a path ("--mavlink /bin/ls"): only devices pass
+    if address is None and not text.startswith("/dev/") and not text.upper().startswith("COM"):
+        raise argparse.ArgumentTypeError(
+            f"expected udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT or a serial device /dev/..., got {text!r}"
+        )
     return text
 
 
@@ -146,7 +151,12 @@ def build_parser() -> argparse.ArgumentParser:
     bat.add_argument("sweep", help="built-in sweep name or a sweep TOML file")
     bat.add_argument("--out", type=Path, help="campaign folder (default reports/campaigns/NAME)")
     bat.add_argument("--workers", type=int, help="local worker processes (default: every core)")
-    bat.add_argument("--scheduler", type=_scheduler_address, metavar="ADDRESS", help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786")
+    bat.add_argument(
+        "--scheduler",
+        type=_scheduler_address,
+        metavar="ADDRESS",
+        help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786",
+    )
     bat.add_argument("--resume", action="store_true", help="complete an interrupted campaign in --out")
     bat.add_argument("--yes", action="store_true", help="run a campaign larger than the limit of 100,000 runs")
 

@@ -18,7 +18,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from controllers.config_types import POSITION_LIMIT_M, Position3, Vec3, Velocity3
+from controllers.config_types import POSITION_LIMIT_M, SPEED_LIMIT_MPS, Position3, Vec3, Velocity3
 from controllers.nmpc import NmpcConfig
 from controllers.pid import PidConfig
 
@@ -57,7 +57,7 @@ class Home(_Section):
 
 class Uav(_Section):
     position_m: Position3 = (-600.0, -40.0, 70.0)
-    airspeed_mps: float = Field(5.0, gt=0.0)
+    airspeed_mps: float = Field(5.0, gt=0.0, le=SPEED_LIMIT_MPS)
     heading_deg: float = Field(0.0, ge=-360.0, le=360.0)
     flight_path_deg: float = Field(0.0, gt=-90.0, lt=90.0)
 

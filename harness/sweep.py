@@ -107,7 +107,7 @@ Distribution = Annotated[Uniform | Normal | LogUniform | Choice, Field(discrimin
 
 
 class Sweep(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
     name: str = "sweep"
     scenario: str = "paper"

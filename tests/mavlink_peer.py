@@ -1,6 +1,8 @@
 """A ground-station stand-in for the telemetry tests: listens with pymavlink
-(udpin), records what arrives, and prints one JSON document when the vehicle
-reports its outcome or the time is up.
+(udpin), prints "ready" once its port is bound, records what arrives, and prints
+one JSON document when its standard input closes (the test's sender is done:
+what it sent is already in the socket's buffer, and is read to the end first)
+or after SECONDS at the most.
 
     python tests/mavlink_peer.py PORT SECONDS
 """
@@ -8,14 +10,16 @@ reports its outcome or the time is up.
 import json
 import os
 import sys
+import threading
 import time
 
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink import mavutil
 
 
-def listen(port: int, seconds: float) -> dict:
-    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common")
+def listen(port: int, seconds: float, done: threading.Event) -> dict:
+    conn = mavutil.mavlink_connection(f"udpin:127.0.0.1:{port}", dialect="common")  # binds
+    print("ready", flush=True)
     start = time.monotonic()
     out = {
         "counts": {},
@@ -29,7 +33,12 @@ def listen(port: int, seconds: float) -> dict:
         "mavlink2": True,
     }
     while time.monotonic() - start < seconds:
-        msg = conn.recv_match(blocking=True, timeout=0.2)
+        if done.is_set():  # drain what has arrived, then stop
+            msg = conn.recv_match(blocking=False)
+            if msg is None:
+                break
+        else:
+            msg = conn.recv_match(blocking=True, timeout=0.2)
         if msg is None or msg.get_type() == "BAD_DATA":
             continue
         now = time.monotonic() - start
@@ -52,10 +61,15 @@ def listen(port: int, seconds: float) -> dict:
             out["attitude"].append([msg.time_boot_ms, msg.roll, msg.pitch])
         elif kind == "STATUSTEXT":
             out["statustext"].append(msg.text)
-            if msg.text.startswith("outcome"):  # the rest of the text may follow in more chunks
-                seconds = min(seconds, now + 1.0)
     return out
 
 
+def _wait_for_eof(done: threading.Event) -> None:
+    sys.stdin.read()
+    done.set()
+
+
 if __name__ == "__main__":
-    print(json.dumps(listen(int(sys.argv[1]), float(sys.argv[2]))))
+    done = threading.Event()
+    threading.Thread(target=_wait_for_eof, args=(done,), daemon=True).start()
+    print(json.dumps(listen(int(sys.argv[1]), float(sys.argv[2]), done)))

@@ -38,6 +38,7 @@ SCENARIO_CASES = {
     "no control step": (["--set", "duration_s=0.01"], "expected duration_s of at least one control step (0.05 s"),
     "far position": (["--set", "uav.position_m=[1e300,0.0,70.0]"], "key 'uav.position_m.0': Input should be less than or equal to 100000"),
     "far obstacle": (["--set", "obstacles.1.position_m=[0.0,-1e300,70.0]"], "key 'obstacles.1.position_m.1'"),
+    "fast uav": (["--set", "uav.airspeed_mps=1e300"], "key 'uav.airspeed_mps': Input should be less than or equal to 100"),
     "fast obstacle": (["--set", "obstacles.1.velocity_mps=[1e300,0.0,0.0]"], "key 'obstacles.1.velocity_mps.0'"),
     "deep value": (["--set", f"uav.position_m={DEEP}"], "--set: key 'uav.position_m': malformed value: nested too deeply"),
     "big value": (["--set", f"uav.position_m={BIG}"], "expected a list of 3 numbers, got 200000; got [1.0, 1.0"),
@@ -51,6 +52,7 @@ SCENARIO_CASES = {
     "realtime negative": (["--realtime", "-1"], "argument --realtime: expected a positive factor of real time, got '-1'"),
     "realtime zero": (["--realtime", "0"], "argument --realtime: expected a positive factor of real time, got '0'"),
     "mavlink port": (["--mavlink", "udpout:127.0.0.1:99999"], "argument --mavlink: expected udpout:HOST:PORT with a port from 1 to 65535"),
+    "mavlink program": (["--mavlink", "/bin/ls"], "argument --mavlink: expected udpout:HOST:PORT, udpin:HOST:PORT"),
 }  # fmt: skip
 
 
@@ -141,9 +143,9 @@ def _junk(path):
 
 
 REPORT_CASES = {
-    "truncated summary": ("summary.json", _truncate, "summary.json: expected a JSON file"),
-    "non-JSON summary": ("summary.json", lambda p: p.write_text("hello\n"), "summary.json: expected a JSON file"),
-    "summary not an object": ("summary.json", lambda p: p.write_text("[1, 2]\n"), "summary.json: expected a JSON object"),
+    "truncated summary": ("summary.json", _truncate, "summary.json: not a valid run summary: not JSON (truncated?)"),
+    "non-JSON summary": ("summary.json", lambda p: p.write_text("hello\n"), "summary.json: not a valid run summary: not JSON"),
+    "summary without keys": ("summary.json", lambda p: p.write_text('{"scenario": "x"}'), "summary.json: not a valid run summary: key 'plant'"),
     "ragged trace": ("trace.csv", _ragged, "trace.csv: line 4 has"),
     "junk in the trace": ("trace.csv", _junk, "trace.csv: column 'x_m': expected numbers in every row"),
     "empty trace": ("trace.csv", lambda p: p.write_text(""), "trace.csv: expected a header and one row"),

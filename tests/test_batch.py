@@ -13,7 +13,12 @@ from pathlib import Path
 
 import pytest
 
-from harness.batch import TIMING_COLUMNS, wilson_interval
+from harness.batch import TIMING_COLUMNS, finished_runs, unreadable_runs, wilson_interval
+from harness.cli import main
+
+# 95 % Wilson intervals of k successes in 2 runs (scipy.stats.binomtest(k, 2).proportion_ci(method="wilson"),
+# and the roots of (k/n - p)^2 = z^2 p (1 - p) / n)
+WILSON_OF_2 = {0: (0.0, 0.6576198), 1: (0.0945312, 0.9054688), 2: (0.3423802, 1.0)}
 
 SWEEP = """
 name = "t"
@@ -83,10 +88,21 @@ def test_campaign_layout_and_statistics(local_campaign):
     campaign = json.loads((out / "campaign.json").read_text())
     assert campaign["runs_finished"] == 8 and campaign["version"] and campaign["time_taken_s"] > 0
     assert campaign["sweep"]["grid"]["wind.speed_mps"] == [0.0, 1.0]
+    assert len(campaign["points"]) == 4  # grid points x controllers, 2 samples each
     for point in campaign["points"]:
-        lo, hi = point["success_ci95"]
-        assert lo <= point["success_rate"] <= hi
-        assert point["min_separation_m"]["min"] <= point["min_separation_m"]["median"]
+        members = [
+            json.loads((out / "runs" / r["run_id"] / "summary.json").read_text())
+            for r in table
+            if int(r["point"]) == point["point"] and r["controller"] == point["controller"]
+        ]
+        passed = sum(m["passed"] for m in members)
+        assert point["runs"] == 2 and point["success_rate"] == passed / 2
+        assert point["success_ci95"] == pytest.approx(WILSON_OF_2[passed], abs=1e-6)
+        seps = sorted(min(m["min_separation_m"].values()) for m in members)
+        stats = point["min_separation_m"]
+        assert (stats["min"], stats["median"], stats["max"]) == pytest.approx(
+            (seps[0], (seps[0] + seps[1]) / 2, seps[1])
+        )
     # NMPC and PID of one sample fly the same draws and seed
     by_sample = {}
     for r in table:
@@ -126,7 +142,6 @@ def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path):
         stderr=subprocess.DEVNULL,
         env=env,
     )
-    time.sleep(3)
     worker = subprocess.Popen(
         [
             sys.executable,
@@ -144,7 +159,10 @@ def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path):
         env=env,
     )
     try:
-        time.sleep(5)
+        from distributed import Client
+
+        with Client(f"tcp://127.0.0.1:{port}", timeout=60) as client:  # retries until the scheduler is up
+            client.wait_for_workers(2, timeout=60)
         proc = harness(
             "batch", str(sweep), "--out", str(tmp_path / "dask"), "--scheduler", f"tcp://127.0.0.1:{port}"
         )
@@ -175,6 +193,7 @@ def test_sigkill_halfway_then_resume(tmp_path):
     proc.wait()
     before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("p*")}
     assert 4 <= len(before) < 12
+    assert json.loads((out / "campaign.json").read_text())["sweep"]["samples"] == 3  # written at the start
     resumed = harness("batch", str(sweep), "--out", str(out), "--resume", "--workers", "2")
     assert resumed.returncode == 0, resumed.stderr
     after = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("p*")}
@@ -235,7 +254,255 @@ def test_builtin_sweeps_load():
 
 
 def test_wilson_interval_known_values():
-    assert wilson_interval(10, 10)[0] == pytest.approx(0.7225, abs=1e-4)
-    assert wilson_interval(0, 10)[1] == pytest.approx(0.2775, abs=1e-4)
-    lo, hi = wilson_interval(5, 10)
-    assert lo == pytest.approx(0.2366, abs=1e-4) and hi == pytest.approx(0.7634, abs=1e-4)
+    # checked against scipy.stats.binomtest(k, n).proportion_ci(method="wilson") and the quadratic's roots
+    assert wilson_interval(8, 10) == pytest.approx((0.4901625, 0.9433178), abs=1e-7)
+    assert wilson_interval(0, 10) == pytest.approx((0.0, 0.2775328), abs=1e-7)
+    assert wilson_interval(10, 10) == pytest.approx((0.7224672, 1.0), abs=1e-7)
+    assert wilson_interval(5, 10) == pytest.approx((0.2365931, 0.7634069), abs=1e-7)
+    for k, interval in WILSON_OF_2.items():
+        assert wilson_interval(k, 2) == pytest.approx(interval, abs=1e-7)
+
+
+# -- hardened input and faults (issue 10, item 8) --------------------------------------------
+
+TINY = """
+name = "tiny"
+plants = ["pointmass"]
+controllers = ["nmpc"]
+samples = {samples}
+timeout_s = 60
+[grid]
+"duration_s" = [2.0]
+{extra}
+"""
+
+
+def tiny_sweep(tmp_path, samples=2, extra="", name="tiny.toml"):
+    path = tmp_path / name
+    path.write_text(TINY.format(samples=samples, extra=extra))
+    return path
+
+
+def batch_main(sweep, out, *args):
+    return main(["batch", str(sweep), "--out", str(out), "--workers", "2", *args])
+
+
+def _grid_of(n_keys, n_values):
+    keys = ("wind.speed_mps", "camera.mount_pitch_deg", "camera.mount_yaw_deg", "camera.mount_roll_deg")
+    values = ", ".join(f"{0.1 * i:.1f}" for i in range(n_values))
+    return "[grid]\n" + "".join(f'"{k}" = [{values}]\n' for k in keys[:n_keys])
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ('[random]\n"wind.speed_mps" = {dist = "uniform", low = 2.0, high = 1.0}\n', "expected low <= high"),
+        ('[random]\n"aircraft.mass_scale" = {dist = "loguniform", low = 1.2, high = 0.8}\n', "low <= high"),
+        ('[random]\n"wind.speed_mps" = {dist = "uniform", low = nan, high = 1.0}\n', "finite number"),
+        ('[random]\n"wind.speed_mps" = {dist = "uniform", low = 0.0, high = inf}\n', "finite number"),
+        ('[random]\n"wind.speed_mps" = {dist = "normal", mean = 1.0, std = inf}\n', "finite number"),
+        (
+            '[random]\n"camera.pixel_noise_px" = {dist = "normal", mean = 0.0, std = 1.0}\n',
+            "a normal draws outside the key's range [0, inf): give it low and high",
+        ),
+        (
+            '[random]\n"camera.pixel_noise_px" = {dist = "normal", mean = 0.5, std = 1.0, low = -1.0, high = 2.0}\n',
+            "normal draws from [-1, 2], outside the key's range [0, inf)",
+        ),
+        (
+            '[random]\n"camera.pixel_noise_px" = {dist = "normal", mean = 0.0, std = 1.0, low = 5.0, high = 6.0}\n',
+            "low and high keep",
+        ),
+        (
+            '[random]\n"aircraft.mass_scale" = {dist = "uniform", low = 0.2, high = 1.0}\n',
+            "uniform draws from [0.2, 1], outside the key's range (0.2, 5)",
+        ),
+        (
+            '[random]\n"aircraft.mass_scale" = {dist = "loguniform", low = 0.5, high = 6.0}\n',
+            "loguniform draws from [0.5, 6], outside the key's range (0.2, 5)",
+        ),
+        (
+            '[random]\n"obstacles.0.radius_m" = {dist = "uniform", low = -1.0, high = 5.0}\n',
+            "outside the key's range (0, inf)",
+        ),
+        ('[random]\n"wind.speed_mps" = {dist = "choice", values = [1.0, -1.0]}\n', "-1.0"),
+        (
+            '[random]\n"wind.turbulence_severity" = {dist = "uniform", low = 1.0, high = 7.0}\n',
+            "the key takes int values, uniform draws fractions: use choice",
+        ),
+        ('[random]\n"seed" = {dist = "uniform", low = 0.0, high = 9.0}\n', "the key takes int values"),
+        pytest.param(_grid_of(4, 100), "100,000,000 runs, more than the limit of 100,000; pass --yes", id="1e8"),
+    ],
+)
+def test_bad_sweep_input_exits_2_with_one_line(tmp_path, capsys, text, message):
+    path = tmp_path / "bad.toml"
+    path.write_text('plants = ["pointmass"]\ncontrollers = ["nmpc"]\n' + text)
+    start = time.time()
+    assert batch_main(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert time.time() - start < 10
+    assert err.count("\n") == 1 and str(path) in err and message in err, err
+    assert not (tmp_path / "out").exists()
+
+
+def test_binary_sweep_file_exits_2(tmp_path, capsys):
+    path = tmp_path / "sweep.toml"
+    path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe")
+    assert batch_main(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {path}: not a text file: expected TOML in UTF-8\n"
+
+
+def test_builtin_sweeps_stay_inside_their_keys_bounds():
+    """Every draw of every built-in sweep (its first 200 samples) makes a valid scenario."""
+    from harness.scenario import load_scenario
+    from harness.sweep import builtin_sweeps, draw, load_sweep
+
+    for name in builtin_sweeps():
+        sweep, _, scenario = load_sweep(name)
+        for sample in range(200):
+            values = draw(sweep, 0, sample)
+            load_scenario(scenario, tuple(f"{k}={v!r}".lower() for k, v in values.items() if k != "seed"))
+
+
+def test_truncated_normal_is_deterministic_and_inside_its_bounds(tmp_path):
+    from harness.sweep import draw, load_sweep
+
+    path = tiny_sweep(
+        tmp_path,
+        extra='[random]\n"camera.pixel_noise_px" = {dist = "normal", mean = 0.0, std = 1.0, low = 0.0, high = 1.5}',
+    )
+    sweep, _, _ = load_sweep(str(path))
+    values = [draw(sweep, 0, s)["camera.pixel_noise_px"] for s in range(500)]
+    assert values == [draw(sweep, 0, s)["camera.pixel_noise_px"] for s in range(500)]
+    assert 0.0 <= min(values) < 0.05 and 1.45 < max(values) <= 1.5
+    assert sum(values) / len(values) == pytest.approx(0.61, abs=0.05)  # mean of N(0, 1) on [0, 1.5]: 0.6119
+
+
+def test_too_many_runs_need_yes(tmp_path, capsys, monkeypatch):
+    import harness.sweep
+
+    monkeypatch.setattr(harness.sweep, "MAX_RUNS", 1)
+    path = tiny_sweep(tmp_path, samples=2)
+    assert batch_main(path, tmp_path / "out") == 2
+    err = capsys.readouterr().err
+    assert err == f"error: {path}: 2 runs, more than the limit of 1; pass --yes to run them\n"
+    assert batch_main(path, tmp_path / "out", "--yes") == 1  # ran: 2 s is too short to arrive
+    assert len(rows(tmp_path / "out" / "summary.csv")) == 2
+
+
+def test_a_seed_key_sets_the_runs_seed(tmp_path):
+    out = tmp_path / "out"
+    assert batch_main(tiny_sweep(tmp_path, samples=1, extra='"seed" = [5, 7]'), out) == 1
+    table = rows(out / "summary.csv")
+    assert [r["seed"] for r in table] == ["5", "7"]
+    for r in table:
+        assert json.loads((out / "runs" / r["run_id"] / "summary.json").read_text())["seed"] == int(r["seed"])
+        assert f"--seed {r['seed']}" in r["command"] and "seed=" not in r["command"]
+
+    from harness.sweep import expand, load_sweep
+
+    drawn = tiny_sweep(tmp_path, samples=6, extra='[random]\n"seed" = {dist = "choice", values = [11, 13]}')
+    sweep, _, scenario = load_sweep(str(drawn))
+    assert {spec.seed for spec in expand(sweep, scenario)} == {11, 13}
+
+
+def test_a_quote_in_a_value_keeps_the_command_repeatable(tmp_path):
+    import shlex
+
+    from harness.cli import build_parser
+    from harness.scenario import load_scenario
+    from harness.sweep import expand, load_sweep
+
+    path = tiny_sweep(tmp_path, samples=1, extra="\"aircraft.model\" = [\"it's\"]")
+    sweep, _, scenario = load_sweep(str(path))
+    (spec,) = expand(sweep, scenario)
+    args = build_parser().parse_args(shlex.split(spec.command)[1:])
+    repeated = load_scenario(args.scenario, tuple(args.overrides), args.seed)
+    assert repeated.aircraft.model == "it's" and repeated.duration_s == 2.0 and repeated.seed == spec.seed
+
+
+def test_an_unwritable_run_folder_fails_that_run_and_the_campaign_goes_on(tmp_path):
+    out = tmp_path / "out"
+    (out / "runs").mkdir(parents=True)
+    (out / "runs" / "p000-s0001-pointmass-nmpc").write_text("in the way\n")  # a file where the folder goes
+    assert batch_main(tiny_sweep(tmp_path, samples=4), out) == 1
+    table = {r["run_id"]: r for r in rows(out / "summary.csv")}
+    assert len(table) == 4
+    blocked = table.pop("p000-s0001-pointmass-nmpc")
+    assert blocked["outcome"] == "error" and blocked["passed"] == "False"
+    assert "could not write its run folder: NotADirectoryError" in blocked["reason"]
+    assert all(r["outcome"] == "timeout" for r in table.values())
+    assert sorted(finished_runs(out)) == sorted(table)
+    assert not list((out / "runs").glob(".tmp-*"))
+
+
+def test_a_truncated_summary_is_redone_on_resume(tmp_path):
+    sweep, out = tiny_sweep(tmp_path, samples=3), tmp_path / "out"
+    assert batch_main(sweep, out) == 1
+    broken = out / "runs" / "p000-s0001-pointmass-nmpc"
+    text = (broken / "summary.json").read_text()
+    (broken / "summary.json").write_text(text[: len(text) // 2])
+    (broken / "stale.txt").write_text("from the killed run\n")
+    assert sorted(finished_runs(out)) == ["p000-s0000-pointmass-nmpc", "p000-s0002-pointmass-nmpc"]
+    assert unreadable_runs(out) == [broken]
+    before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").iterdir()}
+    del before[broken.name]
+    assert batch_main(sweep, out, "--resume") == 1
+    redone = json.loads((broken / "summary.json").read_text())
+    assert redone["run_id"] == broken.name and redone["outcome"] == json.loads(text)["outcome"]
+    assert not (broken / "stale.txt").exists()  # the folder was replaced
+    assert unreadable_runs(out) == [] and len(rows(out / "summary.csv")) == 3
+    assert {d: (out / "runs" / d / "summary.json").stat().st_mtime_ns for d in before} == before
+
+
+@pytest.mark.parametrize("change", ["samples", "scenario"])
+def test_resume_with_a_changed_sweep_is_refused(tmp_path, capsys, change):
+    scenario = tmp_path / "scenario.toml"
+    scenario.write_text("duration_s = 2.0\n")
+    sweep, out = tiny_sweep(tmp_path, samples=1, extra='"wind.speed_mps" = [0.0]'), tmp_path / "out"
+    sweep.write_text('scenario = "scenario.toml"\n' + sweep.read_text())
+    assert batch_main(sweep, out) == 1
+    capsys.readouterr()
+    if change == "samples":
+        sweep.write_text(sweep.read_text().replace("samples = 1", "samples = 2"))
+        expected = "--resume with a changed sweep (samples differ from"
+    else:
+        scenario.write_text("duration_s = 2.0\n[wind]\nspeed_mps = 1.0\n")
+        expected = "--resume with a changed sweep (scenario (its content) differ from"
+    assert batch_main(sweep, out, "--resume") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and str(out) in err and expected in err, err
+    assert len(finished_runs(out)) == 1
+
+
+def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypatch):
+    import harness.batch
+
+    pulled, ahead = [0], []
+    expand = harness.batch.expand
+
+    def counting(*args, **kw):
+        for spec in expand(*args, **kw):
+            pulled[0] += 1
+            yield spec
+
+    class Bar:  # records how many runs were taken from the expansion but not finished
+        n = 0
+
+        def update(self, k):
+            self.n += k
+            ahead.append(pulled[0] - self.n)
+
+        def set_postfix(self, **kw):
+            pass
+
+        def close(self):
+            pass
+
+    monkeypatch.setattr(harness.batch, "expand", counting)
+    monkeypatch.setattr(harness.batch, "_progress", lambda total, initial: Bar())
+    path = tiny_sweep(tmp_path, samples=12)
+    assert main(["batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 1
+    assert pulled[0] == 12 and len(ahead) == 12
+    assert max(ahead) < harness.batch.WINDOW_PER_WORKER * 1

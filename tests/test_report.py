@@ -117,22 +117,25 @@ def campaign(tmp_path_factory):
     runs with no trace (the paper's gradient descent with no stopping tolerance hangs).
 
     One sample per point: the point-mass plant has no noise, so more samples repeat the
-    same run. The per-run timeout is the hangs' cost; 12 s leaves the runs that finish
-    (about 5 s each alone) room on a loaded machine, where 6 s turned all of them into hangs
-    and left the report with nothing but zeros to check."""
+    same run. Ten descent steps per tick fly the same outcomes as a hundred at a third of
+    the cost (about 3 s a run), and the per-run timeout, which is what each hang costs,
+    leaves them four times that on a loaded machine: with 100 steps and 6 s, every run
+    could hang and leave the report nothing but zeros to show."""
     tmp = tmp_path_factory.mktemp("campaign")
     sweep = tmp / "sweep.toml"
     sweep.write_text(
         'name = "<script>alert(1)</script>"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
         'samples = 1\ntimeout_s = 12\n[grid]\n"uav.airspeed_mps" = [5.0, 6.0]\n'
-        '"nmpc.max_iterations" = [100, 100000000]\n"nmpc.gradient_tol" = [1e-300]\n'
+        '"nmpc.max_iterations" = [10, 100000000]\n"nmpc.gradient_tol" = [1e-300]\n'
         '"nmpc.solver" = ["gd"]\n'
     )
     proc = harness("batch", str(sweep), "--out", str(tmp / "out"), "--workers", "2")
     assert proc.returncode == 1, proc.stderr
     with open(tmp / "out" / "summary.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
-    outcomes = sorted((r["uav.airspeed_mps"], r["nmpc.max_iterations"], r["outcome"]) for r in rows)
+    outcomes = sorted(
+        (float(r["uav.airspeed_mps"]), int(r["nmpc.max_iterations"]), r["outcome"]) for r in rows
+    )
     # the campaign the tests below rely on: one run of each kind
     assert [o for *_, o in outcomes] == ["reached", "error", "collision", "error"], outcomes
     html_path, pdf_path = build_report(tmp / "out", tmp / "report")

@@ -3,6 +3,7 @@ requests, an inbound fuzz, and a peer that is not there."""
 
 import json
 import os
+import select
 import shutil
 import socket
 import subprocess
@@ -58,9 +59,48 @@ def harness(*args, timeout=300):
     )
 
 
+READY_TIMEOUT_S = 30.0  # a bound, not a wait: each helper returns as soon as its peer is ready
+
+
 def start_peer(port: int) -> subprocess.Popen:
-    """The pymavlink receiver of mavlink_peer.py on ``port``; its JSON comes on stdout."""
-    return subprocess.Popen([sys.executable, str(PEER), str(port), "60"], stdout=subprocess.PIPE, text=True)
+    """The pymavlink receiver of mavlink_peer.py on ``port``, returned once it has bound the
+    port (it says "ready"). ``peer_data`` stops it and reads what it received."""
+    peer = subprocess.Popen(
+        [sys.executable, str(PEER), str(port), "60"],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
+    ready, _, _ = select.select([peer.stdout], [], [], READY_TIMEOUT_S)
+    line = peer.stdout.readline() if ready else ""
+    if line.strip() != "ready":
+        peer.kill()
+        peer.communicate()
+        pytest.fail(f"the MAVLink peer did not bind port {port} within {READY_TIMEOUT_S:g} s: {line!r}")
+    return peer
+
+
+def peer_data(peer: subprocess.Popen) -> dict:
+    """Closing the peer's input tells it the sender is done (the sender's process has
+    exited, so everything it sent is in the peer's socket): it reads that and reports."""
+    return json.loads(peer.communicate(input="", timeout=90)[0])
+
+
+def wait_until_udp_bound(port: int, proc: subprocess.Popen, timeout_s: float = READY_TIMEOUT_S) -> None:
+    """Poll the kernel's table of UDP sockets (Linux) until ``proc`` has bound ``port``."""
+    tables = [Path(f) for f in ("/proc/net/udp", "/proc/net/udp6") if Path(f).is_file()]
+    if not tables:
+        pytest.skip("no /proc/net/udp to see a process bind its port")
+    wanted = f":{port:04X}"  # the local_address column: IP:PORT in hex
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            pytest.fail(f"the process meant to bind port {port} exited with status {proc.returncode}")
+        for t in tables:
+            if any(line.split()[1].endswith(wanted) for line in t.read_text().splitlines()[1:]):
+                return
+        time.sleep(0.05)  # the polling interval
+    pytest.fail(f"nothing bound UDP port {port} within {timeout_s:g} s")
 
 
 def run_paper(plant: str, out, duration_s: float, *extra: str):
@@ -85,16 +125,18 @@ def received(tmp_path_factory):
     out = tmp_path_factory.mktemp("live")
     port = free_port()
     peer = start_peer(port)
-    time.sleep(1.0)  # the peer binds its port
     run = run_paper("jsbsim", out, 30, "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "10")
-    data = json.loads(peer.communicate(timeout=90)[0])
+    data = peer_data(peer)
     return run, data, read_trace(out / "trace.csv"), out
 
 
 def test_receiver_sees_heartbeat_first_and_every_listed_message(received):
-    run, data, _, _ = received
+    run, data, trace, _ = received
     assert run.returncode == 1, run.stderr  # 30 s is a timeout: the run itself is reported
-    assert data["first_type"] == "HEARTBEAT" and data["first_heartbeat_s"] - data["first_s"] < 1.0
+    assert data["first_type"] == "HEARTBEAT"
+    # the README's rates, on simulation time: one message more or fewer at the ends
+    for kind, hz in (("HEARTBEAT", 1), ("ATTITUDE", 15), ("GLOBAL_POSITION_INT", 5), ("VFR_HUD", 4)):
+        assert data["counts"][kind] == pytest.approx(trace["t_s"][-1] * hz, abs=1.5), kind
     assert data["heartbeat"] == {
         "type": mav.MAV_TYPE_FIXED_WING,
         "autopilot": mav.MAV_AUTOPILOT_GENERIC,
@@ -289,9 +331,8 @@ def test_replay_streams_the_recording(tmp_path):
     _, path = _record(tmp_path, "a")
     port = free_port()
     peer = start_peer(port)
-    time.sleep(1.0)
     run = harness("replay", str(path), "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "20")
-    data = json.loads(peer.communicate(timeout=90)[0])
+    data = peer_data(peer)
     assert run.returncode == 0, run.stderr
     recorded = message_counts(path)
     assert data["counts"] == recorded
@@ -315,12 +356,12 @@ def test_mavproxy_detects_the_vehicle_and_its_position(tmp_path):
         stderr=subprocess.STDOUT,
         text=True,
     )
+    wait_until_udp_bound(master, proxy)
     peer = start_peer(forward)
-    time.sleep(3.0)  # both bind their ports
     run = run_paper(
         "pointmass", tmp_path / "run", 20, "--mavlink", f"udpout:127.0.0.1:{master}", "--realtime", "10"
     )
-    forwarded = json.loads(peer.communicate(timeout=90)[0])
+    forwarded = peer_data(peer)
     proxy.terminate()
     log = proxy.communicate(timeout=30)[0]
     assert run.returncode == 1, run.stderr

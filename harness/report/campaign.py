@@ -16,9 +16,9 @@ from ..figures import los, planes
 from ..scenario import load_scenario
 from ..sweep import toml_value
 from ..verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
-from .document import Document, Figure, Section, Table, fmt
 from . import ReportInputError
-from .run import read_json, trace_of
+from .document import Document, Figure, Section, Table, fmt
+from .run import read_json, read_summary_json, trace_of
 
 WORST_RUNS = 5
 FAILED_ROWS = 100
@@ -373,7 +373,7 @@ def campaign_document(folder: Path) -> Document:
         if trace is None:
             s.blocks.append("No trace was recorded for this run.")
         else:
-            values = read_json(run_dir / "summary.json").get("values", {})
+            values = read_summary_json(run_dir / "summary.json")["values"]
             overrides = tuple(f"{k}={toml_value(v)}" for k, v in values.items())
             if overrides not in scenario_cache:
                 scenario_cache[overrides] = load_scenario(

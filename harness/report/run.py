@@ -14,11 +14,11 @@ import numpy as np
 from ..figures import paper_figures
 from ..outputs import read_trace
 from ..scenario import ScenarioError, _validate
+from ..verdict.summary import SummaryError, read_summary
 from . import ReportInputError
 from .document import Document, Figure, Section, Table
 
 REQUIREMENTS = ("reached", "no_collision", "visibility", "input_bounds", "solver")
-SUMMARY_KEYS = ("scenario", "plant", "controller", "seed", "outcome", "passed", "requirements")
 TRACE_COLUMNS = (  # CONTRACTS.md, trace.csv: numbers in every row (and sep_<obstacle>_m)
     "t_s x_m y_m z_m airspeed_mps gamma_deg psi_deg phi_deg theta_deg u_gamma_cmd u_psi_cmd "
     "dest_lat_deg dest_lon_deg dest_visible solve_ms"
@@ -40,7 +40,11 @@ def read_json(path: Path, keys: tuple[str, ...] = ()) -> dict:
 
 
 def read_summary_json(path: Path) -> dict:
-    return read_json(path, SUMMARY_KEYS)
+    """A run's summary.json, validated (harness.verdict.summary), as the JSON reads."""
+    try:
+        return read_summary(path).model_dump(mode="json")
+    except SummaryError as exc:
+        raise ReportInputError(str(exc)) from None
 
 
 def read_scenario_json(path: Path):

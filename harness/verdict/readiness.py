@@ -10,6 +10,9 @@ from dataclasses import dataclass
 from .requirements import LABELS, REQUIREMENT_NAMES
 
 _POINTS_SHOWN = 5
+# the cause first: a run that collides or loses the destination does not reach it either
+_CAUSE_FIRST = ("no_collision", "visibility", "input_bounds", "solver", "reached")
+assert sorted(_CAUSE_FIRST) == sorted(REQUIREMENT_NAMES)
 
 
 @dataclass(frozen=True)
@@ -19,7 +22,7 @@ class Readiness:
 
 
 def _failed(summary: dict) -> list[str]:
-    return [k for k in REQUIREMENT_NAMES if not summary.get("requirements", {}).get(k, False)]
+    return [k for k in _CAUSE_FIRST if not summary.get("requirements", {}).get(k, False)]
 
 
 def _values(values: dict) -> str:
@@ -76,7 +79,7 @@ def readiness(law: str, scenario_runs: dict[str, dict], campaign: dict | None, c
     grid = list(campaign.get("sweep", {}).get("grid", {})) if campaign else []
     for (_, plant), runs in bad[:_POINTS_SHOWN]:
         failing = [r for r in runs if not r["passed"]]
-        reqs = sorted({k for r in failing for k in _failed(r)}, key=REQUIREMENT_NAMES.index)
+        reqs = sorted({k for r in failing for k in _failed(r)}, key=_CAUSE_FIRST.index)
         outcomes = defaultdict(int)
         for r in failing:
             outcomes[r["outcome"]] += 1

@@ -1,0 +1,48 @@
+"""`harness validate`: its exit status and its last lines follow the law under
+validation in every run, its campaign included (issue 10)."""
+
+import subprocess
+import sys
+
+import pytest
+
+SWEEP = """
+name = "{name}"
+scenario = "{scenario}"
+plants = ["pointmass"]
+controllers = ["nmpc", "pid"]
+[grid]
+"duration_s" = [200.0]
+"""
+
+
+def validate(tmp_path, scenario):
+    sweep = tmp_path / f"{scenario}.toml"
+    sweep.write_text(SWEEP.format(name=f"v-{scenario}", scenario=scenario))
+    proc = subprocess.run(
+        [sys.executable, "-m", "harness", "validate", "--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o")],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+    )
+    return proc.returncode, proc.stdout.strip().splitlines()
+
+
+@pytest.mark.slow
+def test_validate_fails_when_its_campaign_fails(tmp_path):
+    code, lines = validate(tmp_path, "blind-collision")
+    verdict = next(i for i, line in enumerate(lines) if line.startswith("VERDICT"))
+    assert code == 1, "\n".join(lines)
+    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 1 of 3 runs fail a requirement")
+    assert "1 of 1 runs fail collision avoidance, reaching the destination (1 collision)" in lines[verdict + 1]
+    assert "It hit '" in lines[verdict + 1]  # the explanation travels with it
+    assert verdict >= len(lines) - 3  # the verdict is the end of the output
+
+
+@pytest.mark.slow
+def test_validate_passes_when_every_nmpc_run_passes(tmp_path):
+    code, lines = validate(tmp_path, "paper")
+    assert code == 0, "\n".join(lines)
+    assert lines[-1].startswith("VERDICT: NMPC READY within the conditions tested")
+    assert "paper on jsbsim" in lines[-1] and "campaign 'v-paper'" in lines[-1]
