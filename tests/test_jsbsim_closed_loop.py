@@ -112,10 +112,20 @@ def test_bad_airframe_inputs_exit_2(tmp_path, override, expected):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.fixture(scope="module")
+def calm_airspeed_std():
+    """The airspeed's spread in the same 2 m/s wind without turbulence (manoeuvres alone)."""
+    sets = ("duration_s=20", 'wind.turbulence="none"', "wind.speed_mps=2")
+    return run(load_scenario("paper", sets, seed=1), "jsbsim", "nmpc").trace["airspeed_mps"].std()
+
+
 @pytest.mark.parametrize("kind", ["milspec", "tustin"])
-def test_turbulence_is_seeded(kind):
+def test_turbulence_is_seeded(kind, calm_airspeed_std):
     sets = ("duration_s=20", f'wind.turbulence="{kind}"', "wind.speed_mps=2")
     a, b, c = (run(load_scenario("paper", sets, seed=s), "jsbsim", "nmpc").trace for s in (1, 1, 2))
     np.testing.assert_array_equal(a["y_m"], b["y_m"])
     assert np.abs(a["y_m"] - c["y_m"]).max() > 0.1
-    assert a["airspeed_mps"].std() > 0.02  # it does gust
+    # it does gust: the manoeuvres alone spread the airspeed by 0.03 m/s, more than the
+    # 0.02 this test asked for before; turbulence spreads it 4 to 7 times as much
+    for trace in (a, c):
+        assert trace["airspeed_mps"].std() > 3 * calm_airspeed_std

@@ -223,13 +223,16 @@ def margin_figure(rows) -> Figure:
     keys = [k for k in MARGIN_NAMES if any(r.get(k, "") != "" for r in rows)]
     fig, axes = plt.subplots(1, len(keys), figsize=(2.3 * len(keys), 2.9), squeeze=False)
     for ax, key in zip(axes[0], keys):
+        floor = -3.0 * (BY_MARGIN[key].scale if key in BY_MARGIN else 1.0)  # far failures pile up here
+        clipped = 0
         for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
-            values = [_margin(r, key) for r in rows if (r["plant"], r["controller"]) == (plant, controller)]
-            values = [v for v in values if math.isfinite(v)]
-            if values:
-                ax.hist(values, bins=20, alpha=0.5, label=f"{controller.upper()} ({plant})")
+            values = np.array([_margin(r, key) for r in rows if (r["plant"], r["controller"]) == (plant, controller)])
+            values = values[values > -math.inf]
+            clipped += int((values < floor).sum())
+            if values.size:
+                ax.hist(np.maximum(values, floor), bins=20, alpha=0.5, label=f"{controller.upper()} ({plant})")
         ax.axvline(0.0, color="k", lw=1)
-        ax.set_xlabel(key, fontsize=8)
+        ax.set_xlabel(key + (f"\n({clipped} below {fmt(floor)} shown at it)" if clipped else ""), fontsize=8)
         ax.tick_params(labelsize=7)
     axes[0][0].set_ylabel("runs")
     axes[0][0].legend(fontsize=6)

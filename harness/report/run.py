@@ -14,6 +14,7 @@ import numpy as np
 from ..figures import paper_figures
 from ..outputs import read_trace
 from ..scenario import ScenarioError, _validate
+from ..verdict.requirements import MARGIN_NAMES
 from ..verdict.summary import SummaryError, read_summary
 from . import ReportInputError
 from .document import Document, Figure, Section, Table
@@ -139,7 +140,13 @@ def key_numbers(summaries: dict[str, dict]) -> Table:
     )
     add("solver failures", lambda s: s["solver"]["failures"])
     add("realtime factor", lambda s: s["realtime_factor"])
+    for key in MARGIN_NAMES:  # >= 0 exactly where the requirement holds
+        add(f"margin {key}", lambda s, k=key: _blank((s["robustness"] or {}).get(k)))
     return Table(["quantity"] + labels, rows)
+
+
+def _blank(value):
+    return "" if value is None else value
 
 
 def solver_histogram(traces: dict[str, dict]) -> Figure:
@@ -168,7 +175,7 @@ def run_document(folder: Path) -> Document:
     s0 = next(iter(summaries.values()))
     verdict = [
         f"{label.upper()}: {'meets every requirement' if s['passed'] else 'FAILS: ' + ', '.join(k for k, ok in s['requirements'].items() if not ok)} "
-        f"({s['outcome']}: {s.get('reason', '')})."
+        f"({s['outcome']}: {s.get('reason', '')}). {s.get('explanation', '')}".rstrip()
         for label, s in summaries.items()
     ]
     sections = [Section("Verdict", verdict)]
