@@ -42,7 +42,7 @@ def collision(summary, trace, truth, scenario) -> list[str]:
     t_hit = float(truth.time_s[min(k + 1, len(truth.time_s) - 1)])
     verb = "hit" if d_min < obstacle.radius_m else "came within"
     sentences = [
-        f"It {verb} '{name}' (radius {obstacle.radius_m:g} m, closest {d_min:.1f} m between centres) "
+        f"It {verb} '{name}' (radius {obstacle.radius_m:g} m, closest {d_min:.2f} m between centres) "
         f"at t = {t_hit:.1f} s, {_wind(scenario)}."
     ]
     t = trace["t_s"]
