@@ -32,8 +32,8 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 from .sweep import RunSpec, Sweep, expand
+from .verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 
 RUNS = "runs"
 WINDOW_PER_WORKER = 4  # runs scheduled ahead per worker: memory does not grow with the campaign

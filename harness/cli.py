@@ -158,13 +158,17 @@ def build_parser() -> argparse.ArgumentParser:
         help="run on a Dask cluster, e.g. tcp://10.0.0.5:8786",
     )
     bat.add_argument("--resume", action="store_true", help="complete an interrupted campaign in --out")
-    bat.add_argument("--yes", action="store_true", help="run a campaign larger than the limit of 100,000 runs")
+    bat.add_argument(
+        "--yes", action="store_true", help="run a campaign larger than the limit of 100,000 runs"
+    )
 
     rpt = sub.add_parser("report", help="HTML and PDF report of a run or campaign folder")
     rpt.add_argument(
         "dir", type=Path, help="a run folder, a folder of runs (nmpc/, pid/) or a campaign folder"
     )
-    rpt.add_argument("--out", type=_out_folder, help="where report.html and report.pdf go (default DIR/report)")
+    rpt.add_argument(
+        "--out", type=_out_folder, help="where report.html and report.pdf go (default DIR/report)"
+    )
 
     ben = sub.add_parser("bench", help="solver and closed-loop benchmarks")
     ben.add_argument("--json", action="store_true", help="print the results as JSON")
@@ -177,10 +181,14 @@ def build_parser() -> argparse.ArgumentParser:
     val = sub.add_parser("validate", help="the main job: paper scenario and held-out geometries")
     val.add_argument("--out", type=_out_folder, default=Path("reports/latest"))
     val.add_argument(
-        "--quick", action="store_true", help="the paper scenario only, and no campaign unless --sweep is given"
+        "--quick",
+        action="store_true",
+        help="the paper scenario only, and no campaign unless --sweep is given",
     )
     val.add_argument(
-        "--sweep", metavar="SWEEP", help="the campaign to judge (built-in name or file; default paper-robustness)"
+        "--sweep",
+        metavar="SWEEP",
+        help="the campaign to judge (built-in name or file; default paper-robustness)",
     )
     return parser
 
@@ -385,7 +393,9 @@ def cmd_validate(args) -> int:
     reports = [build_report(args.out / "paper", args.out / "report" / "paper")]  # both plants and laws
     campaign, campaign_runs = None, []
     if args.sweep or not args.quick:
-        campaign, campaign_runs = _validation_campaign(args.sweep or "paper-robustness", args.out / "campaign")
+        campaign, campaign_runs = _validation_campaign(
+            args.sweep or "paper-robustness", args.out / "campaign"
+        )
         reports.insert(0, build_report(args.out / "campaign", args.out / "report"))
     print(f"outputs in {args.out}")
     for html_path, pdf_path in reports:

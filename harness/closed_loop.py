@@ -196,7 +196,9 @@ def run(
     try:
         for _ in range(n_steps):
             world = World(
-                state.time_s, dest_pos, {o.name: obstacle_position(o, state.time_s) for o in scenario.obstacles}
+                state.time_s,
+                dest_pos,
+                {o.name: obstacle_position(o, state.time_s) for o in scenario.obstacles},
             )
             times.append(state.time_s)
             uav.append(state.position_ned_m)
@@ -205,7 +207,9 @@ def run(
             perceived = perception.perceive(state, world)
             vehicle = vehicle_estimate(state)
             if memory is None and not warmed:  # load the compiled solver (both paths) outside the timed calls
-                controller.solve(vehicle, perceived.scene, controller.solve(vehicle, perceived.scene, memory).memory)
+                controller.solve(
+                    vehicle, perceived.scene, controller.solve(vehicle, perceived.scene, memory).memory
+                )
                 warmed = True
             result = controller.solve(vehicle, perceived.scene, memory)
             memory = result.memory

@@ -140,7 +140,9 @@ class GeometricPerception:
 
     def perceive(self, state: PlantState, world: World) -> Perceived:
         cam, axes, pos = self.camera, state.camera_axes_ned, state.position_ned_m
-        dest_det = cam.observe("destination", axes, pos, world.destination_ned_m, self.pixel_rng, self.range_rng)
+        dest_det = cam.observe(
+            "destination", axes, pos, world.destination_ned_m, self.pixel_rng, self.range_rng
+        )
         detections = {}
         for name, p in world.obstacles_ned_m.items():
             det = cam.observe(name, axes, pos, p, self.pixel_rng, self.range_rng)

@@ -201,9 +201,7 @@ class Scenario(_Section):
     @classmethod
     def _safe_name(cls, name: str) -> str:
         if not re.fullmatch(r"[A-Za-z0-9_-][A-Za-z0-9_.-]{0,63}", name):
-            raise ValueError(
-                "expected at most 64 letters, digits, '_', '-' or '.', not starting with '.'"
-            )
+            raise ValueError("expected at most 64 letters, digits, '_', '-' or '.', not starting with '.'")
         return name
 
     @model_validator(mode="after")

@@ -331,7 +331,9 @@ def _grid_of(n_keys, n_values):
             "the key takes int values, uniform draws fractions: use choice",
         ),
         ('[random]\n"seed" = {dist = "uniform", low = 0.0, high = 9.0}\n', "the key takes int values"),
-        pytest.param(_grid_of(4, 100), "100,000,000 runs, more than the limit of 100,000; pass --yes", id="1e8"),
+        pytest.param(
+            _grid_of(4, 100), "100,000,000 runs, more than the limit of 100,000; pass --yes", id="1e8"
+        ),
     ],
 )
 def test_bad_sweep_input_exits_2_with_one_line(tmp_path, capsys, text, message):
@@ -414,7 +416,7 @@ def test_a_quote_in_a_value_keeps_the_command_repeatable(tmp_path):
     from harness.scenario import load_scenario
     from harness.sweep import expand, load_sweep
 
-    path = tiny_sweep(tmp_path, samples=1, extra="\"aircraft.model\" = [\"it's\"]")
+    path = tiny_sweep(tmp_path, samples=1, extra='"aircraft.model" = ["it\'s"]')
     sweep, _, scenario = load_sweep(str(path))
     (spec,) = expand(sweep, scenario)
     args = build_parser().parse_args(shlex.split(spec.command)[1:])

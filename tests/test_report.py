@@ -78,9 +78,7 @@ def parse(page: str) -> _Tables:
 def table(parsed: _Tables, section: str, first_column: str) -> list[dict[str, str]]:
     """The rows, as {header: cell}, of the table in ``section`` whose first column is
     ``first_column`` (looked up by name, so that added columns do not break the tests)."""
-    found = [
-        t for t in parsed.tables if t["section"] == section and t["header"][:1] == [first_column]
-    ]
+    found = [t for t in parsed.tables if t["section"] == section and t["header"][:1] == [first_column]]
     assert len(found) == 1, (section, first_column, [(t["section"], t["header"]) for t in parsed.tables])
     return [dict(zip(found[0]["header"], row)) for row in found[0]["rows"]]
 

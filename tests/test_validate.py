@@ -20,7 +20,17 @@ def validate(tmp_path, scenario):
     sweep = tmp_path / f"{scenario}.toml"
     sweep.write_text(SWEEP.format(name=f"v-{scenario}", scenario=scenario))
     proc = subprocess.run(
-        [sys.executable, "-m", "harness", "validate", "--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o")],
+        [
+            sys.executable,
+            "-m",
+            "harness",
+            "validate",
+            "--quick",
+            "--sweep",
+            str(sweep),
+            "--out",
+            str(tmp_path / "o"),
+        ],
         capture_output=True,
         text=True,
         timeout=900,
@@ -35,7 +45,9 @@ def test_validate_fails_when_its_campaign_fails(tmp_path):
     verdict = next(i for i, line in enumerate(lines) if line.startswith("VERDICT"))
     assert code == 1, "\n".join(lines)
     assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 1 of 3 runs fail a requirement")
-    assert "1 of 1 runs fail collision avoidance, reaching the destination (1 collision)" in lines[verdict + 1]
+    assert (
+        "1 of 1 runs fail collision avoidance, reaching the destination (1 collision)" in lines[verdict + 1]
+    )
     assert "It hit '" in lines[verdict + 1]  # the explanation travels with it
     assert verdict >= len(lines) - 3  # the verdict is the end of the output
 

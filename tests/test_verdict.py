@@ -249,3 +249,22 @@ def test_streams_are_children_of_the_run_seed():
     for i, name in enumerate(STREAMS):
         child = np.random.SeedSequence(11).spawn(len(STREAMS))[i]
         assert stream(11, name).random() == np.random.default_rng(child).random()
+
+
+def test_campaign_report_shows_margins_and_names_unreadable_runs(kinds_campaign, tmp_path):
+    import shutil
+
+    from harness.report import build_report
+
+    out, rows = kinds_campaign
+    copy = tmp_path / "campaign"
+    shutil.copytree(out, copy)
+    broken = rows[0]["run_id"]
+    summary = copy / "runs" / broken / "summary.json"
+    summary.write_text(summary.read_text()[:100])
+    html_path, _ = build_report(copy, tmp_path / "report")
+    html = html_path.read_text()
+    assert "Robustness margins" in html and "runs below 0" in html
+    assert "hold no readable summary.json and are left out" in html and broken in html
+    failed = next(r for r in rows if r["passed"] != "True" and r["run_id"] != broken)
+    assert failed["explanation"].split(". ")[0].replace("'", "&#x27;") in html

@@ -11,7 +11,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..batch import wilson_interval
+from ..batch import unreadable_runs, wilson_interval
 from ..figures import los, planes
 from ..scenario import load_scenario
 from ..sweep import toml_value
@@ -226,11 +226,15 @@ def margin_figure(rows) -> Figure:
         floor = -3.0 * (BY_MARGIN[key].scale if key in BY_MARGIN else 1.0)  # far failures pile up here
         clipped = 0
         for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
-            values = np.array([_margin(r, key) for r in rows if (r["plant"], r["controller"]) == (plant, controller)])
+            values = np.array(
+                [_margin(r, key) for r in rows if (r["plant"], r["controller"]) == (plant, controller)]
+            )
             values = values[values > -math.inf]
             clipped += int((values < floor).sum())
             if values.size:
-                ax.hist(np.maximum(values, floor), bins=20, alpha=0.5, label=f"{controller.upper()} ({plant})")
+                ax.hist(
+                    np.maximum(values, floor), bins=20, alpha=0.5, label=f"{controller.upper()} ({plant})"
+                )
         ax.axvline(0.0, color="k", lw=1)
         ax.set_xlabel(key + (f"\n({clipped} below {fmt(floor)} shown at it)" if clipped else ""), fontsize=8)
         ax.tick_params(labelsize=7)
@@ -249,8 +253,14 @@ def margin_tables(rows) -> list:
             values = np.array([_margin(r, key) for r in mine if r.get(key, "") != ""])
             if values.size:
                 stats.append(
-                    [f"{controller.upper()} on {plant}", key, values.min(), np.percentile(values, 5),
-                     np.median(values), int((values < 0).sum())]
+                    [
+                        f"{controller.upper()} on {plant}",
+                        key,
+                        values.min(),
+                        np.percentile(values, 5),
+                        np.median(values),
+                        int((values < 0).sum()),
+                    ]
                 )
     scales = ", ".join(f"{k} / {fmt(BY_MARGIN[k].scale)}" for k in BY_MARGIN)
     smallest = sorted(rows, key=lambda r: _margin(r, "overall"))[:WORST_RUNS]
@@ -273,6 +283,12 @@ def campaign_document(folder: Path) -> Document:
     sweep = campaign["sweep"]
     grid_keys = list(sweep["grid"])
     sections = [Section("Executive summary", executive_summary(rows, grid_keys) or ["No finished runs."])]
+    unreadable = unreadable_runs(folder)
+    if unreadable:  # a truncated summary.json: the run is unfinished, and said so
+        sections[0].blocks.append(
+            f"{len(unreadable)} run folder(s) hold no readable summary.json and are left out (complete them "
+            f"with harness batch ... --resume): " + ", ".join(d.name for d in unreadable[:20])
+        )
     swept = [[k, ", ".join(fmt(v) for v in vs)] for k, vs in sweep["grid"].items()]
     swept += [[k, ", ".join(f"{p} {fmt(v)}" for p, v in d.items())] for k, d in sweep["random"].items()]
     held = (
@@ -352,7 +368,9 @@ def campaign_document(folder: Path) -> Document:
     sections.append(Section("Failed runs", blocks))
 
     scenario_cache = {}
-    for rank, r in enumerate(sorted(rows, key=lambda r: (r["passed"], _margin(r, "overall")))[:WORST_RUNS], 1):
+    for rank, r in enumerate(
+        sorted(rows, key=lambda r: (r["passed"], _margin(r, "overall")))[:WORST_RUNS], 1
+    ):
         run_dir = folder / "runs" / r["run_id"]
         s = Section(
             f"Worst run {rank}: {r['run_id']}",

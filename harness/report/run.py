@@ -14,16 +14,16 @@ import numpy as np
 from ..figures import paper_figures
 from ..outputs import read_trace
 from ..scenario import ScenarioError, _validate
-from ..verdict.requirements import MARGIN_NAMES
+from ..verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 from ..verdict.summary import SummaryError, read_summary
 from . import ReportInputError
 from .document import Document, Figure, Section, Table
 
-REQUIREMENTS = ("reached", "no_collision", "visibility", "input_bounds", "solver")
-TRACE_COLUMNS = (  # CONTRACTS.md, trace.csv: numbers in every row (and sep_<obstacle>_m)
-    "t_s x_m y_m z_m airspeed_mps gamma_deg psi_deg phi_deg theta_deg u_gamma_cmd u_psi_cmd "
-    "dest_lat_deg dest_lon_deg dest_visible solve_ms"
-).split()
+# CONTRACTS.md, trace.csv: the columns a report needs, numbers in every row (and sep_<obstacle>_m)
+TRACE_COLUMNS = [
+    *("t_s", "x_m", "y_m", "z_m", "airspeed_mps", "gamma_deg", "psi_deg", "phi_deg", "theta_deg"),
+    *("u_gamma_cmd", "u_psi_cmd", "dest_lat_deg", "dest_lon_deg", "dest_visible", "solve_ms"),
+]
 
 
 def read_json(path: Path, keys: tuple[str, ...] = ()) -> dict:
@@ -187,7 +187,7 @@ def run_document(folder: Path) -> Document:
                     ["requirement"] + list(summaries),
                     [
                         [r] + [s["requirements"].get(r, False) for s in summaries.values()]
-                        for r in REQUIREMENTS
+                        for r in REQUIREMENT_NAMES
                     ],
                     "Reached: within the arrival radius. No collision: every obstacle's centre farther than its radius, "
                     "checked between ticks. Visibility: the destination in view and within the valid area while farther "

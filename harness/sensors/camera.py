@@ -73,7 +73,10 @@ class CameraSensor:
         u = self.focal_px * p_cam[0] / p_cam[2]
         v = self.focal_px * p_cam[1] / p_cam[2]
         if self.pixel_noise_px > 0.0:
-            u, v = u + pixel_rng.normal(0.0, self.pixel_noise_px), v + pixel_rng.normal(0.0, self.pixel_noise_px)
+            u, v = (
+                u + pixel_rng.normal(0.0, self.pixel_noise_px),
+                v + pixel_rng.normal(0.0, self.pixel_noise_px),
+            )
         distance = math.hypot(*p_cam)
         rng_m = None
         if distance <= self.range_max_m:

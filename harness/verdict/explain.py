@@ -84,7 +84,9 @@ def _avoidance(trace, scenario, window, t_hit) -> str:
     turn = float(up[window].max()) if window.any() else 0.0
     active = window & (threat > 0.0)
     if not active.any():
-        return f"The threat term stayed zero until the hit; the turn command reached {turn:.2f} m/s^2 at most."
+        return (
+            f"The threat term stayed zero until the hit; the turn command reached {turn:.2f} m/s^2 at most."
+        )
     t0 = float(t[active][0])
     hard = ", the limit" if turn >= limit - 1e-6 else f" of the {limit:g} allowed"
     return (
@@ -178,7 +180,9 @@ def diverged(summary, trace, truth, scenario) -> list[str]:
 def input_bounds(summary, trace, truth, scenario) -> list[str]:
     req = scenario.requirements
     ug, up = trace["u_gamma_cmd"], trace["u_psi_cmd"]
-    excess = np.maximum.reduce([req.u_gamma_min_mps2 - ug, ug - req.u_gamma_max_mps2, np.abs(up) - req.u_psi_max_mps2])
+    excess = np.maximum.reduce(
+        [req.u_gamma_min_mps2 - ug, ug - req.u_gamma_max_mps2, np.abs(up) - req.u_psi_max_mps2]
+    )
     k = int(np.argmax(excess > 1e-9))
     return [
         f"It issued inputs outside the mission's box from t = {trace['t_s'][k]:.1f} s, by up to "

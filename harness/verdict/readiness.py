@@ -58,7 +58,9 @@ def readiness(law: str, scenario_runs: dict[str, dict], campaign: dict | None, c
                 f" and {len(mine)} runs of campaign '{campaign['name']}' "
                 f"({_conditions(campaign.get('sweep', {}))})"
             )
-        lines.append(f"VERDICT: {who} READY within the conditions tested: every requirement held in {tested}.")
+        lines.append(
+            f"VERDICT: {who} READY within the conditions tested: every requirement held in {tested}."
+        )
         return Readiness(True, tuple(lines))
 
     total = len(scenario_runs) + len(mine)
@@ -93,5 +95,7 @@ def readiness(law: str, scenario_runs: dict[str, dict], campaign: dict | None, c
         lines.append(f"  ... and {len(bad) - _POINTS_SHOWN} more failing grid points (campaign report).")
     held = len(by_point) - len(bad)
     if campaign is not None and held:
-        lines.append(f"  Every requirement held at the campaign's other {held} of {len(by_point)} grid points.")
+        lines.append(
+            f"  Every requirement held at the campaign's other {held} of {len(by_point)} grid points."
+        )
     return Readiness(False, tuple(lines))

@@ -178,7 +178,9 @@ def summarize(
 
     ug, up = trace["u_gamma_cmd"], trace["u_psi_cmd"]
     box = (req.u_gamma_min_mps2, req.u_gamma_max_mps2, req.u_psi_max_mps2)
-    at_bound = (np.abs(ug - box[0]) < 1e-6) | (np.abs(ug - box[1]) < 1e-6) | (np.abs(np.abs(up) - box[2]) < 1e-6)
+    at_bound = (
+        (np.abs(ug - box[0]) < 1e-6) | (np.abs(ug - box[1]) < 1e-6) | (np.abs(np.abs(up) - box[2]) < 1e-6)
+    )
     inputs = Inputs(
         u_gamma_min=float(ug.min()),
         u_gamma_max=float(ug.max()),
