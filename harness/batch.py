@@ -350,18 +350,21 @@ def run_local(todo: Iterable[RunSpec], out: Path, sweep: Sweep, workers: int, on
                 break
             finished, _ = wait(pending, return_when=FIRST_COMPLETED)
             for future in finished:
-                spec = pending.pop(future)
-                try:
-                    summary = future.result()
-                except Exception as exc:
-                    summary = on_failed(spec, *_failure_reason(exc, sweep.timeout_s))
-                on_done(summary)
+                on_done(_settle(future, pending.pop(future), sweep, on_failed))
     except BaseException:  # Ctrl-C: stop the workers now; finished runs are on disk already
         pool.stop()
         raise
     finally:
         pool.close()
         pool.join()
+
+
+def _settle(future, spec: RunSpec, sweep: Sweep, on_failed) -> dict:
+    """A finished future's summary; a crash or a hang becomes a failed run, not a failed campaign."""
+    try:
+        return future.result()
+    except Exception as exc:
+        return on_failed(spec, *_failure_reason(exc, sweep.timeout_s))
 
 
 def run_dask(todo: Iterable[RunSpec], out: Path, sweep: Sweep, scheduler: str, on_done, on_failed) -> None:
@@ -388,12 +391,7 @@ def run_dask(todo: Iterable[RunSpec], out: Path, sweep: Sweep, scheduler: str, o
         window = WINDOW_PER_WORKER * max(4, sum(client.nthreads().values()))
         queue = as_completed(list(submit(itertools.islice(todo, window))))
         for future in queue:
-            spec = pending.pop(future)
-            try:
-                summary = future.result()
-            except Exception as exc:
-                summary = on_failed(spec, *_failure_reason(exc, sweep.timeout_s))
-            on_done(summary)
+            on_done(_settle(future, pending.pop(future), sweep, on_failed))
             queue.update(list(submit(itertools.islice(todo, 1))))
 
 

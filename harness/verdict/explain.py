@@ -60,19 +60,25 @@ def collision(summary, trace, truth, scenario) -> list[str]:
             )
         elif in_front.any():
             lo, hi = float(off[in_front].min()), float(off[in_front].max())
-            inside = in_front & (off < gate)
-            if not inside.any():
+            depth = trace[f"sep_{name}_m"] * np.cos(np.radians(off))  # its camera-frame depth
+            inside = (t <= t_hit) & (off < gate) & (depth < scenario.nmpc.depth_threshold_m)  # whole run
+            if not (in_front & (off < gate)).any():
                 bearing = ", on a near-constant bearing" if hi - lo < _CONSTANT_BEARING_DEG else ""
                 sentences.append(
                     f"Over the {span:.0f} s before, it stayed {lo:.1f}-{hi:.1f} deg off the image centre, "
                     f"outside the {gate:g} deg gate of eq. (26){bearing}, so the threat term barely saw it."
                 )
-            else:
+            elif inside.any():
                 k_in = int(np.argmax(inside))
                 sep = _at(trace, f"sep_{name}_m", k_in)
                 sentences.append(
-                    f"It entered the {gate:g} deg gate at t = {t[k_in]:.1f} s, {t_hit - t[k_in]:.1f} s "
-                    f"before the hit, {sep:.0f} m away."
+                    f"It entered eq. (26)'s gate ({gate:g} deg, {scenario.nmpc.depth_threshold_m:g} m) at "
+                    f"t = {t[k_in]:.1f} s, {t_hit - t[k_in]:.1f} s before the hit, {sep:.0f} m away."
+                )
+            else:
+                sentences.append(
+                    f"It came within {gate:g} deg of the image centre only farther than eq. (26)'s "
+                    f"{scenario.nmpc.depth_threshold_m:g} m."
                 )
     sentences.append(_avoidance(trace, scenario, window, t_hit))
     return sentences
