@@ -162,3 +162,31 @@ def test_cli_run_writes_contract_outputs(tmp_path):
         assert set(CONTRACT_TRACE) <= set(header)
     for fig in ("fig7b_trajectory_3d.png", "fig8_planes.png", "fig9_los.png", "fig10_inputs.png"):
         assert (tmp_path / fig).stat().st_size > 10_000
+
+
+def test_plant_perception_and_controller_plug_in_as_objects():
+    """A new law and a new perception pipeline fly without editing the loop."""
+    from controllers.types import ControlResult
+    from harness.perception import GeometricPerception
+    from harness.plants.pointmass import PointMassPlant
+
+    class Straight:  # holds level flight, sees nothing
+        def initial_memory(self):
+            return ()
+
+        def solve(self, vehicle, scene, memory):
+            u = np.array([9.81, 0.0])
+            return ControlResult(u, u, False, "ok", 0.0, memory=memory)
+
+    class Counting(GeometricPerception):
+        calls = 0
+
+        def perceive(self, state, world):
+            Counting.calls += 1
+            return super().perceive(state, world)
+
+    scenario = load_scenario("paper", ("duration_s=10",))
+    result = run(scenario, PointMassPlant(scenario), Straight(), perception=Counting(scenario))
+    assert Counting.calls == len(result.trace["t_s"]) == 200
+    assert np.allclose(result.trace["psi_deg"], 0.0) and result.summary.controller == "straight"
+    assert result.summary.outcome == "timeout" and result.summary.explanation
