@@ -34,6 +34,7 @@ import numpy as np
 from . import __version__
 from .sweep import RunSpec, Sweep, expand
 from .verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
+from .verdict.summary import RunSummary, SummaryError, error_summary, read_summary
 
 RUNS = "runs"
 WINDOW_PER_WORKER = 4  # runs scheduled ahead per worker: memory does not grow with the campaign
@@ -44,14 +45,14 @@ class CampaignError(ValueError):
     """A campaign folder that does not fit the request (a changed sweep on --resume)."""
 
 
-def _write_run_dir(out: Path, spec: RunSpec, summary: dict, trace_csv: str | None) -> None:
+def _write_run_dir(out: Path, spec: RunSpec, summary: RunSummary, trace_csv: str | None) -> None:
     """Write a finished run under a temporary name, then rename: whole or absent."""
     final = out / RUNS / spec.run_id
     tmp = out / RUNS / f".tmp-{spec.run_id}-{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     try:
         tmp.mkdir(parents=True)
-        (tmp / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+        (tmp / "summary.json").write_text(summary.to_json())
         if trace_csv is not None:
             with gzip.open(tmp / "trace.csv.gz", "wt") as fh:
                 fh.write(trace_csv)
@@ -62,35 +63,25 @@ def _write_run_dir(out: Path, spec: RunSpec, summary: dict, trace_csv: str | Non
         raise
 
 
-def _identify(summary: dict, spec: RunSpec) -> dict:
+def _identify(summary: RunSummary, spec: RunSpec) -> RunSummary:
     """Add what places a run in its campaign (and repeats it alone) to its summary."""
-    summary.update(
-        run_id=spec.run_id, point=spec.point, sample=spec.sample, values=spec.values, command=spec.command
-    )
-    return summary
+    identity = dict(run_id=spec.run_id, point=spec.point, sample=spec.sample, values=spec.values)
+    return summary.model_copy(update={**identity, "command": spec.command})
 
 
 def _record_failure(out: Path, spec: RunSpec, reason: str, wall_time_s: float, unwritten: dict) -> dict:
     """A failed run's summary, on disk, or in `unwritten` when its folder cannot be written."""
     summary = _identify(_failed_summary(spec, reason, wall_time_s), spec)
+    row = summary.model_dump(mode="json")
     try:
         _write_run_dir(out, spec, summary, None)
     except OSError:
-        unwritten[spec.run_id] = summary
-    return summary
+        unwritten[spec.run_id] = row
+    return row
 
 
-def _failed_summary(spec: RunSpec, reason: str, wall_time_s: float) -> dict:
-    return {
-        "scenario": spec.scenario,
-        "plant": spec.plant,
-        "controller": spec.controller,
-        "seed": spec.seed,
-        "outcome": "error",
-        "reason": reason,
-        "passed": False,
-        "wall_time_s": wall_time_s,
-    }
+def _failed_summary(spec: RunSpec, reason: str, wall_time_s: float) -> RunSummary:
+    return error_summary(spec.scenario, spec.plant, spec.controller, spec.seed, reason, wall_time_s)
 
 
 def execute_run(spec: RunSpec, out: str, keep_trace: bool, timeout_s: float | None = None) -> dict:
@@ -103,18 +94,16 @@ def execute_run(spec: RunSpec, out: str, keep_trace: bool, timeout_s: float | No
     try:
         scenario = load_scenario(spec.scenario, spec.overrides, spec.seed)
         result = run(scenario, spec.plant, spec.controller, deadline_s=timeout_s)
-        summary = result.summary.model_dump(mode="json")
+        summary = result.summary
         trace = trace_csv(result.trace) if keep_trace and result.trace else None
     except Exception as exc:  # the campaign records it and goes on
         summary, trace = (
             _failed_summary(spec, f"{type(exc).__name__}: {exc}", time.perf_counter() - start),
             None,
         )
-    _write_run_dir(Path(out), spec, _identify(summary, spec), trace)
-    return summary
-
-
-SUMMARY_IDENTITY = ("run_id", "point", "sample", "values", "command", "outcome", "passed")
+    summary = _identify(summary, spec)
+    _write_run_dir(Path(out), spec, summary, trace)
+    return summary.model_dump(mode="json")
 
 
 def _run_dirs(out: Path) -> list[Path]:
@@ -125,11 +114,10 @@ def _run_dirs(out: Path) -> list[Path]:
 def _read_run(d: Path) -> dict | None:
     """A run folder's summary, or None when it is missing, truncated or not a campaign run's."""
     try:
-        s = json.loads((d / "summary.json").read_text())
-    except (OSError, ValueError):
+        s = read_summary(d / "summary.json")
+    except SummaryError:
         return None
-    ok = isinstance(s, dict) and s.get("run_id") == d.name and all(k in s for k in SUMMARY_IDENTITY)
-    return s if ok else None
+    return s.model_dump(mode="json") if s.run_id == d.name and s.command is not None else None
 
 
 def finished_runs(out: Path) -> dict[str, dict]:
