@@ -106,6 +106,19 @@ class Camera(_Section):
     drop_rate: float = Field(
         0.0, ge=0.0, lt=1.0, description="chance a frame is lost (the last one is reused)"
     )
+    model: Literal["geometric", "rendered"] = Field(
+        "geometric", description="project centres, or render frames and detect features in them"
+    )
+    # the rendered camera (camera.model = "rendered")
+    noise_dn: float = Field(0.0, ge=0.0, le=100.0, description="rendered: white noise std, grey levels")
+    exposure_s: float = Field(0.0, ge=0.0, le=0.1, description="rendered: motion blur over this exposure")
+    defocus_px: float = Field(0.0, ge=0.0, le=10.0, description="rendered: Gaussian blur sigma")
+    k1: float = Field(0.0, ge=-0.5, le=0.5, description="rendered: radial distortion, r^2 term")
+    k2: float = Field(0.0, ge=-0.5, le=0.5, description="rendered: radial distortion, r^4 term")
+    exposure_gain: float = Field(1.0, gt=0.1, le=5.0, description="rendered: exposure (radiance scale)")
+    gamma: float = Field(1.0, ge=0.3, le=3.0, description="rendered: output gamma")
+    beacon_radius_m: float = Field(2.0, gt=0.0, le=50.0, description="rendered: the destination's beacon")
+    min_blob_area_px: float = Field(2.0, ge=0.0, description="rendered: smaller blobs are ignored")
 
 
 class Sensors(_Section):
@@ -119,6 +132,9 @@ class Tracker(_Section):
     accel_noise_mps2: float = Field(0.5, gt=0.0, description="process noise of the CV model")
     position_noise_m: float = Field(1.0, gt=0.0, description="assumed measurement std")
     coast_s: float = Field(10.0, ge=0.0, description="how long a lost track is predicted")
+    confirm_frames: int = Field(3, ge=1, le=50, description="rendered: hits before a track is born")
+    gate_chi2: float = Field(9.21, gt=0.0, description="rendered: image-space gate, chi-square with 2 dof")
+    bearing_gate_deg: float = Field(1.0, gt=0.0, le=10.0, description="rendered: range return to blob")
 
 
 class PointMass(_Section):

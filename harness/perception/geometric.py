@@ -19,10 +19,10 @@ import numpy as np
 
 from controllers.types import ImageObject, Scene
 
-from .plants.base import PlantState
-from .random_streams import stream
-from .sensors.camera import CameraSensor, Detection, camera_point
-from .tracker import Track, update_tracks
+from ..plants.base import PlantState
+from ..random_streams import stream
+from ..sensors.camera import CameraSensor, Detection, camera_point
+from ..tracker import Track, update_tracks
 
 _MIN_DEPTH_M = 1.0  # an object behind the camera is pinned here (LOS near +-90 deg)
 
