@@ -183,10 +183,33 @@ def summarize_solvers(stats: dict[str, SolverStats], reference: str) -> dict:
     return out
 
 
-def closed_loop_rtf(plant: str, repeats: int = 3) -> float:
-    scenario = load_scenario("paper", ('nmpc.solver="bfgs"',))
+def closed_loop_rtf(plant: str, repeats: int = 3, camera: str = "geometric") -> float:
+    scenario = load_scenario("paper", ('nmpc.solver="bfgs"', f'camera.model="{camera}"'))
     run(scenario, plant, "nmpc")  # load everything once
     return max(run(scenario, plant, "nmpc").summary.realtime_factor for _ in range(repeats))
+
+
+def frame_pipeline_ms(frames: int = 400) -> dict:
+    """Render + detect + associate one 640 x 480 frame of the paper scenario (two obstacles and
+    the beacon in view, as at t = 30 s of a straight flight), one core: median and p99 in ms."""
+    from .perception import World
+    from .perception.rendered import RenderedPerception
+    from .plants.pointmass import PointMassPlant
+
+    scenario = load_scenario("paper", ('camera.model="rendered"', "uav.position_m=[-560.0, -35.0, 75.0]"))
+    plant, perception = PointMassPlant(scenario), RenderedPerception(scenario)
+    state, dest = plant.reset(), np.asarray(scenario.destination.position_m, float)
+    obstacles = {o.name: tuple(o.position_m) for o in scenario.obstacles}
+    times = []
+    for k in range(frames + 20):
+        world = World(state.time_s, dest, obstacles)
+        t0 = time.perf_counter()
+        perception.perceive(state, world)
+        if k >= 20:  # compiled and warm
+            times.append(time.perf_counter() - t0)
+        state = plant.step((9.81, 0.0), scenario.control_dt_s)
+    ms = np.asarray(times) * 1e3
+    return {"rendered_frame_ms_median": float(np.median(ms)), "rendered_frame_ms_p99": float(np.percentile(ms, 99))}
 
 
 def bench(with_ipopt: bool = True) -> dict:
@@ -198,7 +221,9 @@ def bench(with_ipopt: bool = True) -> dict:
         "closed_loop": {
             "pointmass_rtf": closed_loop_rtf("pointmass"),
             "jsbsim_rtf": closed_loop_rtf("jsbsim"),
+            "jsbsim_rendered_rtf": closed_loop_rtf("jsbsim", camera="rendered"),
         },
+        "perception": frame_pipeline_ms(),
         "bank": {
             "instances": len(bank),
             "with_obstacle": sum("obstacle" in i.active for i in bank),
@@ -237,6 +262,11 @@ def table(result: dict) -> str:
     cl = result["closed_loop"]
     lines.append(
         f"closed loop, paper scenario, one core: point-mass {cl['pointmass_rtf']:.0f}x real time, "
-        f"JSBSim {cl['jsbsim_rtf']:.0f}x"
+        f"JSBSim {cl['jsbsim_rtf']:.0f}x, JSBSim with the rendered camera {cl['jsbsim_rendered_rtf']:.0f}x"
+    )
+    pe = result["perception"]
+    lines.append(
+        f"rendered camera, one frame (render + detect + associate): median {pe['rendered_frame_ms_median']:.2f} ms, "
+        f"p99 {pe['rendered_frame_ms_p99']:.2f} ms"
     )
     return "\n".join(lines)

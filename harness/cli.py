@@ -75,6 +75,17 @@ def _factor(text: str) -> float:
     return value
 
 
+def _video_file(text: str) -> str:
+    if text:
+        from .video import VideoError, check_video_path
+
+        try:
+            check_video_path(Path(text))
+        except VideoError as exc:
+            raise argparse.ArgumentTypeError(str(exc).removeprefix("--video: ")) from None
+    return text
+
+
 def _mavlink_url(text: str) -> str:
     from .telemetry.link import network_address
 
@@ -131,6 +142,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="override a scenario key by its dotted path (repeatable)",
     )
     run.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    run.add_argument(
+        "--video",
+        nargs="?",
+        const="",
+        type=_video_file,
+        metavar="PATH",
+        help="an MP4 of the onboard camera with overlays (default DIR/camera.mp4)",
+    )
     _telemetry_arguments(run)
     run.add_argument("--tlog", type=_tlog_file, help="telemetry record (default DIR/telemetry.tlog)")
     run.add_argument(
@@ -224,8 +243,9 @@ def _run_one(
     realtime: float | None = None,
     sysid: int = 1,
     wall_clock: bool = True,
+    video: Path | None = None,
 ):
-    """One run with its outputs; every run records its telemetry."""
+    """One run with its outputs; every run records its telemetry (and, if asked, its video)."""
     from .closed_loop import run
     from .outputs import write_run
     from .telemetry.pacing import Pacer
@@ -241,17 +261,35 @@ def _run_one(
         if pacer is not None:
             pacer.wait_until(state.time_s)
 
+    onboard = None
     try:
-        result = run(scenario, plant, controller, on_tick)
+        if video is not None:
+            from .video import OnboardVideo
+
+            onboard = OnboardVideo(scenario, video)
+        result = run(scenario, plant, controller, on_tick, on_frame=onboard.add if onboard else None)
     except BaseException:  # bad input found by the plant (trim), an interrupt: leave nothing behind
         stream.discard()
+        if onboard is not None:
+            onboard.discard()
         for folder in created:  # innermost first
             with contextlib.suppress(OSError):
                 folder.rmdir()
         raise
     stream.close(result.summary)
+    if onboard is not None:
+        onboard.close()
     write_run(result, out_dir)
     return result
+
+
+def _video_path(flag: str | None, out_dir: Path, controller: str | None) -> Path | None:
+    """--video: absent, DIR/camera.mp4, or PATH (PATH-CONTROLLER.mp4 when several laws fly)."""
+    if flag is None:
+        return None
+    if not flag:
+        return out_dir / "camera.mp4"
+    return Path(flag) if controller is None else Path(flag).with_stem(f"{Path(flag).stem}-{controller}")
 
 
 def _describe(summary: dict) -> str:
@@ -295,6 +333,7 @@ def cmd_run(args) -> int:
             args.realtime,
             args.sysid,
             not args.deterministic_tlog,
+            _video_path(args.video, out_dir, None if single else controller),
         )
         print(_describe(results[controller].summary))
         if not args.no_figures:

@@ -79,6 +79,15 @@ def make_controller(scenario: Scenario, name: str) -> Controller:
     raise ValueError(f"unknown controller {name!r}; expected one of {', '.join(CONTROLLERS)}")
 
 
+def make_perception(scenario: Scenario) -> Perception:
+    """The scenario's camera model: "geometric" (centres projected) or "rendered" (frames)."""
+    if scenario.camera.model == "rendered":
+        from .perception.rendered import RenderedPerception
+
+        return RenderedPerception(scenario)
+    return GeometricPerception(scenario)
+
+
 def make_plant(scenario: Scenario, name: str) -> Plant:
     if name == "pointmass":
         from .plants.pointmass import PointMassPlant
@@ -152,6 +161,7 @@ def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: 
         "cost": result.cost,
         "threat": result.threat,
     }
+    row.update(perceived.columns)
     for name, pos in world.obstacles_ned_m.items():
         row[f"sep_{name}_m"] = math.dist(pos, state.position_ned_m)
         row[f"obs_{name}_x_m"], row[f"obs_{name}_y_m"], row[f"obs_{name}_z_m"] = pos
@@ -170,17 +180,19 @@ def run(
     on_tick=None,
     deadline_s: float | None = None,
     perception: Perception | None = None,
+    on_frame=None,
 ) -> RunResult:
     """Fly one scenario. ``plant`` and ``controller`` are names (PLANTS, CONTROLLERS) or
     objects; ``perception`` defaults to the geometric camera. ``on_tick(state, result, row,
     scene)`` is called every control step (telemetry, pacing); it observes, it cannot change
-    the run. ``deadline_s`` is a wall-clock limit, checked every step: past it the run ends
-    with outcome ``error``."""
+    the run; ``on_frame(state, result, perceived)`` likewise, for the onboard video.
+    ``deadline_s`` is a wall-clock limit, checked every step: past it the run ends with
+    outcome ``error``."""
     plant_name = plant if isinstance(plant, str) else getattr(plant, "name", type(plant).__name__)
     controller_name = controller if isinstance(controller, str) else type(controller).__name__.lower()
     controller = make_controller(scenario, controller) if isinstance(controller, str) else controller
     plant = make_plant(scenario, plant) if isinstance(plant, str) else plant
-    perception = perception or GeometricPerception(scenario)
+    perception = perception or make_perception(scenario)
     perception.reset()
     dt = scenario.control_dt_s
     dest_pos = np.asarray(scenario.destination.position_m, float)
@@ -191,7 +203,7 @@ def run(
     outcome, reason = Outcome.TIMEOUT, f"destination not reached within {scenario.duration_s:g} s"
     wall_start = time.perf_counter()
     state = plant.reset()
-    schema = columns([o.name for o in scenario.obstacles], state.extras)
+    schema = None  # the trace's columns, fixed at the first row (trace_schema.py)
     times, uav, obstacles = [], [], {o.name: [] for o in scenario.obstacles}
     try:
         for _ in range(n_steps):
@@ -214,11 +226,15 @@ def run(
             result = controller.solve(vehicle, perceived.scene, memory)
             memory = result.memory
             row = _row(state, result, perceived, world)
+            if schema is None:
+                schema = columns([o.name for o in scenario.obstacles], state.extras, perceived.columns)
             if len(row) != len(schema):
                 raise RuntimeError(f"trace row columns {sorted(set(row) ^ set(schema))} outside the schema")
             rows.append(row)
             if on_tick is not None:
                 on_tick(state, result, row, perceived.scene)
+            if on_frame is not None:
+                on_frame(state, result, perceived)
 
             if deadline_s is not None and time.perf_counter() - wall_start > deadline_s:
                 outcome, reason = (
@@ -280,6 +296,9 @@ def run(
     summary = summarize(
         scenario, plant_name, controller_name, outcome.value, reason, trace, truth, margins, wall_time
     )
+    quality = getattr(perception, "summary", None)  # measurement quality, where perception scores itself
+    if quality is not None:
+        summary = summary.model_copy(update={"perception": quality()})
     if not summary.passed:
         summary = summary.model_copy(update={"explanation": explain(summary, trace, truth, scenario)})
     return RunResult(scenario, plant_name, controller_name, outcome, reason, trace, summary, state, truth)

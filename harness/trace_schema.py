@@ -43,6 +43,16 @@ OBSTACLE_COLUMNS: dict[str, str] = {
 }
 
 
-def columns(obstacle_names, plant_extras) -> tuple[str, ...]:
+PERCEPTION_COLUMNS: dict[str, str] = {
+    "img_{name}_true_u_px": "the object's true image point (its centre projected), px right of centre",
+    "img_{name}_true_v_px": "px below centre",
+    "img_{name}_det_u_px": "what perception detected (NaN: not detected)",
+    "img_{name}_det_v_px": "",
+}
+
+
+def columns(obstacle_names, plant_extras, perception_columns=()) -> tuple[str, ...]:
+    """Base, the perception's (PERCEPTION_COLUMNS for the destination and each obstacle),
+    one group per obstacle, the plant's."""
     per_obstacle = [c.format(name=n) for n in obstacle_names for c in OBSTACLE_COLUMNS]
-    return (*BASE_COLUMNS, *per_obstacle, *plant_extras)
+    return (*BASE_COLUMNS, *perception_columns, *per_obstacle, *plant_extras)

@@ -32,12 +32,39 @@ class Track:
         return self.position_ned_m + self.velocity_ned_mps * (time_s - self.time_s)
 
 
-def _predict(track: Track, time_s: float, config: TrackerConfig):
-    dt = time_s - track.time_s
+def cv_initial_covariance(noise_var: float) -> np.ndarray:
+    """A track born on one measured position: its speed is unknown up to a typical obstacle's."""
+    return np.diag([noise_var, _INITIAL_SPEED_STD_MPS**2])
+
+
+def cv_predict(position, velocity, covariance, dt: float, accel_noise_mps2: float):
+    """The constant-velocity model over ``dt``: (position, velocity, covariance). Shared with
+    harness.perception.associate, whose tracks are the same filter under anonymous ids."""
     F = np.array([[1.0, dt], [0.0, 1.0]])
-    q = config.accel_noise_mps2**2
+    q = accel_noise_mps2**2
     Q = q * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-    return track.predicted_position(time_s), track.velocity_ned_mps, F @ track.covariance @ F.T + Q
+    return position + velocity * dt, velocity, F @ covariance @ F.T + Q
+
+
+def cv_update(position, velocity, covariance, z, noise_var: float):
+    """The Kalman update on a measured position ``z`` of isotropic variance ``noise_var``."""
+    gain = covariance[:, 0] / (covariance[0, 0] + noise_var)
+    innovation = z - position
+    return (
+        position + gain[0] * innovation,
+        velocity + gain[1] * innovation,
+        covariance - np.outer(gain, covariance[0, :]),
+    )
+
+
+def _predict(track: Track, time_s: float, config: TrackerConfig):
+    return cv_predict(
+        track.position_ned_m,
+        track.velocity_ned_mps,
+        track.covariance,
+        time_s - track.time_s,
+        config.accel_noise_mps2,
+    )
 
 
 def update_tracks(
@@ -60,18 +87,8 @@ def update_tracks(
             out[name] = Track(name, time_s, z, np.zeros(3), np.diag([r, 0.0]), time_s)
             continue
         if name not in tracks:
-            P0 = np.diag([r, _INITIAL_SPEED_STD_MPS**2])
-            out[name] = Track(name, time_s, z, np.zeros(3), P0, time_s)
+            out[name] = Track(name, time_s, z, np.zeros(3), cv_initial_covariance(r), time_s)
             continue
-        pos, vel, P = _predict(tracks[name], time_s, config)
-        gain = P[:, 0] / (P[0, 0] + r)
-        innovation = z - pos
-        out[name] = Track(
-            name,
-            time_s,
-            pos + gain[0] * innovation,
-            vel + gain[1] * innovation,
-            P - np.outer(gain, P[0, :]),
-            time_s,
-        )
+        pos, vel, P = cv_update(*_predict(tracks[name], time_s, config), z, r)
+        out[name] = Track(name, time_s, pos, vel, P, time_s)
     return out

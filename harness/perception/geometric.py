@@ -13,7 +13,8 @@ any object with ``reset()`` and ``perceive(state, world)`` plugs into the loop.
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -95,10 +96,15 @@ class World:
 
 @dataclass(frozen=True)
 class Perceived:
-    """What perception hands the controller this tick, and what it detected in this frame."""
+    """What perception hands the controller this tick, what it detected in this frame, and
+    for the trace and the video: ``columns`` (trace columns, the same every tick), ``frame``
+    (the rendered image, if any) and ``overlay`` (what the video draws on it)."""
 
     scene: Scene
     destination_detected: bool
+    columns: dict = field(default_factory=dict)
+    frame: Any = None
+    overlay: Any = None
 
 
 class FrameDelivery:
@@ -152,4 +158,22 @@ class GeometricPerception:
             self.tracks, world.time_s, measured_positions(state, cam, detections), self.scenario.tracker
         )
         scene = build_scene(state, cam, world.destination_ned_m, dest_det, detections, self.tracks)
-        return Perceived(self.frames.deliver(scene), dest_det is not None)
+        columns = image_point_columns(
+            state, cam.focal_px, {"destination": world.destination_ned_m, **world.obstacles_ned_m},
+            {"destination": dest_det, **detections},
+        )
+        return Perceived(self.frames.deliver(scene), dest_det is not None, columns)
+
+
+def image_point_columns(state: PlantState, focal_px: float, truth_ned: dict, detected: dict) -> dict:
+    """Trace columns: each object's true image point (its centre projected; NaN behind the
+    camera) and the detected one (NaN when not detected), in pixels from the principal point."""
+    out = {}
+    for name, pos in truth_ned.items():
+        p = camera_point(state.camera_axes_ned, state.position_ned_m, pos)
+        u, v = (focal_px * p[0] / p[2], focal_px * p[1] / p[2]) if p[2] > 0 else (np.nan, np.nan)
+        det = detected.get(name)
+        out[f"img_{name}_true_u_px"], out[f"img_{name}_true_v_px"] = u, v
+        out[f"img_{name}_det_u_px"] = det.u_px if det is not None else np.nan
+        out[f"img_{name}_det_v_px"] = det.v_px if det is not None else np.nan
+    return out

@@ -149,6 +149,54 @@ def _blank(value):
     return "" if value is None else value
 
 
+def key_frame_strip(folder: Path) -> Figure | None:
+    """The onboard video's key frames (harness run --video), side by side."""
+    from ..video import KEY_FRAMES
+
+    frames = [(name, folder / f"{name}.png") for name in KEY_FRAMES if (folder / f"{name}.png").is_file()]
+    if not frames:
+        return None
+    fig, axes = plt.subplots(1, len(frames), figsize=(4.0 * len(frames), 3.3), squeeze=False)
+    for ax, (name, path) in zip(axes[0], frames):
+        ax.imshow(plt.imread(path))
+        ax.set_title(name.replace("-", " "), fontsize=9)
+        ax.axis("off")
+    fig.tight_layout()
+    return Figure("the camera's view with its overlays at the first detection, the start of avoidance, the closest approach and the end", fig)
+
+
+def detection_error_figure(traces: dict[str, dict]) -> Figure | None:
+    """Detection error (detected minus true image point) against range and time, per object."""
+    fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
+    drawn = False
+    for label, tr in traces.items():
+        for key in tr:
+            if not (key.startswith("img_") and key.endswith("_det_u_px")):
+                continue
+            name = key[4:-9]
+            du = tr[key] - tr[f"img_{name}_true_u_px"]
+            dv = tr[f"img_{name}_det_v_px"] - tr[f"img_{name}_true_v_px"]
+            err = np.hypot(du, dv)
+            ok = np.isfinite(err)
+            if not ok.any():
+                continue
+            rng_key = "dest_range_m" if name == "destination" else f"sep_{name}_m"
+            a.plot(tr[rng_key][ok], err[ok], ".", ms=2, label=f"{label.upper()} {name}")
+            b.plot(tr["t_s"][ok], err[ok], ".", ms=2)
+            drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    a.set_xlabel("range [m]")
+    b.set_xlabel("t [s]")
+    for ax in (a, b):
+        ax.set_ylabel("detection error [px]")
+        ax.set_yscale("symlog", linthresh=0.1)
+    a.legend(fontsize=7, markerscale=4)
+    fig.tight_layout()
+    return Figure("detected minus true image point of each object (the centre's projection)", fig)
+
+
 def solver_histogram(traces: dict[str, dict]) -> Figure:
     fig, ax = plt.subplots(figsize=(8, 3.2))
     for label, tr in traces.items():
@@ -203,7 +251,14 @@ def run_document(folder: Path) -> Document:
     if traces and scenario is not None:
         figures.blocks += [Figure(caption, fig) for caption, fig in paper_figures(scenario, traces)]
         figures.blocks.append(solver_histogram(traces))
+        errors = detection_error_figure(traces)
+        if errors is not None:
+            figures.blocks.append(errors)
     sections.append(figures)
+    for label, d in runs.items():
+        strip = key_frame_strip(d / "frames")
+        if strip is not None:
+            sections.append(Section(f"Onboard camera at the key events ({label.upper()})", [strip]))
     if scenario is not None:
         sections.append(
             Section(

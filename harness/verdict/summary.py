@@ -88,6 +88,7 @@ class RunSummary(_Model):
     control_effort: float | None = None
     solver: SolverStats | None = None
     robustness: Robustness | None = None
+    perception: dict[str, Any] | None = None  # measurement quality (the rendered camera scores itself)
     requirements: dict[str, bool] = Field(default_factory=lambda: dict.fromkeys(REQUIREMENT_NAMES, False))
     passed: bool
     # where the run sits in a campaign, and how to repeat it alone

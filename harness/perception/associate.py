@@ -1,0 +1,448 @@
+"""Association: anonymous detections -> tracks with ids; and the truth's score of the pipeline.
+
+    frame (capture time, camera pose) -> detect.py -> Blob (no identity)
+    range sensor -> RangeReturn -> pair_ranges (by bearing) -> (Blob, range | None)
+    ImageTracker.step:  tracks predicted to the capture time -> projected into the capture
+                        camera (image point + 2x2 innovation covariance) -> Mahalanobis gate
+                        -> linear_sum_assignment -> update / hit / birth / coast / death
+    predict_to(control time) -> scene_obstacles (confirmed tracks only) -> Scene
+
+    truth -> Scorer.add_frame (pixel error, misses, false detections, merges, splits,
+             swaps) -> summary()     the truth scores the pipeline, it never reaches a track
+
+Each track is harness.tracker's constant-velocity filter (same state, covariance and
+noise keys), under an id ("T1", "T2", ... in birth order, tentative tracks included)
+instead of the obstacle's true name. Decisions:
+
+- Confirmation: a track is born tentative on an unassigned *ranged* detection (an unranged
+  one has no position to start from) and is confirmed at its ``confirm_frames``-th hit; a
+  tentative track dies at its second miss, so it needs ``confirm_frames`` hits within its
+  first ``confirm_frames + 1`` frames. A confirmed track coasts ``coast_s`` after its last hit.
+- Innovation covariance in pixels: S = P_pos J J^T + (1 + area/10) I, J the projection's
+  Jacobian at the predicted point (the position covariance is isotropic, so the camera's
+  rotation drops out). The area term: the centroid of a blob that is merged, clipped or
+  partly hidden moves by a fraction of its size, more for a larger blob.
+- A ranged detection assigned to a track updates it only if its range agrees with the
+  track's predicted range (squared error over P_pos + position_noise^2 below ``gate_chi2``):
+  the image gate cannot tell two objects on one line of sight apart, and a merged blob
+  paired with the other object's range would otherwise pull the track tens of metres.
+  A disagreeing range, or none, still counts as a hit.
+- Frames are taken in capture order; ``predict_to`` moves tracks to the control time
+  without changing the filter's state (the next frame predicts from its own time).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import Counter, deque
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import linear_sum_assignment
+
+from controllers.types import ImageObject
+
+from ..scenario import Tracker as TrackerConfig
+from ..tracker import cv_initial_covariance, cv_predict, cv_update
+from .types import BEACON, OBSTACLE, Blob, Kind, Optics
+
+_UNGATED = 1e9  # cost of a pair outside the gate: any set of gated pairs is cheaper
+_MIN_DEPTH_M = 1.0  # a track closer than this in front of the camera is not imaged
+_PIXEL_NOISE_PX2 = 1.0
+_TENTATIVE_MAX_MISSES = 2
+RANGE_BANDS_M = ((0.0, 50.0), (50.0, 100.0), (100.0, 200.0), (200.0, 300.0), (300.0, math.inf))
+
+
+def _assign(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
+    """The optimal assignment among the pairs with cost below ``gate`` (rows, columns)."""
+    if cost.size == 0:
+        return []
+    rows, cols = linear_sum_assignment(np.where(cost < gate, cost, _UNGATED))
+    return [(i, j) for i, j in zip(rows, cols) if cost[i, j] < gate]
+
+
+def _centre_ray(blob: Blob, focal_px: float) -> np.ndarray:
+    """Unit camera-frame ray of the blob's corrected centre (the sphere's centre direction)."""
+    ray = np.array([blob.u_centre_px, blob.v_centre_px, focal_px])
+    return ray / np.linalg.norm(ray)
+
+
+# ---------------------------------------------------------------- range returns
+
+
+@dataclass(frozen=True)
+class RangeReturn:
+    """One return of the range sensor: direction (unit vector, camera frame) and range."""
+
+    bearing_cam: np.ndarray
+    range_m: float
+
+
+def pair_ranges(
+    blobs: Sequence[Blob], returns: Sequence[RangeReturn], optics_focal_px: float, gate_deg: float
+) -> list[float | None]:
+    """Each obstacle blob's range, from the return nearest in bearing within ``gate_deg``; each
+    return serves one blob (optimal assignment on the angles). Beacon blobs get None: the
+    destination's depth comes from the waypoint."""
+    out: list[float | None] = [None] * len(blobs)
+    index = [i for i, b in enumerate(blobs) if b.kind == OBSTACLE]
+    if not index or not returns:
+        return out
+    rays = np.array([_centre_ray(blobs[i], optics_focal_px) for i in index])
+    bearings = np.array([r.bearing_cam / np.linalg.norm(r.bearing_cam) for r in returns])
+    sin = np.linalg.norm(np.cross(rays[:, None, :], bearings[None, :, :]), axis=-1)
+    angle_deg = np.degrees(np.arctan2(sin, rays @ bearings.T))
+    for i, j in _assign(angle_deg, gate_deg):
+        out[index[i]] = float(returns[j].range_m)
+    return out
+
+
+# ---------------------------------------------------------------- tracks
+
+
+@dataclass(frozen=True)
+class ImageTrack:
+    """One anonymous obstacle track (NED; covariance 2x2 over (position, velocity) per axis)."""
+
+    id: str
+    time_s: float
+    position_ned_m: np.ndarray
+    velocity_ned_mps: np.ndarray
+    covariance: np.ndarray
+    last_hit_s: float
+    hits: int
+    misses: int  # frames without a detection since birth: what ends a tentative track
+    confirmed: bool
+    blob: Blob | None = None  # the detection assigned in the latest frame; None when coasting
+
+    def predicted_position(self, time_s: float) -> np.ndarray:
+        return self.position_ned_m + self.velocity_ned_mps * (time_s - self.time_s)
+
+
+def _camera(track_position_ned_m, camera_axes_ned, camera_position_ned_m) -> np.ndarray:
+    return np.asarray(camera_axes_ned) @ (track_position_ned_m - np.asarray(camera_position_ned_m, float))
+
+
+def _predicted(track: ImageTrack, time_s: float, config: TrackerConfig) -> ImageTrack:
+    pos, vel, P = cv_predict(
+        track.position_ned_m,
+        track.velocity_ned_mps,
+        track.covariance,
+        time_s - track.time_s,
+        config.accel_noise_mps2,
+    )
+    return replace(track, time_s=time_s, position_ned_m=pos, velocity_ned_mps=vel, covariance=P, blob=None)
+
+
+def _projection(track: ImageTrack, axes, origin, focal_px: float):
+    """The track's image point and its covariance (px^2) from the position's, or None if not imaged."""
+    x, y, z = _camera(track.position_ned_m, axes, origin)
+    if z <= _MIN_DEPTH_M:
+        return None
+    J = focal_px / z * np.array([[1.0, 0.0, -x / z], [0.0, 1.0, -y / z]])
+    return np.array([focal_px * x / z, focal_px * y / z]), track.covariance[0, 0] * (J @ J.T)
+
+
+def _back_projected(blob: Blob, range_m: float, axes, origin, focal_px: float) -> np.ndarray:
+    return np.asarray(origin, float) + np.asarray(axes).T @ (range_m * _centre_ray(blob, focal_px))
+
+
+@dataclass(frozen=True)
+class ImageTracker:
+    """All tracks and the next id: the tracker's whole memory, replaced by each ``step``."""
+
+    tracks: tuple[ImageTrack, ...] = ()
+    next_id: int = 1
+
+    @property
+    def confirmed(self) -> tuple[ImageTrack, ...]:
+        return tuple(t for t in self.tracks if t.confirmed)
+
+    def step(
+        self,
+        frame_time_s: float,
+        camera_axes_ned: np.ndarray,
+        camera_position_ned_m: np.ndarray,
+        blobs_with_ranges: Sequence[tuple[Blob, float | None]],
+        focal_px: float,
+        config: TrackerConfig,
+    ) -> ImageTracker:
+        """The tracks after one frame captured at ``frame_time_s`` from the given camera pose.
+        Only obstacle blobs are associated; the beacon is the destination's, not a track's."""
+        axes, origin = camera_axes_ned, camera_position_ned_m
+        detections = [(b, r) for b, r in blobs_with_ranges if b.kind == OBSTACLE]
+        predicted = [_predicted(t, frame_time_s, config) for t in self.tracks]
+        cost = np.full((len(predicted), len(detections)), np.inf)
+        for i, track in enumerate(predicted):
+            projection = _projection(track, axes, origin, focal_px)
+            if projection is None:
+                continue
+            uv, S_track = projection
+            for j, (blob, _) in enumerate(detections):
+                nu = np.array([blob.u_centre_px, blob.v_centre_px]) - uv
+                S = S_track + (_PIXEL_NOISE_PX2 + blob.area_px / 10.0) * np.eye(2)
+                cost[i, j] = nu @ np.linalg.solve(S, nu)
+        assigned = dict(_assign(cost, config.gate_chi2))
+
+        tracks = []
+        for i, track in enumerate(predicted):
+            if i in assigned:
+                blob, range_m = detections[assigned[i]]
+                tracks.append(_hit(track, blob, range_m, axes, origin, focal_px, config))
+            elif (coasting := _missed(track, config)) is not None:
+                tracks.append(coasting)
+        next_id, used = self.next_id, set(assigned.values())
+        r = config.position_noise_m**2
+        for j, (blob, range_m) in enumerate(detections):
+            if j in used or range_m is None:
+                continue
+            z = _back_projected(blob, range_m, axes, origin, focal_px)
+            P0 = cv_initial_covariance(r) if config.enabled else np.diag([r, 0.0])
+            confirmed = config.confirm_frames <= 1
+            tracks.append(
+                ImageTrack(f"T{next_id}", frame_time_s, z, np.zeros(3), P0, frame_time_s, 1, 0, confirmed, blob)
+            )
+            next_id += 1
+        return ImageTracker(tuple(tracks), next_id)
+
+
+def _hit(track: ImageTrack, blob, range_m, axes, origin, focal_px, config: TrackerConfig) -> ImageTrack:
+    r = config.position_noise_m**2
+    pos, vel, P = track.position_ned_m, track.velocity_ned_mps, track.covariance
+    if range_m is not None:
+        predicted_range_m = float(np.linalg.norm(_camera(pos, axes, origin)))
+        if (range_m - predicted_range_m) ** 2 < config.gate_chi2 * (P[0, 0] + r):
+            z = _back_projected(blob, range_m, axes, origin, focal_px)
+            pos, vel, P = cv_update(pos, vel, P, z, r) if config.enabled else (z, np.zeros(3), np.diag([r, 0.0]))
+    hits = track.hits + 1
+    return replace(
+        track,
+        position_ned_m=pos,
+        velocity_ned_mps=vel,
+        covariance=P,
+        last_hit_s=track.time_s,
+        hits=hits,
+        confirmed=track.confirmed or hits >= config.confirm_frames,
+        blob=blob,
+    )
+
+
+def _missed(track: ImageTrack, config: TrackerConfig) -> ImageTrack | None:
+    """The track coasting through a frame without its detection, or None once it is dead."""
+    if track.confirmed:
+        alive = track.time_s - track.last_hit_s <= config.coast_s
+    else:
+        alive = track.misses + 1 < _TENTATIVE_MAX_MISSES
+    return replace(track, misses=track.misses + 1) if alive else None
+
+
+def predict_to(
+    tracks: Iterable[ImageTrack], time_s: float, config: TrackerConfig | None = None
+) -> tuple[ImageTrack, ...]:
+    """The tracks moved to ``time_s`` (the control time: frames arrive late). Their covariance
+    grows by the process noise when ``config`` is given; the filter's own state is untouched."""
+    accel = config.accel_noise_mps2 if config is not None else 0.0
+    out = []
+    for t in tracks:
+        pos, vel, P = cv_predict(t.position_ned_m, t.velocity_ned_mps, t.covariance, time_s - t.time_s, accel)
+        out.append(replace(t, time_s=time_s, position_ned_m=pos, velocity_ned_mps=vel, covariance=P))
+    return tuple(out)
+
+
+def scene_obstacles(
+    tracks: Iterable[ImageTrack], time_s: float, camera_axes_ned, camera_position_ned_m, focal_px: float
+) -> tuple[ImageObject, ...]:
+    """The confirmed tracks as the controller's obstacles, predicted to ``time_s`` and seen from
+    the camera pose at that time. ``visible``: detected in the latest frame."""
+    out = []
+    for t in tracks:
+        if not t.confirmed:
+            continue
+        x, y, z = _camera(t.predicted_position(time_s), camera_axes_ned, camera_position_ned_m)
+        if z > _MIN_DEPTH_M:
+            velocity = tuple(map(float, t.velocity_ned_mps))
+            out.append(
+                ImageObject(t.id, focal_px * x / z, focal_px * y / z, float(z), velocity, t.blob is not None)
+            )
+    return tuple(out)
+
+
+# ---------------------------------------------------------------- truth scoring
+
+
+@dataclass(frozen=True)
+class TruthObject:
+    """One object as the truth sees it in one frame. ``centroid_px``: the analytic centre of its
+    image ellipse (u, v, undistorted), None when it is not in view; ``occluded``: hidden by a
+    nearer object (such an object is no opportunity to detect, its miss is no miss)."""
+
+    name: str
+    centre_cam_m: np.ndarray
+    radius_m: float
+    centroid_px: tuple[float, float] | None
+    occluded: bool = False
+    kind: Kind = OBSTACLE
+
+    @property
+    def range_m(self) -> float:
+        return float(np.linalg.norm(self.centre_cam_m))
+
+
+@dataclass(frozen=True)
+class FrameScore:
+    """One frame's score. ``matched``: each in-view truth's blob index (None: none);
+    ``errors_px``: blob centroid vs analytic centroid, for the unoccluded truths whose blob is
+    theirs alone and inside the frame (merges and clipped blobs are counted, not measured)."""
+
+    matched: dict[str, int | None]
+    errors_px: dict[str, float]
+    misses: tuple[str, ...]
+    false_detections: int
+    merges: int
+    splits: int
+    swaps: tuple[str, ...]  # ids of the tracks whose majority truth changed in this frame
+
+
+def _band(range_m: float) -> str:
+    for lo, hi in RANGE_BANDS_M:
+        if range_m < hi:
+            return f"{lo:g}-{hi:g}" if math.isfinite(hi) else f"{lo:g}+"
+    raise AssertionError(range_m)
+
+
+def _percentile(values: list[float], q: float) -> float | None:
+    return float(np.percentile(values, q)) if values else None
+
+
+class Scorer:
+    """Accumulates the truth's score of the pipeline frame by frame (see ``add_frame``).
+
+    A blob is a truth object's candidate if it has the object's kind and its bbox (in the
+    distorted image, grown by ``match_px``) contains the object's analytic centroid, or its
+    centroid lies within the object's image radius (or ``match_px``) of it; each object takes
+    its nearest candidate. Identity: each confirmed track is labelled each frame with the
+    nearest in-view obstacle within ``track_gate_px`` of its image point; a swap is a change of
+    the majority label over the track's last ``swap_window`` labels."""
+
+    def __init__(self, optics: Optics, match_px: float = 3.0, track_gate_px: float = 20.0, swap_window: int = 5):
+        self.optics, self.match_px, self.track_gate_px = optics, match_px, track_gate_px
+        self.swap_window = swap_window
+        self.frames = self.detections = self.false_detections = self.merges = self.splits = self.swaps = 0
+        self.errors_px: dict[Kind, list[float]] = {OBSTACLE: [], BEACON: []}
+        self.opportunities: Counter = Counter()  # (kind, band)
+        self.missed: Counter = Counter()
+        self._labels: dict[str, deque] = {}
+        self._majority: dict[str, str] = {}
+
+    def _distorted(self, u_px: float, v_px: float) -> tuple[float, float]:
+        """(col, row) of an undistorted image point in the rendered image (radial k1, k2)."""
+        o = self.optics
+        r2 = (u_px**2 + v_px**2) / o.focal_px**2
+        s = 1.0 + o.k1 * r2 + o.k2 * r2**2
+        cx, cy = o.principal_point_px
+        return cx + u_px * s, cy + v_px * s
+
+    def _is_candidate(self, truth: TruthObject, blob: Blob) -> bool:
+        if blob.kind != truth.kind:
+            return False
+        u, v = truth.centroid_px
+        d = truth.range_m
+        radius_px = self.optics.focal_px * truth.radius_m / math.sqrt(d**2 - truth.radius_m**2) if d > truth.radius_m else math.inf
+        if math.hypot(blob.u_px - u, blob.v_px - v) <= max(self.match_px, radius_px):
+            return True
+        col, row = self._distorted(u, v)
+        c0, r0, w, h = blob.bbox_px
+        m = self.match_px + 0.5  # pixel i covers [i - 0.5, i + 0.5]
+        return c0 - m <= col <= c0 + w - 1 + m and r0 - m <= row <= r0 + h - 1 + m
+
+    def add_frame(
+        self,
+        truth: Sequence[TruthObject],
+        blobs: Sequence[Blob],
+        tracks: Mapping[str, tuple[float, float]] | None = None,
+    ) -> FrameScore:
+        """Score one frame. ``tracks``: each confirmed track's image point at the frame's capture
+        time (e.g. from ``scene_obstacles`` at that time and pose)."""
+        in_view = [t for t in truth if t.centroid_px is not None]
+        candidates = {t.name: [j for j, b in enumerate(blobs) if self._is_candidate(t, b)] for t in in_view}
+        matched: dict[str, int | None] = {}
+        for t in in_view:
+            u, v = t.centroid_px
+            dist = {j: math.hypot(blobs[j].u_px - u, blobs[j].v_px - v) for j in candidates[t.name]}
+            matched[t.name] = min(dist, key=dist.get) if dist else None
+        visible = [t for t in in_view if not t.occluded]
+        owners = Counter(matched[t.name] for t in visible if matched[t.name] is not None)
+        errors, misses, splits = {}, [], 0
+        for t in visible:
+            j = matched[t.name]
+            self.opportunities[t.kind, _band(t.range_m)] += 1
+            if j is None:
+                misses.append(t.name)
+                self.missed[t.kind, _band(t.range_m)] += 1
+                continue
+            if owners[j] == 1 and not blobs[j].touches_edge:
+                errors[t.name] = math.hypot(blobs[j].u_px - t.centroid_px[0], blobs[j].v_px - t.centroid_px[1])
+                self.errors_px[t.kind].append(errors[t.name])
+            others = {matched[o.name] for o in in_view if o.name != t.name}
+            splits += len([k for k in candidates[t.name] if k not in others]) >= 2
+        candidate_blobs = {j for js in candidates.values() for j in js}
+        score = FrameScore(
+            matched,
+            errors,
+            tuple(misses),
+            len([j for j in range(len(blobs)) if j not in candidate_blobs]),
+            len([j for j, n in owners.items() if n >= 2]),
+            splits,
+            self._swaps(in_view, tracks or {}),
+        )
+        self.frames += 1
+        self.detections += len(blobs)
+        self.false_detections += score.false_detections
+        self.merges += score.merges
+        self.splits += score.splits
+        self.swaps += len(score.swaps)
+        return score
+
+    def _swaps(self, in_view: Sequence[TruthObject], tracks: Mapping[str, tuple[float, float]]) -> tuple[str, ...]:
+        obstacles = [t for t in in_view if t.kind == OBSTACLE]
+        swapped = []
+        for track_id, (u, v) in tracks.items():
+            dist = {t.name: math.hypot(t.centroid_px[0] - u, t.centroid_px[1] - v) for t in obstacles}
+            nearest = min(dist, key=dist.get) if dist else None
+            if nearest is None or dist[nearest] > self.track_gate_px:
+                continue
+            labels = self._labels.setdefault(track_id, deque(maxlen=self.swap_window))
+            labels.append(nearest)
+            counts = Counter(labels)
+            previous = self._majority.get(track_id)
+            top = max(counts.values())
+            majority = previous if counts.get(previous) == top else counts.most_common(1)[0][0]
+            if previous is not None and majority != previous:
+                swapped.append(track_id)
+            self._majority[track_id] = majority
+        return tuple(swapped)
+
+    def summary(self) -> dict:
+        """JSON-ready totals (None where there is nothing to measure)."""
+        bands = [_band(lo) for lo, _ in RANGE_BANDS_M]
+        rate = {
+            b: (self.missed[OBSTACLE, b] / n if (n := self.opportunities[OBSTACLE, b]) else None) for b in bands
+        }
+        obstacle_errors, beacon_errors = self.errors_px[OBSTACLE], self.errors_px[BEACON]
+        return {
+            "pixel_error_px_median": _percentile(obstacle_errors, 50),
+            "pixel_error_px_p95": _percentile(obstacle_errors, 95),
+            "frames": self.frames,
+            "detections": self.detections,
+            "misses": sum(n for (kind, _), n in self.missed.items() if kind == OBSTACLE),
+            "false_detections": self.false_detections,
+            "merges": self.merges,
+            "splits": self.splits,
+            "swaps": self.swaps,
+            "miss_rate_by_range_m": rate,
+            "opportunities_by_range_m": {b: self.opportunities[OBSTACLE, b] for b in bands},
+            "destination_misses": sum(n for (kind, _), n in self.missed.items() if kind == BEACON),
+            "destination_frames_in_view": sum(n for (kind, _), n in self.opportunities.items() if kind == BEACON),
+            "destination_pixel_error_px_median": _percentile(beacon_errors, 50),
+        }

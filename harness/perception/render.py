@@ -1,0 +1,267 @@
+"""The rendered camera: one grey-level frame from the truth (CPU, no window).
+
+    camera axes (NED) -> sky / ground split by the horizon line         (_paint_background)
+    RenderObjects, far to near (painter's algorithm)
+        -> shaded obstacle spheres, emissive beacon spheres              (_paint_sphere)
+    -> ideal pinhole image -> radial distortion (cv2.remap, map cached per Optics)
+    -> motion blur (body rates over the exposure) -> defocus -> exposure gain and gamma
+    -> pixel noise (from the caller's rng) -> (height, width) uint8
+
+Geometry: a pixel (col, row) is the ray r_cam = (x, y, 1), x = (col - cx) / f, y = (row - cy) / f,
+in NED camera_axes_ned.T @ r_cam; it sees ground when that ray points down (horizon at infinity).
+A sphere of radius R at distance d covers the rays within alpha = asin(R / d) of its centre's
+direction: its image is an ellipse whose area centroid lies at f (tan(theta + alpha) +
+tan(theta - alpha)) / 2 along the radial direction (DESIGN.md, ``analytic_centroid_px``).
+The per-pixel loops are numba kernels that visit only each sphere's bounding box.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from functools import lru_cache
+
+import cv2
+import numpy as np
+from numba import njit
+
+from .types import BEACON, Effects, Optics, RenderObject
+
+# Grey levels (DN) of the scene's classes; the detector's thresholds lie halfway between them.
+SKY_DN = 150.0
+GROUND_DN = 110.0
+OBSTACLE_AMBIENT_DN = 15.0  # an obstacle's side facing away from the sun
+OBSTACLE_LIT_DN = 45.0  # ... and the point facing the sun (Lambert in between)
+BEACON_DN = 255.0  # emissive, unshaded
+SUN_DIRECTION_NED = np.array([0.3, 0.2, -1.0]) / math.sqrt(1.13)  # towards the sun: high, from the north
+_BBOX_MARGIN_PX = 2  # the anti-aliased edge reaches 0.5 px (/ cos(beta)) beyond the ellipse
+_NEWTON_ITERATIONS = 8
+
+
+@njit(cache=True)
+def _paint_background(img, a0, a1, a2, f, cx, cy, sky, ground):
+    """Sky and ground. (a0, a1, a2): the NED down components of the camera's right, down, forward
+    axes, so a pixel sees ground when a0 (col - cx) + a1 (row - cy) + a2 f > 0: the horizon is a
+    straight line in the image, anti-aliased by its signed distance in pixels."""
+    h, w = img.shape
+    n = math.hypot(a0, a1)
+    for row in range(h):
+        if n < 1e-12:  # looking straight up or down
+            img[row, :] = np.uint8(ground + 0.5) if a2 > 0 else np.uint8(sky + 0.5)
+            continue
+        b = (a1 * (row - cy) + a2 * f - a0 * cx) / n  # signed distance at col = 0 ...
+        m = a0 / n  # ... and its change per column
+        d0, d1 = b, b + m * (w - 1)
+        if min(d0, d1) >= 0.5:
+            img[row, :] = np.uint8(ground + 0.5)
+        elif max(d0, d1) <= -0.5:
+            img[row, :] = np.uint8(sky + 0.5)
+        else:
+            for col in range(w):
+                cover = min(max(0.5 + b + m * col, 0.0), 1.0)
+                img[row, col] = np.uint8(sky + cover * (ground - sky) + 0.5)
+
+
+@njit(cache=True)
+def _paint_sphere(img, c0, c1, c2, radius, level, shaded, l0, l1, l2, f, cx, cy, col0, col1, row0, row1):
+    """Blend one sphere (centre (c0, c1, c2), camera frame) over the pixels [row0:row1, col0:col1].
+
+    A ray hits the sphere when its angle psi to the centre direction is below alpha = asin(R / d).
+    The edge is anti-aliased with coverage = clip(0.5 - s, 0, 1), s = (psi - alpha) / (pixel's
+    angular size). At the ray's off-axis angle beta the image radius is f tan(beta), so one pixel
+    spans cos^2(beta) / f radially: exact across the ellipse's radial extremes (there psi changes
+    as beta does), which place its centroid along the radial direction. Tangentially a pixel spans
+    cos(beta) / f; the error only softens the side edges, symmetrically, and moves no centroid.
+    Obstacles are Lambert-shaded (light (l0, l1, l2) in the camera frame) at the ray's hit point,
+    or at its closest approach for the edge rays that miss."""
+    d2 = c0 * c0 + c1 * c1 + c2 * c2
+    alpha = math.asin(radius / math.sqrt(d2))
+    for row in range(row0, row1):
+        y = (row - cy) / f
+        for col in range(col0, col1):
+            x = (col - cx) / f
+            q = 1.0 + x * x + y * y
+            cr0, cr1, cr2 = y * c2 - c1, c0 - x * c2, x * c1 - y * c0
+            psi = math.atan2(math.sqrt(cr0 * cr0 + cr1 * cr1 + cr2 * cr2), x * c0 + y * c1 + c2)
+            cover = 0.5 - (psi - alpha) * f * q  # 1 / (f q) = cos^2(beta) / f
+            if cover <= 0.0:
+                continue
+            cover = min(cover, 1.0)
+            value = level
+            if shaded:
+                k = 1.0 / math.sqrt(q)
+                ux, uy, uz = x * k, y * k, k
+                tca = ux * c0 + uy * c1 + uz * c2
+                t = tca - math.sqrt(max(radius * radius - (d2 - tca * tca), 0.0))
+                n0, n1, n2 = t * ux - c0, t * uy - c1, t * uz - c2
+                lit = (n0 * l0 + n1 * l1 + n2 * l2) / math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+                value = OBSTACLE_AMBIENT_DN + (OBSTACLE_LIT_DN - OBSTACLE_AMBIENT_DN) * max(lit, 0.0)
+            old = float(img[row, col])
+            img[row, col] = np.uint8(old + cover * (value - old) + 0.5)
+
+
+def _tangent_bounds(c_lat: float, c_z: float, radius: float) -> tuple[float, float]:
+    """Normalised image coordinates (x or y) of the two planes through the camera that contain the
+    other image axis and touch the sphere (the ellipse's bounding lines); needs c_z > R."""
+    k = radius * math.sqrt(c_lat * c_lat + c_z * c_z - radius * radius)
+    den = c_z * c_z - radius * radius
+    return (c_lat * c_z - k) / den, (c_lat * c_z + k) / den
+
+
+def _sphere_box(optics: Optics, c: np.ndarray, radius: float) -> tuple[int, int, int, int] | None:
+    """Pixel box [col0, col1) x [row0, row1) holding the sphere's image, None when it is not seen."""
+    w, h, f = optics.width_px, optics.height_px, optics.focal_px
+    if float(c @ c) <= radius * radius or c[2] <= -radius:  # camera inside, or wholly behind
+        return None
+    if c[2] <= radius:  # straddles the camera's plane: its image is unbounded
+        return 0, w, 0, h
+    cx, cy = optics.principal_point_px
+    (x0, x1), (y0, y1) = _tangent_bounds(c[0], c[2], radius), _tangent_bounds(c[1], c[2], radius)
+    m = _BBOX_MARGIN_PX
+    col0, col1 = max(math.floor(cx + f * x0) - m, 0), min(math.ceil(cx + f * x1) + m + 1, w)
+    row0, row1 = max(math.floor(cy + f * y0) - m, 0), min(math.ceil(cy + f * y1) + m + 1, h)
+    return (col0, col1, row0, row1) if col0 < col1 and row0 < row1 else None
+
+
+def render_ideal(optics: Optics, camera_axes_ned: np.ndarray, objects: Sequence[RenderObject]) -> np.ndarray:
+    """The undistorted pinhole image (k1, k2 ignored), without sensor effects."""
+    a = np.asarray(camera_axes_ned, float)
+    cx, cy = optics.principal_point_px
+    f = float(optics.focal_px)
+    img = np.empty((optics.height_px, optics.width_px), np.uint8)
+    _paint_background(img, a[0, 2], a[1, 2], a[2, 2], f, cx, cy, SKY_DN, GROUND_DN)
+    light = a @ SUN_DIRECTION_NED
+    for obj in sorted(objects, key=lambda o: -float(np.linalg.norm(o.centre_cam_m))):
+        c = np.asarray(obj.centre_cam_m, float)
+        box = _sphere_box(optics, c, obj.radius_m)
+        if box is None:
+            continue
+        beacon = obj.kind == BEACON
+        _paint_sphere(
+            img, c[0], c[1], c[2], float(obj.radius_m), BEACON_DN if beacon else 0.0, not beacon,
+            light[0], light[1], light[2], f, cx, cy, *box,
+        )  # fmt: skip
+    return img
+
+
+def render(
+    optics: Optics,
+    effects: Effects,
+    camera_axes_ned: np.ndarray,
+    objects: Sequence[RenderObject],
+    body_rates_rps: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    rng: np.random.Generator | None = None,
+) -> np.ndarray:
+    """One (height, width) uint8 frame. ``camera_axes_ned``: rows are the camera's right, down,
+    forward axes in NED. ``body_rates_rps``: the camera's angular velocity in the CAMERA frame
+    (x right, y down, z forward; rotate the body rates by the mount first), for the motion blur.
+    ``rng`` draws the pixel noise (required when ``effects.noise_dn > 0``): the same seed gives
+    byte-identical frames. Each effect is applied only when it differs from its default."""
+    if optics.k1 or optics.k2:
+        canvas, map1, map2 = _distortion_maps(optics)
+        img = cv2.remap(render_ideal(canvas, camera_axes_ned, objects), map1, map2, cv2.INTER_LINEAR)
+    else:
+        img = render_ideal(optics, camera_axes_ned, objects)
+    if effects.exposure_s > 0:
+        # a fixed direction p in the camera frame moves as -omega x p: near the axis the image
+        # moves by f (-omega_y, omega_x) per second; the roll rate's rotation blur is neglected
+        wx, wy = float(body_rates_rps[0]), float(body_rates_rps[1])
+        length_px = math.hypot(wx, wy) * effects.exposure_s * optics.focal_px
+        if length_px > 0.05:
+            kernel = _line_kernel(length_px, math.atan2(wx, -wy))
+            img = cv2.filter2D(img, -1, kernel, borderType=cv2.BORDER_REPLICATE)
+    if effects.defocus_px > 0:
+        img = cv2.GaussianBlur(img, (0, 0), effects.defocus_px, borderType=cv2.BORDER_REPLICATE)
+    if effects.exposure_gain != 1.0 or effects.gamma != 1.0:
+        img = cv2.LUT(img, _tone_lut(effects.exposure_gain, effects.gamma))
+    if effects.noise_dn > 0:
+        if rng is None:
+            raise ValueError("render: noise_dn > 0 needs an rng (frames must be reproducible)")
+        noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(effects.noise_dn)
+        img = np.clip(np.rint(img + noise), 0, 255).astype(np.uint8)
+    return img
+
+
+def tone_dn(radiance_dn, effects: Effects):
+    """Output grey level of a scene radiance: 255 clip(gain radiance / 255, 0, 1) ** (1 / gamma)."""
+    return 255.0 * np.clip(effects.exposure_gain * np.asarray(radiance_dn, float) / 255.0, 0, 1) ** (
+        1.0 / effects.gamma
+    )
+
+
+@lru_cache(maxsize=16)
+def _tone_lut(gain: float, gamma: float) -> np.ndarray:
+    return np.rint(tone_dn(np.arange(256), Effects(exposure_gain=gain, gamma=gamma))).astype(np.uint8)
+
+
+def _line_kernel(length_px: float, angle_rad: float) -> np.ndarray:
+    """A normalised line of ``length_px`` through the kernel's centre (bilinear splats)."""
+    half = math.ceil(length_px / 2) + 1
+    kernel = np.zeros((2 * half + 1, 2 * half + 1), np.float32)
+    s = np.linspace(-length_px / 2, length_px / 2, max(2, math.ceil(4 * length_px)))
+    cols, rows = half + s * math.cos(angle_rad), half + s * math.sin(angle_rad)
+    c0, r0 = np.floor(cols).astype(int), np.floor(rows).astype(int)
+    fc, fr = cols - c0, rows - r0
+    for dc, dr, wgt in ((0, 0, (1 - fc) * (1 - fr)), (1, 0, fc * (1 - fr)), (0, 1, (1 - fc) * fr), (1, 1, fc * fr)):
+        np.add.at(kernel, (r0 + dr, c0 + dc), wgt)
+    return kernel / kernel.sum()
+
+
+def distort_points(points_px: np.ndarray, optics: Optics) -> np.ndarray:
+    """Ideal pixel (col, row) points -> distorted: x_d = x (1 + k1 r^2 + k2 r^4), r the normalised radius."""
+    cx, cy = optics.principal_point_px
+    xy = (np.asarray(points_px, float).reshape(-1, 2) - (cx, cy)) / optics.focal_px
+    r2 = np.sum(xy * xy, axis=1, keepdims=True)
+    return xy * (1 + optics.k1 * r2 + optics.k2 * r2 * r2) * optics.focal_px + (cx, cy)
+
+
+def undistort_points(points_px: np.ndarray, optics: Optics) -> np.ndarray:
+    """Distorted pixel (col, row) points -> ideal: Newton's iterations on r (1 + k1 r^2 + k2 r^4) = r_d."""
+    cx, cy = optics.principal_point_px
+    xy = (np.asarray(points_px, float).reshape(-1, 2) - (cx, cy)) / optics.focal_px
+    rd = np.hypot(xy[:, 0], xy[:, 1])
+    r = rd.copy()
+    for _ in range(_NEWTON_ITERATIONS):
+        r2 = r * r
+        r -= (r * (1 + optics.k1 * r2 + optics.k2 * r2 * r2) - rd) / (1 + 3 * optics.k1 * r2 + 5 * optics.k2 * r2 * r2)
+    scale = np.divide(r, rd, out=np.ones_like(r), where=rd > 0)
+    return xy * scale[:, None] * optics.focal_px + (cx, cy)
+
+
+@lru_cache(maxsize=8)
+def undistorted_pixel_grid(optics: Optics) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """For each pixel of the distorted image, (u, v) of its centre undistorted, in pixels from the
+    principal point, and the undistorted area of the pixel (px^2); read-only (height, width) arrays."""
+    rows, cols = np.mgrid[0 : optics.height_px, 0 : optics.width_px]
+    uv = undistort_points(np.column_stack([cols.ravel(), rows.ravel()]), optics) - optics.principal_point_px
+    u, v = (a.reshape(rows.shape) for a in uv.T)
+    (u_r, u_c), (v_r, v_c) = np.gradient(u), np.gradient(v)
+    grid = u, v, np.abs(u_c * v_r - u_r * v_c)
+    for a in grid:
+        a.setflags(write=False)
+    return grid
+
+
+@lru_cache(maxsize=8)
+def _distortion_maps(optics: Optics) -> tuple[Optics, np.ndarray, np.ndarray]:
+    """The ideal canvas (grown where barrel distortion looks beyond the frame) and cv2.remap's
+    fixed-point maps from each distorted pixel to the canvas."""
+    u, v, _ = undistorted_pixel_grid(optics)
+    pad_c = max(0, math.ceil(max(-u.min(), u.max()) - (optics.width_px - 1) / 2)) + 2
+    pad_r = max(0, math.ceil(max(-v.min(), v.max()) - (optics.height_px - 1) / 2)) + 2
+    canvas = Optics(optics.focal_px, optics.width_px + 2 * pad_c, optics.height_px + 2 * pad_r)
+    ccx, ccy = canvas.principal_point_px
+    map1, map2 = cv2.convertMaps((u + ccx).astype(np.float32), (v + ccy).astype(np.float32), cv2.CV_16SC2)
+    return canvas, map1, map2
+
+
+def analytic_centroid_px(optics: Optics, centre_cam_m: np.ndarray, radius_m: float) -> tuple[float, float]:
+    """The sphere's image (an ellipse) area centroid, undistorted, in pixels from the principal
+    point: f (tan(theta + alpha) + tan(theta - alpha)) / 2 along the radial direction (DESIGN.md)."""
+    c = np.asarray(centre_cam_m, float)
+    rho = math.hypot(c[0], c[1])
+    theta, alpha = math.atan2(rho, c[2]), math.asin(radius_m / float(np.linalg.norm(c)))
+    if rho == 0.0:
+        return 0.0, 0.0
+    r = optics.focal_px * (math.tan(theta + alpha) + math.tan(theta - alpha)) / 2
+    return r * c[0] / rho, r * c[1] / rho

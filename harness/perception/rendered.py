@@ -1,0 +1,208 @@
+"""The camera in the loop (the paper's Section IV, in software):
+
+    truth -> render.py (a frame at the camera's rate, sensor effects)
+          -> detect.py (blobs, no identities) + range returns, paired by bearing
+          -> frame queue (capture time travels with the frame: latency, drops)
+          -> associate.py (tracks with ids, in NED, gated in image space)
+          -> tracks predicted to the control time -> Scene
+    the truth only scores the pipeline (associate.Scorer -> summary.json "perception")
+
+The destination's beacon is measured as a direction at capture time and carried
+to the control time with the navigation's attitude; its depth comes from the
+waypoint, as on the geometric camera.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from controllers.types import ImageObject, Scene
+
+from ..plants.base import PlantState
+from ..random_streams import stream
+from ..sensors.camera import camera_point
+from .associate import ImageTracker, RangeReturn, Scorer, TruthObject, pair_ranges
+from .detect import detect
+from .geometric import Perceived, World, image_point_columns
+from .render import analytic_centroid_px, render
+from .types import BEACON, OBSTACLE, Blob, Effects, Frame, Optics, RenderObject
+
+_MIN_DEPTH_M = 1.0
+
+
+@dataclass(frozen=True)
+class _Capture:
+    frame: Frame
+    blobs: tuple[Blob, ...]
+    returns: tuple[RangeReturn, ...]
+    truth: tuple[TruthObject, ...]
+
+
+def camera_rates_rps(previous_axes: np.ndarray | None, axes: np.ndarray, dt_s: float) -> tuple:
+    """The camera's angular velocity in its own frame (x right, y down, z forward), from two
+    attitudes dt apart: the skew part of R_now R_prev^T, rotated into the camera frame."""
+    if previous_axes is None or dt_s <= 0.0:
+        return (0.0, 0.0, 0.0)
+    d = axes @ previous_axes.T  # rotation from the previous camera frame to the current one
+    w = np.array([d[2, 1] - d[1, 2], d[0, 2] - d[2, 0], d[1, 0] - d[0, 1]]) / (2.0 * dt_s)
+    return tuple(float(x) for x in -w)
+
+
+def occluded(objects: list[RenderObject]) -> list[bool]:
+    """Whether each sphere is wholly hidden behind a nearer one (the geometry, not the image)."""
+    out = []
+    for a in objects:
+        da = float(np.linalg.norm(a.centre_cam_m))
+        hidden = False
+        for b in objects:
+            db = float(np.linalg.norm(b.centre_cam_m))
+            if b is a or db >= da or b.radius_m >= db:
+                continue
+            sep = math.acos(max(-1.0, min(1.0, float(a.centre_cam_m @ b.centre_cam_m) / (da * db))))
+            if sep + math.asin(min(1.0, a.radius_m / da)) <= math.asin(b.radius_m / db):
+                hidden = True
+        out.append(hidden)
+    return out
+
+
+class RenderedPerception:
+    """``camera.model = "rendered"``. Its memory (tracks, queued frames, the scorer) is reset by
+    ``reset`` and visible as attributes; identity comes from the tracker, never from the truth."""
+
+    def __init__(self, scenario):
+        cam = scenario.camera
+        self.scenario = scenario
+        self.optics = Optics(cam.focal_px, cam.width_px, cam.height_px, cam.k1, cam.k2)
+        self.effects = Effects(cam.noise_dn, cam.exposure_s, cam.defocus_px, cam.exposure_gain, cam.gamma)
+        self.reset()
+
+    def reset(self) -> None:
+        seed = self.scenario.seed
+        self.image_rng, self.range_rng = stream(seed, "pixel_noise"), stream(seed, "range_noise")
+        self.drop_rng = stream(seed, "frame_drops")
+        self.tracker = ImageTracker(self.scenario.tracker)
+        self.queue: deque[_Capture] = deque()
+        self.scorer = Scorer()
+        self.destination_ray_ned: np.ndarray | None = None  # the beacon's last measured direction
+        self._previous: tuple[float, np.ndarray] | None = None
+        self.last_capture: _Capture | None = None
+
+    # -- sensing -------------------------------------------------------------------------------
+    def _objects(self, state: PlantState, world: World) -> list[RenderObject]:
+        axes, pos = state.camera_axes_ned, state.position_ned_m
+        objects = [
+            RenderObject(OBSTACLE, o.name, camera_point(axes, pos, world.obstacles_ned_m[o.name]), o.radius_m)
+            for o in self.scenario.obstacles
+        ]
+        beacon = camera_point(axes, pos, world.destination_ned_m)
+        return [*objects, RenderObject(BEACON, "destination", beacon, self.scenario.camera.beacon_radius_m)]
+
+    def _range_returns(self, objects: list[RenderObject]) -> tuple[RangeReturn, ...]:
+        """The range sensor: every obstacle in the field of view within its reach."""
+        sen, half_w, half_h = self.scenario.sensors, self.optics.width_px / 2, self.optics.height_px / 2
+        out = []
+        for ob in objects:
+            p = ob.centre_cam_m
+            d = float(np.linalg.norm(p))
+            if ob.kind != OBSTACLE or p[2] <= 0.0 or d > sen.range_max_m:
+                continue
+            u, v = self.optics.focal_px * p[0] / p[2], self.optics.focal_px * p[1] / p[2]
+            if abs(u) > half_w or abs(v) > half_h:
+                continue
+            noise = self.range_rng.normal(0.0, sen.range_noise_m) if sen.range_noise_m > 0 else 0.0
+            out.append(RangeReturn(p / d, max(0.0, d + sen.range_bias_m + noise)))
+        return tuple(out)
+
+    def _truth(self, objects: list[RenderObject]) -> tuple[TruthObject, ...]:
+        hidden = occluded(objects)
+        return tuple(
+            TruthObject(ob.name, ob.kind, ob.centre_cam_m, ob.radius_m, analytic_centroid_px(self.optics, ob.centre_cam_m, ob.radius_m), h)
+            for ob, h in zip(objects, hidden)
+        )
+
+    def capture(self, state: PlantState, world: World) -> _Capture:
+        """Render, detect and range one frame at ``world.time_s``."""
+        axes = state.camera_axes_ned
+        rates = camera_rates_rps(
+            self._previous[1] if self._previous else None,
+            axes,
+            world.time_s - self._previous[0] if self._previous else 0.0,
+        )
+        self._previous = (world.time_s, axes)
+        objects = self._objects(state, world)
+        image = render(self.optics, self.effects, axes, objects, rates, self.image_rng)
+        blobs = tuple(detect(image, self.optics, self.scenario.camera.min_blob_area_px))
+        frame = Frame(world.time_s, image, axes, state.position_ned_m.copy())
+        return _Capture(frame, blobs, self._range_returns(objects), self._truth(objects))
+
+    # -- the tick ------------------------------------------------------------------------------
+    def perceive(self, state: PlantState, world: World) -> Perceived:
+        cam, t = self.scenario.camera, world.time_s
+        now = self.capture(state, world)
+        if not (cam.drop_rate > 0.0 and self.drop_rng.random() < cam.drop_rate):
+            self.queue.append(now)
+        while self.queue and self.queue[0].frame.capture_time_s + cam.latency_s <= t + 1e-9:
+            self._deliver(self.queue.popleft())
+        scene = Scene(self._destination(state, world), self._obstacles(state, t))
+        detected = self._detected_points(now)
+        columns = image_point_columns(
+            state,
+            self.optics.focal_px,
+            {"destination": world.destination_ned_m, **world.obstacles_ned_m},
+            detected,
+        )
+        dest_seen = "destination" in detected
+        return Perceived(scene, dest_seen, columns, now.frame, {"blobs": now.blobs, "tracks": scene.obstacles})
+
+    def _deliver(self, c: _Capture) -> None:
+        """A frame reaches the tracker: association at its capture time, scoring by the truth."""
+        obstacles = [b for b in c.blobs if b.kind == OBSTACLE]
+        ranges = pair_ranges(obstacles, c.returns, self.optics.focal_px, self.scenario.tracker.bearing_gate_deg)
+        f = c.frame
+        self.tracker.step(f.capture_time_s, f.camera_axes_ned, f.camera_position_ned_m, obstacles, ranges, self.optics.focal_px)
+        self.scorer.update(c.blobs, c.truth, self.tracker.confirmed(), f.capture_time_s)
+        beacons = [b for b in c.blobs if b.kind == BEACON]
+        if beacons:  # the brightest blob nearest the last known direction would do; one beacon is drawn
+            b = max(beacons, key=lambda b: b.area_px)
+            ray = np.array([b.u_centre_px, b.v_centre_px, self.optics.focal_px])
+            self.destination_ray_ned = f.camera_axes_ned.T @ (ray / np.linalg.norm(ray))
+            self._beacon_time = f.capture_time_s
+        self.last_capture = c
+
+    def _destination(self, state: PlantState, world: World) -> ImageObject:
+        p_way = camera_point(state.camera_axes_ned, state.position_ned_m, world.destination_ned_m)
+        depth = max(float(p_way[2]), _MIN_DEPTH_M)
+        f = self.optics.focal_px
+        fresh = self.last_capture is not None and any(b.kind == BEACON for b in self.last_capture.blobs)
+        if fresh and self.destination_ray_ned is not None:
+            d = state.camera_axes_ned @ self.destination_ray_ned  # carried to the control time's attitude
+            if d[2] > 0.0:
+                return ImageObject("destination", f * d[0] / d[2], f * d[1] / d[2], depth, visible=True)
+        return ImageObject("destination", f * p_way[0] / depth, f * p_way[1] / depth, depth, visible=False)
+
+    def _obstacles(self, state: PlantState, t: float) -> tuple[ImageObject, ...]:
+        out, f = [], self.optics.focal_px
+        for track in self.tracker.predicted(t):
+            p = camera_point(state.camera_axes_ned, state.position_ned_m, track.position_ned_m)
+            if p[2] > _MIN_DEPTH_M:
+                velocity = tuple(map(float, track.velocity_ned_mps))
+                out.append(ImageObject(track.name, f * p[0] / p[2], f * p[1] / p[2], float(p[2]), velocity, track.hit))
+        return tuple(out)
+
+    def _detected_points(self, c: _Capture) -> dict:
+        """For the trace: the blob the scorer matched to each truth object in this frame."""
+        matched = self.scorer.match(c.blobs, c.truth)
+        return {name: _Point(b.u_px, b.v_px) for name, b in matched.items()}
+
+    def summary(self) -> dict:
+        return self.scorer.summary()
+
+
+@dataclass(frozen=True)
+class _Point:
+    u_px: float
+    v_px: float

@@ -1,0 +1,181 @@
+"""Onboard video: the camera's view with what the guidance saw and planned.
+
+    every tick: perceived.frame (rendered camera) or a frame rendered for the video
+        -> overlays (valid area, saturation box, gate, detections, track ids, the
+           destination's LOS, the NMPC's predicted image paths, time, events)
+        -> MP4 (H.264 through imageio-ffmpeg, at the camera's rate)
+        -> key frames (first detection, avoidance start, closest approach, the end)
+           as PNG beside it, for the run report's strip
+
+Written to a temporary name and renamed at the end: a run that fails to start
+or is interrupted leaves no half-written video.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
+from .sensors.camera import camera_point
+
+KEY_FRAMES = ("first-detection", "avoidance-start", "closest-approach", "end")
+_GREEN, _YELLOW, _ORANGE, _CYAN, _RED, _WHITE = (
+    (60, 200, 60),
+    (0, 220, 255),
+    (0, 140, 255),
+    (255, 220, 0),
+    (60, 60, 255),
+    (255, 255, 255),
+)
+
+
+class VideoError(ValueError):
+    """A video path that cannot be written."""
+
+
+def check_video_path(path: Path) -> Path:
+    """The video's path, refused (VideoError) before a run where it cannot be written."""
+    path = Path(path)
+    if path.is_dir():
+        raise VideoError(f"--video: expected a file name, but {path} is a folder")
+    if path.suffix.lower() != ".mp4":
+        raise VideoError(f"--video: expected a .mp4 file, got {path}")
+    parent = next((p for p in (path.parent, *path.parent.parents) if p.exists()), Path("."))
+    if not parent.is_dir() or not os.access(parent, os.W_OK):
+        raise VideoError(f"--video: cannot write under {parent}")
+    return path
+
+
+def _px(optics: Optics, u: float, v: float) -> tuple[int, int]:
+    cx, cy = optics.principal_point_px
+    return int(round(cx + u)), int(round(cy + v))
+
+
+class OnboardVideo:
+    """``add(state, result, perceived)`` every tick (the closed loop's ``on_frame``), then
+    ``close()`` to finish the file, or ``discard()`` to leave nothing."""
+
+    def __init__(self, scenario, path: Path):
+        import imageio_ffmpeg
+
+        self.scenario, self.path = scenario, check_video_path(path)
+        cam = scenario.camera
+        self.optics = Optics(cam.focal_px, cam.width_px, cam.height_px, cam.k1, cam.k2)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, self._tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=".mp4")
+        os.close(fd)
+        fps = round(cam.rate_hz)
+        self._writer = imageio_ffmpeg.write_frames(
+            self._tmp,
+            (cam.width_px, cam.height_px),
+            fps=fps,
+            codec="libx264",
+            pix_fmt_in="bgr24",
+            macro_block_size=8,
+            output_params=["-loglevel", "error"],
+        )
+        self._writer.send(None)
+        self.frames = 0
+        self.key_frames: dict[str, np.ndarray] = {}
+        self._closest = math.inf
+        self._detected = self._avoiding = False
+
+    # -- one tick ----------------------------------------------------------------------------
+    def _grey(self, state, perceived) -> np.ndarray:
+        if perceived.frame is not None:
+            return perceived.frame.image
+        from .closed_loop import obstacle_position
+        from .perception.render import render
+
+        sc, axes, pos = self.scenario, state.camera_axes_ned, state.position_ned_m
+        objects = [
+            RenderObject(OBSTACLE, o.name, camera_point(axes, pos, obstacle_position(o, state.time_s)), o.radius_m)
+            for o in sc.obstacles
+        ]
+        objects.append(
+            RenderObject(BEACON, "destination", camera_point(axes, pos, sc.destination.position_m), sc.camera.beacon_radius_m)
+        )
+        return render(self.optics, Effects(), axes, objects)
+
+    def _annotate(self, image: np.ndarray, state, result, perceived) -> np.ndarray:
+        o, sc = self.optics, self.scenario
+        f = o.focal_px
+        img = cv2.cvtColor(image, cv2.COLOR_GRAY2BGR)
+        centre = _px(o, 0.0, 0.0)
+        for deg, colour in ((sc.requirements.visibility_deg, _GREEN), (sc.nmpc.los_sat_deg, _YELLOW)):
+            h = f * math.tan(math.radians(deg))
+            cv2.rectangle(img, _px(o, -h, -h), _px(o, h, h), colour, 1)
+        cv2.circle(img, centre, int(f * math.tan(math.radians(sc.nmpc.los_threshold_deg))), _ORANGE, 1)
+        overlay = perceived.overlay or {}
+        for blob in overlay.get("blobs", ()):
+            x, y, w, h = blob.bbox_px
+            cv2.rectangle(img, (x - 1, y - 1), (x + w, y + h), _WHITE if blob.kind == BEACON else _RED, 1)
+        S = result.predicted_states
+        if S is not None:  # the NMPC's predicted image path of each object over its horizon
+            for j in range((S.shape[1] - 2) // 3):
+                path = np.array([_px(o, uv[0], uv[1]) for uv in S[:, 2 + 3 * j : 4 + 3 * j]], np.int32)
+                cv2.polylines(img, [path], False, _CYAN if j == 0 else _RED, 1)
+        for ob in perceived.scene.obstacles:
+            p = _px(o, ob.u_px, ob.v_px)
+            cv2.drawMarker(img, p, _RED, cv2.MARKER_TILTED_CROSS, 10, 1)
+            cv2.putText(img, ob.name, (p[0] + 6, p[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _RED, 1)
+        dest = perceived.scene.destination
+        cv2.drawMarker(img, _px(o, dest.u_px, dest.v_px), _CYAN, cv2.MARKER_CROSS, 14, 1)
+        lat, lon = (math.degrees(math.atan(x / f)) for x in (dest.u_px, dest.v_px))
+        events = []
+        if result.threat > 0.0:
+            events.append("AVOIDING")
+        if not perceived.destination_detected:
+            events.append("DESTINATION NOT DETECTED")
+        text = f"t = {state.time_s:6.2f} s   LOS lat {lat:+5.1f} lon {lon:+5.1f} deg   {'  '.join(events)}"
+        cv2.putText(img, text, (8, o.height_px - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _WHITE, 1, cv2.LINE_AA)
+        return img
+
+    def add(self, state, result, perceived) -> None:
+        img = self._annotate(self._grey(state, perceived), state, result, perceived)
+        self._writer.send(np.ascontiguousarray(img))
+        self.frames += 1
+        if not self._detected and perceived.scene.obstacles:
+            self._detected = True
+            self.key_frames["first-detection"] = img
+        if not self._avoiding and result.threat > 0.0:
+            self._avoiding = True
+            self.key_frames["avoidance-start"] = img
+        sep = min(
+            (float(np.linalg.norm(np.asarray(p) - state.position_ned_m)) for p in self._obstacles_now(state)),
+            default=math.inf,
+        )
+        if sep < self._closest:
+            self._closest = sep
+            self.key_frames["closest-approach"] = img
+        self._last = img
+
+    def _obstacles_now(self, state):
+        from .closed_loop import obstacle_position
+
+        return [obstacle_position(o, state.time_s) for o in self.scenario.obstacles]
+
+    # -- the end -----------------------------------------------------------------------------
+    def close(self) -> None:
+        """Finish the MP4 (renamed into place) and write the key frames beside it."""
+        self._writer.close()
+        os.replace(self._tmp, self.path)
+        if self.frames:
+            self.key_frames["end"] = self._last
+        folder = self.path.parent / "frames"
+        folder.mkdir(exist_ok=True)
+        for name in KEY_FRAMES:
+            if name in self.key_frames:
+                cv2.imwrite(str(folder / f"{name}.png"), self.key_frames[name])
+
+    def discard(self) -> None:
+        try:
+            self._writer.close()
+        finally:
+            Path(self._tmp).unlink(missing_ok=True)

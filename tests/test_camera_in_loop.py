@@ -1,0 +1,117 @@
+"""The camera in the loop end to end: rendered runs pass where the geometric ones do,
+measurement quality in the summary, latency through the tracker, the onboard video,
+bad input (issue 11)."""
+
+import numpy as np
+import pytest
+
+from harness.cli import main
+from harness.closed_loop import run
+from harness.perception import World
+from harness.perception.rendered import RenderedPerception
+from harness.scenario import load_scenario
+
+RENDERED = ('camera.model="rendered"',)
+
+
+@pytest.fixture(scope="module")
+def paper_rendered():
+    return run(load_scenario("paper", RENDERED), "pointmass", "nmpc")
+
+
+def test_paper_passes_with_the_rendered_camera(paper_rendered):
+    s = paper_rendered.summary
+    assert s.passed, s.explanation
+    q = s.perception
+    assert q["frames"] == len(paper_rendered.trace["t_s"]) and q["detections"] > 0
+    assert q["pixel_error_px_median"] < 0.3 and q["swaps"] == 0
+    # the trace holds each object's true and detected image points
+    tr = paper_rendered.trace
+    seen = np.isfinite(tr["img_static_det_u_px"])
+    assert seen.any()
+    err = np.hypot(
+        tr["img_static_det_u_px"][seen] - tr["img_static_true_u_px"][seen],
+        tr["img_static_det_v_px"][seen] - tr["img_static_true_v_px"][seen],
+    )
+    assert np.median(err) < 1.0  # area centroid vs the centre's projection: the ellipse offset is small
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
+@pytest.mark.parametrize("name", ["paper", "mirror", "head-on", "slalom", "heading-off"])
+def test_geometries_pass_on_both_plants_with_the_rendered_camera(name, plant):
+    if (name, plant) == ("paper", "pointmass"):
+        pytest.skip("the module fixture covers it")
+    s = run(load_scenario(name, RENDERED), plant, "nmpc").summary
+    assert s.passed, s.explanation
+
+
+def _frames(scenario, ticks):
+    from harness.plants.pointmass import PointMassPlant
+
+    plant, perception = PointMassPlant(scenario), RenderedPerception(scenario)
+    state = plant.reset()
+    dest = np.asarray(scenario.destination.position_m, float)
+    out = []
+    for _ in range(ticks):
+        world = World(state.time_s, dest, {o.name: o.position_m for o in scenario.obstacles})
+        out.append(perception.perceive(state, world))
+        state = plant.step((9.81, 0.0), scenario.control_dt_s)
+    return out, perception
+
+
+def test_same_seed_same_frames_with_noise():
+    sc = load_scenario("paper", (*RENDERED, "camera.noise_dn=6.0"))
+    a, _ = _frames(sc, 5)
+    b, _ = _frames(sc, 5)
+    assert all(x.frame.image.tobytes() == y.frame.image.tobytes() for x, y in zip(a, b))
+    c, _ = _frames(load_scenario("paper", (*RENDERED, "camera.noise_dn=6.0", "seed=1")), 5)
+    assert a[-1].frame.image.tobytes() != c[-1].frame.image.tobytes()
+
+
+def test_latency_reaches_the_tracker_late():
+    """The capture time travels with a frame: with 0.2 s latency the tracker has seen only
+    frames captured 0.2 s or more before the control time."""
+    sc = load_scenario("paper", (*RENDERED, "camera.latency_s=0.2", "uav.position_m=[-560.0, -35.0, 75.0]"))
+    ticks, perception = _frames(sc, 30)
+    assert len(perception.queue) == 4  # 0.2 s at 20 Hz still in flight
+    assert perception.last_capture.frame.capture_time_s == pytest.approx(29 * 0.05 - 0.2)
+
+
+def test_video_is_written_and_reads_back(tmp_path):
+    import imageio_ffmpeg
+
+    out = tmp_path / "run"
+    code = main(["run", "paper", "--plant", "pointmass", "--set", "duration_s=5", "--no-figures", "--out", str(out), "--video"])
+    assert code == 1  # 5 s do not reach the destination: a timeout
+    reader = imageio_ffmpeg.read_frames(str(out / "camera.mp4"))
+    meta = next(reader)
+    frames = sum(1 for _ in reader)
+    assert meta["size"] == (640, 480) and meta["fps"] >= 20 and frames == 100
+    assert (out / "frames" / "end.png").is_file()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--set", 'camera.model="pinhole"'], "key 'camera.model'"),
+        (["--set", "camera.k1=0.9"], "key 'camera.k1'"),
+        (["--video", "somewhere/"], "--video"),
+        (["--video", "clip.avi"], "expected a .mp4 file"),
+    ],
+)
+def test_bad_camera_input_exits_2(tmp_path, monkeypatch, capsys, args, message):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "somewhere").mkdir()
+    code = main(["run", "paper", "--plant", "pointmass", "--no-figures", "--out", "out", *args])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and message in err[0]
+    assert not (tmp_path / "out").exists()
+
+
+def test_video_under_a_file_exits_2_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "afile").write_text("x")
+    code = main(["run", "paper", "--plant", "pointmass", "--no-figures", "--out", "out", "--video", "afile/v.mp4"])
+    assert code == 2 and "--video" in capsys.readouterr().err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
