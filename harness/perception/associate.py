@@ -103,9 +103,10 @@ def pair_ranges(
 
 @dataclass(frozen=True)
 class ImageTrack:
-    """One anonymous obstacle track (NED; covariance 2x2 over (position, velocity) per axis)."""
+    """One anonymous obstacle track (NED; covariance 2x2 over (position, velocity) per axis).
+    ``name`` is its id, "T1", "T2", ... as harness.tracker.Track's is the obstacle's name."""
 
-    id: str
+    name: str
     time_s: float
     position_ned_m: np.ndarray
     velocity_ned_mps: np.ndarray
@@ -115,6 +116,11 @@ class ImageTrack:
     misses: int  # frames without a detection since birth: what ends a tentative track
     confirmed: bool
     blob: Blob | None = None  # the detection assigned in the latest frame; None when coasting
+
+    @property
+    def hit(self) -> bool:
+        """Detected in the latest frame (else coasting)."""
+        return self.blob is not None
 
     def predicted_position(self, time_s: float) -> np.ndarray:
         return self.position_ned_m + self.velocity_ned_mps * (time_s - self.time_s)
@@ -201,7 +207,9 @@ class ImageTracker:
             P0 = cv_initial_covariance(r) if config.enabled else np.diag([r, 0.0])
             confirmed = config.confirm_frames <= 1
             tracks.append(
-                ImageTrack(f"T{next_id}", frame_time_s, z, np.zeros(3), P0, frame_time_s, 1, 0, confirmed, blob)
+                ImageTrack(
+                    f"T{next_id}", frame_time_s, z, np.zeros(3), P0, frame_time_s, 1, 0, confirmed, blob
+                )
             )
             next_id += 1
         return ImageTracker(tuple(tracks), next_id)
@@ -214,7 +222,9 @@ def _hit(track: ImageTrack, blob, range_m, axes, origin, focal_px, config: Track
         predicted_range_m = float(np.linalg.norm(_camera(pos, axes, origin)))
         if (range_m - predicted_range_m) ** 2 < config.gate_chi2 * (P[0, 0] + r):
             z = _back_projected(blob, range_m, axes, origin, focal_px)
-            pos, vel, P = cv_update(pos, vel, P, z, r) if config.enabled else (z, np.zeros(3), np.diag([r, 0.0]))
+            pos, vel, P = (
+                cv_update(pos, vel, P, z, r) if config.enabled else (z, np.zeros(3), np.diag([r, 0.0]))
+            )
     hits = track.hits + 1
     return replace(
         track,
@@ -262,9 +272,7 @@ def scene_obstacles(
         x, y, z = _camera(t.predicted_position(time_s), camera_axes_ned, camera_position_ned_m)
         if z > _MIN_DEPTH_M:
             velocity = tuple(map(float, t.velocity_ned_mps))
-            out.append(
-                ImageObject(t.id, focal_px * x / z, focal_px * y / z, float(z), velocity, t.blob is not None)
-            )
+            out.append(ImageObject(t.name, focal_px * x / z, focal_px * y / z, float(z), velocity, t.hit))
     return tuple(out)
 
 
@@ -278,11 +286,11 @@ class TruthObject:
     nearer object (such an object is no opportunity to detect, its miss is no miss)."""
 
     name: str
+    kind: Kind
     centre_cam_m: np.ndarray
     radius_m: float
     centroid_px: tuple[float, float] | None
     occluded: bool = False
-    kind: Kind = OBSTACLE
 
     @property
     def range_m(self) -> float:
@@ -325,7 +333,9 @@ class Scorer:
     nearest in-view obstacle within ``track_gate_px`` of its image point; a swap is a change of
     the majority label over the track's last ``swap_window`` labels."""
 
-    def __init__(self, optics: Optics, match_px: float = 3.0, track_gate_px: float = 20.0, swap_window: int = 5):
+    def __init__(
+        self, optics: Optics, match_px: float = 3.0, track_gate_px: float = 20.0, swap_window: int = 5
+    ):
         self.optics, self.match_px, self.track_gate_px = optics, match_px, track_gate_px
         self.swap_window = swap_window
         self.frames = self.detections = self.false_detections = self.merges = self.splits = self.swaps = 0
@@ -348,7 +358,11 @@ class Scorer:
             return False
         u, v = truth.centroid_px
         d = truth.range_m
-        radius_px = self.optics.focal_px * truth.radius_m / math.sqrt(d**2 - truth.radius_m**2) if d > truth.radius_m else math.inf
+        radius_px = (
+            self.optics.focal_px * truth.radius_m / math.sqrt(d**2 - truth.radius_m**2)
+            if d > truth.radius_m
+            else math.inf
+        )
         if math.hypot(blob.u_px - u, blob.v_px - v) <= max(self.match_px, radius_px):
             return True
         col, row = self._distorted(u, v)
@@ -382,7 +396,9 @@ class Scorer:
                 self.missed[t.kind, _band(t.range_m)] += 1
                 continue
             if owners[j] == 1 and not blobs[j].touches_edge:
-                errors[t.name] = math.hypot(blobs[j].u_px - t.centroid_px[0], blobs[j].v_px - t.centroid_px[1])
+                errors[t.name] = math.hypot(
+                    blobs[j].u_px - t.centroid_px[0], blobs[j].v_px - t.centroid_px[1]
+                )
                 self.errors_px[t.kind].append(errors[t.name])
             others = {matched[o.name] for o in in_view if o.name != t.name}
             splits += len([k for k in candidates[t.name] if k not in others]) >= 2
@@ -404,7 +420,9 @@ class Scorer:
         self.swaps += len(score.swaps)
         return score
 
-    def _swaps(self, in_view: Sequence[TruthObject], tracks: Mapping[str, tuple[float, float]]) -> tuple[str, ...]:
+    def _swaps(
+        self, in_view: Sequence[TruthObject], tracks: Mapping[str, tuple[float, float]]
+    ) -> tuple[str, ...]:
         obstacles = [t for t in in_view if t.kind == OBSTACLE]
         swapped = []
         for track_id, (u, v) in tracks.items():
@@ -427,7 +445,8 @@ class Scorer:
         """JSON-ready totals (None where there is nothing to measure)."""
         bands = [_band(lo) for lo, _ in RANGE_BANDS_M]
         rate = {
-            b: (self.missed[OBSTACLE, b] / n if (n := self.opportunities[OBSTACLE, b]) else None) for b in bands
+            b: (self.missed[OBSTACLE, b] / n if (n := self.opportunities[OBSTACLE, b]) else None)
+            for b in bands
         }
         obstacle_errors, beacon_errors = self.errors_px[OBSTACLE], self.errors_px[BEACON]
         return {
@@ -443,6 +462,8 @@ class Scorer:
             "miss_rate_by_range_m": rate,
             "opportunities_by_range_m": {b: self.opportunities[OBSTACLE, b] for b in bands},
             "destination_misses": sum(n for (kind, _), n in self.missed.items() if kind == BEACON),
-            "destination_frames_in_view": sum(n for (kind, _), n in self.opportunities.items() if kind == BEACON),
+            "destination_frames_in_view": sum(
+                n for (kind, _), n in self.opportunities.items() if kind == BEACON
+            ),
             "destination_pixel_error_px_median": _percentile(beacon_errors, 50),
         }

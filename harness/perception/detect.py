@@ -16,22 +16,30 @@ theta = (atan((r_c - a) / f) + atan((r_c + a) / f)) / 2 and the centre is imaged
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import cv2
 import numpy as np
+from numba import njit
 
 from .render import BEACON_DN, GROUND_DN, OBSTACLE_LIT_DN, SKY_DN, tone_dn, undistorted_pixel_grid
 from .types import BEACON, OBSTACLE, Blob, Effects, Kind, Optics
 
+_KERNEL_3 = np.ones((3, 3), np.uint8)
+_DEFAULT_EFFECTS = Effects()
 
-def class_thresholds_dn(effects: Effects = Effects()) -> tuple[float, float]:
+
+@lru_cache(maxsize=16)
+def class_thresholds_dn(effects: Effects = _DEFAULT_EFFECTS) -> tuple[float, float]:
     """(obstacle, beacon) thresholds in output grey levels, halfway between the classes after the
     camera's exposure gain and gamma (the camera knows its own exposure settings)."""
     lo = tone_dn([OBSTACLE_LIT_DN, GROUND_DN, SKY_DN, BEACON_DN], effects)
     return float(lo[0] + lo[1]) / 2, float(lo[2] + lo[3]) / 2
 
 
-def detect(image: np.ndarray, optics: Optics, min_area_px: float = 2.0, effects: Effects = Effects()) -> list[Blob]:
+def detect(
+    image: np.ndarray, optics: Optics, min_area_px: float = 2.0, effects: Effects = _DEFAULT_EFFECTS
+) -> list[Blob]:
     """The blobs of obstacles and beacons in ``image`` (uint8, height x width), obstacles first.
 
     With lens distortion (k1 or k2 nonzero) each pixel's centre is undistorted and weighted by its
@@ -40,42 +48,82 @@ def detect(image: np.ndarray, optics: Optics, min_area_px: float = 2.0, effects:
     distorted image. A same-class component inside another's hole counts as part of it (a merge).
     A blob that touches the edge is clipped: its centroid and corrected centre are biased."""
     t_obstacle, t_beacon = class_thresholds_dn(effects)
-    distorted = bool(optics.k1 or optics.k2)
-    grid = undistorted_pixel_grid(optics) if distorted else None
+    grid = undistorted_pixel_grid(optics)
     blobs = []
-    for kind, mode, threshold in ((OBSTACLE, cv2.THRESH_BINARY_INV, t_obstacle), (BEACON, cv2.THRESH_BINARY, t_beacon)):
+    for kind, mode, threshold in (
+        (OBSTACLE, cv2.THRESH_BINARY_INV, t_obstacle),
+        (BEACON, cv2.THRESH_BINARY, t_beacon),
+    ):
         mask = cv2.threshold(image, threshold, 1, mode)[1]
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         for contour in contours:
-            blob = _blob(kind, mask, contour, optics, grid, min_area_px)
+            blob = _blob(kind, image, mask, contour, optics, grid, min_area_px)
             if blob is not None:
                 blobs.append(blob)
     return blobs
 
 
-def _blob(kind: Kind, mask, contour, optics: Optics, grid, min_area_px: float) -> Blob | None:
+@njit(cache=True)
+def _moments(patch, component, inner, outer, u, v, area, obstacle):
+    """Weighted moments (sum w, w u, w v, w u^2, w u v, w v^2) of one component over its patch.
+
+    ``component``: the blob's mask; ``inner``, ``outer``: it eroded and dilated by 3 x 3. A pixel's weight is its
+    undistorted area times its share of the blob: 1 inside, and in the edge band (outer - inner:
+    one pixel either side of the boundary) its fractional coverage (I - B) / (O - B), with the
+    local background B the brightest grey level in its 5 x 5 neighbourhood and the object's
+    level O the darkest in its 3 x 3 one (for a beacon the other way round)."""
+    h, w = patch.shape
+    sign = -1.0 if obstacle else 1.0  # sign * grey level grows towards the object's level
+    m = np.zeros(6)
+    for i in range(h):
+        for j in range(w):
+            if not outer[i, j]:
+                continue
+            share = 1.0
+            if not inner[i, j]:
+                background, level = 1e9, -1e9
+                for ii in range(max(i - 2, 0), min(i + 3, h)):
+                    for jj in range(max(j - 2, 0), min(j + 3, w)):
+                        t = sign * patch[ii, jj]
+                        background = min(background, t)
+                        if abs(ii - i) <= 1 and abs(jj - j) <= 1:
+                            level = max(level, t)
+                contrast = level - background
+                share = float(component[i, j])  # a flat neighbourhood: the mask decides
+                if contrast > 1.0:
+                    share = min(max((sign * patch[i, j] - background) / contrast, 0.0), 1.0)
+            wgt = share * area[i, j]
+            m[0] += wgt
+            m[1] += wgt * u[i, j]
+            m[2] += wgt * v[i, j]
+            m[3] += wgt * u[i, j] * u[i, j]
+            m[4] += wgt * u[i, j] * v[i, j]
+            m[5] += wgt * v[i, j] * v[i, j]
+    return m
+
+
+def _blob(kind: Kind, image, mask, contour, optics: Optics, grid, min_area_px: float) -> Blob | None:
     col, row, w, h = cv2.boundingRect(contour)
-    roi = np.zeros((h, w), np.uint8)
-    cv2.drawContours(roi, [contour], -1, 1, cv2.FILLED, offset=(-col, -row))
-    rows, cols = np.nonzero(roi & mask[row : row + h, col : col + w])
-    if grid is None:
-        cx, cy = optics.principal_point_px
-        u, v, weight = cols + (col - cx), rows + (row - cy), np.ones(len(rows))
-    else:
-        u, v, weight = (a[rows + row, cols + col] for a in grid)
-    area = float(weight.sum())
+    c0, r0 = max(col - 2, 0), max(row - 2, 0)
+    c1, r1 = min(col + w + 2, optics.width_px), min(row + h + 2, optics.height_px)
+    component = np.zeros((r1 - r0, c1 - c0), np.uint8)
+    cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
+    component &= mask[r0:r1, c0:c1]
+    u, v, area_px = (a[r0:r1, c0:c1] for a in grid)
+    inner, outer = cv2.erode(component, _KERNEL_3), cv2.dilate(component, _KERNEL_3)
+    m = _moments(image[r0:r1, c0:c1], component, inner, outer, u, v, area_px, kind == OBSTACLE)
+    area = float(m[0])
     if area < min_area_px:
         return None
-    uc, vc = float(weight @ u) / area, float(weight @ v) / area
-    du, dv = u - uc, v - vc
+    uc, vc = m[1] / area, m[2] / area
     r_c = math.hypot(uc, vc)
     u_centre, v_centre = uc, vc
     if r_c > 1e-6:
         eu, ev = uc / r_c, vc / r_c
-        a = 2.0 * math.sqrt(float(weight @ (du * eu + dv * ev) ** 2) / area)  # radial semi-axis
+        var_r = (eu * eu * m[3] + 2 * eu * ev * m[4] + ev * ev * m[5]) / area - r_c * r_c
+        a = 2.0 * math.sqrt(max(var_r, 0.0))  # the radial semi-axis
         f = optics.focal_px
-        theta = (math.atan((r_c - a) / f) + math.atan((r_c + a) / f)) / 2
-        r_centre = f * math.tan(theta)
+        r_centre = f * math.tan((math.atan((r_c - a) / f) + math.atan((r_c + a) / f)) / 2)
         u_centre, v_centre = r_centre * eu, r_centre * ev
     edge = col == 0 or row == 0 or col + w == optics.width_px or row + h == optics.height_px
-    return Blob(kind, uc, vc, u_centre, v_centre, area, (col, row, w, h), edge)
+    return Blob(kind, float(uc), float(vc), float(u_centre), float(v_centre), area, (col, row, w, h), edge)

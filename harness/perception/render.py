@@ -76,25 +76,33 @@ def _paint_sphere(img, c0, c1, c2, radius, level, shaded, l0, l1, l2, f, cx, cy,
     or at its closest approach for the edge rays that miss."""
     d2 = c0 * c0 + c1 * c1 + c2 * c2
     alpha = math.asin(radius / math.sqrt(d2))
+    # q >= 1, so the anti-aliased band lies within alpha -+ 0.5 / f: cheap tests on cos(psi) first
+    cos_out2, cos_in2 = math.cos(alpha + 0.5 / f) ** 2 * d2, math.cos(max(alpha - 0.5 / f, 0.0)) ** 2 * d2
     for row in range(row0, row1):
         y = (row - cy) / f
         for col in range(col0, col1):
             x = (col - cx) / f
             q = 1.0 + x * x + y * y
-            cr0, cr1, cr2 = y * c2 - c1, c0 - x * c2, x * c1 - y * c0
-            psi = math.atan2(math.sqrt(cr0 * cr0 + cr1 * cr1 + cr2 * cr2), x * c0 + y * c1 + c2)
-            cover = 0.5 - (psi - alpha) * f * q  # 1 / (f q) = cos^2(beta) / f
-            if cover <= 0.0:
+            dot = x * c0 + y * c1 + c2
+            if dot <= 0.0 or dot * dot < cos_out2 * q:
                 continue
-            cover = min(cover, 1.0)
+            cover = 1.0
+            if dot * dot < cos_in2 * q:
+                cr0, cr1, cr2 = y * c2 - c1, c0 - x * c2, x * c1 - y * c0
+                psi = math.atan2(math.sqrt(cr0 * cr0 + cr1 * cr1 + cr2 * cr2), dot)
+                cover = min(0.5 - (psi - alpha) * f * q, 1.0)  # 1 / (f q) = cos^2(beta) / f
+                if cover <= 0.0:
+                    continue
             value = level
             if shaded:
                 k = 1.0 / math.sqrt(q)
                 ux, uy, uz = x * k, y * k, k
-                tca = ux * c0 + uy * c1 + uz * c2
-                t = tca - math.sqrt(max(radius * radius - (d2 - tca * tca), 0.0))
+                tca = dot * k
+                miss2 = d2 - tca * tca  # squared distance of the ray from the centre
+                t = tca - math.sqrt(max(radius * radius - miss2, 0.0))
                 n0, n1, n2 = t * ux - c0, t * uy - c1, t * uz - c2
-                lit = (n0 * l0 + n1 * l1 + n2 * l2) / math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+                norm = radius if miss2 <= radius * radius else math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+                lit = (n0 * l0 + n1 * l1 + n2 * l2) / norm
                 value = OBSTACLE_AMBIENT_DN + (OBSTACLE_LIT_DN - OBSTACLE_AMBIENT_DN) * max(lit, 0.0)
             old = float(img[row, col])
             img[row, col] = np.uint8(old + cover * (value - old) + 0.5)
@@ -202,7 +210,12 @@ def _line_kernel(length_px: float, angle_rad: float) -> np.ndarray:
     cols, rows = half + s * math.cos(angle_rad), half + s * math.sin(angle_rad)
     c0, r0 = np.floor(cols).astype(int), np.floor(rows).astype(int)
     fc, fr = cols - c0, rows - r0
-    for dc, dr, wgt in ((0, 0, (1 - fc) * (1 - fr)), (1, 0, fc * (1 - fr)), (0, 1, (1 - fc) * fr), (1, 1, fc * fr)):
+    for dc, dr, wgt in (
+        (0, 0, (1 - fc) * (1 - fr)),
+        (1, 0, fc * (1 - fr)),
+        (0, 1, (1 - fc) * fr),
+        (1, 1, fc * fr),
+    ):
         np.add.at(kernel, (r0 + dr, c0 + dc), wgt)
     return kernel / kernel.sum()
 
@@ -223,7 +236,9 @@ def undistort_points(points_px: np.ndarray, optics: Optics) -> np.ndarray:
     r = rd.copy()
     for _ in range(_NEWTON_ITERATIONS):
         r2 = r * r
-        r -= (r * (1 + optics.k1 * r2 + optics.k2 * r2 * r2) - rd) / (1 + 3 * optics.k1 * r2 + 5 * optics.k2 * r2 * r2)
+        r -= (r * (1 + optics.k1 * r2 + optics.k2 * r2 * r2) - rd) / (
+            1 + 3 * optics.k1 * r2 + 5 * optics.k2 * r2 * r2
+        )
     scale = np.divide(r, rd, out=np.ones_like(r), where=rd > 0)
     return xy * scale[:, None] * optics.focal_px + (cx, cy)
 

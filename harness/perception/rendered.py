@@ -25,7 +25,7 @@ from controllers.types import ImageObject, Scene
 from ..plants.base import PlantState
 from ..random_streams import stream
 from ..sensors.camera import camera_point
-from .associate import ImageTracker, RangeReturn, Scorer, TruthObject, pair_ranges
+from .associate import ImageTracker, RangeReturn, Scorer, TruthObject, pair_ranges, scene_obstacles
 from .detect import detect
 from .geometric import Perceived, World, image_point_columns
 from .render import analytic_centroid_px, render
@@ -76,6 +76,7 @@ class RenderedPerception:
     def __init__(self, scenario):
         cam = scenario.camera
         self.scenario = scenario
+        self._names = {"destination", *(o.name for o in scenario.obstacles)}
         self.optics = Optics(cam.focal_px, cam.width_px, cam.height_px, cam.k1, cam.k2)
         self.effects = Effects(cam.noise_dn, cam.exposure_s, cam.defocus_px, cam.exposure_gain, cam.gamma)
         self.reset()
@@ -84,9 +85,9 @@ class RenderedPerception:
         seed = self.scenario.seed
         self.image_rng, self.range_rng = stream(seed, "pixel_noise"), stream(seed, "range_noise")
         self.drop_rng = stream(seed, "frame_drops")
-        self.tracker = ImageTracker(self.scenario.tracker)
+        self.tracker = ImageTracker()
         self.queue: deque[_Capture] = deque()
-        self.scorer = Scorer()
+        self.scorer = Scorer(self.optics)
         self.destination_ray_ned: np.ndarray | None = None  # the beacon's last measured direction
         self._previous: tuple[float, np.ndarray] | None = None
         self.last_capture: _Capture | None = None
@@ -118,11 +119,18 @@ class RenderedPerception:
         return tuple(out)
 
     def _truth(self, objects: list[RenderObject]) -> tuple[TruthObject, ...]:
+        """Each object's analytic image centre (None when behind the camera or outside the
+        frame) and whether a nearer one hides it."""
         hidden = occluded(objects)
-        return tuple(
-            TruthObject(ob.name, ob.kind, ob.centre_cam_m, ob.radius_m, analytic_centroid_px(self.optics, ob.centre_cam_m, ob.radius_m), h)
-            for ob, h in zip(objects, hidden)
-        )
+        half_w, half_h = self.optics.width_px / 2, self.optics.height_px / 2
+        out = []
+        for ob, h in zip(objects, hidden):
+            c = None
+            if ob.centre_cam_m[2] > ob.radius_m:
+                u, v = analytic_centroid_px(self.optics, ob.centre_cam_m, ob.radius_m)
+                c = (u, v) if abs(u) <= half_w and abs(v) <= half_h else None
+            out.append(TruthObject(ob.name, ob.kind, ob.centre_cam_m, ob.radius_m, c, h))
+        return tuple(out)
 
     def capture(self, state: PlantState, world: World) -> _Capture:
         """Render, detect and range one frame at ``world.time_s``."""
@@ -135,7 +143,7 @@ class RenderedPerception:
         self._previous = (world.time_s, axes)
         objects = self._objects(state, world)
         image = render(self.optics, self.effects, axes, objects, rates, self.image_rng)
-        blobs = tuple(detect(image, self.optics, self.scenario.camera.min_blob_area_px))
+        blobs = tuple(detect(image, self.optics, self.scenario.camera.min_blob_area_px, self.effects))
         frame = Frame(world.time_s, image, axes, state.position_ned_m.copy())
         return _Capture(frame, blobs, self._range_returns(objects), self._truth(objects))
 
@@ -143,12 +151,18 @@ class RenderedPerception:
     def perceive(self, state: PlantState, world: World) -> Perceived:
         cam, t = self.scenario.camera, world.time_s
         now = self.capture(state, world)
+        score = self.scorer.add_frame(now.truth, now.blobs, self._tracks_in_image(now.frame))
         if not (cam.drop_rate > 0.0 and self.drop_rng.random() < cam.drop_rate):
             self.queue.append(now)
         while self.queue and self.queue[0].frame.capture_time_s + cam.latency_s <= t + 1e-9:
             self._deliver(self.queue.popleft())
-        scene = Scene(self._destination(state, world), self._obstacles(state, t))
-        detected = self._detected_points(now)
+        scene = Scene(
+            self._destination(state, world),
+            scene_obstacles(self.tracker.tracks, t, state.camera_axes_ned, state.position_ned_m, self.optics.focal_px),
+        )
+        detected = {
+            name: now.blobs[j] for name, j in score.matched.items() if j is not None and name in self._names
+        }
         columns = image_point_columns(
             state,
             self.optics.focal_px,
@@ -163,8 +177,14 @@ class RenderedPerception:
         obstacles = [b for b in c.blobs if b.kind == OBSTACLE]
         ranges = pair_ranges(obstacles, c.returns, self.optics.focal_px, self.scenario.tracker.bearing_gate_deg)
         f = c.frame
-        self.tracker.step(f.capture_time_s, f.camera_axes_ned, f.camera_position_ned_m, obstacles, ranges, self.optics.focal_px)
-        self.scorer.update(c.blobs, c.truth, self.tracker.confirmed(), f.capture_time_s)
+        self.tracker = self.tracker.step(
+            f.capture_time_s,
+            f.camera_axes_ned,
+            f.camera_position_ned_m,
+            list(zip(obstacles, ranges)),
+            self.optics.focal_px,
+            self.scenario.tracker,
+        )
         beacons = [b for b in c.blobs if b.kind == BEACON]
         if beacons:  # the brightest blob nearest the last known direction would do; one beacon is drawn
             b = max(beacons, key=lambda b: b.area_px)
@@ -184,25 +204,16 @@ class RenderedPerception:
                 return ImageObject("destination", f * d[0] / d[2], f * d[1] / d[2], depth, visible=True)
         return ImageObject("destination", f * p_way[0] / depth, f * p_way[1] / depth, depth, visible=False)
 
-    def _obstacles(self, state: PlantState, t: float) -> tuple[ImageObject, ...]:
-        out, f = [], self.optics.focal_px
-        for track in self.tracker.predicted(t):
-            p = camera_point(state.camera_axes_ned, state.position_ned_m, track.position_ned_m)
-            if p[2] > _MIN_DEPTH_M:
-                velocity = tuple(map(float, track.velocity_ned_mps))
-                out.append(ImageObject(track.name, f * p[0] / p[2], f * p[1] / p[2], float(p[2]), velocity, track.hit))
-        return tuple(out)
-
-    def _detected_points(self, c: _Capture) -> dict:
-        """For the trace: the blob the scorer matched to each truth object in this frame."""
-        matched = self.scorer.match(c.blobs, c.truth)
-        return {name: _Point(b.u_px, b.v_px) for name, b in matched.items()}
+    def _tracks_in_image(self, frame: Frame) -> dict[str, tuple[float, float]]:
+        """The confirmed tracks where they project in ``frame`` (the scorer follows their identity)."""
+        seen = scene_obstacles(
+            self.tracker.tracks,
+            frame.capture_time_s,
+            frame.camera_axes_ned,
+            frame.camera_position_ned_m,
+            self.optics.focal_px,
+        )
+        return {o.name: (o.u_px, o.v_px) for o in seen}
 
     def summary(self) -> dict:
         return self.scorer.summary()
-
-
-@dataclass(frozen=True)
-class _Point:
-    u_px: float
-    v_px: float
