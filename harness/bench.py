@@ -209,7 +209,10 @@ def frame_pipeline_ms(frames: int = 400) -> dict:
             times.append(time.perf_counter() - t0)
         state = plant.step((9.81, 0.0), scenario.control_dt_s)
     ms = np.asarray(times) * 1e3
-    return {"rendered_frame_ms_median": float(np.median(ms)), "rendered_frame_ms_p99": float(np.percentile(ms, 99))}
+    return {
+        "rendered_frame_ms_median": float(np.median(ms)),
+        "rendered_frame_ms_p99": float(np.percentile(ms, 99)),
+    }
 
 
 def bench(with_ipopt: bool = True) -> dict:

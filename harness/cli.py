@@ -406,7 +406,10 @@ def cmd_validate(args) -> int:
             write_figures(scenario, {c: r.trace for c, r in results.items()}, args.out / name / plant)
             rows.append((name, plant, results))
     rendered = load_scenario("paper", ('camera.model="rendered"',))  # the camera in the loop (README)
-    results = {c: _run_one(rendered, "jsbsim", c, args.out / "paper-rendered" / f"jsbsim-{c}") for c in ("nmpc", "pid")}
+    results = {
+        c: _run_one(rendered, "jsbsim", c, args.out / "paper-rendered" / f"jsbsim-{c}")
+        for c in ("nmpc", "pid")
+    }
     write_figures(rendered, {c: r.trace for c, r in results.items()}, args.out / "paper-rendered" / "jsbsim")
     rows.append(("paper-rendered", "jsbsim", results))
     print(
@@ -427,14 +430,18 @@ def cmd_validate(args) -> int:
             f"{'':<12} control effort NMPC / PID = {_effort_ratio(results):.4f} (paper, its scenario: 0.5334)"
         )
     by_key = {(name, plant): results for name, plant, results in rows}
-    geo, ren = by_key[("paper", "jsbsim")]["nmpc"].summary, by_key[("paper-rendered", "jsbsim")]["nmpc"].summary
+    geo, ren = (
+        by_key[("paper", "jsbsim")]["nmpc"].summary,
+        by_key[("paper-rendered", "jsbsim")]["nmpc"].summary,
+    )
     quality = ren.perception or {}
     print(
         f"paper on JSBSim, rendered camera against geometric: min separation {min(ren.min_separation_m.values()):.1f} "
         f"vs {min(geo.min_separation_m.values()):.1f} m, max LOS {max(ren.visibility.max_abs_lat_deg, ren.visibility.max_abs_lon_deg):.1f} "
         f"vs {max(geo.visibility.max_abs_lat_deg, geo.visibility.max_abs_lon_deg):.1f} deg, effort {ren.control_effort:.2f} "
-        f"vs {geo.control_effort:.2f}; pixel error median {quality.get('pixel_error_px_median')} px, "
-        f"swaps {quality.get('swaps')}, misses {quality.get('misses')}"
+        f"vs {geo.control_effort:.2f}; detection error median {quality.get('pixel_error_px_median', 0):.3f} px, "
+        f"p95 {quality.get('pixel_error_px_p95', 0):.3f} px, {quality.get('swaps')} identity swaps, "
+        f"{quality.get('merges')} merged frames"
     )
     for name in names:
         pm, js = by_key[(name, "pointmass")]["nmpc"], by_key[(name, "jsbsim")]["nmpc"]

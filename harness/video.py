@@ -95,11 +95,18 @@ class OnboardVideo:
 
         sc, axes, pos = self.scenario, state.camera_axes_ned, state.position_ned_m
         objects = [
-            RenderObject(OBSTACLE, o.name, camera_point(axes, pos, obstacle_position(o, state.time_s)), o.radius_m)
+            RenderObject(
+                OBSTACLE, o.name, camera_point(axes, pos, obstacle_position(o, state.time_s)), o.radius_m
+            )
             for o in sc.obstacles
         ]
         objects.append(
-            RenderObject(BEACON, "destination", camera_point(axes, pos, sc.destination.position_m), sc.camera.beacon_radius_m)
+            RenderObject(
+                BEACON,
+                "destination",
+                camera_point(axes, pos, sc.destination.position_m),
+                sc.camera.beacon_radius_m,
+            )
         )
         return render(self.optics, Effects(), axes, objects)
 
@@ -165,6 +172,7 @@ class OnboardVideo:
     def close(self) -> None:
         """Finish the MP4 (renamed into place) and write the key frames beside it."""
         self._writer.close()
+        os.chmod(self._tmp, 0o644)  # mkstemp's 0600 is for the temporary name only
         os.replace(self._tmp, self.path)
         if self.frames:
             self.key_frames["end"] = self._last

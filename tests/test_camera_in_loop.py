@@ -82,7 +82,20 @@ def test_video_is_written_and_reads_back(tmp_path):
     import imageio_ffmpeg
 
     out = tmp_path / "run"
-    code = main(["run", "paper", "--plant", "pointmass", "--set", "duration_s=5", "--no-figures", "--out", str(out), "--video"])
+    code = main(
+        [
+            "run",
+            "paper",
+            "--plant",
+            "pointmass",
+            "--set",
+            "duration_s=5",
+            "--no-figures",
+            "--out",
+            str(out),
+            "--video",
+        ]
+    )
     assert code == 1  # 5 s do not reach the destination: a timeout
     reader = imageio_ffmpeg.read_frames(str(out / "camera.mp4"))
     meta = next(reader)
@@ -112,6 +125,31 @@ def test_bad_camera_input_exits_2(tmp_path, monkeypatch, capsys, args, message):
 def test_video_under_a_file_exits_2_and_leaves_nothing(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("x")
-    code = main(["run", "paper", "--plant", "pointmass", "--no-figures", "--out", "out", "--video", "afile/v.mp4"])
+    code = main(
+        ["run", "paper", "--plant", "pointmass", "--no-figures", "--out", "out", "--video", "afile/v.mp4"]
+    )
     assert code == 2 and "--video" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
+
+
+def test_an_occluded_destination_is_not_visible():
+    """An obstacle on the line of sight hides the beacon: not detected, the scene's destination
+    is predicted from the waypoint, and the truth knows it was hidden (no miss is counted)."""
+    from harness.perception.rendered import occluded
+
+    hide = (*RENDERED, "obstacles=[{name = 'wall', position_m = [-400.0, -26.667, 80.0], radius_m = 8.0}]")
+    sc = load_scenario("paper", hide)
+    ticks, perception = _frames(sc, 3)
+    last = ticks[-1]
+    assert not last.destination_detected and not last.scene.destination.visible
+    objects = perception._objects(*_state_and_world(sc))
+    assert occluded(objects) == [False, True]  # the wall is seen, the beacon is hidden
+    assert perception.summary()["destination_misses"] == 0
+
+
+def _state_and_world(scenario):
+    from harness.plants.pointmass import PointMassPlant
+
+    state = PointMassPlant(scenario).reset()
+    dest = np.asarray(scenario.destination.position_m, float)
+    return state, World(0.0, dest, {o.name: o.position_m for o in scenario.obstacles})

@@ -25,7 +25,7 @@ from numba import njit
 from .render import BEACON_DN, GROUND_DN, OBSTACLE_LIT_DN, SKY_DN, tone_dn, undistorted_pixel_grid
 from .types import BEACON, OBSTACLE, Blob, Effects, Kind, Optics
 
-_KERNEL_3 = np.ones((3, 3), np.uint8)
+_KERNEL_3, _KERNEL_5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
 _DEFAULT_EFFECTS = Effects()
 
 
@@ -64,16 +64,14 @@ def detect(
 
 
 @njit(cache=True)
-def _moments(patch, component, inner, outer, u, v, area, obstacle):
+def _moments(patch, background, level, component, inner, outer, u, v, area):
     """Weighted moments (sum w, w u, w v, w u^2, w u v, w v^2) of one component over its patch.
 
-    ``component``: the blob's mask; ``inner``, ``outer``: it eroded and dilated by 3 x 3. A pixel's weight is its
-    undistorted area times its share of the blob: 1 inside, and in the edge band (outer - inner:
-    one pixel either side of the boundary) its fractional coverage (I - B) / (O - B), with the
-    local background B the brightest grey level in its 5 x 5 neighbourhood and the object's
-    level O the darkest in its 3 x 3 one (for a beacon the other way round)."""
+    ``component``: the blob's mask; ``inner``, ``outer``: it eroded and dilated by 3 x 3. A
+    pixel's weight is its undistorted area times its share of the blob: 1 inside, and in the edge
+    band (outer - inner: one pixel either side of the boundary) its fractional coverage
+    (I - B) / (O - B), from the local ``background`` B and object ``level`` O."""
     h, w = patch.shape
-    sign = -1.0 if obstacle else 1.0  # sign * grey level grows towards the object's level
     m = np.zeros(6)
     for i in range(h):
         for j in range(w):
@@ -81,17 +79,10 @@ def _moments(patch, component, inner, outer, u, v, area, obstacle):
                 continue
             share = 1.0
             if not inner[i, j]:
-                background, level = 1e9, -1e9
-                for ii in range(max(i - 2, 0), min(i + 3, h)):
-                    for jj in range(max(j - 2, 0), min(j + 3, w)):
-                        t = sign * patch[ii, jj]
-                        background = min(background, t)
-                        if abs(ii - i) <= 1 and abs(jj - j) <= 1:
-                            level = max(level, t)
-                contrast = level - background
+                contrast = float(level[i, j]) - float(background[i, j])
                 share = float(component[i, j])  # a flat neighbourhood: the mask decides
-                if contrast > 1.0:
-                    share = min(max((sign * patch[i, j] - background) / contrast, 0.0), 1.0)
+                if abs(contrast) > 1.0:
+                    share = min(max((float(patch[i, j]) - float(background[i, j])) / contrast, 0.0), 1.0)
             wgt = share * area[i, j]
             m[0] += wgt
             m[1] += wgt * u[i, j]
@@ -110,8 +101,13 @@ def _blob(kind: Kind, image, mask, contour, optics: Optics, grid, min_area_px: f
     cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
     component &= mask[r0:r1, c0:c1]
     u, v, area_px = (a[r0:r1, c0:c1] for a in grid)
+    # background B: the brightest grey level in the pixel's 5 x 5 neighbourhood, the object's
+    # level O: the darkest in its 3 x 3 one (for a beacon the other way round)
+    patch = image[r0:r1, c0:c1]
+    darkest, brightest = (cv2.erode, cv2.dilate) if kind == OBSTACLE else (cv2.dilate, cv2.erode)
+    background, level = brightest(patch, _KERNEL_5), darkest(patch, _KERNEL_3)
     inner, outer = cv2.erode(component, _KERNEL_3), cv2.dilate(component, _KERNEL_3)
-    m = _moments(image[r0:r1, c0:c1], component, inner, outer, u, v, area_px, kind == OBSTACLE)
+    m = _moments(patch, background, level, component, inner, outer, u, v, area_px)
     area = float(m[0])
     if area < min_area_px:
         return None

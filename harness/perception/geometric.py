@@ -159,7 +159,9 @@ class GeometricPerception:
         )
         scene = build_scene(state, cam, world.destination_ned_m, dest_det, detections, self.tracks)
         columns = image_point_columns(
-            state, cam.focal_px, {"destination": world.destination_ned_m, **world.obstacles_ned_m},
+            state,
+            cam.focal_px,
+            {"destination": world.destination_ned_m, **world.obstacles_ned_m},
             {"destination": dest_det, **detections},
         )
         return Perceived(self.frames.deliver(scene), dest_det is not None, columns)

@@ -24,6 +24,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 from numba import njit
+from scipy.special import ndtri
 
 from .types import BEACON, Effects, Optics, RenderObject
 
@@ -36,6 +37,7 @@ BEACON_DN = 255.0  # emissive, unshaded
 SUN_DIRECTION_NED = np.array([0.3, 0.2, -1.0]) / math.sqrt(1.13)  # towards the sun: high, from the north
 _BBOX_MARGIN_PX = 2  # the anti-aliased edge reaches 0.5 px (/ cos(beta)) beyond the ellipse
 _NEWTON_ITERATIONS = 8
+_NOISE_LEVELS = 65536
 
 
 @njit(cache=True)
@@ -185,9 +187,24 @@ def render(
     if effects.noise_dn > 0:
         if rng is None:
             raise ValueError("render: noise_dn > 0 needs an rng (frames must be reproducible)")
-        noise = rng.standard_normal(img.shape, dtype=np.float32) * np.float32(effects.noise_dn)
-        img = np.clip(np.rint(img + noise), 0, 255).astype(np.uint8)
+        draws = rng.integers(0, _NOISE_LEVELS, img.size, dtype=np.uint16)
+        img = _add_noise(img.ravel(), draws, _gaussian_table() * effects.noise_dn).reshape(img.shape)
     return img
+
+
+@lru_cache(maxsize=1)
+def _gaussian_table() -> np.ndarray:
+    """Standard normal quantiles at the _NOISE_LEVELS mid-probabilities: a uniform 16-bit draw
+    through it is Gaussian (tails cut at 4.3 sigma), several times faster than rng.normal."""
+    return ndtri((np.arange(_NOISE_LEVELS) + 0.5) / _NOISE_LEVELS)
+
+
+@njit(cache=True)
+def _add_noise(flat, draws, table):
+    out = np.empty_like(flat)
+    for k in range(flat.size):
+        out[k] = min(max(math.floor(flat[k] + table[draws[k]] + 0.5), 0), 255)
+    return out
 
 
 def tone_dn(radiance_dn, effects: Effects):

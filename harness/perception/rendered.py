@@ -53,20 +53,17 @@ def camera_rates_rps(previous_axes: np.ndarray | None, axes: np.ndarray, dt_s: f
 
 
 def occluded(objects: list[RenderObject]) -> list[bool]:
-    """Whether each sphere is wholly hidden behind a nearer one (the geometry, not the image)."""
-    out = []
-    for a in objects:
-        da = float(np.linalg.norm(a.centre_cam_m))
-        hidden = False
-        for b in objects:
-            db = float(np.linalg.norm(b.centre_cam_m))
-            if b is a or db >= da or b.radius_m >= db:
-                continue
-            sep = math.acos(max(-1.0, min(1.0, float(a.centre_cam_m @ b.centre_cam_m) / (da * db))))
-            if sep + math.asin(min(1.0, a.radius_m / da)) <= math.asin(b.radius_m / db):
-                hidden = True
-        out.append(hidden)
-    return out
+    """Whether each sphere is wholly hidden behind a nearer one (the geometry, not the image):
+    its angular disc lies inside the nearer one's."""
+    c = np.array([ob.centre_cam_m for ob in objects], float)
+    d = np.sqrt(np.einsum("ij,ij->i", c, c))
+    r = np.array([ob.radius_m for ob in objects], float)
+    alpha = np.arcsin(np.clip(r / np.maximum(d, 1e-9), 0.0, 1.0))
+    cosine = np.clip((c @ c.T) / np.maximum(np.outer(d, d), 1e-18), -1.0, 1.0)
+    sep = np.arccos(cosine)
+    nearer = (d[None, :] < d[:, None]) & (r[None, :] < d[None, :])  # [a, b]: b in front of a
+    hides = nearer & (sep + alpha[:, None] <= alpha[None, :])
+    return [bool(x) for x in hides.any(axis=1)]
 
 
 class RenderedPerception:
@@ -108,7 +105,7 @@ class RenderedPerception:
         out = []
         for ob in objects:
             p = ob.centre_cam_m
-            d = float(np.linalg.norm(p))
+            d = math.sqrt(float(p @ p))
             if ob.kind != OBSTACLE or p[2] <= 0.0 or d > sen.range_max_m:
                 continue
             u, v = self.optics.focal_px * p[0] / p[2], self.optics.focal_px * p[1] / p[2]
@@ -158,7 +155,9 @@ class RenderedPerception:
             self._deliver(self.queue.popleft())
         scene = Scene(
             self._destination(state, world),
-            scene_obstacles(self.tracker.tracks, t, state.camera_axes_ned, state.position_ned_m, self.optics.focal_px),
+            scene_obstacles(
+                self.tracker.tracks, t, state.camera_axes_ned, state.position_ned_m, self.optics.focal_px
+            ),
         )
         detected = {
             name: now.blobs[j] for name, j in score.matched.items() if j is not None and name in self._names
@@ -170,12 +169,16 @@ class RenderedPerception:
             detected,
         )
         dest_seen = "destination" in detected
-        return Perceived(scene, dest_seen, columns, now.frame, {"blobs": now.blobs, "tracks": scene.obstacles})
+        return Perceived(
+            scene, dest_seen, columns, now.frame, {"blobs": now.blobs, "tracks": scene.obstacles}
+        )
 
     def _deliver(self, c: _Capture) -> None:
         """A frame reaches the tracker: association at its capture time, scoring by the truth."""
         obstacles = [b for b in c.blobs if b.kind == OBSTACLE]
-        ranges = pair_ranges(obstacles, c.returns, self.optics.focal_px, self.scenario.tracker.bearing_gate_deg)
+        ranges = pair_ranges(
+            obstacles, c.returns, self.optics.focal_px, self.scenario.tracker.bearing_gate_deg
+        )
         f = c.frame
         self.tracker = self.tracker.step(
             f.capture_time_s,

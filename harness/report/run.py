@@ -162,7 +162,10 @@ def key_frame_strip(folder: Path) -> Figure | None:
         ax.set_title(name.replace("-", " "), fontsize=9)
         ax.axis("off")
     fig.tight_layout()
-    return Figure("the camera's view with its overlays at the first detection, the start of avoidance, the closest approach and the end", fig)
+    return Figure(
+        "the camera's view with its overlays at the first detection, the start of avoidance, the closest approach and the end",
+        fig,
+    )
 
 
 def detection_error_figure(traces: dict[str, dict]) -> Figure | None:
