@@ -76,9 +76,9 @@ class OnboardVideo:
             (cam.width_px, cam.height_px),
             fps=fps,
             codec="libx264",
-            pix_fmt_in="bgr24",
+            pix_fmt_in="yuv420p",  # converted here (OpenCV, SIMD): half the bytes through the pipe
             macro_block_size=8,
-            output_params=["-loglevel", "error"],
+            output_params=["-loglevel", "error", "-preset", "ultrafast", "-tune", "zerolatency"],
         )
         self._writer.send(None)
         self.frames = 0
@@ -146,7 +146,7 @@ class OnboardVideo:
 
     def add(self, state, result, perceived) -> None:
         img = self._annotate(self._grey(state, perceived), state, result, perceived)
-        self._writer.send(np.ascontiguousarray(img))
+        self._writer.send(cv2.cvtColor(img, cv2.COLOR_BGR2YUV_I420))
         self.frames += 1
         if not self._detected and perceived.scene.obstacles:
             self._detected = True

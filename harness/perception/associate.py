@@ -58,6 +58,8 @@ def _assign(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
     """The optimal assignment among the pairs with cost below ``gate`` (rows, columns)."""
     if cost.size == 0:
         return []
+    if cost.shape == (1, 1):  # the common case: one candidate, nothing to optimise
+        return [(0, 0)] if cost[0, 0] < gate else []
     rows, cols = linear_sum_assignment(np.where(cost < gate, cost, _UNGATED))
     return [(i, j) for i, j in zip(rows, cols) if cost[i, j] < gate]
 
@@ -91,8 +93,7 @@ def pair_ranges(
         return out
     rays = np.array([_centre_ray(blobs[i], optics_focal_px) for i in index])
     bearings = np.array([r.bearing_cam / np.linalg.norm(r.bearing_cam) for r in returns])
-    sin = np.linalg.norm(np.cross(rays[:, None, :], bearings[None, :, :]), axis=-1)
-    angle_deg = np.degrees(np.arctan2(sin, rays @ bearings.T))
+    angle_deg = np.degrees(np.arccos(np.clip(rays @ bearings.T, -1.0, 1.0)))  # unit vectors
     for i, j in _assign(angle_deg, gate_deg):
         out[index[i]] = float(returns[j].range_m)
     return out

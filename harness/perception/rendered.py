@@ -54,16 +54,22 @@ def camera_rates_rps(previous_axes: np.ndarray | None, axes: np.ndarray, dt_s: f
 
 def occluded(objects: list[RenderObject]) -> list[bool]:
     """Whether each sphere is wholly hidden behind a nearer one (the geometry, not the image):
-    its angular disc lies inside the nearer one's."""
-    c = np.array([ob.centre_cam_m for ob in objects], float)
-    d = np.sqrt(np.einsum("ij,ij->i", c, c))
-    r = np.array([ob.radius_m for ob in objects], float)
-    alpha = np.arcsin(np.clip(r / np.maximum(d, 1e-9), 0.0, 1.0))
-    cosine = np.clip((c @ c.T) / np.maximum(np.outer(d, d), 1e-18), -1.0, 1.0)
-    sep = np.arccos(cosine)
-    nearer = (d[None, :] < d[:, None]) & (r[None, :] < d[None, :])  # [a, b]: b in front of a
-    hides = nearer & (sep + alpha[:, None] <= alpha[None, :])
-    return [bool(x) for x in hides.any(axis=1)]
+    its angular disc lies inside the nearer one's. Plain floats: a frame holds a few objects."""
+    geo = []
+    for ob in objects:
+        x, y, z = (float(c) for c in ob.centre_cam_m)
+        d = math.sqrt(x * x + y * y + z * z)
+        geo.append((x, y, z, d, math.asin(min(1.0, ob.radius_m / d)) if d > 0 else math.pi, ob.radius_m))
+    out = []
+    for xa, ya, za, da, alpha_a, _ in geo:
+        hidden = False
+        for xb, yb, zb, db, alpha_b, rb in geo:
+            if db >= da or rb >= db or zb <= 0.0:
+                continue
+            sep = math.acos(max(-1.0, min(1.0, (xa * xb + ya * yb + za * zb) / (da * db))))
+            hidden = hidden or sep + alpha_a <= alpha_b
+        out.append(hidden)
+    return out
 
 
 class RenderedPerception:
