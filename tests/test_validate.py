@@ -44,7 +44,7 @@ def test_validate_fails_when_its_campaign_fails(tmp_path):
     code, lines = validate(tmp_path, "blind-collision")
     verdict = next(i for i, line in enumerate(lines) if line.startswith("VERDICT"))
     assert code == 1, "\n".join(lines)
-    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 1 of 3 runs fail a requirement")
+    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 1 of 4 runs fail a requirement")
     assert (
         "1 of 1 runs fail collision avoidance, reaching the destination (1 collision)" in lines[verdict + 1]
     )
@@ -58,3 +58,5 @@ def test_validate_passes_when_every_nmpc_run_passes(tmp_path):
     assert code == 0, "\n".join(lines)
     assert lines[-1].startswith("VERDICT: NMPC READY within the conditions tested")
     assert "paper on jsbsim" in lines[-1] and "campaign 'v-paper'" in lines[-1]
+    assert "paper-rendered on jsbsim" in lines[-1]  # the camera in the loop is judged too
+    assert any(line.startswith("paper on JSBSim, rendered camera against geometric") for line in lines)
