@@ -413,21 +413,21 @@ def cmd_validate(args) -> int:
     write_figures(rendered, {c: r.trace for c, r in results.items()}, args.out / "paper-rendered" / "jsbsim")
     rows.append(("paper-rendered", "jsbsim", results))
     print(
-        f"{'scenario':<12} {'plant':<9} {'ctrl':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
+        f"{'scenario':<15} {'plant':<9} {'ctrl':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
         f"{'effort':>7} {'saturated':>9} {'solve p99 [ms]':>14} {'overall':>7} {'passed':>6}"
     )
     for name, plant, results in rows:
         for c, r in results.items():
             s = r.summary
             print(
-                f"{name:<12} {plant:<9} {c:<5} {s.outcome:<9} "
+                f"{name:<15} {plant:<9} {c:<5} {s.outcome:<9} "
                 f"{min(s.min_separation_m.values(), default=0):>11.1f} "
                 f"{max(s.visibility.max_abs_lat_deg, s.visibility.max_abs_lon_deg):>13.1f} "
                 f"{s.control_effort:>7.2f} {100 * s.inputs.saturated_fraction:>8.1f}% "
                 f"{s.solver.p99_ms:>14.2f} {s.robustness.overall:>7.2f} {s.passed!s:>6}"
             )
         print(
-            f"{'':<12} control effort NMPC / PID = {_effort_ratio(results):.4f} (paper, its scenario: 0.5334)"
+            f"{'':<15} control effort NMPC / PID = {_effort_ratio(results):.4f} (paper, its scenario: 0.5334)"
         )
     by_key = {(name, plant): results for name, plant, results in rows}
     geo, ren = (

@@ -102,6 +102,11 @@ def test_video_is_written_and_reads_back(tmp_path):
     frames = sum(1 for _ in reader)
     assert meta["size"] == (640, 480) and meta["fps"] >= 20 and frames == 100
     assert (out / "frames" / "end.png").is_file()
+    from harness.report import build_report
+
+    html_path, _ = build_report(out, tmp_path / "report")
+    html = html_path.read_text()
+    assert "Onboard camera at the key events" in html and "detected minus true image point" in html
 
 
 @pytest.mark.parametrize(
