@@ -75,6 +75,16 @@ def _factor(text: str) -> float:
     return value
 
 
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive whole number, got {text!r}")
+    return value
+
+
 def _video_file(text: str) -> str:
     if text:
         from .video import VideoError, check_video_path
@@ -179,6 +189,22 @@ def build_parser() -> argparse.ArgumentParser:
     bat.add_argument("--resume", action="store_true", help="complete an interrupted campaign in --out")
     bat.add_argument(
         "--yes", action="store_true", help="run a campaign larger than the limit of 100,000 runs"
+    )
+
+    fal = sub.add_parser("falsify", help="search for the conditions where the law fails")
+    fal.add_argument("spec", help="built-in spec name or a falsification spec TOML file")
+    fal.add_argument("--out", type=_out_folder, help="folder (default reports/falsify/NAME)")
+    fal.add_argument("--budget", type=_positive_int, help="runs per search (default: the spec's)")
+    fal.add_argument("--method", choices=("cmaes", "random"), help="default: the spec's")
+    fal.add_argument("--workers", type=_positive_int, help="local worker processes (default: every core)")
+    fal.add_argument("--scheduler", type=_scheduler_address, metavar="ADDRESS", help="a Dask cluster")
+    fal.add_argument("--resume", action="store_true", help="continue an interrupted search in --out")
+    fal.add_argument("--seed", type=int, help="the first search's seed (default: the spec's)")
+    fal.add_argument(
+        "--repeat", type=_positive_int, default=1, metavar="K", help="K searches, and K of random search"
+    )
+    fal.add_argument(
+        "--minimise", action="store_true", help="go on to the budget: the worst case, not the first"
     )
 
     rpt = sub.add_parser("report", help="HTML and PDF report of a run or campaign folder")
@@ -505,6 +531,63 @@ def cmd_batch(args) -> int:
     return EXIT_OK if failed == 0 else EXIT_FAILED
 
 
+def cmd_falsify(args) -> int:
+    from .falsify import falsify, load_spec
+
+    spec, source, scenario_spec = load_spec(
+        args.spec, {"budget": args.budget, "method": args.method, "seed": args.seed}
+    )
+    out = args.out or Path("reports/falsify") / spec.name
+    try:
+        report = falsify(
+            spec, scenario_spec, out, args.workers, args.scheduler, args.resume, args.repeat, args.minimise
+        )
+    except FileExistsError as exc:
+        raise UsageError(str(exc)) from None
+    except KeyboardInterrupt:
+        print(
+            f"interrupted: the finished runs are in {out}; continue the search with\n"
+            f"  harness falsify {args.spec} --out {out} --resume (and the same flags)",
+            file=sys.stderr,
+        )
+        return 130
+    best = report["best"]
+    print(
+        f"falsify '{spec.name}' ({source}): {spec.method}, objective {spec.objective}, budget {spec.budget} runs"
+    )
+    for s in report["searches"]:
+        found = f"falsified at run {s['first_falsified_at']}" if s["falsified"] else "not falsified"
+        print(
+            f"  search {s['search']} ({s['method']}, seed {s['seed']}): {found}; best {s['best_robustness']}"
+        )
+    for method, st in (report["repeat"] or {}).items():
+        print(
+            f"  {method}: falsified {st['falsified']} of {st['searches']} ({100 * st['falsification_rate']:.0f} %), "
+            f"runs to the first falsifying case: median {st['median_runs_to_falsify']}, mean {st['mean_runs_to_falsify']}"
+        )
+    if report["falsified"]:
+        values = ", ".join(f"{k} = {v}" for k, v in best["values"].items())
+        print(
+            f"FALSIFIED: {spec.objective} = {best['robustness']:.4g} at {values} ({best['outcome']}). {best['explanation']}"
+        )
+        print(
+            f"repeat it alone: harness run {out / 'falsifying.toml'} --plant {spec.plant} --controller {spec.controller}"
+        )
+    else:
+        print(
+            f"not falsified within {spec.budget} runs; the smallest {spec.objective} was {best['robustness'] if best else None}"
+        )
+    print(
+        f"outputs in {out} (evaluations.csv, falsify.json{', falsifying.toml' if report['falsified'] else ''}, runs/)"
+    )
+    return (
+        EXIT_FAILED
+        if report["falsified"]
+        or any(s["falsified"] for s in report["searches"] if s["method"] == spec.method)
+        else EXIT_OK
+    )
+
+
 def cmd_report(args) -> int:
     from .report import ReportInputError, build_report
 
@@ -553,6 +636,7 @@ def main(argv=None) -> int:
             "replay": cmd_replay,
             "bench": cmd_bench,
             "batch": cmd_batch,
+            "falsify": cmd_falsify,
             "report": cmd_report,
         }[args.command](args)
     except (ScenarioError, UsageError, AirframeError) as exc:

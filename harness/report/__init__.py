@@ -1,8 +1,8 @@
-"""Reports: a run (or runs side by side) or a campaign, as one self-contained
-HTML file and a PDF with the same content.
+"""Reports: a run (or runs side by side), a campaign or a falsification, as one
+self-contained HTML file and a PDF with the same content.
 
-    run dir / campaign dir -> run.py | campaign.py -> Document (sections of
-    paragraphs, tables, figures) -> document.py -> report.html + report.pdf
+    run dir / campaign dir / falsify dir -> run.py | campaign.py | falsify.py
+    -> Document (sections of paragraphs, tables, figures) -> document.py -> report.html + report.pdf
 """
 
 from pathlib import Path
@@ -13,11 +13,15 @@ class ReportInputError(ValueError):
 
 
 def build_report(source: Path, out_dir: Path) -> tuple[Path, Path]:
-    """Report on a run folder, a folder of runs (nmpc/, pid/), or a campaign folder."""
+    """Report on a run folder, a folder of runs (nmpc/, pid/), a falsification or a campaign folder."""
     from .campaign import campaign_document, is_campaign
     from .document import write
+    from .falsify import falsify_document, is_falsify
     from .run import run_document
 
     source = Path(source)
-    doc = campaign_document(source) if is_campaign(source) else run_document(source)
+    if is_falsify(source):
+        doc = falsify_document(source)
+    else:
+        doc = campaign_document(source) if is_campaign(source) else run_document(source)
     return write(doc, Path(out_dir))

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import Normalize, TwoSlopeNorm
 
 from ..batch import unreadable_runs, wilson_interval
 from ..figures import los, planes
@@ -196,6 +197,106 @@ def heatmaps(rows, keys) -> Figure:
     return Figure(f"success rate (%) over {keys[0]} and {keys[1]}", fig)
 
 
+def polar_keys(grid: dict) -> tuple[str, str] | None:
+    """(direction, speed) when the grid sweeps a direction in degrees against a speed
+    (wind.direction_deg and wind.speed_mps), every other grid key held at one value."""
+    directions = [k for k in grid if k.endswith("direction_deg")]
+    speeds = [k for k in grid if k.endswith("speed_mps")]
+    pair = next(((d, d[: -len("direction_deg")] + "speed_mps") for d in directions), None)
+    if pair is None or pair[1] not in grid:
+        pair = (directions[0], speeds[0]) if len(directions) == len(speeds) == 1 else None
+    if pair is None or any(len(v) > 1 for k, v in grid.items() if k not in pair):
+        return None
+    return pair
+
+
+def cell_edges(values: list[float], circular: bool = False) -> np.ndarray:
+    """Edges halfway between sorted grid values; directions wrap round when they go round."""
+    v = np.asarray(values, float)
+    if len(v) == 1:
+        return v[0] + (np.array([-180.0, 180.0]) if circular else np.array([-0.5, 0.5]))
+    gaps = np.diff(v)
+    if circular and v[0] + 360.0 - v[-1] <= gaps.max():  # all the way round
+        ends = [(v[-1] - 360.0 + v[0]) / 2, (v[-1] + v[0] + 360.0) / 2]
+    else:
+        ends = [v[0] - gaps[0] / 2, v[-1] + gaps[-1] / 2]
+    edges = np.concatenate([[ends[0]], v[:-1] + gaps / 2, [ends[1]]])
+    return edges if circular else np.maximum(edges, 0.0)
+
+
+POLAR_CLIP = 1.0  # the overall margin's colours saturate beyond +-this
+
+
+def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
+    """Per plant and law: the smallest overall margin and the success rate of each cell of a
+    direction x speed grid, as polar maps (the direction the wind blows from, north up, clockwise)."""
+    direction, speed = keys
+    d_vals = sorted({float(r[direction]) for r in rows})
+    s_vals = sorted({float(r[speed]) for r in rows})
+    edges, radius = cell_edges(d_vals, circular=True), cell_edges(s_vals)
+    # a quad's sides are straight on polar axes: each cell is drawn as `steps` quads of <= 3 deg
+    steps = max(1, math.ceil(np.diff(edges).max() / 3.0))
+    theta = np.radians(np.concatenate([np.linspace(a, b, steps + 1)[:-1] for a, b in zip(edges, edges[1:])]))
+    theta = np.append(theta, np.radians(edges[-1]))
+    figures = []
+    for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
+        worst, rate = np.full((2, len(s_vals), len(d_vals)), np.nan)
+        for i, sp in enumerate(s_vals):
+            for j, d in enumerate(d_vals):
+                m = [
+                    r
+                    for r in rows
+                    if (r["plant"], r["controller"]) == (plant, controller)
+                    and float(r[speed]) == sp
+                    and float(r[direction]) == d
+                ]
+                if m:
+                    worst[i, j] = min(_margin(r, "overall") for r in m)
+                    rate[i, j] = np.mean([r["passed"] for r in m])
+        fig, axes = plt.subplots(1, 2, figsize=(10, 4.8), subplot_kw={"projection": "polar"})
+        panels = (
+            (worst, TwoSlopeNorm(0.0, -POLAR_CLIP, POLAR_CLIP), "smallest overall margin", "extend"),
+            (rate, Normalize(0.0, 1.0), "success rate", None),
+        )
+        for ax, (grid, norm, label, extend) in zip(axes, panels):
+            fine = np.repeat(grid, steps, axis=1)
+            mesh = ax.pcolormesh(theta, radius, np.ma.masked_invalid(fine), cmap="RdYlGn", norm=norm)
+            mesh.set_array(np.ma.masked_where(np.isnan(fine), fine))  # the values, -inf kept (an error)
+            ax.set_theta_zero_location("N")
+            ax.set_theta_direction(-1)
+            ax.set_ylim(0.0, radius[-1])
+            ax.set_rlabel_position(edges[1] if len(d_vals) > 1 else 22.5)
+            ax.set_xticks(np.radians(d_vals) if len(d_vals) <= 12 else ax.get_xticks())
+            ax.tick_params(labelsize=7)
+            ax.set_title(f"{label}, {controller.upper()} on {plant}", fontsize=9, pad=14)
+            ax.tick_params(axis="y", labelsize=6, labelcolor="0.35")
+            for i in range(len(s_vals)):
+                r_mid = (radius[i] + radius[i + 1]) / 2
+                for j, d in enumerate(d_vals):  # the value in each cell wide enough to hold it
+                    if (
+                        not np.isnan(grid[i, j])
+                        and r_mid / radius[-1] * np.radians(edges[j + 1] - edges[j]) > 0.2
+                    ):
+                        text = f"{grid[i, j]:.2g}" if extend else f"{100 * grid[i, j]:.0f}%"
+                        ink = "black" if 0.2 < norm(grid[i, j]) < 0.8 else "white"  # on the dark ends
+                        ax.text(np.radians(d), r_mid, text, ha="center", va="center", fontsize=6, color=ink)
+            fig.colorbar(
+                mesh, ax=ax, shrink=0.7, pad=0.12, extend="both" if extend else "neither", label=label
+            )
+        fig.tight_layout()
+        figures.append(
+            Figure(
+                f"{controller.upper()} on {plant}: left, the smallest overall margin of each cell's runs "
+                f"(red: a requirement fails, green: all hold; colours clipped to [-{fmt(POLAR_CLIP)}, "
+                f"{fmt(POLAR_CLIP)}], the numbers are not); right, the share of runs meeting every requirement. "
+                f"Angle: {direction}, the direction the wind blows from (0 deg = north, at the top, clockwise); "
+                f"radius: {speed}.",
+                fig,
+            )
+        )
+    return figures
+
+
 def distributions(rows) -> Figure:
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
     for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
@@ -307,6 +408,18 @@ def campaign_document(folder: Path) -> Document:
     if not grid_keys:
         by_param.blocks.append("Nothing was swept on a grid.")
     sections.append(by_param)
+    polar = polar_keys(sweep["grid"])
+    if polar is not None and rows:
+        sections.append(
+            Section(
+                f"Robustness map: {polar[1]} against {polar[0]}",
+                [
+                    "Where the law holds over the swept wind, one cell per grid point: a cell's colour is its "
+                    "worst run, so a single failure there shows red.",
+                    *polar_maps(rows, polar),
+                ],
+            )
+        )
     sections.append(Section("Distributions", [distributions(rows)]))
     if any(r.get("overall", "") != "" for r in rows):
         sections.append(Section("Robustness margins", [margin_figure(rows), *margin_tables(rows)]))

@@ -1,0 +1,395 @@
+"""The report on a falsification (harness falsify): whether the search found a run where a
+requirement fails and after how many runs, where it looked, the run it found, and over
+repeated searches how often each method falsifies."""
+
+from __future__ import annotations
+
+import csv
+import itertools
+import math
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import TwoSlopeNorm
+
+from ..figures import los, planes
+from ..scenario import ScenarioError, load_scenario
+from ..sweep import toml_value
+from ..verdict.requirements import BY_MARGIN, MARGIN_NAMES
+from . import ReportInputError
+from .campaign import _value, polar_keys
+from .document import Document, Figure, Section, Table, fmt
+from .run import read_json, read_summary_json, trace_of
+
+SMALLEST_ROWS = 10
+MARKERS = "os^Dv<>"
+
+
+def is_falsify(folder: Path) -> bool:
+    return (Path(folder) / "falsify.json").is_file()
+
+
+def read_evaluations(path: Path) -> list[dict]:
+    """evaluations.csv's rows (numbers as numbers), or ReportInputError naming the file."""
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            rows, header = list(reader), reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ReportInputError(f"{path}: expected a CSV table ({exc})") from None
+    if not rows:
+        return []
+    missing = [
+        k for k in ("search", "method", "evaluation", "run_id", "passed", "objective") if k not in header
+    ]
+    if missing:
+        raise ReportInputError(f"{path}: expected the column(s) {', '.join(missing)}")
+    for i, r in enumerate(rows, 1):
+        if None in r or None in r.values():
+            raise ReportInputError(f"{path}: row {i}: expected one field per column of the header")
+        try:
+            r["search"], r["evaluation"] = int(r["search"]), int(r["evaluation"])
+            r["objective"] = float(r["objective"])
+        except ValueError:
+            raise ReportInputError(
+                f"{path}: row {i}: expected numbers in search, evaluation, objective"
+            ) from None
+        r["passed"] = r["passed"] == "True"
+    return rows
+
+
+def _number(value) -> float:
+    """A number of falsify.json for a table: null (no value, or not finite) shows as '-'."""
+    return float("nan") if value is None else value
+
+
+def _values_text(values: dict) -> str:
+    return ", ".join(f"{k} = {fmt(v)}" for k, v in values.items())
+
+
+def _coordinates(rows, key) -> tuple[np.ndarray, list[str] | None]:
+    """A searched key's values as numbers, or positions with their labels (a choice)."""
+    values = [_value(r[key]) for r in rows]
+    if all(isinstance(v, float) for v in values):
+        return np.array(values), None
+    labels = sorted({str(v) for v in values})
+    return np.array([labels.index(str(v)) for v in values], float), labels
+
+
+def objective_figure(rows, objective: str, scale: float) -> Figure:
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    for search in sorted({(r["method"], r["search"]) for r in rows}):
+        mine = sorted(
+            (r for r in rows if (r["method"], r["search"]) == search), key=lambda r: r["evaluation"]
+        )
+        x = np.array([r["evaluation"] for r in mine])
+        y = np.array([r["objective"] if math.isfinite(r["objective"]) else np.nan for r in mine])
+        colour = f"C{methods.index(search[0])}"
+        ax.plot(x, y, "o", ms=3, color=colour, alpha=0.6)
+        ax.step(x, np.fmin.accumulate(y), where="post", color=colour, lw=1.3, alpha=0.8)
+    for i, m in enumerate(methods):
+        ax.plot([], [], "o-", ms=3, color=f"C{i}", label=m)
+    ax.axhline(0.0, color="k", lw=1)
+    ax.set_yscale("symlog", linthresh=scale)
+    ax.set_xlabel("evaluation (runs so far in its search)")
+    ax.set_ylabel(objective)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    errors = sum(not math.isfinite(r["objective"]) for r in rows)
+    return Figure(
+        f"{objective} of each run (points) and its running minimum (line), per search, coloured by method; "
+        f"below the black line a requirement fails (symmetric log scale, linear within +-{fmt(scale)})"
+        + (f"; {errors} run(s) without a margin (an error) are not drawn" if errors else ""),
+        fig,
+    )
+
+
+def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id: str | None) -> Figure:
+    """Each pair of searched keys: the points run, coloured by the objective (a direction
+    against a speed on polar axes: where the wind blows from, north up, clockwise)."""
+    pairs = list(itertools.combinations(keys, 2)) or [(keys[0], None)]
+    ncols = min(3, len(pairs))
+    nrows = math.ceil(len(pairs) / ncols)
+    fig = plt.figure(figsize=(4.4 * ncols + 1.0, 4.0 * nrows))
+    norm = TwoSlopeNorm(0.0, -scale, scale)
+    colour = np.clip([r["objective"] for r in rows], -2 * scale, 2 * scale)  # -inf (an error) shows red
+    methods = list(dict.fromkeys(r["method"] for r in rows))
+    axes = []
+    for n, (a, b) in enumerate(pairs, 1):
+        polar = polar_keys({a: [], b: []}) if b else None
+        ax = fig.add_subplot(nrows, ncols, n, projection="polar" if polar else None)
+        axes.append(ax)
+        if polar:
+            (x, _), (y, _) = _coordinates(rows, polar[0]), _coordinates(rows, polar[1])
+            x = np.radians(x)
+            ax.set_theta_zero_location("N")
+            ax.set_theta_direction(-1)
+            ax.set_title(f"{polar[0]} (angle) against {polar[1]} (radius)", fontsize=8, pad=12)
+        else:
+            (x, x_labels), (y, y_labels) = _coordinates(rows, a), _coordinates(rows, b) if b else (None, None)
+            if y is None:
+                y = np.array([r["objective"] for r in rows])
+            for set_ticks, labels in ((ax.set_xticks, x_labels), (ax.set_yticks, y_labels)):
+                if labels:
+                    set_ticks(range(len(labels)), labels)
+            ax.set_xlabel(a, fontsize=8)
+            ax.set_ylabel(b or objective, fontsize=8)
+        for i, m in enumerate(methods):
+            mine = np.array([r["method"] == m for r in rows])
+            ax.scatter(
+                x[mine],
+                y[mine],
+                c=colour[mine],
+                cmap="RdYlGn",
+                norm=norm,
+                s=18,
+                marker=MARKERS[i % 7],
+                edgecolors="0.3",
+                linewidths=0.3,
+                label=m,
+            )
+        best = np.array([r["run_id"] == best_id for r in rows])
+        if best.any():
+            ax.scatter(
+                x[best], y[best], marker="*", s=220, facecolors="none", edgecolors="k", label="best run"
+            )
+        ax.tick_params(labelsize=7)
+    axes[0].legend(fontsize=7, loc="best")
+    fig.colorbar(ScalarMappable(norm, "RdYlGn"), ax=axes, shrink=0.8, extend="both", label=objective)
+    return Figure(
+        f"the points each search ran, coloured by {objective} (red: a requirement fails; colours clipped to "
+        f"+-{fmt(scale)}), marker by method; the star is the "
+        + (
+            "falsifying run"
+            if any(r["objective"] < 0 for r in rows if r["run_id"] == best_id)
+            else "best run"
+        ),
+        fig,
+    )
+
+
+def _scenario(folder: Path, report: dict, summary: dict):
+    """The run's scenario: falsifying.toml for the falsifying run, else the spec's with its values."""
+    toml = folder / "falsifying.toml"
+    if report["falsified"] and summary.get("run_id") == report["best"]["run_id"] and toml.is_file():
+        return load_scenario(str(toml))
+    spec = report.get("scenario_spec") or report["spec"]["scenario"]
+    return load_scenario(
+        spec, tuple(f"{k}={toml_value(v)}" for k, v in (summary.get("values") or {}).items())
+    )
+
+
+def run_section(folder: Path, report: dict, rows: list[dict]) -> Section:
+    best = report["best"]
+    falsified = report["falsified"]
+    s = Section(f"{'Falsifying' if falsified else 'Best'} run: {best['run_id']}")
+    s.blocks.append(f"{best['outcome']}. {best.get('explanation') or ''}".strip())
+    row = next((r for r in rows if r["run_id"] == best["run_id"]), None)
+    if row is not None and row.get("command"):
+        s.blocks.append(f"Repeat it alone: {row['command']}")
+    if falsified and (folder / "falsifying.toml").is_file():
+        spec = report["spec"]
+        s.blocks.append(
+            f"Or from the scenario file with every searched key written out: harness run "
+            f"{folder / 'falsifying.toml'} --plant {spec.get('plant', '')} --controller {spec.get('controller', '')}"
+        )
+    run_dir = folder / "runs" / best["run_id"]
+    if not (run_dir / "summary.json").is_file():
+        s.blocks.append(f"No summary.json in {run_dir}.")
+        return s
+    summary = read_summary_json(run_dir / "summary.json")
+    margins = summary.get("robustness") or {}
+    s.blocks.append(
+        Table(
+            ["quantity", "value"],
+            [[f"margin {k}", _number(margins.get(k))] for k in MARGIN_NAMES]
+            + [[k, v] for k, v in (summary.get("values") or {}).items()]
+            + [["seed", summary["seed"]]],
+        )
+    )
+    trace = trace_of(run_dir)
+    if trace is None:
+        s.blocks.append("No trace was recorded for this run.")
+        return s
+    try:
+        sc = _scenario(folder, report, summary)
+    except ScenarioError as exc:
+        s.blocks.append(f"The run's scenario could not be rebuilt for its figures: {exc}")
+        return s
+    s.blocks.append(Figure("x-y and x-z planes", planes(sc, {summary["controller"]: trace})))
+    s.blocks.append(Figure("destination line of sight", los(sc, {summary["controller"]: trace})))
+    return s
+
+
+def falsify_document(folder: Path) -> Document:
+    folder = Path(folder)
+    keys_needed = (
+        "name",
+        "spec",
+        "method",
+        "objective",
+        "budget",
+        "falsified",
+        "evaluations",
+        "best",
+        "searches",
+    )
+    report = read_json(folder / "falsify.json", keys_needed)
+    rows = read_evaluations(folder / "evaluations.csv")
+    spec, objective, best, method = report["spec"], report["objective"], report["best"], report["method"]
+    scale = BY_MARGIN[objective].scale if objective in BY_MARGIN else 1.0
+    space = spec.get("space") or {}
+    keys = list(space) or list((best or {}).get("values") or {})
+
+    first, n, budget = report.get("first_falsified_at"), report["evaluations"], report["budget"]
+    k = sum(x["method"] == method for x in report["searches"])
+    over = f" over its {k} searches" if k > 1 else ""
+    if best is None:
+        verdict = [f"No run was evaluated (budget {budget})."]
+    else:
+        robustness = fmt(float(best["robustness"])) if best["robustness"] is not None else "not finite"
+        smallest = (
+            f"The smallest {objective}{over}: {robustness} at {_values_text(best['values'])} "
+            f"({best['run_id']}, {best['outcome']}). {best.get('explanation') or ''}".strip()
+        )
+        if not report["falsified"]:
+            verdict = [
+                f"Not falsified within the budget of {budget} runs: the {method} search{over} found no run "
+                f"with {objective} < 0 (where a requirement fails). {smallest}"
+            ]
+        elif first is not None:
+            verdict = [
+                f"Falsified: the {method} search, minimising {objective}, found a run where a requirement "
+                f"fails at evaluation {first} (of {n} runs, budget {budget}). {smallest}"
+            ]
+        else:
+            verdict = [
+                f"Falsified, but not by the first {method} search ({n} runs, budget {budget}): one of its "
+                f"{k} searches found a run where a requirement fails. {smallest}"
+            ]
+        if not report["falsified"] and n < budget:
+            verdict.append(
+                f"The search stopped after {n} of {budget} runs: complete it with harness falsify --resume."
+            )
+    summary_rows = [
+        ["falsified", "yes" if report["falsified"] else "no"],
+        ["method", method],
+        ["objective", objective],
+        ["budget [runs]", budget],
+        ["evaluations", n],
+        ["first falsified at", _number(first)],
+    ]
+    if best is not None:
+        summary_rows += [["best robustness", _number(best["robustness"])], ["best run", best["run_id"]]]
+        summary_rows += [["outcome", best["outcome"]], *([f"best {k}", v] for k, v in best["values"].items())]
+    sections = [Section("Verdict", [*verdict, Table(["quantity", "value"], summary_rows)])]
+
+    space_rows = [
+        [
+            k,
+            f"{fmt(d['low'])} to {fmt(d['high'])}"
+            if "low" in d
+            else ", ".join(fmt(v) for v in d.get("values", [])),
+        ]
+        for k, d in space.items()
+    ]
+    sections.append(
+        Section(
+            "What was searched",
+            [
+                f"Scenario '{spec.get('scenario', '')}' on {spec.get('plant', '')} with {spec.get('controller', '')}; "
+                f"everything not searched is held at the scenario's value. The {method} search minimises "
+                f"{objective} (< 0: a requirement fails) over {len(space)} key(s), at most {budget} runs a search.",
+                Table(["key", "range or values"], space_rows),
+            ],
+        )
+    )
+
+    searches = [
+        [
+            x["search"],
+            x["method"],
+            x["seed"],
+            "yes" if x["falsified"] else "no",
+            x["evaluations"],
+            _number(x["first_falsified_at"]),
+            _number(x["best_robustness"]),
+        ]
+        for x in report["searches"]
+    ]
+    table = Table(
+        [
+            "search",
+            "method",
+            "seed",
+            "falsified",
+            "evaluations",
+            "first falsified at",
+            f"smallest {objective}",
+        ],
+        searches,
+    )
+    if rows:
+        sections.append(
+            Section(f"{objective} against evaluation", [objective_figure(rows, objective, scale), table])
+        )
+        smallest = sorted(rows, key=lambda r: r["objective"])[:SMALLEST_ROWS]
+        sections.append(
+            Section(
+                "Explored points",
+                [
+                    explored_figure(rows, keys, objective, scale, best and best["run_id"]),
+                    Table(
+                        ["run", "method", "evaluation", *keys, "outcome", objective],
+                        [
+                            [r["run_id"], r["method"], r["evaluation"], *(_value(r[k]) for k in keys)]
+                            + [r.get("outcome", ""), r["objective"]]
+                            for r in smallest
+                        ],
+                        f"The {len(smallest)} runs with the smallest {objective}",
+                    ),
+                ],
+            )
+        )
+    else:
+        sections.append(Section(f"{objective} against evaluation", ["evaluations.csv holds no runs.", table]))
+    if best is not None:
+        sections.append(run_section(folder, report, rows))
+
+    if report.get("repeat"):
+        stats = [
+            [
+                m,
+                x["searches"],
+                x["falsified"],
+                x["falsification_rate"],
+                _number(x["median_runs_to_falsify"]),
+                _number(x["mean_runs_to_falsify"]),
+            ]
+            for m, x in report["repeat"].items()
+        ]
+        sections.append(
+            Section(
+                "Repeated searches",
+                [
+                    f"{len(report['searches'])} independent searches (seeds), each at a budget of {budget} runs: how "
+                    "often each method finds a run where a requirement fails, and how many runs it takes to the "
+                    "first ('-' where no search falsified).",
+                    Table(
+                        ["method", "searches", "falsified", "falsification rate", "median runs to falsify"]
+                        + ["mean runs to falsify"],
+                        stats,
+                    ),
+                ],
+            )
+        )
+    title = f"Falsification report: '{report['name']}'"
+    subtitle = (
+        f"{spec.get('controller', '')} on {spec.get('plant', '')}, scenario '{spec.get('scenario', '')}'; "
+        f"{method} minimising {objective}; {'FALSIFIED' if report['falsified'] else 'not falsified'}; from {folder}"
+    )
+    return Document(title, subtitle, sections)

@@ -1,0 +1,242 @@
+"""Falsification: a search stops at a counterexample that repeats alone, resumes without
+redoing a run, gives the same evaluations on Dask as locally, refuses bad specs (issue 12)."""
+
+import csv
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+
+from harness.cli import main
+
+# point-mass runs of 8 s: the destination is never reached, so `reached_m` < 0 everywhere
+QUICK = """
+name = "{name}"
+scenario = "paper"
+plant = "pointmass"
+controller = "nmpc"
+budget = {budget}
+method = "{method}"
+objective = "{objective}"
+[space]
+"duration_s" = {{values = [8.0]}}
+"wind.speed_mps" = {{low = 0.0, high = 2.0}}
+"uav.heading_deg" = {{low = -20.0, high = 20.0}}
+"""
+
+
+def spec_file(tmp_path, name="q", budget=6, method="random", objective="reached_m"):
+    path = tmp_path / f"{name}.toml"
+    path.write_text(QUICK.format(name=name, budget=budget, method=method, objective=objective))
+    return path
+
+
+def free_port():
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def harness(*args, **kw):
+    return subprocess.run(
+        [sys.executable, "-m", "harness", *args],
+        capture_output=True,
+        text=True,
+        timeout=900,
+        check=False,
+        **kw,
+    )
+
+
+def evaluations(folder, drop=("command",)):
+    with open(folder / "evaluations.csv", newline="") as fh:
+        return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(fh)]
+
+
+def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
+    out = tmp_path / "f"
+    proc = harness("falsify", str(spec_file(tmp_path, method="cmaes")), "--out", str(out), "--workers", "2")
+    assert proc.returncode == 1, proc.stderr
+    report = json.loads((out / "falsify.json").read_text())
+    assert report["falsified"] and report["first_falsified_at"] == 1
+    assert report["evaluations"] <= 6  # the first generation already holds a counterexample
+    best = report["best"]
+    assert best["robustness"] < 0 and best["outcome"] == "timeout" and "too slow" in best["explanation"]
+    again = harness(
+        "run",
+        str(out / "falsifying.toml"),
+        "--plant",
+        "pointmass",
+        "--no-figures",
+        "--out",
+        str(tmp_path / "again"),
+    )
+    assert again.returncode == 1
+    summary = json.loads((tmp_path / "again" / "summary.json").read_text())
+    assert summary["outcome"] == best["outcome"]
+    assert summary["robustness"]["reached_m"] == pytest.approx(best["robustness"], abs=1e-9)
+    resolved = json.loads((tmp_path / "again" / "scenario.json").read_text())
+    assert resolved["name"].endswith("falsifying")
+    for key, value in best["values"].items():
+        node = resolved
+        for part in key.split("."):
+            node = node[part]
+        assert node == value
+
+
+def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
+    out = tmp_path / "r"
+    code = main(
+        ["falsify", str(spec_file(tmp_path, budget=4)), "--out", str(out), "--minimise", "--repeat", "2"]
+    )
+    assert code == 1
+    report = json.loads((out / "falsify.json").read_text())
+    assert [s["evaluations"] for s in report["searches"]] == [4, 4]  # random only: it is the method
+    assert report["repeat"]["random"] == {
+        "searches": 2,
+        "falsified": 2,
+        "falsification_rate": 1.0,
+        "median_runs_to_falsify": 1.0,
+        "mean_runs_to_falsify": 1.0,
+    }
+    rows = evaluations(out)
+    assert len(rows) == 8 and len({r["run_id"] for r in rows}) == 8
+    assert all(float(r["objective"]) == float(r["reached_m"]) for r in rows)
+
+
+def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
+    spec, out = spec_file(tmp_path, budget=10), tmp_path / "k"
+    cmd = [
+        sys.executable,
+        "-m",
+        "harness",
+        "falsify",
+        str(spec),
+        "--out",
+        str(out),
+        "--minimise",
+        "--workers",
+        "2",
+    ]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    deadline = time.monotonic() + 300
+    while time.monotonic() < deadline and len(list((out / "runs").glob("random-*"))) < 3:
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("random-*")}
+    assert 3 <= len(before) < 10
+    resumed = harness("falsify", str(spec), "--out", str(out), "--minimise", "--workers", "2", "--resume")
+    assert resumed.returncode == 1, resumed.stderr
+    rows = evaluations(out)
+    assert len(rows) == 10 and len({r["run_id"] for r in rows}) == 10
+    for name, mtime in before.items():  # read back, not run again
+        assert (out / "runs" / name / "summary.json").stat().st_mtime_ns == mtime
+    fresh = tmp_path / "fresh"
+    assert harness("falsify", str(spec), "--out", str(fresh), "--minimise", "--workers", "2").returncode == 1
+    assert evaluations(out) == evaluations(fresh)  # the same search, interrupted or not
+
+
+def test_dask_gives_the_same_evaluations_as_local_processes(tmp_path):
+    pytest.importorskip("distributed")
+    spec = spec_file(tmp_path, budget=6, method="cmaes")
+    assert harness("falsify", str(spec), "--out", str(tmp_path / "local"), "--minimise").returncode == 1
+    port = free_port()
+    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
+    args = ["--no-dashboard"]
+    scheduler = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_scheduler",
+            "--host",
+            "127.0.0.1",
+            "--port",
+            str(port),
+            *args,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
+    worker = subprocess.Popen(
+        [
+            sys.executable,
+            "-m",
+            "distributed.cli.dask_worker",
+            f"tcp://127.0.0.1:{port}",
+            "--nworkers",
+            "2",
+            "--nthreads",
+            "1",
+            *args,
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+        env=env,
+    )
+    try:
+        from distributed import Client
+
+        with Client(f"tcp://127.0.0.1:{port}", timeout=60) as client:
+            client.wait_for_workers(2, timeout=60)
+        proc = harness(
+            "falsify",
+            str(spec),
+            "--out",
+            str(tmp_path / "dask"),
+            "--minimise",
+            "--scheduler",
+            f"tcp://127.0.0.1:{port}",
+        )
+        assert proc.returncode == 1, proc.stderr
+    finally:
+        for p in (worker, scheduler):
+            p.terminate()
+            p.wait(timeout=30)
+    assert evaluations(tmp_path / "dask") == evaluations(tmp_path / "local")
+
+
+BAD = {
+    "unknown key": ('colour = "red"\n', "key 'colour': unknown key"),
+    "bounds outside the key's range": (None, "space.wind.speed_mps"),
+    "low > high": (None, "expected low < high"),
+    "empty space": (None, "key 'space'"),
+    "non-positive budget": (None, "key 'budget'"),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD))
+def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, case):
+    path = spec_file(tmp_path)
+    text = path.read_text()
+    if case == "unknown key":
+        text = BAD[case][0] + text
+    elif case == "bounds outside the key's range":
+        text = text.replace("low = 0.0, high = 2.0", "low = -1.0, high = 2.0")
+    elif case == "low > high":
+        text = text.replace("low = 0.0, high = 2.0", "low = 3.0, high = 2.0")
+    elif case == "empty space":
+        text = text[: text.index("[space]")] + "[space]\n"
+    else:
+        text = text.replace("budget = 6", "budget = 0")
+    path.write_text(text)
+    code = main(["falsify", str(path), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and BAD[case][1] in err[0], err
+    assert not (tmp_path / "o").exists()
+
+
+def test_builtin_specs_load():
+    from harness.falsify import builtin_specs, load_spec
+
+    assert {"paper-wind", "moving-obstacle"} <= set(builtin_specs())
+    for name in builtin_specs():
+        spec, _, _ = load_spec(name)
+        assert spec.budget > 0 and spec.space
