@@ -27,19 +27,18 @@ import os
 import shutil
 import sys
 import time
-import tomllib
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from .batch import RUNS, _failure_reason, _record_failure, execute_run, finished_runs
 from .outputs import write_atomic
 from .scenario import ScenarioError, load_scenario, resolve_path
-from .sweep import Choice, Sweep, Uniform, _check_keys, toml_value
+from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, toml_value
 from .sweep import RunSpec as Run
 from .verdict.requirements import MARGIN_NAMES
 
@@ -75,7 +74,9 @@ Dimension = Annotated[Interval | Values, Field(union_mode="left_to_right")]
 
 
 class Spec(_Model):
-    name: str = "falsify"
+    name: str = Field(
+        "falsify", pattern=r"^[A-Za-z0-9_-][A-Za-z0-9_.-]{0,52}$", description="also a folder name"
+    )
     scenario: str = "paper"
     plant: Literal["pointmass", "jsbsim"] = "jsbsim"
     controller: Literal["nmpc", "pid"] = "nmpc"
@@ -92,10 +93,17 @@ class Spec(_Model):
     def keys(self) -> list[str]:
         return list(self.space)
 
+    @property
+    def searched(self) -> list[str]:
+        """The keys the search moves: a choice of one value is a key held fixed."""
+        return [k for k, d in self.space.items() if not (isinstance(d, Values) and len(d.values) == 1)]
+
     def values_at(self, x: np.ndarray) -> dict[str, Any]:
-        """Key values of a point of the unit box (integers rounded, choices by interval)."""
-        out = {}
-        for xi, (key, dim) in zip(np.clip(x, 0.0, 1.0), self.space.items()):
+        """Key values of a point of the unit box over ``searched`` (integers rounded, choices by
+        interval), and the fixed keys' values."""
+        out = {k: d.values[0] for k, d in self.space.items() if k not in self.searched}
+        for xi, key in zip(np.clip(x, 0.0, 1.0), self.searched):
+            dim = self.space[key]
             if isinstance(dim, Values):
                 out[key] = dim.values[min(int(xi * len(dim.values)), len(dim.values) - 1)]
             elif dim.integer:
@@ -136,32 +144,7 @@ def builtin_specs() -> list[str]:
 
 def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]:
     """(spec, its source label, the scenario spec its runs load); ScenarioError on bad input."""
-    if spec in builtin_specs():
-        text = (resources.files("harness") / "specs" / f"{spec}.toml").read_text()
-        source, base = f"built-in spec '{spec}'", None
-    else:
-        path = Path(spec)
-        if not path.is_file():
-            raise ScenarioError(
-                str(path), None, f"no such spec file (built-ins: {', '.join(builtin_specs())})"
-            )
-        source, base = str(path), path.parent
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (UnicodeDecodeError, OSError) as exc:
-            raise ScenarioError(source, None, f"cannot read as UTF-8 TOML: {exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except (tomllib.TOMLDecodeError, RecursionError) as exc:
-        raise ScenarioError(source, None, f"malformed TOML: {exc}") from None
-    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    try:
-        parsed = Spec.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        key = ".".join(str(p) for p in err["loc"] if not str(p).startswith(("Interval", "Values"))) or None
-        msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"].removeprefix("Value error, ")
-        raise ScenarioError(source, key, msg) from None
+    parsed, source, base = read_toml_model(spec, "specs", "spec", Spec, overrides)
     scenario_spec = parsed.scenario
     if base is not None and (base / scenario_spec).is_file():
         scenario_spec = str(base / scenario_spec)
@@ -329,7 +312,7 @@ def search(
 ) -> SearchResult:
     """One search: ask, evaluate (or read back from ``done``), tell, until falsified or the budget."""
     seed = spec.seed + index
-    method = make_method(method_name, len(spec.space), seed, spec, workers)
+    method = make_method(method_name, len(spec.searched), seed, spec, workers)
     result = SearchResult(index, method_name, seed, [])
     while len(result.rows) < spec.budget:
         xs = method.ask()[: spec.budget - len(result.rows)]

@@ -224,18 +224,20 @@ def builtin_sweeps() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:
-    """(sweep, its source label, the scenario spec its runs load) from a built-in name or a path.
-    A scenario path is taken relative to the sweep file; more runs than `max_runs` are refused."""
-    if spec in builtin_sweeps():
-        text = (resources.files("harness") / "sweeps" / f"{spec}.toml").read_text()
-        source, base = f"built-in sweep '{spec}'", None
+def read_toml_model(spec: str, folder: str, kind: str, model, overrides: dict | None = None):
+    """(validated model, source label, the folder relative paths in it are taken from) of a
+    built-in name in harness/FOLDER/ or a TOML path; ScenarioError naming the file and key.
+    ``overrides`` (top-level keys, None left out) are applied before validation."""
+    names = sorted(
+        p.name[:-5] for p in (resources.files("harness") / folder).iterdir() if p.name.endswith(".toml")
+    )
+    if spec in names:
+        text = (resources.files("harness") / folder / f"{spec}.toml").read_text()
+        source, base = f"built-in {kind} '{spec}'", None
     else:
         path = Path(spec)
         if not path.is_file():
-            raise ScenarioError(
-                str(path), None, f"no such sweep file (built-ins: {', '.join(builtin_sweeps())})"
-            )
+            raise ScenarioError(str(path), None, f"no such {kind} file (built-ins: {', '.join(names)})")
         source, base = str(path), path.parent
         try:
             text = path.read_text(encoding="utf-8")
@@ -249,13 +251,20 @@ def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]
         raise ScenarioError(source, None, f"malformed TOML: {exc}") from None
     except RecursionError:
         raise ScenarioError(source, None, "malformed TOML: nested too deeply") from None
+    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
     try:
-        sweep = Sweep.model_validate(data)
+        return model.model_validate(data), source, base
     except ValidationError as exc:
         err = exc.errors()[0]
-        key = ".".join(str(p) for p in err["loc"]) or None
+        parts = [str(p) for p in err["loc"] if not str(p)[:1].isupper()]  # not a union member's name
         msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"].removeprefix("Value error, ")
-        raise ScenarioError(source, key, msg) from None
+        raise ScenarioError(source, ".".join(parts) or None, msg) from None
+
+
+def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:
+    """(sweep, its source label, the scenario spec its runs load) from a built-in name or a path.
+    A scenario path is taken relative to the sweep file; more runs than `max_runs` are refused."""
+    sweep, source, base = read_toml_model(spec, "sweeps", "sweep", Sweep)
     if max_runs is not None and sweep.run_count > max_runs:
         message = f"{sweep.run_count:,} runs, more than the limit of {max_runs:,}; pass --yes to run them"
         raise ScenarioError(source, None, message)

@@ -5,7 +5,6 @@ import csv
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -63,12 +62,6 @@ def rows(path: Path, drop=TIMING_COLUMNS):
     return out
 
 
-def free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def local_campaign(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("local")
@@ -122,55 +115,10 @@ def test_any_run_repeats_alone(local_campaign, tmp_path):
         assert alone[key] == inside[key], key
 
 
-def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path):
-    pytest.importorskip("distributed")
+def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path, dask_cluster):
     out, sweep = local_campaign
-    port = free_port()
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    scheduler = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "distributed.cli.dask_scheduler",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            "--no-dashboard",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=env,
-    )
-    worker = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "distributed.cli.dask_worker",
-            f"tcp://127.0.0.1:{port}",
-            "--nworkers",
-            "2",
-            "--nthreads",
-            "1",
-            "--no-dashboard",
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=env,
-    )
-    try:
-        from distributed import Client
-
-        with Client(f"tcp://127.0.0.1:{port}", timeout=60) as client:  # retries until the scheduler is up
-            client.wait_for_workers(2, timeout=60)
-        proc = harness(
-            "batch", str(sweep), "--out", str(tmp_path / "dask"), "--scheduler", f"tcp://127.0.0.1:{port}"
-        )
-        assert proc.returncode == 0, proc.stderr
-    finally:
-        for p in (worker, scheduler):
-            p.terminate()
-            p.wait(timeout=30)
+    proc = harness("batch", str(sweep), "--out", str(tmp_path / "dask"), "--scheduler", dask_cluster)
+    assert proc.returncode == 0, proc.stderr
     assert rows(tmp_path / "dask" / "summary.csv") == rows(out / "summary.csv")
 
 

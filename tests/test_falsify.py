@@ -35,14 +35,6 @@ def spec_file(tmp_path, name="q", budget=6, method="random", objective="reached_
     return path
 
 
-def free_port():
-    import socket
-
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def harness(*args, **kw):
     return subprocess.run(
         [sys.executable, "-m", "harness", *args],
@@ -143,63 +135,13 @@ def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
     assert evaluations(out) == evaluations(fresh)  # the same search, interrupted or not
 
 
-def test_dask_gives_the_same_evaluations_as_local_processes(tmp_path):
-    pytest.importorskip("distributed")
+def test_dask_gives_the_same_evaluations_as_local_processes(tmp_path, dask_cluster):
     spec = spec_file(tmp_path, budget=6, method="cmaes")
     assert harness("falsify", str(spec), "--out", str(tmp_path / "local"), "--minimise").returncode == 1
-    port = free_port()
-    env = {**os.environ, "DASK_DISTRIBUTED__WORKER__DAEMON": "False"}
-    args = ["--no-dashboard"]
-    scheduler = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "distributed.cli.dask_scheduler",
-            "--host",
-            "127.0.0.1",
-            "--port",
-            str(port),
-            *args,
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=env,
+    proc = harness(
+        "falsify", str(spec), "--out", str(tmp_path / "dask"), "--minimise", "--scheduler", dask_cluster
     )
-    worker = subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "distributed.cli.dask_worker",
-            f"tcp://127.0.0.1:{port}",
-            "--nworkers",
-            "2",
-            "--nthreads",
-            "1",
-            *args,
-        ],
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-        env=env,
-    )
-    try:
-        from distributed import Client
-
-        with Client(f"tcp://127.0.0.1:{port}", timeout=60) as client:
-            client.wait_for_workers(2, timeout=60)
-        proc = harness(
-            "falsify",
-            str(spec),
-            "--out",
-            str(tmp_path / "dask"),
-            "--minimise",
-            "--scheduler",
-            f"tcp://127.0.0.1:{port}",
-        )
-        assert proc.returncode == 1, proc.stderr
-    finally:
-        for p in (worker, scheduler):
-            p.terminate()
-            p.wait(timeout=30)
+    assert proc.returncode == 1, proc.stderr
     assert evaluations(tmp_path / "dask") == evaluations(tmp_path / "local")
 
 

@@ -198,14 +198,12 @@ def heatmaps(rows, keys) -> Figure:
 
 
 def polar_keys(grid: dict) -> tuple[str, str] | None:
-    """(direction, speed) when the grid sweeps a direction in degrees against a speed
-    (wind.direction_deg and wind.speed_mps), every other grid key held at one value."""
-    directions = [k for k in grid if k.endswith("direction_deg")]
-    speeds = [k for k in grid if k.endswith("speed_mps")]
-    pair = next(((d, d[: -len("direction_deg")] + "speed_mps") for d in directions), None)
-    if pair is None or pair[1] not in grid:
-        pair = (directions[0], speeds[0]) if len(directions) == len(speeds) == 1 else None
-    if pair is None or any(len(v) > 1 for k, v in grid.items() if k not in pair):
+    """(direction, speed) when the grid sweeps a direction in degrees against the speed of the
+    same thing (wind.direction_deg and wind.speed_mps), every other grid key held at one value."""
+    pair = next(
+        ((k, k[: -len("direction_deg")] + "speed_mps") for k in grid if k.endswith("direction_deg")), None
+    )
+    if pair is None or pair[1] not in grid or any(len(v) > 1 for k, v in grid.items() if k not in pair):
         return None
     return pair
 
@@ -260,16 +258,19 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
         )
         for ax, (grid, norm, label, extend) in zip(axes, panels):
             fine = np.repeat(grid, steps, axis=1)
-            mesh = ax.pcolormesh(theta, radius, np.ma.masked_invalid(fine), cmap="RdYlGn", norm=norm)
+            mesh = ax.pcolormesh(
+                theta, radius, np.ma.masked_invalid(fine), cmap="RdYlGn", norm=norm, edgecolors="face", lw=0.3
+            )  # edges in the face colour: no seams between a cell's quads in the PDF
             mesh.set_array(np.ma.masked_where(np.isnan(fine), fine))  # the values, -inf kept (an error)
             ax.set_theta_zero_location("N")
             ax.set_theta_direction(-1)
             ax.set_ylim(0.0, radius[-1])
             ax.set_rlabel_position(edges[1] if len(d_vals) > 1 else 22.5)
-            ax.set_xticks(np.radians(d_vals) if len(d_vals) <= 12 else ax.get_xticks())
-            ax.tick_params(labelsize=7)
-            ax.set_title(f"{label}, {controller.upper()} on {plant}", fontsize=9, pad=14)
+            if len(d_vals) <= 12:
+                ax.set_xticks(np.radians(d_vals))
+            ax.tick_params(axis="x", labelsize=7)
             ax.tick_params(axis="y", labelsize=6, labelcolor="0.35")
+            ax.set_title(f"{label}, {controller.upper()} on {plant}", fontsize=9, pad=14)
             for i in range(len(s_vals)):
                 r_mid = (radius[i] + radius[i + 1]) / 2
                 for j, d in enumerate(d_vals):  # the value in each cell wide enough to hold it
@@ -288,9 +289,9 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
             Figure(
                 f"{controller.upper()} on {plant}: left, the smallest overall margin of each cell's runs "
                 f"(red: a requirement fails, green: all hold; colours clipped to [-{fmt(POLAR_CLIP)}, "
-                f"{fmt(POLAR_CLIP)}], the numbers are not); right, the share of runs meeting every requirement. "
-                f"Angle: {direction}, the direction the wind blows from (0 deg = north, at the top, clockwise); "
-                f"radius: {speed}.",
+                f"{fmt(POLAR_CLIP)}], the numbers are not); right, the share of runs meeting every "
+                f"requirement. Angle: {direction}, the direction the wind blows from (0 deg = north, at the "
+                f"top, clockwise); radius: {speed}.",
                 fig,
             )
         )
@@ -414,8 +415,8 @@ def campaign_document(folder: Path) -> Document:
             Section(
                 f"Robustness map: {polar[1]} against {polar[0]}",
                 [
-                    "Where the law holds over the swept wind, one cell per grid point: a cell's colour is its "
-                    "worst run, so a single failure there shows red.",
+                    "Where the law holds over the swept wind, one cell per grid point: a cell's colour is "
+                    "its worst run, so a single failure there shows red.",
                     *polar_maps(rows, polar),
                 ],
             )

@@ -25,6 +25,17 @@ from .run import read_json, read_summary_json, trace_of
 
 SMALLEST_ROWS = 10
 MARKERS = "os^Dv<>"
+REPORT_KEYS = (
+    "name",
+    "spec",
+    "method",
+    "objective",
+    "budget",
+    "falsified",
+    "evaluations",
+    "best",
+    "searches",
+)
 
 
 def is_falsify(folder: Path) -> bool:
@@ -41,9 +52,8 @@ def read_evaluations(path: Path) -> list[dict]:
         raise ReportInputError(f"{path}: expected a CSV table ({exc})") from None
     if not rows:
         return []
-    missing = [
-        k for k in ("search", "method", "evaluation", "run_id", "passed", "objective") if k not in header
-    ]
+    needed = ("search", "method", "evaluation", "run_id", "passed", "objective")
+    missing = [k for k in needed if k not in header]
     if missing:
         raise ReportInputError(f"{path}: expected the column(s) {', '.join(missing)}")
     for i, r in enumerate(rows, 1):
@@ -65,13 +75,25 @@ def _number(value) -> float:
     return float("nan") if value is None else value
 
 
+def _show(value):
+    """A searched value for a table: a choice of true/false as written in the spec, not pass/FAIL."""
+    return toml_value(value) if isinstance(value, bool) else value
+
+
 def _values_text(values: dict) -> str:
-    return ", ".join(f"{k} = {fmt(v)}" for k, v in values.items())
+    return ", ".join(f"{k} = {fmt(_show(v))}" for k, v in values.items())
+
+
+def _norm(rows, scale: float) -> TwoSlopeNorm:
+    """Diverging at 0: green up to +scale, red down to the smallest finite value found (at most
+    -scale), so that every failing run shows red."""
+    low = min((r["objective"] for r in rows if math.isfinite(r["objective"])), default=0.0)
+    return TwoSlopeNorm(0.0, -scale if low >= 0.0 else max(low, -scale), scale)
 
 
 def _coordinates(rows, key) -> tuple[np.ndarray, list[str] | None]:
     """A searched key's values as numbers, or positions with their labels (a choice)."""
-    values = [_value(r[key]) for r in rows]
+    values = [_value(r.get(key, "")) for r in rows]
     if all(isinstance(v, float) for v in values):
         return np.array(values), None
     labels = sorted({str(v) for v in values})
@@ -93,7 +115,10 @@ def objective_figure(rows, objective: str, scale: float) -> Figure:
     for i, m in enumerate(methods):
         ax.plot([], [], "o-", ms=3, color=f"C{i}", label=m)
     ax.axhline(0.0, color="k", lw=1)
-    ax.set_yscale("symlog", linthresh=scale)
+    finite = [abs(r["objective"]) for r in rows if math.isfinite(r["objective"])]
+    symlog = max(finite, default=0.0) > 10 * scale
+    if symlog:
+        ax.set_yscale("symlog", linthresh=scale)
     ax.set_xlabel("evaluation (runs so far in its search)")
     ax.set_ylabel(objective)
     ax.grid(alpha=0.3)
@@ -102,7 +127,8 @@ def objective_figure(rows, objective: str, scale: float) -> Figure:
     errors = sum(not math.isfinite(r["objective"]) for r in rows)
     return Figure(
         f"{objective} of each run (points) and its running minimum (line), per search, coloured by method; "
-        f"below the black line a requirement fails (symmetric log scale, linear within +-{fmt(scale)})"
+        "below the black line a requirement fails"
+        + (f" (symmetric log scale, linear within +-{fmt(scale)})" if symlog else "")
         + (f"; {errors} run(s) without a margin (an error) are not drawn" if errors else ""),
         fig,
     )
@@ -114,8 +140,8 @@ def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id
     pairs = list(itertools.combinations(keys, 2)) or [(keys[0], None)]
     ncols = min(3, len(pairs))
     nrows = math.ceil(len(pairs) / ncols)
-    fig = plt.figure(figsize=(4.4 * ncols + 1.0, 4.0 * nrows))
-    norm = TwoSlopeNorm(0.0, -scale, scale)
+    fig = plt.figure(figsize=(4.4 * ncols + 1.0, 4.0 * nrows + 0.4), layout="constrained")
+    norm = _norm(rows, scale)
     colour = np.clip([r["objective"] for r in rows], -2 * scale, 2 * scale)  # -inf (an error) shows red
     methods = list(dict.fromkeys(r["method"] for r in rows))
     axes = []
@@ -150,52 +176,54 @@ def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id
                 marker=MARKERS[i % 7],
                 edgecolors="0.3",
                 linewidths=0.3,
-                label=m,
             )
+            ax.scatter([], [], marker=MARKERS[i % 7], color="0.6", edgecolors="0.3", label=m)
         best = np.array([r["run_id"] == best_id for r in rows])
         if best.any():
             ax.scatter(
                 x[best], y[best], marker="*", s=220, facecolors="none", edgecolors="k", label="best run"
             )
         ax.tick_params(labelsize=7)
-    axes[0].legend(fontsize=7, loc="best")
-    fig.colorbar(ScalarMappable(norm, "RdYlGn"), ax=axes, shrink=0.8, extend="both", label=objective)
+    handles, labels = axes[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="outside lower center", ncols=len(labels), fontsize=7)
+    fig.colorbar(ScalarMappable(norm, "RdYlGn"), ax=axes, fraction=0.03, extend="both", label=objective)
     return Figure(
-        f"the points each search ran, coloured by {objective} (red: a requirement fails; colours clipped to "
-        f"+-{fmt(scale)}), marker by method; the star is the "
-        + (
-            "falsifying run"
-            if any(r["objective"] < 0 for r in rows if r["run_id"] == best_id)
-            else "best run"
-        ),
+        f"the points each search ran, coloured by {objective} (red: a requirement fails; colours clipped "
+        f"to [{fmt(norm.vmin)}, {fmt(norm.vmax)}]: the smallest found or -{fmt(scale)}, to {fmt(scale)}), "
+        "marker by method; the star is the run the search found",
         fig,
     )
 
 
 def _scenario(folder: Path, report: dict, summary: dict):
-    """The run's scenario: falsifying.toml for the falsifying run, else the spec's with its values."""
-    toml = folder / "falsifying.toml"
-    if report["falsified"] and summary.get("run_id") == report["best"]["run_id"] and toml.is_file():
-        return load_scenario(str(toml))
+    """The run's scenario: the spec's with the run's values (as campaign.py rebuilds its worst
+    runs), else falsifying.toml for the falsifying run."""
     spec = report.get("scenario_spec") or report["spec"]["scenario"]
-    return load_scenario(
-        spec, tuple(f"{k}={toml_value(v)}" for k, v in (summary.get("values") or {}).items())
-    )
+    try:
+        return load_scenario(
+            spec, tuple(f"{k}={toml_value(v)}" for k, v in (summary.get("values") or {}).items())
+        )
+    except ScenarioError:
+        toml = folder / "falsifying.toml"
+        if summary.get("run_id") != report["best"]["run_id"] or not toml.is_file():
+            raise
+        return load_scenario(str(toml))
 
 
 def run_section(folder: Path, report: dict, rows: list[dict]) -> Section:
     best = report["best"]
     falsified = report["falsified"]
     s = Section(f"{'Falsifying' if falsified else 'Best'} run: {best['run_id']}")
-    s.blocks.append(f"{best['outcome']}. {best.get('explanation') or ''}".strip())
+    s.blocks.append(f"Outcome: {best['outcome']}. {best.get('explanation') or ''}".strip())
     row = next((r for r in rows if r["run_id"] == best["run_id"]), None)
     if row is not None and row.get("command"):
         s.blocks.append(f"Repeat it alone: {row['command']}")
     if falsified and (folder / "falsifying.toml").is_file():
         spec = report["spec"]
         s.blocks.append(
-            f"Or from the scenario file with every searched key written out: harness run "
-            f"{folder / 'falsifying.toml'} --plant {spec.get('plant', '')} --controller {spec.get('controller', '')}"
+            "Or from the scenario file with every searched key written out: harness run "
+            f"{folder / 'falsifying.toml'} --plant {spec.get('plant', '')} "
+            f"--controller {spec.get('controller', '')}"
         )
     run_dir = folder / "runs" / best["run_id"]
     if not (run_dir / "summary.json").is_file():
@@ -207,7 +235,7 @@ def run_section(folder: Path, report: dict, rows: list[dict]) -> Section:
         Table(
             ["quantity", "value"],
             [[f"margin {k}", _number(margins.get(k))] for k in MARGIN_NAMES]
-            + [[k, v] for k, v in (summary.get("values") or {}).items()]
+            + [[k, _show(v)] for k, v in (summary.get("values") or {}).items()]
             + [["seed", summary["seed"]]],
         )
     )
@@ -227,18 +255,7 @@ def run_section(folder: Path, report: dict, rows: list[dict]) -> Section:
 
 def falsify_document(folder: Path) -> Document:
     folder = Path(folder)
-    keys_needed = (
-        "name",
-        "spec",
-        "method",
-        "objective",
-        "budget",
-        "falsified",
-        "evaluations",
-        "best",
-        "searches",
-    )
-    report = read_json(folder / "falsify.json", keys_needed)
+    report = read_json(folder / "falsify.json", REPORT_KEYS)
     rows = read_evaluations(folder / "evaluations.csv")
     spec, objective, best, method = report["spec"], report["objective"], report["best"], report["method"]
     scale = BY_MARGIN[objective].scale if objective in BY_MARGIN else 1.0
@@ -246,8 +263,8 @@ def falsify_document(folder: Path) -> Document:
     keys = list(space) or list((best or {}).get("values") or {})
 
     first, n, budget = report.get("first_falsified_at"), report["evaluations"], report["budget"]
-    k = sum(x["method"] == method for x in report["searches"])
-    over = f" over its {k} searches" if k > 1 else ""
+    n_searches = sum(x["method"] == method for x in report["searches"])
+    over = f" over its {n_searches} searches (seeds)" if n_searches > 1 else ""
     if best is None:
         verdict = [f"No run was evaluated (budget {budget})."]
     else:
@@ -258,8 +275,9 @@ def falsify_document(folder: Path) -> Document:
         )
         if not report["falsified"]:
             verdict = [
-                f"Not falsified within the budget of {budget} runs: the {method} search{over} found no run "
-                f"with {objective} < 0 (where a requirement fails). {smallest}"
+                f"Not falsified within the budget of {budget} runs: "
+                + (f"none of {n_searches} {method} searches" if n_searches > 1 else f"the {method} search")
+                + f" found a run with {objective} < 0 (where a requirement fails). {smallest}"
             ]
         elif first is not None:
             verdict = [
@@ -269,7 +287,7 @@ def falsify_document(folder: Path) -> Document:
         else:
             verdict = [
                 f"Falsified, but not by the first {method} search ({n} runs, budget {budget}): one of its "
-                f"{k} searches found a run where a requirement fails. {smallest}"
+                f"{n_searches} searches found a run where a requirement fails. {smallest}"
             ]
         if not report["falsified"] and n < budget:
             verdict.append(
@@ -285,26 +303,25 @@ def falsify_document(folder: Path) -> Document:
     ]
     if best is not None:
         summary_rows += [["best robustness", _number(best["robustness"])], ["best run", best["run_id"]]]
-        summary_rows += [["outcome", best["outcome"]], *([f"best {k}", v] for k, v in best["values"].items())]
+        summary_rows += [
+            ["outcome", best["outcome"]],
+            *([f"best {k}", _show(v)] for k, v in best["values"].items()),
+        ]
     sections = [Section("Verdict", [*verdict, Table(["quantity", "value"], summary_rows)])]
 
-    space_rows = [
-        [
-            k,
-            f"{fmt(d['low'])} to {fmt(d['high'])}"
-            if "low" in d
-            else ", ".join(fmt(v) for v in d.get("values", [])),
-        ]
-        for k, d in space.items()
-    ]
+    ranges = {k: f"{fmt(d['low'])} to {fmt(d['high'])}" for k, d in space.items() if "low" in d}
+    ranges |= {
+        k: ", ".join(fmt(_show(v)) for v in d.get("values", [])) for k, d in space.items() if "low" not in d
+    }
     sections.append(
         Section(
             "What was searched",
             [
-                f"Scenario '{spec.get('scenario', '')}' on {spec.get('plant', '')} with {spec.get('controller', '')}; "
-                f"everything not searched is held at the scenario's value. The {method} search minimises "
-                f"{objective} (< 0: a requirement fails) over {len(space)} key(s), at most {budget} runs a search.",
-                Table(["key", "range or values"], space_rows),
+                f"Scenario '{spec.get('scenario', '')}' on {spec.get('plant', '')} with "
+                f"{spec.get('controller', '')}; everything not searched is held at the scenario's value. The "
+                f"{method} search minimises {objective} (< 0: a requirement fails) over {len(space)} "
+                f"key(s), at most {budget} runs a search.",
+                Table(["key", "range or values"], [[k, ranges[k]] for k in space]),
             ],
         )
     )
@@ -321,18 +338,8 @@ def falsify_document(folder: Path) -> Document:
         ]
         for x in report["searches"]
     ]
-    table = Table(
-        [
-            "search",
-            "method",
-            "seed",
-            "falsified",
-            "evaluations",
-            "first falsified at",
-            f"smallest {objective}",
-        ],
-        searches,
-    )
+    header = ["search", "method", "seed", "falsified", "evaluations", "first falsified at"]
+    table = Table([*header, f"smallest {objective}"], searches)
     if rows:
         sections.append(
             Section(f"{objective} against evaluation", [objective_figure(rows, objective, scale), table])
@@ -342,11 +349,15 @@ def falsify_document(folder: Path) -> Document:
             Section(
                 "Explored points",
                 [
-                    explored_figure(rows, keys, objective, scale, best and best["run_id"]),
+                    *(
+                        [explored_figure(rows, keys, objective, scale, best and best["run_id"])]
+                        if keys
+                        else []
+                    ),
                     Table(
                         ["run", "method", "evaluation", *keys, "outcome", objective],
                         [
-                            [r["run_id"], r["method"], r["evaluation"], *(_value(r[k]) for k in keys)]
+                            [r["run_id"], r["method"], r["evaluation"], *(_value(r.get(k, "")) for k in keys)]
                             + [r.get("outcome", ""), r["objective"]]
                             for r in smallest
                         ],
@@ -376,8 +387,8 @@ def falsify_document(folder: Path) -> Document:
             Section(
                 "Repeated searches",
                 [
-                    f"{len(report['searches'])} independent searches (seeds), each at a budget of {budget} runs: how "
-                    "often each method finds a run where a requirement fails, and how many runs it takes to the "
+                    f"Independent searches (seeds) of each method, at a budget of {budget} runs each: how "
+                    "often a method finds a run where a requirement fails, and how many runs it takes to the "
                     "first ('-' where no search falsified).",
                     Table(
                         ["method", "searches", "falsified", "falsification rate", "median runs to falsify"]
@@ -390,6 +401,7 @@ def falsify_document(folder: Path) -> Document:
     title = f"Falsification report: '{report['name']}'"
     subtitle = (
         f"{spec.get('controller', '')} on {spec.get('plant', '')}, scenario '{spec.get('scenario', '')}'; "
-        f"{method} minimising {objective}; {'FALSIFIED' if report['falsified'] else 'not falsified'}; from {folder}"
+        f"{method} minimising {objective}; {'FALSIFIED' if report['falsified'] else 'not falsified'}; "
+        f"from {folder}"
     )
     return Document(title, subtitle, sections)

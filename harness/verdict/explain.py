@@ -21,7 +21,7 @@ def _wind(scenario) -> str:
     w = scenario.wind
     if w.speed_mps <= 0.0:
         return "in still air"
-    text = f"in a {w.speed_mps:g} m/s wind from {w.direction_deg % 360:g} deg"
+    text = f"in a {w.speed_mps:.3g} m/s wind from {w.direction_deg % 360:.0f} deg"
     return text + (f" with {w.turbulence} turbulence" if w.turbulence != "none" else "")
 
 
