@@ -37,8 +37,8 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from .batch import RUNS, _failure_reason, _record_failure, execute_run, finished_runs
 from .outputs import write_atomic
-from .scenario import ScenarioError, load_scenario, resolve_path
-from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, toml_value
+from .scenario import ScenarioError, load_scenario
+from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, scenario_of, toml_value
 from .sweep import RunSpec as Run
 from .verdict.requirements import MARGIN_NAMES
 
@@ -145,13 +145,7 @@ def builtin_specs() -> list[str]:
 def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]:
     """(spec, its source label, the scenario spec its runs load); ScenarioError on bad input."""
     parsed, source, base = read_toml_model(spec, "specs", "spec", Spec, overrides)
-    scenario_spec = parsed.scenario
-    if base is not None and (base / scenario_spec).is_file():
-        scenario_spec = str(base / scenario_spec)
-    try:
-        resolve_path(scenario_spec)
-    except ScenarioError as exc:
-        raise ScenarioError(source, "scenario", exc.message) from None
+    scenario_spec = scenario_of(parsed.scenario, base, source)
     sweep = parsed.as_sweep()
     try:
         _check_keys(sweep, scenario_spec, source)

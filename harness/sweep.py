@@ -268,15 +268,20 @@ def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]
     if max_runs is not None and sweep.run_count > max_runs:
         message = f"{sweep.run_count:,} runs, more than the limit of {max_runs:,}; pass --yes to run them"
         raise ScenarioError(source, None, message)
-    scenario_spec = sweep.scenario
-    if base is not None and (base / scenario_spec).is_file():
-        scenario_spec = str(base / scenario_spec)
-    try:
-        resolve_path(scenario_spec)
-    except ScenarioError as exc:
-        raise ScenarioError(source, "scenario", exc.message) from None
+    scenario_spec = scenario_of(sweep.scenario, base, source)
     _check_keys(sweep, scenario_spec, source)
     return sweep, source, scenario_spec
+
+
+def scenario_of(scenario: str, base: Path | None, source: str) -> str:
+    """The scenario spec a file names: a built-in name, or a path relative to the file's folder."""
+    if base is not None and (base / scenario).is_file():
+        scenario = str(base / scenario)
+    try:
+        resolve_path(scenario)
+    except ScenarioError as exc:
+        raise ScenarioError(source, "scenario", exc.message) from None
+    return scenario
 
 
 def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
