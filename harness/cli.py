@@ -461,12 +461,13 @@ def cmd_validate(args) -> int:
         by_key[("paper-rendered", "jsbsim")]["nmpc"].summary,
     )
     quality = ren.perception or {}
+    px = lambda key: "-" if quality.get(key) is None else f"{quality[key]:.3f}"  # no detection: no error
     print(
         f"paper on JSBSim, rendered camera against geometric: min separation {min(ren.min_separation_m.values()):.1f} "
         f"vs {min(geo.min_separation_m.values()):.1f} m, max LOS {max(ren.visibility.max_abs_lat_deg, ren.visibility.max_abs_lon_deg):.1f} "
         f"vs {max(geo.visibility.max_abs_lat_deg, geo.visibility.max_abs_lon_deg):.1f} deg, effort {ren.control_effort:.2f} "
-        f"vs {geo.control_effort:.2f}; detection error median {quality.get('pixel_error_px_median', 0):.3f} px, "
-        f"p95 {quality.get('pixel_error_px_p95', 0):.3f} px, {quality.get('swaps')} identity swaps, "
+        f"vs {geo.control_effort:.2f}; detection error median {px('pixel_error_px_median')} px, "
+        f"p95 {px('pixel_error_px_p95')} px, {quality.get('swaps')} identity swaps, "
         f"{quality.get('merges')} merged frames"
     )
     for name in names:
@@ -580,12 +581,7 @@ def cmd_falsify(args) -> int:
     print(
         f"outputs in {out} (evaluations.csv, falsify.json{', falsifying.toml' if report['falsified'] else ''}, runs/)"
     )
-    return (
-        EXIT_FAILED
-        if report["falsified"]
-        or any(s["falsified"] for s in report["searches"] if s["method"] == spec.method)
-        else EXIT_OK
-    )
+    return EXIT_FAILED if report["falsified"] else EXIT_OK  # any search's counterexample
 
 
 def cmd_report(args) -> int:

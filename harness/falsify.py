@@ -35,7 +35,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from .batch import RUNS, _failure_reason, _record_failure, execute_run, finished_runs
+from .batch import RUNS, _blank, _failure_reason, _record_failure, execute_run, finished_runs
 from .outputs import write_atomic
 from .scenario import ScenarioError, load_scenario
 from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, scenario_of, toml_value
@@ -295,7 +295,6 @@ class SearchResult:
 def search(
     spec: Spec,
     scenario_spec: str,
-    out: Path,
     executor: Executor,
     method_name: str,
     index: int,
@@ -354,7 +353,7 @@ def _row(spec: Spec, run: Run, s: dict, method: str) -> dict:
         "outcome": s["outcome"],
         "passed": s["passed"],
         "objective": objective_of(s, spec.objective),
-        **{k: margins.get(k, "") if margins.get(k) is not None else "" for k in MARGIN_NAMES},
+        **{k: _blank(margins.get(k)) for k in MARGIN_NAMES},
         "explanation": s.get("explanation", ""),
         "seed": run.seed,
         "command": run.command,
@@ -418,7 +417,8 @@ def write_outputs(
     write_atomic(out / "evaluations.csv", buf.getvalue())
     mine = [r for r in results if r.method == spec.method]
     first = mine[0] if mine else results[0]
-    best = min((r for res in mine for r in res.rows), key=lambda r: r["objective"], default=None)
+    # a counterexample is one whichever search found it (random's, with --repeat, too)
+    best = min((r for res in results for r in res.rows), key=lambda r: r["objective"], default=None)
     falsified = best is not None and best["objective"] < 0.0
     report = {
         "name": spec.name,
@@ -531,9 +531,7 @@ def falsify(
     started = time.time()
     try:
         for method, k in plan:
-            results.append(
-                search(spec, scenario_spec, out, executor, method, k, done, minimise, workers, on_row)
-            )
+            results.append(search(spec, scenario_spec, executor, method, k, done, minimise, workers, on_row))
     except BaseException:
         executor.stop()
         raise

@@ -199,7 +199,6 @@ class RenderedPerception:
             b = max(beacons, key=lambda b: b.area_px)
             ray = np.array([b.u_centre_px, b.v_centre_px, self.optics.focal_px])
             self.destination_ray_ned = f.camera_axes_ned.T @ (ray / np.linalg.norm(ray))
-            self._beacon_time = f.capture_time_s
         self.last_capture = c
 
     def _destination(self, state: PlantState, world: World) -> ImageObject:

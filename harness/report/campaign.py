@@ -3,7 +3,6 @@ it stops, over what was swept."""
 
 from __future__ import annotations
 
-import csv
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -17,9 +16,8 @@ from ..figures import los, planes
 from ..scenario import load_scenario
 from ..sweep import toml_value
 from ..verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
-from . import ReportInputError
 from .document import Document, Figure, Section, Table, fmt
-from .run import read_json, read_summary_json, trace_of
+from .run import read_csv_table, read_json, read_summary_json, trace_of
 
 WORST_RUNS = 5
 FAILED_ROWS = 100
@@ -38,19 +36,7 @@ def _value(text: str):
 
 def read_summary(folder: Path) -> list[dict]:
     """summary.csv's rows, or ReportInputError naming the file."""
-    path = folder / "summary.csv"
-    try:
-        with open(path, newline="") as fh:
-            reader = csv.DictReader(fh)
-            rows, header = list(reader), reader.fieldnames or []
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ReportInputError(f"{path}: expected a CSV table ({exc})") from None
-    missing = [k for k in ("run_id", "plant", "controller", "passed") if k not in header]
-    if missing:
-        raise ReportInputError(f"{path}: expected the column(s) {', '.join(missing)}")
-    ragged = next((i for i, r in enumerate(rows, 1) if None in r or None in r.values()), None)
-    if ragged is not None:
-        raise ReportInputError(f"{path}: row {ragged}: expected one field per column of the header")
+    rows = read_csv_table(folder / "summary.csv", ("run_id", "plant", "controller", "passed"))
     for r in rows:
         r["passed"] = r["passed"] == "True"
         for k in REQUIREMENT_NAMES:

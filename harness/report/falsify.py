@@ -4,7 +4,6 @@ repeated searches how often each method falsifies."""
 
 from __future__ import annotations
 
-import csv
 import itertools
 import math
 from pathlib import Path
@@ -21,7 +20,7 @@ from ..verdict.requirements import BY_MARGIN, MARGIN_NAMES
 from . import ReportInputError
 from .campaign import _value, polar_keys
 from .document import Document, Figure, Section, Table, fmt
-from .run import read_json, read_summary_json, trace_of
+from .run import read_csv_table, read_json, read_summary_json, trace_of
 
 SMALLEST_ROWS = 10
 MARKERS = "os^Dv<>"
@@ -44,21 +43,9 @@ def is_falsify(folder: Path) -> bool:
 
 def read_evaluations(path: Path) -> list[dict]:
     """evaluations.csv's rows (numbers as numbers), or ReportInputError naming the file."""
-    try:
-        with open(path, newline="") as fh:
-            reader = csv.DictReader(fh)
-            rows, header = list(reader), reader.fieldnames or []
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ReportInputError(f"{path}: expected a CSV table ({exc})") from None
-    if not rows:
-        return []
     needed = ("search", "method", "evaluation", "run_id", "passed", "objective")
-    missing = [k for k in needed if k not in header]
-    if missing:
-        raise ReportInputError(f"{path}: expected the column(s) {', '.join(missing)}")
+    rows = read_csv_table(path, needed, empty_ok=True)
     for i, r in enumerate(rows, 1):
-        if None in r or None in r.values():
-            raise ReportInputError(f"{path}: row {i}: expected one field per column of the header")
         try:
             r["search"], r["evaluation"] = int(r["search"]), int(r["evaluation"])
             r["objective"] = float(r["objective"])

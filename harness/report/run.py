@@ -40,6 +40,26 @@ def read_json(path: Path, keys: tuple[str, ...] = ()) -> dict:
     return data
 
 
+def read_csv_table(path: Path, columns: tuple[str, ...], empty_ok: bool = False) -> list[dict]:
+    """A CSV file's rows with at least ``columns``, one field per column, or ReportInputError
+    naming the file. ``empty_ok``: a file without rows is an empty table, whatever its header."""
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            rows, header = list(reader), reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ReportInputError(f"{path}: expected a CSV table ({exc})") from None
+    if empty_ok and not rows:
+        return []
+    missing = [k for k in columns if k not in header]
+    if missing:
+        raise ReportInputError(f"{path}: expected the column(s) {', '.join(missing)}")
+    ragged = next((i for i, r in enumerate(rows, 1) if None in r or None in r.values()), None)
+    if ragged is not None:
+        raise ReportInputError(f"{path}: row {ragged}: expected one field per column of the header")
+    return rows
+
+
 def read_summary_json(path: Path) -> dict:
     """A run's summary.json, validated (harness.verdict.summary), as the JSON reads."""
     try:

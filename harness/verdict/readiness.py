@@ -57,6 +57,7 @@ def readiness(law: str, scenario_runs: dict[str, dict], campaign: dict | None, c
             tested += (
                 f" and {len(mine)} runs of campaign '{campaign['name']}' "
                 f"({_conditions(campaign.get('sweep', {}))})"
+                + ("; the campaign flew no run of this law" if not mine else "")
             )
         lines.append(
             f"VERDICT: {who} READY within the conditions tested: every requirement held in {tested}."
