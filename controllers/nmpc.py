@@ -41,6 +41,16 @@ class NmpcConfig(BaseModel):
     gate_width_deg: float = Field(2.0, gt=0.0, description="smooth gate's ramp in LOS")
     gate_width_m: float = Field(10.0, gt=0.0, description="smooth gate's ramp in depth")
     depth_floor_m: float = Field(1.0, gt=0.0, description="closer objects have passed the camera")
+    threat: Literal["paper", "collision-course"] = Field(
+        "paper", description="eq. (25)-(26) alone, or also the predicted closest approach of every tracked obstacle"
+    )
+    los_reference: Literal["image", "flight-path"] = Field(
+        "image", description="tracking reference: the image centre (paper), or the flight-path marker"
+    )
+    collision_course_weight: float = Field(1.0, ge=0.0, description="mu_cc, collision-course threat")
+    collision_course_miss_m: float = Field(25.0, gt=0.0, description="R: the miss distance that counts e^-1")
+    collision_course_lookahead_s: float = Field(30.0, gt=0.0, description="T: how far ahead closest approaches count")
+    collision_course_ramp_s: float = Field(2.0, gt=0.0, description="tau: the look-ahead window's soft edges")
     gravity_mps2: float = GRAVITY_MPS2
     speed_offset_mps: float = Field(0.0, ge=-4.0, le=10.0, description="model mismatch: V assumed + this")
     speed: Literal["measured", "design"] = Field(
@@ -81,6 +91,11 @@ class NmpcConfig(BaseModel):
             gate=int(self.gate == "smooth"),
             gate_width_rad=math.radians(self.gate_width_deg),
             gate_width_m=self.gate_width_m,
+            threat=int(self.threat == "collision-course"),
+            mu_cc=self.collision_course_weight,
+            cc_miss_m=self.collision_course_miss_m,
+            cc_lookahead_s=self.collision_course_lookahead_s,
+            cc_ramp_s=self.collision_course_ramp_s,
         )
 
 
@@ -148,11 +163,19 @@ class Nmpc:
         return (*out, None)
 
     def params_for(self, vehicle: VehicleState) -> OcpParams:
-        """The OCP's numbers for this solve: eq. (1)'s V from the navigation when so configured."""
-        base = vehicle.speed_mps if self.config.speed == "measured" else self.params.airspeed
-        if self.config.speed == "design" and self.config.speed_offset_mps == 0.0:
-            return self.params
-        return self.params._replace(airspeed=base + self.config.speed_offset_mps)
+        """The OCP's numbers for this solve: eq. (1)'s V from the navigation when so configured;
+        with a variant on, the velocity's direction in the image (the flight-path marker)."""
+        cfg, p = self.config, self.params
+        if cfg.speed == "measured" or cfg.speed_offset_mps != 0.0:
+            base = vehicle.speed_mps if cfg.speed == "measured" else p.airspeed
+            p = p._replace(airspeed=base + cfg.speed_offset_mps)
+        if cfg.threat == "paper" and cfg.los_reference == "image":
+            return p
+        ex, ey, ez = vehicle.velocity_direction_camera
+        p = p._replace(own_dir_x=ex, own_dir_y=ey, own_dir_z=ez)
+        if cfg.los_reference == "flight-path":  # the marker's LOS, eq. (20)'s angles of e
+            p = p._replace(los_ref_lat=math.atan2(ex, ez), los_ref_lon=math.atan2(ey, ez))
+        return p
 
     def solve(self, vehicle: VehicleState, scene: Scene, memory=None) -> ControlResult:
         t_start = time.perf_counter()

@@ -21,6 +21,15 @@ Choices where the paper is silent (documented in the README):
 - Gate (erratum 8): ``gate = 0`` is eq. (26) as written; ``gate = 1`` multiplies
   the threat by logistic ramps of width ``gate_width_rad`` / ``gate_width_m``
   centred on l_th and z_th, so the gradient feels the gate's edge.
+
+Variants beyond the paper (off by default; README, "Beyond the paper's law"):
+- ``threat = 1`` ("collision-course") adds mu_cc sum_j J^cc_j, a threat from each
+  obstacle's predicted closest approach on straight lines (``_collision_course_threat``).
+- ``los_ref_lat`` / ``los_ref_lon`` (rad) move the tracking and terminal terms' reference
+  from the image centre to the flight-path marker ("flight-path"); visibility stays on the
+  image itself.
+- ``own_dir_*``: the unit velocity over ground in camera axes (the marker's direction),
+  used by the collision-course prediction; (0, 0, 1) on the design model.
 """
 
 from __future__ import annotations
@@ -33,7 +42,7 @@ from numba import njit
 
 from .design_model import OBJECT_SIZE, VEHICLE_SIZE, state_dynamics_into, state_dynamics_vjp_into
 
-TERM_NAMES = ("tracking", "effort", "saturation", "visibility", "obstacle", "terminal")
+TERM_NAMES = ("tracking", "effort", "saturation", "visibility", "obstacle", "terminal", "collision_course")
 N_TERMS = len(TERM_NAMES)
 _RHO_SMOOTHING_PX = 1e-3
 
@@ -66,6 +75,16 @@ class OcpParams(NamedTuple):
     gate: int
     gate_width_rad: float
     gate_width_m: float
+    threat: int = 0
+    mu_cc: float = 0.0
+    cc_miss_m: float = 1.0
+    cc_lookahead_s: float = 1.0
+    cc_ramp_s: float = 1.0
+    los_ref_lat: float = 0.0
+    los_ref_lon: float = 0.0
+    own_dir_x: float = 0.0
+    own_dir_y: float = 0.0
+    own_dir_z: float = 1.0
 
 
 @njit(cache=True)
@@ -112,18 +131,81 @@ def _obstacle_threat(U, V, Z, p):
     return threat, dthreat_dl * dl_drho * U / rho, dthreat_dl * dl_drho * V / rho, dthreat_dz
 
 
+_CC_MISS_SMOOTHING_M = 1.0  # keeps the miss distance's root smooth at a dead-centre hit
+_CC_SPEED_FLOOR_M2PS2 = 1e-9  # |d|^2 below this: no relative motion, no approach
+
+
 @njit(cache=True)
-def stage_cost(s, u, p, terms, ds, du):
+def _collision_course_threat(gam, psi, U, V, Z, vn, ve, vd, p):
+    """J^cc for one obstacle and its partials in (gam, psi, U, V, Z).
+
+    In camera axes the obstacle is at P = (U Z/f, V Z/f, Z) and moves relative to the
+    UAV at d = C(gam, psi) v_obj - V e, e the UAV's velocity direction (``own_dir``).
+    Both held straight, the closest approach comes at t* = -P.d / |d|^2 with a miss
+    distance m^2 = |P|^2 - (P.d)^2 / |d|^2, and
+
+        J^cc = sigma(t* / tau) sigma((T - t*) / tau) exp(-(sqrt(m^2 + delta^2) - delta) / R)
+
+    with R = ``cc_miss_m``, T = ``cc_lookahead_s``, tau = ``cc_ramp_s``, delta = 1 m:
+    1 on a dead-centre course inside the look-ahead, e^-1 at a miss of R, fading as the
+    encounter lies in the past or beyond T. Smooth everywhere, and its slope in m is
+    about 1/R from a few metres out, so a near-collision course is pushed aside.
+    """
+    if p.depth_floor >= Z:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    f = p.focal
+    sg, cg, sp, cp = math.sin(gam), math.cos(gam), math.sin(psi), math.cos(psi)
+    # C v_obj and its partials (camera rows of design_model.camera_axes)
+    cv0 = -sp * vn + cp * ve
+    cv1 = sg * cp * vn + sg * sp * ve + cg * vd
+    cv2 = cg * cp * vn + cg * sp * ve - sg * vd
+    g0, g1, g2 = 0.0, cg * cp * vn + cg * sp * ve - sg * vd, -sg * cp * vn - sg * sp * ve - cg * vd
+    q0, q1, q2 = -cp * vn - sp * ve, -sg * sp * vn + sg * cp * ve, -cg * sp * vn + cg * cp * ve
+    d0 = cv0 - p.airspeed * p.own_dir_x
+    d1 = cv1 - p.airspeed * p.own_dir_y
+    d2 = cv2 - p.airspeed * p.own_dir_z
+    P0, P1, P2 = U * Z / f, V * Z / f, Z
+    a = P0 * d0 + P1 * d1 + P2 * d2
+    b = d0 * d0 + d1 * d1 + d2 * d2 + _CC_SPEED_FLOOR_M2PS2
+    t_star = -a / b
+    m2 = max(P0 * P0 + P1 * P1 + P2 * P2 - a * a / b, 0.0)
+    rho = math.sqrt(m2 + _CC_MISS_SMOOTHING_M**2)
+    phi = math.exp(-(rho - _CC_MISS_SMOOTHING_M) / p.cc_miss_m)
+    s1 = _logistic(t_star / p.cc_ramp_s)
+    s2 = _logistic((p.cc_lookahead_s - t_star) / p.cc_ramp_s)
+    w = s1 * s2
+    threat = w * phi
+    A = -threat / (2.0 * p.cc_miss_m * rho)  # dJ/d(m^2)
+    B = phi * (s1 * (1.0 - s1) * s2 - s1 * s2 * (1.0 - s2)) / p.cc_ramp_s  # dJ/dt*
+    r = a / b
+    # gradients in P and d of m^2 (2P - 2r d, -2r P + 2r^2 d) and of t* (-d/b, -P/b + 2r d/b)
+    gP0 = A * (2.0 * P0 - 2.0 * r * d0) - B * d0 / b
+    gP1 = A * (2.0 * P1 - 2.0 * r * d1) - B * d1 / b
+    gP2 = A * (2.0 * P2 - 2.0 * r * d2) - B * d2 / b
+    gd0 = A * (-2.0 * r * P0 + 2.0 * r * r * d0) + B * (-P0 + 2.0 * r * d0) / b
+    gd1 = A * (-2.0 * r * P1 + 2.0 * r * r * d1) + B * (-P1 + 2.0 * r * d1) / b
+    gd2 = A * (-2.0 * r * P2 + 2.0 * r * r * d2) + B * (-P2 + 2.0 * r * d2) / b
+    d_gam = gd0 * g0 + gd1 * g1 + gd2 * g2
+    d_psi = gd0 * q0 + gd1 * q1 + gd2 * q2
+    d_U = gP0 * Z / f
+    d_V = gP1 * Z / f
+    d_Z = gP0 * U / f + gP1 * V / f + gP2
+    return threat, d_gam, d_psi, d_U, d_V, d_Z
+
+
+@njit(cache=True)
+def stage_cost(s, u, vel, p, terms, ds, du):
     """L + G_k at one stage; adds the terms into ``terms`` and the partials into ds, du."""
     f = p.focal
     Ud, Vd = s[VEHICLE_SIZE], s[VEHICLE_SIZE + 1]
     l_lat, l_lon = math.atan(Ud / f), math.atan(Vd / f)
     dlat_dU = f / (f * f + Ud * Ud)
     dlon_dV = f / (f * f + Vd * Vd)
+    e_lat, e_lon = l_lat - p.los_ref_lat, l_lon - p.los_ref_lon  # tracking error from the reference
 
-    terms[0] += 0.5 * (p.q_lat * l_lat**2 + p.q_lon * l_lon**2)
-    ds[VEHICLE_SIZE] += p.q_lat * l_lat * dlat_dU
-    ds[VEHICLE_SIZE + 1] += p.q_lon * l_lon * dlon_dV
+    terms[0] += 0.5 * (p.q_lat * e_lat**2 + p.q_lon * e_lon**2)
+    ds[VEHICLE_SIZE] += p.q_lat * e_lat * dlat_dU
+    ds[VEHICLE_SIZE + 1] += p.q_lon * e_lon * dlon_dV
 
     cg = math.cos(s[0])
     du_gam = u[0] - p.g * cg
@@ -152,17 +234,28 @@ def stage_cost(s, u, p, terms, ds, du):
         ds[i] += p.mu_obs * dU
         ds[i + 1] += p.mu_obs * dV
         ds[i + 2] += p.mu_obs * dZ
+        if p.threat == 1:
+            c, dg, dp, dU, dV, dZ = _collision_course_threat(
+                s[0], s[1], s[i], s[i + 1], s[i + 2], vel[j, 0], vel[j, 1], vel[j, 2], p
+            )
+            terms[6] += p.mu_cc * c
+            ds[0] += p.mu_cc * dg
+            ds[1] += p.mu_cc * dp
+            ds[i] += p.mu_cc * dU
+            ds[i + 1] += p.mu_cc * dV
+            ds[i + 2] += p.mu_cc * dZ
 
 
 @njit(cache=True)
 def terminal_cost(s, p, terms, ds):
-    """Eq. (28) on the destination's LOS at the end of the horizon."""
+    """Eq. (28) on the destination's LOS at the end of the horizon (from the reference)."""
     f = p.focal
     Ud, Vd = s[VEHICLE_SIZE], s[VEHICLE_SIZE + 1]
-    l_lat, l_lon = math.atan(Ud / f), math.atan(Vd / f)
-    terms[5] += 0.5 * (p.p_lat * l_lat**2 + p.p_lon * l_lon**2)
-    ds[VEHICLE_SIZE] += p.p_lat * l_lat * f / (f * f + Ud * Ud)
-    ds[VEHICLE_SIZE + 1] += p.p_lon * l_lon * f / (f * f + Vd * Vd)
+    e_lat = math.atan(Ud / f) - p.los_ref_lat
+    e_lon = math.atan(Vd / f) - p.los_ref_lon
+    terms[5] += 0.5 * (p.p_lat * e_lat**2 + p.p_lon * e_lon**2)
+    ds[VEHICLE_SIZE] += p.p_lat * e_lat * f / (f * f + Ud * Ud)
+    ds[VEHICLE_SIZE + 1] += p.p_lon * e_lon * f / (f * f + Vd * Vd)
 
 
 @njit(cache=True)
@@ -186,7 +279,7 @@ def cost_terms(s0, U, vel, p):
     scratch_s = np.zeros(s0.shape[0])
     scratch_u = np.zeros(2)
     for k in range(U.shape[0]):
-        stage_cost(S[k], U[k], p, terms, scratch_s, scratch_u)
+        stage_cost(S[k], U[k], vel, p, terms, scratch_s, scratch_u)
     terminal_cost(S[-1], p, terms, scratch_s)
     return terms
 
@@ -217,7 +310,7 @@ def cost_and_gradient(s0, U, vel, p):
         du[:] = 0.0
         vs[:] = 0.0
         vu[:] = 0.0
-        stage_cost(S[k], U[k], p, terms, ds, du)
+        stage_cost(S[k], U[k], vel, p, terms, ds, du)
         state_dynamics_vjp_into(S[k], U[k], vel, lam, p.airspeed, p.g, p.focal, p.depth_floor, vs, vu)
         grad[k, 0] = du[0] + p.dt * vu[0]  # eq. (36)
         grad[k, 1] = du[1] + p.dt * vu[1]

@@ -17,6 +17,9 @@ class VehicleState:
     psi_rad: float  # its course
     position_ned_m: tuple[float, float, float]
     ground_speed_mps: float | None = None  # None: no wind, the airspeed
+    # unit velocity over ground in camera axes: the flight-path marker's direction (x right,
+    # y down, z forward); along the optical axis on the design model (eq. 1)
+    velocity_direction_camera: tuple[float, float, float] = (0.0, 0.0, 1.0)
 
     @property
     def speed_mps(self) -> float:

@@ -70,7 +70,8 @@ def test_box_penalty_zero_inside_quadratic_outside():
 
 def _stage_terms(s, u, p):
     terms = np.zeros(len(TERM_NAMES))
-    stage_cost(s, u, p, terms, np.zeros(s.size), np.zeros(2))
+    vel = np.zeros(((s.size - 2) // 3, 3))
+    stage_cost(s, u, vel, p, terms, np.zeros(s.size), np.zeros(2))
     return dict(zip(TERM_NAMES, terms))
 
 
