@@ -48,7 +48,7 @@ class NmpcConfig(BaseModel):
         "image", description="tracking reference: the image centre (paper), or the flight-path marker"
     )
     collision_course_weight: float = Field(1.0, ge=0.0, description="mu_cc, collision-course threat")
-    collision_course_miss_m: float = Field(25.0, gt=0.0, description="R: the miss distance that counts e^-1")
+    collision_course_miss_m: float = Field(15.0, gt=0.0, description="R: predicted misses closer than this count")
     collision_course_lookahead_s: float = Field(30.0, gt=0.0, description="T: how far ahead closest approaches count")
     collision_course_ramp_s: float = Field(2.0, gt=0.0, description="tau: the look-ahead window's soft edges")
     gravity_mps2: float = GRAVITY_MPS2
@@ -171,9 +171,9 @@ class Nmpc:
             p = p._replace(airspeed=base + cfg.speed_offset_mps)
         if cfg.threat == "paper" and cfg.los_reference == "image":
             return p
-        ex, ey, ez = vehicle.velocity_direction_camera
-        p = p._replace(own_dir_x=ex, own_dir_y=ey, own_dir_z=ez)
-        if cfg.los_reference == "flight-path":  # the marker's LOS, eq. (20)'s angles of e
+        p = p._replace(cam_rot=tuple(map(float, vehicle.camera_from_design)))
+        if cfg.los_reference == "flight-path":  # the marker's LOS, eq. (20)'s angles
+            ex, ey, ez = vehicle.flight_path_direction
             p = p._replace(los_ref_lat=math.atan2(ex, ez), los_ref_lon=math.atan2(ey, ez))
         return p
 

@@ -28,8 +28,10 @@ Variants beyond the paper (off by default; README, "Beyond the paper's law"):
 - ``los_ref_lat`` / ``los_ref_lon`` (rad) move the tracking and terminal terms' reference
   from the image centre to the flight-path marker ("flight-path"); visibility stays on the
   image itself.
-- ``own_dir_*``: the unit velocity over ground in camera axes (the marker's direction),
-  used by the collision-course prediction; (0, 0, 1) on the design model.
+- ``cam_rot``: the rotation from the design model's camera frame (optical axis along the
+  velocity over ground, no roll: eq. 7) to the real camera's, row-major; the identity on the
+  design model. The collision-course prediction needs the obstacle's motion in the frame
+  its image point is measured in.
 """
 
 from __future__ import annotations
@@ -82,9 +84,7 @@ class OcpParams(NamedTuple):
     cc_ramp_s: float = 1.0
     los_ref_lat: float = 0.0
     los_ref_lon: float = 0.0
-    own_dir_x: float = 0.0
-    own_dir_y: float = 0.0
-    own_dir_z: float = 1.0
+    cam_rot: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
 @njit(cache=True)
@@ -140,42 +140,58 @@ def _collision_course_threat(gam, psi, U, V, Z, vn, ve, vd, p):
     """J^cc for one obstacle and its partials in (gam, psi, U, V, Z).
 
     In camera axes the obstacle is at P = (U Z/f, V Z/f, Z) and moves relative to the
-    UAV at d = C(gam, psi) v_obj - V e, e the UAV's velocity direction (``own_dir``).
-    Both held straight, the closest approach comes at t* = -P.d / |d|^2 with a miss
-    distance m^2 = |P|^2 - (P.d)^2 / |d|^2, and
+    UAV at d = R (C(gam, psi) v_obj - V e_z), R the rotation ``cam_rot`` from the design
+    model's camera frame to the real one. Both held straight (eq. 1 with u_psi = 0 beyond
+    the horizon), the closest approach comes at t* = -P.d / |d|^2 with a miss distance
+    m^2 = |P|^2 - (P.d)^2 / |d|^2, and
 
-        J^cc = sigma(t* / tau) sigma((T - t*) / tau) exp(-(sqrt(m^2 + delta^2) - delta) / R)
+        J^cc = sigma(t* / tau) sigma((T - t*) / tau) max(0, 1 - m~ / R_miss)^2,
+        m~ = sqrt(m^2 + delta^2) - delta,
 
-    with R = ``cc_miss_m``, T = ``cc_lookahead_s``, tau = ``cc_ramp_s``, delta = 1 m:
-    1 on a dead-centre course inside the look-ahead, e^-1 at a miss of R, fading as the
-    encounter lies in the past or beyond T. Smooth everywhere, and its slope in m is
-    about 1/R from a few metres out, so a near-collision course is pushed aside.
+    R_miss = ``cc_miss_m``, T = ``cc_lookahead_s``, tau = ``cc_ramp_s``, delta = 1 m: 1 on
+    a dead-centre course inside the look-ahead, nothing for a predicted miss of R_miss or
+    more (where the paper's law already passes wide, the variant adds nothing), fading as
+    the encounter lies in the past or beyond T. It has no gate: inside eq. (26)'s gate it
+    acts beside eq. (25), whose force pushes an obstacle out of the gate, not off a
+    collision course. Continuously differentiable (the hinge is quadratic); its slope in
+    m~ is 2/R_miss on a dead-centre course, so a collision course is pushed aside from the
+    first look.
     """
     if p.depth_floor >= Z:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
     f = p.focal
     sg, cg, sp, cp = math.sin(gam), math.cos(gam), math.sin(psi), math.cos(psi)
-    # C v_obj and its partials (camera rows of design_model.camera_axes)
-    cv0 = -sp * vn + cp * ve
-    cv1 = sg * cp * vn + sg * sp * ve + cg * vd
-    cv2 = cg * cp * vn + cg * sp * ve - sg * vd
-    g0, g1, g2 = 0.0, cg * cp * vn + cg * sp * ve - sg * vd, -sg * cp * vn - sg * sp * ve - cg * vd
-    q0, q1, q2 = -cp * vn - sp * ve, -sg * sp * vn + sg * cp * ve, -cg * sp * vn + cg * cp * ve
-    d0 = cv0 - p.airspeed * p.own_dir_x
-    d1 = cv1 - p.airspeed * p.own_dir_y
-    d2 = cv2 - p.airspeed * p.own_dir_z
+    # R C(gam, psi) v_obj and its partials: design_model.camera_axes' rows, then the rotation R
+    # from the design model's camera frame to the real camera's (``cam_rot``, row-major)
+    cv = (-sp * vn + cp * ve, sg * cp * vn + sg * sp * ve + cg * vd, cg * cp * vn + cg * sp * ve - sg * vd)
+    cg_ = (0.0, cg * cp * vn + cg * sp * ve - sg * vd, -sg * cp * vn - sg * sp * ve - cg * vd)
+    cq = (-cp * vn - sp * ve, -sg * sp * vn + sg * cp * ve, -cg * sp * vn + cg * cp * ve)
+    R = p.cam_rot
+    g0 = R[0] * cg_[0] + R[1] * cg_[1] + R[2] * cg_[2]
+    g1 = R[3] * cg_[0] + R[4] * cg_[1] + R[5] * cg_[2]
+    g2 = R[6] * cg_[0] + R[7] * cg_[1] + R[8] * cg_[2]
+    q0 = R[0] * cq[0] + R[1] * cq[1] + R[2] * cq[2]
+    q1 = R[3] * cq[0] + R[4] * cq[1] + R[5] * cq[2]
+    q2 = R[6] * cq[0] + R[7] * cq[1] + R[8] * cq[2]
+    # the UAV moves along the design frame's optical axis: R's third column in the real camera
+    d0 = R[0] * cv[0] + R[1] * cv[1] + R[2] * cv[2] - p.airspeed * R[2]
+    d1 = R[3] * cv[0] + R[4] * cv[1] + R[5] * cv[2] - p.airspeed * R[5]
+    d2 = R[6] * cv[0] + R[7] * cv[1] + R[8] * cv[2] - p.airspeed * R[8]
     P0, P1, P2 = U * Z / f, V * Z / f, Z
     a = P0 * d0 + P1 * d1 + P2 * d2
     b = d0 * d0 + d1 * d1 + d2 * d2 + _CC_SPEED_FLOOR_M2PS2
     t_star = -a / b
     m2 = max(P0 * P0 + P1 * P1 + P2 * P2 - a * a / b, 0.0)
     rho = math.sqrt(m2 + _CC_MISS_SMOOTHING_M**2)
-    phi = math.exp(-(rho - _CC_MISS_SMOOTHING_M) / p.cc_miss_m)
+    short = max(0.0, 1.0 - (rho - _CC_MISS_SMOOTHING_M) / p.cc_miss_m)
+    if short == 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    phi = short * short
     s1 = _logistic(t_star / p.cc_ramp_s)
     s2 = _logistic((p.cc_lookahead_s - t_star) / p.cc_ramp_s)
     w = s1 * s2
     threat = w * phi
-    A = -threat / (2.0 * p.cc_miss_m * rho)  # dJ/d(m^2)
+    A = -w * short / (p.cc_miss_m * rho)  # dJ/d(m^2)
     B = phi * (s1 * (1.0 - s1) * s2 - s1 * s2 * (1.0 - s2)) / p.cc_ramp_s  # dJ/dt*
     r = a / b
     # gradients in P and d of m^2 (2P - 2r d, -2r P + 2r^2 d) and of t* (-d/b, -P/b + 2r d/b)

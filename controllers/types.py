@@ -17,9 +17,16 @@ class VehicleState:
     psi_rad: float  # its course
     position_ned_m: tuple[float, float, float]
     ground_speed_mps: float | None = None  # None: no wind, the airspeed
-    # unit velocity over ground in camera axes: the flight-path marker's direction (x right,
-    # y down, z forward); along the optical axis on the design model (eq. 1)
-    velocity_direction_camera: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    # The rotation (row-major) from the design model's camera frame (optical axis along the
+    # velocity over ground, no roll: eq. 7) to the real camera's; the identity on the design
+    # model. Its third column is the velocity's direction in the image: the flight-path marker.
+    camera_from_design: tuple[float, ...] = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
+
+    @property
+    def flight_path_direction(self) -> tuple[float, float, float]:
+        """Unit velocity over ground in camera axes (x right, y down, z forward)."""
+        R = self.camera_from_design
+        return R[2], R[5], R[8]
 
     @property
     def speed_mps(self) -> float:

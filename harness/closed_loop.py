@@ -19,6 +19,7 @@ from typing import Any, Protocol
 
 import numpy as np
 
+from controllers.design_model import camera_axes
 from controllers.nmpc import Nmpc
 from controllers.pid import Pid
 from controllers.types import ControlResult, Scene, VehicleState
@@ -101,13 +102,17 @@ def make_plant(scenario: Scenario, name: str) -> Plant:
 
 
 def vehicle_estimate(state: PlantState) -> VehicleState:
-    """The navigation solution the controllers get (the truth: navigation errors are not modelled)."""
+    """The navigation solution the controllers get (the truth: navigation errors are not
+    modelled), with the camera's attitude relative to the design model's (crab, bank, angle
+    of attack, mount): its third column is the flight-path marker."""
+    design_axes = camera_axes(state.gamma_rad, state.psi_rad)
     return VehicleState(
         state.airspeed_mps,
         state.gamma_rad,
         state.psi_rad,
         tuple(state.position_ned_m),
         math.hypot(*state.velocity_ned_mps),
+        tuple(float(c) for c in (state.camera_axes_ned @ design_axes.T).ravel()),
     )
 
 

@@ -20,22 +20,47 @@ F = 695.0
 VARIANT = NmpcConfig(threat="collision-course").ocp_params(5.0, F)
 
 
+def camera_rotation(lat_deg, lon_deg):
+    """A rotation from the design camera frame whose optical axis lands lat/lon deg off the
+    real camera's centre (a crab and a pitch offset), row-major as VehicleState holds it."""
+    a, b = math.radians(lat_deg), math.radians(lon_deg)
+    Ry = np.array([[math.cos(a), 0, math.sin(a)], [0, 1, 0], [-math.sin(a), 0, math.cos(a)]])
+    Rx = np.array([[1, 0, 0], [0, math.cos(b), math.sin(b)], [0, -math.sin(b), math.cos(b)]])
+    return tuple((Ry @ Rx).ravel())
+
+
 def tilted(p, lat_deg=4.0, lon_deg=-2.0):
-    """Parameters as on a crabbing aircraft: velocity off the optical axis, marker as reference."""
-    e = np.array([math.tan(math.radians(lat_deg)), math.tan(math.radians(lon_deg)), 1.0])
-    e /= np.linalg.norm(e)
+    """Parameters as on a crabbing aircraft: the velocity off the optical axis, the marker as reference."""
+    vehicle = VehicleState(p.airspeed, 0.0, 0.0, (0, 0, 0), None, camera_rotation(lat_deg, lon_deg))
+    ex, ey, ez = vehicle.flight_path_direction
     return p._replace(
-        own_dir_x=e[0], own_dir_y=e[1], own_dir_z=e[2],
-        los_ref_lat=math.atan2(e[0], e[2]), los_ref_lon=math.atan2(e[1], e[2]),
+        cam_rot=vehicle.camera_from_design, los_ref_lat=math.atan2(ex, ez), los_ref_lon=math.atan2(ey, ez)
     )
+
+
+def encounter(t_hit_s, bearing_deg, range_m, V):
+    """(U, V, Z, v_obj) of an obstacle at a bearing right of the nose (level, heading north)
+    whose straight path meets the UAV's t_hit_s from now (negative: it met it in the past)."""
+    b = math.radians(bearing_deg)
+    rel = range_m * np.array([math.cos(b), math.sin(b), 0.0])  # NED
+    v_obj = np.array([V, 0.0, 0.0]) - rel / t_hit_s
+    p_cam = camera_axes(0.0, 0.0) @ rel
+    return F * p_cam[0] / p_cam[2], F * p_cam[1] / p_cam[2], p_cam[2], v_obj
+
+
+def with_wide_threat(s0, vel, V):
+    """The active problem plus an obstacle 24 deg off the nose, 18 s from a hit."""
+    U, Vp, Z, v = encounter(18.0, 24.0, 150.0, V)
+    return np.concatenate([s0, [U, Vp, Z]]), np.vstack([vel, v])
 
 
 @pytest.mark.parametrize("crab", [False, True])
 def test_costate_gradient_with_the_variants_matches_finite_differences(crab):
     s0, U, vel, _ = active_problem("paper")
     p = tilted(VARIANT) if crab else VARIANT
+    s0, vel = with_wide_threat(s0, vel, p.airspeed)
     terms = dict(zip(TERM_NAMES, cost_terms(s0, U, vel, p)))
-    assert terms["collision_course"] > 1.0, "the static obstacle 3 deg off the nose is on a collision course"
+    assert terms["collision_course"] > 1.0, "the obstacle 24 deg off the nose is on a collision course"
     _, G = cost_and_gradient(s0, U, vel, p)
     G_num = np.zeros_like(U)
     for k in range(U.shape[0]):
@@ -50,8 +75,8 @@ def test_costate_gradient_with_the_variants_matches_finite_differences(crab):
 def test_collision_course_partials_match_finite_differences():
     rng = np.random.default_rng(3)
     p = tilted(VARIANT)
-    for _ in range(20):
-        x = np.array([rng.uniform(-0.2, 0.2), rng.uniform(-3, 3), *rng.uniform(-300, 300, 2), rng.uniform(30, 300)])
+    for _ in range(40):
+        x = np.array([rng.uniform(-0.2, 0.2), rng.uniform(-3, 3), *rng.uniform(-400, 400, 2), rng.uniform(30, 300)])
         v = rng.uniform(-4, 4, 3)
         analytic = np.array(_collision_course_threat(*x, *v, p)[1:])
         numeric = np.empty(5)
@@ -64,33 +89,48 @@ def test_collision_course_partials_match_finite_differences():
         np.testing.assert_allclose(analytic, numeric, rtol=1e-5, atol=1e-10)
 
 
-@pytest.mark.parametrize("offset_m, speed", [(0.0, 3.0), (12.0, 2.0), (40.0, 4.0), (80.0, 1.0)])
-def test_threat_is_the_closest_approach_of_straight_lines(offset_m, speed):
-    """Independent reference: the closest approach of the two straight paths in NED."""
+def logistic(x):
+    return 1 / (1 + math.exp(-x))
+
+
+@pytest.mark.parametrize("crab_deg", [0.0, 15.0])
+@pytest.mark.parametrize("offset_m, speed", [(0.0, 3.0), (5.0, 2.0), (12.0, 4.0), (20.0, 1.0)])
+def test_threat_is_the_closest_approach_of_straight_lines(offset_m, speed, crab_deg):
+    """Independent reference: the closest approach of the two straight paths in NED, the
+    obstacle seen by a camera turned crab_deg off the velocity."""
     gam, psi, V = 0.05, 0.7, VARIANT.airspeed
-    C = camera_axes(gam, psi)
+    C = camera_axes(gam, psi)  # design frame: optical axis along the velocity
+    R = np.reshape(camera_rotation(-crab_deg, 0.0), (3, 3))
+    real_axes = R @ C
     uav_velocity = V * C[2]
     # an obstacle that meets the UAV's path 15 s ahead, crossing from the right, pushed off by offset_m
     crossing = np.cross(C[2], [0.0, 0.0, 1.0])
     v_obj = speed * crossing / np.linalg.norm(crossing)
     obstacle_0 = uav_velocity * 15.0 - v_obj * 15.0 + offset_m * C[1]
-    p_cam = C @ obstacle_0
+    p_cam = real_axes @ obstacle_0
     U_px, V_px, Z = F * p_cam[0] / p_cam[2], F * p_cam[1] / p_cam[2], p_cam[2]
     miss = closest_approach((0, 0, 0), uav_velocity * 200, obstacle_0, obstacle_0 + v_obj * 200)
     assert miss == pytest.approx(offset_m, abs=1e-6)
-    threat = _collision_course_threat(gam, psi, U_px, V_px, Z, *v_obj, VARIANT)[0]
-    window = 1 / (1 + math.exp(-15 / VARIANT.cc_ramp_s)) / (1 + math.exp(-(VARIANT.cc_lookahead_s - 15) / VARIANT.cc_ramp_s))
-    expected = window * math.exp(-(math.sqrt(miss**2 + 1) - 1) / VARIANT.cc_miss_m)
-    assert threat == pytest.approx(expected, rel=1e-7)  # |d|^2's floor shifts it by 1e-9
+    p = VARIANT._replace(cam_rot=tuple(R.ravel()))
+    threat = _collision_course_threat(gam, psi, U_px, V_px, Z, *v_obj, p)[0]
+    window = logistic(15 / p.cc_ramp_s) * logistic((p.cc_lookahead_s - 15) / p.cc_ramp_s)
+    expected = window * max(0.0, 1 - (math.sqrt(miss**2 + 1) - 1) / p.cc_miss_m) ** 2
+    assert threat == pytest.approx(expected, rel=1e-6, abs=1e-12)  # |d|^2's floor shifts it by 1e-9
 
 
-def test_encounters_in_the_past_or_beyond_the_lookahead_do_not_count():
+def test_threat_counts_close_encounters_within_the_lookahead():
     V = VARIANT.airspeed
-    beyond = _collision_course_threat(0.0, 0.0, 0.0, 0.0, V * (VARIANT.cc_lookahead_s + 15), 0, 0, 0, VARIANT)
-    # dead ahead but flying away at twice the UAV's speed: the closest approach was 20 s ago
-    past = _collision_course_threat(0.0, 0.0, 0.0, 0.0, 20 * V, 2 * V, 0.0, 0.0, VARIANT)
-    inside = _collision_course_threat(0.0, 0.0, 0.0, 0.0, V * 15, 0, 0, 0, VARIANT)
-    assert beyond[0] < 1e-3 and past[0] < 1e-3 and inside[0] > 0.99
+
+    def threat(t_hit_s, bearing_deg):
+        U, Vp, Z, v = encounter(t_hit_s, bearing_deg, 150.0, V)
+        return _collision_course_threat(0.0, 0.0, U, Vp, Z, *v, VARIANT)[0]
+
+    assert threat(15.0, 30.0) > 0.99
+    assert threat(15.0, 10.0) > 0.99  # inside eq. (26)'s gate too
+    assert threat(VARIANT.cc_lookahead_s + 15.0, 30.0) < 1e-3  # beyond the look-ahead
+    assert threat(-20.0, 30.0) < 1e-3  # the closest approach is past
+    # a static obstacle 30 m to the side of the track: a miss beyond R costs nothing
+    assert _collision_course_threat(0.0, 0.0, F * 30 / 150, 0.0, 150.0, 0.0, 0.0, 0.0, VARIANT)[0] == 0.0
 
 
 def test_paper_law_has_no_collision_course_term():
@@ -98,16 +138,12 @@ def test_paper_law_has_no_collision_course_term():
     assert dict(zip(TERM_NAMES, cost_terms(s0, U, vel, p)))["collision_course"] == 0.0
 
 
-def constant_bearing_scene(bearing_deg=22.0, range_m=260.0):
+def constant_bearing_scene():
     """An obstacle 22 deg right of the nose (outside eq. 26's 20 deg gate), flying so that it
-    stays on that bearing and meets the UAV: a collision course the paper's threat ignores."""
+    stays on that bearing and meets the UAV in 25 s: a collision course the paper's threat ignores."""
     V = 13.0
-    b = math.radians(bearing_deg)
-    rel = range_m * np.array([math.cos(b), math.sin(b), 0.0])  # NED, UAV heading north
-    t_hit = 25.0
-    v_obj = np.array([V, 0.0, 0.0]) - rel / t_hit
-    p_cam = camera_axes(0.0, 0.0) @ rel
-    obstacle = ImageObject("moving", F * p_cam[0] / p_cam[2], F * p_cam[1] / p_cam[2], p_cam[2], tuple(v_obj))
+    U, Vp, Z, v = encounter(25.0, 22.0, 260.0, V)
+    obstacle = ImageObject("moving", U, Vp, Z, tuple(v))
     dest = ImageObject("destination", 0.0, 0.0, 800.0)
     return VehicleState(V, 0.0, 0.0, (0.0, 0.0, 0.0)), Scene(dest, (obstacle,))
 
@@ -123,10 +159,9 @@ def test_collision_course_variant_turns_away_where_the_paper_law_does_not():
 
 def test_flight_path_reference_steers_the_marker_onto_the_destination():
     """Destination 4 deg right in the image, the track (marker) 4 deg right too: no turn."""
-    lat = math.radians(4.0)
-    e = (math.sin(lat), 0.0, math.cos(lat))
-    vehicle = VehicleState(13.0, 0.0, 0.0, (0.0, 0.0, 0.0), 13.0, e)
-    scene = Scene(ImageObject("destination", F * math.tan(lat), 0.0, 800.0))
+    vehicle = VehicleState(13.0, 0.0, 0.0, (0.0, 0.0, 0.0), 13.0, camera_rotation(4.0, 0.0))
+    assert math.degrees(math.atan2(vehicle.flight_path_direction[0], vehicle.flight_path_direction[2])) == pytest.approx(4.0)
+    scene = Scene(ImageObject("destination", F * math.tan(math.radians(4.0)), 0.0, 800.0))
     image = Nmpc(NmpcConfig(), 13.0, F).solve(vehicle, scene, None)
     track = Nmpc(NmpcConfig(los_reference="flight-path"), 13.0, F).solve(vehicle, scene, None)
     assert image.u[1] > 0.02  # the paper's law turns the nose onto it
