@@ -68,6 +68,8 @@ def test_polar_keys_and_cell_edges():
     assert polar_keys({"wind.speed_mps": [0, 1], "wind.direction_deg": [0, 90]}) == WIND
     assert polar_keys({"wind.speed_mps": [0, 1], "wind.direction_deg": [0, 90], "duration_s": [30.0]}) == WIND
     assert polar_keys({"wind.speed_mps": [0, 1], "wind.direction_deg": [0, 90], "seed": [1, 2]}) is None
+    law = {"nmpc.threat": ["paper", "collision-course"]}  # one map per law
+    assert polar_keys({"wind.speed_mps": [0, 1], "wind.direction_deg": [0, 90], **law}) == WIND
     assert polar_keys({"uav.airspeed_mps": [5, 6], "wind.direction_deg": [0, 90]}) is None
     assert polar_keys({"wind.speed_mps": [0, 1, 2]}) is None
     np.testing.assert_allclose(cell_edges([0, 90, 180, 270], circular=True), [-45, 45, 135, 225, 315])

@@ -182,7 +182,7 @@ def test_campaign_report_numbers_names_failures_and_escapes(campaign):
         rows = list(csv.DictReader(fh))
     requirement_names = [c.removeprefix("req_") for c in rows[0] if c.startswith("req_")]
     points = json.loads((out / "campaign.json").read_text())["points"]
-    per_point = table(parsed, "NMPC against PID, per grid point", "grid point")
+    per_point = table(parsed, "Each law per grid point", "grid point")
     assert len(per_point) == len(points)
     for p in points:
         members = [r for r in rows if int(r["point"]) == p["point"]]
@@ -277,7 +277,7 @@ def test_pdf_converts_and_holds_the_sections(campaign, tmp_path):
         "What was swept and what was held",
         "Success against each swept parameter",
         "Distributions",
-        "NMPC against PID, per grid point",
+        "Each law per grid point",
         "Failed runs",
         "Worst run 1",
     ):
@@ -295,3 +295,34 @@ def test_report_command(compared_runs, tmp_path):
     )
     bad = harness("report", str(tmp_path / "nothing"))
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
+
+
+def test_campaign_report_compares_laws_side_by_side(tmp_path):
+    """A grid key that picks a law variant (nmpc.threat) is compared like a controller: one row
+    per law over the same runs, each number recomputed here from summary.csv, and one polar
+    map per law."""
+    sweep = tmp_path / "laws.toml"
+    sweep.write_text(
+        'name = "laws"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\nsamples = 1\n[grid]\n'
+        '"nmpc.threat" = ["paper", "collision-course"]\n"wind.speed_mps" = [1.0]\n'
+        '"wind.direction_deg" = [0.0, 180.0]\n'
+    )
+    proc = harness("batch", str(sweep), "--out", str(tmp_path / "out"), "--workers", "2")
+    assert proc.returncode in (0, 1), proc.stderr
+    html_path, _ = build_report(tmp_path / "out", tmp_path / "report")
+    parsed = parse(html_path.read_text())
+    with open(tmp_path / "out" / "summary.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    compared = table(parsed, "Laws compared", "law")
+    assert len(compared) == 2
+    for threat in ("paper", "collision-course"):
+        mine = [r for r in rows if r["nmpc.threat"] == threat]
+        row = row_of(compared, "law", f"NMPC threat={threat} on pointmass")
+        k = sum(r["passed"] == "True" for r in mine)
+        lo, hi = wilson(k, len(mine))
+        assert row["every requirement"] == f"{k} of {len(mine)} ({100 * k / len(mine):.0f} %, {100 * lo:.0f}-{100 * hi:.0f} %)"
+        assert row["collisions"] == str(sum(r["outcome"] == "collision" for r in mine))
+        assert row["smallest overall"] == fmt(min(float(r["overall"]) for r in mine))
+        assert row["median effort"] == fmt(statistics.median(float(r["control_effort"]) for r in mine))
+    maps = parsed.sections["Robustness map: wind.speed_mps against wind.direction_deg"]
+    assert maps.count("<img>") == 2

@@ -39,6 +39,7 @@ def read_summary(folder: Path) -> list[dict]:
     rows = read_csv_table(folder / "summary.csv", ("run_id", "plant", "controller", "passed"))
     for r in rows:
         r["passed"] = r["passed"] == "True"
+        r["law"] = r["controller"].upper()  # campaign_document adds the law keys' values
         for k in REQUIREMENT_NAMES:
             r[f"req_{k}"] = r.get(f"req_{k}") == "True"
     return rows
@@ -47,19 +48,19 @@ def read_summary(folder: Path) -> list[dict]:
 def _groups(rows, key):
     out = defaultdict(list)
     for r in rows:
-        out[(r["plant"], r["controller"], _value(r[key]))].append(r)
+        out[(r["plant"], r["law"], _value(r[key]))].append(r)
     return out
 
 
 def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
-    """Sentences: per controller and plant, for each requirement, the swept values where it fails."""
+    """Sentences: per law and plant, for each requirement, the swept values where it fails."""
     sentences = []
-    combos = sorted({(r["plant"], r["controller"]) for r in rows})
-    for plant, controller in combos:
-        mine = [r for r in rows if r["plant"] == plant and r["controller"] == controller]
+    combos = sorted({(r["plant"], r["law"]) for r in rows})
+    for plant, law in combos:
+        mine = [r for r in rows if r["plant"] == plant and r["law"] == law]
         n_ok = sum(r["passed"] for r in mine)
         lo, hi = wilson_interval(n_ok, len(mine))
-        who = f"{controller.upper()} on {plant}"
+        who = f"{law} on {plant}"
         sentences.append(
             f"{who}: {n_ok} of {len(mine)} runs meet every requirement "
             f"({100 * n_ok / len(mine):.0f} %, 95 % interval {100 * lo:.0f} to {100 * hi:.0f} %)."
@@ -121,19 +122,19 @@ def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
 
 def success_figure(rows, key) -> Figure:
     fig, ax = plt.subplots(figsize=(8, 3.4))
-    for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
-        groups = _groups([r for r in rows if r["plant"] == plant and r["controller"] == controller], key)
+    for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
+        groups = _groups([r for r in rows if r["plant"] == plant and r["law"] == law], key)
         values = sorted({v for (_, _, v) in groups}, key=lambda v: (isinstance(v, str), v))
         x = np.arange(len(values)) if any(isinstance(v, str) for v in values) else np.asarray(values, float)
         rate, lo, hi = [], [], []
         for v in values:
-            members = groups[(plant, controller, v)]
+            members = groups[(plant, law, v)]
             k = sum(m["passed"] for m in members)
             a, b = wilson_interval(k, len(members))
             rate.append(k / len(members))
             lo.append(a)
             hi.append(b)
-        (line,) = ax.plot(x, rate, "o-", label=f"{controller.upper()} ({plant})")
+        (line,) = ax.plot(x, rate, "o-", label=f"{law} ({plant})")
         ax.fill_between(x, lo, hi, alpha=0.15, color=line.get_color())
         if any(isinstance(v, str) for v in values):
             ax.set_xticks(x, [str(v) for v in values])
@@ -147,7 +148,7 @@ def success_figure(rows, key) -> Figure:
 
 
 def heatmaps(rows, keys) -> Figure:
-    combos = sorted({(r["plant"], r["controller"]) for r in rows})
+    combos = sorted({(r["plant"], r["law"]) for r in rows})
     a_vals = sorted({_value(r[keys[0]]) for r in rows}, key=str)
     b_vals = sorted({_value(r[keys[1]]) for r in rows}, key=str)
     if all(isinstance(v, float) for v in a_vals):
@@ -155,7 +156,7 @@ def heatmaps(rows, keys) -> Figure:
     if all(isinstance(v, float) for v in b_vals):
         b_vals = sorted(b_vals)
     fig, axes = plt.subplots(1, len(combos), figsize=(4.2 * len(combos), 3.6), squeeze=False)
-    for ax, (plant, controller) in zip(axes[0], combos):
+    for ax, (plant, law) in zip(axes[0], combos):
         grid = np.full((len(b_vals), len(a_vals)), np.nan)
         for i, b in enumerate(b_vals):
             for j, a in enumerate(a_vals):
@@ -163,7 +164,7 @@ def heatmaps(rows, keys) -> Figure:
                     r
                     for r in rows
                     if r["plant"] == plant
-                    and r["controller"] == controller
+                    and r["law"] == law
                     and _value(r[keys[0]]) == a
                     and _value(r[keys[1]]) == b
                 ]
@@ -174,7 +175,7 @@ def heatmaps(rows, keys) -> Figure:
         ax.set_yticks(range(len(b_vals)), [fmt(v) for v in b_vals], fontsize=7)
         ax.set_xlabel(keys[0], fontsize=8)
         ax.set_ylabel(keys[1], fontsize=8)
-        ax.set_title(f"{controller.upper()} on {plant}", fontsize=9)
+        ax.set_title(f"{law} on {plant}", fontsize=9)
         for i in range(len(b_vals)):
             for j in range(len(a_vals)):
                 if not np.isnan(grid[i, j]):
@@ -183,13 +184,26 @@ def heatmaps(rows, keys) -> Figure:
     return Figure(f"success rate (%) over {keys[0]} and {keys[1]}", fig)
 
 
+def law_keys(grid: dict) -> list[str]:
+    """Grid keys that choose among variants of a law (any value a string or a boolean, e.g.
+    nmpc.threat): the report compares their values side by side, as it compares controllers."""
+    return [k for k, values in grid.items() if any(isinstance(v, (str, bool)) for v in values)]
+
+
+def law_label(row: dict, keys: list[str]) -> str:
+    """The controller and the values of the law keys: 'NMPC threat=collision-course'."""
+    return " ".join([row["controller"].upper()] + [f"{k.rsplit('.', 1)[-1]}={row[k]}" for k in keys])
+
+
 def polar_keys(grid: dict) -> tuple[str, str] | None:
     """(direction, speed) when the grid sweeps a direction in degrees against the speed of the
-    same thing (wind.direction_deg and wind.speed_mps), every other grid key held at one value."""
+    same thing (wind.direction_deg and wind.speed_mps), every other grid key held at one value
+    or choosing the law (one map per law)."""
     pair = next(
         ((k, k[: -len("direction_deg")] + "speed_mps") for k in grid if k.endswith("direction_deg")), None
     )
-    if pair is None or pair[1] not in grid or any(len(v) > 1 for k, v in grid.items() if k not in pair):
+    others = [k for k, v in grid.items() if k not in pair and len(v) > 1] if pair else []
+    if pair is None or pair[1] not in grid or set(others) - set(law_keys(grid)):
         return None
     return pair
 
@@ -223,14 +237,14 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
     theta = np.radians(np.concatenate([np.linspace(a, b, steps + 1)[:-1] for a, b in zip(edges, edges[1:])]))
     theta = np.append(theta, np.radians(edges[-1]))
     figures = []
-    for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
+    for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
         worst, rate = np.full((2, len(s_vals), len(d_vals)), np.nan)
         for i, sp in enumerate(s_vals):
             for j, d in enumerate(d_vals):
                 m = [
                     r
                     for r in rows
-                    if (r["plant"], r["controller"]) == (plant, controller)
+                    if (r["plant"], r["law"]) == (plant, law)
                     and float(r[speed]) == sp
                     and float(r[direction]) == d
                 ]
@@ -256,7 +270,7 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
                 ax.set_xticks(np.radians(d_vals))
             ax.tick_params(axis="x", labelsize=7)
             ax.tick_params(axis="y", labelsize=6, labelcolor="0.35")
-            ax.set_title(f"{label}, {controller.upper()} on {plant}", fontsize=9, pad=14)
+            ax.set_title(f"{label}, {law} on {plant}", fontsize=9, pad=14)
             for i in range(len(s_vals)):
                 r_mid = (radius[i] + radius[i + 1]) / 2
                 for j, d in enumerate(d_vals):  # the value in each cell wide enough to hold it
@@ -273,7 +287,7 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
         fig.tight_layout()
         figures.append(
             Figure(
-                f"{controller.upper()} on {plant}: left, the smallest overall margin of each cell's runs "
+                f"{law} on {plant}: left, the smallest overall margin of each cell's runs "
                 f"(red: a requirement fails, green: all hold; colours clipped to [-{fmt(POLAR_CLIP)}, "
                 f"{fmt(POLAR_CLIP)}], the numbers are not); right, the share of runs meeting every "
                 f"requirement. Angle: {direction}, the direction the wind blows from (0 deg = north, at the "
@@ -286,12 +300,12 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
 
 def distributions(rows) -> Figure:
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
-    for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
-        mine = [r for r in rows if r["plant"] == plant and r["controller"] == controller]
+    for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
+        mine = [r for r in rows if r["plant"] == plant and r["law"] == law]
         sep = [float(r["min_separation_m"]) for r in mine if r["min_separation_m"] not in ("", None)]
         los_ = [float(r["max_abs_los_deg"]) for r in mine if r["max_abs_los_deg"] not in ("", None)]
-        a.hist(sep, bins=30, alpha=0.5, label=f"{controller.upper()} ({plant})")
-        b.hist(los_, bins=30, alpha=0.5, label=f"{controller.upper()} ({plant})")
+        a.hist(sep, bins=30, alpha=0.5, label=f"{law} ({plant})")
+        b.hist(los_, bins=30, alpha=0.5, label=f"{law} ({plant})")
     a.set_xlabel("closest approach to any obstacle [m]")
     b.set_xlabel("largest destination LOS [deg]")
     for ax in (a, b):
@@ -313,15 +327,15 @@ def margin_figure(rows) -> Figure:
     for ax, key in zip(axes[0], keys):
         floor = -3.0 * (BY_MARGIN[key].scale if key in BY_MARGIN else 1.0)  # far failures pile up here
         clipped = 0
-        for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
+        for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
             values = np.array(
-                [_margin(r, key) for r in rows if (r["plant"], r["controller"]) == (plant, controller)]
+                [_margin(r, key) for r in rows if (r["plant"], r["law"]) == (plant, law)]
             )
             values = values[values > -math.inf]
             clipped += int((values < floor).sum())
             if values.size:
                 ax.hist(
-                    np.maximum(values, floor), bins=20, alpha=0.5, label=f"{controller.upper()} ({plant})"
+                    np.maximum(values, floor), bins=20, alpha=0.5, label=f"{law} ({plant})"
                 )
         ax.axvline(0.0, color="k", lw=1)
         ax.set_xlabel(key + (f"\n({clipped} below {fmt(floor)} shown at it)" if clipped else ""), fontsize=8)
@@ -335,14 +349,14 @@ def margin_figure(rows) -> Figure:
 def margin_tables(rows) -> list:
     """The smallest margins per plant and law, and the runs with the smallest overall margin."""
     stats = []
-    for plant, controller in sorted({(r["plant"], r["controller"]) for r in rows}):
-        mine = [r for r in rows if (r["plant"], r["controller"]) == (plant, controller)]
+    for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
+        mine = [r for r in rows if (r["plant"], r["law"]) == (plant, law)]
         for key in MARGIN_NAMES:
             values = np.array([_margin(r, key) for r in mine if r.get(key, "") != ""])
             if values.size:
                 stats.append(
                     [
-                        f"{controller.upper()} on {plant}",
+                        f"{law} on {plant}",
                         key,
                         values.min(),
                         np.percentile(values, 5),
@@ -364,12 +378,78 @@ def margin_tables(rows) -> list:
     ]
 
 
+def _rate(k: int, n: int) -> str:
+    lo, hi = wilson_interval(k, n)
+    return f"{k} of {n} ({100 * k / n:.0f} %, {100 * lo:.0f}-{100 * hi:.0f} %)"
+
+
+def law_comparison(rows) -> list:
+    """Each law (controller and law keys) on each plant over the same runs: how often each
+    requirement holds, with its 95 % Wilson interval, the smallest margins and the effort."""
+    series = sorted({(r["plant"], r["law"]) for r in rows})
+    table = []
+    for plant, law in series:
+        mine = [r for r in rows if (r["plant"], r["law"]) == (plant, law)]
+        n = len(mine)
+        effort = [float(r["control_effort"]) for r in mine if r.get("control_effort", "") != ""]
+        table.append(
+            [
+                f"{law} on {plant}",
+                _rate(sum(r["passed"] for r in mine), n),
+                *(_rate(sum(r[f"req_{k}"] for r in mine), n) for k in ("reached", "no_collision", "visibility")),
+                sum(r["outcome"] == "collision" for r in mine),
+                min(_margin(r, "no_collision_m") for r in mine),
+                min(_margin(r, "overall") for r in mine),
+                float(np.median(effort)) if effort else float("nan"),
+            ]
+        )
+    fig, ax = plt.subplots(figsize=(8.5, 0.5 + 0.45 * len(series) * 4))
+    names = ["every requirement", "reached", "no collision", "visibility"]
+    keys = ["passed", "req_reached", "req_no_collision", "req_visibility"]
+    height = 0.8 / len(series)
+    for i, (plant, law) in enumerate(series):
+        mine = [r for r in rows if (r["plant"], r["law"]) == (plant, law)]
+        k = np.array([sum(r[key] for r in mine) for key in keys])
+        lo, hi = np.array([wilson_interval(int(x), len(mine)) for x in k]).T
+        y = np.arange(len(keys)) + i * height
+        rate = k / len(mine)
+        ax.barh(y, rate, height, xerr=[rate - lo, hi - rate], label=f"{law} on {plant}", capsize=2)
+    ax.set_yticks(np.arange(len(keys)) + 0.4 - height / 2, names)
+    ax.invert_yaxis()
+    ax.set_xlim(0, 1.02)
+    ax.set_xlabel("share of the runs (bars: 95 % Wilson interval)")
+    ax.legend(fontsize=7, loc="lower left")
+    ax.grid(axis="x", alpha=0.3)
+    fig.tight_layout()
+    return [
+        "The same runs flown by each law (the same conditions, seeds and draws), side by side.",
+        Table(
+            [
+                "law",
+                "every requirement",
+                "reached",
+                "no collision",
+                "visibility",
+                "collisions",
+                "smallest no_collision_m",
+                "smallest overall",
+                "median effort",
+            ],
+            table,
+        ),
+        Figure("each requirement's hold rate per law", fig),
+    ]
+
+
 def campaign_document(folder: Path) -> Document:
     folder = Path(folder)
     campaign = read_json(folder / "campaign.json", ("name", "sweep", "points"))
     rows = read_summary(folder)
     sweep = campaign["sweep"]
-    grid_keys = list(sweep["grid"])
+    laws = law_keys(sweep["grid"])
+    for r in rows:
+        r["law"] = law_label(r, laws)
+    grid_keys = [k for k in sweep["grid"] if k not in laws]
     sections = [Section("Executive summary", executive_summary(rows, grid_keys) or ["No finished runs."])]
     unreadable = unreadable_runs(folder)
     if unreadable:  # a truncated summary.json: the run is unfinished, and said so
@@ -407,6 +487,8 @@ def campaign_document(folder: Path) -> Document:
                 ],
             )
         )
+    if len({(r["plant"], r["law"]) for r in rows}) > 1:
+        sections.insert(1, Section("Laws compared", law_comparison(rows)))
     sections.append(Section("Distributions", [distributions(rows)]))
     if any(r.get("overall", "") != "" for r in rows):
         sections.append(Section("Robustness margins", [margin_figure(rows), *margin_tables(rows)]))
@@ -429,7 +511,7 @@ def campaign_document(folder: Path) -> Document:
         )
     sections.append(
         Section(
-            "NMPC against PID, per grid point",
+            "Each law per grid point",
             [
                 Table(
                     [

@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from .margins import closest_approach_m, segment_distances
+from .wind import along_and_cross, crosswind_limit_mps, ground_speed_along_mps, wind_to_ned
 
 _LOOKBACK_S = 30.0  # the history a collision is explained by
 _CONSTANT_BEARING_DEG = 3.0  # drift of the off-axis angle below which a bearing is "near-constant"
@@ -118,8 +119,8 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
         return [
             f"It was still {r_end:.0f} m from the destination and closing at {closing:.1f} m/s when the run "
             f"ended at {end:g} s: too slow to arrive in time, {_wind(scenario)}.",
-            f"Its ground speed averaged {ground.mean():.1f} m/s at {scenario.uav.airspeed_mps:g} m/s airspeed; "
-            f"at that closing rate it needed about {r_end / closing:.0f} s more.",
+            f"Its ground speed averaged {ground.mean():.1f} m/s at {scenario.uav.airspeed_mps:g} m/s airspeed "
+            f"(at that closing rate it needed about {r_end / closing:.0f} s more); {_time_needed(truth, scenario)}",
         ]
     sentences = [
         f"It passed {d[k]:.1f} m from the destination (arrival radius {radius:g} m) at t = {t_min:.1f} s "
@@ -140,6 +141,44 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
     return sentences
 
 
+def _time_needed(truth, scenario) -> str:
+    """Wind or guidance: could a straight flight in this wind have arrived within the duration?
+    (A clause, to end a sentence.)"""
+    dest = np.asarray(scenario.destination.position_m, float)
+    start = truth.uav_ned_m[0]
+    line = (dest - start)[:2]
+    distance = float(np.linalg.norm(line))
+    along, cross = along_and_cross(wind_to_ned(scenario.wind.speed_mps, scenario.wind.direction_deg), line)
+    v_ground = ground_speed_along_mps(scenario.uav.airspeed_mps, along, cross)
+    duration = scenario.duration_s
+    if v_ground * duration < distance:
+        return (
+            f"no law could have arrived: a straight flight from the start makes {v_ground:.1f} m/s over "
+            f"ground in this wind, {v_ground * duration:.0f} m in {duration:g} s, and the destination was "
+            f"{distance:.0f} m away (it needed {distance / duration:.1f} m/s): the wind and the mission's "
+            "duration, not the guidance."
+        )
+    flown = float(np.linalg.norm(np.diff(truth.uav_ned_m[:, :2], axis=0), axis=1).sum())
+    return (
+        f"a straight flight in this wind makes {v_ground:.1f} m/s over ground and would have arrived at "
+        f"t = {distance / v_ground:.0f} s: the guidance lost the time (it flew {flown:.0f} m over ground "
+        f"for a straight line of {distance:.0f} m)."
+    )
+
+
+def _crosswind(trace, k, scenario, bound_deg) -> str:
+    """The crosswind across the line to the destination and the one at which a track pointing at
+    the destination puts it bound_deg off a body-fixed camera's centre."""
+    dest = np.asarray(scenario.destination.position_m, float)
+    line = dest[:2] - np.array([_at(trace, "x_m", k), _at(trace, "y_m", k)])
+    _, cross = along_and_cross(wind_to_ned(scenario.wind.speed_mps, scenario.wind.direction_deg), line)
+    limit = crosswind_limit_mps(scenario.uav.airspeed_mps, bound_deg)
+    return (
+        f"a crosswind of {abs(cross):.2g} m/s (from {limit:.2g} m/s on, a track pointed at the destination "
+        f"puts it beyond +-{bound_deg:g} deg of the image centre)"
+    )
+
+
 def visibility(summary, trace, truth, scenario) -> list[str]:
     bound = scenario.requirements.visibility_deg
     judged = trace["dest_range_m"] > scenario.destination.terminal_range_m
@@ -153,7 +192,7 @@ def visibility(summary, trace, truth, scenario) -> list[str]:
         reasons.append("while the law was turning away from an obstacle")
     crab = _at(trace, "crab_deg", kw)
     if abs(crab) > 5.0:
-        reasons.append(f"in a {abs(crab):.0f} deg crab")
+        reasons.append(f"in a {abs(crab):.0f} deg crab, {_crosswind(trace, kw, scenario, bound)}")
     bank = _at(trace, "phi_deg", kw)
     if abs(bank) > 15.0:
         reasons.append(f"banked {abs(bank):.0f} deg")
