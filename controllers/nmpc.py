@@ -48,7 +48,7 @@ class NmpcConfig(BaseModel):
         "image", description="tracking reference: the image centre (paper), or the flight-path marker"
     )
     collision_course_weight: float = Field(1.0, ge=0.0, description="mu_cc, collision-course threat")
-    collision_course_miss_m: float = Field(15.0, gt=0.0, description="R: predicted misses closer than this count")
+    collision_course_miss_m: float = Field(10.0, gt=0.0, description="R: predicted misses closer than this count")
     collision_course_lookahead_s: float = Field(30.0, gt=0.0, description="T: how far ahead closest approaches count")
     collision_course_ramp_s: float = Field(2.0, gt=0.0, description="tau: the look-ahead window's soft edges")
     gravity_mps2: float = GRAVITY_MPS2

@@ -43,7 +43,6 @@ from .sweep import RunSpec as Run
 from .verdict.requirements import MARGIN_NAMES
 
 METHODS = ("cmaes", "random")
-CMA_SIGMA0 = 0.3  # of the unit box: the first generation spreads over most of the space
 
 
 class _Model(BaseModel):
@@ -85,6 +84,8 @@ class Spec(_Model):
     objective: Literal[MARGIN_NAMES] = "overall"
     seed: int = Field(0, ge=0)
     population: int | None = Field(None, ge=2, le=1000, description="CMA-ES; default 4 + 3 ln(dim)")
+    # 0.3 of the unit box: the first generation spreads over most of the space
+    step_size: float = Field(0.3, gt=0.0, le=1.0, description="CMA-ES's initial sigma, of the unit box")
     timeout_s: float = Field(300.0, gt=0.0, description="wall-clock limit of one run")
     traces: bool = True
     space: dict[str, Dimension] = Field(min_length=1)
@@ -175,7 +176,7 @@ class RandomSearch:
 class CmaSearch:
     """CMA-ES (the `cma` package) in the unit box, from a random start."""
 
-    def __init__(self, dim: int, seed: int, population: int | None):
+    def __init__(self, dim: int, seed: int, population: int | None, step_size: float):
         import cma
 
         x0 = np.random.default_rng(seed).uniform(0.2, 0.8, max(dim, 2))
@@ -183,7 +184,7 @@ class CmaSearch:
         if population:
             options["popsize"] = population
         self.dim = dim
-        self.es = cma.CMAEvolutionStrategy(x0, CMA_SIGMA0, options)  # cma needs 2 dimensions: pad
+        self.es = cma.CMAEvolutionStrategy(x0, step_size, options)  # cma needs 2 dimensions: pad
 
     def ask(self) -> list[np.ndarray]:
         self._asked = self.es.ask()
@@ -196,7 +197,7 @@ class CmaSearch:
 
 def make_method(name: str, dim: int, seed: int, spec: Spec, workers: int):
     if name == "cmaes":
-        return CmaSearch(dim, seed, spec.population)
+        return CmaSearch(dim, seed, spec.population, spec.step_size)
     return RandomSearch(dim, seed, max(2 * workers, 4))
 
 

@@ -20,7 +20,9 @@ sample index, not on the plant or controller: NMPC and PID fly the same draws.
 
 A grid or random key ``seed`` sets the runs' seed (the scenario's seed, the
 csv's seed column and the repeat command's ``--seed``); without it each
-sample's seed derives from the campaign's seed.
+sample's seed derives from the campaign's seed. A grid key ``scenario`` makes the
+geometry a dimension: its values are scenarios (built-in names, or paths relative
+to the sweep file) that replace the sweep's ``scenario`` run by run.
 
 Runs are expanded lazily (``expand`` is a generator, ``Sweep.run_count``
 arithmetic), so memory does not grow with their number; ``load_sweep`` refuses
@@ -46,6 +48,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from .scenario import Scenario, ScenarioError, load_scenario, resolve_path
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
+NOT_OVERRIDES = ("seed", "scenario")  # grid keys that are not scenario keys (module docstring)
 
 
 class _Dist(BaseModel):
@@ -186,8 +189,9 @@ class RunSpec:
 
     @property
     def overrides(self) -> tuple[str, ...]:
-        """--set assignments of the values; a `seed` key goes as the run's seed instead."""
-        return tuple(f"{k}={toml_value(v)}" for k, v in self.values.items() if k != "seed")
+        """--set assignments of the values; a `seed` key goes as the run's seed and a `scenario`
+        key as the scenario instead."""
+        return tuple(f"{k}={toml_value(v)}" for k, v in self.values.items() if k not in NOT_OVERRIDES)
 
     @property
     def command(self) -> str:
@@ -215,8 +219,9 @@ def expand(sweep: Sweep, scenario_spec: str, skip: Container[str] = ()) -> Itera
                 seed = int(values["seed"])
             else:
                 seed = int(_seed(sweep.seed, p, s, 0).generate_state(1)[0] % 2**31)
+            scenario = values.get("scenario", scenario_spec)
             for run_id, plant, controller in runs:
-                yield RunSpec(run_id, scenario_spec, plant, controller, seed, p, s, values)
+                yield RunSpec(run_id, scenario, plant, controller, seed, p, s, values)
 
 
 def builtin_sweeps() -> list[str]:
@@ -269,36 +274,49 @@ def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]
         message = f"{sweep.run_count:,} runs, more than the limit of {max_runs:,}; pass --yes to run them"
         raise ScenarioError(source, None, message)
     scenario_spec = scenario_of(sweep.scenario, base, source)
+    if "scenario" in sweep.grid:  # the geometry as a dimension: each value resolved like `scenario`
+        resolved = [
+            scenario_of(v, base, source, "grid.scenario") if isinstance(v, str) else v
+            for v in sweep.grid["scenario"]
+        ]
+        sweep = sweep.model_copy(update={"grid": {**sweep.grid, "scenario": resolved}})
     _check_keys(sweep, scenario_spec, source)
     return sweep, source, scenario_spec
 
 
-def scenario_of(scenario: str, base: Path | None, source: str) -> str:
+def scenario_of(scenario: str, base: Path | None, source: str, key: str = "scenario") -> str:
     """The scenario spec a file names: a built-in name, or a path relative to the file's folder."""
     if base is not None and (base / scenario).is_file():
         scenario = str(base / scenario)
     try:
         resolve_path(scenario)
     except ScenarioError as exc:
-        raise ScenarioError(source, "scenario", exc.message) from None
+        what = exc.message if key == "scenario" else f"{scenario!r}: {exc.message}"
+        raise ScenarioError(source, key, what) from None
     return scenario
 
 
 def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
-    """Every grid value and choice, and every distribution's support, must make valid scenarios."""
-    for key, values in sweep.grid.items():
-        for value in values:
-            _try(scenario_spec, {key: value}, source, f"grid.{key}")
-    for key, d in sweep.random.items():
-        label = f"random.{key}"
-        if isinstance(d, Choice):
-            for value in d.values:
-                _try(scenario_spec, {key: value}, source, label)
-            continue
-        _check_support(d, _field(key), source, label)
-        ends = [x for x in d.support if math.isfinite(x)] or [d.mean]
-        for x in ends:
-            _try(scenario_spec, {key: x}, source, label)
+    """Every grid value and choice, and every distribution's support, must make valid scenarios
+    (on every scenario of a `scenario` grid key)."""
+    scenarios = sweep.grid.get("scenario", [scenario_spec])
+    for value in scenarios:
+        if not isinstance(value, str):
+            raise ScenarioError(source, "grid.scenario", f"expected a scenario name or path, got {value!r}")
+    for spec in scenarios:
+        for key, values in sweep.grid.items():
+            for value in values if key != "scenario" else ():
+                _try(spec, {key: value}, source, f"grid.{key}")
+        for key, d in sweep.random.items():
+            label = f"random.{key}"
+            if isinstance(d, Choice):
+                for value in d.values:
+                    _try(spec, {key: value}, source, label)
+                continue
+            _check_support(d, _field(key), source, label)
+            ends = [x for x in d.support if math.isfinite(x)] or [d.mean]
+            for x in ends:
+                _try(spec, {key: x}, source, label)
 
 
 def _field(key: str):

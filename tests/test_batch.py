@@ -2,7 +2,9 @@
 timeouts, bad input, repeatable runs (issue 6)."""
 
 import csv
+import gzip
 import json
+import shlex
 import os
 import signal
 import subprocess
@@ -355,6 +357,31 @@ def test_a_seed_key_sets_the_runs_seed(tmp_path):
     drawn = tiny_sweep(tmp_path, samples=6, extra='[random]\n"seed" = {dist = "choice", values = [11, 13]}')
     sweep, _, scenario = load_sweep(str(drawn))
     assert {spec.seed for spec in expand(sweep, scenario)} == {11, 13}
+
+
+def test_a_scenario_key_makes_the_geometry_a_dimension(tmp_path, capsys):
+    """grid.scenario: built-in names and paths relative to the sweep file, each run loading its own,
+    its command repeating it; a name that is no scenario exits 2 naming grid.scenario."""
+    from harness.scenario import load_scenario
+
+    (tmp_path / "mine.toml").write_text('duration_s = 3.0\n[uav]\nheading_deg = 30.0\n')
+    out = tmp_path / "out"
+    assert batch_main(tiny_sweep(tmp_path, samples=1, extra='"scenario" = ["head-on", "mine.toml"]'), out) == 1
+    table = {Path(r["scenario"]).name: r for r in rows(out / "summary.csv")}
+    assert set(table) == {"head-on", "mine.toml"}
+    for name, r in table.items():
+        run_dir = out / "runs" / r["run_id"]
+        expected = load_scenario(str(tmp_path / name) if name.endswith(".toml") else name)
+        summary = json.loads((run_dir / "summary.json").read_text())
+        assert set(summary["min_separation_m"]) == {o.name for o in expected.obstacles}
+        with gzip.open(run_dir / "trace.csv.gz", "rt") as fh:
+            first = next(csv.DictReader(fh))
+        assert float(first["psi_deg"]) == pytest.approx(expected.uav.heading_deg, abs=1e-6)
+        assert r["command"].startswith(f"harness run {shlex.quote(r['scenario'])} ") and "scenario=" not in r["command"]
+    bad = tiny_sweep(tmp_path, samples=1, extra='"scenario" = ["paper", "no-such-geometry"]', name="bad.toml")
+    assert batch_main(bad, tmp_path / "bad-out") == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "key 'grid.scenario': 'no-such-geometry': no such file" in err, err
 
 
 def test_a_quote_in_a_value_keeps_the_command_repeatable(tmp_path):

@@ -178,3 +178,41 @@ def test_on_the_point_mass_both_references_coincide():
     # tolerance turns into micrometres
     for key in ("x_m", "y_m", "z_m"):
         np.testing.assert_allclose(traces[0][key], traces[1][key], rtol=0, atol=1e-5, err_msg=key)
+
+
+BOTH = ("nmpc.threat=collision-course", "nmpc.los_reference=flight-path")
+VARIANTS = {"collision-course": BOTH[:1], "flight-path": BOTH[1:], "both": BOTH}
+
+
+@pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
+@pytest.mark.parametrize("name", ["paper", "mirror", "head-on", "slalom", "heading-off"])
+def test_held_out_geometries_pass_with_both_variants_and_unchanged_weights(name, plant):
+    summary = run(load_scenario(name, BOTH), plant, "nmpc").summary
+    assert summary.passed, summary.explanation
+
+
+@pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
+def test_variants_cost_no_more_than_15_percent_effort_in_calm_air(plant):
+    """In the paper scenario the paper's law already avoids both obstacles: a variant that only
+    acts on predicted misses closer than R adds little."""
+    paper = run(load_scenario("paper"), plant, "nmpc").summary.control_effort
+    for name, sets in VARIANTS.items():
+        effort = run(load_scenario("paper", sets), plant, "nmpc").summary.control_effort
+        assert effort <= 1.15 * paper, f"{name} on {plant}: effort {effort:.3f} against the paper's {paper:.3f}"
+
+
+def test_an_obstacle_the_camera_never_sees_stays_invisible():
+    """The blind-side case: no track, no threat, whichever law; the collision is reported."""
+    summary = run(load_scenario("blind-collision", BOTH), "pointmass", "nmpc").summary
+    assert summary.outcome == "collision"
+    assert "no track of it" in summary.explanation
+
+
+def test_both_variants_avoid_the_tailwind_collision_of_the_paper_law():
+    """1 m/s from 180 deg on JSBSim: the paper's law hits 'moving' (tests/test_jsbsim_closed_loop.py
+    keeps that finding reported); the collision-course threat turns away in time."""
+    summary = run(
+        load_scenario("paper", ("wind.speed_mps=1", "wind.direction_deg=180", *BOTH)), "jsbsim", "nmpc"
+    ).summary
+    assert summary.passed, summary.explanation
+    assert summary.robustness.no_collision_by_obstacle_m["moving"] > 0.0

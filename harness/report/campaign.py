@@ -187,7 +187,9 @@ def heatmaps(rows, keys) -> Figure:
 def law_keys(grid: dict) -> list[str]:
     """Grid keys that choose among variants of a law (any value a string or a boolean, e.g.
     nmpc.threat): the report compares their values side by side, as it compares controllers."""
-    return [k for k, values in grid.items() if any(isinstance(v, (str, bool)) for v in values)]
+    return [
+        k for k, values in grid.items() if k != "scenario" and any(isinstance(v, (str, bool)) for v in values)
+    ]
 
 
 def law_label(row: dict, keys: list[str]) -> str:
@@ -197,13 +199,13 @@ def law_label(row: dict, keys: list[str]) -> str:
 
 def polar_keys(grid: dict) -> tuple[str, str] | None:
     """(direction, speed) when the grid sweeps a direction in degrees against the speed of the
-    same thing (wind.direction_deg and wind.speed_mps), every other grid key held at one value
-    or choosing the law (one map per law)."""
+    same thing (wind.direction_deg and wind.speed_mps), every other grid key held at one value,
+    choosing the law (one map per law) or the scenario (pooled: a cell holds every geometry)."""
     pair = next(
         ((k, k[: -len("direction_deg")] + "speed_mps") for k in grid if k.endswith("direction_deg")), None
     )
     others = [k for k, v in grid.items() if k not in pair and len(v) > 1] if pair else []
-    if pair is None or pair[1] not in grid or set(others) - set(law_keys(grid)):
+    if pair is None or pair[1] not in grid or set(others) - {*law_keys(grid), "scenario"}:
         return None
     return pair
 
@@ -482,7 +484,12 @@ def campaign_document(folder: Path) -> Document:
                 f"Robustness map: {polar[1]} against {polar[0]}",
                 [
                     "Where the law holds over the swept wind, one cell per grid point: a cell's colour is "
-                    "its worst run, so a single failure there shows red.",
+                    "its worst run, so a single failure there shows red"
+                    + (
+                        f" (each cell pools the {len(sweep['grid']['scenario'])} scenarios swept)."
+                        if len(sweep["grid"].get("scenario", [])) > 1
+                        else "."
+                    ),
                     *polar_maps(rows, polar),
                 ],
             )
@@ -576,13 +583,12 @@ def campaign_document(folder: Path) -> Document:
         if trace is None:
             s.blocks.append("No trace was recorded for this run.")
         else:
-            values = read_summary_json(run_dir / "summary.json")["values"]
+            values = dict(read_summary_json(run_dir / "summary.json")["values"])
+            spec = values.pop("scenario", None) or campaign.get("scenario_spec", sweep["scenario"])
             overrides = tuple(f"{k}={toml_value(v)}" for k, v in values.items())
-            if overrides not in scenario_cache:
-                scenario_cache[overrides] = load_scenario(
-                    campaign.get("scenario_spec", sweep["scenario"]), overrides
-                )
-            sc = scenario_cache[overrides]
+            if (spec, overrides) not in scenario_cache:
+                scenario_cache[spec, overrides] = load_scenario(spec, overrides)
+            sc = scenario_cache[spec, overrides]
             s.blocks.append(Figure("x-y and x-z planes", planes(sc, {r["controller"]: trace})))
             s.blocks.append(Figure("destination line of sight", los(sc, {r["controller"]: trace})))
         sections.append(s)
