@@ -597,4 +597,10 @@ def campaign_document(folder: Path) -> Document:
         f"{campaign['runs_finished']} runs ({campaign['runs_failed']} failed a requirement) in "
         f"{campaign['time_taken_s']:.0f} s; harness {campaign['version']}; from {folder}"
     )
-    return Document(title, subtitle, sections)
+    n_failed = sum(not r["passed"] for r in rows)
+    line = (
+        f"FAIL: {n_failed} of {len(rows)} runs fail a requirement"
+        if n_failed
+        else f"PASS: all {len(rows)} runs meet every requirement"
+    )
+    return Document(title, subtitle, sections, line, not n_failed if rows else None)

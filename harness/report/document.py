@@ -1,6 +1,9 @@
-"""A report as data (sections of paragraphs, tables and figures) and its two
-renderings: self-contained HTML (figures embedded as PNG, nothing fetched,
-every string escaped) and PDF pages (matplotlib's PdfPages)."""
+"""A report as data (sections of paragraphs, tables and figures) and its one layout: a
+self-contained HTML page (figures embedded as SVG, nothing fetched, every string escaped)
+that is also the PDF, paginated by WeasyPrint with the print rules of the same stylesheet
+(CSS paged media: a title block with the verdict and the executive summary on page 1, a
+table of contents with page numbers, bookmarks, running header and footer, tables that
+break with their header repeated, figures numbered and kept with their captions)."""
 
 from __future__ import annotations
 
@@ -8,6 +11,7 @@ import base64
 import html
 import io
 import math
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -15,11 +19,11 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-from matplotlib.backends.backend_pdf import PdfPages
 
+from .. import __version__
 from ..outputs import write_atomic
 
-ROWS_PER_PDF_PAGE = 32
+matplotlib.rcParams["svg.hashsalt"] = "harness-report"  # SVG ids that do not change run to run
 
 
 def fmt(value) -> str:
@@ -54,24 +58,54 @@ class Section:
 
 @dataclass
 class Document:
+    """``sections[0]`` is the summary (executive summary or verdict) that page 1 carries under
+    the title block; ``verdict`` is the title block's one line and ``passed`` its colour
+    (None: neither)."""
+
     title: str
     subtitle: str
     sections: list[Section]
+    verdict: str = ""
+    passed: bool | None = None
 
 
 _CSS = """
-body { font-family: -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; max-width: 1100px; margin: 2em auto;
-       padding: 0 1em; color: #222; line-height: 1.45; }
+body { font-family: "DejaVu Sans", -apple-system, "Segoe UI", Helvetica, Arial, sans-serif; max-width: 1100px;
+       margin: 2em auto; padding: 0 1em; color: #222; line-height: 1.45; }
 h1 { margin-bottom: 0.2em; } .subtitle { color: #555; margin-top: 0; }
+.verdict { border-left: 6px solid #888; background: #f4f4f4; padding: 0.5em 0.9em; font-weight: bold;
+           font-size: 1.1em; margin: 1em 0; }
+.verdict.pass { border-color: #2e7d32; background: #e6f4e6; } .verdict.fail { border-color: #c62828; background: #fbe3e3; }
 h2 { border-bottom: 2px solid #ddd; padding-bottom: 0.2em; margin-top: 2em; }
+nav.toc { margin: 1.5em 0; } nav.toc .toc-title { font-weight: bold; font-size: 1.2em; }
+nav.toc ol { padding-left: 1.6em; } nav.toc a { color: #1a4f8b; text-decoration: none; }
 table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; vertical-align: top; }
 th { background: #f2f2f2; } td.pass { background: #e6f4e6; } td.fail { background: #fbe3e3; font-weight: bold; }
-figure { margin: 1em 0; } figure img { max-width: 100%; height: auto; border: 1px solid #eee; }
+figure { margin: 1em 0; } figure img { width: 100%; height: auto; border: 1px solid #eee; }
 figcaption, .caption { color: #555; font-size: 0.9em; }
 code { background: #f5f5f5; padding: 0.1em 0.3em; }
-@media print { body { max-width: none; } section { page-break-inside: avoid; } figure { page-break-inside: avoid; } }
-"""
+.subject { display: none; }
+
+@page { size: A4; margin: 20mm 15mm 18mm 15mm;
+        @top-left { content: string(subject); font: 8pt "DejaVu Sans", sans-serif; color: #666; }
+        @bottom-left { content: "IBVS-NMPC validation harness VERSION"; font: 8pt "DejaVu Sans", sans-serif; color: #666; }
+        @bottom-right { content: "page " counter(page) " of " counter(pages); font: 8pt "DejaVu Sans", sans-serif;
+                        color: #666; } }
+@media print {
+  body { max-width: none; margin: 0; padding: 0; font-size: 9.5pt; line-height: 1.35; }
+  .subject { display: block; string-set: subject content(); height: 0; overflow: hidden; }
+  h1 { font-size: 17pt; } h2 { font-size: 13pt; margin-top: 1.2em; break-after: avoid; }
+  h1, h2, .caption { bookmark-state: open; }
+  .caption { break-after: avoid; }
+  nav.toc { break-before: page; } nav.toc li { margin: 0.15em 0; }
+  nav.toc a::after { content: leader(".") target-counter(attr(href url), page); }
+  table { width: 100%; font-size: 7.5pt; } thead { display: table-header-group; }
+  th, td { padding: 0.15em 0.35em; overflow-wrap: break-word; } tr { break-inside: avoid; }
+  figure { break-inside: avoid; } figure img { border: none; }
+  section > h2 + figure, section > h2 + p { break-before: avoid; }
+}
+""".replace("VERSION", __version__)
 
 
 def _cell(value) -> str:
@@ -80,104 +114,99 @@ def _cell(value) -> str:
     return f"<td{cls}>{html.escape(text)}</td>"
 
 
-def _png_base64(figure) -> str:
+def _svg_base64(figure) -> str:
     buf = io.BytesIO()
-    figure.savefig(buf, format="png", dpi=80)
+    figure.savefig(buf, format="svg")
     return base64.b64encode(buf.getvalue()).decode("ascii")
 
 
-def render_html(doc: Document) -> str:
+def _section_html(s: Section, anchor: str, numbers: dict[int, int]) -> str:
     e = html.escape
+    parts = [f'<section id="{anchor}"><h2>{e(s.title)}</h2>']
+    for b in s.blocks:
+        if isinstance(b, str):
+            parts.append(f"<p>{e(b)}</p>")
+        elif isinstance(b, Table):
+            head = "".join(f"<th>{e(str(h))}</th>" for h in b.header)
+            body = "".join("<tr>" + "".join(_cell(v) for v in row) + "</tr>" for row in b.rows)
+            cap = f'<p class="caption">{e(b.caption)}</p>' if b.caption else ""
+            parts.append(f"{cap}<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+        elif isinstance(b, Figure):
+            n = numbers[id(b)]
+            width_in = b.figure.get_size_inches()[0]
+            parts.append(
+                f'<figure id="figure-{n}"><img style="max-width: {width_in:.2f}in" alt="Figure {n}: {e(b.caption)}" '
+                f'src="data:image/svg+xml;base64,{_svg_base64(b.figure)}">'
+                f"<figcaption>Figure {n}. {e(b.caption)}</figcaption></figure>"
+            )
+    parts.append("</section>")
+    return "".join(parts)
+
+
+def render_html(doc: Document) -> str:
+    """The report: the same page on screen and, through its print rules, as the PDF."""
+    e = html.escape
+    figures = [b for s in doc.sections for b in s.blocks if isinstance(b, Figure)]
+    numbers = {id(b): n for n, b in enumerate(figures, 1)}
+    anchors = [f"section-{i}" for i in range(1, len(doc.sections) + 1)]
+    verdict = ""
+    if doc.verdict:
+        cls = "" if doc.passed is None else " pass" if doc.passed else " fail"
+        verdict = f'<div class="verdict{cls}">{e(doc.verdict)}</div>'
+    toc = "".join(
+        f'<li><a href="#{a}">{e(s.title)}</a></li>' for a, s in zip(anchors[1:], doc.sections[1:])
+    )
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
         '<meta name="viewport" content="width=device-width, initial-scale=1">',
         f"<title>{e(doc.title)}</title><style>{_CSS}</style></head><body>",
-        f"<h1>{e(doc.title)}</h1>",
-        f'<p class="subtitle">{e(doc.subtitle)}</p>',
+        f'<div class="subject">{e(doc.title)}</div>',
+        f"<header><h1>{e(doc.title)}</h1>",
+        f'<p class="subtitle">{e(doc.subtitle)}</p>{verdict}</header>',
     ]
-    for s in doc.sections:
-        parts.append(f"<section><h2>{e(s.title)}</h2>")
-        for b in s.blocks:
-            if isinstance(b, str):
-                parts.append(f"<p>{e(b)}</p>")
-            elif isinstance(b, Table):
-                head = "".join(f"<th>{e(str(h))}</th>" for h in b.header)
-                body = "".join("<tr>" + "".join(_cell(v) for v in row) + "</tr>" for row in b.rows)
-                cap = f'<p class="caption">{e(b.caption)}</p>' if b.caption else ""
-                parts.append(f"{cap}<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
-            elif isinstance(b, Figure):
-                parts.append(
-                    f'<figure><img alt="{e(b.caption)}" src="data:image/png;base64,'
-                    f'{_png_base64(b.figure)}"><figcaption>{e(b.caption)}</figcaption></figure>'
-                )
-        parts.append("</section>")
+    if doc.sections:
+        parts.append(_section_html(doc.sections[0], anchors[0], numbers))
+    if toc:
+        parts.append(f'<nav class="toc"><div class="toc-title">Contents</div><ol>{toc}</ol></nav>')
+    parts += [_section_html(s, a, numbers) for a, s in zip(anchors[1:], doc.sections[1:])]
     parts.append("</body></html>")
     return "\n".join(parts)
 
 
-def _text_page(pdf, title: str, lines: list[str], table: Table | None = None) -> None:
-    fig = plt.figure(figsize=(8.27, 11.69))  # A4
-    fig.text(0.06, 0.96, title, fontsize=15, weight="bold", va="top")
-    y = 0.92
-    for line in lines:
-        for chunk in [line[i : i + 110] for i in range(0, len(line), 110)] or [""]:
-            fig.text(0.06, y, chunk, fontsize=8.5, va="top")
-            y -= 0.018
-    if table is not None and table.rows:
-        ax = fig.add_axes([0.04, 0.04, 0.92, max(0.05, y - 0.06)])
-        ax.axis("off")
-        cells = [[fmt(v)[:40] for v in row] for row in table.rows]
-        t = ax.table(
-            cellText=cells, colLabels=[str(h)[:28] for h in table.header], loc="upper left", cellLoc="left"
-        )
-        t.auto_set_font_size(False)
-        t.set_fontsize(6.5)
-        t.scale(1.0, 1.15)
-    pdf.savefig(fig)
-    plt.close(fig)
+class PdfEngineMissing(RuntimeError):
+    """WeasyPrint (or the Pango library it needs) is not installed: say so, keep the HTML."""
 
 
-def render_pdf(doc: Document, path: Path) -> bytes:
-    buf = io.BytesIO()
-    with PdfPages(buf) as pdf:
-        _text_page(
-            pdf, doc.title, [doc.subtitle, ""] + [f"{i + 1}. {s.title}" for i, s in enumerate(doc.sections)]
-        )
-        for s in doc.sections:
-            text = [b for b in s.blocks if isinstance(b, str)]
-            tables = [b for b in s.blocks if isinstance(b, Table)]
-            first_table = tables[0] if tables else None
-            rows = first_table.rows if first_table else []
-            _text_page(
-                pdf,
-                s.title,
-                text,
-                Table(first_table.header, rows[:ROWS_PER_PDF_PAGE]) if first_table else None,
-            )
-            for k in range(ROWS_PER_PDF_PAGE, len(rows), ROWS_PER_PDF_PAGE):
-                _text_page(
-                    pdf,
-                    f"{s.title} (continued)",
-                    [],
-                    Table(first_table.header, rows[k : k + ROWS_PER_PDF_PAGE]),
-                )
-            for t in tables[1:]:
-                for k in range(0, max(1, len(t.rows)), ROWS_PER_PDF_PAGE):
-                    _text_page(pdf, s.title, [t.caption], Table(t.header, t.rows[k : k + ROWS_PER_PDF_PAGE]))
-            for b in s.blocks:
-                if isinstance(b, Figure):
-                    b.figure.suptitle(f"{s.title}: {b.caption}", fontsize=9, y=0.995)
-                    pdf.savefig(b.figure)
-    return buf.getvalue()
+def render_pdf(page: str) -> bytes:
+    """The HTML page through WeasyPrint's paged media."""
+    try:
+        from weasyprint import HTML
+    except (ImportError, OSError) as exc:  # OSError: the system's Pango is missing
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise PdfEngineMissing(
+            f"no PDF: WeasyPrint cannot run here ({first}); install it with its system libraries "
+            "(pip install weasyprint; Debian: apt-get install libpango-1.0-0 libpangoft2-1.0-0)"
+        ) from None
+    import logging
+
+    logging.getLogger("weasyprint").setLevel(logging.ERROR)
+    logging.getLogger("fontTools").setLevel(logging.ERROR)
+    return HTML(string=page).write_pdf()
 
 
-def write(doc: Document, out_dir: Path) -> tuple[Path, Path]:
+def write(doc: Document, out_dir: Path) -> tuple[Path, Path | None]:
+    """report.html and report.pdf; without a PDF engine the HTML alone (pdf path None)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     html_path, pdf_path = out_dir / "report.html", out_dir / "report.pdf"
     try:
-        write_atomic(html_path, render_html(doc))
-        write_atomic(pdf_path, render_pdf(doc, pdf_path))
+        page = render_html(doc)
+        write_atomic(html_path, page)
+        try:
+            write_atomic(pdf_path, render_pdf(page))
+        except PdfEngineMissing as exc:
+            print(f"report: {exc}", file=sys.stderr)
+            return html_path, None
     finally:
         for s in doc.sections:
             for b in s.blocks:

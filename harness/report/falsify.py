@@ -391,4 +391,9 @@ def falsify_document(folder: Path) -> Document:
         f"{method} minimising {objective}; {'FALSIFIED' if report['falsified'] else 'not falsified'}; "
         f"from {folder}"
     )
-    return Document(title, subtitle, sections)
+    line = (
+        f"FALSIFIED: {objective} < 0 found within {n} runs"
+        if report["falsified"]
+        else f"Not falsified: {objective} stayed >= 0 over {n} runs (a search, not a proof)"
+    )
+    return Document(title, subtitle, sections, line, not report["falsified"])

@@ -292,4 +292,10 @@ def run_document(folder: Path) -> Document:
     plants = sorted({s["plant"] for s in summaries.values()})
     title = f"Run report: scenario '{s0['scenario']}' on {', '.join(plants)}"
     subtitle = f"{', '.join(c.upper() for c in summaries)}; seed {s0['seed']}; from {folder}"
-    return Document(title, subtitle, sections)
+    failing = [label.upper() for label, s in summaries.items() if not s["passed"]]
+    line = (
+        f"FAIL: {', '.join(failing)} {'fails' if len(failing) == 1 else 'fail'} a requirement"
+        if failing
+        else f"PASS: {', '.join(c.upper() for c in summaries)} {'meets' if len(summaries) == 1 else 'meet'} every requirement"
+    )
+    return Document(title, subtitle, sections, line, not failing)
