@@ -82,6 +82,16 @@ def test_500_run_campaign_memory_and_throughput(tmp_path: Path):
     )
     assert "500 runs" in out
     assert peak[0] < 1024
+    # the report over it: HTML and the paginated PDF
+    start = time.time()
+    report = subprocess.run(
+        [sys.executable, "-m", "harness", "report", str(tmp_path / "out"), "--out", str(tmp_path / "report")],
+        capture_output=True,
+        text=True,
+    )
+    pdf = tmp_path / "report" / "report.pdf"
+    print(f"its report (HTML + PDF): {time.time() - start:.0f} s, {pdf.stat().st_size / 1e6:.1f} MB of PDF")
+    assert report.returncode == 0 and pdf.is_file(), report.stderr
 
 
 def test_2_million_run_sweep_expands_in_constant_memory(benchmark):

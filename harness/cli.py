@@ -485,7 +485,7 @@ def cmd_validate(args) -> int:
         reports.insert(0, build_report(args.out / "campaign", args.out / "report"))
     print(f"outputs in {args.out}")
     for html_path, pdf_path in reports:
-        print(f"report: {html_path} (and {pdf_path.name})")
+        print(f"report: {html_path}" + (f" (and {pdf_path.name})" if pdf_path else " (no PDF: see above)"))
     verdict = readiness(
         "nmpc",
         {f"{name} on {plant}": results["nmpc"].summary.model_dump() for name, plant, results in rows},
@@ -593,7 +593,7 @@ def cmd_report(args) -> int:
         html_path, pdf_path = build_report(args.dir, args.out or args.dir / "report")
     except (FileNotFoundError, ReportInputError) as exc:
         raise UsageError(str(exc)) from None
-    print(f"report: {html_path}\n        {pdf_path}")
+    print(f"report: {html_path}" + (f"\n        {pdf_path}" if pdf_path else ""))
     return EXIT_OK
 
 

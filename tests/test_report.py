@@ -4,6 +4,7 @@ HTML renders in headless Chromium and the PDF converts with pdftoppm."""
 import csv
 import json
 import math
+import re
 import shutil
 import statistics
 import subprocess
@@ -167,7 +168,7 @@ def test_run_report_numbers_equal_the_summaries(compared_runs):
         }
         for label, value in expected.items():
             assert row_of(numbers, "quantity", label)[controller] == value, (controller, label)
-    assert html_path.read_text().count('src="data:image/png;base64,') >= 5  # figures embedded
+    assert html_path.read_text().count('src="data:image/svg+xml;base64,') >= 5  # figures embedded, vector
     assert "http://" not in html_path.read_text() and "https://" not in html_path.read_text()
 
 
@@ -261,38 +262,87 @@ def test_html_renders_in_headless_chromium(compared_runs, tmp_path):
     assert not console, console
 
 
-def test_pdf_converts_and_holds_the_sections(campaign, tmp_path):
-    if shutil.which("pdftoppm") is None or shutil.which("pdftotext") is None:
+NO_PDF = "WeasyPrint cannot run here: no PDF (.ci/run installs Pango)"
+
+
+def _pdf_pages_and_outline(pdf_path):
+    if pdf_path is None:
+        pytest.skip(NO_PDF)
+    pypdf = pytest.importorskip("pypdf")
+    reader = pypdf.PdfReader(str(pdf_path))
+
+    def titles(items):
+        for item in items:
+            if isinstance(item, list):
+                yield from titles(item)
+            else:
+                yield item.title
+
+    return [page.extract_text() for page in reader.pages], list(titles(reader.outline))
+
+
+def test_pdf_is_the_paginated_document(campaign, tmp_path):
+    """The campaign PDF: page 1 holds the title block, the verdict and the executive summary;
+    every page has at least 40 words or a figure; the outline lists every section; every page
+    is numbered 'page N of M'; pdftoppm renders every page."""
+    if shutil.which("pdftoppm") is None:
         pytest.skip("no poppler-utils on this machine (.ci/run installs them)")
+    out, html_path, pdf_path = campaign
+    pages, outline = _pdf_pages_and_outline(pdf_path)
+    n = len(pages)
+    assert n >= 4
+    first = " ".join(pages[0].split())
+    assert "Campaign report" in first and "Executive summary" in first
+    assert "FAIL: 3 of 4 runs fail a requirement" in first  # the verdict, in the title block
+    sections = list(parse(html_path.read_text()).sections)
+    assert "Contents" not in sections and sections[0] == "Executive summary"
+    for title in sections:
+        assert title in outline, (title, outline)
+    for k, text in enumerate(pages, 1):
+        words = len(text.split())
+        assert words >= 40 or re.search(r"Figure \d+\.", text), f"page {k} of {n}: {words} words, no figure"
+        assert f"page {k} of {n}" in " ".join(text.split()), f"page {k}: no page number"
+    subprocess.run(["pdftoppm", "-r", "20", "-png", str(pdf_path), str(tmp_path / "page")], check=True, timeout=300)
+    assert len(list(tmp_path.glob("page*.png"))) == n
+
+
+def test_contents_and_figure_numbers_are_the_same_in_html_and_pdf(campaign):
     _, html_path, pdf_path = campaign
-    subprocess.run(
-        ["pdftoppm", "-r", "30", "-png", str(pdf_path), str(tmp_path / "page")], check=True, timeout=120
-    )
-    assert len(list(tmp_path.glob("page*.png"))) >= 6
-    text = subprocess.run(
-        ["pdftotext", str(pdf_path), "-"], capture_output=True, text=True, check=True
-    ).stdout
-    for title in (
-        "Executive summary",
-        "What was swept and what was held",
-        "Success against each swept parameter",
-        "Distributions",
-        "Each law per grid point",
-        "Failed runs",
-        "Worst run 1",
-    ):
-        assert title in text, title
-        assert title in html_path.read_text()
+    page = html_path.read_text()
+    figures = re.findall(r"<figcaption>Figure (\d+)\. ", page)
+    assert figures and [int(x) for x in figures] == list(range(1, len(figures) + 1))
+    assert re.findall(r'<nav class="toc">.*?</nav>', page, re.S), "no contents list"
+    anchors = re.findall(r'<li><a href="#(section-\d+)">', page)
+    assert anchors and all(f'<section id="{a}">' in page for a in anchors)
+    pages, _ = _pdf_pages_and_outline(pdf_path)
+    text = " ".join(" ".join(pages).split())
+    assert all(f"Figure {n}." in text for n in figures)
+    assert "Contents" in text and "What was swept and what was held" in text
+
+
+def test_without_a_pdf_engine_the_html_is_still_written(compared_runs, tmp_path, monkeypatch, capsys):
+    import builtins
+
+    real_import = builtins.__import__
+
+    def no_weasyprint(name, *args, **kwargs):
+        if name == "weasyprint":
+            raise OSError("cannot load library 'libpango-1.0-0'")
+        return real_import(name, *args, **kwargs)
+
+    monkeypatch.setattr(builtins, "__import__", no_weasyprint)
+    out, _, _ = compared_runs
+    html_path, pdf_path = build_report(out, tmp_path / "r")
+    assert pdf_path is None and html_path.is_file() and not (tmp_path / "r" / "report.pdf").exists()
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no PDF: WeasyPrint cannot run here (cannot load library 'libpango-1.0-0')" in err[0]
 
 
 def test_report_command(compared_runs, tmp_path):
-    out, _, _ = compared_runs
+    out, _, pdf_path = compared_runs
     proc = harness("report", str(out / "nmpc"), "--out", str(tmp_path / "r"))
-    assert (
-        proc.returncode == 0
-        and (tmp_path / "r" / "report.html").is_file()
-        and (tmp_path / "r" / "report.pdf").is_file()
-    )
+    assert proc.returncode == 0 and (tmp_path / "r" / "report.html").is_file()
+    assert (tmp_path / "r" / "report.pdf").is_file() or pdf_path is None
     bad = harness("report", str(tmp_path / "nothing"))
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
 
