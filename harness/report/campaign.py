@@ -272,7 +272,7 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
                 ax.set_xticks(np.radians(d_vals))
             ax.tick_params(axis="x", labelsize=7)
             ax.tick_params(axis="y", labelsize=6, labelcolor="0.35")
-            ax.set_title(f"{label}, {law} on {plant}", fontsize=9, pad=14)
+            ax.set_title(label, fontsize=9, pad=14)
             for i in range(len(s_vals)):
                 r_mid = (radius[i] + radius[i + 1]) / 2
                 for j, d in enumerate(d_vals):  # the value in each cell wide enough to hold it
@@ -286,6 +286,7 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
             fig.colorbar(
                 mesh, ax=ax, shrink=0.7, pad=0.12, extend="both" if extend else "neither", label=label
             )
+        fig.suptitle(f"{law} on {plant}", fontsize=10)
         fig.tight_layout()
         figures.append(
             Figure(
@@ -415,7 +416,8 @@ def law_comparison(rows) -> list:
         lo, hi = np.array([wilson_interval(int(x), len(mine)) for x in k]).T
         y = np.arange(len(keys)) + i * height
         rate = k / len(mine)
-        ax.barh(y, rate, height, xerr=[rate - lo, hi - rate], label=f"{law} on {plant}", capsize=2)
+        error = np.maximum([rate - lo, hi - rate], 0.0)  # rounding can put an end a hair inside
+        ax.barh(y, rate, height, xerr=error, label=f"{law} on {plant}", capsize=2)
     ax.set_yticks(np.arange(len(keys)) + 0.4 - height / 2, names)
     ax.invert_yaxis()
     ax.set_xlim(0, 1.02)

@@ -98,7 +98,7 @@ code { background: #f5f5f5; padding: 0.1em 0.3em; }
   h1 { font-size: 17pt; } h2 { font-size: 13pt; margin-top: 1.2em; break-after: avoid; }
   h1, h2, .caption { bookmark-state: open; }
   .caption { break-after: avoid; }
-  nav.toc { break-before: page; } nav.toc li { margin: 0.15em 0; }
+  nav.toc li { margin: 0.15em 0; }
   nav.toc a::after { content: leader(".") target-counter(attr(href url), page); }
   table { width: 100%; font-size: 7.5pt; } thead { display: table-header-group; }
   th, td { padding: 0.15em 0.35em; overflow-wrap: break-word; } tr { break-inside: avoid; }
