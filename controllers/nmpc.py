@@ -42,14 +42,19 @@ class NmpcConfig(BaseModel):
     gate_width_m: float = Field(10.0, gt=0.0, description="smooth gate's ramp in depth")
     depth_floor_m: float = Field(1.0, gt=0.0, description="closer objects have passed the camera")
     threat: Literal["paper", "collision-course"] = Field(
-        "paper", description="eq. (25)-(26) alone, or also the predicted closest approach of every tracked obstacle"
+        "paper",
+        description="eq. (25)-(26) alone, or also the predicted closest approach of every tracked obstacle",
     )
     los_reference: Literal["image", "flight-path"] = Field(
         "image", description="tracking reference: the image centre (paper), or the flight-path marker"
     )
     collision_course_weight: float = Field(1.0, ge=0.0, description="mu_cc, collision-course threat")
-    collision_course_miss_m: float = Field(10.0, gt=0.0, description="R: predicted misses closer than this count")
-    collision_course_lookahead_s: float = Field(30.0, gt=0.0, description="T: how far ahead closest approaches count")
+    collision_course_miss_m: float = Field(
+        10.0, gt=0.0, description="R: predicted misses closer than this count"
+    )
+    collision_course_lookahead_s: float = Field(
+        30.0, gt=0.0, description="T: how far ahead closest approaches count"
+    )
     collision_course_ramp_s: float = Field(2.0, gt=0.0, description="tau: the look-ahead window's soft edges")
     gravity_mps2: float = GRAVITY_MPS2
     speed_offset_mps: float = Field(0.0, ge=-4.0, le=10.0, description="model mismatch: V assumed + this")

@@ -4,8 +4,8 @@ timeouts, bad input, repeatable runs (issue 6)."""
 import csv
 import gzip
 import json
-import shlex
 import os
+import shlex
 import signal
 import subprocess
 import sys
@@ -364,9 +364,11 @@ def test_a_scenario_key_makes_the_geometry_a_dimension(tmp_path, capsys):
     its command repeating it; a name that is no scenario exits 2 naming grid.scenario."""
     from harness.scenario import load_scenario
 
-    (tmp_path / "mine.toml").write_text('duration_s = 3.0\n[uav]\nheading_deg = 30.0\n')
+    (tmp_path / "mine.toml").write_text("duration_s = 3.0\n[uav]\nheading_deg = 30.0\n")
     out = tmp_path / "out"
-    assert batch_main(tiny_sweep(tmp_path, samples=1, extra='"scenario" = ["head-on", "mine.toml"]'), out) == 1
+    assert (
+        batch_main(tiny_sweep(tmp_path, samples=1, extra='"scenario" = ["head-on", "mine.toml"]'), out) == 1
+    )
     table = {Path(r["scenario"]).name: r for r in rows(out / "summary.csv")}
     assert set(table) == {"head-on", "mine.toml"}
     for name, r in table.items():
@@ -377,7 +379,10 @@ def test_a_scenario_key_makes_the_geometry_a_dimension(tmp_path, capsys):
         with gzip.open(run_dir / "trace.csv.gz", "rt") as fh:
             first = next(csv.DictReader(fh))
         assert float(first["psi_deg"]) == pytest.approx(expected.uav.heading_deg, abs=1e-6)
-        assert r["command"].startswith(f"harness run {shlex.quote(r['scenario'])} ") and "scenario=" not in r["command"]
+        assert (
+            r["command"].startswith(f"harness run {shlex.quote(r['scenario'])} ")
+            and "scenario=" not in r["command"]
+        )
     bad = tiny_sweep(tmp_path, samples=1, extra='"scenario" = ["paper", "no-such-geometry"]', name="bad.toml")
     assert batch_main(bad, tmp_path / "bad-out") == 2
     err = capsys.readouterr().err

@@ -5,16 +5,15 @@ import math
 
 import numpy as np
 import pytest
+from test_ocp import active_problem, largest_gradient_error
 
 from controllers.design_model import camera_axes
 from controllers.nmpc import Nmpc, NmpcConfig
-from controllers.ocp import TERM_NAMES, _collision_course_threat, cost, cost_and_gradient, cost_terms
+from controllers.ocp import TERM_NAMES, _collision_course_threat, cost_terms
 from controllers.types import ImageObject, Scene, VehicleState
 from harness.closed_loop import run
 from harness.geometry import closest_approach
 from harness.scenario import load_scenario
-
-from test_ocp import H, active_problem
 
 F = 695.0
 VARIANT = NmpcConfig(threat="collision-course").ocp_params(5.0, F)
@@ -61,14 +60,7 @@ def test_costate_gradient_with_the_variants_matches_finite_differences(crab):
     s0, vel = with_wide_threat(s0, vel, p.airspeed)
     terms = dict(zip(TERM_NAMES, cost_terms(s0, U, vel, p)))
     assert terms["collision_course"] > 1.0, "the obstacle 24 deg off the nose is on a collision course"
-    _, G = cost_and_gradient(s0, U, vel, p)
-    G_num = np.zeros_like(U)
-    for k in range(U.shape[0]):
-        for i in range(2):
-            e = np.zeros_like(U)
-            e[k, i] = H
-            G_num[k, i] = (cost(s0, U + e, vel, p) - cost(s0, U - e, vel, p)) / (2 * H)
-    rel = np.max(np.abs(G - G_num)) / np.max(np.abs(G_num))
+    rel = largest_gradient_error(s0, U, vel, p)
     assert rel < 1e-6, f"largest relative gradient error {rel:.2e}"
 
 
@@ -76,7 +68,9 @@ def test_collision_course_partials_match_finite_differences():
     rng = np.random.default_rng(3)
     p = tilted(VARIANT)
     for _ in range(40):
-        x = np.array([rng.uniform(-0.2, 0.2), rng.uniform(-3, 3), *rng.uniform(-400, 400, 2), rng.uniform(30, 300)])
+        x = np.array(
+            [rng.uniform(-0.2, 0.2), rng.uniform(-3, 3), *rng.uniform(-400, 400, 2), rng.uniform(30, 300)]
+        )
         v = rng.uniform(-4, 4, 3)
         analytic = np.array(_collision_course_threat(*x, *v, p)[1:])
         numeric = np.empty(5)
@@ -84,7 +78,8 @@ def test_collision_course_partials_match_finite_differences():
             step = np.zeros(5)
             step[i] = 1e-6 * max(1.0, abs(x[i]))
             numeric[i] = (
-                _collision_course_threat(*(x + step), *v, p)[0] - _collision_course_threat(*(x - step), *v, p)[0]
+                _collision_course_threat(*(x + step), *v, p)[0]
+                - _collision_course_threat(*(x - step), *v, p)[0]
             ) / (2 * step[i])
         np.testing.assert_allclose(analytic, numeric, rtol=1e-5, atol=1e-10)
 
@@ -160,7 +155,9 @@ def test_collision_course_variant_turns_away_where_the_paper_law_does_not():
 def test_flight_path_reference_steers_the_marker_onto_the_destination():
     """Destination 4 deg right in the image, the track (marker) 4 deg right too: no turn."""
     vehicle = VehicleState(13.0, 0.0, 0.0, (0.0, 0.0, 0.0), 13.0, camera_rotation(4.0, 0.0))
-    assert math.degrees(math.atan2(vehicle.flight_path_direction[0], vehicle.flight_path_direction[2])) == pytest.approx(4.0)
+    assert math.degrees(
+        math.atan2(vehicle.flight_path_direction[0], vehicle.flight_path_direction[2])
+    ) == pytest.approx(4.0)
     scene = Scene(ImageObject("destination", F * math.tan(math.radians(4.0)), 0.0, 800.0))
     image = Nmpc(NmpcConfig(), 13.0, F).solve(vehicle, scene, None)
     track = Nmpc(NmpcConfig(los_reference="flight-path"), 13.0, F).solve(vehicle, scene, None)
@@ -198,7 +195,9 @@ def test_variants_cost_no_more_than_15_percent_effort_in_calm_air(plant):
     paper = run(load_scenario("paper"), plant, "nmpc").summary.control_effort
     for name, sets in VARIANTS.items():
         effort = run(load_scenario("paper", sets), plant, "nmpc").summary.control_effort
-        assert effort <= 1.15 * paper, f"{name} on {plant}: effort {effort:.3f} against the paper's {paper:.3f}"
+        assert effort <= 1.15 * paper, (
+            f"{name} on {plant}: effort {effort:.3f} against the paper's {paper:.3f}"
+        )
 
 
 def test_an_obstacle_the_camera_never_sees_stays_invisible():

@@ -38,12 +38,9 @@ def active_problem(gate: str):
     return s0, U, vel, p
 
 
-@pytest.mark.parametrize("gate", ["paper", "smooth"])
-def test_costate_gradient_matches_finite_differences(gate):
-    s0, U, vel, p = active_problem(gate)
-    terms = dict(zip(TERM_NAMES, cost_terms(s0, U, vel, p)))
-    for name in ("saturation", "visibility", "obstacle", "tracking", "effort", "terminal"):
-        assert terms[name] > 0.0, f"{name} should be active in this test"
+def largest_gradient_error(s0, U, vel, p) -> float:
+    """The costate gradient against central differences of the cost: the largest error
+    relative to the largest component."""
     _, G = cost_and_gradient(s0, U, vel, p)
     G_num = np.zeros_like(U)
     for k in range(U.shape[0]):
@@ -51,7 +48,16 @@ def test_costate_gradient_matches_finite_differences(gate):
             e = np.zeros_like(U)
             e[k, i] = H
             G_num[k, i] = (cost(s0, U + e, vel, p) - cost(s0, U - e, vel, p)) / (2 * H)
-    rel = np.max(np.abs(G - G_num)) / np.max(np.abs(G_num))
+    return float(np.max(np.abs(G - G_num)) / np.max(np.abs(G_num)))
+
+
+@pytest.mark.parametrize("gate", ["paper", "smooth"])
+def test_costate_gradient_matches_finite_differences(gate):
+    s0, U, vel, p = active_problem(gate)
+    terms = dict(zip(TERM_NAMES, cost_terms(s0, U, vel, p)))
+    for name in ("saturation", "visibility", "obstacle", "tracking", "effort", "terminal"):
+        assert terms[name] > 0.0, f"{name} should be active in this test"
+    rel = largest_gradient_error(s0, U, vel, p)
     assert rel < 1e-6, f"largest relative gradient error {rel:.2e}"
 
 

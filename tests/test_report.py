@@ -302,7 +302,9 @@ def test_pdf_is_the_paginated_document(campaign, tmp_path):
         words = len(text.split())
         assert words >= 40 or re.search(r"Figure \d+\.", text), f"page {k} of {n}: {words} words, no figure"
         assert f"page {k} of {n}" in " ".join(text.split()), f"page {k}: no page number"
-    subprocess.run(["pdftoppm", "-r", "20", "-png", str(pdf_path), str(tmp_path / "page")], check=True, timeout=300)
+    subprocess.run(
+        ["pdftoppm", "-r", "20", "-png", str(pdf_path), str(tmp_path / "page")], check=True, timeout=300
+    )
     assert len(list(tmp_path.glob("page*.png"))) == n
 
 
@@ -335,7 +337,10 @@ def test_without_a_pdf_engine_the_html_is_still_written(compared_runs, tmp_path,
     html_path, pdf_path = build_report(out, tmp_path / "r")
     assert pdf_path is None and html_path.is_file() and not (tmp_path / "r" / "report.pdf").exists()
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and "no PDF: WeasyPrint cannot run here (cannot load library 'libpango-1.0-0')" in err[0]
+    assert (
+        len(err) == 1
+        and "no PDF: WeasyPrint cannot run here (cannot load library 'libpango-1.0-0')" in err[0]
+    )
 
 
 def test_report_command(compared_runs, tmp_path):
@@ -370,7 +375,10 @@ def test_campaign_report_compares_laws_side_by_side(tmp_path):
         row = row_of(compared, "law", f"NMPC threat={threat} on pointmass")
         k = sum(r["passed"] == "True" for r in mine)
         lo, hi = wilson(k, len(mine))
-        assert row["every requirement"] == f"{k} of {len(mine)} ({100 * k / len(mine):.0f} %, {100 * lo:.0f}-{100 * hi:.0f} %)"
+        assert (
+            row["every requirement"]
+            == f"{k} of {len(mine)} ({100 * k / len(mine):.0f} %, {100 * lo:.0f}-{100 * hi:.0f} %)"
+        )
         assert row["collisions"] == str(sum(r["outcome"] == "collision" for r in mine))
         assert row["smallest overall"] == fmt(min(float(r["overall"]) for r in mine))
         assert row["median effort"] == fmt(statistics.median(float(r["control_effort"]) for r in mine))

@@ -188,8 +188,14 @@ def test_diverged_run_is_explained():
     ("wind", "expected"),
     [
         ((1.0, 180.0), ("hit 'moving'", "outside the 20 deg gate", "near-constant bearing")),
-        ((2.0, 135.0), ("passed 17", "crab angle of 2", "lost the destination from view", "a crosswind of 1.9 m/s")),
-        ((2.5, 0.0), ("too slow to arrive in time", "closing at", "no law could have arrived", "not the guidance")),
+        (
+            (2.0, 135.0),
+            ("passed 17", "crab angle of 2", "lost the destination from view", "a crosswind of 1.9 m/s"),
+        ),
+        (
+            (2.5, 0.0),
+            ("too slow to arrive in time", "closing at", "no law could have arrived", "not the guidance"),
+        ),
     ],
 )
 def test_explanations_name_the_cause(wind, expected):
@@ -212,21 +218,33 @@ def test_wind_or_guidance_from_the_wind_triangle():
     truth = SimpleNamespace(uav_ned_m=start)
     headwind = load_scenario("paper", ("wind.speed_mps=2.5", "wind.direction_deg=0", "duration_s=200"))
     # 5 m/s airspeed into 2.5 m/s: 2.5 m/s over ground, 500 m in 200 s of the 600 m needed
-    assert _time_needed(truth, headwind).startswith("no law could have arrived: a straight flight from the start makes 2.5 m/s")
+    assert _time_needed(truth, headwind).startswith(
+        "no law could have arrived: a straight flight from the start makes 2.5 m/s"
+    )
     longer = load_scenario("paper", ("wind.speed_mps=2.5", "wind.direction_deg=0", "duration_s=260"))
     text = _time_needed(truth, longer)
     assert "would have arrived at t = 240 s" in text and "it flew 849 m over ground" in text
 
 
 def test_crosswind_limits_from_the_wind_triangle():
-    from harness.verdict.wind import along_and_cross, crab_deg, crosswind_limit_mps, ground_speed_along_mps, wind_to_ned
+    from harness.verdict.wind import (
+        along_and_cross,
+        crab_deg,
+        crosswind_limit_mps,
+        ground_speed_along_mps,
+        wind_to_ned,
+    )
 
     assert crab_deg(5.0, crosswind_limit_mps(5.0, 15.0)) == pytest.approx(15.0)
     assert crosswind_limit_mps(5.0, 15.0) == pytest.approx(1.294, abs=1e-3)
-    along, cross = along_and_cross(wind_to_ned(2.0, 90.0), np.array([1.0, 0.0]))  # from the east, flying north
+    along, cross = along_and_cross(
+        wind_to_ned(2.0, 90.0), np.array([1.0, 0.0])
+    )  # from the east, flying north
     assert along == pytest.approx(0.0, abs=1e-12) and cross == pytest.approx(-2.0)  # blows to the west: left
     assert ground_speed_along_mps(5.0, along, cross) == pytest.approx(math.sqrt(21.0))
-    assert ground_speed_along_mps(5.0, 0.0, 6.0) == 0.0  # stronger than the airspeed: the track cannot be held
+    assert (
+        ground_speed_along_mps(5.0, 0.0, 6.0) == 0.0
+    )  # stronger than the airspeed: the track cannot be held
 
 
 def test_summary_round_trip_and_truncation(tmp_path):

@@ -331,15 +331,11 @@ def margin_figure(rows) -> Figure:
         floor = -3.0 * (BY_MARGIN[key].scale if key in BY_MARGIN else 1.0)  # far failures pile up here
         clipped = 0
         for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
-            values = np.array(
-                [_margin(r, key) for r in rows if (r["plant"], r["law"]) == (plant, law)]
-            )
+            values = np.array([_margin(r, key) for r in rows if (r["plant"], r["law"]) == (plant, law)])
             values = values[values > -math.inf]
             clipped += int((values < floor).sum())
             if values.size:
-                ax.hist(
-                    np.maximum(values, floor), bins=20, alpha=0.5, label=f"{law} ({plant})"
-                )
+                ax.hist(np.maximum(values, floor), bins=20, alpha=0.5, label=f"{law} ({plant})")
         ax.axvline(0.0, color="k", lw=1)
         ax.set_xlabel(key + (f"\n({clipped} below {fmt(floor)} shown at it)" if clipped else ""), fontsize=8)
         ax.tick_params(labelsize=7)
@@ -399,7 +395,10 @@ def law_comparison(rows) -> list:
             [
                 f"{law} on {plant}",
                 _rate(sum(r["passed"] for r in mine), n),
-                *(_rate(sum(r[f"req_{k}"] for r in mine), n) for k in ("reached", "no_collision", "visibility")),
+                *(
+                    _rate(sum(r[f"req_{k}"] for r in mine), n)
+                    for k in ("reached", "no_collision", "visibility")
+                ),
                 sum(r["outcome"] == "collision" for r in mine),
                 min(_margin(r, "no_collision_m") for r in mine),
                 min(_margin(r, "overall") for r in mine),

@@ -153,9 +153,7 @@ def render_html(doc: Document) -> str:
     if doc.verdict:
         cls = "" if doc.passed is None else " pass" if doc.passed else " fail"
         verdict = f'<div class="verdict{cls}">{e(doc.verdict)}</div>'
-    toc = "".join(
-        f'<li><a href="#{a}">{e(s.title)}</a></li>' for a, s in zip(anchors[1:], doc.sections[1:])
-    )
+    toc = "".join(f'<li><a href="#{a}">{e(s.title)}</a></li>' for a, s in zip(anchors[1:], doc.sections[1:]))
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
