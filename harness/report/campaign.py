@@ -185,10 +185,13 @@ def heatmaps(rows, keys) -> Figure:
 
 
 def law_keys(grid: dict) -> list[str]:
-    """Grid keys that choose among variants of a law (any value a string or a boolean, e.g.
-    nmpc.threat): the report compares their values side by side, as it compares controllers."""
+    """Grid keys that choose among variants of a law (more than one value, any of them a string
+    or a boolean, e.g. nmpc.threat): the report compares their values side by side, as it
+    compares controllers."""
     return [
-        k for k, values in grid.items() if k != "scenario" and any(isinstance(v, (str, bool)) for v in values)
+        k
+        for k, values in grid.items()
+        if k != "scenario" and len(values) > 1 and any(isinstance(v, (str, bool)) for v in values)
     ]
 
 
