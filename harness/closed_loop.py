@@ -112,7 +112,7 @@ def vehicle_estimate(state: PlantState) -> VehicleState:
         state.psi_rad,
         tuple(state.position_ned_m),
         math.hypot(*state.velocity_ned_mps),
-        tuple(float(c) for c in (state.camera_axes_ned @ design_axes.T).ravel()),
+        tuple((state.camera_axes_ned @ design_axes.T).ravel().tolist()),
     )
 
 

@@ -250,18 +250,12 @@ class Executor:
                 out.append(_record_failure(self.out, r, *_failure_reason(exc, sp.timeout_s), self.unwritten))
         return out
 
-    def stop(self) -> None:
+    def close(self, cancel: bool = False) -> None:
+        """Shut the executor down; ``cancel`` stops the runs in flight (an interrupted search)."""
         if self.scheduler:
             self.client.close()
         else:
-            self.pool.stop()
-            self.pool.join()
-
-    def close(self) -> None:
-        if self.scheduler:
-            self.client.close()
-        else:
-            self.pool.close()
+            self.pool.stop() if cancel else self.pool.close()
             self.pool.join()
 
 
@@ -534,7 +528,7 @@ def falsify(
         for method, k in plan:
             results.append(search(spec, scenario_spec, executor, method, k, done, minimise, workers, on_row))
     except BaseException:
-        executor.stop()
+        executor.close(cancel=True)
         raise
     finally:
         bar.close()

@@ -229,13 +229,13 @@ def test_wind_or_guidance_from_the_wind_triangle():
 def test_crosswind_limits_from_the_wind_triangle():
     from harness.verdict.wind import (
         along_and_cross,
-        crab_deg,
         crosswind_limit_mps,
         ground_speed_along_mps,
         wind_to_ned,
     )
 
-    assert crab_deg(5.0, crosswind_limit_mps(5.0, 15.0)) == pytest.approx(15.0)
+    # the crab that holds a track in that crosswind, asin(w / V), is the 15 deg asked for
+    assert math.degrees(math.asin(crosswind_limit_mps(5.0, 15.0) / 5.0)) == pytest.approx(15.0)
     assert crosswind_limit_mps(5.0, 15.0) == pytest.approx(1.294, abs=1e-3)
     along, cross = along_and_cross(
         wind_to_ned(2.0, 90.0), np.array([1.0, 0.0])

@@ -24,12 +24,6 @@ def along_and_cross(wind_ne: np.ndarray, track_ne: np.ndarray) -> tuple[float, f
     return along, cross
 
 
-def crab_deg(airspeed_mps: float, crosswind_mps: float) -> float:
-    """The crab angle that holds a track in this crosswind (90 deg: it cannot be held)."""
-    ratio = abs(crosswind_mps) / airspeed_mps
-    return 90.0 if ratio >= 1.0 else math.degrees(math.asin(ratio))
-
-
 def crosswind_limit_mps(airspeed_mps: float, angle_deg: float) -> float:
     """The crosswind whose crab puts the track angle_deg off the nose: where a destination
     the track points at stands that far from a body-fixed camera's centre."""
