@@ -26,6 +26,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
+from numba import njit
 from pydantic import BaseModel, ConfigDict, Field
 
 from controllers.design_model import GRAVITY_MPS2
@@ -92,28 +94,6 @@ class Trim:
 
 
 @dataclass(frozen=True)
-class Measured:
-    """The autopilot's sensors (an AHRS, an air-data probe and GNSS velocity)."""
-
-    airspeed_mps: float
-    gamma_rad: float
-    phi_rad: float
-    p_rad_s: float
-    q_rad_s: float
-    r_rad_s: float
-    beta_rad: float
-
-
-@dataclass(frozen=True)
-class AutopilotState:
-    gamma_ref_rad: float
-    i_bank: float = 0.0
-    i_sideslip: float = 0.0
-    i_pitch_rate: float = 0.0
-    i_airspeed: float = 0.0
-
-
-@dataclass(frozen=True)
 class Surfaces:
     elevator_norm: float
     aileron_norm: float
@@ -123,10 +103,12 @@ class Surfaces:
     gamma_dot_cmd_rad_s: float
 
 
+@njit(cache=True)
 def _clip(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else hi if x > hi else x
 
 
+@njit(cache=True)
 def _pi(proportional: float, integral: float, increment: float, limit: float, lo: float, hi: float):
     """Output and integrator of a PI law with clamping and conditional integration:
     the integrator does not grow while the output is saturated in its direction."""
@@ -137,84 +119,118 @@ def _pi(proportional: float, integral: float, increment: float, limit: float, lo
     return _clip(proportional + candidate, lo, hi), candidate
 
 
+# the layout of ``Autopilot.gains``: every gain already times gain_scale where the law scales it
+GAIN_NAMES = (
+    "bank_limit_rad",
+    "k_bank",
+    "ki_bank",
+    "k_roll_rate",
+    "k_yaw_rate_aileron",
+    "k_aileron_rudder",
+    "k_roll_rate_rudder",
+    "k_turn_rudder",
+    "k_yaw_rate",
+    "k_sideslip",
+    "ki_sideslip",
+    "gamma_window_rad",
+    "speed_protection",
+    "gamma_ref_low_rad",
+    "gamma_ref_high_rad",
+    "k_gamma",
+    "k_pitch_rate",
+    "ki_pitch_rate",
+    "k_airspeed",
+    "ki_airspeed",
+    "integrator_limit",
+    "elevator_trim",
+    "throttle_trim",
+    "flight_path_trim_rad",
+    "weight_n",
+    "airspeed_cmd_mps",
+    "thrust_per_throttle_n",
+)
+
+
+@njit(cache=True)
+def autopilot_law(g, u_gamma, u_psi, airspeed, gamma, phi, p, q, r, beta, state, dt):
+    """One step of the autopilot (the module's docstring) on plain floats, compiled: JSBSim's
+    rate makes it the hottest loop of a run. ``g`` is ``Autopilot.gains`` (GAIN_NAMES),
+    ``state`` (gamma_ref, i_bank, i_sideslip, i_pitch_rate, i_airspeed). Returns elevator,
+    aileron, rudder, throttle, the bank command, the flight-path rate command and the new state."""
+    gamma_ref0, i_bank0, i_beta0, i_q0, i_v0 = state
+    lim = g[20]
+    V = max(airspeed, 1.0)
+
+    # lateral: bank for the commanded turn; rudder coordinates
+    phi_c = _clip(math.atan2(u_psi, u_gamma), -g[0], g[0])
+    e_phi = phi_c - phi
+    aileron, i_bank = _pi(g[1] * e_phi - g[3] * p - g[4] * r, i_bank0, g[2] * e_phi * dt, lim, -1.0, 1.0)
+    r_turn = G * math.sin(phi) / V
+    # positive rudder yaws the nose left (C_n_dr < 0); the interconnect cancels the yaw
+    # that aileron and roll rate make (N_da, N_p < 0) so that the turn starts coordinated
+    interconnect = -g[5] * aileron - g[6] * p - g[7] * r_turn
+    rudder, i_beta = _pi(
+        interconnect + g[8] * (r - r_turn) - g[9] * beta, i_beta0, -g[10] * beta * dt, lim, -1.0, 1.0
+    )
+
+    # longitudinal: flight-path rate of eq. (1) through a flight-path reference
+    gamma_dot_c = (u_gamma - G * math.cos(gamma)) / V
+    integrated = gamma_ref0 + gamma_dot_c * dt
+    gamma_ref = _clip(integrated, gamma - g[11], gamma + g[11])
+    if g[12] != 0.0:  # speed protection: a descent steeper than the power-off glide gains speed
+        gamma_ref = _clip(gamma_ref, g[13], g[14])
+        gamma_dot_c = gamma_dot_c if gamma_ref == integrated else 0.0
+    q_turn = G * math.sin(phi) * math.tan(phi) / V
+    q_c = gamma_dot_c * math.cos(phi) + q_turn + g[15] * (gamma_ref - gamma)
+    e_q = q_c - q
+    # negative elevator is nose up
+    elevator, i_q = _pi(g[21] - g[16] * e_q, i_q0, -g[17] * e_q * dt, lim, -1.0, 1.0)
+
+    # airspeed with throttle, plus the thrust for the climb angle (energy rate)
+    e_v = g[25] - airspeed
+    climb = g[24] * (math.sin(gamma_ref) - math.sin(g[23])) / g[26]
+    throttle, i_v = _pi(g[22] + climb + g[18] * e_v, i_v0, g[19] * e_v * dt, lim, 0.0, 1.0)
+    return elevator, aileron, rudder, throttle, phi_c, gamma_dot_c, (gamma_ref, i_bank, i_beta, i_q, i_v)
+
+
 class Autopilot:
     def __init__(self, config: AutopilotConfig, trim: Trim, airspeed_cmd_mps: float):
         self.config, self.trim, self.airspeed_cmd_mps = config, trim, airspeed_cmd_mps
-        self._gamma_range = trim.steady_flight_path_range()
+        c, k = config, config.gain_scale
+        low, high = trim.steady_flight_path_range()
+        margin = math.radians(c.speed_protection_margin_deg)
+        gains = {
+            "bank_limit_rad": math.radians(c.bank_limit_deg),
+            "k_bank": k * c.k_bank,
+            "ki_bank": k * c.ki_bank,
+            "k_roll_rate": k * c.k_roll_rate,
+            "k_yaw_rate_aileron": c.k_yaw_rate_aileron,
+            "k_aileron_rudder": c.k_aileron_rudder,
+            "k_roll_rate_rudder": c.k_roll_rate_rudder,
+            "k_turn_rudder": c.k_turn_rudder,
+            "k_yaw_rate": k * c.k_yaw_rate,
+            "k_sideslip": k * c.k_sideslip,
+            "ki_sideslip": k * c.ki_sideslip,
+            "gamma_window_rad": math.radians(c.gamma_window_deg),
+            "speed_protection": float(c.speed_protection),
+            "gamma_ref_low_rad": low + margin,
+            "gamma_ref_high_rad": high - margin,
+            "k_gamma": k * c.k_gamma,
+            "k_pitch_rate": k * c.k_pitch_rate,
+            "ki_pitch_rate": k * c.ki_pitch_rate,
+            "k_airspeed": k * c.k_airspeed,
+            "ki_airspeed": k * c.ki_airspeed,
+            "integrator_limit": c.integrator_limit,
+            "elevator_trim": trim.elevator_norm,
+            "throttle_trim": trim.throttle_norm,
+            "flight_path_trim_rad": trim.flight_path_rad,
+            "weight_n": trim.mass_kg * G,
+            "airspeed_cmd_mps": airspeed_cmd_mps,
+            "thrust_per_throttle_n": trim.thrust_per_throttle_n,
+        }
+        self.gains = np.array([gains[name] for name in GAIN_NAMES])
 
-    def initial_state(self, gamma_rad: float) -> AutopilotState:
-        return AutopilotState(gamma_ref_rad=gamma_rad)
-
-    def step(self, u, m: Measured, state: AutopilotState, dt: float) -> tuple[Surfaces, AutopilotState]:
-        c, k, tr = self.config, self.config.gain_scale, self.trim
-        lim = c.integrator_limit
-        u_gamma, u_psi = float(u[0]), float(u[1])
-        V = max(m.airspeed_mps, 1.0)
-
-        # lateral: bank for the commanded turn; rudder coordinates
-        bank_limit = math.radians(c.bank_limit_deg)
-        phi_c = _clip(math.atan2(u_psi, u_gamma), -bank_limit, bank_limit)
-        e_phi = phi_c - m.phi_rad
-        aileron, i_bank = _pi(
-            k * c.k_bank * e_phi - k * c.k_roll_rate * m.p_rad_s - c.k_yaw_rate_aileron * m.r_rad_s,
-            state.i_bank,
-            k * c.ki_bank * e_phi * dt,
-            lim,
-            -1.0,
-            1.0,
-        )
-        r_turn = G * math.sin(m.phi_rad) / V
-        # positive rudder yaws the nose left (C_n_dr < 0); the interconnect cancels the yaw
-        # that aileron and roll rate make (N_da, N_p < 0) so that the turn starts coordinated
-        interconnect = (
-            -c.k_aileron_rudder * aileron - c.k_roll_rate_rudder * m.p_rad_s - c.k_turn_rudder * r_turn
-        )
-        rudder, i_beta = _pi(
-            interconnect + k * c.k_yaw_rate * (m.r_rad_s - r_turn) - k * c.k_sideslip * m.beta_rad,
-            state.i_sideslip,
-            -k * c.ki_sideslip * m.beta_rad * dt,
-            lim,
-            -1.0,
-            1.0,
-        )
-
-        # longitudinal: flight-path rate of eq. (1) through a flight-path reference
-        gamma_dot_c = (u_gamma - G * math.cos(m.gamma_rad)) / V
-        window = math.radians(c.gamma_window_deg)
-        gamma_ref = _clip(state.gamma_ref_rad + gamma_dot_c * dt, m.gamma_rad - window, m.gamma_rad + window)
-        if c.speed_protection:  # a descent steeper than the power-off glide would gain speed
-            margin = math.radians(c.speed_protection_margin_deg)
-            gamma_ref = _clip(gamma_ref, self._gamma_range[0] + margin, self._gamma_range[1] - margin)
-            gamma_dot_c = gamma_dot_c if gamma_ref == state.gamma_ref_rad + gamma_dot_c * dt else 0.0
-        cos_phi = math.cos(m.phi_rad)
-        q_turn = G * math.sin(m.phi_rad) * math.tan(m.phi_rad) / V
-        q_c = gamma_dot_c * cos_phi + q_turn + k * c.k_gamma * (gamma_ref - m.gamma_rad)
-        e_q = q_c - m.q_rad_s
-        # negative elevator is nose up
-        elevator, i_q = _pi(
-            tr.elevator_norm - k * c.k_pitch_rate * e_q,
-            state.i_pitch_rate,
-            -k * c.ki_pitch_rate * e_q * dt,
-            lim,
-            -1.0,
-            1.0,
-        )
-
-        # airspeed with throttle, plus the thrust for the climb angle (energy rate)
-        e_v = self.airspeed_cmd_mps - m.airspeed_mps
-        climb = (
-            tr.mass_kg * G * (math.sin(gamma_ref) - math.sin(tr.flight_path_rad)) / tr.thrust_per_throttle_n
-        )
-        throttle, i_v = _pi(
-            tr.throttle_norm + climb + k * c.k_airspeed * e_v,
-            state.i_airspeed,
-            k * c.ki_airspeed * e_v * dt,
-            lim,
-            0.0,
-            1.0,
-        )
-
-        return (
-            Surfaces(elevator, aileron, rudder, throttle, phi_c, gamma_dot_c),
-            AutopilotState(gamma_ref, i_bank, i_beta, i_q, i_v),
-        )
+    @staticmethod
+    def initial_state(gamma_rad: float) -> tuple[float, float, float, float, float]:
+        """``autopilot_law``'s state: the flight-path reference at the flown gamma, integrators empty."""
+        return (gamma_rad, 0.0, 0.0, 0.0, 0.0)

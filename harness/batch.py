@@ -54,7 +54,8 @@ def _write_run_dir(out: Path, spec: RunSpec, summary: RunSummary, trace_csv: str
         tmp.mkdir(parents=True)
         (tmp / "summary.json").write_text(summary.to_json())
         if trace_csv is not None:
-            with gzip.open(tmp / "trace.csv.gz", "wt") as fh:
+            # level 1: a paper run's trace in 0.03 s and 1.06 MB; level 9 took 0.22 s for 0.96 MB
+            with gzip.open(tmp / "trace.csv.gz", "wt", compresslevel=1) as fh:
                 fh.write(trace_csv)
         shutil.rmtree(final, ignore_errors=True)  # a duplicate from a run killed late, or unreadable
         os.replace(tmp, final)

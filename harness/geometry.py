@@ -43,12 +43,15 @@ def geodetic_to_ned(
 
 def closest_approach(a0, a1, b0, b1) -> float:
     """Smallest distance between two points moving linearly from a0->a1 and b0->b1
-    over the same interval (so nothing is missed between control ticks)."""
-    r0 = [float(b0[i]) - float(a0[i]) for i in range(3)]
-    dr = [float(b1[i]) - float(a1[i]) - r0[i] for i in range(3)]
-    dd = dr[0] * dr[0] + dr[1] * dr[1] + dr[2] * dr[2]
-    tau = 0.0 if dd == 0.0 else min(1.0, max(0.0, -(r0[0] * dr[0] + r0[1] * dr[1] + r0[2] * dr[2]) / dd))
-    return math.sqrt(sum((r0[i] + tau * dr[i]) ** 2 for i in range(3)))
+    over the same interval (so nothing is missed between control ticks). Written out in
+    scalars: it runs for every object at every tick."""
+    (ax0, ay0, az0), (ax1, ay1, az1) = map(float, a0), map(float, a1)
+    (bx0, by0, bz0), (bx1, by1, bz1) = map(float, b0), map(float, b1)
+    rx, ry, rz = bx0 - ax0, by0 - ay0, bz0 - az0
+    dx, dy, dz = bx1 - ax1 - rx, by1 - ay1 - ry, bz1 - az1 - rz
+    dd = dx * dx + dy * dy + dz * dz
+    tau = 0.0 if dd == 0.0 else min(1.0, max(0.0, -(rx * dx + ry * dy + rz * dz) / dd))
+    return math.sqrt((rx + tau * dx) ** 2 + (ry + tau * dy) ** 2 + (rz + tau * dz) ** 2)
 
 
 def rotation_x(a: float) -> np.ndarray:
@@ -67,17 +70,31 @@ def rotation_z(a: float) -> np.ndarray:
 
 
 def body_to_ned(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Direction-cosine matrix of the 3-2-1 Euler angles: v_ned = R v_body."""
-    return rotation_z(psi) @ rotation_y(theta) @ rotation_x(phi)
+    """Direction-cosine matrix of the 3-2-1 Euler angles, Rz(psi) Ry(theta) Rx(phi):
+    v_ned = R v_body (written out: it is built every control tick)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    return np.array(
+        [
+            [ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp],
+            [ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp],
+            [-st, sf * ct, cf * ct],
+        ]
+    )
 
 
 # camera (x right, y down, z forward) from a forward-right-down frame
 CAMERA_FROM_FRD = np.array([[0.0, 1.0, 0.0], [0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
 
 
-def camera_axes_from_frd(frd_to_ned: np.ndarray, pitch_rad=0.0, yaw_rad=0.0, roll_rad=0.0) -> np.ndarray:
-    """Rows: the camera's right, down, forward axes in NED, for a camera whose
-    optical axis is the frame's forward axis turned by the mount angles
-    (yaw right, then pitch up, then roll right about the optical axis)."""
-    mount = rotation_z(yaw_rad) @ rotation_y(pitch_rad) @ rotation_x(roll_rad)
-    return CAMERA_FROM_FRD @ (frd_to_ned @ mount).T
+def camera_mount(pitch_rad=0.0, yaw_rad=0.0, roll_rad=0.0) -> np.ndarray:
+    """Rows: the camera's right, down, forward axes in a forward-right-down frame, for a camera
+    whose optical axis is the frame's forward axis turned by the mount angles (yaw right, then
+    pitch up, then roll right about the optical axis). Constant for a run."""
+    return CAMERA_FROM_FRD @ (rotation_z(yaw_rad) @ rotation_y(pitch_rad) @ rotation_x(roll_rad)).T
+
+
+def camera_axes_from_frd(frd_to_ned: np.ndarray, mount: np.ndarray) -> np.ndarray:
+    """Rows: the camera's right, down, forward axes in NED (``mount`` from ``camera_mount``)."""
+    return mount @ frd_to_ned.T

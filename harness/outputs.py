@@ -28,19 +28,20 @@ def write_atomic(path: Path, data: str | bytes) -> None:
         raise
 
 
-def _cell(value) -> str:
-    if isinstance(value, (float, np.floating)):
-        return f"{value:.15g}"
-    return str(value)
-
-
 def trace_csv(trace: dict[str, np.ndarray]) -> str:
+    """The trace as CSV text, floats to 15 significant digits; formatted column by column
+    (a campaign writes one per run: cell by cell it cost 0.2 s for a paper run)."""
+    keys = list(trace)
+    columns = [
+        [f"{v:.15g}" for v in trace[k].tolist()]
+        if trace[k].dtype.kind == "f"
+        else map(str, trace[k].tolist())
+        for k in keys
+    ]
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
-    keys = list(trace)
     writer.writerow(keys)
-    for i in range(len(trace[keys[0]]) if keys else 0):
-        writer.writerow([_cell(trace[k][i]) for k in keys])
+    writer.writerows(zip(*columns))
     return buf.getvalue()
 
 

@@ -10,13 +10,22 @@ index (``obstacles.0.radius_m``).
 
 from __future__ import annotations
 
+import math
 import re
 import tomllib
 from importlib import resources
 from pathlib import Path
 from typing import Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_serializer,
+    model_validator,
+)
 
 from controllers.config_types import POSITION_LIMIT_M, SPEED_LIMIT_MPS, Position3, Vec3, Velocity3
 from controllers.nmpc import NmpcConfig
@@ -68,11 +77,64 @@ class Destination(_Section):
     terminal_range_m: float = Field(50.0, ge=0.0)
 
 
+class Encounter(_Section):
+    """A straight-line intruder placed by its closest approach to the nominal path (the straight
+    line from the UAV's start to the destination, flown at ``uav.airspeed_mps``), as encounter
+    models for collision-avoidance validation parametrise it: when, how far off and from where.
+    Its ``position_m`` (at t = 0) and ``velocity_mps`` follow (``encounter_motion``)."""
+
+    time_s: float = Field(gt=0.0, le=36000.0, description="closest approach, after the start")
+    miss_right_m: float = Field(
+        0.0, ge=-POSITION_LIMIT_M, le=POSITION_LIMIT_M, description="horizontal, right of the track"
+    )
+    miss_down_m: float = Field(0.0, ge=-POSITION_LIMIT_M, le=POSITION_LIMIT_M, description="NED down")
+    approach_deg: float = Field(
+        ge=-360.0, le=360.0, description="its course from the track's, clockwise: 90 crosses from the left"
+    )
+    speed_mps: float = Field(ge=0.0, le=SPEED_LIMIT_MPS, description="horizontal; it keeps its altitude")
+
+
+def encounter_motion(uav: Uav, destination: Destination, encounter: Encounter):
+    """(position_m at t = 0, velocity_mps) of an encounter's intruder, NED."""
+    start, goal = uav.position_m, destination.position_m
+    d = [g - s for g, s in zip(goal, start)]
+    horizontal = math.hypot(d[0], d[1])
+    if horizontal == 0.0:
+        raise ValueError("an encounter needs a nominal track: the destination is above the UAV's start")
+    north, east = d[0] / horizontal, d[1] / horizontal
+    along = min(uav.airspeed_mps * encounter.time_s / math.hypot(*d), 1.0)  # it stops at the goal
+    a = math.radians(encounter.approach_deg)
+    course = (north * math.cos(a) - east * math.sin(a), east * math.cos(a) + north * math.sin(a))
+    velocity = (encounter.speed_mps * course[0], encounter.speed_mps * course[1], 0.0)
+    at_closest = (
+        start[0] + along * d[0] - encounter.miss_right_m * east,
+        start[1] + along * d[1] + encounter.miss_right_m * north,
+        start[2] + along * d[2] + encounter.miss_down_m,
+    )
+    position = tuple(p - v * encounter.time_s for p, v in zip(at_closest, velocity))
+    return position, velocity
+
+
 class Obstacle(_Section):
     name: str
     position_m: Position3
     velocity_mps: Velocity3 = (0.0, 0.0, 0.0)
     radius_m: float = Field(5.0, gt=0.0)
+    encounter: Encounter | None = Field(
+        None, description="instead of position_m and velocity_mps: placed by its closest approach"
+    )
+
+    @model_serializer(mode="wrap")
+    def _derived_left_out(self, handler):
+        """An encounter's position and velocity are derived: written out, they would conflict with
+        the encounter when the file is read again."""
+        data = handler(self)
+        if self.encounter is None:
+            data.pop("encounter", None)
+        else:
+            data.pop("position_m", None)
+            data.pop("velocity_mps", None)
+        return data
 
     @field_validator("name")
     @classmethod
@@ -204,6 +266,37 @@ class Scenario(_Section):
     requirements: Requirements = Requirements()
     nmpc: NmpcConfig = NmpcConfig()
     pid: PidConfig = PidConfig()
+
+    @model_validator(mode="before")
+    @classmethod
+    def _place_encounters(cls, data: Any) -> Any:
+        """Give each encounter obstacle the position and velocity its encounter implies."""
+        if not isinstance(data, dict) or not isinstance(data.get("obstacles"), (list, tuple)):
+            return data
+        if not any(isinstance(o, dict) and o.get("encounter") is not None for o in data["obstacles"]):
+            return data
+        try:
+            uav = Uav.model_validate(data.get("uav", {}))
+            destination = Destination.model_validate(data.get("destination", {}))
+        except ValidationError:
+            return data  # reported where it is, by the field's own validation
+        obstacles = []
+        for i, o in enumerate(data["obstacles"]):
+            if isinstance(o, dict) and o.get("encounter") is not None:
+                given = [k for k in ("position_m", "velocity_mps") if k in o]
+                if given:
+                    raise ValueError(
+                        f"obstacles.{i}: expected an encounter or {' and '.join(given)}, not both"
+                    )
+                try:
+                    encounter = Encounter.model_validate(o["encounter"])
+                except ValidationError:  # placeholders: the encounter's own error is reported
+                    position = velocity = (0.0, 0.0, 0.0)
+                else:
+                    position, velocity = encounter_motion(uav, destination, encounter)
+                o = {**o, "position_m": position, "velocity_mps": velocity}
+            obstacles.append(o)
+        return {**data, "obstacles": obstacles}
 
     @field_validator("obstacles")
     @classmethod

@@ -331,6 +331,9 @@ def _field(key: str):
             return None
         info = fields[part]
         model = info.annotation
+        models = [a for a in get_args(model) if isinstance(a, type) and issubclass(a, BaseModel)]
+        if len(models) == 1 and type(None) in get_args(model):  # an optional section
+            model = models[0]
     return info
 
 

@@ -110,3 +110,57 @@ def test_missing_file_and_bad_set_exit_2(tmp_path):
     assert proc.returncode == 2 and "uav.airspeed_mps" in proc.stderr and "--set" in proc.stderr
     proc = _cli("run", "paper", "--controller", "lqr")
     assert proc.returncode == 2 and "lqr" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def _nominal_position(s, time_s):
+    """Where the nominal path (start to destination, straight, at the airspeed) is at time_s."""
+    import numpy as np
+
+    start, goal = np.array(s.uav.position_m), np.array(s.destination.position_m)
+    length = np.linalg.norm(goal - start)
+    return start + (goal - start) * min(1.0, s.uav.airspeed_mps * time_s / length)
+
+
+@pytest.mark.parametrize(
+    "time_s, right, down, approach, speed",
+    [(50.0, 0.0, 0.0, 90.0, 4.0), (30.0, 12.0, -7.0, 200.0, 2.5), (80.0, -40.0, 3.0, 315.0, 6.0)],
+)
+def test_an_encounter_places_the_intruder_at_its_closest_approach(time_s, right, down, approach, speed):
+    import math
+
+    import numpy as np
+
+    from harness.closed_loop import obstacle_position
+
+    keys = {"time_s": time_s, "miss_right_m": right, "miss_down_m": down}
+    keys |= {"approach_deg": approach, "speed_mps": speed}
+    s = load_scenario("encounter", tuple(f"obstacles.0.encounter.{k}={v}" for k, v in keys.items()))
+    o = s.obstacles[0]
+    track = np.array(s.destination.position_m[:2]) - np.array(s.uav.position_m[:2])
+    track /= np.linalg.norm(track)
+    right_unit = np.array([-track[1], track[0], 0.0])  # NED: right of a northward track is east
+    offset = np.array(obstacle_position(o, time_s)) - _nominal_position(s, time_s)
+    assert np.allclose(offset, right * right_unit + [0.0, 0.0, down], atol=1e-9)
+    v = np.array(o.velocity_mps)
+    assert v[2] == 0.0 and math.isclose(np.linalg.norm(v), speed)
+    cross = track[0] * v[1] - track[1] * v[0]  # clockwise seen from above (NED)
+    course_from_track = math.degrees(math.atan2(cross, track @ v[:2])) % 360.0
+    assert math.isclose(course_from_track, approach % 360.0, abs_tol=1e-9)
+
+
+def test_an_encounter_survives_a_dump_and_rejects_a_position_beside_it(tmp_path):
+    from harness.scenario import Scenario
+
+    s = load_scenario("encounter")
+    data = s.model_dump(mode="json")
+    assert "position_m" not in data["obstacles"][0]  # derived, so not written out
+    assert Scenario.model_validate(data) == s
+    f = tmp_path / "both.toml"
+    f.write_text(
+        '[[obstacles]]\nname = "a"\nposition_m = [0.0, 0.0, 0.0]\n'
+        "[obstacles.encounter]\ntime_s = 40.0\napproach_deg = 90.0\nspeed_mps = 3.0\n"
+    )
+    with pytest.raises(ScenarioError, match="obstacles.0: expected an encounter or position_m, not both"):
+        load_scenario(str(f))
+    with pytest.raises(ScenarioError, match="obstacles.0.encounter.speed_mps"):
+        load_scenario("encounter", ("obstacles.0.encounter.speed_mps=-1.0",))

@@ -18,9 +18,9 @@ import numpy as np
 
 from controllers.design_model import GRAVITY_MPS2
 
-from ..autopilot import Autopilot, Measured
+from ..autopilot import Autopilot, Surfaces, autopilot_law
 from ..autopilot import Trim as AutopilotTrim
-from ..geometry import body_to_ned, camera_axes_from_frd, geodetic_to_ned, ned_to_geodetic
+from ..geometry import body_to_ned, camera_axes_from_frd, camera_mount, geodetic_to_ned, ned_to_geodetic
 from ..random_streams import stream_seed
 from ..scenario import Scenario
 from .base import EnvelopeExit, PlantState
@@ -38,6 +38,22 @@ from .jsbsim_model import (
 )
 
 _TURBULENCE_TYPE = {"none": 0, "milspec": 3, "tustin": 4}
+# autopilot_law's measurements, in its order (airspeed in ft/s), and the surfaces it commands
+_AUTOPILOT_SENSORS = (
+    "velocities/vt-fps",
+    "flight-path/gamma-rad",
+    "attitude/phi-rad",
+    "velocities/p-rad_sec",
+    "velocities/q-rad_sec",
+    "velocities/r-rad_sec",
+    "aero/beta-rad",
+)
+_SURFACE_COMMANDS = (
+    "fcs/elevator-cmd-norm",
+    "fcs/aileron-cmd-norm",
+    "fcs/rudder-cmd-norm",
+    "fcs/throttle-cmd-norm",
+)
 
 
 def perturbation_of(scenario: Scenario) -> Perturbation:
@@ -113,6 +129,7 @@ class JsbsimPlant:
             fdm["atmosphere/turbulence/milspec/severity"] = sc.wind.turbulence_severity
             fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = max(sc.wind.speed_mps, 1.0) / FT
         self.fdm = fdm
+        self._bind(fdm)
         self.mass_kg = fdm["inertia/mass-slugs"] * SLUG
         idle, full, slope = self._thrust_changes(folder, alt, self.mass_kg)
         self.autopilot = Autopilot(
@@ -126,12 +143,12 @@ class JsbsimPlant:
         self._surfaces = None
         boresight_pitch = -self.trim.alpha_rad if sc.camera.boresight == "trim" else 0.0
         cam = sc.camera
-        self._mount = (
+        self._mount = camera_mount(
             boresight_pitch + math.radians(cam.mount_pitch_deg),
             math.radians(cam.mount_yaw_deg),
             math.radians(cam.mount_roll_deg),
         )
-        return self.state(np.zeros(3))
+        return self.state()
 
     def _thrust_changes(self, folder, alt, mass_kg) -> tuple[float, float, float]:
         """Thrust change from the trim (N) at throttle 0 and 1, and its slope at the trim,
@@ -161,32 +178,32 @@ class JsbsimPlant:
         )
 
     # -- running --------------------------------------------------------------------
-    def _measure(self) -> Measured:
-        f = self.fdm
-        return Measured(
-            f["velocities/vt-fps"] * FT,
-            f["flight-path/gamma-rad"],
-            f["attitude/phi-rad"],
-            f["velocities/p-rad_sec"],
-            f["velocities/q-rad_sec"],
-            f["velocities/r-rad_sec"],
-            f["aero/beta-rad"],
-        )
+    def _bind(self, fdm) -> None:
+        """The autopilot's sensors and the surfaces' commands as property nodes, looked up once:
+        a node reads in half the time of a read by name and writes in a sixth (measured)."""
+        pm = fdm.get_property_manager()
+        self._sensors = tuple(pm.get_node(name).get_double_value for name in _AUTOPILOT_SENSORS)
+        self._commands = tuple(pm.get_node(name).set_double_value for name in _SURFACE_COMMANDS)
 
     def step(self, u, dt: float) -> PlantState:
-        f = self.fdm
+        f, gains, law = self.fdm, self.autopilot.gains, autopilot_law
+        airspeed_fps, gamma, phi, p, q, r, beta = self._sensors
+        set_elevator, set_aileron, set_rudder, set_throttle = self._commands
         n = max(1, round(dt / self.dt_s))
-        v0 = self._velocity_ned()
+        v0 = self._velocity
+        u_gamma, u_psi, ap, step_dt = float(u[0]), float(u[1]), self.ap_state, self.dt_s
         for _ in range(n):
-            s, self.ap_state = self.autopilot.step(u, self._measure(), self.ap_state, self.dt_s)
-            f["fcs/elevator-cmd-norm"] = s.elevator_norm
-            f["fcs/aileron-cmd-norm"] = s.aileron_norm
-            f["fcs/rudder-cmd-norm"] = s.rudder_norm
-            f["fcs/throttle-cmd-norm"] = s.throttle_norm
+            elevator, aileron, rudder, throttle, bank_cmd, gamma_dot_cmd, ap = law(
+                gains, u_gamma, u_psi, airspeed_fps() * FT, gamma(), phi(), p(), q(), r(), beta(), ap, step_dt
+            )
+            set_elevator(elevator)
+            set_aileron(aileron)
+            set_rudder(rudder)
+            set_throttle(throttle)
             f.run()
-        self._surfaces = s
-        accel = (self._velocity_ned() - v0) / (n * self.dt_s)
-        state = self.state(accel)
+        self.ap_state = ap
+        self._surfaces = Surfaces(elevator, aileron, rudder, throttle, bank_cmd, gamma_dot_cmd)
+        state = self.state(v0, n * self.dt_s)
         self._check_envelope(state)
         return state
 
@@ -212,7 +229,9 @@ class JsbsimPlant:
         if abs(math.degrees(st.phi_rad)) > a.max_bank_deg:
             raise EnvelopeExit(f"upset at t = {st.time_s:.2f} s (bank {math.degrees(st.phi_rad):.0f} deg)")
 
-    def state(self, accel_ned: np.ndarray) -> PlantState:
+    def state(self, previous_velocity_ned=None, interval_s: float = 1.0) -> PlantState:
+        """The state now; the achieved accelerations from the velocity ``interval_s`` ago (zero
+        without one)."""
         f, sc = self.fdm, self.scenario
         pos = geodetic_to_ned(
             f["position/lat-geod-deg"],
@@ -222,13 +241,14 @@ class JsbsimPlant:
             sc.home.lon_deg,
             sc.home.alt_msl_m,
         )
-        vel = self._velocity_ned()
+        vel = self._velocity = self._velocity_ned()
+        accel_ned = vel * 0.0 if previous_velocity_ned is None else (vel - previous_velocity_ned) / interval_s
         phi, theta, psi = f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"]
         ground_speed = float(np.linalg.norm(vel))
         gamma = math.asin(max(-1.0, min(1.0, -vel[2] / ground_speed))) if ground_speed > 0 else 0.0
         track = math.atan2(vel[1], vel[0])
         cam_phi = 0.0 if sc.camera.stabilised_roll else phi
-        camera = camera_axes_from_frd(body_to_ned(cam_phi, theta, psi), *self._mount)
+        camera = camera_axes_from_frd(body_to_ned(cam_phi, theta, psi), self._mount)
         # achieved accelerations of the point-mass model: V gamma' + g cos(gamma), V cos(gamma) psi'
         n_gamma = np.array(
             [-math.sin(gamma) * math.cos(track), -math.sin(gamma) * math.sin(track), -math.cos(gamma)]

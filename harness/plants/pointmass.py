@@ -8,7 +8,7 @@ import numpy as np
 
 from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics, vehicle_rk4
 
-from ..geometry import body_to_ned, camera_axes_from_frd
+from ..geometry import body_to_ned, camera_axes_from_frd, camera_mount
 from ..scenario import Scenario
 from .base import PlantState
 
@@ -21,8 +21,8 @@ class PointMassPlant:
         self._x = np.zeros(6)
         self._t = 0.0
         cam = scenario.camera
-        self._mount_rad = tuple(
-            math.radians(a) for a in (cam.mount_pitch_deg, cam.mount_yaw_deg, cam.mount_roll_deg)
+        self._mount = camera_mount(
+            *(math.radians(a) for a in (cam.mount_pitch_deg, cam.mount_yaw_deg, cam.mount_roll_deg))
         )
 
     def reset(self) -> PlantState:
@@ -59,7 +59,7 @@ class PointMassPlant:
             theta_rad=float(gam),
             heading_rad=float(psi),
             # along the velocity (eq. 7), then the mount's misalignment
-            camera_axes_ned=camera_axes_from_frd(body_to_ned(0.0, gam, psi), *self._mount_rad),
+            camera_axes_ned=camera_axes_from_frd(body_to_ned(0.0, gam, psi), self._mount),
         )
 
     def close(self) -> None:
