@@ -182,3 +182,18 @@ def test_builtin_specs_load():
     for name in builtin_specs():
         spec, _, _ = load_spec(name)
         assert spec.budget > 0 and spec.space
+
+
+def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
+    """Keys inside an optional section (an obstacle's encounter) get the same range check."""
+    from harness.falsify import load_spec
+    from harness.scenario import ScenarioError
+
+    from pathlib import Path
+
+    text = (Path(__file__).parents[1] / "harness" / "specs" / "encounter.toml").read_text()
+    assert 'speed_mps" = {low = 1.0' in text
+    bad = tmp_path / "bad.toml"
+    bad.write_text(text.replace('speed_mps" = {low = 1.0', 'speed_mps" = {low = -1.0'))
+    with pytest.raises(ScenarioError, match="obstacles.0.encounter.speed_mps"):
+        load_spec(str(bad))

@@ -1,0 +1,59 @@
+"""Where a closed-loop run's wall time goes, without a profiler's overhead: each stage of the
+loop timed with perf_counter around the call, the best of three runs of the paper scenario.
+
+    python benchmarks/loop_breakdown.py jsbsim      # or pointmass
+"""
+
+import sys
+import time
+
+import harness.closed_loop as loop
+from harness.scenario import load_scenario
+
+
+def timed(owner, name: str, label: str, spent: dict) -> None:
+    inner = getattr(owner, name)
+
+    def wrapper(*args, **kwargs):
+        start = time.perf_counter()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            spent[label] = spent.get(label, 0.0) + time.perf_counter() - start
+
+    setattr(owner, name, wrapper)
+
+
+def breakdown(plant_name: str, repeats: int = 3) -> tuple[float, float, dict]:
+    scenario = load_scenario("paper")
+    loop.run(scenario, plant_name, "nmpc")  # load the compiled code
+    originals = {name: getattr(loop, name) for name in ("_row", "vehicle_estimate", "closest_approach")}
+    best = None
+    for _ in range(repeats):
+        spent: dict = {}
+        plant = loop.make_plant(scenario, plant_name)
+        controller = loop.make_controller(scenario, "nmpc")
+        perception = loop.make_perception(scenario)
+        timed(plant, "reset", "plant reset (trim)", spent)
+        timed(plant, "step", "plant step", spent)
+        timed(controller, "solve", "NMPC solve", spent)
+        timed(perception, "perceive", "perception", spent)
+        timed(loop, "_row", "trace row", spent)
+        timed(loop, "vehicle_estimate", "navigation", spent)
+        timed(loop, "closest_approach", "collision check", spent)
+        start = time.perf_counter()
+        result = loop.run(scenario, plant, controller, perception=perception)
+        total = time.perf_counter() - start
+        for name, original in originals.items():
+            setattr(loop, name, original)
+        if best is None or total < best[0]:
+            best = (total, result.final_state.time_s, spent)
+    return best
+
+
+if __name__ == "__main__":
+    total, flown, spent = breakdown(sys.argv[1] if len(sys.argv) > 1 else "jsbsim")
+    print(f"{total:.3f} s for {flown:.1f} s of flight ({flown / total:.0f}x real time)")
+    for label, seconds in sorted(spent.items(), key=lambda item: -item[1]):
+        print(f"  {label:20s} {seconds:.3f} s")
+    print(f"  {'the rest':20s} {total - sum(spent.values()):.3f} s")
