@@ -90,3 +90,30 @@ def test_decoupling_gains_come_from_the_linear_model():
     assert c.k_turn_rudder == pytest.approx(n_r / n_dr, rel=0.05)
     assert c.k_yaw_rate_aileron == pytest.approx(l_r / l_da, rel=0.05)
     assert -l_p / (l_da * c.k_bank) < 0.5
+
+
+def test_compiled_law_saturates_and_stops_integrating_like_its_source():
+    """The compiled step equals its own Python source (numba's py_func) over random states,
+    and its conditional integration holds an integrator while its output is saturated."""
+    import numpy as np
+
+    from harness.autopilot import Autopilot, AutopilotConfig, Trim, autopilot_law
+
+    trim_ = Trim(-0.02, 0.4, 0.0, 3.0, 2.0, -5.0, 8.0)
+    for config in (AutopilotConfig(), AutopilotConfig(gain_scale=0.7, speed_protection=False)):
+        gains = Autopilot(config, trim_, 5.0).gains
+        rng = np.random.default_rng(1)
+        state = Autopilot.initial_state(0.01)
+        for _ in range(2000):
+            sensors = rng.normal(size=7) * [1, 0.2, 0.5, 0.5, 0.5, 0.5, 0.1] + [5, 0, 0, 0, 0, 0, 0]
+            u = rng.normal(size=2) * [1, 0.3] + [9.8, 0]
+            args = (gains, *map(float, u), *map(float, sensors), state, 1 / 120)
+            compiled, source = autopilot_law(*args), autopilot_law.py_func(*args)
+            flat = [*compiled[:-1], *compiled[-1]]
+            assert flat == pytest.approx([*source[:-1], *source[-1]], rel=1e-12, abs=1e-15)
+            state = compiled[-1]
+    # a bank error far beyond what full aileron corrects: the aileron saturates, its integrator holds
+    gains = Autopilot(AutopilotConfig(), trim_, 5.0).gains
+    held = (0.0, 0.1, 0.0, 0.0, 0.0)
+    out = autopilot_law(gains, 9.8, 0.2, 5.0, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0, held, 1 / 120)
+    assert out[1] == 1.0 and out[-1][1] == 0.1
