@@ -45,9 +45,15 @@ class NmpcConfig(BaseModel):
         "paper",
         description="eq. (25)-(26) alone, or also the predicted closest approach of every tracked obstacle",
     )
-    los_reference: Literal["image", "flight-path"] = Field(
-        "image", description="tracking reference: the image centre (paper), or the flight-path marker"
+    los_reference: Literal["image", "flight-path", "terminal"] = Field(
+        "image",
+        description="tracking reference: the image centre (paper), the flight-path marker, or the "
+        "image centre far from the destination and the marker near it",
     )
+    terminal_range_m: float = Field(
+        200.0, gt=0.0, description="terminal: the marker takes over inside this depth of the destination"
+    )
+    terminal_ramp_m: float = Field(50.0, gt=0.0, description="terminal: over this much depth")
     collision_course_weight: float = Field(1.0, ge=0.0, description="mu_cc, collision-course threat")
     collision_course_miss_m: float = Field(
         10.0, gt=0.0, description="R: predicted misses closer than this count"
@@ -167,7 +173,16 @@ class Nmpc:
         )
         return (*out, None)
 
-    def params_for(self, vehicle: VehicleState) -> OcpParams:
+    def marker_weight(self, scene: Scene) -> float:
+        """How much of the flight-path marker the LOS reference takes: 0 the image centre (the
+        paper), 1 the marker; ``terminal`` goes from 0 to 1 as the destination comes within
+        ``terminal_range_m``, over ``terminal_ramp_m``."""
+        cfg = self.config
+        if cfg.los_reference != "terminal":
+            return float(cfg.los_reference == "flight-path")
+        return min(1.0, max(0.0, (cfg.terminal_range_m - scene.destination.depth_m) / cfg.terminal_ramp_m))
+
+    def params_for(self, vehicle: VehicleState, scene: Scene) -> OcpParams:
         """The OCP's numbers for this solve: eq. (1)'s V from the navigation when so configured;
         with a variant on, the velocity's direction in the image (the flight-path marker)."""
         cfg, p = self.config, self.params
@@ -177,14 +192,15 @@ class Nmpc:
         if cfg.threat == "paper" and cfg.los_reference == "image":
             return p
         p = p._replace(cam_rot=tuple(map(float, vehicle.camera_from_design)))
-        if cfg.los_reference == "flight-path":  # the marker's LOS, eq. (20)'s angles
+        weight = self.marker_weight(scene)
+        if weight > 0.0:  # the marker's LOS, eq. (20)'s angles
             ex, ey, ez = vehicle.flight_path_direction
-            p = p._replace(los_ref_lat=math.atan2(ex, ez), los_ref_lon=math.atan2(ey, ez))
+            p = p._replace(los_ref_lat=weight * math.atan2(ex, ez), los_ref_lon=weight * math.atan2(ey, ez))
         return p
 
     def solve(self, vehicle: VehicleState, scene: Scene, memory=None) -> ControlResult:
         t_start = time.perf_counter()
-        cfg, p = self.config, self.params_for(vehicle)
+        cfg, p = self.config, self.params_for(vehicle, scene)
         s0, vel = initial_state(vehicle, scene, cfg.depth_floor_m)
         U, _, iterations, gnorm, status, H = self.optimize(s0, *self.warm_start(vehicle, memory), vel, p)
         if status == NONFINITE or not np.all(np.isfinite(U)):

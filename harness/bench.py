@@ -73,7 +73,7 @@ def collect(scenario_name: str, plant: str, overrides=()) -> list[Instance]:
         vehicle = vehicle_estimate(state)
         s0, vel = initial_state(vehicle, scene, scenario.nmpc.depth_floor_m)
         U0, H0 = nmpc.warm_start(vehicle, memory[0])
-        p = nmpc.params_for(vehicle)
+        p = nmpc.params_for(vehicle, scene)
         active = _active_terms(cost_terms(s0, result.memory.inputs, vel, p))
         out.append(Instance(f"{scenario_name}/{plant}", s0, vel, U0, H0, p, active))
         memory[0] = result.memory

@@ -562,9 +562,15 @@ def cmd_falsify(args) -> int:
             f"  search {s['search']} ({s['method']}, seed {s['seed']}): {found}; best {s['best_robustness']}"
         )
     for method, st in (report["repeat"] or {}).items():
+        runs = (
+            f"runs to the first falsifying case: median {st['median_runs_to_falsify']:g}, "
+            f"mean {st['mean_runs_to_falsify']:.3g}"
+            if st["falsified"]
+            else "no falsifying case"
+        )
         print(
-            f"  {method}: falsified {st['falsified']} of {st['searches']} ({100 * st['falsification_rate']:.0f} %), "
-            f"runs to the first falsifying case: median {st['median_runs_to_falsify']}, mean {st['mean_runs_to_falsify']}"
+            f"  {method}: falsified {st['falsified']} of {st['searches']} "
+            f"({100 * st['falsification_rate']:.0f} %), {runs}"
         )
     if report["falsified"]:
         values = ", ".join(f"{k} = {v}" for k, v in best["values"].items())

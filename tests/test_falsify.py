@@ -186,10 +186,10 @@ def test_builtin_specs_load():
 
 def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
     """Keys inside an optional section (an obstacle's encounter) get the same range check."""
+    from pathlib import Path
+
     from harness.falsify import load_spec
     from harness.scenario import ScenarioError
-
-    from pathlib import Path
 
     text = (Path(__file__).parents[1] / "harness" / "specs" / "encounter.toml").read_text()
     assert 'speed_mps" = {low = 1.0' in text

@@ -165,26 +165,44 @@ def test_flight_path_reference_steers_the_marker_onto_the_destination():
     assert abs(track.u[1]) < 1e-3
 
 
+@pytest.mark.parametrize(
+    "depth_m, weight", [(800.0, 0.0), (200.0, 0.0), (175.0, 0.5), (150.0, 1.0), (20.0, 1.0)]
+)
+def test_terminal_reference_hands_over_from_the_image_centre_to_the_marker(depth_m, weight):
+    """``terminal``: the image centre beyond terminal_range_m (200 m) of the destination, the
+    marker within 150 m, linear over the 50 m between; the solve follows the weight."""
+    vehicle = VehicleState(13.0, 0.0, 0.0, (0.0, 0.0, 0.0), 13.0, camera_rotation(4.0, 0.0))
+    scene = Scene(ImageObject("destination", F * math.tan(math.radians(4.0)), 0.0, depth_m))
+    terminal = Nmpc(NmpcConfig(los_reference="terminal"), 13.0, F)
+    assert terminal.marker_weight(scene) == pytest.approx(weight)
+    if weight in (0.0, 1.0):
+        same = Nmpc(NmpcConfig(los_reference="image" if weight == 0.0 else "flight-path"), 13.0, F)
+        assert terminal.solve(vehicle, scene, None).u == pytest.approx(same.solve(vehicle, scene, None).u)
+
+
 def test_on_the_point_mass_both_references_coincide():
     """The design model's velocity is its optical axis: the marker sits at the image centre."""
     traces = [
         run(load_scenario("paper", (f"nmpc.los_reference={ref}",)), "pointmass", "nmpc").trace
-        for ref in ("image", "flight-path")
+        for ref in ("image", "flight-path", "terminal")
     ]
     # the marker is off the centre by rounding only (1e-16 rad), which the solver's stopping
     # tolerance turns into micrometres
-    for key in ("x_m", "y_m", "z_m"):
-        np.testing.assert_allclose(traces[0][key], traces[1][key], rtol=0, atol=1e-5, err_msg=key)
+    for other in traces[1:]:
+        for key in ("x_m", "y_m", "z_m"):
+            np.testing.assert_allclose(traces[0][key], other[key], rtol=0, atol=1e-5, err_msg=key)
 
 
 BOTH = ("nmpc.threat=collision-course", "nmpc.los_reference=flight-path")
-VARIANTS = {"collision-course": BOTH[:1], "flight-path": BOTH[1:], "both": BOTH}
+TERMINAL = ("nmpc.threat=collision-course", "nmpc.los_reference=terminal")
+VARIANTS = {"collision-course": BOTH[:1], "flight-path": BOTH[1:], "both": BOTH, "terminal": TERMINAL}
 
 
 @pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
 @pytest.mark.parametrize("name", ["paper", "mirror", "head-on", "slalom", "heading-off"])
-def test_held_out_geometries_pass_with_both_variants_and_unchanged_weights(name, plant):
-    summary = run(load_scenario(name, BOTH), plant, "nmpc").summary
+@pytest.mark.parametrize("law", [BOTH, TERMINAL], ids=["flight-path", "terminal"])
+def test_held_out_geometries_pass_with_both_variants_and_unchanged_weights(name, plant, law):
+    summary = run(load_scenario(name, law), plant, "nmpc").summary
     assert summary.passed, summary.explanation
 
 
@@ -200,18 +218,20 @@ def test_variants_cost_no_more_than_15_percent_effort_in_calm_air(plant):
         )
 
 
-def test_an_obstacle_the_camera_never_sees_stays_invisible():
+@pytest.mark.parametrize("law", [BOTH, TERMINAL], ids=["flight-path", "terminal"])
+def test_an_obstacle_the_camera_never_sees_stays_invisible(law):
     """The blind-side case: no track, no threat, whichever law; the collision is reported."""
-    summary = run(load_scenario("blind-collision", BOTH), "pointmass", "nmpc").summary
+    summary = run(load_scenario("blind-collision", law), "pointmass", "nmpc").summary
     assert summary.outcome == "collision"
     assert "no track of it" in summary.explanation
 
 
-def test_both_variants_avoid_the_tailwind_collision_of_the_paper_law():
+@pytest.mark.parametrize("law", [BOTH, TERMINAL], ids=["flight-path", "terminal"])
+def test_both_variants_avoid_the_tailwind_collision_of_the_paper_law(law):
     """1 m/s from 180 deg on JSBSim: the paper's law hits 'moving' (tests/test_jsbsim_closed_loop.py
     keeps that finding reported); the collision-course threat turns away in time."""
     summary = run(
-        load_scenario("paper", ("wind.speed_mps=1", "wind.direction_deg=180", *BOTH)), "jsbsim", "nmpc"
+        load_scenario("paper", ("wind.speed_mps=1", "wind.direction_deg=180", *law)), "jsbsim", "nmpc"
     ).summary
     assert summary.passed, summary.explanation
     assert summary.robustness.no_collision_by_obstacle_m["moving"] > 0.0
