@@ -157,39 +157,80 @@ def autopilot_law(g, u_gamma, u_psi, airspeed, gamma, phi, p, q, r, beta, state,
     rate makes it the hottest loop of a run. ``g`` is ``Autopilot.gains`` (GAIN_NAMES),
     ``state`` (gamma_ref, i_bank, i_sideslip, i_pitch_rate, i_airspeed). Returns elevator,
     aileron, rudder, throttle, the bank command, the flight-path rate command and the new state."""
+    (  # GAIN_NAMES, in its order (a test holds the two together)
+        bank_limit_rad,
+        k_bank,
+        ki_bank,
+        k_roll_rate,
+        k_yaw_rate_aileron,
+        k_aileron_rudder,
+        k_roll_rate_rudder,
+        k_turn_rudder,
+        k_yaw_rate,
+        k_sideslip,
+        ki_sideslip,
+        gamma_window_rad,
+        speed_protection,
+        gamma_ref_low_rad,
+        gamma_ref_high_rad,
+        k_gamma,
+        k_pitch_rate,
+        ki_pitch_rate,
+        k_airspeed,
+        ki_airspeed,
+        integrator_limit,
+        elevator_trim,
+        throttle_trim,
+        flight_path_trim_rad,
+        weight_n,
+        airspeed_cmd_mps,
+        thrust_per_throttle_n,
+    ) = g
     gamma_ref0, i_bank0, i_beta0, i_q0, i_v0 = state
-    lim = g[20]
+    lim = integrator_limit
     V = max(airspeed, 1.0)
 
     # lateral: bank for the commanded turn; rudder coordinates
-    phi_c = _clip(math.atan2(u_psi, u_gamma), -g[0], g[0])
+    phi_c = _clip(math.atan2(u_psi, u_gamma), -bank_limit_rad, bank_limit_rad)
     e_phi = phi_c - phi
-    aileron, i_bank = _pi(g[1] * e_phi - g[3] * p - g[4] * r, i_bank0, g[2] * e_phi * dt, lim, -1.0, 1.0)
+    aileron, i_bank = _pi(
+        k_bank * e_phi - k_roll_rate * p - k_yaw_rate_aileron * r,
+        i_bank0,
+        ki_bank * e_phi * dt,
+        lim,
+        -1.0,
+        1.0,
+    )
     r_turn = G * math.sin(phi) / V
     # positive rudder yaws the nose left (C_n_dr < 0); the interconnect cancels the yaw
     # that aileron and roll rate make (N_da, N_p < 0) so that the turn starts coordinated
-    interconnect = -g[5] * aileron - g[6] * p - g[7] * r_turn
+    interconnect = -k_aileron_rudder * aileron - k_roll_rate_rudder * p - k_turn_rudder * r_turn
     rudder, i_beta = _pi(
-        interconnect + g[8] * (r - r_turn) - g[9] * beta, i_beta0, -g[10] * beta * dt, lim, -1.0, 1.0
+        interconnect + k_yaw_rate * (r - r_turn) - k_sideslip * beta,
+        i_beta0,
+        -ki_sideslip * beta * dt,
+        lim,
+        -1.0,
+        1.0,
     )
 
     # longitudinal: flight-path rate of eq. (1) through a flight-path reference
     gamma_dot_c = (u_gamma - G * math.cos(gamma)) / V
     integrated = gamma_ref0 + gamma_dot_c * dt
-    gamma_ref = _clip(integrated, gamma - g[11], gamma + g[11])
-    if g[12] != 0.0:  # speed protection: a descent steeper than the power-off glide gains speed
-        gamma_ref = _clip(gamma_ref, g[13], g[14])
+    gamma_ref = _clip(integrated, gamma - gamma_window_rad, gamma + gamma_window_rad)
+    if speed_protection != 0.0:  # a descent steeper than the power-off glide gains speed
+        gamma_ref = _clip(gamma_ref, gamma_ref_low_rad, gamma_ref_high_rad)
         gamma_dot_c = gamma_dot_c if gamma_ref == integrated else 0.0
     q_turn = G * math.sin(phi) * math.tan(phi) / V
-    q_c = gamma_dot_c * math.cos(phi) + q_turn + g[15] * (gamma_ref - gamma)
+    q_c = gamma_dot_c * math.cos(phi) + q_turn + k_gamma * (gamma_ref - gamma)
     e_q = q_c - q
     # negative elevator is nose up
-    elevator, i_q = _pi(g[21] - g[16] * e_q, i_q0, -g[17] * e_q * dt, lim, -1.0, 1.0)
+    elevator, i_q = _pi(elevator_trim - k_pitch_rate * e_q, i_q0, -ki_pitch_rate * e_q * dt, lim, -1.0, 1.0)
 
     # airspeed with throttle, plus the thrust for the climb angle (energy rate)
-    e_v = g[25] - airspeed
-    climb = g[24] * (math.sin(gamma_ref) - math.sin(g[23])) / g[26]
-    throttle, i_v = _pi(g[22] + climb + g[18] * e_v, i_v0, g[19] * e_v * dt, lim, 0.0, 1.0)
+    e_v = airspeed_cmd_mps - airspeed
+    climb = weight_n * (math.sin(gamma_ref) - math.sin(flight_path_trim_rad)) / thrust_per_throttle_n
+    throttle, i_v = _pi(throttle_trim + climb + k_airspeed * e_v, i_v0, ki_airspeed * e_v * dt, lim, 0.0, 1.0)
     return elevator, aileron, rudder, throttle, phi_c, gamma_dot_c, (gamma_ref, i_bank, i_beta, i_q, i_v)
 
 

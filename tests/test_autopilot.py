@@ -117,3 +117,20 @@ def test_compiled_law_saturates_and_stops_integrating_like_its_source():
     held = (0.0, 0.1, 0.0, 0.0, 0.0)
     out = autopilot_law(gains, 9.8, 0.2, 5.0, 0.0, -0.5, 0.0, 0.0, 0.0, 0.0, held, 1 / 120)
     assert out[1] == 1.0 and out[-1][1] == 0.1
+
+
+def test_the_law_unpacks_its_gains_in_the_order_they_are_packed():
+    """``Autopilot.gains`` is packed by GAIN_NAMES and unpacked by name inside the compiled law:
+    the two lists must be the same, or a gain silently takes another's value."""
+    import ast
+    import inspect
+
+    from harness.autopilot import GAIN_NAMES, autopilot_law
+
+    tree = ast.parse(inspect.getsource(autopilot_law.py_func))
+    unpack = next(
+        node
+        for node in ast.walk(tree)
+        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Name) and node.value.id == "g"
+    )
+    assert tuple(t.id for t in unpack.targets[0].elts) == GAIN_NAMES
