@@ -293,7 +293,7 @@ class JsbsimPlant:
         )
 
     def close(self) -> None:
-        self.fdm = None
+        self.fdm = self._sensors = self._commands = None  # the nodes belong to this FDM
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
