@@ -235,6 +235,14 @@ def build_parser() -> argparse.ArgumentParser:
         metavar="SWEEP",
         help="the campaign to judge (built-in name or file; default paper-robustness)",
     )
+    val.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="validate a variant: set a scenario key in every run, the campaign's too (repeatable)",
+    )
     return parser
 
 
@@ -392,7 +400,28 @@ def _effort_ratio(results: dict) -> float:
     return results["nmpc"].summary["control_effort"] / max(results["pid"].summary["control_effort"], 1e-12)
 
 
-def _validation_campaign(spec: str, out: Path) -> tuple[dict, list[dict]]:
+def _short(value) -> str:
+    return f"{value:g}" if isinstance(value, (int, float)) and not isinstance(value, bool) else str(value)
+
+
+def _with_settings(sweep, overrides: tuple[str, ...]):
+    """The sweep with each --set KEY=VALUE as a one-value grid key (every run gets it, and its
+    repeat command says so); a key the sweep already varies is refused."""
+    from .scenario import _parse_value
+
+    grid = dict(sweep.grid)
+    for assignment in overrides:
+        key, text = assignment.split("=", 1)
+        key = key.strip()
+        if key in sweep.grid or key in sweep.random:
+            raise UsageError(
+                f"--set {key}: the campaign '{sweep.name}' varies this key; set it in a sweep file"
+            )
+        grid[key] = [_parse_value(text.strip())]
+    return sweep.model_copy(update={"grid": grid})
+
+
+def _validation_campaign(spec: str, out: Path, overrides: tuple[str, ...] = ()) -> tuple[dict, list[dict]]:
     """A campaign afresh (default: the built-in paper-robustness); its failures are findings."""
     import shutil
 
@@ -400,6 +429,7 @@ def _validation_campaign(spec: str, out: Path) -> tuple[dict, list[dict]]:
     from .sweep import load_sweep
 
     sweep, _, scenario_spec = load_sweep(spec)
+    sweep = _with_settings(sweep, overrides)
     shutil.rmtree(out, ignore_errors=True)
     campaign = batch(sweep, scenario_spec, out)
     print(
@@ -408,7 +438,7 @@ def _validation_campaign(spec: str, out: Path) -> tuple[dict, list[dict]]:
     )
     for point in campaign["points"]:
         lo, hi = point["success_ci95"]
-        values = ", ".join(f"{k}={v:g}" for k, v in point["values"].items()) or "nominal"
+        values = ", ".join(f"{k}={_short(v)}" for k, v in point["values"].items()) or "nominal"
         print(
             f"  {values:<40} {point['controller']:<5} success {100 * point['success_rate']:5.1f} % "
             f"[{100 * lo:.0f}, {100 * hi:.0f}]"
@@ -422,16 +452,23 @@ def cmd_validate(args) -> int:
     from .verdict.readiness import readiness
 
     names = ("paper",) if args.quick else ("paper", *VALIDATION_GEOMETRIES)
+    settings = tuple(args.overrides)
+    for name in names:  # every scenario and the campaign take the settings: refuse bad ones first
+        load_scenario(name, settings)
+    if args.sweep or not args.quick:
+        from .sweep import load_sweep
+
+        _with_settings(load_sweep(args.sweep or "paper-robustness")[0], settings)
     rows = []
     for name in names:
-        scenario = load_scenario(name)
+        scenario = load_scenario(name, settings)
         for plant in PLANTS:
             results = {
                 c: _run_one(scenario, plant, c, args.out / name / f"{plant}-{c}") for c in ("nmpc", "pid")
             }
             write_figures(scenario, {c: r.trace for c, r in results.items()}, args.out / name / plant)
             rows.append((name, plant, results))
-    rendered = load_scenario("paper", ('camera.model="rendered"',))  # the camera in the loop (README)
+    rendered = load_scenario("paper", (*settings, 'camera.model="rendered"'))  # the camera in the loop
     results = {
         c: _run_one(rendered, "jsbsim", c, args.out / "paper-rendered" / f"jsbsim-{c}")
         for c in ("nmpc", "pid")
@@ -480,7 +517,7 @@ def cmd_validate(args) -> int:
     campaign, campaign_runs = None, []
     if args.sweep or not args.quick:
         campaign, campaign_runs = _validation_campaign(
-            args.sweep or "paper-robustness", args.out / "campaign"
+            args.sweep or "paper-robustness", args.out / "campaign", settings
         )
         reports.insert(0, build_report(args.out / "campaign", args.out / "report"))
     print(f"outputs in {args.out}")
@@ -491,6 +528,7 @@ def cmd_validate(args) -> int:
         {f"{name} on {plant}": results["nmpc"].summary.model_dump() for name, plant, results in rows},
         campaign,
         campaign_runs,
+        settings,
     )
     print("the PID is the paper's baseline: reported above, not required to pass")
     print("\n".join(verdict.lines))

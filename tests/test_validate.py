@@ -16,7 +16,7 @@ controllers = ["nmpc", "pid"]
 """
 
 
-def validate(tmp_path, scenario):
+def validate(tmp_path, scenario, *extra):
     sweep = tmp_path / f"{scenario}.toml"
     sweep.write_text(SWEEP.format(name=f"v-{scenario}", scenario=scenario))
     proc = subprocess.run(
@@ -30,6 +30,7 @@ def validate(tmp_path, scenario):
             str(sweep),
             "--out",
             str(tmp_path / "o"),
+            *extra,
         ],
         capture_output=True,
         text=True,
@@ -60,3 +61,44 @@ def test_validate_passes_when_every_nmpc_run_passes(tmp_path):
     assert "paper on jsbsim" in lines[-1] and "campaign 'v-paper'" in lines[-1]
     assert "paper-rendered on jsbsim" in lines[-1]  # the camera in the loop is judged too
     assert any(line.startswith("paper on JSBSim, rendered camera against geometric") for line in lines)
+
+
+@pytest.mark.slow
+def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
+    """`--set` makes the law under validation a variant: every scenario run and every campaign
+    run flies it (the campaign's repeat commands say so), and the verdict names it."""
+    import csv
+    import json
+
+    settings = ("--set", "nmpc.threat=collision-course", "--set", "nmpc.los_reference=terminal")
+    code, lines = validate(tmp_path, "paper", *settings)
+    assert code == 0, "\n".join(lines)
+    assert lines[-1].startswith(
+        "VERDICT: NMPC with nmpc.threat=collision-course, nmpc.los_reference=terminal READY"
+    )
+    out = tmp_path / "o"
+    flown = json.loads((out / "paper" / "jsbsim-nmpc" / "scenario.json").read_text())["nmpc"]
+    assert (flown["threat"], flown["los_reference"]) == ("collision-course", "terminal")
+    rows = list(csv.DictReader((out / "campaign" / "summary.csv").read_text().splitlines()))
+    assert rows and all(r["nmpc.los_reference"] == "terminal" for r in rows)
+    assert all("--set 'nmpc.threat=\"collision-course\"'" in r["command"] for r in rows)
+
+
+def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
+    proc = subprocess.run(
+        [
+            sys.executable,
+            "-m",
+            "harness",
+            "validate",
+            "--set",
+            "wind.speed_mps=1",
+            "--out",
+            str(tmp_path / "o"),
+        ],
+        capture_output=True,
+        text=True,
+        timeout=120,
+        check=False,
+    )
+    assert proc.returncode == 2 and "varies this key" in proc.stderr and not (tmp_path / "o").exists()

@@ -43,10 +43,17 @@ def _conditions(sweep: dict) -> str:
     return " with ".join(parts) or "its nominal point"
 
 
-def readiness(law: str, scenario_runs: dict[str, dict], campaign: dict | None, campaign_runs: list[dict]):
+def readiness(
+    law: str,
+    scenario_runs: dict[str, dict],
+    campaign: dict | None,
+    campaign_runs: list[dict],
+    settings: tuple[str, ...] = (),
+):
     """``scenario_runs``: label ("paper on jsbsim") -> summary of the law's run;
-    ``campaign``: campaign.json (or None); ``campaign_runs``: every run summary of it."""
-    who = law.upper()
+    ``campaign``: campaign.json (or None); ``campaign_runs``: every run summary of it;
+    ``settings``: the --set assignments that make the law a variant (named in the verdict)."""
+    who = law.upper() + (f" with {', '.join(settings)}" if settings else "")
     mine = [s for s in campaign_runs if s.get("controller") == law]
     failed_scenarios = {label: s for label, s in scenario_runs.items() if not s["passed"]}
     failed_campaign = [s for s in mine if not s["passed"]]
