@@ -16,27 +16,20 @@ controllers = ["nmpc", "pid"]
 """
 
 
-def validate(tmp_path, scenario, *extra):
-    sweep = tmp_path / f"{scenario}.toml"
-    sweep.write_text(SWEEP.format(name=f"v-{scenario}", scenario=scenario))
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "harness",
-            "validate",
-            "--quick",
-            "--sweep",
-            str(sweep),
-            "--out",
-            str(tmp_path / "o"),
-            *extra,
-        ],
+def harness_validate(*args):
+    return subprocess.run(
+        [sys.executable, "-m", "harness", "validate", *args],
         capture_output=True,
         text=True,
         timeout=900,
         check=False,
     )
+
+
+def validate(tmp_path, scenario, *extra):
+    sweep = tmp_path / f"{scenario}.toml"
+    sweep.write_text(SWEEP.format(name=f"v-{scenario}", scenario=scenario))
+    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"), *extra)
     return proc.returncode, proc.stdout.strip().splitlines()
 
 
@@ -85,20 +78,5 @@ def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
 
 
 def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "harness",
-            "validate",
-            "--set",
-            "wind.speed_mps=1",
-            "--out",
-            str(tmp_path / "o"),
-        ],
-        capture_output=True,
-        text=True,
-        timeout=120,
-        check=False,
-    )
+    proc = harness_validate("--set", "wind.speed_mps=1", "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "varies this key" in proc.stderr and not (tmp_path / "o").exists()
