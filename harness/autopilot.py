@@ -119,45 +119,13 @@ def _pi(proportional: float, integral: float, increment: float, limit: float, lo
     return _clip(proportional + candidate, lo, hi), candidate
 
 
-# the layout of ``Autopilot.gains``: every gain already times gain_scale where the law scales it
-GAIN_NAMES = (
-    "bank_limit_rad",
-    "k_bank",
-    "ki_bank",
-    "k_roll_rate",
-    "k_yaw_rate_aileron",
-    "k_aileron_rudder",
-    "k_roll_rate_rudder",
-    "k_turn_rudder",
-    "k_yaw_rate",
-    "k_sideslip",
-    "ki_sideslip",
-    "gamma_window_rad",
-    "speed_protection",
-    "gamma_ref_low_rad",
-    "gamma_ref_high_rad",
-    "k_gamma",
-    "k_pitch_rate",
-    "ki_pitch_rate",
-    "k_airspeed",
-    "ki_airspeed",
-    "integrator_limit",
-    "elevator_trim",
-    "throttle_trim",
-    "flight_path_trim_rad",
-    "weight_n",
-    "airspeed_cmd_mps",
-    "thrust_per_throttle_n",
-)
-
-
 @njit(cache=True)
 def autopilot_law(g, u_gamma, u_psi, airspeed, gamma, phi, p, q, r, beta, state, dt):
     """One step of the autopilot (the module's docstring) on plain floats, compiled: JSBSim's
-    rate makes it the hottest loop of a run. ``g`` is ``Autopilot.gains`` (GAIN_NAMES),
+    rate makes it the hottest loop of a run. ``g`` is ``Autopilot.gains`` (``autopilot_gains``),
     ``state`` (gamma_ref, i_bank, i_sideslip, i_pitch_rate, i_airspeed). Returns elevator,
     aileron, rudder, throttle, the bank command, the flight-path rate command and the new state."""
-    (  # GAIN_NAMES, in its order (a test holds the two together)
+    (  # autopilot_gains, in its order (a test holds the two together)
         bank_limit_rad,
         k_bank,
         ki_bank,
@@ -234,42 +202,46 @@ def autopilot_law(g, u_gamma, u_psi, airspeed, gamma, phi, p, q, r, beta, state,
     return elevator, aileron, rudder, throttle, phi_c, gamma_dot_c, (gamma_ref, i_bank, i_beta, i_q, i_v)
 
 
+def autopilot_gains(config: AutopilotConfig, trim: Trim, airspeed_cmd_mps: float) -> dict[str, float]:
+    """Every number ``autopilot_law`` uses, by name and in the order it unpacks them: the gains
+    times gain_scale where the law scales them, the limits, the trim and the commanded airspeed."""
+    c, k = config, config.gain_scale
+    low, high = trim.steady_flight_path_range()
+    margin = math.radians(c.speed_protection_margin_deg)
+    return {
+        "bank_limit_rad": math.radians(c.bank_limit_deg),
+        "k_bank": k * c.k_bank,
+        "ki_bank": k * c.ki_bank,
+        "k_roll_rate": k * c.k_roll_rate,
+        "k_yaw_rate_aileron": c.k_yaw_rate_aileron,
+        "k_aileron_rudder": c.k_aileron_rudder,
+        "k_roll_rate_rudder": c.k_roll_rate_rudder,
+        "k_turn_rudder": c.k_turn_rudder,
+        "k_yaw_rate": k * c.k_yaw_rate,
+        "k_sideslip": k * c.k_sideslip,
+        "ki_sideslip": k * c.ki_sideslip,
+        "gamma_window_rad": math.radians(c.gamma_window_deg),
+        "speed_protection": float(c.speed_protection),
+        "gamma_ref_low_rad": low + margin,
+        "gamma_ref_high_rad": high - margin,
+        "k_gamma": k * c.k_gamma,
+        "k_pitch_rate": k * c.k_pitch_rate,
+        "ki_pitch_rate": k * c.ki_pitch_rate,
+        "k_airspeed": k * c.k_airspeed,
+        "ki_airspeed": k * c.ki_airspeed,
+        "integrator_limit": c.integrator_limit,
+        "elevator_trim": trim.elevator_norm,
+        "throttle_trim": trim.throttle_norm,
+        "flight_path_trim_rad": trim.flight_path_rad,
+        "weight_n": trim.mass_kg * G,
+        "airspeed_cmd_mps": airspeed_cmd_mps,
+        "thrust_per_throttle_n": trim.thrust_per_throttle_n,
+    }
+
+
 class Autopilot:
     def __init__(self, config: AutopilotConfig, trim: Trim, airspeed_cmd_mps: float):
-        self.config, self.trim, self.airspeed_cmd_mps = config, trim, airspeed_cmd_mps
-        c, k = config, config.gain_scale
-        low, high = trim.steady_flight_path_range()
-        margin = math.radians(c.speed_protection_margin_deg)
-        gains = {
-            "bank_limit_rad": math.radians(c.bank_limit_deg),
-            "k_bank": k * c.k_bank,
-            "ki_bank": k * c.ki_bank,
-            "k_roll_rate": k * c.k_roll_rate,
-            "k_yaw_rate_aileron": c.k_yaw_rate_aileron,
-            "k_aileron_rudder": c.k_aileron_rudder,
-            "k_roll_rate_rudder": c.k_roll_rate_rudder,
-            "k_turn_rudder": c.k_turn_rudder,
-            "k_yaw_rate": k * c.k_yaw_rate,
-            "k_sideslip": k * c.k_sideslip,
-            "ki_sideslip": k * c.ki_sideslip,
-            "gamma_window_rad": math.radians(c.gamma_window_deg),
-            "speed_protection": float(c.speed_protection),
-            "gamma_ref_low_rad": low + margin,
-            "gamma_ref_high_rad": high - margin,
-            "k_gamma": k * c.k_gamma,
-            "k_pitch_rate": k * c.k_pitch_rate,
-            "ki_pitch_rate": k * c.ki_pitch_rate,
-            "k_airspeed": k * c.k_airspeed,
-            "ki_airspeed": k * c.ki_airspeed,
-            "integrator_limit": c.integrator_limit,
-            "elevator_trim": trim.elevator_norm,
-            "throttle_trim": trim.throttle_norm,
-            "flight_path_trim_rad": trim.flight_path_rad,
-            "weight_n": trim.mass_kg * G,
-            "airspeed_cmd_mps": airspeed_cmd_mps,
-            "thrust_per_throttle_n": trim.thrust_per_throttle_n,
-        }
-        self.gains = np.array([gains[name] for name in GAIN_NAMES])
+        self.gains = np.array(list(autopilot_gains(config, trim, airspeed_cmd_mps).values()))
 
     @staticmethod
     def initial_state(gamma_rad: float) -> tuple[float, float, float, float, float]:

@@ -421,15 +421,12 @@ def _with_settings(sweep, overrides: tuple[str, ...]):
     return sweep.model_copy(update={"grid": grid})
 
 
-def _validation_campaign(spec: str, out: Path, overrides: tuple[str, ...] = ()) -> tuple[dict, list[dict]]:
-    """A campaign afresh (default: the built-in paper-robustness); its failures are findings."""
+def _validation_campaign(sweep, scenario_spec: str, out: Path) -> tuple[dict, list[dict]]:
+    """A campaign afresh; its failures are findings."""
     import shutil
 
     from .batch import batch, finished_runs
-    from .sweep import load_sweep
 
-    sweep, _, scenario_spec = load_sweep(spec)
-    sweep = _with_settings(sweep, overrides)
     shutil.rmtree(out, ignore_errors=True)
     campaign = batch(sweep, scenario_spec, out)
     print(
@@ -453,15 +450,17 @@ def cmd_validate(args) -> int:
 
     names = ("paper",) if args.quick else ("paper", *VALIDATION_GEOMETRIES)
     settings = tuple(args.overrides)
-    for name in names:  # every scenario and the campaign take the settings: refuse bad ones first
-        load_scenario(name, settings)
+    # every scenario and the campaign take the settings: all are loaded, and bad input refused,
+    # before anything runs
+    scenarios = {name: load_scenario(name, settings) for name in names}
+    campaign_sweep = None
     if args.sweep or not args.quick:
         from .sweep import load_sweep
 
-        _with_settings(load_sweep(args.sweep or "paper-robustness")[0], settings)
+        sweep, _, campaign_scenario = load_sweep(args.sweep or "paper-robustness")
+        campaign_sweep = _with_settings(sweep, settings)
     rows = []
-    for name in names:
-        scenario = load_scenario(name, settings)
+    for name, scenario in scenarios.items():
         for plant in PLANTS:
             results = {
                 c: _run_one(scenario, plant, c, args.out / name / f"{plant}-{c}") for c in ("nmpc", "pid")
@@ -515,9 +514,9 @@ def cmd_validate(args) -> int:
         )
     reports = [build_report(args.out / "paper", args.out / "report" / "paper")]  # both plants and laws
     campaign, campaign_runs = None, []
-    if args.sweep or not args.quick:
+    if campaign_sweep is not None:
         campaign, campaign_runs = _validation_campaign(
-            args.sweep or "paper-robustness", args.out / "campaign", settings
+            campaign_sweep, campaign_scenario, args.out / "campaign"
         )
         reports.insert(0, build_report(args.out / "campaign", args.out / "report"))
     print(f"outputs in {args.out}")

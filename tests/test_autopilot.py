@@ -120,12 +120,12 @@ def test_compiled_law_saturates_and_stops_integrating_like_its_source():
 
 
 def test_the_law_unpacks_its_gains_in_the_order_they_are_packed():
-    """``Autopilot.gains`` is packed by GAIN_NAMES and unpacked by name inside the compiled law:
-    the two lists must be the same, or a gain silently takes another's value."""
+    """``Autopilot.gains`` is packed in ``autopilot_gains``'s order and unpacked by name inside
+    the compiled law: the two lists must be the same, or a gain silently takes another's value."""
     import ast
     import inspect
 
-    from harness.autopilot import GAIN_NAMES, autopilot_law
+    from harness.autopilot import AutopilotConfig, Trim, autopilot_gains, autopilot_law
 
     tree = ast.parse(inspect.getsource(autopilot_law.py_func))
     unpack = next(
@@ -133,4 +133,5 @@ def test_the_law_unpacks_its_gains_in_the_order_they_are_packed():
         for node in ast.walk(tree)
         if isinstance(node, ast.Assign) and isinstance(node.value, ast.Name) and node.value.id == "g"
     )
-    assert tuple(t.id for t in unpack.targets[0].elts) == GAIN_NAMES
+    packed = tuple(autopilot_gains(AutopilotConfig(), Trim(-0.02, 0.4, 0.0, 3.0, 2.0, -5.0, 8.0), 5.0))
+    assert tuple(t.id for t in unpack.targets[0].elts) == packed

@@ -242,7 +242,9 @@ class JsbsimPlant:
             sc.home.alt_msl_m,
         )
         vel = self._velocity = self._velocity_ned()
-        accel_ned = vel * 0.0 if previous_velocity_ned is None else (vel - previous_velocity_ned) / interval_s
+        accel_ned = (
+            np.zeros(3) if previous_velocity_ned is None else (vel - previous_velocity_ned) / interval_s
+        )
         phi, theta, psi = f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"]
         ground_speed = float(np.linalg.norm(vel))
         gamma = math.asin(max(-1.0, min(1.0, -vel[2] / ground_speed))) if ground_speed > 0 else 0.0
