@@ -7,6 +7,7 @@ import sys
 
 import numpy as np
 import pytest
+from rounding import ROUNDING_TOLERANCE_M
 
 from harness.closed_loop import run
 from harness.scenario import load_scenario
@@ -90,8 +91,9 @@ def test_mirror_image_gives_mirrored_trajectory(paper_runs):
     mirrored = run(load_scenario("mirror"), "pointmass", "nmpc").trace
     original = paper_runs["nmpc"].trace
     n = min(len(mirrored["t_s"]), len(original["t_s"]))
-    np.testing.assert_allclose(mirrored["y_m"][:n], -original["y_m"][:n], atol=1e-6)
-    np.testing.assert_allclose(mirrored["x_m"][:n], original["x_m"][:n], atol=1e-6)
+    # the mirror differs from the original by rounding (tests/rounding.py)
+    np.testing.assert_allclose(mirrored["y_m"][:n], -original["y_m"][:n], atol=ROUNDING_TOLERANCE_M)
+    np.testing.assert_allclose(mirrored["x_m"][:n], original["x_m"][:n], atol=ROUNDING_TOLERANCE_M)
 
 
 def test_unseen_obstacle_on_collision_course_is_reported_as_collision(tmp_path):

@@ -5,6 +5,7 @@ import math
 
 import numpy as np
 import pytest
+from rounding import ROUNDING_TOLERANCE_M
 from test_ocp import active_problem, largest_gradient_error
 
 from controllers.design_model import camera_axes
@@ -186,11 +187,13 @@ def test_on_the_point_mass_both_references_coincide():
         run(load_scenario("paper", (f"nmpc.los_reference={ref}",)), "pointmass", "nmpc").trace
         for ref in ("image", "flight-path", "terminal")
     ]
-    # the marker is off the centre by rounding only (1e-16 rad), which the solver's stopping
-    # tolerance turns into micrometres
+    # the marker is off the centre by rounding only (1e-16 rad), which the loop amplifies like
+    # any rounding (tests/rounding.py)
     for other in traces[1:]:
         for key in ("x_m", "y_m", "z_m"):
-            np.testing.assert_allclose(traces[0][key], other[key], rtol=0, atol=1e-5, err_msg=key)
+            np.testing.assert_allclose(
+                traces[0][key], other[key], rtol=0, atol=ROUNDING_TOLERANCE_M, err_msg=key
+            )
 
 
 BOTH = ("nmpc.threat=collision-course", "nmpc.los_reference=flight-path")

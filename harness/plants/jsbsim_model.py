@@ -17,6 +17,7 @@ import os
 import tempfile
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +30,9 @@ from ..geometry import body_to_ned
 
 FT = 0.3048  # m per ft
 SLUG = 14.5939029  # kg per slug
-AIRCRAFT_DIR = Path(os.environ.get("HARNESS_AIRCRAFT_DIR", Path(__file__).resolve().parents[2] / "aircraft"))
+# The airframes are package data (aircraft/ in the source tree), so a wheel flies too; pip
+# installs unpacked, so the resource is a real folder that JSBSim can read.
+AIRCRAFT_DIR = Path(os.environ.get("HARNESS_AIRCRAFT_DIR", str(resources.files("harness.aircraft"))))
 
 
 class AirframeError(ValueError):
