@@ -609,6 +609,12 @@ def cmd_falsify(args) -> int:
             f"  {method}: falsified {st['falsified']} of {st['searches']} "
             f"({100 * st['falsification_rate']:.0f} %), {runs}"
         )
+    errors, runs = report["errors"], sum(s["evaluations"] for s in report["searches"])
+    if errors:
+        print(f"{errors} runs errored (never flew; not counterexamples): see their summary.json 'reason'")
+    if runs and errors == runs:
+        print(f"every run errored: a harness error, not a verdict on {spec.controller}; outputs in {out}")
+        return EXIT_INTERNAL
     if report["falsified"]:
         values = ", ".join(f"{k} = {v}" for k, v in best["values"].items())
         print(

@@ -263,12 +263,29 @@ def run_seed(spec_seed: int, search: int, evaluation: int) -> int:
     return int(np.random.SeedSequence([spec_seed, search, evaluation, 7]).generate_state(1)[0] % 2**31)
 
 
-def objective_of(summary: dict, objective: str) -> float:
-    """The margin minimised; a run without margins (an error) counts as -inf: it failed."""
+def objective_of(summary: dict, objective: str) -> float | None:
+    """The margin minimised, or None where the run has none: a run that errored (it never flew)
+    is no counterexample, and its objective is missing, not -inf."""
+    if summary.get("outcome") == "error":
+        return None
     value = (summary.get("robustness") or {}).get(objective)
-    if value is None:
-        return -math.inf if not summary.get("passed") else math.inf
-    return float(value)
+    return None if value is None else float(value)
+
+
+def scored(rows: list[dict]) -> list[dict]:
+    """The rows with an objective: the runs that flew."""
+    return [r for r in rows if r["objective"] is not None]
+
+
+def told(ys: list[float | None]) -> list[float] | None:
+    """The values told to the method: a missing one as the generation's median (as cma itself
+    would, without its warning), so it neither attracts nor repels the search; None where the
+    whole generation is missing (nothing to learn from it)."""
+    known = [y for y in ys if y is not None]
+    if not known:
+        return None
+    median = float(np.median(known))
+    return [median if y is None else y for y in ys]
 
 
 @dataclass
@@ -280,11 +297,15 @@ class SearchResult:
 
     @property
     def first_falsified_at(self) -> int | None:
-        return next((r["evaluation"] for r in self.rows if r["objective"] < 0.0), None)
+        return next((r["evaluation"] for r in scored(self.rows) if r["objective"] < 0.0), None)
 
     @property
     def best(self) -> dict | None:
-        return min(self.rows, key=lambda r: r["objective"]) if self.rows else None
+        return min(scored(self.rows), key=lambda r: r["objective"], default=None)
+
+    @property
+    def errors(self) -> int:
+        return len(self.rows) - len(scored(self.rows))
 
 
 def search(
@@ -328,10 +349,11 @@ def search(
             summary = done.get(r.run_id) or fresh[r.run_id]
             row = _row(spec, r, summary, method_name)
             result.rows.append(row)
-            ys.append(row["objective"] if math.isfinite(row["objective"]) else -1e6)
+            ys.append(row["objective"])
             if on_row is not None:
                 on_row(row)
-        method.tell(xs, ys)
+        if (values := told(ys)) is not None:
+            method.tell(xs, values)
         if not minimise and result.first_falsified_at is not None:
             break
     return result
@@ -413,7 +435,7 @@ def write_outputs(
     mine = [r for r in results if r.method == spec.method]
     first = mine[0] if mine else results[0]
     # a counterexample is one whichever search found it (random's, with --repeat, too)
-    best = min((r for res in results for r in res.rows), key=lambda r: r["objective"], default=None)
+    best = min(scored(rows), key=lambda r: r["objective"], default=None)
     falsified = best is not None and best["objective"] < 0.0
     report = {
         "name": spec.name,
@@ -424,11 +446,12 @@ def write_outputs(
         "budget": spec.budget,
         "falsified": falsified,
         "evaluations": len(first.rows),
+        "errors": sum(r.errors for r in results),  # runs that never flew, in every search
         "first_falsified_at": first.first_falsified_at,
         "best": None
         if best is None
         else {
-            "robustness": best["objective"] if math.isfinite(best["objective"]) else None,
+            "robustness": best["objective"],
             "values": {k: best[k] for k in spec.keys},
             "outcome": best["outcome"],
             "explanation": best["explanation"],
@@ -441,10 +464,9 @@ def write_outputs(
                 "seed": r.seed,
                 "falsified": r.first_falsified_at is not None,
                 "evaluations": len(r.rows),
+                "errors": r.errors,
                 "first_falsified_at": r.first_falsified_at,
-                "best_robustness": r.best["objective"]
-                if r.best and math.isfinite(r.best["objective"])
-                else None,
+                "best_robustness": r.best["objective"] if r.best else None,
             }
             for r in results
         ],
@@ -517,7 +539,8 @@ def falsify(
 
     def on_row(row):
         nonlocal best
-        best = min(best, row["objective"])
+        if row["objective"] is not None:
+            best = min(best, row["objective"])
         bar.set_postfix(best=f"{best:.3g}", refresh=False)
         bar.update(1)
 

@@ -197,3 +197,30 @@ def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
     bad.write_text(text.replace('speed_mps" = {low = 1.0', 'speed_mps" = {low = -1.0'))
     with pytest.raises(ScenarioError, match="obstacles.0.encounter.speed_mps"):
         load_spec(str(bad))
+
+
+def test_runs_that_errored_are_no_counterexample(tmp_path):
+    """Every run cut off by the harness's timeout: no FALSIFIED, no falsifying.toml, the errors
+    counted apart, and exit 3 (a harness error) with a plain line, not a traceback."""
+    path = spec_file(tmp_path, budget=2)
+    path.write_text(path.read_text().replace("[space]", "timeout_s = 0.05\n[space]"))
+    out = tmp_path / "e"
+    proc = harness("falsify", str(path), "--out", str(out), "--workers", "1")
+    assert proc.returncode == 3 and "Traceback" not in proc.stderr, proc.stderr
+    assert "2 runs errored" in proc.stdout and "every run errored" in proc.stdout
+    report = json.loads((out / "falsify.json").read_text())
+    assert not report["falsified"] and report["errors"] == 2 and report["best"] is None
+    assert not (out / "falsifying.toml").exists()
+    assert all(r["objective"] == "" and r["outcome"] == "error" for r in evaluations(out))
+
+
+def test_an_errored_run_is_missing_to_the_search_not_its_best():
+    from harness.falsify import SearchResult, objective_of, told
+
+    error = {"outcome": "error", "passed": False, "robustness": None}
+    assert objective_of(error, "overall") is None
+    rows = [{"evaluation": 1, "objective": None}, {"evaluation": 2, "objective": 0.5}]
+    result = SearchResult(0, "cmaes", 0, rows)
+    assert result.first_falsified_at is None and result.best == rows[1] and result.errors == 1
+    assert told([None, 0.5, 1.5]) == [1.0, 0.5, 1.5]  # the median of the others, not -inf
+    assert told([None, None]) is None

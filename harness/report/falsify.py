@@ -48,7 +48,7 @@ def read_evaluations(path: Path) -> list[dict]:
     for i, r in enumerate(rows, 1):
         try:
             r["search"], r["evaluation"] = int(r["search"]), int(r["evaluation"])
-            r["objective"] = float(r["objective"])
+            r["objective"] = float(r["objective"]) if r["objective"] else math.nan  # blank: errored
         except ValueError:
             raise ReportInputError(
                 f"{path}: row {i}: expected numbers in search, evaluation, objective"
@@ -252,8 +252,13 @@ def falsify_document(folder: Path) -> Document:
     first, n, budget = report.get("first_falsified_at"), report["evaluations"], report["budget"]
     n_searches = sum(x["method"] == method for x in report["searches"])
     over = f" over its {n_searches} searches (seeds)" if n_searches > 1 else ""
+    errors = report.get("errors", 0)
     if best is None:
-        verdict = [f"No run was evaluated (budget {budget})."]
+        verdict = [
+            f"No run flew: all {errors} runs errored (a harness error, not a verdict on the law)."
+            if errors
+            else f"No run was evaluated (budget {budget})."
+        ]
     else:
         robustness = fmt(float(best["robustness"])) if best["robustness"] is not None else "not finite"
         smallest = (
@@ -280,6 +285,8 @@ def falsify_document(folder: Path) -> Document:
             verdict.append(
                 f"The search stopped after {n} of {budget} runs: complete it with harness falsify --resume."
             )
+    if errors and best is not None:
+        verdict.append(f"{errors} run(s) errored (never flew): not counterexamples, and not in the search's minimum.")
     summary_rows = [
         ["falsified", "yes" if report["falsified"] else "no"],
         ["method", method],
@@ -331,7 +338,7 @@ def falsify_document(folder: Path) -> Document:
         sections.append(
             Section(f"{objective} against evaluation", [objective_figure(rows, objective, scale), table])
         )
-        smallest = sorted(rows, key=lambda r: r["objective"])[:SMALLEST_ROWS]
+        smallest = sorted(rows, key=lambda r: (math.isnan(r["objective"]), r["objective"]))[:SMALLEST_ROWS]
         sections.append(
             Section(
                 "Explored points",
