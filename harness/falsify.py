@@ -154,7 +154,21 @@ def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]
         raise ScenarioError(
             source, exc.key.replace("random.", "space.", 1) if exc.key else None, exc.message
         ) from None
+    _check_objective_applies(parsed, scenario_spec, source)
     return parsed, source, scenario_spec
+
+
+def _check_objective_applies(spec: Spec, scenario_spec: str, source: str) -> None:
+    """no_collision_m has no value without obstacles: every run's objective would be missing."""
+    if spec.objective != "no_collision_m" or any(k.split(".")[0] == "obstacles" for k in spec.keys):
+        return
+    if not load_scenario(scenario_spec).obstacles:
+        raise ScenarioError(
+            source,
+            "objective",
+            f"no_collision_m needs obstacles, and the scenario '{spec.scenario}' has none: "
+            "choose another objective",
+        )
 
 
 # -- methods -------------------------------------------------------------------------------

@@ -224,3 +224,22 @@ def test_an_errored_run_is_missing_to_the_search_not_its_best():
     assert result.first_falsified_at is None and result.best == rows[1] and result.errors == 1
     assert told([None, 0.5, 1.5]) == [1.0, 0.5, 1.5]  # the median of the others, not -inf
     assert told([None, None]) is None
+
+
+def test_an_objective_that_cannot_apply_is_refused(tmp_path, capsys):
+    (tmp_path / "noobs.toml").write_text('name = "noobs"\nobstacles = []\n')
+    path = spec_file(tmp_path, objective="no_collision_m")
+    path.write_text(path.read_text().replace('scenario = "paper"', 'scenario = "noobs.toml"'))
+    code = main(["falsify", str(path), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert "key 'objective': no_collision_m needs obstacles" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_passing_runs_null_margin_is_not_the_best_value():
+    from harness.falsify import objective_of, told
+
+    passed = {"outcome": "reached", "passed": True, "robustness": {"no_collision_m": None}}
+    assert objective_of(passed, "no_collision_m") is None
+    assert told([objective_of(passed, "no_collision_m"), 2.0]) == [2.0, 2.0]  # was -1e6: the best
