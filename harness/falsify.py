@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import math
 import os
@@ -61,6 +62,17 @@ class Interval(_Model):
         if not self.low < self.high:
             raise ValueError(f"expected low < high, got low = {self.low:g}, high = {self.high:g}")
         return self
+
+    def at(self, x: float) -> float | int:
+        """The value at a fraction x of the range (an integer key: rounded, as searched)."""
+        value = self.low + x * (self.high - self.low)
+        return int(round(value)) if self.integer else float(value)
+
+    def corners(self, angle: bool) -> list[float | int]:
+        """The values where a placement's extremes can lie: the ends (as searched), and for an
+        angle the quarter turns between them (a cosine's or sine's extremes)."""
+        inner = [90.0 * k for k in range(math.ceil(self.low / 90.0), math.floor(self.high / 90.0) + 1)]
+        return list(dict.fromkeys([self.at(0.0), *(inner if angle else []), self.at(1.0)]))
 
 
 class Values(_Model):
@@ -107,10 +119,8 @@ class Spec(_Model):
             dim = self.space[key]
             if isinstance(dim, Values):
                 out[key] = dim.values[min(int(xi * len(dim.values)), len(dim.values) - 1)]
-            elif dim.integer:
-                out[key] = int(round(dim.low + xi * (dim.high - dim.low)))
             else:
-                out[key] = float(dim.low + xi * (dim.high - dim.low))
+                out[key] = dim.at(float(xi))
         return out
 
     def as_sweep(self) -> Sweep:
@@ -119,8 +129,8 @@ class Spec(_Model):
         for key, dim in self.space.items():
             if isinstance(dim, Values):
                 random[key] = Choice(dist="choice", values=dim.values)
-            elif dim.integer:
-                random[key] = Choice(dist="choice", values=[int(dim.low), int(dim.high)])
+            elif dim.integer:  # the values the search produces: its ends rounded
+                random[key] = Choice(dist="choice", values=[dim.at(0.0), dim.at(1.0)])
             else:
                 random[key] = Uniform(dist="uniform", low=dim.low, high=dim.high)
         return Sweep(
@@ -155,7 +165,41 @@ def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]
             source, exc.key.replace("random.", "space.", 1) if exc.key else None, exc.message
         ) from None
     _check_objective_applies(parsed, scenario_spec, source)
+    _check_placements(parsed, scenario_spec, source)
     return parsed, source, scenario_spec
+
+
+PLACEMENT_KEYS = ("uav.position_m", "uav.airspeed_mps", "destination.position_m")  # encounter_motion's inputs
+
+
+def _placement_keys(spec: Spec, scenario_spec: str) -> list[str]:
+    """The searched keys that move an encounter's intruder, where there is one."""
+    keys = [k for k in spec.keys if ".encounter." in k or k.startswith(PLACEMENT_KEYS)]
+    has_encounter = any(".encounter." in k for k in keys) or any(
+        o.encounter is not None for o in load_scenario(scenario_spec).obstacles
+    )
+    return keys if has_encounter else []
+
+
+def _check_placements(spec: Spec, scenario_spec: str, source: str) -> None:
+    """An intruder's position follows from several keys at once (its speed times its time, ...):
+    each bound alone can be valid while a combination places it out of range. Every combination
+    of the placement keys' corners must load, so no run errors once the search has started."""
+    keys = _placement_keys(spec, scenario_spec)
+    if len(keys) < 2:
+        return  # one key's ends are checked with the others (_check_keys)
+    dims = [spec.space[k] for k in keys]
+    choices = [d.values if isinstance(d, Values) else d.corners(k.endswith("_deg")) for k, d in zip(keys, dims)]
+    for combo in itertools.product(*choices):
+        try:
+            load_scenario(scenario_spec, tuple(f"{k}={toml_value(v)}" for k, v in zip(keys, combo)))
+        except ScenarioError as exc:
+            at = ", ".join(f"{k} = {toml_value(v)}" for k, v in zip(keys, combo))
+            raise ScenarioError(
+                source,
+                " and ".join(f"space.{k}" for k in keys),
+                f"at {at} the scenario is refused ({exc.key}: {exc.message}); narrow these bounds",
+            ) from None
 
 
 def _check_objective_applies(spec: Spec, scenario_spec: str, source: str) -> None:

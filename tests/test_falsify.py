@@ -243,3 +243,40 @@ def test_a_passing_runs_null_margin_is_not_the_best_value():
     passed = {"outcome": "reached", "passed": True, "robustness": {"no_collision_m": None}}
     assert objective_of(passed, "no_collision_m") is None
     assert told([objective_of(passed, "no_collision_m"), 2.0]) == [2.0, 2.0]  # was -1e6: the best
+
+
+def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
+    import numpy as np
+
+    from harness.falsify import load_spec
+    from harness.scenario import ScenarioError
+
+    path = spec_file(tmp_path)
+    text = path.read_text().replace("low = 0.0, high = 2.0", "low = 0.0, high = 2.0}\n"
+                                    '"wind.turbulence_severity" = {low = 6.6, high = 7.9, integer = true')
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=r"space.wind.turbulence_severity.*less than or equal to 7; got 8"):
+        load_spec(str(path))
+    path.write_text(text.replace("high = 7.9", "high = 7.4"))  # 7.4 rounds to 7: inside
+    spec, _, _ = load_spec(str(path))
+    reached = {spec.values_at(np.array([0.5, 0.5, x]))["wind.turbulence_severity"] for x in (0.0, 1.0)}
+    assert reached == {7}
+
+
+def test_encounter_placements_are_checked_at_every_corner_before_running(tmp_path):
+    """Each bound alone places the intruder inside the limits; late and fast together do not.
+    The refusal names the space keys written, not the derived obstacles.0.position_m."""
+    from harness.falsify import load_spec
+    from harness.scenario import ScenarioError
+
+    path = tmp_path / "enc.toml"
+    path.write_text(
+        'scenario = "encounter"\nplant = "pointmass"\nobjective = "no_collision_m"\n[space]\n'
+        '"obstacles.0.encounter.time_s" = {low = 19000.0, high = 20000.0}\n'
+        '"obstacles.0.encounter.speed_mps" = {low = 1.0, high = 6.0}\n'
+    )
+    with pytest.raises(ScenarioError) as caught:
+        load_spec(str(path))
+    assert caught.value.key == "space.obstacles.0.encounter.time_s and space.obstacles.0.encounter.speed_mps"
+    assert "narrow these bounds" in caught.value.message
+    load_spec("encounter")  # the built-in space is inside everywhere
