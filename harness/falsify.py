@@ -472,8 +472,6 @@ def falsifying_toml(spec: Spec, scenario_spec: str, row: dict) -> str:
             lines.append(f"{key} = {toml_value(value)}")
     for key, table in tables:
         lines += ["", f"[{key}]", *(f"{k} = {toml_value(v)}" for k, v in table.items() if v is not None)]
-    if "obstacles" in data and not data["obstacles"]:
-        lines.insert(3, "obstacles = []")
     for key, items in arrays:
         for item in items:
             lines += ["", f"[[{key}]]", *(f"{k} = {toml_value(v)}" for k, v in item.items() if v is not None)]

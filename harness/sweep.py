@@ -32,8 +32,8 @@ more than ``max_runs`` (``harness batch``: MAX_RUNS unless ``--yes``).
 from __future__ import annotations
 
 import itertools
-import json
 import math
+import re
 import shlex
 import tomllib
 from collections.abc import Container, Iterator
@@ -166,14 +166,49 @@ def draw(sweep: Sweep, point: int, sample: int) -> dict[str, Any]:
     return out
 
 
+TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def toml_string(text: str) -> str:
+    """A TOML basic string: quotes, backslashes and control characters escaped, any other
+    character (accents, emoji) as it is."""
+    return '"' + "".join(TOML_ESCAPES.get(c, _control(c)) for c in text) + '"'
+
+
+def _control(c: str) -> str:
+    return f"\\u{ord(c):04X}" if ord(c) < 0x20 or ord(c) == 0x7F else c
+
+
 def toml_value(value: Any) -> str:
+    """A value as TOML reads it back: strings, booleans, integers, floats (inf and nan too),
+    arrays, and tables as inline tables."""
     if isinstance(value, str):
-        return json.dumps(value)  # a TOML basic string
-    if isinstance(value, bool):
+        return toml_string(value)
+    if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return _toml_float(float(value))
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, dict):  # TOML has no null: a key left out takes its default
+        items = (f"{toml_key(k)} = {toml_value(v)}" for k, v in value.items() if v is not None)
+        return "{" + ", ".join(items) + "}"
+    raise TypeError(f"no TOML value for {type(value).__name__} {value!r}")
+
+
+def _toml_float(x: float) -> str:
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return repr(x)  # 0.1, 1e+16, 5e-324: all TOML floats
+
+
+def toml_key(key: str) -> str:
+    return key if BARE_KEY.fullmatch(key) else toml_string(key)
 
 
 @dataclass(frozen=True)

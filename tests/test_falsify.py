@@ -3,6 +3,7 @@ redoing a run, gives the same evaluations on Dask as locally, refuses bad specs 
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
@@ -280,3 +281,51 @@ def test_encounter_placements_are_checked_at_every_corner_before_running(tmp_pat
     assert caught.value.key == "space.obstacles.0.encounter.time_s and space.obstacles.0.encounter.speed_mps"
     assert "narrow these bounds" in caught.value.message
     load_spec("encounter")  # the built-in space is inside everywhere
+
+
+TOML_VALUES = [
+    "plain", "🚀 rocket", 'quote " and \\ backslash', "tab\tnew\nline\r\x00\x1f\x7f", "é 中文", "",
+    True, False, 0, -7, 2**63 - 1, 0.1, -2.5e-300, 1e16, 5e-324, math.inf, -math.inf,
+    [], [1, 2.5, "x"], [[1, 2], ["a"]], {"time_s": 50.0, "name": "🚀"}, {"a b": {"c.d": [True]}},
+    (1.0, -40.0, 70.0),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("value", TOML_VALUES, ids=range(len(TOML_VALUES)))
+def test_toml_value_reads_back_as_written(value):
+    import tomllib
+
+    from harness.sweep import toml_value
+
+    got = tomllib.loads(f"v = {toml_value(value)}")["v"]
+    assert got == (list(value) if isinstance(value, tuple) else value)
+    assert type(got) is (list if isinstance(value, tuple) else type(value))
+    assert math.isnan(tomllib.loads(f"v = {toml_value(math.nan)}")["v"])
+
+
+@pytest.mark.parametrize("scenario", ["noobs", "encounter"])
+def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
+    """No obstacles (obstacles = [] once), an encounter's inline table, an emoji string."""
+    import tomllib
+
+    from harness.falsify import falsifying_toml, load_spec
+    from harness.scenario import load_scenario
+    from harness.sweep import toml_value
+
+    (tmp_path / "noobs.toml").write_text('name = "noobs"\nobstacles = []\n')
+    name = "noobs.toml" if scenario == "noobs" else "encounter"
+    path = tmp_path / "s.toml"
+    path.write_text(
+        f'scenario = "{name}"\nplant = "pointmass"\nobjective = "reached_m"\n[space]\n'
+        '"aircraft.model" = {values = ["🚀 rocket", "sparrow"]}\n"wind.speed_mps" = {low = 0.0, high = 2.0}\n'
+    )
+    spec, _, scenario_spec = load_spec(str(path))
+    row = {"aircraft.model": "🚀 rocket", "wind.speed_mps": 1.25, "seed": 17, "outcome": "timeout",
+           "evaluation": 3, "search": 0, "method": "random", "objective": -2.0}  # fmt: skip
+    text = falsifying_toml(spec, scenario_spec, row)
+    tomllib.loads(text)  # valid TOML
+    (tmp_path / "falsifying.toml").write_text(text, encoding="utf-8")
+    again = load_scenario(str(tmp_path / "falsifying.toml"))
+    overrides = tuple(f"{k}={toml_value(row[k])}" for k in spec.keys)
+    expected = load_scenario(scenario_spec, overrides, 17).model_copy(update={"name": again.name})
+    assert again == expected and again.aircraft.model == "🚀 rocket"
