@@ -321,6 +321,11 @@ def run_seed(spec_seed: int, search: int, evaluation: int) -> int:
     return int(np.random.SeedSequence([spec_seed, search, evaluation, 7]).generate_state(1)[0] % 2**31)
 
 
+def run_seed_of(values: dict, spec_seed: int, search: int, evaluation: int) -> int:
+    """A searched `seed` key is the run's seed (as a sweep's is); else one derived from the spec's."""
+    return int(values["seed"]) if "seed" in values else run_seed(spec_seed, search, evaluation)
+
+
 def objective_of(summary: dict, objective: str) -> float | None:
     """The margin minimised, or None where the run has none: a run that errored (it never flew)
     is no counterexample, and its objective is missing, not -inf."""
@@ -394,7 +399,7 @@ def search(
                     scenario_spec,
                     spec.plant,
                     spec.controller,
-                    run_seed(spec.seed, index, k),
+                    run_seed_of(values, spec.seed, index, k),
                     index,
                     k,
                     values,
@@ -418,13 +423,10 @@ def search(
 
 
 def _row(spec: Spec, run: Run, s: dict, method: str) -> dict:
+    """evaluations.csv's row: where the run sits, its values, its result."""
     margins = s.get("robustness") or {}
-    return {
-        "search": run.point,
-        "method": method,
-        "evaluation": run.sample,
-        "run_id": run.run_id,
-        **{k: run.values[k] for k in spec.keys},
+    where = {"search": run.point, "method": method, "evaluation": run.sample, "run_id": run.run_id}
+    result = {
         "outcome": s["outcome"],
         "passed": s["passed"],
         "objective": objective_of(s, spec.objective),
@@ -433,6 +435,11 @@ def _row(spec: Spec, run: Run, s: dict, method: str) -> dict:
         "seed": run.seed,
         "command": run.command,
     }
+    values = {k: run.values[k] for k in spec.keys}
+    clash = [k for k in values if k in {**where, **result} and {**where, **result}[k] != values[k]]
+    if clash:  # a column written twice keeps one value: never lose the other silently
+        raise ValueError(f"space key(s) {clash} hold other values than evaluations.csv's columns")
+    return {**where, **values, **result}
 
 
 # -- outputs -------------------------------------------------------------------------------

@@ -329,3 +329,19 @@ def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
     overrides = tuple(f"{k}={toml_value(row[k])}" for k in spec.keys)
     expected = load_scenario(scenario_spec, overrides, 17).model_copy(update={"name": again.name})
     assert again == expected and again.aircraft.model == "🚀 rocket"
+
+
+def test_a_searched_seed_is_the_seed_the_run_flies(tmp_path):
+    """As a sweep's `seed` key: the run's seed, the csv's one seed column and the repeat command."""
+    path = spec_file(tmp_path, budget=3)
+    text = path.read_text().replace("values = [8.0]", "values = [1.0]")
+    path.write_text(text + '"seed" = {low = 0, high = 1000, integer = true}\n')
+    out = tmp_path / "s"
+    assert main(["falsify", str(path), "--out", str(out), "--workers", "1", "--minimise"]) == 1
+    with open(out / "evaluations.csv", newline="") as fh:
+        header = next(csv.reader(fh))
+    assert header.count("seed") == 1
+    for row in evaluations(out, drop=()):
+        summary = json.loads((out / "runs" / row["run_id"] / "summary.json").read_text())
+        assert summary["seed"] == summary["values"]["seed"] == int(row["seed"])
+        assert 0 <= int(row["seed"]) <= 1000 and f"--seed {row['seed']} " in row["command"] + " "
