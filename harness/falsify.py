@@ -36,7 +36,15 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from .batch import RUNS, _blank, _failure_reason, _record_failure, execute_run, finished_runs
+from .batch import (
+    RUNS,
+    _blank,
+    _failure_reason,
+    _record_failure,
+    _resolved_scenario,
+    execute_run,
+    finished_runs,
+)
 from .outputs import write_atomic
 from .scenario import ScenarioError, load_scenario
 from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, scenario_of, toml_value
@@ -405,6 +413,9 @@ def search(
                     values,
                 )
             )
+        for r in runs:
+            if r.run_id in done:
+                _check_read_back(executor.out, r, done[r.run_id])
         todo = [r for r in runs if r.run_id not in done]
         fresh = dict(zip((r.run_id for r in todo), executor.run(todo))) if todo else {}
         ys = []
@@ -504,6 +515,7 @@ def write_outputs(
         "name": spec.name,
         "spec": spec.model_dump(mode="json"),
         "scenario_spec": scenario_spec,
+        "scenario": _resolved_scenario(scenario_spec),  # its content, compared on --resume
         "method": spec.method,
         "objective": spec.objective,
         "budget": spec.budget,
@@ -551,21 +563,66 @@ def write_outputs(
 # -- the command ---------------------------------------------------------------------------
 
 
-def _check_resume(out: Path, spec: Spec) -> None:
-    previous = out / "falsify.json"
-    if not previous.is_file():
-        return
+OTHER_KINDS = {"campaign.json": "a batch campaign", "summary.json": "a run", "verdict.json": "a validate"}
+
+
+def _check_folder_kind(out: Path) -> None:
+    """A falsify folder only: runs of a campaign (or a run's own files) must not mix with a search's."""
+    for marker, kind in OTHER_KINDS.items():
+        if (out / marker).is_file():
+            raise ScenarioError(str(out), None, f"is {kind} folder ({marker}), not a search's: choose another --out")
+
+
+def _previous_report(out: Path, runs: int) -> dict | None:
+    """falsify.json of the search being resumed; refused where runs are on disk without a readable one."""
+    path = out / "falsify.json"
     try:
-        old = json.loads(previous.read_text())["spec"]
-    except (ValueError, KeyError, OSError):
+        old = json.loads(path.read_text())
+    except FileNotFoundError:
+        old = None
+    except (OSError, ValueError) as exc:
+        old = exc
+    if isinstance(old, dict) and isinstance(old.get("spec"), dict):
+        return old
+    if runs:
+        what = "no falsify.json" if old is None else "an unreadable falsify.json"
+        raise ScenarioError(
+            str(out),
+            None,
+            f"holds {runs} finished runs but {what}: which search they belong to is unknown; choose another --out",
+        )
+    return None
+
+
+def _check_resume(out: Path, spec: Spec, scenario_spec: str, runs: int) -> None:
+    """Refuse to resume a search whose spec or scenario (its content) has changed."""
+    old = _previous_report(out, runs)
+    if old is None:
         return
     new = spec.model_dump(mode="json")
-    changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    changed = sorted(k for k in set(old["spec"]) | set(new) if old["spec"].get(k) != new.get(k))
+    if old.get("scenario") not in (None, _resolved_scenario(scenario_spec)):
+        changed.append("scenario (its content)")
     if changed:
         raise ScenarioError(
             str(out),
             None,
             f"--resume with a changed spec ({', '.join(changed)} differ); restore it or choose another --out",
+        )
+
+
+def _check_read_back(out: Path, run: Run, summary: dict) -> None:
+    """A run read back on --resume must be the one the search asks for: same values, seed, plant
+    and controller (a folder tampered with, or mixed, is refused rather than trusted)."""
+    asked = json.loads(json.dumps({"values": run.values, "seed": run.seed, "plant": run.plant,
+                                   "controller": run.controller}))  # fmt: skip
+    flown = {k: summary.get(k) for k in asked}
+    if flown != asked:
+        differ = ", ".join(k for k in asked if flown[k] != asked[k])
+        raise ScenarioError(
+            str(out / RUNS / run.run_id / "summary.json"),
+            None,
+            f"was flown with another {differ} than the search asks on --resume; choose another --out",
         )
 
 
@@ -580,13 +637,16 @@ def falsify(
     minimise: bool = False,
 ) -> dict:
     out = Path(out)
+    _check_folder_kind(out)
     done = finished_runs(out)
+    if done:
+        _previous_report(out, len(done))  # runs without their search's falsify.json: not resumable
     if done and not resume:
         raise FileExistsError(
             f"{out} holds {len(done)} finished runs; pass --resume to continue that search or choose another --out"
         )
     if resume:
-        _check_resume(out, spec)
+        _check_resume(out, spec, scenario_spec, len(done))
     out.mkdir(parents=True, exist_ok=True)
     for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
         shutil.rmtree(stale, ignore_errors=True)

@@ -345,3 +345,46 @@ def test_a_searched_seed_is_the_seed_the_run_flies(tmp_path):
         summary = json.loads((out / "runs" / row["run_id"] / "summary.json").read_text())
         assert summary["seed"] == summary["values"]["seed"] == int(row["seed"])
         assert 0 <= int(row["seed"]) <= 1000 and f"--seed {row['seed']} " in row["command"] + " "
+
+
+def test_resume_checks_the_runs_it_reads_back_and_the_folder(tmp_path, capsys):
+    """A changed scenario file, a lost or broken falsify.json, a run flown with other values, a
+    folder of another kind: each refused (exit 2) rather than mixed into the search."""
+    scenario = tmp_path / "scn.toml"
+    scenario.write_text('name = "scn"\nduration_s = 1.0\n')
+    path = spec_file(tmp_path, budget=2)
+    path.write_text(path.read_text().replace('scenario = "paper"', 'scenario = "scn.toml"'))
+    out = tmp_path / "f"
+    args = ["falsify", str(path), "--out", str(out), "--workers", "1", "--minimise"]
+    assert main(args) == 1
+    resume = [*args, "--resume"]
+
+    def refused(message):
+        assert main(resume) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], err
+
+    capsys.readouterr()
+    scenario.write_text('name = "scn"\nduration_s = 150.0\nobstacles = []\n')
+    refused("scenario (its content) differ")
+    scenario.write_text('name = "scn"\nduration_s = 1.0\n')
+    report = (out / "falsify.json").read_text()
+    (out / "falsify.json").write_text(report[:50])
+    refused("holds 2 finished runs but an unreadable falsify.json")
+    (out / "falsify.json").unlink()
+    refused("holds 2 finished runs but no falsify.json")
+    (out / "falsify.json").write_text(report)
+    run = out / "runs" / "random-s00-e0002" / "summary.json"
+    summary = json.loads(run.read_text())
+    run.write_text(json.dumps({**summary, "values": {**summary["values"], "wind.speed_mps": 9.5}}))
+    refused("random-s00-e0002/summary.json: was flown with another values")
+    run.write_text(json.dumps(summary))
+    assert main(resume) == 1  # the same search, read back whole
+    for marker in ("campaign.json", "summary.json"):
+        other = tmp_path / marker.split(".")[0]
+        other.mkdir()
+        (other / marker).write_text("{}")
+        for extra in ([], ["--resume"]):
+            assert main(["falsify", str(path), "--out", str(other), *extra]) == 2
+            assert "not a search's: choose another --out" in capsys.readouterr().err
+        assert sorted(p.name for p in other.iterdir()) == [marker]
