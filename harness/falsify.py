@@ -389,8 +389,10 @@ def search(
     minimise: bool,
     workers: int,
     on_row=None,
+    on_batch=None,
 ) -> SearchResult:
-    """One search: ask, evaluate (or read back from ``done``), tell, until falsified or the budget."""
+    """One search: ask, evaluate (or read back from ``done``), tell, until falsified or the budget;
+    ``on_batch(result so far)`` after each batch."""
     seed = spec.seed + index
     method = make_method(method_name, len(spec.searched), seed, spec, workers)
     result = SearchResult(index, method_name, seed, [])
@@ -428,6 +430,8 @@ def search(
                 on_row(row)
         if (values := told(ys)) is not None:
             method.tell(xs, values)
+        if on_batch is not None:
+            on_batch(result)
         if not minimise and result.first_falsified_at is not None:
             break
     return result
@@ -497,8 +501,11 @@ def falsifying_toml(spec: Spec, scenario_spec: str, row: dict) -> str:
 
 
 def write_outputs(
-    out: Path, spec: Spec, scenario_spec: str, results: list[SearchResult], repeat: bool
+    out: Path, spec: Spec, scenario_spec: str, results: list[SearchResult], repeat: bool, complete: bool
 ) -> dict:
+    """evaluations.csv, falsify.json and (falsified) falsifying.toml; ``complete``: every search
+    ran to its end (written False at the start and after each batch, so an interrupted search's
+    outputs say so and hold what it ran)."""
     rows = [r for res in results for r in res.rows]
     buf = io.StringIO()
     if rows:
@@ -520,6 +527,7 @@ def write_outputs(
         "objective": spec.objective,
         "budget": spec.budget,
         "falsified": falsified,
+        "complete": complete,
         "evaluations": len(first.rows),
         "errors": sum(r.errors for r in results),  # runs that never flew, in every search
         "first_falsified_at": first.first_falsified_at,
@@ -651,7 +659,7 @@ def falsify(
     for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
         shutil.rmtree(stale, ignore_errors=True)
     write_outputs(
-        out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False
+        out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False, complete=False
     )  # the spec, for --resume
     workers = workers or os.cpu_count() or 1
     plan = [(spec.method, k) for k in range(repeat)]
@@ -668,18 +676,24 @@ def falsify(
         bar.update(1)
 
     results: list[SearchResult] = []
+
+    def on_batch(current):
+        write_outputs(out, spec, scenario_spec, [*results, current], repeat > 1, complete=False)
+
     executor = Executor(out, spec, workers, scheduler)
     started = time.time()
     try:
         for method, k in plan:
-            results.append(search(spec, scenario_spec, executor, method, k, done, minimise, workers, on_row))
+            results.append(
+                search(spec, scenario_spec, executor, method, k, done, minimise, workers, on_row, on_batch)
+            )
     except BaseException:
         executor.close(cancel=True)
         raise
     finally:
         bar.close()
     executor.close()
-    report = write_outputs(out, spec, scenario_spec, results, repeat > 1)
+    report = write_outputs(out, spec, scenario_spec, results, repeat > 1, complete=True)
     report["time_taken_s"] = time.time() - started
     return report
 

@@ -91,6 +91,7 @@ def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
     assert code == 1
     report = json.loads((out / "falsify.json").read_text())
     assert [s["evaluations"] for s in report["searches"]] == [4, 4]  # random only: it is the method
+    assert report["complete"] is True
     assert report["repeat"]["random"] == {
         "searches": 2,
         "falsified": 2,
@@ -124,6 +125,7 @@ def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("random-*")}
+    assert json.loads((out / "falsify.json").read_text())["complete"] is False  # the report says so
     assert 3 <= len(before) < 10
     resumed = harness("falsify", str(spec), "--out", str(out), "--minimise", "--workers", "2", "--resume")
     assert resumed.returncode == 1, resumed.stderr

@@ -296,7 +296,8 @@ def test_falsify_report_not_falsified_without_trace(falsified, tmp_path):
     copy = tmp_path / "f"
     shutil.copytree(folder, copy)
     (copy / "runs" / BEST / "trace.csv").unlink()
-    report = dict(report, falsified=False, first_falsified_at=None, repeat=None)
+    # a search not falsified runs to its budget (fewer runs: an interrupted one, reported incomplete)
+    report = dict(report, falsified=False, first_falsified_at=None, repeat=None, evaluations=6)
     report["best"] = dict(report["best"], robustness=0.3, outcome="reached", explanation="")
     (copy / "falsify.json").write_text(json.dumps(report))
     proc = harness("report", str(copy), "--out", str(tmp_path / "r"))
@@ -318,3 +319,23 @@ def test_falsify_report_bad_evaluations(falsified, tmp_path):
         falsify_document(copy)
     proc = harness("report", str(copy))
     assert proc.returncode == 2 and "evaluations.csv" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_report_of_an_interrupted_search_says_incomplete_not_pass(falsified, tmp_path):
+    """falsify.json as written at the start (no evaluation yet), one run on disk: neither the pass
+    colour nor 'over 0 runs', but how far it got and how to resume."""
+    folder, report, _ = falsified
+    copy = tmp_path / "f"
+    shutil.copytree(folder, copy)
+    start = dict(report, falsified=False, complete=False, evaluations=0, first_falsified_at=None,
+                 best=None, repeat=None)  # fmt: skip
+    start["searches"] = [dict(report["searches"][0], falsified=False, evaluations=0, first_falsified_at=None,
+                              best_robustness=None)]  # fmt: skip
+    (copy / "falsify.json").write_text(json.dumps(start))
+    (copy / "evaluations.csv").write_text("")
+    doc = falsify_document(copy)
+    assert doc.passed is None and "over 0 runs" not in doc.verdict
+    assert doc.verdict == f"Incomplete: 1 of 6 runs; resume with harness falsify SPEC --out {copy} --resume (its spec and flags)"
+    html = build_report(copy, tmp_path / "r")[0].read_text()
+    assert 'class="verdict pass"' not in html and "Incomplete: 1 of 6 runs" in parse(html).sections["Verdict"]
+    plt.close("all")

@@ -240,6 +240,16 @@ def run_section(folder: Path, report: dict, rows: list[dict]) -> Section:
     return s
 
 
+def _runs_done(folder: Path, report: dict) -> int | None:
+    """The runs of the first search done so far where it is neither falsified nor finished (an
+    interrupted search: its runs on disk may be ahead of its evaluations), else None."""
+    n, budget = report["evaluations"], report["budget"]
+    if report["falsified"] or (report.get("complete", True) and n >= budget):
+        return None
+    on_disk = [d for d in (folder / "runs").glob(f"{report['method']}-s00-e*") if (d / "summary.json").is_file()]
+    return max(n, len(on_disk))
+
+
 def falsify_document(folder: Path) -> Document:
     folder = Path(folder)
     report = read_json(folder / "falsify.json", REPORT_KEYS)
@@ -253,19 +263,25 @@ def falsify_document(folder: Path) -> Document:
     n_searches = sum(x["method"] == method for x in report["searches"])
     over = f" over its {n_searches} searches (seeds)" if n_searches > 1 else ""
     errors = report.get("errors", 0)
-    if best is None:
+    done = _runs_done(folder, report)
+    resume = f"resume with harness falsify SPEC --out {folder} --resume (its spec and flags)"
+    if done is not None:  # neither falsified nor finished: say so, never a pass
+        verdict = [f"Incomplete: {done} of {budget} runs; {resume}. None so far has {objective} < 0."]
+    elif best is None:
         verdict = [
             f"No run flew: all {errors} runs errored (a harness error, not a verdict on the law)."
             if errors
             else f"No run was evaluated (budget {budget})."
         ]
-    else:
+    if best is not None:
         robustness = fmt(float(best["robustness"])) if best["robustness"] is not None else "not finite"
         smallest = (
             f"The smallest {objective}{over}: {robustness} at {_values_text(best['values'])} "
             f"({best['run_id']}, {best['outcome']}). {best.get('explanation') or ''}".strip()
         )
-        if not report["falsified"]:
+        if done is not None:
+            verdict.append(smallest)
+        elif not report["falsified"]:
             verdict = [
                 f"Not falsified within the budget of {budget} runs: "
                 + (f"none of {n_searches} {method} searches" if n_searches > 1 else f"the {method} search")
@@ -281,10 +297,6 @@ def falsify_document(folder: Path) -> Document:
                 f"Falsified, but not by the first {method} search ({n} runs, budget {budget}): one of its "
                 f"{n_searches} searches found a run where a requirement fails. {smallest}"
             ]
-        if not report["falsified"] and n < budget:
-            verdict.append(
-                f"The search stopped after {n} of {budget} runs: complete it with harness falsify --resume."
-            )
     if errors and best is not None:
         verdict.append(f"{errors} run(s) errored (never flew): not counterexamples, and not in the search's minimum.")
     summary_rows = [
@@ -398,9 +410,10 @@ def falsify_document(folder: Path) -> Document:
         f"{method} minimising {objective}; {'FALSIFIED' if report['falsified'] else 'not falsified'}; "
         f"from {folder}"
     )
-    line = (
-        f"FALSIFIED: {objective} < 0 found within {n} runs"
-        if report["falsified"]
-        else f"Not falsified: {objective} stayed >= 0 over {n} runs (a search, not a proof)"
-    )
-    return Document(title, subtitle, sections, line, not report["falsified"])
+    if report["falsified"]:
+        line, passed = f"FALSIFIED: {objective} < 0 found within {n} runs", False
+    elif done is not None:
+        line, passed = f"Incomplete: {done} of {budget} runs; {resume}", None
+    else:
+        line, passed = f"Not falsified: {objective} stayed >= 0 over {n} runs (a search, not a proof)", True
+    return Document(title, subtitle, sections, line, passed)
