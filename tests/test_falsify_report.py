@@ -304,6 +304,10 @@ def test_falsify_report_not_falsified_without_trace(falsified, tmp_path):
     assert proc.returncode == 0, proc.stderr
     parsed = parse((tmp_path / "r" / "report.html").read_text())
     assert parsed.sections["Verdict"].strip().startswith("Not falsified within the budget of 6 runs")
+    one = "the cmaes search found no run with no_collision_m < 0"  # of two cmaes searches: "none of"
+    assert "none of 2 cmaes searches found a run with no_collision_m < 0" in parsed.sections["Verdict"]
+    (copy / "falsify.json").write_text(json.dumps(dict(report, searches=report["searches"][:1])))
+    assert one in falsify_document(copy).sections[0].blocks[0]
     assert "No trace was recorded for this run." in parsed.sections[f"Best run: {BEST}"]
     assert "Repeated searches" not in parsed.sections
 

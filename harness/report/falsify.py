@@ -282,10 +282,14 @@ def falsify_document(folder: Path) -> Document:
         if done is not None:
             verdict.append(smallest)
         elif not report["falsified"]:
+            who = (
+                f"none of {n_searches} {method} searches found a run"
+                if n_searches > 1
+                else f"the {method} search found no run"
+            )
             verdict = [
-                f"Not falsified within the budget of {budget} runs: "
-                + (f"none of {n_searches} {method} searches" if n_searches > 1 else f"the {method} search")
-                + f" found a run with {objective} < 0 (where a requirement fails). {smallest}"
+                f"Not falsified within the budget of {budget} runs: {who} with {objective} < 0 "
+                f"(where a requirement fails). {smallest}"
             ]
         elif first is not None:
             verdict = [
