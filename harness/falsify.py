@@ -239,6 +239,11 @@ class RandomSearch:
         pass
 
 
+def cma_seed(seed: int) -> int:
+    """cma's own seed, from any search seed >= 0: cma takes [1, 2**32 - 1] (0 means the clock)."""
+    return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0]) % (2**32 - 1) + 1
+
+
 class CmaSearch:
     """CMA-ES (the `cma` package) in the unit box, from a random start."""
 
@@ -246,7 +251,7 @@ class CmaSearch:
         import cma
 
         x0 = np.random.default_rng(seed).uniform(0.2, 0.8, max(dim, 2))
-        options = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9, "CMA_stds": None}
+        options = {"bounds": [0.0, 1.0], "seed": cma_seed(seed), "verbose": -9, "CMA_stds": None}
         if population:
             options["popsize"] = population
         self.dim = dim

@@ -390,3 +390,16 @@ def test_resume_checks_the_runs_it_reads_back_and_the_folder(tmp_path, capsys):
             assert main(["falsify", str(path), "--out", str(other), *extra]) == 2
             assert "not a search's: choose another --out" in capsys.readouterr().err
         assert sorted(p.name for p in other.iterdir()) == [marker]
+
+
+@pytest.mark.parametrize("seed", [0, 2**32 - 2, 2**32 - 1, 2**32, 2**64 + 5])
+def test_cmaes_takes_any_seed(seed):
+    """--seed S with --repeat K seeds searches S .. S + K - 1: cma needs its own in [1, 2**32 - 1]."""
+    import numpy as np
+
+    from harness.falsify import CmaSearch
+
+    first, again = (CmaSearch(3, seed, None, 0.3).ask() for _ in range(2))
+    assert all(((x >= 0) & (x <= 1)).all() and x.shape == (3,) for x in first)
+    np.testing.assert_array_equal(first, again)  # deterministic given the seed
+    assert not np.array_equal(first, CmaSearch(3, seed + 1, None, 0.3).ask())
