@@ -343,3 +343,33 @@ def test_report_of_an_interrupted_search_says_incomplete_not_pass(falsified, tmp
     html = build_report(copy, tmp_path / "r")[0].read_text()
     assert 'class="verdict pass"' not in html and "Incomplete: 1 of 6 runs" in parse(html).sections["Verdict"]
     plt.close("all")
+
+
+BAD_FALSIFY_JSON = {
+    "best a string": ({"best": "oops"}, "key 'best'"),
+    "spec null": ({"spec": None}, "key 'spec'"),
+    "searches of numbers": ({"searches": [1, 2]}, "key 'searches.0'"),
+    "evaluations in words": ({"evaluations": "ten"}, "key 'evaluations': Input should be a valid integer"),
+    "unknown objective": ({"objective": "bogus"}, "key 'objective': Input should be 'reached_m'"),
+    "space entry a number": ({"spec": {"space": {"x": 5}}}, "key 'spec.space.x'"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("change, message", BAD_FALSIFY_JSON.values(), ids=BAD_FALSIFY_JSON.keys())
+def test_report_refuses_falsify_json_of_the_wrong_types(falsified, tmp_path, change, message):
+    folder, report, _ = falsified
+    copy = tmp_path / "f"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("report"))
+    (copy / "falsify.json").write_text(json.dumps({**report, **change}))
+    with pytest.raises(ReportInputError, match="falsify.json: " + message.replace("(", r"\(").replace(".", r"\.")):
+        falsify_document(copy)
+
+
+def test_report_refuses_evaluations_cut_inside_their_header(falsified, tmp_path):
+    folder, _, _ = falsified
+    copy = tmp_path / "f"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("report"))
+    (copy / "evaluations.csv").write_text("search,method,evalu")
+    proc = harness("report", str(copy))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip() == f"error: {copy / 'evaluations.csv'}: expected the column(s) evaluation, run_id, passed, objective"

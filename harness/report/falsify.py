@@ -7,11 +7,13 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import Any, Literal
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import TwoSlopeNorm
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..figures import los, planes
 from ..scenario import ScenarioError, load_scenario
@@ -24,17 +26,88 @@ from .run import read_csv_table, read_json, read_summary_json, trace_of
 
 SMALLEST_ROWS = 10
 MARKERS = "os^Dv<>"
-REPORT_KEYS = (
-    "name",
-    "spec",
-    "method",
-    "objective",
-    "budget",
-    "falsified",
-    "evaluations",
-    "best",
-    "searches",
-)
+
+
+class _Json(BaseModel):
+    """Part of falsify.json, as `harness falsify` writes it: wrong types are refused when read
+    (strict: "ten" is no count), keys added by later versions ignored."""
+
+    model_config = ConfigDict(strict=True, frozen=True, extra="ignore")
+
+
+class SpaceEntry(_Json):
+    low: float | None = None
+    high: float | None = None
+    integer: bool = False
+    values: list[Any] | None = None
+
+    @model_validator(mode="after")
+    def _range_or_values(self):
+        if (self.low is None or self.high is None) and self.values is None:
+            raise ValueError("expected low and high, or values")
+        return self
+
+
+class SpecJson(_Json):
+    scenario: str = ""
+    plant: str = ""
+    controller: str = ""
+    space: dict[str, SpaceEntry] = Field(default_factory=dict)
+
+
+class BestJson(_Json):
+    robustness: float | None
+    values: dict[str, Any]
+    outcome: str
+    explanation: str = ""
+    run_id: str
+
+
+class SearchJson(_Json):
+    search: int = Field(ge=0)
+    method: str
+    seed: int
+    falsified: bool
+    evaluations: int = Field(ge=0)
+    errors: int = Field(0, ge=0)
+    first_falsified_at: int | None
+    best_robustness: float | None
+
+
+class StatsJson(_Json):
+    searches: int = Field(ge=0)
+    falsified: int = Field(ge=0)
+    falsification_rate: float
+    median_runs_to_falsify: float | None
+    mean_runs_to_falsify: float | None
+
+
+class FalsifyJson(_Json):
+    name: str
+    spec: SpecJson
+    scenario_spec: str | None = None
+    method: str
+    objective: Literal[MARGIN_NAMES]
+    budget: int = Field(gt=0)
+    falsified: bool
+    complete: bool = True  # written by versions before it: finished
+    evaluations: int = Field(ge=0)
+    errors: int = Field(0, ge=0)
+    first_falsified_at: int | None = None
+    best: BestJson | None
+    searches: list[SearchJson]
+    repeat: dict[str, StatsJson] | None = None
+
+
+def read_falsify_json(path: Path) -> dict:
+    """falsify.json, validated, as the JSON reads (with defaults); ReportInputError naming the
+    file and the key."""
+    try:
+        return FalsifyJson.model_validate(read_json(path)).model_dump()
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        raise ReportInputError(f"{path}: key '{key}': {err['msg'].removeprefix('Value error, ')}") from None
 
 
 def is_falsify(folder: Path) -> bool:
@@ -44,7 +117,8 @@ def is_falsify(folder: Path) -> bool:
 def read_evaluations(path: Path) -> list[dict]:
     """evaluations.csv's rows (numbers as numbers), or ReportInputError naming the file."""
     needed = ("search", "method", "evaluation", "run_id", "passed", "objective")
-    rows = read_csv_table(path, needed, empty_ok=True)
+    # an empty file: a search before its first evaluation; a header without its columns: cut short
+    rows = read_csv_table(path, needed, empty_ok=path.is_file() and path.stat().st_size == 0)
     for i, r in enumerate(rows, 1):
         try:
             r["search"], r["evaluation"] = int(r["search"]), int(r["evaluation"])
@@ -252,7 +326,7 @@ def _runs_done(folder: Path, report: dict) -> int | None:
 
 def falsify_document(folder: Path) -> Document:
     folder = Path(folder)
-    report = read_json(folder / "falsify.json", REPORT_KEYS)
+    report = read_falsify_json(folder / "falsify.json")
     rows = read_evaluations(folder / "evaluations.csv")
     spec, objective, best, method = report["spec"], report["objective"], report["best"], report["method"]
     scale = BY_MARGIN[objective].scale if objective in BY_MARGIN else 1.0
@@ -319,9 +393,11 @@ def falsify_document(folder: Path) -> Document:
         ]
     sections = [Section("Verdict", [*verdict, Table(["quantity", "value"], summary_rows)])]
 
-    ranges = {k: f"{fmt(d['low'])} to {fmt(d['high'])}" for k, d in space.items() if "low" in d}
-    ranges |= {
-        k: ", ".join(fmt(_show(v)) for v in d.get("values", [])) for k, d in space.items() if "low" not in d
+    ranges = {
+        k: f"{fmt(d['low'])} to {fmt(d['high'])}"
+        if d["values"] is None
+        else ", ".join(fmt(_show(v)) for v in d["values"])
+        for k, d in space.items()
     }
     sections.append(
         Section(
