@@ -34,7 +34,16 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 from .batch import (
     RUNS,
@@ -46,7 +55,7 @@ from .batch import (
     finished_runs,
 )
 from .outputs import write_atomic
-from .scenario import ScenarioError, load_scenario
+from .scenario import ScenarioError, _describe, load_scenario
 from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, scenario_of, toml_value
 from .sweep import RunSpec as Run
 from .verdict.requirements import MARGIN_NAMES
@@ -86,10 +95,33 @@ class Interval(_Model):
 class Values(_Model):
     """A choice among values."""
 
-    values: list[Any] = Field(min_length=1)
+    values: list[Any]
+
+    @field_validator("values")
+    @classmethod
+    def _not_empty(cls, values):
+        if not values:
+            raise ValueError("the list of values is empty: give at least one")
+        return values
 
 
-Dimension = Annotated[Interval | Values, Field(union_mode="left_to_right")]
+def _dimension_kind(data: Any) -> str | None:
+    """A range or a choice, told by its keys: the error is the one of what the user meant."""
+    if isinstance(data, (Interval, Values)):
+        return type(data).__name__
+    if isinstance(data, dict):
+        return "Values" if "values" in data else "Interval"
+    return None
+
+
+Dimension = Annotated[
+    Annotated[Interval, Tag("Interval")] | Annotated[Values, Tag("Values")],
+    Discriminator(
+        _dimension_kind,
+        custom_error_type="dimension",
+        custom_error_message="expected a range {low = ..., high = ...} or a choice {values = [...]}",
+    ),
+]
 
 
 class Spec(_Model):
@@ -162,8 +194,10 @@ def builtin_specs() -> list[str]:
 
 
 def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]:
-    """(spec, its source label, the scenario spec its runs load); ScenarioError on bad input."""
-    parsed, source, base = read_toml_model(spec, "specs", "spec", Spec, overrides)
+    """(spec, its source label, the scenario spec its runs load); ScenarioError on bad input.
+    ``overrides``: the command's flags (--budget, ...) by key, None where not given."""
+    parsed, source, base = read_toml_model(spec, "specs", "spec", Spec)
+    parsed = _with_flags(parsed, overrides or {})
     scenario_spec = scenario_of(parsed.scenario, base, source)
     sweep = parsed.as_sweep()
     try:
@@ -208,6 +242,16 @@ def _check_placements(spec: Spec, scenario_spec: str, source: str) -> None:
                 " and ".join(f"space.{k}" for k in keys),
                 f"at {at} the scenario is refused ({exc.key}: {exc.message}); narrow these bounds",
             ) from None
+
+
+def _with_flags(spec: Spec, flags: dict) -> Spec:
+    """The spec with the flags' values; a bad one is blamed on its flag, not on the file."""
+    given = {k: v for k, v in flags.items() if v is not None}
+    try:
+        return Spec.model_validate({**spec.model_dump(), **given})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ScenarioError(f"--{err['loc'][0]}", None, _describe(err)) from None
 
 
 def _check_objective_applies(spec: Spec, scenario_spec: str, source: str) -> None:

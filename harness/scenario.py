@@ -332,6 +332,16 @@ def builtin_names() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+PYDANTIC_WRAPPER = re.compile(r"[a-z-]+\[.*\]")  # "function-after[_ordered(), Interval]", ...
+
+
+def error_key(loc: tuple) -> str | None:
+    """The dotted key a user wrote, from a pydantic error's location: without the names of union
+    members (capitalised: "Interval") and of validator wrappers, which are pydantic's, not theirs."""
+    parts = [str(p) for p in loc if not (str(p)[:1].isupper() or PYDANTIC_WRAPPER.fullmatch(str(p)))]
+    return ".".join(parts) or None
+
+
 def _describe(err: dict) -> str:
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
@@ -346,8 +356,7 @@ def _validate(data: dict, source: str) -> Scenario:
         return Scenario.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        key = ".".join(str(part) for part in err["loc"]) or None
-        raise ScenarioError(source, key, _describe(err)) from None
+        raise ScenarioError(source, error_key(err["loc"]), _describe(err)) from None
 
 
 def _parse_value(text: str) -> Any:

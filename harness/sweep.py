@@ -45,7 +45,7 @@ from typing import Annotated, Any, Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .scenario import Scenario, ScenarioError, load_scenario, resolve_path
+from .scenario import Scenario, ScenarioError, _describe, error_key, load_scenario, resolve_path
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
 NOT_OVERRIDES = ("seed", "scenario")  # grid keys that are not scenario keys (module docstring)
@@ -296,9 +296,7 @@ def read_toml_model(spec: str, folder: str, kind: str, model, overrides: dict | 
         return model.model_validate(data), source, base
     except ValidationError as exc:
         err = exc.errors()[0]
-        parts = [str(p) for p in err["loc"] if not str(p)[:1].isupper()]  # not a union member's name
-        msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"].removeprefix("Value error, ")
-        raise ScenarioError(source, ".".join(parts) or None, msg) from None
+        raise ScenarioError(source, error_key(err["loc"]), _describe(err)) from None
 
 
 def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:

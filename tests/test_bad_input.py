@@ -181,3 +181,22 @@ def test_report_on_malformed_campaign_files_names_the_file(tmp_path, capsys, cam
     err = refused(capsys, ["report", "c"])
     assert message in err
     assert not (tmp_path / "c" / "report").exists()
+
+
+SPEC = 'plant = "pointmass"\nbudget = 2\n[space]\n"wind.speed_mps" = DIM\n'
+SPEC_CASES = {
+    "low above high": ("{low = 2.0, high = 1.0}", [], "s.toml: key 'space.wind.speed_mps': expected low < high"),
+    "empty choice": ("{values = []}", [], "s.toml: key 'space.wind.speed_mps.values': the list of values is empty"),
+    "a number": ("5", [], "s.toml: key 'space.wind.speed_mps': expected a range {low = ..., high = ...} or a choice"),
+    "a sweep's key": ('{dist = "uniform", low = 0.0, high = 1.0}', [], "s.toml: key 'space.wind.speed_mps.dist': unknown key"),
+    "budget flag": ("{low = 0.0, high = 1.0}", ["--budget", "100000000"], "error: --budget: Input should be less than or equal to 100000"),
+    "seed flag": ("{low = 0.0, high = 1.0}", ["--seed", "-1"], "error: --seed: Input should be greater than or equal to 0"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("dim, flags, message", SPEC_CASES.values(), ids=SPEC_CASES.keys())
+def test_bad_falsify_spec_names_the_key_written_or_the_flag(tmp_path, capsys, dim, flags, message):
+    (tmp_path / "s.toml").write_text(SPEC.replace("DIM", dim))
+    err = refused(capsys, ["falsify", "s.toml", "--out", "o", *flags])
+    assert message in err and "[" not in err.split("key '")[-1].split("'")[0], err  # no pydantic internals
+    assert [p.name for p in tmp_path.iterdir()] == ["s.toml"]
