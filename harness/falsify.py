@@ -231,16 +231,19 @@ def _check_placements(spec: Spec, scenario_spec: str, source: str) -> None:
     if len(keys) < 2:
         return  # one key's ends are checked with the others (_check_keys)
     dims = [spec.space[k] for k in keys]
-    choices = [d.values if isinstance(d, Values) else d.corners(k.endswith("_deg")) for k, d in zip(keys, dims)]
+    choices = [
+        d.values if isinstance(d, Values) else d.corners(k.endswith("_deg")) for k, d in zip(keys, dims)
+    ]
     for combo in itertools.product(*choices):
         try:
             load_scenario(scenario_spec, tuple(f"{k}={toml_value(v)}" for k, v in zip(keys, combo)))
         except ScenarioError as exc:
             at = ", ".join(f"{k} = {toml_value(v)}" for k, v in zip(keys, combo))
+            why = f"{exc.key}: {exc.message}" if exc.key else exc.message
             raise ScenarioError(
                 source,
                 " and ".join(f"space.{k}" for k in keys),
-                f"at {at} the scenario is refused ({exc.key}: {exc.message}); narrow these bounds",
+                f"at {at} the scenario is refused ({why}); narrow these bounds",
             ) from None
 
 
@@ -499,8 +502,8 @@ def _row(spec: Spec, run: Run, s: dict, method: str) -> dict:
         "seed": run.seed,
         "command": run.command,
     }
-    values = {k: run.values[k] for k in spec.keys}
-    clash = [k for k in values if k in {**where, **result} and {**where, **result}[k] != values[k]]
+    values, columns = {k: run.values[k] for k in spec.keys}, {**where, **result}
+    clash = [k for k in values if k in columns and columns[k] != values[k]]
     if clash:  # a column written twice keeps one value: never lose the other silently
         raise ValueError(f"space key(s) {clash} hold other values than evaluations.csv's columns")
     return {**where, **values, **result}
@@ -627,7 +630,9 @@ def _check_folder_kind(out: Path) -> None:
     """A falsify folder only: runs of a campaign (or a run's own files) must not mix with a search's."""
     for marker, kind in OTHER_KINDS.items():
         if (out / marker).is_file():
-            raise ScenarioError(str(out), None, f"is {kind} folder ({marker}), not a search's: choose another --out")
+            raise ScenarioError(
+                str(out), None, f"is {kind} folder ({marker}), not a search's: choose another --out"
+            )
 
 
 def _previous_report(out: Path, runs: int) -> dict | None:

@@ -255,10 +255,14 @@ def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
     from harness.scenario import ScenarioError
 
     path = spec_file(tmp_path)
-    text = path.read_text().replace("low = 0.0, high = 2.0", "low = 0.0, high = 2.0}\n"
-                                    '"wind.turbulence_severity" = {low = 6.6, high = 7.9, integer = true')
+    text = path.read_text().replace(
+        "low = 0.0, high = 2.0",
+        'low = 0.0, high = 2.0}\n"wind.turbulence_severity" = {low = 6.6, high = 7.9, integer = true',
+    )
     path.write_text(text)
-    with pytest.raises(ScenarioError, match=r"space.wind.turbulence_severity.*less than or equal to 7; got 8"):
+    with pytest.raises(
+        ScenarioError, match=r"space.wind.turbulence_severity.*less than or equal to 7; got 8"
+    ):
         load_spec(str(path))
     path.write_text(text.replace("high = 7.9", "high = 7.4"))  # 7.4 rounds to 7: inside
     spec, _, _ = load_spec(str(path))

@@ -4,6 +4,7 @@ a falsification folder: sections, the numbers of falsify.json in its cells, stri
 import csv
 import json
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -339,7 +340,10 @@ def test_report_of_an_interrupted_search_says_incomplete_not_pass(falsified, tmp
     (copy / "evaluations.csv").write_text("")
     doc = falsify_document(copy)
     assert doc.passed is None and "over 0 runs" not in doc.verdict
-    assert doc.verdict == f"Incomplete: 1 of 6 runs; resume with harness falsify SPEC --out {copy} --resume (its spec and flags)"
+    assert (
+        doc.verdict
+        == f"Incomplete: 1 of 6 runs; resume with harness falsify SPEC --out {copy} --resume (its spec and flags)"
+    )
     html = build_report(copy, tmp_path / "r")[0].read_text()
     assert 'class="verdict pass"' not in html and "Incomplete: 1 of 6 runs" in parse(html).sections["Verdict"]
     plt.close("all")
@@ -361,7 +365,7 @@ def test_report_refuses_falsify_json_of_the_wrong_types(falsified, tmp_path, cha
     copy = tmp_path / "f"
     shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("report"))
     (copy / "falsify.json").write_text(json.dumps({**report, **change}))
-    with pytest.raises(ReportInputError, match="falsify.json: " + message.replace("(", r"\(").replace(".", r"\.")):
+    with pytest.raises(ReportInputError, match="falsify.json: " + re.escape(message)):
         falsify_document(copy)
 
 
@@ -372,4 +376,7 @@ def test_report_refuses_evaluations_cut_inside_their_header(falsified, tmp_path)
     (copy / "evaluations.csv").write_text("search,method,evalu")
     proc = harness("report", str(copy))
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
-    assert proc.stderr.strip() == f"error: {copy / 'evaluations.csv'}: expected the column(s) evaluation, run_id, passed, objective"
+    assert (
+        proc.stderr.strip()
+        == f"error: {copy / 'evaluations.csv'}: expected the column(s) evaluation, run_id, passed, objective"
+    )

@@ -320,7 +320,9 @@ def _runs_done(folder: Path, report: dict) -> int | None:
     n, budget = report["evaluations"], report["budget"]
     if report["falsified"] or (report.get("complete", True) and n >= budget):
         return None
-    on_disk = [d for d in (folder / "runs").glob(f"{report['method']}-s00-e*") if (d / "summary.json").is_file()]
+    on_disk = [
+        d for d in (folder / "runs").glob(f"{report['method']}-s00-e*") if (d / "summary.json").is_file()
+    ]
     return max(n, len(on_disk))
 
 
@@ -376,7 +378,9 @@ def falsify_document(folder: Path) -> Document:
                 f"{n_searches} searches found a run where a requirement fails. {smallest}"
             ]
     if errors and best is not None:
-        verdict.append(f"{errors} run(s) errored (never flew): not counterexamples, and not in the search's minimum.")
+        verdict.append(
+            f"{errors} run(s) errored (never flew): not counterexamples, and not in the search's minimum."
+        )
     summary_rows = [
         ["falsified", "yes" if report["falsified"] else "no"],
         ["method", method],
