@@ -380,3 +380,16 @@ def test_report_refuses_evaluations_cut_inside_their_header(falsified, tmp_path)
         proc.stderr.strip()
         == f"error: {copy / 'evaluations.csv'}: expected the column(s) evaluation, run_id, passed, objective"
     )
+
+
+def test_report_of_a_search_whose_runs_all_errored_is_no_pass(falsified, tmp_path):
+    folder, report, _ = falsified
+    copy = tmp_path / "f"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("report"))
+    search = dict(report["searches"][0], falsified=False, evaluations=6, errors=6, first_falsified_at=None,
+                  best_robustness=None)  # fmt: skip
+    errored = dict(report, falsified=False, complete=True, evaluations=6, errors=6, first_falsified_at=None,
+                   best=None, searches=[search], repeat=None)  # fmt: skip
+    (copy / "falsify.json").write_text(json.dumps(errored))
+    doc = falsify_document(copy)
+    assert doc.passed is None and doc.verdict.startswith("No run flew: all 6 runs errored")

@@ -498,6 +498,10 @@ def falsify_document(folder: Path) -> Document:
         line, passed = f"FALSIFIED: {objective} < 0 found within {n} runs", False
     elif done is not None:
         line, passed = f"Incomplete: {done} of {budget} runs; {resume}", None
+    elif best is None:  # nothing flew: no verdict on the law either way
+        line, passed = verdict[0], None
     else:
-        line, passed = f"Not falsified: {objective} stayed >= 0 over {n} runs (a search, not a proof)", True
+        lost = next((x["errors"] for x in report["searches"] if x["method"] == method), 0)  # its own
+        flew = f"{n - lost} runs that flew ({lost} errored)" if lost else f"{n} runs"
+        line, passed = f"Not falsified: {objective} stayed >= 0 over {flew} (a search, not a proof)", True
     return Document(title, subtitle, sections, line, passed)
