@@ -32,8 +32,8 @@ more than ``max_runs`` (``harness batch``: MAX_RUNS unless ``--yes``).
 from __future__ import annotations
 
 import itertools
-import json
 import math
+import re
 import shlex
 import tomllib
 from collections.abc import Container, Iterator
@@ -45,7 +45,7 @@ from typing import Annotated, Any, Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .scenario import Scenario, ScenarioError, load_scenario, resolve_path
+from .scenario import Scenario, ScenarioError, _describe, error_key, load_scenario, resolve_path
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
 NOT_OVERRIDES = ("seed", "scenario")  # grid keys that are not scenario keys (module docstring)
@@ -166,14 +166,49 @@ def draw(sweep: Sweep, point: int, sample: int) -> dict[str, Any]:
     return out
 
 
+TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def toml_string(text: str) -> str:
+    """A TOML basic string: quotes, backslashes and control characters escaped, any other
+    character (accents, emoji) as it is."""
+    return '"' + "".join(TOML_ESCAPES.get(c, _control(c)) for c in text) + '"'
+
+
+def _control(c: str) -> str:
+    return f"\\u{ord(c):04X}" if ord(c) < 0x20 or ord(c) == 0x7F else c
+
+
 def toml_value(value: Any) -> str:
+    """A value as TOML reads it back: strings, booleans, integers, floats (inf and nan too),
+    arrays, and tables as inline tables."""
     if isinstance(value, str):
-        return json.dumps(value)  # a TOML basic string
-    if isinstance(value, bool):
+        return toml_string(value)
+    if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return _toml_float(float(value))
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, dict):  # TOML has no null: a key left out takes its default
+        items = (f"{toml_key(k)} = {toml_value(v)}" for k, v in value.items() if v is not None)
+        return "{" + ", ".join(items) + "}"
+    raise TypeError(f"no TOML value for {type(value).__name__} {value!r}")
+
+
+def _toml_float(x: float) -> str:
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return repr(x)  # 0.1, 1e+16, 5e-324: all TOML floats
+
+
+def toml_key(key: str) -> str:
+    return key if BARE_KEY.fullmatch(key) else toml_string(key)
 
 
 @dataclass(frozen=True)
@@ -261,9 +296,7 @@ def read_toml_model(spec: str, folder: str, kind: str, model, overrides: dict | 
         return model.model_validate(data), source, base
     except ValidationError as exc:
         err = exc.errors()[0]
-        parts = [str(p) for p in err["loc"] if not str(p)[:1].isupper()]  # not a union member's name
-        msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"].removeprefix("Value error, ")
-        raise ScenarioError(source, ".".join(parts) or None, msg) from None
+        raise ScenarioError(source, error_key(err["loc"]), _describe(err)) from None
 
 
 def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:

@@ -3,6 +3,7 @@ redoing a run, gives the same evaluations on Dask as locally, refuses bad specs 
 
 import csv
 import json
+import math
 import os
 import signal
 import subprocess
@@ -90,6 +91,7 @@ def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
     assert code == 1
     report = json.loads((out / "falsify.json").read_text())
     assert [s["evaluations"] for s in report["searches"]] == [4, 4]  # random only: it is the method
+    assert report["complete"] is True
     assert report["repeat"]["random"] == {
         "searches": 2,
         "falsified": 2,
@@ -123,6 +125,7 @@ def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
     before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("random-*")}
+    assert json.loads((out / "falsify.json").read_text())["complete"] is False  # the report says so
     assert 3 <= len(before) < 10
     resumed = harness("falsify", str(spec), "--out", str(out), "--minimise", "--workers", "2", "--resume")
     assert resumed.returncode == 1, resumed.stderr
@@ -197,3 +200,210 @@ def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
     bad.write_text(text.replace('speed_mps" = {low = 1.0', 'speed_mps" = {low = -1.0'))
     with pytest.raises(ScenarioError, match="obstacles.0.encounter.speed_mps"):
         load_spec(str(bad))
+
+
+def test_runs_that_errored_are_no_counterexample(tmp_path):
+    """Every run cut off by the harness's timeout: no FALSIFIED, no falsifying.toml, the errors
+    counted apart, and exit 3 (a harness error) with a plain line, not a traceback."""
+    path = spec_file(tmp_path, budget=2)
+    path.write_text(path.read_text().replace("[space]", "timeout_s = 0.05\n[space]"))
+    out = tmp_path / "e"
+    proc = harness("falsify", str(path), "--out", str(out), "--workers", "1")
+    assert proc.returncode == 3 and "Traceback" not in proc.stderr, proc.stderr
+    assert "2 runs errored" in proc.stdout and "every run errored" in proc.stdout
+    report = json.loads((out / "falsify.json").read_text())
+    assert not report["falsified"] and report["errors"] == 2 and report["best"] is None
+    assert not (out / "falsifying.toml").exists()
+    assert all(r["objective"] == "" and r["outcome"] == "error" for r in evaluations(out))
+
+
+def test_an_errored_run_is_missing_to_the_search_not_its_best():
+    from harness.falsify import SearchResult, objective_of, told
+
+    error = {"outcome": "error", "passed": False, "robustness": None}
+    assert objective_of(error, "overall") is None
+    rows = [{"evaluation": 1, "objective": None}, {"evaluation": 2, "objective": 0.5}]
+    result = SearchResult(0, "cmaes", 0, rows)
+    assert result.first_falsified_at is None and result.best == rows[1] and result.errors == 1
+    assert told([None, 0.5, 1.5]) == [1.0, 0.5, 1.5]  # the median of the others, not -inf
+    assert told([None, None]) is None
+
+
+def test_an_objective_that_cannot_apply_is_refused(tmp_path, capsys):
+    (tmp_path / "noobs.toml").write_text('name = "noobs"\nobstacles = []\n')
+    path = spec_file(tmp_path, objective="no_collision_m")
+    path.write_text(path.read_text().replace('scenario = "paper"', 'scenario = "noobs.toml"'))
+    code = main(["falsify", str(path), "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1, err
+    assert "key 'objective': no_collision_m needs obstacles" in err[0]
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_passing_runs_null_margin_is_not_the_best_value():
+    from harness.falsify import objective_of, told
+
+    passed = {"outcome": "reached", "passed": True, "robustness": {"no_collision_m": None}}
+    assert objective_of(passed, "no_collision_m") is None
+    assert told([objective_of(passed, "no_collision_m"), 2.0]) == [2.0, 2.0]  # was -1e6: the best
+
+
+def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
+    import numpy as np
+
+    from harness.falsify import load_spec
+    from harness.scenario import ScenarioError
+
+    path = spec_file(tmp_path)
+    text = path.read_text().replace(
+        "low = 0.0, high = 2.0",
+        'low = 0.0, high = 2.0}\n"wind.turbulence_severity" = {low = 6.6, high = 7.9, integer = true',
+    )
+    path.write_text(text)
+    with pytest.raises(
+        ScenarioError, match=r"space.wind.turbulence_severity.*less than or equal to 7; got 8"
+    ):
+        load_spec(str(path))
+    path.write_text(text.replace("high = 7.9", "high = 7.4"))  # 7.4 rounds to 7: inside
+    spec, _, _ = load_spec(str(path))
+    reached = {spec.values_at(np.array([0.5, 0.5, x]))["wind.turbulence_severity"] for x in (0.0, 1.0)}
+    assert reached == {7}
+
+
+def test_encounter_placements_are_checked_at_every_corner_before_running(tmp_path):
+    """Each bound alone places the intruder inside the limits; late and fast together do not.
+    The refusal names the space keys written, not the derived obstacles.0.position_m."""
+    from harness.falsify import load_spec
+    from harness.scenario import ScenarioError
+
+    path = tmp_path / "enc.toml"
+    path.write_text(
+        'scenario = "encounter"\nplant = "pointmass"\nobjective = "no_collision_m"\n[space]\n'
+        '"obstacles.0.encounter.time_s" = {low = 19000.0, high = 20000.0}\n'
+        '"obstacles.0.encounter.speed_mps" = {low = 1.0, high = 6.0}\n'
+    )
+    with pytest.raises(ScenarioError) as caught:
+        load_spec(str(path))
+    assert caught.value.key == "space.obstacles.0.encounter.time_s and space.obstacles.0.encounter.speed_mps"
+    assert "narrow these bounds" in caught.value.message
+    load_spec("encounter")  # the built-in space is inside everywhere
+
+
+TOML_VALUES = [
+    "plain", "🚀 rocket", 'quote " and \\ backslash', "tab\tnew\nline\r\x00\x1f\x7f", "é 中文", "",
+    True, False, 0, -7, 2**63 - 1, 0.1, -2.5e-300, 1e16, 5e-324, math.inf, -math.inf,
+    [], [1, 2.5, "x"], [[1, 2], ["a"]], {"time_s": 50.0, "name": "🚀"}, {"a b": {"c.d": [True]}},
+    (1.0, -40.0, 70.0),
+]  # fmt: skip
+
+
+@pytest.mark.parametrize("value", TOML_VALUES, ids=range(len(TOML_VALUES)))
+def test_toml_value_reads_back_as_written(value):
+    import tomllib
+
+    from harness.sweep import toml_value
+
+    got = tomllib.loads(f"v = {toml_value(value)}")["v"]
+    assert got == (list(value) if isinstance(value, tuple) else value)
+    assert type(got) is (list if isinstance(value, tuple) else type(value))
+    assert math.isnan(tomllib.loads(f"v = {toml_value(math.nan)}")["v"])
+
+
+@pytest.mark.parametrize("scenario", ["noobs", "encounter"])
+def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
+    """No obstacles (obstacles = [] once), an encounter's inline table, an emoji string."""
+    import tomllib
+
+    from harness.falsify import falsifying_toml, load_spec
+    from harness.scenario import load_scenario
+    from harness.sweep import toml_value
+
+    (tmp_path / "noobs.toml").write_text('name = "noobs"\nobstacles = []\n')
+    name = "noobs.toml" if scenario == "noobs" else "encounter"
+    path = tmp_path / "s.toml"
+    path.write_text(
+        f'scenario = "{name}"\nplant = "pointmass"\nobjective = "reached_m"\n[space]\n'
+        '"aircraft.model" = {values = ["🚀 rocket", "sparrow"]}\n"wind.speed_mps" = {low = 0.0, high = 2.0}\n'
+    )
+    spec, _, scenario_spec = load_spec(str(path))
+    row = {"aircraft.model": "🚀 rocket", "wind.speed_mps": 1.25, "seed": 17, "outcome": "timeout",
+           "evaluation": 3, "search": 0, "method": "random", "objective": -2.0}  # fmt: skip
+    text = falsifying_toml(spec, scenario_spec, row)
+    tomllib.loads(text)  # valid TOML
+    (tmp_path / "falsifying.toml").write_text(text, encoding="utf-8")
+    again = load_scenario(str(tmp_path / "falsifying.toml"))
+    overrides = tuple(f"{k}={toml_value(row[k])}" for k in spec.keys)
+    expected = load_scenario(scenario_spec, overrides, 17).model_copy(update={"name": again.name})
+    assert again == expected and again.aircraft.model == "🚀 rocket"
+
+
+def test_a_searched_seed_is_the_seed_the_run_flies(tmp_path):
+    """As a sweep's `seed` key: the run's seed, the csv's one seed column and the repeat command."""
+    path = spec_file(tmp_path, budget=3)
+    text = path.read_text().replace("values = [8.0]", "values = [1.0]")
+    path.write_text(text + '"seed" = {low = 0, high = 1000, integer = true}\n')
+    out = tmp_path / "s"
+    assert main(["falsify", str(path), "--out", str(out), "--workers", "1", "--minimise"]) == 1
+    with open(out / "evaluations.csv", newline="") as fh:
+        header = next(csv.reader(fh))
+    assert header.count("seed") == 1
+    for row in evaluations(out, drop=()):
+        summary = json.loads((out / "runs" / row["run_id"] / "summary.json").read_text())
+        assert summary["seed"] == summary["values"]["seed"] == int(row["seed"])
+        assert 0 <= int(row["seed"]) <= 1000 and f"--seed {row['seed']} " in row["command"] + " "
+
+
+def test_resume_checks_the_runs_it_reads_back_and_the_folder(tmp_path, capsys):
+    """A changed scenario file, a lost or broken falsify.json, a run flown with other values, a
+    folder of another kind: each refused (exit 2) rather than mixed into the search."""
+    scenario = tmp_path / "scn.toml"
+    scenario.write_text('name = "scn"\nduration_s = 1.0\n')
+    path = spec_file(tmp_path, budget=2)
+    path.write_text(path.read_text().replace('scenario = "paper"', 'scenario = "scn.toml"'))
+    out = tmp_path / "f"
+    args = ["falsify", str(path), "--out", str(out), "--workers", "1", "--minimise"]
+    assert main(args) == 1
+    resume = [*args, "--resume"]
+
+    def refused(message):
+        assert main(resume) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0], err
+
+    capsys.readouterr()
+    scenario.write_text('name = "scn"\nduration_s = 150.0\nobstacles = []\n')
+    refused("scenario (its content) differ")
+    scenario.write_text('name = "scn"\nduration_s = 1.0\n')
+    report = (out / "falsify.json").read_text()
+    (out / "falsify.json").write_text(report[:50])
+    refused("holds 2 finished runs but an unreadable falsify.json")
+    (out / "falsify.json").unlink()
+    refused("holds 2 finished runs but no falsify.json")
+    (out / "falsify.json").write_text(report)
+    run = out / "runs" / "random-s00-e0002" / "summary.json"
+    summary = json.loads(run.read_text())
+    run.write_text(json.dumps({**summary, "values": {**summary["values"], "wind.speed_mps": 9.5}}))
+    refused("random-s00-e0002/summary.json: was flown with another values")
+    run.write_text(json.dumps(summary))
+    assert main(resume) == 1  # the same search, read back whole
+    for marker in ("campaign.json", "summary.json"):
+        other = tmp_path / marker.split(".")[0]
+        other.mkdir()
+        (other / marker).write_text("{}")
+        for extra in ([], ["--resume"]):
+            assert main(["falsify", str(path), "--out", str(other), *extra]) == 2
+            assert "not a search's: choose another --out" in capsys.readouterr().err
+        assert sorted(p.name for p in other.iterdir()) == [marker]
+
+
+@pytest.mark.parametrize("seed", [0, 2**32 - 2, 2**32 - 1, 2**32, 2**64 + 5])
+def test_cmaes_takes_any_seed(seed):
+    """--seed S with --repeat K seeds searches S .. S + K - 1: cma needs its own in [1, 2**32 - 1]."""
+    import numpy as np
+
+    from harness.falsify import CmaSearch
+
+    first, again = (CmaSearch(3, seed, None, 0.3).ask() for _ in range(2))
+    assert all(((x >= 0) & (x <= 1)).all() and x.shape == (3,) for x in first)
+    np.testing.assert_array_equal(first, again)  # deterministic given the seed
+    assert not np.array_equal(first, CmaSearch(3, seed + 1, None, 0.3).ask())

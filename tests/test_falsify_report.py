@@ -4,6 +4,7 @@ a falsification folder: sections, the numbers of falsify.json in its cells, stri
 import csv
 import json
 import math
+import re
 import shutil
 import subprocess
 import sys
@@ -296,13 +297,18 @@ def test_falsify_report_not_falsified_without_trace(falsified, tmp_path):
     copy = tmp_path / "f"
     shutil.copytree(folder, copy)
     (copy / "runs" / BEST / "trace.csv").unlink()
-    report = dict(report, falsified=False, first_falsified_at=None, repeat=None)
+    # a search not falsified runs to its budget (fewer runs: an interrupted one, reported incomplete)
+    report = dict(report, falsified=False, first_falsified_at=None, repeat=None, evaluations=6)
     report["best"] = dict(report["best"], robustness=0.3, outcome="reached", explanation="")
     (copy / "falsify.json").write_text(json.dumps(report))
     proc = harness("report", str(copy), "--out", str(tmp_path / "r"))
     assert proc.returncode == 0, proc.stderr
     parsed = parse((tmp_path / "r" / "report.html").read_text())
     assert parsed.sections["Verdict"].strip().startswith("Not falsified within the budget of 6 runs")
+    one = "the cmaes search found no run with no_collision_m < 0"  # of two cmaes searches: "none of"
+    assert "none of 2 cmaes searches found a run with no_collision_m < 0" in parsed.sections["Verdict"]
+    (copy / "falsify.json").write_text(json.dumps(dict(report, searches=report["searches"][:1])))
+    assert one in falsify_document(copy).sections[0].blocks[0]
     assert "No trace was recorded for this run." in parsed.sections[f"Best run: {BEST}"]
     assert "Repeated searches" not in parsed.sections
 
@@ -318,3 +324,72 @@ def test_falsify_report_bad_evaluations(falsified, tmp_path):
         falsify_document(copy)
     proc = harness("report", str(copy))
     assert proc.returncode == 2 and "evaluations.csv" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_report_of_an_interrupted_search_says_incomplete_not_pass(falsified, tmp_path):
+    """falsify.json as written at the start (no evaluation yet), one run on disk: neither the pass
+    colour nor 'over 0 runs', but how far it got and how to resume."""
+    folder, report, _ = falsified
+    copy = tmp_path / "f"
+    shutil.copytree(folder, copy)
+    start = dict(report, falsified=False, complete=False, evaluations=0, first_falsified_at=None,
+                 best=None, repeat=None)  # fmt: skip
+    start["searches"] = [dict(report["searches"][0], falsified=False, evaluations=0, first_falsified_at=None,
+                              best_robustness=None)]  # fmt: skip
+    (copy / "falsify.json").write_text(json.dumps(start))
+    (copy / "evaluations.csv").write_text("")
+    doc = falsify_document(copy)
+    assert doc.passed is None and "over 0 runs" not in doc.verdict
+    assert (
+        doc.verdict
+        == f"Incomplete: 1 of 6 runs; resume with harness falsify SPEC --out {copy} --resume (its spec and flags)"
+    )
+    html = build_report(copy, tmp_path / "r")[0].read_text()
+    assert 'class="verdict pass"' not in html and "Incomplete: 1 of 6 runs" in parse(html).sections["Verdict"]
+    plt.close("all")
+
+
+BAD_FALSIFY_JSON = {
+    "best a string": ({"best": "oops"}, "key 'best'"),
+    "spec null": ({"spec": None}, "key 'spec'"),
+    "searches of numbers": ({"searches": [1, 2]}, "key 'searches.0'"),
+    "evaluations in words": ({"evaluations": "ten"}, "key 'evaluations': Input should be a valid integer"),
+    "unknown objective": ({"objective": "bogus"}, "key 'objective': Input should be 'reached_m'"),
+    "space entry a number": ({"spec": {"space": {"x": 5}}}, "key 'spec.space.x'"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("change, message", BAD_FALSIFY_JSON.values(), ids=BAD_FALSIFY_JSON.keys())
+def test_report_refuses_falsify_json_of_the_wrong_types(falsified, tmp_path, change, message):
+    folder, report, _ = falsified
+    copy = tmp_path / "f"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("report"))
+    (copy / "falsify.json").write_text(json.dumps({**report, **change}))
+    with pytest.raises(ReportInputError, match="falsify.json: " + re.escape(message)):
+        falsify_document(copy)
+
+
+def test_report_refuses_evaluations_cut_inside_their_header(falsified, tmp_path):
+    folder, _, _ = falsified
+    copy = tmp_path / "f"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("report"))
+    (copy / "evaluations.csv").write_text("search,method,evalu")
+    proc = harness("report", str(copy))
+    assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
+    assert (
+        proc.stderr.strip()
+        == f"error: {copy / 'evaluations.csv'}: expected the column(s) evaluation, run_id, passed, objective"
+    )
+
+
+def test_report_of_a_search_whose_runs_all_errored_is_no_pass(falsified, tmp_path):
+    folder, report, _ = falsified
+    copy = tmp_path / "f"
+    shutil.copytree(folder, copy, ignore=shutil.ignore_patterns("report"))
+    search = dict(report["searches"][0], falsified=False, evaluations=6, errors=6, first_falsified_at=None,
+                  best_robustness=None)  # fmt: skip
+    errored = dict(report, falsified=False, complete=True, evaluations=6, errors=6, first_falsified_at=None,
+                   best=None, searches=[search], repeat=None)  # fmt: skip
+    (copy / "falsify.json").write_text(json.dumps(errored))
+    doc = falsify_document(copy)
+    assert doc.passed is None and doc.verdict.startswith("No run flew: all 6 runs errored")
