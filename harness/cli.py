@@ -14,6 +14,7 @@ import numpy as np
 
 from .closed_loop import PLANTS
 from .plants.jsbsim_model import AirframeError
+from .plants.sections import check_plant_keys, override_keys
 from .scenario import ScenarioError, builtin_names, load_scenario
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -343,6 +344,7 @@ def cmd_run(args) -> int:
     from .figures import write_figures
 
     scenario = load_scenario(args.scenario, tuple(args.overrides), args.seed)
+    check_plant_keys(override_keys(args.overrides), [args.plant], "--set")
     base = args.out or Path("reports/runs") / f"{scenario.name}-{args.plant}"
     try:
         _out_folder(str(base))
@@ -459,6 +461,7 @@ def cmd_validate(args) -> int:
 
         sweep, _, campaign_scenario = load_sweep(args.sweep or "paper-robustness")
         campaign_sweep = _with_settings(sweep, settings)
+        check_plant_keys(override_keys(settings), sweep.plants, f"--set, campaign '{sweep.name}'")
     rows = []
     for name, scenario in scenarios.items():
         for plant in PLANTS:

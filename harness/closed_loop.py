@@ -27,6 +27,7 @@ from controllers.types import ControlResult, Scene, VehicleState
 from .geometry import closest_approach
 from .perception import GeometricPerception, Perceived, World
 from .plants.base import EnvelopeExit, Plant, PlantState
+from .plants.sections import PLANTS
 from .scenario import Scenario
 from .sensors.camera import camera_point
 from .trace_schema import columns
@@ -35,7 +36,6 @@ from .verdict.margins import Truth, robustness
 from .verdict.summary import RunSummary, summarize
 
 CONTROLLERS = ("nmpc", "pid")
-PLANTS = ("pointmass", "jsbsim")
 
 
 class Outcome(StrEnum):

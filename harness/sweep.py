@@ -45,6 +45,7 @@ from typing import Annotated, Any, Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from .plants.sections import check_plant_keys
 from .scenario import Scenario, ScenarioError, load_scenario, resolve_path
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
@@ -298,7 +299,7 @@ def scenario_of(scenario: str, base: Path | None, source: str, key: str = "scena
 
 def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
     """Every grid value and choice, and every distribution's support, must make valid scenarios
-    (on every scenario of a `scenario` grid key)."""
+    (on every scenario of a `scenario` grid key), and every key must be one the plants read."""
     scenarios = sweep.grid.get("scenario", [scenario_spec])
     for value in scenarios:
         if not isinstance(value, str):
@@ -317,6 +318,8 @@ def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
             ends = [x for x in d.support if math.isfinite(x)] or [d.mean]
             for x in ends:
                 _try(spec, {key: x}, source, label)
+    check_plant_keys(sweep.grid, sweep.plants, source, "grid.")
+    check_plant_keys(sweep.random, sweep.plants, source, "random.")
 
 
 def _field(key: str):

@@ -53,6 +53,9 @@ SCENARIO_CASES = {
     "realtime zero": (["--realtime", "0"], "argument --realtime: expected a positive factor of real time, got '0'"),
     "mavlink port": (["--mavlink", "udpout:127.0.0.1:99999"], "argument --mavlink: expected udpout:HOST:PORT with a port from 1 to 65535"),
     "mavlink program": (["--mavlink", "/bin/ls"], "argument --mavlink: expected udpout:HOST:PORT, udpin:HOST:PORT"),
+    "airframe on the point-mass": (["--set", "aircraft.mass_scale=1.2"], "--set: key 'aircraft.mass_scale': only the jsbsim plant reads it, and these runs fly pointmass: expected a key pointmass reads (not aircraft, autopilot, jsbsim,"),
+    "turbulence on the point-mass": (["--set", 'wind.turbulence="milspec"'], "--set: key 'wind.turbulence': only the jsbsim plant reads it"),
+    "point-mass key on jsbsim": (["--plant", "jsbsim", "--set", "pointmass.substeps=8"], "--set: key 'pointmass.substeps': only the pointmass plant reads it, and these runs fly jsbsim"),
 }  # fmt: skip
 
 

@@ -33,7 +33,7 @@ timeout_s = {timeout}
 "duration_s" = [{duration}]
 [random]
 "camera.pixel_noise_px" = {{dist = "uniform", low = 0.0, high = 1.0}}
-"aircraft.mass_scale" = {{dist = "loguniform", low = 0.9, high = 1.1}}
+"sensors.range_max_m" = {{dist = "loguniform", low = 290.0, high = 310.0}}
 "tracker.enabled" = {{dist = "choice", values = [true, false]}}
 """
 
@@ -281,6 +281,14 @@ def _grid_of(n_keys, n_values):
             "the key takes int values, uniform draws fractions: use choice",
         ),
         ('[random]\n"seed" = {dist = "uniform", low = 0.0, high = 9.0}\n', "the key takes int values"),
+        (
+            '[grid]\n"aircraft.mass_scale" = [0.9, 1.1]\n',
+            "key 'grid.aircraft.mass_scale': only the jsbsim plant reads it, and these runs fly pointmass",
+        ),
+        (
+            '[random]\n"wind.turbulence_severity" = {dist = "choice", values = [2, 5]}\n',
+            "key 'random.wind.turbulence_severity': only the jsbsim plant reads it",
+        ),
         pytest.param(
             _grid_of(4, 100), "100,000,000 runs, more than the limit of 100,000; pass --yes", id="1e8"
         ),
@@ -397,6 +405,7 @@ def test_a_quote_in_a_value_keeps_the_command_repeatable(tmp_path):
     from harness.sweep import expand, load_sweep
 
     path = tiny_sweep(tmp_path, samples=1, extra='"aircraft.model" = ["it\'s"]')
+    path.write_text(path.read_text().replace('"pointmass"', '"jsbsim"'))  # the plant that reads it
     sweep, _, scenario = load_sweep(str(path))
     (spec,) = expand(sweep, scenario)
     args = build_parser().parse_args(shlex.split(spec.command)[1:])

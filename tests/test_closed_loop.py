@@ -8,6 +8,7 @@ import sys
 import numpy as np
 import pytest
 
+from controllers.design_model import GRAVITY_MPS2
 from harness.closed_loop import run
 from harness.scenario import load_scenario
 
@@ -190,3 +191,72 @@ def test_plant_perception_and_controller_plug_in_as_objects():
     assert Counting.calls == len(result.trace["t_s"]) == 200
     assert np.allclose(result.trace["psi_deg"], 0.0) and result.summary.controller == "straight"
     assert result.summary.outcome == "timeout" and result.summary.explanation
+
+
+# -- the steady wind on the point-mass plant (eq. 1 is flight through the air mass) ------------
+
+
+def _fly_pointmass(u, seconds, *sets):
+    """The point-mass plant's start and end states under a constant input."""
+    from harness.plants.pointmass import PointMassPlant
+
+    scenario = load_scenario("paper", ("uav.heading_deg=0", "uav.flight_path_deg=0", *sets))
+    plant = PointMassPlant(scenario)
+    start = end = plant.reset()
+    for _ in range(round(seconds / scenario.control_dt_s)):
+        end = plant.step(u, scenario.control_dt_s)
+    return start, end
+
+
+def test_pointmass_crosswind_drifts_the_track_by_the_wind_triangle():
+    level = (GRAVITY_MPS2, 0.0)
+    start, end = _fly_pointmass(level, 20.0, "wind.speed_mps=3", "wind.direction_deg=270")  # blows east
+    assert end.position_ned_m - start.position_ned_m == pytest.approx([5.0 * 20.0, 3.0 * 20.0, 0.0])
+    assert end.velocity_ned_mps == pytest.approx([5.0, 3.0, 0.0])  # air velocity + wind
+    assert end.airspeed_mps == 5.0 and end.heading_rad == pytest.approx(0.0)  # the nose stays north
+    assert np.degrees(end.psi_rad) == pytest.approx(np.degrees(np.arctan2(3.0, 5.0)))  # course over ground
+
+
+def test_pointmass_headwind_slows_the_ground_speed_by_the_wind():
+    level = (GRAVITY_MPS2, 0.0)
+    _, calm = _fly_pointmass(level, 10.0)
+    start, windy = _fly_pointmass(level, 10.0, "wind.speed_mps=2", "wind.direction_deg=0")
+    assert np.linalg.norm(calm.velocity_ned_mps) - np.linalg.norm(windy.velocity_ned_mps) == pytest.approx(2.0)
+    assert windy.position_ned_m[0] - start.position_ned_m[0] == pytest.approx(3.0 * 10.0)
+
+
+def test_pointmass_in_wind_is_the_calm_air_path_carried_by_the_air_mass():
+    """Turning and climbing: the ground path is the still-air path plus wind * t, the ground velocity
+    the still-air velocity plus the wind, and the flight path over ground steeper into the wind."""
+    from harness.plants.base import wind_ned_mps
+    from harness.verdict.wind import wind_to_ned
+
+    turn_and_climb = (9.9, 0.2)
+    sets = ("wind.speed_mps=2.5", "wind.direction_deg=30")
+    wind = wind_ned_mps(load_scenario("paper", sets))
+    assert wind[:2] == pytest.approx(wind_to_ned(2.5, 30.0))  # the explanations' wind triangle agrees
+    _, calm = _fly_pointmass(turn_and_climb, 10.0)
+    _, windy = _fly_pointmass(turn_and_climb, 10.0, *sets)
+    assert windy.position_ned_m - calm.position_ned_m == pytest.approx(wind * 10.0)
+    assert windy.velocity_ned_mps - calm.velocity_ned_mps == pytest.approx(wind)
+    v = windy.velocity_ned_mps
+    assert windy.gamma_rad == pytest.approx(np.arcsin(-v[2] / np.linalg.norm(v)))
+    assert windy.psi_rad % (2 * np.pi) == pytest.approx(np.arctan2(v[1], v[0]) % (2 * np.pi))
+    assert windy.theta_rad == calm.gamma_rad > 0.05  # the nose (and camera) along the air-relative velocity
+    assert windy.gamma_rad > calm.gamma_rad  # into a 2.5 m/s wind from 30 deg: steeper over ground
+
+
+@pytest.mark.parametrize("gamma_deg", [-60.0, 0.0, 7.3, 89.0, 120.0, 200.0])
+def test_pointmass_in_calm_air_reports_the_air_angles_exactly(gamma_deg):
+    from harness.plants.pointmass import over_ground
+
+    gamma, psi = np.radians(gamma_deg), np.radians(-37.0)
+    assert over_ground(5.0, gamma, psi, -0.0 * np.ones(3)) == (gamma, psi)
+    assert over_ground(5.0, gamma, psi, np.zeros(3)) == (gamma, psi)
+
+
+def test_pointmass_run_in_wind_flies_another_trace_than_calm_air():
+    calm = run(load_scenario("paper", ("duration_s=10",)), "pointmass", "nmpc").trace
+    windy = run(load_scenario("paper", ("duration_s=10", "wind.speed_mps=3")), "pointmass", "nmpc").trace
+    assert windy["x_m"][-1] < calm["x_m"][-1] - 20.0  # a 3 m/s headwind: 30 m less in 10 s
+    assert np.abs(windy["crab_deg"]).max() > 1.0 and np.abs(calm["crab_deg"]).max() == 0.0

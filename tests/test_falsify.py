@@ -151,6 +151,7 @@ BAD = {
     "low > high": (None, "expected low < high"),
     "empty space": (None, "key 'space'"),
     "non-positive budget": (None, "key 'budget'"),
+    "a key the plant does not read": (None, "key 'space.aircraft.mass_scale': only the jsbsim plant reads it"),
 }
 
 
@@ -166,6 +167,8 @@ def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, case):
         text = text.replace("low = 0.0, high = 2.0", "low = 3.0, high = 2.0")
     elif case == "empty space":
         text = text[: text.index("[space]")] + "[space]\n"
+    elif case == "a key the plant does not read":
+        text += '"aircraft.mass_scale" = {low = 0.9, high = 1.1}\n'
     else:
         text = text.replace("budget = 6", "budget = 0")
     path.write_text(text)

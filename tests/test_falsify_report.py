@@ -42,9 +42,9 @@ def batch(tmp, grid: str) -> object:
 
 @pytest.fixture(scope="module")
 def wind_campaign(tmp_path_factory):
-    """A 3 x 4 wind grid, two samples a point. The point-mass plant flies through the wind, so
-    every run has the same margins: summary.csv's `overall` (and `passed`) are rewritten with a
-    different value per run, one of them blank (a run that raised), for the map to show them."""
+    """A 3 x 4 wind grid, two samples a point, of 5 s runs: summary.csv's `overall` (and `passed`)
+    are rewritten with a different value per run, one of them blank (a run that raised), for the
+    map to show them."""
     out = batch(
         tmp_path_factory.mktemp("wind"),
         '"wind.speed_mps" = [0.0, 1.0, 2.0]\n"wind.direction_deg" = [0.0, 90.0, 180.0, 270.0]',

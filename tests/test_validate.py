@@ -80,3 +80,26 @@ def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
 def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
     proc = harness_validate("--set", "wind.speed_mps=1", "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "varies this key" in proc.stderr and not (tmp_path / "o").exists()
+
+
+def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path):
+    proc = harness_validate("--set", "pointmass.substeps=8", "--out", str(tmp_path / "o"))  # a JSBSim campaign
+    assert proc.returncode == 2 and not (tmp_path / "o").exists()
+    assert "--set, campaign 'paper-robustness': key 'pointmass.substeps': only the pointmass plant" in proc.stderr
+
+
+@pytest.mark.slow
+def test_validate_judges_the_wind_its_point_mass_campaign_flew(tmp_path):
+    """A 10 m/s headwind at 5 m/s airspeed: the point-mass is blown back, and the verdict says so."""
+    sweep = tmp_path / "headwind.toml"
+    sweep.write_text(
+        'name = "headwind"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
+        '[grid]\n"wind.speed_mps" = [10.0]\n"wind.direction_deg" = [0.0]\n'
+    )
+    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
+    lines = proc.stdout.strip().splitlines()
+    assert proc.returncode == 1, "\n".join(lines)
+    verdict = next(i for i, line in enumerate(lines) if line.startswith("VERDICT"))
+    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 1 of 4 runs fail a requirement")
+    assert "wind.speed_mps = 10, wind.direction_deg = 0 on pointmass: 1 of 1 runs fail" in lines[verdict + 1]
+    assert "No law could have arrived" in lines[verdict + 1]

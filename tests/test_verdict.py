@@ -226,6 +226,26 @@ def test_wind_or_guidance_from_the_wind_triangle():
     assert "would have arrived at t = 240 s" in text and "it flew 849 m over ground" in text
 
 
+def test_a_point_mass_timeout_in_a_wind_stronger_than_the_airspeed_is_the_winds():
+    sc = load_scenario("paper", ("wind.speed_mps=10", "wind.direction_deg=0", "duration_s=10"))
+    s = run(sc, "pointmass", "nmpc").summary
+    assert s.outcome == "timeout" and s.explanation.startswith(
+        "It never came closer to the destination than at the start (602 m), in a 10 m/s wind from 0 deg; "
+        "it was 652 m away"  # blown back 5 m/s for 10 s
+    )
+    assert "No law could have arrived: a straight flight from the start makes 0.0 m/s" in s.explanation
+
+
+def test_turbulence_is_named_only_where_the_plant_flies_it():
+    from types import SimpleNamespace
+
+    from harness.verdict.explain import _wind
+
+    sc = load_scenario("paper", ("wind.speed_mps=2", 'wind.turbulence="milspec"'))
+    assert _wind(SimpleNamespace(plant="jsbsim"), sc) == "in a 2 m/s wind from 0 deg with milspec turbulence"
+    assert _wind(SimpleNamespace(plant="pointmass"), sc) == "in a 2 m/s wind from 0 deg"
+
+
 def test_crosswind_limits_from_the_wind_triangle():
     from harness.verdict.wind import (
         along_and_cross,

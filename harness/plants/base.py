@@ -1,5 +1,6 @@
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -35,6 +36,13 @@ class Plant(Protocol):
     def step(self, u, dt: float) -> PlantState: ...
 
     def close(self) -> None: ...
+
+
+def wind_ned_mps(scenario) -> np.ndarray:
+    """Steady wind as a velocity (where it blows to) from speed and where it blows from; both
+    plants fly this one (the explanations' wind triangle, verdict/wind.py, uses the same)."""
+    d = math.radians(scenario.wind.direction_deg)
+    return -scenario.wind.speed_mps * np.array([math.cos(d), math.sin(d), 0.0])
 
 
 class EnvelopeExit(Exception):

@@ -23,7 +23,7 @@ from ..autopilot import Trim as AutopilotTrim
 from ..geometry import body_to_ned, camera_axes_from_frd, camera_mount, geodetic_to_ned, ned_to_geodetic
 from ..random_streams import stream_seed
 from ..scenario import Scenario
-from .base import EnvelopeExit, PlantState
+from .base import EnvelopeExit, PlantState, wind_ned_mps
 from .jsbsim_model import (
     FT,
     SLUG,
@@ -69,12 +69,6 @@ def perturbation_of(scenario: Scenario) -> Perturbation:
         a.servo_rate_scale,
         a.servo_lag_scale,
     )
-
-
-def wind_ned_mps(scenario: Scenario) -> np.ndarray:
-    """Steady wind as a velocity (where it blows to) from speed and where it blows from."""
-    d = math.radians(scenario.wind.direction_deg)
-    return -scenario.wind.speed_mps * np.array([math.cos(d), math.sin(d), 0.0])
 
 
 class JsbsimPlant:

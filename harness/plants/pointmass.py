@@ -1,4 +1,11 @@
-"""Point-mass truth: eq. (1) integrated with classic RK4 at ``substeps`` steps per tick."""
+"""Point-mass truth: eq. (1) integrated with classic RK4 at ``substeps`` steps per tick.
+
+Eq. (1) is flight through the air mass: V, gamma and psi are relative to the air, and its
+position is the one the aircraft would reach in still air. A steady wind carries the air mass,
+so the ground position adds the wind's drift, wind * t, and the velocity over ground is the
+air-relative velocity plus the wind (the wind triangle). The nose (and the camera) points along
+the air-relative velocity; the state reports the flight path and course over ground, as the
+JSBSim plant does. Turbulence is not modelled (the harness refuses its keys on this plant)."""
 
 from __future__ import annotations
 
@@ -10,7 +17,24 @@ from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics, vehicle_rk4
 
 from ..geometry import body_to_ned, camera_axes_from_frd, camera_mount
 from ..scenario import Scenario
-from .base import PlantState
+from .base import PlantState, wind_ned_mps
+
+
+def over_ground(airspeed_mps: float, gamma_rad: float, psi_rad: float, wind_ned: np.ndarray):
+    """(flight path, course) over ground: the air-relative angles plus the angles through which
+    the wind turns the velocity, horizontally and then vertically. Written so that calm air gives
+    the air-relative angles back exactly, also past 90 deg of flight path (the point-mass
+    reference trace is held to 1e-6 m)."""
+    c, s = math.cos(psi_rad), math.sin(psi_rad)
+    h_air, climb_air = airspeed_mps * math.cos(gamma_rad), airspeed_mps * math.sin(gamma_rad)
+    along, cross = wind_ned[0] * c + wind_ned[1] * s, wind_ned[1] * c - wind_ned[0] * s  # nose axes
+    turn_right = math.atan2(h_air * cross, h_air * (h_air + along))
+    h_ground = math.copysign(math.hypot(h_air + along, cross), h_air)  # along the course, signed like h_air
+    climb_ground = climb_air - wind_ned[2]
+    turn_up = math.atan2(
+        h_air * climb_ground - climb_air * h_ground, h_air * h_ground + climb_air * climb_ground
+    )
+    return gamma_rad + turn_up, psi_rad + turn_right
 
 
 class PointMassPlant:
@@ -18,8 +42,9 @@ class PointMassPlant:
 
     def __init__(self, scenario: Scenario):
         self.scenario = scenario
-        self._x = np.zeros(6)
+        self._x = np.zeros(6)  # eq. (1)'s state: V, gamma, psi (air-relative), position in the air mass
         self._t = 0.0
+        self._wind = wind_ned_mps(scenario)
         cam = scenario.camera
         self._mount = camera_mount(
             *(math.radians(a) for a in (cam.mount_pitch_deg, cam.mount_yaw_deg, cam.mount_roll_deg))
@@ -47,18 +72,19 @@ class PointMassPlant:
 
     def state(self) -> PlantState:
         V, gam, psi = self._x[:3]
-        vel = vehicle_dynamics(self._x, np.array([GRAVITY_MPS2, 0.0]), GRAVITY_MPS2)[3:]
+        air_velocity = vehicle_dynamics(self._x, np.array([GRAVITY_MPS2, 0.0]), GRAVITY_MPS2)[3:]
+        gamma_ground, course = over_ground(float(V), float(gam), float(psi), self._wind)
         return PlantState(
             time_s=self._t,
-            position_ned_m=self._x[3:].copy(),
-            velocity_ned_mps=vel,
+            position_ned_m=self._x[3:] + self._wind * self._t,
+            velocity_ned_mps=air_velocity + self._wind,
             airspeed_mps=float(V),
-            gamma_rad=float(gam),
-            psi_rad=float(psi),
+            gamma_rad=gamma_ground,
+            psi_rad=course,
             phi_rad=0.0,
             theta_rad=float(gam),
             heading_rad=float(psi),
-            # along the velocity (eq. 7), then the mount's misalignment
+            # along the air-relative velocity (eq. 7), then the mount's misalignment
             camera_axes_ned=camera_axes_from_frd(body_to_ned(0.0, gam, psi), self._mount),
         )
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..plants.sections import plants_reading
 from .margins import closest_approach_m, segment_distances
 from .wind import along_and_cross, crosswind_limit_mps, ground_speed_along_mps, wind_to_ned
 
@@ -18,12 +19,14 @@ _CONSTANT_BEARING_DEG = 3.0  # drift of the off-axis angle below which a bearing
 _TURNING_FRACTION = 0.25  # |u_psi| above this share of the box counts as turning
 
 
-def _wind(scenario) -> str:
+def _wind(summary, scenario) -> str:
+    """The air the run flew: the turbulence only where its plant flies it."""
     w = scenario.wind
+    turbulent = w.turbulence != "none" and summary.plant in plants_reading("wind.turbulence")
     if w.speed_mps <= 0.0:
-        return "in still air"
+        return f"in {w.turbulence} turbulence with no steady wind" if turbulent else "in still air"
     text = f"in a {w.speed_mps:.3g} m/s wind from {w.direction_deg % 360:.0f} deg"
-    return text + (f" with {w.turbulence} turbulence" if w.turbulence != "none" else "")
+    return text + (f" with {w.turbulence} turbulence" if turbulent else "")
 
 
 def _at(trace: dict, key: str, k: int, default: float = 0.0) -> float:
@@ -44,7 +47,7 @@ def collision(summary, trace, truth, scenario) -> list[str]:
     verb = "hit" if d_min < obstacle.radius_m else "came within"
     sentences = [
         f"It {verb} '{name}' (radius {obstacle.radius_m:g} m, closest {d_min:.2f} m between centres) "
-        f"at t = {t_hit:.1f} s, {_wind(scenario)}."
+        f"at t = {t_hit:.1f} s, {_wind(summary, scenario)}."
     ]
     t = trace["t_s"]
     window = (t >= t_hit - _LOOKBACK_S) & (t <= t_hit)
@@ -118,13 +121,19 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
     if closing > 0.1 and k >= len(d) - 2:
         return [
             f"It was still {r_end:.0f} m from the destination and closing at {closing:.1f} m/s when the run "
-            f"ended at {end:g} s: too slow to arrive in time, {_wind(scenario)}.",
+            f"ended at {end:g} s: too slow to arrive in time, {_wind(summary, scenario)}.",
             f"Its ground speed averaged {ground.mean():.1f} m/s at {scenario.uav.airspeed_mps:g} m/s airspeed "
             f"(at that closing rate it needed about {r_end / closing:.0f} s more); {_time_needed(truth, scenario)}",
         ]
+    if k == 0:  # e.g. blown away from it: a wind stronger than the airspeed
+        return [
+            f"It never came closer to the destination than at the start ({d[k]:.0f} m), "
+            f"{_wind(summary, scenario)}; it was {r_end:.0f} m away when the run ended at {end:g} s.",
+            _first_upper(_time_needed(truth, scenario)),
+        ]
     sentences = [
         f"It passed {d[k]:.1f} m from the destination (arrival radius {radius:g} m) at t = {t_min:.1f} s "
-        f"with a crab angle of {abs(crab):.0f} deg, {_wind(scenario)}."
+        f"with a crab angle of {abs(crab):.0f} deg, {_wind(summary, scenario)}."
     ]
     after = trace["t_s"] > t_min
     worst = np.maximum(np.abs(trace["dest_lat_deg"]), np.abs(trace["dest_lon_deg"]))
@@ -139,6 +148,10 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
         what = "kept it in view but did not come back to it"
     sentences.append(f"It {what}; it was {r_end:.0f} m away when the run ended at {end:g} s.")
     return sentences
+
+
+def _first_upper(clause: str) -> str:
+    return clause[:1].upper() + clause[1:]
 
 
 def _time_needed(truth, scenario) -> str:
@@ -217,7 +230,7 @@ def diverged(summary, trace, truth, scenario) -> list[str]:
         parts.append(f"the turn command at its limit {100 * share:.0f} % of the time")
     reason = summary.reason.removeprefix("left the flight envelope: ")
     return [
-        f"It left the flight envelope ({reason}), {_wind(scenario)}.",
+        f"It left the flight envelope ({reason}), {_wind(summary, scenario)}.",
         f"In the {span:.2g} s before: {', '.join(parts)}.",
     ]
 
