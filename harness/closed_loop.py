@@ -24,7 +24,6 @@ from controllers.nmpc import Nmpc
 from controllers.pid import Pid
 from controllers.types import ControlResult, Scene, VehicleState
 
-from .geometry import closest_approach
 from .perception import GeometricPerception, Perceived, World
 from .plants.base import EnvelopeExit, Plant, PlantState
 from .plants.sections import PLANTS
@@ -32,7 +31,7 @@ from .scenario import Scenario
 from .sensors.camera import camera_point
 from .trace_schema import columns
 from .verdict.explain import explain
-from .verdict.margins import Truth, robustness
+from .verdict.margins import Truth, robustness, segment_distances
 from .verdict.summary import RunSummary, summarize
 
 CONTROLLERS = ("nmpc", "pid")
@@ -119,6 +118,48 @@ def vehicle_estimate(state: PlantState) -> VehicleState:
 def obstacle_position(obstacle, time_s: float) -> tuple[float, float, float]:
     p, v = obstacle.position_m, obstacle.velocity_mps
     return (p[0] + v[0] * time_s, p[1] + v[1] * time_s, p[2] + v[2] * time_s)
+
+
+def obstacle_path(obstacle, times_s: np.ndarray) -> np.ndarray:
+    """Its positions at ``times_s``, (len(times_s), 3): it moves in a straight line."""
+    return np.asarray(obstacle.position_m) + times_s[:, None] * np.asarray(obstacle.velocity_mps)
+
+
+def step_path(previous: PlantState, state: PlantState) -> tuple[np.ndarray, np.ndarray]:
+    """(times, positions) the aircraft passed through from ``previous`` to ``state``, both ends
+    included: the plant's own (sub)steps, or the straight chord from a plant that gives none."""
+    if state.path_ned_m is None:
+        return np.array([previous.time_s, state.time_s]), np.array([previous.position_ned_m, state.position_ned_m])
+    return state.path_time_s, state.path_ned_m
+
+
+def path_length_m(path_m: np.ndarray) -> float:
+    points = path_m.tolist()
+    return sum(math.dist(p, q) for p, q in zip(points, points[1:]))
+
+
+def first_hit(obstacles, path_t, path_m, flown_m: float):
+    """(obstacle, time) of the first obstacle whose sphere the step's path (flown_m long) enters,
+    or None. Most ticks cost one distance per obstacle: one that starts farther away than its
+    radius plus how far both can move in the step stays out."""
+    for o in obstacles:
+        reach_m = flown_m + math.hypot(*o.velocity_mps) * float(path_t[-1] - path_t[0])
+        if math.dist(path_m[0], obstacle_position(o, path_t[0])) - reach_m > o.radius_m:
+            continue
+        inside = segment_distances(path_m, obstacle_path(o, path_t)) < o.radius_m
+        if inside.any():
+            return o, float(path_t[int(np.argmax(inside)) + 1])
+    return None
+
+
+def arrival(path_t, path_m, flown_m: float, destination_m, radius_m: float) -> tuple[float, float] | None:
+    """(closest distance, time) where the step's path (flown_m long) comes within radius_m of
+    the destination, or None."""
+    if math.dist(path_m[0], destination_m) - flown_m > radius_m:
+        return None
+    d = segment_distances(path_m, np.broadcast_to(destination_m, path_m.shape))
+    k = int(np.argmin(d))
+    return (float(d[k]), float(path_t[k + 1])) if d[k] <= radius_m else None
 
 
 def _los_deg(p_cam) -> tuple[float, float]:
@@ -209,7 +250,8 @@ def run(
     wall_start = time.perf_counter()
     state = plant.reset()
     schema = None  # the trace's columns, fixed at the first row (trace_schema.py)
-    times, uav, obstacles = [], [], {o.name: [] for o in scenario.obstacles}
+    # the truth the verdict judges: positions at the plant's own (sub)steps, from the start on
+    times, uav = [np.array([state.time_s])], [state.position_ned_m[None, :]]
     try:
         for _ in range(n_steps):
             world = World(
@@ -217,10 +259,6 @@ def run(
                 dest_pos,
                 {o.name: obstacle_position(o, state.time_s) for o in scenario.obstacles},
             )
-            times.append(state.time_s)
-            uav.append(state.position_ned_m)
-            for name, pos in world.obstacles_ned_m.items():
-                obstacles[name].append(pos)
             perceived = perception.perceive(state, world)
             vehicle = vehicle_estimate(state)
             if memory is None and not warmed:  # load the compiled solver (both paths) outside the timed calls
@@ -259,41 +297,26 @@ def run(
                     f"the plant state became non-finite at t = {state.time_s:.2f} s",
                 )
                 break
-            hit = next(
-                (
-                    o
-                    for o in scenario.obstacles
-                    if closest_approach(
-                        previous.position_ned_m,
-                        state.position_ned_m,
-                        world.obstacles_ned_m[o.name],  # where it was at the previous tick
-                        obstacle_position(o, state.time_s),
-                    )
-                    < o.radius_m
-                ),
-                None,
-            )
+            path_t, path_m = step_path(previous, state)
+            times.append(path_t[1:])
+            uav.append(path_m[1:])
+            flown_m = path_length_m(path_m)
+            hit = first_hit(scenario.obstacles, path_t, path_m, flown_m)
             if hit is not None:
-                outcome = Outcome.COLLISION
-                reason = f"hit obstacle '{hit.name}' (radius {hit.radius_m:g} m) at t = {state.time_s:.2f} s"
+                (o, t_hit), outcome = hit, Outcome.COLLISION
+                reason = f"hit obstacle '{o.name}' (radius {o.radius_m:g} m) at t = {t_hit:.2f} s"
                 break
-            arrival = closest_approach(previous.position_ned_m, state.position_ned_m, dest_pos, dest_pos)
-            if arrival <= scenario.destination.arrival_radius_m:
-                outcome, reason = (
-                    Outcome.REACHED,
-                    f"within {arrival:.1f} m of the destination at t = {state.time_s:.2f} s",
-                )
+            arrived = arrival(path_t, path_m, flown_m, dest_pos, scenario.destination.arrival_radius_m)
+            if arrived is not None:
+                outcome = Outcome.REACHED
+                reason = f"within {arrived[0]:.1f} m of the destination at t = {arrived[1]:.2f} s"
                 break
     finally:
         plant.close()
     wall_time = time.perf_counter() - wall_start
 
-    if state.finite:  # the final state closes the last interval (a non-finite one judges nothing)
-        times.append(state.time_s)
-        uav.append(state.position_ned_m)
-        for o in scenario.obstacles:
-            obstacles[o.name].append(obstacle_position(o, state.time_s))
-    truth = Truth(np.array(times), np.array(uav), {k: np.array(v) for k, v in obstacles.items()})
+    times = np.concatenate(times)
+    truth = Truth(times, np.concatenate(uav), {o.name: obstacle_path(o, times) for o in scenario.obstacles})
     trace = {key: np.array([r[key] for r in rows]) for key in schema} if rows else {}
     if not rows:
         raise ValueError(f"duration_s = {scenario.duration_s:g} s holds no control step of {dt:g} s")

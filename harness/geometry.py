@@ -30,12 +30,12 @@ def ned_to_geodetic(ned_m, lat0_deg: float, lon0_deg: float, alt0_m: float):
 def geodetic_to_ned(
     lat_deg: float, lon_deg: float, alt_msl_m: float, lat0_deg: float, lon0_deg: float, alt0_m: float
 ) -> np.ndarray:
-    """Inverse of ``ned_to_geodetic``."""
+    """Inverse of ``ned_to_geodetic``; also of arrays of points ((3, n) out)."""
     m_radius, n_radius = _radii(lat0_deg)
     return np.array(
         [
-            math.radians(lat_deg - lat0_deg) * m_radius,
-            math.radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
+            np.radians(lat_deg - lat0_deg) * m_radius,
+            np.radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
             alt0_m - alt_msl_m,
         ]
     )
@@ -43,8 +43,7 @@ def geodetic_to_ned(
 
 def closest_approach(a0, a1, b0, b1) -> float:
     """Smallest distance between two points moving linearly from a0->a1 and b0->b1
-    over the same interval (so nothing is missed between control ticks). Written out in
-    scalars: it runs for every object at every tick."""
+    over the same interval. Written out in scalars: cheap to call in a loop."""
     (ax0, ay0, az0), (ax1, ay1, az1) = map(float, a0), map(float, a1)
     (bx0, by0, bz0), (bx1, by1, bz1) = map(float, b0), map(float, b1)
     rx, ry, rz = bx0 - ax0, by0 - ay0, bz0 - az0

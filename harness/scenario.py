@@ -200,7 +200,9 @@ class Tracker(_Section):
 
 
 class PointMass(_Section):
-    substeps: int = Field(4, ge=1, le=100, description="RK4 steps per control tick")
+    substeps: int = Field(
+        4, ge=1, le=100, description="RK4 steps per control tick (at least: none is longer than 0.05 s)"
+    )
 
 
 class Aircraft(_Section):

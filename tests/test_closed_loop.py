@@ -260,3 +260,45 @@ def test_pointmass_run_in_wind_flies_another_trace_than_calm_air():
     windy = run(load_scenario("paper", ("duration_s=10", "wind.speed_mps=3")), "pointmass", "nmpc").trace
     assert windy["x_m"][-1] < calm["x_m"][-1] - 20.0  # a 3 m/s headwind: 30 m less in 10 s
     assert np.abs(windy["crab_deg"]).max() > 1.0 and np.abs(calm["crab_deg"]).max() == 0.0
+
+
+# -- the truth the verdict judges: the plant's own substeps ------------------------------------
+
+
+def test_paper_margins_on_the_substeps_agree_with_the_tick_chords_at_20_hz(paper_runs):
+    """At 20 Hz the chord between ticks is straight to well under a centimetre: judging the
+    plant's substeps (4 a tick) moves the paper run's separations by micrometres, not more."""
+    from harness.verdict.margins import no_collision_margins
+
+    r = paper_runs["nmpc"]
+    ticks = len(r.trace["t_s"])
+    assert len(r.truth.time_s) == 4 * ticks + 1  # the start, then 4 RK4 substeps a tick
+    uav = np.column_stack([r.trace[k] for k in ("x_m", "y_m", "z_m")])
+    uav = np.vstack([uav, r.final_state.position_ned_m])
+    end = r.final_state.time_s
+    obstacles = {
+        o.name: np.vstack(
+            [
+                np.column_stack([r.trace[f"obs_{o.name}_{a}_m"] for a in "xyz"]),
+                np.add(o.position_m, np.multiply(o.velocity_mps, end)),
+            ]
+        )
+        for o in r.scenario.obstacles
+    }
+    on_chords = no_collision_margins(uav, obstacles, {o.name: o.radius_m for o in r.scenario.obstacles})
+    for name, margin in r.summary.robustness.no_collision_by_obstacle_m.items():
+        assert margin == pytest.approx(on_chords[name], abs=0.03)
+
+
+def test_pointmass_path_holds_its_substeps_and_none_is_longer_than_50_ms():
+    from harness.plants.pointmass import PointMassPlant
+
+    for rate_hz, substeps in ((20.0, 4), (0.05, 400)):
+        scenario = load_scenario("paper", (f"camera.rate_hz={rate_hz}", f"duration_s={1 / rate_hz}"))
+        plant = PointMassPlant(scenario)
+        start = plant.reset()
+        end = plant.step((GRAVITY_MPS2, 0.2), scenario.control_dt_s)
+        assert end.path_time_s.shape == (substeps + 1,) and end.path_ned_m.shape == (substeps + 1, 3)
+        assert (end.path_time_s[0], end.path_time_s[-1]) == (start.time_s, end.time_s)
+        assert np.diff(end.path_time_s) == pytest.approx(np.full(substeps, scenario.control_dt_s / substeps))
+        np.testing.assert_array_equal(end.path_ned_m[[0, -1]], [start.position_ned_m, end.position_ned_m])

@@ -42,6 +42,21 @@ def paper_jsbsim():
     return run(load_scenario("paper"), "jsbsim", "nmpc")
 
 
+def test_jsbsim_path_holds_its_steps_for_the_verdict(paper_jsbsim):
+    """The truth the verdict judges: every 120 Hz JSBSim step, 6 a tick, from the start on."""
+    from harness.plants.jsbsim_plant import JsbsimPlant
+
+    plant = JsbsimPlant(load_scenario("paper"))
+    try:
+        start = plant.reset()
+        end = plant.step((9.81, 0.1), 0.05)
+    finally:
+        plant.close()
+    assert end.path_time_s == pytest.approx(start.time_s + np.arange(7) / 120.0)
+    np.testing.assert_array_equal(end.path_ned_m[[0, -1]], [start.position_ned_m, end.position_ned_m])
+    assert len(paper_jsbsim.truth.time_s) == 6 * len(paper_jsbsim.trace["t_s"]) + 1
+
+
 def test_paper_nmpc_on_jsbsim_calm_air(paper_jsbsim):
     assert_passes(paper_jsbsim.summary)
 

@@ -41,6 +41,58 @@ def test_closest_approach_between_ticks():
     assert no_collision_margins(a, {"b": b}, {"b": 1.0})["b"] == pytest.approx(3.0)
 
 
+class _Held:
+    """A law that holds one input: the path it flies is known without the harness."""
+
+    def __init__(self, u):
+        self.u = np.asarray(u, float)
+
+    def initial_memory(self):
+        return ()
+
+    def solve(self, vehicle, scene, memory):
+        from controllers.types import ControlResult
+
+        return ControlResult(self.u, self.u, False, "ok", 0.0, memory=memory)
+
+
+TURN = (9.81, 0.2)  # level (g), at the box's turn limit: a 125 m radius at 5 m/s
+ONE_SLOW_TICK = ("camera.rate_hz=0.05", "duration_s=20", "uav.heading_deg=90", "obstacles=[]")
+
+
+def _fine_arc(scenario, steps=20000):
+    """The point-mass's path over the 20 s tick under TURN, eq. (1) integrated finely."""
+    from controllers.design_model import GRAVITY_MPS2, vehicle_rk4
+
+    uav = scenario.uav
+    x = np.array([uav.airspeed_mps, 0.0, math.radians(uav.heading_deg), *uav.position_m])
+    path = [x[3:]]
+    for _ in range(steps):
+        x = vehicle_rk4(x, np.asarray(TURN), GRAVITY_MPS2, 20.0 / steps, 1)
+        path.append(x[3:])
+    return np.array(path)
+
+
+def test_a_destination_on_the_tick_chord_but_off_the_flown_arc_is_not_reached():
+    arc = _fine_arc(load_scenario("paper", ONE_SLOW_TICK))
+    on_chord = (arc[0] + arc[-1]) / 2
+    true_closest = float(np.linalg.norm(arc - on_chord, axis=1).min())
+    assert true_closest > 9.0  # the arc bulges 9.9 m from its chord: 0 m on the chord, not reached
+    sets = (*ONE_SLOW_TICK, f"destination.position_m={on_chord.tolist()}", "destination.arrival_radius_m=5")
+    s = run(load_scenario("paper", sets), "pointmass", _Held(TURN)).summary
+    assert s.outcome == "timeout" and not s.requirements["reached"]
+    assert s.robustness.reached_m == pytest.approx(5.0 - true_closest, abs=1e-3)
+
+
+def test_an_obstacle_on_the_flown_arc_but_off_the_tick_chord_is_hit():
+    arc = _fine_arc(load_scenario("paper", ONE_SLOW_TICK))
+    mid_arc = arc[len(arc) // 2]  # 9.9 m from the chord: an obstacle of radius 5 there is missed by it
+    obstacle = f'obstacles=[{{name = "mid", position_m = {mid_arc.tolist()}, radius_m = 5.0}}]'
+    s = run(load_scenario("paper", (*ONE_SLOW_TICK, obstacle)), "pointmass", _Held(TURN)).summary
+    assert s.outcome == "collision" and not s.requirements["no_collision"]
+    assert s.robustness.no_collision_m == pytest.approx(-5.0, abs=1e-3)  # through its centre
+
+
 def test_visibility_margin_counts_out_of_view_and_behind():
     lat = np.array([1.0, -9.0, 40.0, 170.0])
     lon = np.array([2.0, 3.0, 0.0, 0.0])

@@ -22,6 +22,10 @@ class PlantState:
     camera_axes_ned: np.ndarray  # rows: camera right, down, forward in NED
     heading_rad: float  # where the nose points; psi_rad is the course over ground
     extras: dict = field(default_factory=dict)  # plant-specific trace columns
+    # where the aircraft passed over the last step, at the plant's own (sub)steps, both ends
+    # included: the truth collision and arrival are judged on (None: the step's straight chord)
+    path_time_s: np.ndarray | None = None  # (m + 1,)
+    path_ned_m: np.ndarray | None = None  # (m + 1, 3)
 
     @property
     def finite(self) -> bool:

@@ -48,6 +48,8 @@ _AUTOPILOT_SENSORS = (
     "velocities/r-rad_sec",
     "aero/beta-rad",
 )
+# where the aircraft is, read at every JSBSim step for the path the verdict judges
+_PATH_SENSORS = ("simulation/sim-time-sec", "position/lat-geod-deg", "position/long-gc-deg", "position/h-sl-ft")
 _SURFACE_COMMANDS = (
     "fcs/elevator-cmd-norm",
     "fcs/aileron-cmd-norm",
@@ -177,6 +179,7 @@ class JsbsimPlant:
         a node reads in half the time of a read by name and writes in a sixth (measured)."""
         pm = fdm.get_property_manager()
         self._sensors = tuple(pm.get_node(name).get_double_value for name in _AUTOPILOT_SENSORS)
+        self._where = tuple(pm.get_node(name).get_double_value for name in _PATH_SENSORS)
         self._commands = tuple(pm.get_node(name).set_double_value for name in _SURFACE_COMMANDS)
 
     def step(self, u, dt: float) -> PlantState:
@@ -186,6 +189,7 @@ class JsbsimPlant:
         n = max(1, round(dt / self.dt_s))
         v0 = self._velocity
         u_gamma, u_psi, ap, step_dt = float(u[0]), float(u[1]), self.ap_state, self.dt_s
+        path = [self._now()]
         for _ in range(n):
             elevator, aileron, rudder, throttle, bank_cmd, gamma_dot_cmd, ap = law(
                 gains, u_gamma, u_psi, airspeed_fps() * FT, gamma(), phi(), p(), q(), r(), beta(), ap, step_dt
@@ -195,11 +199,22 @@ class JsbsimPlant:
             set_rudder(rudder)
             set_throttle(throttle)
             f.run()
+            path.append(self._now())
         self.ap_state = ap
         self._surfaces = Surfaces(elevator, aileron, rudder, throttle, bank_cmd, gamma_dot_cmd)
-        state = self.state(v0, n * self.dt_s)
+        state = self.state(v0, n * self.dt_s, path)
         self._check_envelope(state)
         return state
+
+    def _now(self) -> tuple[float, float, float, float]:
+        """(time, lat, lon, altitude in ft) as JSBSim has them: converted once a tick (``_path``)."""
+        return tuple(read() for read in self._where)
+
+    def _path(self, samples) -> tuple[np.ndarray, np.ndarray]:
+        """(times, NED positions) of ``_now`` samples."""
+        home = self.scenario.home
+        times, lat, lon, alt_ft = np.array(samples).T
+        return times, geodetic_to_ned(lat, lon, alt_ft * FT, home.lat_deg, home.lon_deg, home.alt_msl_m).T
 
     def _velocity_ned(self) -> np.ndarray:
         f = self.fdm
@@ -223,9 +238,9 @@ class JsbsimPlant:
         if abs(math.degrees(st.phi_rad)) > a.max_bank_deg:
             raise EnvelopeExit(f"upset at t = {st.time_s:.2f} s (bank {math.degrees(st.phi_rad):.0f} deg)")
 
-    def state(self, previous_velocity_ned=None, interval_s: float = 1.0) -> PlantState:
+    def state(self, previous_velocity_ned=None, interval_s: float = 1.0, path=None) -> PlantState:
         """The state now; the achieved accelerations from the velocity ``interval_s`` ago (zero
-        without one)."""
+        without one); ``path``: the ``_now`` samples of the last step."""
         f, sc = self.fdm, self.scenario
         pos = geodetic_to_ned(
             f["position/lat-geod-deg"],
@@ -251,6 +266,7 @@ class JsbsimPlant:
         )
         n_psi = np.array([-math.sin(track), math.cos(track), 0.0])
         s = self._surfaces
+        path_time_s, path_ned_m = self._path(path) if path else (None, None)
         extras = {
             "u_gamma_ach": float(accel_ned @ n_gamma + GRAVITY_MPS2 * math.cos(gamma)),
             "u_psi_ach": float(accel_ned @ n_psi),
@@ -286,10 +302,12 @@ class JsbsimPlant:
             heading_rad=psi,
             camera_axes_ned=camera,
             extras=extras,
+            path_time_s=path_time_s,
+            path_ned_m=path_ned_m,
         )
 
     def close(self) -> None:
-        self.fdm = self._sensors = self._commands = None  # the nodes belong to this FDM
+        self.fdm = self._sensors = self._commands = self._where = None  # the nodes belong to this FDM
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None

@@ -1,4 +1,5 @@
-"""Point-mass truth: eq. (1) integrated with classic RK4 at ``substeps`` steps per tick.
+"""Point-mass truth: eq. (1) integrated with classic RK4 at ``substeps`` steps per tick (more
+on a long tick: none is longer than 0.05 s); each step's positions are its path.
 
 Eq. (1) is flight through the air mass: V, gamma and psi are relative to the air, and its
 position is the one the aircraft would reach in still air. A steady wind carries the air mass,
@@ -18,6 +19,8 @@ from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics, vehicle_rk4
 from ..geometry import body_to_ned, camera_axes_from_frd, camera_mount
 from ..scenario import Scenario
 from .base import PlantState, wind_ned_mps
+
+MAX_SUBSTEP_S = 0.05  # the longest RK4 step (a 20 Hz tick; the default flies 4 of 12.5 ms)
 
 
 def over_ground(airspeed_mps: float, gamma_rad: float, psi_rad: float, wind_ned: np.ndarray):
@@ -63,20 +66,35 @@ class PointMassPlant:
         self._t = 0.0
         return self.state()
 
-    def step(self, u, dt: float) -> PlantState:
-        self._x = vehicle_rk4(
-            self._x, np.asarray(u, float), GRAVITY_MPS2, dt, self.scenario.pointmass.substeps
-        )
-        self._t += dt
-        return self.state()
+    def substeps(self, dt: float) -> int:
+        """RK4 steps over a tick: ``pointmass.substeps``, more where a tick is long, so that no
+        step exceeds MAX_SUBSTEP_S (the path between two of them is then straight to a small
+        fraction of a millimetre: the verdict judges collision and arrival on it)."""
+        return max(self.scenario.pointmass.substeps, math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
 
-    def state(self) -> PlantState:
+    def step(self, u, dt: float) -> PlantState:
+        u, n = np.asarray(u, float), self.substeps(dt)
+        h = dt / n
+        times = self._t + h * np.arange(n + 1)
+        times[-1] = self._t + dt  # the tick's end exactly, as the clock has always counted it
+        in_air = np.empty((n + 1, 3))  # positions in the air mass
+        in_air[0] = self._x[3:]
+        for i in range(1, n + 1):
+            self._x = vehicle_rk4(self._x, u, GRAVITY_MPS2, h, 1)
+            in_air[i] = self._x[3:]
+        self._t = float(times[-1])
+        return self.state(times, in_air + times[:, None] * self._wind)
+
+    def _ground_position(self, time_s: float) -> np.ndarray:
+        return self._x[3:] + self._wind * time_s
+
+    def state(self, path_time_s=None, path_ned_m=None) -> PlantState:
         V, gam, psi = self._x[:3]
         air_velocity = vehicle_dynamics(self._x, np.array([GRAVITY_MPS2, 0.0]), GRAVITY_MPS2)[3:]
         gamma_ground, course = over_ground(float(V), float(gam), float(psi), self._wind)
         return PlantState(
             time_s=self._t,
-            position_ned_m=self._x[3:] + self._wind * self._t,
+            position_ned_m=self._ground_position(self._t),
             velocity_ned_mps=air_velocity + self._wind,
             airspeed_mps=float(V),
             gamma_rad=gamma_ground,
@@ -86,6 +104,8 @@ class PointMassPlant:
             heading_rad=float(psi),
             # along the air-relative velocity (eq. 7), then the mount's misalignment
             camera_axes_ned=camera_axes_from_frd(body_to_ned(0.0, gam, psi), self._mount),
+            path_time_s=path_time_s,
+            path_ned_m=path_ned_m,
         )
 
     def close(self) -> None:

@@ -34,6 +34,11 @@ def _at(trace: dict, key: str, k: int, default: float = 0.0) -> float:
     return float(column[min(k, len(column) - 1)]) if column is not None and len(column) else default
 
 
+def _row_at(trace: dict, time_s: float) -> int:
+    """The trace row (control tick) at or before ``time_s``: the truth is sampled finer."""
+    return max(0, int(np.searchsorted(trace["t_s"], time_s, side="right")) - 1)
+
+
 def _ground_speed_mps(truth) -> np.ndarray:
     return np.linalg.norm(np.diff(truth.uav_ned_m, axis=0), axis=1) / np.maximum(np.diff(truth.time_s), 1e-9)
 
@@ -111,7 +116,7 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
     d = segment_distances(truth.uav_ned_m, np.broadcast_to(dest, truth.uav_ned_m.shape))
     k = int(np.argmin(d))
     t_min, end = float(truth.time_s[k]), float(truth.time_s[-1])
-    crab = _at(trace, "crab_deg", k)
+    crab = _at(trace, "crab_deg", _row_at(trace, t_min))
     r_end = float(np.linalg.norm(truth.uav_ned_m[-1] - dest))
     if summary.outcome != "timeout":
         return [f"It did not reach the destination: closest {d[k]:.1f} m at t = {t_min:.1f} s."]

@@ -1,7 +1,10 @@
 """Signed robustness margins in physical units (DESIGN.md, "Robustness and
 falsification"), each >= 0 exactly where its requirement holds. Pure functions
-of the truth: positions sampled at the control ticks, the motion between two
-ticks taken as linear so that nothing is missed between them."""
+of the truth: positions at the plant's own (sub)steps (point-mass: RK4 steps of
+at most 0.05 s; JSBSim: its 120 Hz or faster steps), the motion between two
+samples taken as linear. A chord of h seconds departs from the true path by at
+most a h^2 / 8 (a: the acceleration across the path): 0.1 mm for 0.35 m/s^2 at
+0.05 s, so nothing is missed between samples whatever the camera rate."""
 
 from __future__ import annotations
 
@@ -81,12 +84,12 @@ def input_margin_mps2(u_gamma_mps2, u_psi_mps2, box) -> float:
 
 @dataclass(frozen=True)
 class Truth:
-    """What the run's margins are computed from: one sample per control tick plus the
-    final state (n + 1 samples for n control steps)."""
+    """What the run's margins are computed from: the positions at the plant's own (sub)steps
+    from the start to the final state (a non-finite one left out), m samples."""
 
-    time_s: np.ndarray  # (n + 1,)
-    uav_ned_m: np.ndarray  # (n + 1, 3)
-    obstacles_ned_m: dict[str, np.ndarray]  # name -> (n + 1, 3)
+    time_s: np.ndarray  # (m,)
+    uav_ned_m: np.ndarray  # (m, 3)
+    obstacles_ned_m: dict[str, np.ndarray]  # name -> (m, 3)
 
 
 def robustness(truth: Truth, trace: dict, scenario, arrived: bool) -> dict:
