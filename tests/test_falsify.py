@@ -260,17 +260,15 @@ def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
     path = spec_file(tmp_path)
     text = path.read_text().replace(
         "low = 0.0, high = 2.0",
-        'low = 0.0, high = 2.0}\n"wind.turbulence_severity" = {low = 6.6, high = 7.9, integer = true',
+        'low = 0.0, high = 2.0}\n"pointmass.substeps" = {low = 99.6, high = 100.7, integer = true',
     )
     path.write_text(text)
-    with pytest.raises(
-        ScenarioError, match=r"space.wind.turbulence_severity.*less than or equal to 7; got 8"
-    ):
+    with pytest.raises(ScenarioError, match=r"space.pointmass.substeps.*less than or equal to 100; got 101"):
         load_spec(str(path))
-    path.write_text(text.replace("high = 7.9", "high = 7.4"))  # 7.4 rounds to 7: inside
+    path.write_text(text.replace("high = 100.7", "high = 100.4"))  # 100.4 rounds to 100: inside
     spec, _, _ = load_spec(str(path))
-    reached = {spec.values_at(np.array([0.5, 0.5, x]))["wind.turbulence_severity"] for x in (0.0, 1.0)}
-    assert reached == {7}
+    reached = {spec.values_at(np.array([0.5, 0.5, x]))["pointmass.substeps"] for x in (0.0, 1.0)}
+    assert reached == {100}
 
 
 def test_encounter_placements_are_checked_at_every_corner_before_running(tmp_path):
@@ -325,7 +323,7 @@ def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
     name = "noobs.toml" if scenario == "noobs" else "encounter"
     path = tmp_path / "s.toml"
     path.write_text(
-        f'scenario = "{name}"\nplant = "pointmass"\nobjective = "reached_m"\n[space]\n'
+        f'scenario = "{name}"\nplant = "jsbsim"\nobjective = "reached_m"\n[space]\n'
         '"aircraft.model" = {values = ["🚀 rocket", "sparrow"]}\n"wind.speed_mps" = {low = 0.0, high = 2.0}\n'
     )
     spec, _, scenario_spec = load_spec(str(path))
