@@ -182,6 +182,38 @@ class Camera(_Section):
     beacon_radius_m: float = Field(2.0, gt=0.0, le=50.0, description="rendered: the destination's beacon")
     min_blob_area_px: float = Field(2.0, ge=0.0, description="rendered: smaller blobs are ignored")
 
+    @model_validator(mode="after")
+    def _distortion_invertible(self):
+        """The detector undistorts every pixel of the frame: the radial map must increase up to the
+        frame's corner, or some pixels have no undistorted ray (and the ideal canvas is unbounded)."""
+        corner = math.hypot(self.width_px, self.height_px) / (2.0 * self.focal_px)
+        peak = distortion_peak(self.k1, self.k2)
+        if peak <= corner:
+            raise ValueError(
+                f"camera.k1 = {self.k1:g}, camera.k2 = {self.k2:g}: the radial distortion "
+                f"r (1 + k1 r^2 + k2 r^4) turns back at r_d = {peak:.3f}, inside the frame's corner at "
+                f"r_d = {corner:.3f} (hypot(width_px, height_px) / 2 / focal_px); expected it to "
+                "increase up to the corner: k1, k2 nearer 0 or a longer focal_px"
+            )
+        return self
+
+
+def distortion_peak(k1: float, k2: float) -> float:
+    """The largest distorted radius r_d = r (1 + k1 r^2 + k2 r^4) reached while it still increases
+    (normalised radii; inf where it always does): r_d at the first r > 0 where its derivative
+    1 + 3 k1 r^2 + 5 k2 r^4 vanishes, a quadratic in s = r^2."""
+    a, b = 5.0 * k2, 3.0 * k1
+    if a == 0.0:
+        roots = [-1.0 / b] if b < 0.0 else []
+    else:
+        disc = b * b - 4.0 * a
+        roots = [(-b + sign * math.sqrt(disc)) / (2.0 * a) for sign in (-1.0, 1.0)] if disc >= 0.0 else []
+    positive = [s for s in roots if s > 0.0]
+    if not positive:
+        return math.inf
+    r = math.sqrt(min(positive))
+    return r * (1.0 + k1 * r * r + k2 * r**4)
+
 
 class Sensors(_Section):
     range_max_m: float = Field(300.0, gt=0.0, description="range sensor's reach")

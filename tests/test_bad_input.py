@@ -45,6 +45,7 @@ SCENARIO_CASES = {
     "empty key": (["--set", "=5"], "--set: expected KEY=VALUE with a dotted key, got '=5'"),
     "absolute name": (["--set", "name=/tmp/elsewhere"], "key 'name': expected at most 64 letters, digits, '_', '-' or '.'"),
     "dot name": (["--set", "name=..."], "key 'name': expected at most 64 letters"),
+    "lens folds back": (["--set", "camera.k1=-0.5"], "key 'camera': camera.k1 = -0.5, camera.k2 = 0: the radial distortion r (1 + k1 r^2 + k2 r^4) turns back at r_d = 0.544, inside the frame's corner at r_d = 0.576"),
     "out under a file": (["--out", "afile/sub"], "argument --out: expected a folder, but afile is a file"),
     "out is a file": (["--out", "afile"], "argument --out: expected a folder, but afile is a file"),
     "tlog under a file": (["--tlog", "afile/t.tlog"], "argument --tlog: expected a file in a folder, but afile is a file"),

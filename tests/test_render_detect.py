@@ -173,6 +173,36 @@ def test_distortion_round_trips(k1, k2):
     assert np.abs(distort_points(points, optics) - points).max() > 5  # it does distort
 
 
+def _reaches_the_corner(k1: float, k2: float, optics: Optics) -> bool:
+    """Geometric reference: walking out from the centre while the slope of r_d = r (1 + k1 r^2 +
+    k2 r^4), 1 + 3 k1 r^2 + 5 k2 r^4, stays positive, does r_d reach the frame's corner?"""
+    r = np.linspace(0.0, 5.0, 500_001)
+    slope = 1 + 3 * k1 * r**2 + 5 * k2 * r**4
+    rising = r[: np.argmax(slope <= 0)] if (slope <= 0).any() else r
+    corner = math.hypot(optics.width_px, optics.height_px) / (2 * optics.focal_px)
+    return float(np.max(rising * (1 + k1 * rising**2 + k2 * rising**4))) > corner
+
+
+@pytest.mark.parametrize(
+    "k1, k2, focal_px",
+    [(-0.5, 0.0, 695), (-0.44, 0.0, 695), (-0.45, 0.0, 695), (-0.1, 0.0, 300), (-0.1, 0.0, 695),
+     (-0.5, -0.5, 695), (0.0, -0.5, 695), (0.0, -0.5, 300), (-0.5, 0.5, 695), (0.5, -0.5, 300),
+     (0.5, 0.5, 695), (-0.3, 0.1, 400)],
+)  # fmt: skip
+def test_a_lens_is_refused_where_its_distortion_turns_back_inside_the_frame(k1, k2, focal_px):
+    from harness.scenario import ScenarioError, load_scenario
+
+    settings = (f"camera.k1={k1}", f"camera.k2={k2}", f"camera.focal_px={focal_px}")
+    optics = Optics(focal_px, 640, 480, k1, k2)
+    if not _reaches_the_corner(k1, k2, optics):
+        with pytest.raises(ScenarioError, match=r"key 'camera': camera.k1 = .* turns back .* frame's corner"):
+            load_scenario("paper", settings)
+        return
+    load_scenario("paper", settings)
+    corners = np.array([[-0.5, -0.5], [639.5, -0.5], [-0.5, 479.5], [639.5, 479.5]])
+    assert np.abs(distort_points(undistort_points(corners, optics), optics) - corners).max() < 1e-6
+
+
 @pytest.mark.parametrize("kind", [OBSTACLE, BEACON])
 def test_distorted_sphere_detected_at_its_undistorted_centroid(kind):
     optics = Optics(695, 640, 480, k1=0.1)
