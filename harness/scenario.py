@@ -150,10 +150,15 @@ PAPER_OBSTACLES = (
 )
 
 
+# The detector reads a blob's edge in a 3 x 3 and its background in a 5 x 5 neighbourhood: a frame
+# narrower than this holds no blob clear of its edges (and 1 px has no pixel area to difference).
+MIN_FRAME_PX = 8
+
+
 class Camera(_Section):
     focal_px: float = Field(695.0, gt=0.0)
-    width_px: int = Field(640, gt=0)
-    height_px: int = Field(480, gt=0)
+    width_px: int = Field(640, ge=MIN_FRAME_PX)
+    height_px: int = Field(480, ge=MIN_FRAME_PX)
     rate_hz: float = Field(20.0, gt=0.0, le=1000.0)
     pixel_noise_px: float = Field(0.0, ge=0.0, description="std of white image noise")
     boresight: Literal["trim", "body"] = Field(

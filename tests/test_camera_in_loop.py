@@ -69,6 +69,12 @@ def test_same_seed_same_frames_with_noise():
     assert a[-1].frame.image.tobytes() != c[-1].frame.image.tobytes()
 
 
+def test_the_smallest_frame_renders_and_detects_with_distortion():
+    sc = load_scenario("paper", (*RENDERED, "camera.width_px=8", "camera.height_px=8", "camera.k1=0.1"))
+    ticks, _ = _frames(sc, 2)
+    assert ticks[-1].frame.image.shape == (8, 8)
+
+
 def test_latency_reaches_the_tracker_late():
     """The capture time travels with a frame: with 0.2 s latency the tracker has seen only
     frames captured 0.2 s or more before the control time."""
@@ -114,6 +120,8 @@ def test_video_is_written_and_reads_back(tmp_path):
     [
         (["--set", 'camera.model="pinhole"'], "key 'camera.model'"),
         (["--set", "camera.k1=0.9"], "key 'camera.k1'"),
+        (["--set", RENDERED[0], "--set", "camera.width_px=1"], "key 'camera.width_px': Input should be greater than or equal to 8"),
+        (["--set", RENDERED[0], "--set", "camera.height_px=1"], "key 'camera.height_px': Input should be greater than or equal to 8"),
         (["--video", "somewhere/"], "--video"),
         (["--video", "clip.avi"], "expected a .mp4 file"),
     ],
