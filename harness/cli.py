@@ -343,6 +343,13 @@ def cmd_run(args) -> int:
     from .figures import write_figures
 
     scenario = load_scenario(args.scenario, tuple(args.overrides), args.seed)
+    if args.video is not None:
+        from .video import VideoError, check_video_size
+
+        try:
+            check_video_size(scenario.camera.width_px, scenario.camera.height_px)
+        except VideoError as exc:
+            raise UsageError(str(exc)) from None
     base = args.out or Path("reports/runs") / f"{scenario.name}-{args.plant}"
     try:
         _out_folder(str(base))

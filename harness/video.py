@@ -35,8 +35,28 @@ _GREEN, _YELLOW, _ORANGE, _CYAN, _RED, _WHITE = (
 )
 
 
+# H.264 codes 8 x 8 blocks (and I420 halves the chroma): frames are padded, black, right and
+# below, to a multiple of this, rather than resampled by ffmpeg
+_BLOCK_PX = 8
+# 4K: the largest frame common H.264 decoders play (libx264 itself stops at 16384 px a side)
+MAX_VIDEO_SIDE_PX = 4096
+
+
 class VideoError(ValueError):
-    """A video path that cannot be written."""
+    """A video path that cannot be written, or a frame too large to encode."""
+
+
+def check_video_size(width_px: int, height_px: int) -> None:
+    """Refuse (VideoError) before a run a camera frame too large for the video."""
+    if max(width_px, height_px) > MAX_VIDEO_SIDE_PX:
+        raise VideoError(
+            f"--video: expected camera.width_px and camera.height_px of at most {MAX_VIDEO_SIDE_PX} px "
+            f"(4K, what H.264 players decode), got {width_px} x {height_px}"
+        )
+
+
+def _padded(size_px: int) -> int:
+    return -(-size_px // _BLOCK_PX) * _BLOCK_PX
 
 
 def check_video_path(path: Path) -> Path:
@@ -66,6 +86,8 @@ class OnboardVideo:
 
         self.scenario, self.path = scenario, check_video_path(path)
         cam = scenario.camera
+        check_video_size(cam.width_px, cam.height_px)
+        self._size = (_padded(cam.width_px), _padded(cam.height_px))
         self.optics = Optics(cam.focal_px, cam.width_px, cam.height_px, cam.k1, cam.k2)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, self._tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=".mp4")
@@ -73,11 +95,11 @@ class OnboardVideo:
         fps = round(cam.rate_hz)
         self._writer = imageio_ffmpeg.write_frames(
             self._tmp,
-            (cam.width_px, cam.height_px),
+            self._size,
             fps=fps,
             codec="libx264",
             pix_fmt_in="yuv420p",  # converted here (OpenCV, SIMD): half the bytes through the pipe
-            macro_block_size=8,
+            macro_block_size=_BLOCK_PX,
             output_params=["-loglevel", "error", "-preset", "ultrafast", "-tune", "zerolatency"],
         )
         self._writer.send(None)
@@ -146,7 +168,7 @@ class OnboardVideo:
 
     def add(self, state, result, perceived) -> None:
         img = self._annotate(self._grey(state, perceived), state, result, perceived)
-        self._writer.send(cv2.cvtColor(img, cv2.COLOR_BGR2YUV_I420))
+        self._writer.send(cv2.cvtColor(self._pad(img), cv2.COLOR_BGR2YUV_I420))
         self.frames += 1
         if not self._detected and perceived.scene.obstacles:
             self._detected = True
@@ -162,6 +184,12 @@ class OnboardVideo:
             self._closest = sep
             self.key_frames["closest-approach"] = img
         self._last = img
+
+    def _pad(self, img: np.ndarray) -> np.ndarray:
+        (width, height), (h, w) = self._size, img.shape[:2]
+        if (w, h) == (width, height):
+            return img
+        return cv2.copyMakeBorder(img, 0, height - h, 0, width - w, cv2.BORDER_CONSTANT, value=0)
 
     def _obstacles_now(self, state):
         from .closed_loop import obstacle_position

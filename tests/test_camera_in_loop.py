@@ -115,10 +115,26 @@ def test_video_is_written_and_reads_back(tmp_path):
     assert "Onboard camera at the key events" in html and "detected minus true image point" in html
 
 
+def test_an_odd_frame_size_is_padded_in_the_video(tmp_path):
+    import cv2
+    import imageio_ffmpeg
+
+    out = tmp_path / "run"
+    size = ["--set", "camera.width_px=641", "--set", "camera.height_px=9"]
+    code = main(["run", "paper", "--plant", "pointmass", "--set", "duration_s=0.5", "--no-figures", *size,
+                 "--out", str(out), "--video"])  # fmt: skip
+    assert code == 1  # a 0.5 s timeout
+    reader = imageio_ffmpeg.read_frames(str(out / "camera.mp4"))
+    meta = next(reader)
+    assert meta["size"] == (648, 16) and sum(1 for _ in reader) == 10  # padded to 8 x 8 blocks
+    assert cv2.imread(str(out / "frames" / "end.png")).shape == (9, 641, 3)  # the key frames are not
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (["--set", 'camera.model="pinhole"'], "key 'camera.model'"),
+        (["--set", "camera.width_px=20000", "--video"], "--video: expected camera.width_px and camera.height_px of at most 4096 px"),
         (["--set", "camera.k1=0.9"], "key 'camera.k1'"),
         (["--set", RENDERED[0], "--set", "camera.width_px=1"], "key 'camera.width_px': Input should be greater than or equal to 8"),
         (["--set", RENDERED[0], "--set", "camera.height_px=1"], "key 'camera.height_px': Input should be greater than or equal to 8"),
