@@ -24,7 +24,7 @@ def test_paper_passes_with_the_rendered_camera(paper_rendered):
     assert s.passed, s.explanation
     q = s.perception
     assert q["frames"] == len(paper_rendered.trace["t_s"]) and q["detections"] > 0
-    assert q["pixel_error_px_median"] < 0.3 and q["swaps"] == 0
+    assert q["pixel_error_px_median"] < 0.3 and q["swaps"] == 0 and q["blobs_dropped"] == 0
     # the trace holds each object's true and detected image points
     tr = paper_rendered.trace
     seen = np.isfinite(tr["img_static_det_u_px"])

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from harness.perception.detect import detect
+from harness.perception.detect import MAX_BLOBS_PER_CLASS, denoise_sigma_px, detect, detect_frame
 from harness.perception.render import (
     BEACON_DN,
     GROUND_DN,
@@ -262,3 +262,32 @@ def test_motion_blur_smears_along_the_image_motion():
     blurred = frame(objects, effects=Effects(exposure_s=0.02), rates=(0.0, 0.5, 0.0))[:200] != SKY_DN
     assert blurred.any(axis=0).sum() - sharp.any(axis=0).sum() >= 6  # wider
     assert abs(blurred.any(axis=1).sum() - sharp.any(axis=1).sum()) <= 1  # not taller
+
+
+@pytest.mark.parametrize("noise_dn", [25.0, 100.0])  # the documented range ends at 100
+def test_a_noisy_frame_gives_its_spheres_not_clutter(noise_dn):
+    objects = [sphere(OBSTACLE, 8, 160, 150), sphere(OBSTACLE, 6, 20, 200), sphere(BEACON, 8, 350, 240, 3.0)]
+    effects = Effects(noise_dn=noise_dn)
+    found = detect_frame(frame(objects, effects=effects, seed=1), OPTICS, effects=effects)
+    assert len(found.blobs) <= 6 and found.dropped == 0  # without denoising: tens of thousands
+    for obj in objects:
+        u, v = analytic_centroid_px(OPTICS, obj.centre_cam_m, obj.radius_m)
+        errors = [math.hypot(b.u_px - u, b.v_px - v) for b in found.blobs if b.kind == obj.kind]
+        assert min(errors) < 1.5
+
+
+def test_a_noise_free_frame_is_not_denoised():
+    assert denoise_sigma_px(Effects()) == 0.0 and denoise_sigma_px(Effects(noise_dn=8.0)) == 0.0
+    assert denoise_sigma_px(Effects(noise_dn=100.0)) > 1.0
+
+
+def test_clutter_beyond_the_cap_is_dropped_and_counted_and_the_largest_kept():
+    obstacle = sphere(OBSTACLE, 0, 0, 150)
+    image = frame([obstacle])
+    image[300::4, ::4] = 0  # isolated dark pixels on the ground, below the obstacle: 1 px clutter
+    clutter = int((image[300:] == 0).sum())
+    found = detect_frame(image, OPTICS)
+    obstacles = [b for b in found.blobs if b.kind == OBSTACLE]
+    assert found.dropped == clutter + 1 - MAX_BLOBS_PER_CLASS
+    assert len(obstacles) <= MAX_BLOBS_PER_CLASS
+    assert_seen_at(max(obstacles, key=lambda b: b.area_px), obstacle)

@@ -1,8 +1,10 @@
 """The detector: one rendered frame -> blobs, without identities (OpenCV).
 
-    uint8 frame -> class masks by intensity: obstacles darker than halfway between the lit
+    uint8 frame -> denoised (Gaussian, only where the pixel noise reaches the class margins)
+                -> class masks by intensity: obstacles darker than halfway between the lit
                    obstacle and the ground, the beacon brighter than halfway between sky and beacon
-                -> 8-connected components (cv2.findContours, outer boundaries)
+                -> 8-connected components (cv2.findContours, outer boundaries),
+                   the MAX_BLOBS_PER_CLASS largest measured, the rest counted as dropped
                 -> per component: pixel moments (undistorted when k1, k2 != 0) -> area centroid,
                    radial second moment -> the sphere's centre direction (off-axis correction)
                 -> Blob(kind, centroid, corrected centre, area, bbox, touches_edge)
@@ -16,6 +18,7 @@ theta = (atan((r_c - a) / f) + atan((r_c + a) / f)) / 2 and the centre is imaged
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import cv2
@@ -27,6 +30,21 @@ from .types import BEACON, OBSTACLE, Blob, Effects, Kind, Optics
 
 _KERNEL_3, _KERNEL_5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
 _DEFAULT_EFFECTS = Effects()
+# A frame holds a few obstacles and one beacon: beyond this many components of a class the rest
+# are clutter, and measuring each would cost the frame's time many times over.
+MAX_BLOBS_PER_CLASS = 64
+# Thresholds are decided on an image whose noise is at most this fraction of the smallest margin
+# between a class's grey level and its threshold (4 sigma: about 3e-5 false pixels each).
+_NOISE_MARGIN_FRACTION = 0.25
+_MAX_DENOISE_SIGMA_PX = 5.0  # wider kernels would merge obstacles with each other
+
+
+@dataclass(frozen=True)
+class Detections:
+    """One frame's blobs, and how many components the per-class cap left unmeasured."""
+
+    blobs: tuple[Blob, ...]
+    dropped: int
 
 
 @lru_cache(maxsize=16)
@@ -37,30 +55,70 @@ def class_thresholds_dn(effects: Effects = _DEFAULT_EFFECTS) -> tuple[float, flo
     return float(lo[0] + lo[1]) / 2, float(lo[2] + lo[3]) / 2
 
 
+@lru_cache(maxsize=16)
+def denoise_sigma_px(effects: Effects = _DEFAULT_EFFECTS) -> float:
+    """The Gaussian blur (sigma, px) that brings the camera's white noise (``noise_dn``, which the
+    camera knows as it knows its exposure) down to _NOISE_MARGIN_FRACTION of the smallest margin
+    between a class's grey level and its threshold; 0 where the noise is already that small. A
+    2-D Gaussian of sigma s divides white noise by 2 sqrt(pi) s, from about 1 px on (narrower
+    discrete kernels do less: 1 px is the least used)."""
+    levels = tone_dn([OBSTACLE_LIT_DN, GROUND_DN, SKY_DN, BEACON_DN], effects)
+    margins = [m for m in ((levels[1] - levels[0]) / 2, (levels[3] - levels[2]) / 2) if m > 0]
+    allowed = _NOISE_MARGIN_FRACTION * min(margins, default=math.inf)
+    if effects.noise_dn <= allowed:
+        return 0.0
+    sigma = effects.noise_dn / (2 * math.sqrt(math.pi) * allowed)
+    return min(max(sigma, 1.0), _MAX_DENOISE_SIGMA_PX)
+
+
 def detect(
     image: np.ndarray, optics: Optics, min_area_px: float = 2.0, effects: Effects = _DEFAULT_EFFECTS
 ) -> list[Blob]:
+    """The blobs of obstacles and beacons in ``image`` (``detect_frame``'s, without the count of
+    dropped components)."""
+    return list(detect_frame(image, optics, min_area_px, effects).blobs)
+
+
+def detect_frame(
+    image: np.ndarray, optics: Optics, min_area_px: float = 2.0, effects: Effects = _DEFAULT_EFFECTS
+) -> Detections:
     """The blobs of obstacles and beacons in ``image`` (uint8, height x width), obstacles first.
 
     With lens distortion (k1 or k2 nonzero) each pixel's centre is undistorted and weighted by its
     undistorted area before the moments are taken, so the centroid, the area and the radial extent
     (hence the corrected centre) are all undistorted; the bbox and ``touches_edge`` are in the
     distorted image. A same-class component inside another's hole counts as part of it (a merge).
-    A blob that touches the edge is clipped: its centroid and corrected centre are biased."""
+    A blob that touches the edge is clipped: its centroid and corrected centre are biased.
+    A noisy frame is denoised first (``denoise_sigma_px``) and measured denoised."""
     t_obstacle, t_beacon = class_thresholds_dn(effects)
     grid = undistorted_pixel_grid(optics)
-    blobs = []
+    sigma = denoise_sigma_px(effects)
+    if sigma > 0:
+        image = cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+    blobs, dropped = [], 0
     for kind, mode, threshold in (
         (OBSTACLE, cv2.THRESH_BINARY_INV, t_obstacle),
         (BEACON, cv2.THRESH_BINARY, t_beacon),
     ):
         mask = cv2.threshold(image, threshold, 1, mode)[1]
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-        for contour in contours:
+        kept = _largest(contours, MAX_BLOBS_PER_CLASS)
+        dropped += len(contours) - len(kept)
+        for contour in kept:
             blob = _blob(kind, image, mask, contour, optics, grid, min_area_px)
             if blob is not None:
                 blobs.append(blob)
-    return blobs
+    return Detections(tuple(blobs), dropped)
+
+
+def _largest(contours, limit: int) -> list:
+    """The ``limit`` contours of largest enclosed area, in their original order (all of them, as
+    they are, where there are no more than ``limit``)."""
+    if len(contours) <= limit:
+        return list(contours)
+    areas = np.array([cv2.contourArea(c) + len(c) for c in contours])  # + boundary: 1-px blobs count
+    keep = np.sort(np.argsort(-areas, kind="stable")[:limit])
+    return [contours[i] for i in keep]
 
 
 @njit(cache=True)

@@ -26,7 +26,7 @@ from ..plants.base import PlantState
 from ..random_streams import stream
 from ..sensors.camera import camera_point
 from .associate import ImageTracker, RangeReturn, Scorer, TruthObject, pair_ranges, scene_obstacles
-from .detect import detect
+from .detect import detect_frame
 from .geometric import Perceived, World, image_point_columns
 from .render import analytic_centroid_px, render
 from .types import BEACON, OBSTACLE, Blob, Effects, Frame, Optics, RenderObject
@@ -94,6 +94,7 @@ class RenderedPerception:
         self.destination_ray_ned: np.ndarray | None = None  # the beacon's last measured direction
         self._previous: tuple[float, np.ndarray] | None = None
         self.last_capture: _Capture | None = None
+        self.blobs_dropped = 0  # components beyond the detector's per-frame cap, never measured
 
     # -- sensing -------------------------------------------------------------------------------
     def _objects(self, state: PlantState, world: World) -> list[RenderObject]:
@@ -146,7 +147,9 @@ class RenderedPerception:
         self._previous = (world.time_s, axes)
         objects = self._objects(state, world)
         image = render(self.optics, self.effects, axes, objects, rates, self.image_rng)
-        blobs = tuple(detect(image, self.optics, self.scenario.camera.min_blob_area_px, self.effects))
+        found = detect_frame(image, self.optics, self.scenario.camera.min_blob_area_px, self.effects)
+        self.blobs_dropped += found.dropped
+        blobs = found.blobs
         frame = Frame(world.time_s, image, axes, state.position_ned_m.copy())
         return _Capture(frame, blobs, self._range_returns(objects), self._truth(objects))
 
@@ -224,4 +227,4 @@ class RenderedPerception:
         return {o.name: (o.u_px, o.v_px) for o in seen}
 
     def summary(self) -> dict:
-        return self.scorer.summary()
+        return {**self.scorer.summary(), "blobs_dropped": self.blobs_dropped}
