@@ -65,13 +65,20 @@ def _tlog_file(text: str) -> Path:
     return path
 
 
+# --realtime: slower than 1/100 a run of minutes lasts days; faster than 1000 nothing is paced
+REALTIME_RANGE = (0.01, 1000.0)
+
+
 def _factor(text: str) -> float:
     try:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"expected a positive factor of real time, got {text!r}")
+    low, high = REALTIME_RANGE
+    if not low <= value <= high:  # nan fails too
+        raise argparse.ArgumentTypeError(
+            f"expected a factor of real time from {low:g} to {high:g}, got {text!r}"
+        )
     return value
 
 

@@ -50,8 +50,11 @@ SCENARIO_CASES = {
     "out is a file": (["--out", "afile"], "argument --out: expected a folder, but afile is a file"),
     "tlog under a file": (["--tlog", "afile/t.tlog"], "argument --tlog: expected a file in a folder, but afile is a file"),
     "tlog is a folder": (["--tlog", "adir"], "argument --tlog: expected a file name, but adir is a folder"),
-    "realtime negative": (["--realtime", "-1"], "argument --realtime: expected a positive factor of real time, got '-1'"),
-    "realtime zero": (["--realtime", "0"], "argument --realtime: expected a positive factor of real time, got '0'"),
+    "realtime negative": (["--realtime", "-1"], "argument --realtime: expected a factor of real time from 0.01 to 1000, got '-1'"),
+    "realtime zero": (["--realtime", "0"], "argument --realtime: expected a factor of real time from 0.01 to 1000, got '0'"),
+    "realtime tiny": (["--realtime", "1e-300"], "argument --realtime: expected a factor of real time from 0.01 to 1000, got '1e-300'"),
+    "realtime huge": (["--realtime", "1e300"], "argument --realtime: expected a factor of real time from 0.01 to 1000, got '1e300'"),
+    "realtime nan": (["--realtime", "nan"], "argument --realtime: expected a factor of real time from 0.01 to 1000, got 'nan'"),
     "mavlink port": (["--mavlink", "udpout:127.0.0.1:99999"], "argument --mavlink: expected udpout:HOST:PORT with a port from 1 to 65535"),
     "mavlink program": (["--mavlink", "/bin/ls"], "argument --mavlink: expected udpout:HOST:PORT, udpin:HOST:PORT"),
 }  # fmt: skip
@@ -123,6 +126,8 @@ def test_replay_with_a_bad_link_is_refused(run_dir, capsys):
     assert "--mavlink udpout:nohost.invalid:14550: link unavailable" in err and "the run" not in err
     err = refused(capsys, ["replay", tlog, "--mavlink", "udpout:127.0.0.1:0"])
     assert "argument --mavlink: expected udpout:HOST:PORT" in err
+    err = refused(capsys, ["replay", tlog, "--mavlink", "udpout:127.0.0.1:14556", "--realtime", "1e-300"])
+    assert "argument --realtime: expected a factor of real time from 0.01 to 1000, got '1e-300'" in err
 
 
 def _truncate(path):
