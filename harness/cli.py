@@ -45,12 +45,21 @@ def _first_existing(path: Path) -> Path | None:
     return next((p for p in (path, *path.parents) if p.exists()), None)
 
 
+def _check_creatable(found: Path | None) -> None:
+    """Refuse an output whose nearest existing folder takes nothing new (read-only, /proc)."""
+    from .outputs import can_create_in
+
+    if found is not None and not can_create_in(found):
+        raise argparse.ArgumentTypeError(f"expected a place to write, but nothing can be created in {found}")
+
+
 def _out_folder(text: str) -> Path:
     """An output folder: an existing folder, or one that can be made (no file in the way)."""
     path = Path(text)
     found = _first_existing(path)
     if found is not None and not found.is_dir():
         raise argparse.ArgumentTypeError(f"expected a folder, but {found} is a file")
+    _check_creatable(found)
     return path
 
 
@@ -62,6 +71,7 @@ def _tlog_file(text: str) -> Path:
     found = _first_existing(path.parent)
     if found is not None and not found.is_dir():
         raise argparse.ArgumentTypeError(f"expected a file in a folder, but {found} is a file")
+    _check_creatable(found)
     return path
 
 
@@ -185,7 +195,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bat = sub.add_parser("batch", help="a campaign over model mismatch (local processes or Dask)")
     bat.add_argument("sweep", help="built-in sweep name or a sweep TOML file")
-    bat.add_argument("--out", type=Path, help="campaign folder (default reports/campaigns/NAME)")
+    bat.add_argument("--out", type=_out_folder, help="campaign folder (default reports/campaigns/NAME)")
     bat.add_argument("--workers", type=int, help="local worker processes (default: every core)")
     bat.add_argument(
         "--scheduler",

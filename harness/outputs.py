@@ -13,6 +13,16 @@ from pathlib import Path
 import numpy as np
 
 
+def can_create_in(folder: Path) -> bool:
+    """Whether files and folders can be made in the existing ``folder``: tried, with a folder made
+    and removed at once (permission bits do not bind root, and /proc refuses what access() allows)."""
+    try:
+        os.rmdir(tempfile.mkdtemp(dir=folder, prefix=".harness-probe-"))
+    except OSError:
+        return False
+    return True
+
+
 def write_atomic(path: Path, data: str | bytes) -> None:
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .outputs import can_create_in
 from .perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
 from .sensors.camera import camera_point
 
@@ -67,7 +68,7 @@ def check_video_path(path: Path) -> Path:
     if path.suffix.lower() != ".mp4":
         raise VideoError(f"--video: expected a .mp4 file, got {path}")
     parent = next((p for p in (path.parent, *path.parent.parents) if p.exists()), Path("."))
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
+    if not parent.is_dir() or not can_create_in(parent):
         raise VideoError(f"--video: cannot write under {parent}")
     return path
 

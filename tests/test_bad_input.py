@@ -4,6 +4,7 @@ and what was expected: no traceback, and nothing written by a run that refused i
 import json
 import shutil
 import time
+from pathlib import Path
 
 import pytest
 
@@ -87,6 +88,23 @@ def test_bad_scenario_file_is_refused(tmp_path, capsys, text, message):
     err = refused(capsys, ["run", "s.toml", "--plant", "pointmass", "--no-figures"])
     assert err.startswith("error: s.toml: ") and message in err and len(err) < 600
     assert [p.name for p in tmp_path.iterdir()] == ["s.toml"]
+
+
+NOWHERE = {
+    "run --out": ([*RUN, "--out", "/proc/harness-x"], "harness run: argument --out"),
+    "run --tlog": ([*RUN, "--out", "out", "--tlog", "/proc/x.tlog"], "harness run: argument --tlog"),
+    "run --video": ([*RUN, "--out", "out", "--video", "/proc/nope.mp4"], "harness run: argument --video"),
+    "batch --out": (["batch", "paper-robustness", "--out", "/proc/harness-b"], "harness batch: argument --out"),
+    "falsify --out": (["falsify", "crossing-obstacle", "--out", "/proc/harness-f"], "harness falsify: argument --out"),
+}  # fmt: skip
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs /proc, where nothing can be created")
+@pytest.mark.parametrize("argv, flag", NOWHERE.values(), ids=NOWHERE.keys())
+def test_an_output_where_nothing_can_be_created_is_refused(tmp_path, capsys, argv, flag):
+    err = refused(capsys, argv)
+    assert flag in err and ("nothing can be created in /proc" in err or "cannot write under /proc" in err)
+    assert list(tmp_path.iterdir()) == []
 
 
 @pytest.mark.parametrize("address", ["garbage://x", "tcp://host", "tcp://host:99999", "nonsense"])
