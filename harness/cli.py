@@ -356,6 +356,45 @@ def _describe(summary: dict) -> str:
     )
 
 
+def _run_plan(args, base: Path) -> dict[str, tuple[Path, Path, Path | None]]:
+    """Each controller's (folder, tlog, video) for ``harness run``."""
+    single = len(args.controller) == 1
+    plan = {}
+    for controller in args.controller:
+        out_dir = base if single else base / controller
+        tlog = args.tlog if single or args.tlog is None else args.tlog.with_stem(f"{args.tlog.stem}-{controller}")
+        video = _video_path(args.video, out_dir, None if single else controller)
+        plan[controller] = (out_dir, tlog or out_dir / "telemetry.tlog", video)
+    return plan
+
+
+def _refuse_colliding_outputs(args, base: Path, plan: dict) -> None:
+    """Two outputs of one command on one path: the later would silently replace the earlier."""
+    from .figures import FIGURES
+    from .video import KEY_FRAMES
+
+    claimed: dict[Path, str] = {}
+
+    def claim(path: Path, what: str) -> None:
+        key = path.resolve()  # absolute, '..' and existing symlinks followed
+        if key in claimed:
+            raise UsageError(f"{what} and {claimed[key]} are both {path}: expected separate files")
+        claimed[key] = what
+
+    figures = (*FIGURES, "fig_autopilot.png") if not args.no_figures else ()
+    for name in figures if len(plan) > 1 else ():
+        claim(base / name, f"the overlaid figure {name}")
+    for out_dir, tlog, video in plan.values():
+        for name in ("summary.json", "trace.csv", "scenario.json", *figures):
+            claim(out_dir / name, f"the run's {name}")
+        claim(tlog, "--tlog" if args.tlog else "the run's telemetry.tlog")
+        if video is not None:
+            claim(video, "--video" if args.video else "the run's camera.mp4")
+            claim(video.parent / "frames", "the video's frames folder")
+            for name in KEY_FRAMES:
+                claim(video.parent / "frames" / f"{name}.png", f"the video's key frame {name}.png")
+
+
 def cmd_run(args) -> int:
     from .figures import write_figures
 
@@ -373,14 +412,10 @@ def cmd_run(args) -> int:
     except argparse.ArgumentTypeError as exc:
         raise UsageError(f"output folder: {exc}") from None
     single = len(args.controller) == 1
+    plan = _run_plan(args, base)
+    _refuse_colliding_outputs(args, base, plan)
     results = {}
-    for controller in args.controller:
-        out_dir = base if single else base / controller
-        tlog = (
-            args.tlog
-            if single or args.tlog is None
-            else args.tlog.with_stem(f"{args.tlog.stem}-{controller}")
-        )
+    for controller, (out_dir, tlog, video) in plan.items():
         results[controller] = _run_one(
             scenario,
             args.plant,
@@ -391,7 +426,7 @@ def cmd_run(args) -> int:
             args.realtime,
             args.sysid,
             not args.deterministic_tlog,
-            _video_path(args.video, out_dir, None if single else controller),
+            video,
         )
         print(_describe(results[controller].summary))
         if not args.no_figures:
