@@ -15,7 +15,7 @@ def _length(n: int):
     def check(value):
         if isinstance(value, (list, tuple)) and len(value) != n:
             raise ValueError(f"expected a list of {n} numbers, got {len(value)}")
-        return value
+        return tuple(value) if isinstance(value, list) else value  # a TOML array (strict: no list)
 
     return BeforeValidator(check)
 

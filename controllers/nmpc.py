@@ -20,7 +20,7 @@ from .types import ControlResult, Scene, VehicleState
 class NmpcConfig(BaseModel):
     """The scenario's ``[nmpc]`` section. Defaults: Table II; weights: our tuning (README)."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     horizon: int = Field(20, ge=1, le=400, description="N, Table II")
     dt_s: float = Field(0.05, gt=0.0, le=1.0, description="Delta tau, Table II")

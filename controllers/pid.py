@@ -33,7 +33,7 @@ from .types import ControlResult, Scene, VehicleState
 class PidConfig(BaseModel):
     """The scenario's ``[pid]`` section; gains per axis [lateral, longitudinal]."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     kp: Pair = Field((1.5, 1.5), description="m/s^2 per rad of LOS")
     ki: Pair = Field((0.02, 0.02), description="m/s^2 per rad s")

@@ -38,7 +38,7 @@ G = GRAVITY_MPS2  # one gravity for the design model, the plants and the autopil
 class AutopilotConfig(BaseModel):
     """The scenario's ``[autopilot]`` section."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     bank_limit_deg: float = Field(30.0, gt=0.0, lt=80.0)
     k_bank: float = Field(4.0, ge=0.0, description="aileron per rad of bank error")

@@ -50,7 +50,7 @@ def _clip(text: str, limit: int = 200) -> str:
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class Home(_Section):
@@ -334,6 +334,12 @@ class Scenario(_Section):
                 o = {**o, "position_m": position, "velocity_mps": velocity}
             obstacles.append(o)
         return {**data, "obstacles": obstacles}
+
+    @field_validator("obstacles", mode="before")
+    @classmethod
+    def _array_as_tuple(cls, obstacles):
+        """A TOML array of tables (strict mode takes no list for a tuple)."""
+        return tuple(obstacles) if isinstance(obstacles, list) else obstacles
 
     @field_validator("obstacles")
     @classmethod

@@ -52,7 +52,7 @@ NOT_OVERRIDES = ("seed", "scenario")  # grid keys that are not scenario keys (mo
 
 
 class _Dist(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -110,7 +110,7 @@ Distribution = Annotated[Uniform | Normal | LogUniform | Choice, Field(discrimin
 
 
 class Sweep(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     name: str = "sweep"
     scenario: str = "paper"

@@ -47,6 +47,12 @@ SCENARIO_CASES = {
     "absolute name": (["--set", "name=/tmp/elsewhere"], "key 'name': expected at most 64 letters, digits, '_', '-' or '.'"),
     "dot name": (["--set", "name=..."], "key 'name': expected at most 64 letters"),
     "lens folds back": (["--set", "camera.k1=-0.5"], "key 'camera': camera.k1 = -0.5, camera.k2 = 0: the radial distortion r (1 + k1 r^2 + k2 r^4) turns back at r_d = 0.544, inside the frame's corner at r_d = 0.576"),
+    "bool for a number": (["--set", "duration_s=true"], "--set: key 'duration_s': Input should be a valid number; got True"),
+    "string for a number": (["--set", 'duration_s="5"'], "--set: key 'duration_s': Input should be a valid number; got '5'"),
+    "word for a bool": (["--set", "tracker.enabled=yes"], "--set: key 'tracker.enabled': Input should be a valid boolean; got 'yes'"),
+    "number for a bool": (["--set", "tracker.enabled=1"], "--set: key 'tracker.enabled': Input should be a valid boolean; got 1"),
+    "fraction for a count": (["--set", "nmpc.horizon=30.0"], "--set: key 'nmpc.horizon': Input should be a valid integer; got 30.0"),
+    "string in a vector": (["--set", 'uav.position_m=[-600.0,"-40",70.0]'], "--set: key 'uav.position_m.1': Input should be a valid number; got '-40'"),
     "out under a file": (["--out", "afile/sub"], "argument --out: expected a folder, but afile is a file"),
     "out is a file": (["--out", "afile"], "argument --out: expected a folder, but afile is a file"),
     "tlog under a file": (["--tlog", "afile/t.tlog"], "argument --tlog: expected a file in a folder, but afile is a file"),
@@ -81,6 +87,8 @@ FILE_CASES = {
     "inf in a file": ("[home]\nalt_msl_m = -inf\n", "key 'home.alt_msl_m': Input should be a finite number"),
     "deep TOML": (f"a = {DEEP}\n", "malformed TOML: nested too deeply"),
     "big array": (f"[uav]\nposition_m = {BIG}\n", "key 'uav.position_m': expected a list of 3 numbers, got 200000"),
+    "string for a number in a file": ('duration_s = "5"\n', "key 'duration_s': Input should be a valid number; got '5'"),
+    "number for a bool in a file": ("[tracker]\nenabled = 1\n", "key 'tracker.enabled': Input should be a valid boolean; got 1"),
     "name outside reports": ('name = "../../elsewhere"\n', "key 'name': expected at most 64 letters"),
 }  # fmt: skip
 
@@ -108,6 +116,26 @@ def test_an_output_where_nothing_can_be_created_is_refused(tmp_path, capsys, arg
     err = refused(capsys, argv)
     assert flag in err and ("nothing can be created in /proc" in err or "cannot write under /proc" in err)
     assert list(tmp_path.iterdir()) == []
+
+
+SPEC = 'name = "s"\nscenario = "paper"\nplant = "pointmass"\nbudget = 4\n[space]\n"wind.speed_mps" = {low = 0.0, high = 2.0}\n'
+SWEEP = 'name = "w"\nplants = ["pointmass"]\nsamples = 1\n[grid]\n"duration_s" = [0.5]\n'
+TYPE_CASES = {
+    "spec budget a string": ("falsify", SPEC.replace("budget = 4", 'budget = "4"'), "key 'budget': Input should be a valid integer"),
+    "spec integer flag a number": ("falsify", SPEC.replace("high = 2.0}", "high = 2.0, integer = 1}"), "integer': Input should be a valid boolean"),
+    "spec bool key searched as integers": ("falsify", SPEC.replace('"wind.speed_mps" = {low = 0.0, high = 2.0}', '"tracker.enabled" = {low = 0, high = 1, integer = true}'), "key 'space.tracker.enabled': Input should be a valid boolean; got 0"),
+    "sweep samples a string": ("batch", SWEEP.replace("samples = 1", 'samples = "2"'), "key 'samples': Input should be a valid integer"),
+    "sweep grid number for a bool": ("batch", SWEEP.replace('"duration_s" = [0.5]', '"tracker.enabled" = [1]'), "key 'grid.tracker.enabled': Input should be a valid boolean; got 1"),
+    "sweep grid string for a number": ("batch", SWEEP.replace("[0.5]", '["0.5"]'), "key 'grid.duration_s': Input should be a valid number; got '0.5'"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("command, text, message", TYPE_CASES.values(), ids=TYPE_CASES.keys())
+def test_a_spec_or_sweep_of_the_wrong_type_is_refused(tmp_path, capsys, command, text, message):
+    (tmp_path / "f.toml").write_text(text)
+    err = refused(capsys, [command, "f.toml", "--out", "out"])
+    assert err.startswith("error: f.toml: ") and message in err
+    assert [p.name for p in tmp_path.iterdir()] == ["f.toml"]
 
 
 @pytest.mark.parametrize("address", ["garbage://x", "tcp://host", "tcp://host:99999", "nonsense"])

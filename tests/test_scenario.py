@@ -56,6 +56,18 @@ def test_file_gives_only_changes_and_obstacle_list_replaces(tmp_path):
     assert load_scenario(str(f)).obstacles == ()
 
 
+def test_types_are_strict_but_ints_fill_floats_and_arrays_fill_vectors(tmp_path):
+    f = tmp_path / "s.toml"
+    f.write_text("duration_s = 5\n[uav]\nposition_m = [-600, -40, 70]\n[pid]\nkp = [1, 2]\n")
+    s = load_scenario(str(f), ("camera.width_px=320", "wind.speed_mps=2", "tracker.enabled=false"))
+    assert s.duration_s == 5.0 and isinstance(s.duration_s, float)
+    assert s.uav.position_m == (-600.0, -40.0, 70.0) and s.pid.kp == (1.0, 2.0)
+    assert s.camera.width_px == 320 and s.wind.speed_mps == 2.0 and s.tracker.enabled is False
+    for wrong in ("duration_s=true", 'duration_s="5"', "tracker.enabled=yes", "tracker.enabled=1", "seed=1.0"):
+        with pytest.raises(ScenarioError, match="Input should be a valid"):
+            load_scenario(str(f), (wrong,))
+
+
 def test_set_overrides_and_seed():
     s = load_scenario("paper", ("nmpc.horizon=30", "obstacles.1.radius_m=7", "name=custom"), seed=4)
     assert s.nmpc.horizon == 30 and s.obstacles[1].radius_m == 7.0 and s.name == "custom" and s.seed == 4
