@@ -317,7 +317,7 @@ def _run_one(
         if video is not None:
             from .video import OnboardVideo
 
-            onboard = OnboardVideo(scenario, video)
+            onboard = OnboardVideo(scenario, video, out_dir / "frames")  # the run's, for its report
         result = run(scenario, plant, controller, on_tick, on_frame=onboard.add if onboard else None)
     except BaseException:  # bad input found by the plant (trim), an interrupt: leave nothing behind
         stream.discard()
@@ -362,7 +362,9 @@ def _run_plan(args, base: Path) -> dict[str, tuple[Path, Path, Path | None]]:
     plan = {}
     for controller in args.controller:
         out_dir = base if single else base / controller
-        tlog = args.tlog if single or args.tlog is None else args.tlog.with_stem(f"{args.tlog.stem}-{controller}")
+        tlog = args.tlog
+        if tlog is not None and not single:
+            tlog = tlog.with_stem(f"{tlog.stem}-{controller}")
         video = _video_path(args.video, out_dir, None if single else controller)
         plan[controller] = (out_dir, tlog or out_dir / "telemetry.tlog", video)
     return plan
@@ -390,9 +392,9 @@ def _refuse_colliding_outputs(args, base: Path, plan: dict) -> None:
         claim(tlog, "--tlog" if args.tlog else "the run's telemetry.tlog")
         if video is not None:
             claim(video, "--video" if args.video else "the run's camera.mp4")
-            claim(video.parent / "frames", "the video's frames folder")
+            claim(out_dir / "frames", "the video's frames folder")
             for name in KEY_FRAMES:
-                claim(video.parent / "frames" / f"{name}.png", f"the video's key frame {name}.png")
+                claim(out_dir / "frames" / f"{name}.png", f"the video's key frame {name}.png")
 
 
 def cmd_run(args) -> int:

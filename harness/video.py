@@ -5,7 +5,7 @@
            destination's LOS, the NMPC's predicted image paths, time, events)
         -> MP4 (H.264 through imageio-ffmpeg, at the camera's rate)
         -> key frames (first detection, avoidance start, closest approach, the end)
-           as PNG beside it, for the run report's strip
+           as PNG in the run's folder (DIR/frames), for the run report's strip
 
 Written to a temporary name and renamed at the end: a run that fails to start
 or is interrupted leaves no half-written video.
@@ -80,12 +80,13 @@ def _px(optics: Optics, u: float, v: float) -> tuple[int, int]:
 
 class OnboardVideo:
     """``add(state, result, perceived)`` every tick (the closed loop's ``on_frame``), then
-    ``close()`` to finish the file, or ``discard()`` to leave nothing."""
+    ``close()`` to finish the file (and the key frames in ``frames_dir``), or ``discard()`` to
+    leave nothing."""
 
-    def __init__(self, scenario, path: Path):
+    def __init__(self, scenario, path: Path, frames_dir: Path):
         import imageio_ffmpeg
 
-        self.scenario, self.path = scenario, check_video_path(path)
+        self.scenario, self.path, self.frames_dir = scenario, check_video_path(path), Path(frames_dir)
         cam = scenario.camera
         check_video_size(cam.width_px, cam.height_px)
         self._size = (_padded(cam.width_px), _padded(cam.height_px))
@@ -199,14 +200,14 @@ class OnboardVideo:
 
     # -- the end -----------------------------------------------------------------------------
     def close(self) -> None:
-        """Finish the MP4 (renamed into place) and write the key frames beside it."""
+        """Finish the MP4 (renamed into place) and write the key frames."""
         self._writer.close()
         os.chmod(self._tmp, 0o644)  # mkstemp's 0600 is for the temporary name only
         os.replace(self._tmp, self.path)
         if self.frames:
             self.key_frames["end"] = self._last
-        folder = self.path.parent / "frames"
-        folder.mkdir(exist_ok=True)
+        folder = self.frames_dir
+        folder.mkdir(parents=True, exist_ok=True)
         for name in KEY_FRAMES:
             if name in self.key_frames:
                 cv2.imwrite(str(folder / f"{name}.png"), self.key_frames[name])

@@ -130,6 +130,17 @@ def test_an_odd_frame_size_is_padded_in_the_video(tmp_path):
     assert cv2.imread(str(out / "frames" / "end.png")).shape == (9, 641, 3)  # the key frames are not
 
 
+def test_two_laws_on_one_video_path_keep_their_own_key_frames(tmp_path):
+    out = tmp_path / "run"
+    code = main(["run", "paper", "--plant", "pointmass", "--controller", "nmpc,pid", "--set", "duration_s=0.5",
+                 "--no-figures", "--out", str(out), "--video", str(tmp_path / "clip.mp4")])  # fmt: skip
+    assert code == 1  # a 0.5 s timeout
+    assert (tmp_path / "clip-nmpc.mp4").is_file() and (tmp_path / "clip-pid.mp4").is_file()
+    for law in ("nmpc", "pid"):  # in each run's folder, where its report looks; none overwritten
+        assert (out / law / "frames" / "end.png").is_file()
+    assert not (tmp_path / "frames").exists()
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
