@@ -24,7 +24,7 @@ def test_paper_passes_with_the_rendered_camera(paper_rendered):
     assert s.passed, s.explanation
     q = s.perception
     assert q["frames"] == len(paper_rendered.trace["t_s"]) and q["detections"] > 0
-    assert q["pixel_error_px_median"] < 0.3 and q["swaps"] == 0
+    assert q["pixel_error_px_median"] < 0.3 and q["swaps"] == 0 and q["blobs_dropped"] == 0
     # the trace holds each object's true and detected image points
     tr = paper_rendered.trace
     seen = np.isfinite(tr["img_static_det_u_px"])
@@ -69,6 +69,12 @@ def test_same_seed_same_frames_with_noise():
     assert a[-1].frame.image.tobytes() != c[-1].frame.image.tobytes()
 
 
+def test_the_smallest_frame_renders_and_detects_with_distortion():
+    sc = load_scenario("paper", (*RENDERED, "camera.width_px=8", "camera.height_px=8", "camera.k1=0.1"))
+    ticks, _ = _frames(sc, 2)
+    assert ticks[-1].frame.image.shape == (8, 8)
+
+
 def test_latency_reaches_the_tracker_late():
     """The capture time travels with a frame: with 0.2 s latency the tracker has seen only
     frames captured 0.2 s or more before the control time."""
@@ -109,11 +115,40 @@ def test_video_is_written_and_reads_back(tmp_path):
     assert "Onboard camera at the key events" in html and "detected minus true image point" in html
 
 
+def test_an_odd_frame_size_is_padded_in_the_video(tmp_path):
+    import cv2
+    import imageio_ffmpeg
+
+    out = tmp_path / "run"
+    size = ["--set", "camera.width_px=641", "--set", "camera.height_px=9"]
+    code = main(["run", "paper", "--plant", "pointmass", "--set", "duration_s=0.5", "--no-figures", *size,
+                 "--out", str(out), "--video"])  # fmt: skip
+    assert code == 1  # a 0.5 s timeout
+    reader = imageio_ffmpeg.read_frames(str(out / "camera.mp4"))
+    meta = next(reader)
+    assert meta["size"] == (648, 16) and sum(1 for _ in reader) == 10  # padded to 8 x 8 blocks
+    assert cv2.imread(str(out / "frames" / "end.png")).shape == (9, 641, 3)  # the key frames are not
+
+
+def test_two_laws_on_one_video_path_keep_their_own_key_frames(tmp_path):
+    out = tmp_path / "run"
+    code = main(["run", "paper", "--plant", "pointmass", "--controller", "nmpc,pid", "--set", "duration_s=0.5",
+                 "--no-figures", "--out", str(out), "--video", str(tmp_path / "clip.mp4")])  # fmt: skip
+    assert code == 1  # a 0.5 s timeout
+    assert (tmp_path / "clip-nmpc.mp4").is_file() and (tmp_path / "clip-pid.mp4").is_file()
+    for law in ("nmpc", "pid"):  # in each run's folder, where its report looks; none overwritten
+        assert (out / law / "frames" / "end.png").is_file()
+    assert not (tmp_path / "frames").exists()
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (["--set", 'camera.model="pinhole"'], "key 'camera.model'"),
+        (["--set", "camera.width_px=20000", "--video"], "--video: expected camera.width_px and camera.height_px of at most 4096 px"),
         (["--set", "camera.k1=0.9"], "key 'camera.k1'"),
+        (["--set", RENDERED[0], "--set", "camera.width_px=1"], "key 'camera.width_px': Input should be greater than or equal to 8"),
+        (["--set", RENDERED[0], "--set", "camera.height_px=1"], "key 'camera.height_px': Input should be greater than or equal to 8"),
         (["--video", "somewhere/"], "--video"),
         (["--video", "clip.avi"], "expected a .mp4 file"),
     ],
