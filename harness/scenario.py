@@ -115,6 +115,17 @@ def encounter_motion(uav: Uav, destination: Destination, encounter: Encounter):
     return position, velocity
 
 
+def _check_placement(index: int, position_m) -> None:
+    """An encounter's derived position is named by the encounter the user wrote, not by the
+    position_m it never wrote."""
+    if max(abs(c) for c in position_m) > POSITION_LIMIT_M:
+        where = ", ".join(f"{c:.0f}" for c in position_m)
+        raise ValueError(
+            f"obstacles.{index}.encounter: places the obstacle at ({where}) m, beyond "
+            f"{POSITION_LIMIT_M:g} m from home: expected an earlier time_s, a lower speed_mps or smaller misses"
+        )
+
+
 class Obstacle(_Section):
     name: str
     position_m: Position3
@@ -333,6 +344,7 @@ class Scenario(_Section):
                     position = velocity = (0.0, 0.0, 0.0)
                 else:
                     position, velocity = encounter_motion(uav, destination, encounter)
+                    _check_placement(i, position)
                 o = {**o, "position_m": position, "velocity_mps": velocity}
             obstacles.append(o)
         return {**data, "obstacles": obstacles}
