@@ -121,6 +121,17 @@ def _read_run(d: Path) -> dict | None:
     return s.model_dump(mode="json") if s.run_id == d.name and s.command is not None else None
 
 
+def is_error(summary: dict) -> bool:
+    """A run that never flew (a harness timeout, a crash, a setting found bad late): it says
+    nothing about the law, so it is counted apart from the requirement failures."""
+    return summary["outcome"] == "error"
+
+
+def failed_requirement(summary: dict) -> bool:
+    """A run that flew and failed a requirement: evidence against the law."""
+    return not summary["passed"] and not is_error(summary)
+
+
 def finished_runs(out: Path) -> dict[str, dict]:
     """The runs on disk with a readable summary.json, by id; any other is unfinished (redone on resume)."""
     return {d.name: s for d in _run_dirs(out) if (s := _read_run(d)) is not None}
@@ -211,6 +222,8 @@ def rebuild_summaries(
         groups[(s["point"], s["plant"], s["controller"])].append(s)
     points = []
     for (p, plant, controller), members in sorted(groups.items()):
+        errored = sum(is_error(m) for m in members)
+        flown = len(members) - errored  # the rates are over the runs that flew
         ok = sum(bool(m["passed"]) for m in members)
         seps = [min(m["min_separation_m"].values()) for m in members if m.get("min_separation_m")]
         los = [
@@ -223,7 +236,7 @@ def rebuild_summaries(
             k: _stats([m["robustness"][k] for m in members if (m.get("robustness") or {}).get(k) is not None])
             for k in MARGIN_NAMES
         }
-        lo, hi = wilson_interval(ok, len(members))
+        lo, hi = wilson_interval(ok, flown)
         points.append(
             {
                 "point": p,
@@ -231,7 +244,8 @@ def rebuild_summaries(
                 "controller": controller,
                 "values": {k: members[0]["values"][k] for k in sweep.grid},
                 "runs": len(members),
-                "success_rate": ok / len(members),
+                "errored": errored,
+                "success_rate": ok / flown if flown else None,
                 "success_ci95": [lo, hi],
                 "outcomes": {
                     o: sum(m["outcome"] == o for m in members)
@@ -251,7 +265,8 @@ def rebuild_summaries(
         "scenario": _resolved_scenario(scenario_spec),
         "runs_expected": expected,
         "runs_finished": len(runs),
-        "runs_failed": sum(not s["passed"] for s in runs.values()),
+        "runs_failed": sum(failed_requirement(s) for s in runs.values()),
+        "runs_errored": sum(is_error(s) for s in runs.values()),
         "points": points,
     }
     previous = out / "campaign.json"
@@ -415,7 +430,7 @@ def batch(
     for d in _run_dirs(out):
         if (s := _read_run(d)) is not None:
             done.add(d.name)
-            failures += not s["passed"]
+            failures += failed_requirement(s)
     if done and not resume:
         raise FileExistsError(
             f"{out} holds {len(done)} finished runs; pass --resume to complete that campaign "
@@ -435,7 +450,7 @@ def batch(
 
     def on_done(summary):
         nonlocal failures
-        failures += not summary["passed"]
+        failures += failed_requirement(summary)
         bar.set_postfix(failed=failures, refresh=False)
         bar.update(1)
 

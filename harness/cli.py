@@ -429,17 +429,9 @@ def _validation_campaign(sweep, scenario_spec: str, out: Path) -> tuple[dict, li
 
     shutil.rmtree(out, ignore_errors=True)
     campaign = batch(sweep, scenario_spec, out)
-    print(
-        f"campaign '{sweep.name}': {campaign['runs_finished']} runs in {campaign['time_taken_s']:.0f} s, "
-        f"{campaign['runs_failed']} failed a requirement"
-    )
+    print(f"campaign '{sweep.name}': {_tally(campaign)}, {campaign['time_taken_s']:.0f} s")
     for point in campaign["points"]:
-        lo, hi = point["success_ci95"]
-        values = ", ".join(f"{k}={_short(v)}" for k, v in point["values"].items()) or "nominal"
-        print(
-            f"  {values:<40} {point['controller']:<5} success {100 * point['success_rate']:5.1f} % "
-            f"[{100 * lo:.0f}, {100 * hi:.0f}]"
-        )
+        print(f"  {_point_values(point, _short):<40} {point['controller']:<5} {_success(point)}")
     return campaign, list(finished_runs(out).values())
 
 
@@ -531,6 +523,8 @@ def cmd_validate(args) -> int:
     )
     print("the PID is the paper's baseline: reported above, not required to pass")
     print("\n".join(verdict.lines))
+    if verdict.inconclusive:  # runs errored and none failed: a harness error, not the law's
+        return EXIT_INTERNAL
     return EXIT_OK if verdict.ready else EXIT_FAILED
 
 
@@ -553,20 +547,45 @@ def cmd_batch(args) -> int:
             file=sys.stderr,
         )
         return 130
-    failed, total = campaign["runs_failed"], campaign["runs_finished"]
-    print(
-        f"campaign '{sweep.name}' ({source}): {total} runs, {failed} failed a requirement, "
-        f"{campaign['time_taken_s']:.0f} s"
-    )
+    print(f"campaign '{sweep.name}' ({source}): {_tally(campaign)}, {campaign['time_taken_s']:.0f} s")
     for point in campaign["points"]:
-        lo, hi = point["success_ci95"]
-        values = ", ".join(f"{k}={v}" for k, v in point["values"].items()) or "nominal"
         print(
-            f"  {values:<40} {point['plant']:<9} {point['controller']:<5} success "
-            f"{100 * point['success_rate']:5.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] of {point['runs']}"
+            f"  {_point_values(point, str):<40} {point['plant']:<9} {point['controller']:<5} {_success(point)}"
         )
     print(f"outputs in {out} (summary.csv, campaign.json, runs/)")
-    return EXIT_OK if failed == 0 else EXIT_FAILED
+    return _campaign_status(campaign)
+
+
+def _campaign_status(campaign: dict) -> int:
+    """1 where a run that flew failed a requirement (a finding about the law, whatever the
+    errored runs would have shown); else 3 where a run errored (a harness error: the campaign
+    holds no pass to claim); else 0."""
+    if campaign["runs_failed"]:
+        return EXIT_FAILED
+    return EXIT_INTERNAL if campaign.get("runs_errored") else EXIT_OK
+
+
+def _tally(campaign: dict) -> str:
+    errored = campaign.get("runs_errored", 0)
+    return f"{campaign['runs_finished']} runs, {campaign['runs_failed']} failed a requirement" + (
+        f", {errored} runs errored (harness errors, not the law's)" if errored else ""
+    )
+
+
+def _point_values(point: dict, show) -> str:
+    return ", ".join(f"{k}={show(v)}" for k, v in point["values"].items()) or "nominal"
+
+
+def _success(point: dict) -> str:
+    """A grid point's success rate over the runs that flew, and its errored runs apart."""
+    errored = point.get("errored", 0)
+    flown = point["runs"] - errored
+    if not flown:
+        return f"no run flew ({errored} errored)"
+    lo, hi = point["success_ci95"]
+    return f"success {100 * point['success_rate']:5.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] of {flown}" + (
+        f" ({errored} errored)" if errored else ""
+    )
 
 
 def cmd_falsify(args) -> int:

@@ -168,7 +168,7 @@ def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
     start = time.time()
     proc = harness("batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1")
     assert time.time() - start < 60
-    assert proc.returncode == 1
+    assert proc.returncode == 3  # a harness error: the run never flew
     (row,) = rows(tmp_path / "out" / "summary.csv")
     assert row["outcome"] == "error" and "timeout" in row["reason"]
 
@@ -488,3 +488,18 @@ def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypat
     assert main(["batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 1
     assert pulled[0] == 12 and len(ahead) == 12
     assert max(ahead) < harness.batch.WINDOW_PER_WORKER * 1
+
+
+def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
+    """Runs cut off by the harness's timeout never flew: they are no requirement failure
+    (exit 3, a harness error, counted apart in the summary line and campaign.json)."""
+    path = tiny_sweep(tmp_path, samples=2)
+    path.write_text(path.read_text().replace("timeout_s = 60", "timeout_s = 0.01"))
+    assert batch_main(path, tmp_path / "out") == 3
+    printed = capsys.readouterr().out
+    assert "2 runs, 0 failed a requirement, 2 runs errored (harness errors, not the law's)" in printed
+    assert "no run flew (2 errored)" in printed
+    campaign = json.loads((tmp_path / "out" / "campaign.json").read_text())
+    assert (campaign["runs_failed"], campaign["runs_errored"]) == (0, 2)
+    (point,) = campaign["points"]
+    assert (point["runs"], point["errored"], point["success_rate"]) == (2, 2, None)

@@ -187,31 +187,40 @@ def test_campaign_report_numbers_names_failures_and_escapes(campaign):
     assert len(per_point) == len(points)
     for p in points:
         members = [r for r in rows if int(r["point"]) == p["point"]]
+        flown = [r for r in members if r["outcome"] != "error"]  # the rates are over the runs that flew
         label = ", ".join(f"{k}={fmt(v)}" for k, v in p["values"].items())
         row = row_of(per_point, "grid point", label)
-        n, k = len(members), sum(r["passed"] == "True" for r in members)
+        n, k = len(flown), sum(r["passed"] == "True" for r in flown)
         seps = [float(r["min_separation_m"]) for r in members if r["min_separation_m"] != ""]
         los = [float(r["max_abs_los_deg"]) for r in members if r["max_abs_los_deg"] != ""]
-        lo, hi = wilson(k, n)
+        lo, hi = wilson(k, n) if n else (0.0, 1.0)
         assert (row["plant"], row["controller"]) == (members[0]["plant"], members[0]["controller"])
-        assert row["runs"] == str(n)
-        assert row["success rate"] == fmt(k / n), (label, row)
+        assert (row["runs"], row["errored"]) == (str(len(members)), str(len(members) - n))
+        assert row["success rate (of the runs that flew)"] == (fmt(k / n) if n else "-"), (label, row)
         assert row["95 % interval"] == f"{fmt(lo)} - {fmt(hi)}", (label, row)
         assert row["median closest approach [m]"] == (fmt(statistics.median(seps)) if seps else "-")
         assert row["largest LOS [deg]"] == (fmt(max(los)) if los else "-")
-    assert {r["success rate"] for r in per_point} == {fmt(1.0), fmt(0.0)}  # not all zeros: a pass is there
+    assert {r["success rate (of the runs that flew)"] for r in per_point} == {fmt(1.0), fmt(0.0), "-"}
 
-    failed = [r for r in rows if r["passed"] != "True"]
-    assert f"{len(failed)} of {len(rows)} runs failed a requirement." in page
+    # a run that errored (hung) is no requirement failure: it is listed apart, with its reason
+    flown = [r for r in rows if r["outcome"] != "error"]
+    errored = [r for r in rows if r["outcome"] == "error"]
+    failed = [r for r in flown if r["passed"] != "True"]
+    assert f"{len(failed)} of {len(flown)} runs failed a requirement." in page
     listed = table(parsed, "Failed runs", "run")
     assert sorted(r["run"] for r in listed) == sorted(r["run_id"] for r in failed)
     for r in failed:
         row = row_of(listed, "run", r["run_id"])
         assert row["outcome"] == r["outcome"]
         assert set(row["failed"].split(", ")) == {k for k in requirement_names if r[f"req_{k}"] != "True"}
+    hung = table(parsed, "Runs that errored", "run")
+    assert sorted(r["run"] for r in hung) == sorted(r["run_id"] for r in errored)
+    assert all(row_of(hung, "run", r["run_id"])["reason"] == r["reason"] for r in errored)
+    passed = sum(r["passed"] == "True" for r in flown)
+    assert f"NMPC on pointmass: {passed} of {len(flown)} runs meet every requirement" in page  # hangs apart
+    assert f"{len(errored)} of {len(rows)} runs errored (harness errors, not the law&#x27;s" in page
 
-    # the worst runs: every failed one before the one that passed, each with its own numbers;
-    # a figure where there is a trace, a sentence where the run hung
+    # the worst runs: every failed one before the one that passed, each with its own numbers and figures
     worst = [(title.split(": ", 1)[1], title) for title in parsed.sections if title.startswith("Worst run")]
     by_id = {r["run_id"]: r for r in rows}
     assert [by_id[run_id]["passed"] for run_id, _ in worst] == ["False"] * len(failed) + ["True"]
@@ -221,9 +230,7 @@ def test_campaign_report_numbers_names_failures_and_escapes(campaign):
         sep = row_of(numbers, "quantity", "closest approach")["value"]
         assert sep == (fmt(float(r["min_separation_m"])) if r["min_separation_m"] else "")
         assert row_of(numbers, "quantity", "seed")["value"] == r["seed"]
-        hung = r["outcome"] == "error"
-        assert ("No trace was recorded for this run." in parsed.sections[title]) == hung, title
-        assert ("<img>" in parsed.sections[title]) != hung, title
+        assert "<img>" in parsed.sections[title], title
     collision = next(r for r in rows if r["outcome"] == "collision")
     assert float(collision["min_separation_m"]) < 5.0  # inside the moving obstacle's 5 m radius
 
@@ -293,7 +300,8 @@ def test_pdf_is_the_paginated_document(campaign, tmp_path):
     assert n >= 4
     first = " ".join(pages[0].split())
     assert "Campaign report" in first and "Executive summary" in first
-    assert "FAIL: 3 of 4 runs fail a requirement" in first  # the verdict, in the title block
+    # the verdict, in the title block: the hung runs apart
+    assert "FAIL: 1 of 2 runs fail a requirement; 2 runs errored (harness errors, not the law's)" in first
     sections = list(parse(html_path.read_text()).sections)
     assert "Contents" not in sections and sections[0] == "Executive summary"
     for title in sections:
@@ -384,3 +392,20 @@ def test_campaign_report_compares_laws_side_by_side(tmp_path):
         assert row["median effort"] == fmt(statistics.median(float(r["control_effort"]) for r in mine))
     maps = parsed.sections["Robustness map: wind.speed_mps against wind.direction_deg"]
     assert maps.count("<img>") == 2
+
+
+def test_run_report_of_a_run_that_errored_is_neutral_and_blames_no_requirement(tmp_path):
+    """A run that never flew (a harness error) has no metrics: its report says so in a neutral
+    colour, neither FAIL nor a list of failed requirements."""
+    from harness.verdict.summary import error_summary
+
+    error_summary("paper", "pointmass", "nmpc", 0, "hung: cut off", 1.0).write(
+        tmp_path / "run" / "summary.json"
+    )
+    html_path, _ = build_report(tmp_path / "run", tmp_path / "report")
+    page = html_path.read_text()
+    assert (
+        '<div class="verdict">INCONCLUSIVE: NMPC did not fly (harness error, not the law&#x27;s)</div>'
+        in page
+    )
+    assert "FAIL" not in page.split("Requirements")[0]

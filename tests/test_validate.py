@@ -80,3 +80,34 @@ def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
 def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
     proc = harness_validate("--set", "wind.speed_mps=1", "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "varies this key" in proc.stderr and not (tmp_path / "o").exists()
+
+
+def _summary(outcome: str, passed: bool, **identity) -> dict:
+    requirements = dict.fromkeys(("reached", "no_collision", "visibility", "input_bounds", "solver"), passed)
+    return {"outcome": outcome, "passed": passed, "requirements": requirements, "controller": "nmpc",
+            "reason": f"{outcome} here", "explanation": "", **identity}  # fmt: skip
+
+
+def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requirement():
+    from harness.verdict.readiness import readiness
+
+    campaign = {"name": "c", "sweep": {"grid": {"wind.speed_mps": [1.0]}, "random": {}}}
+    hung = [_summary("error", False, point=0, plant="pointmass", run_id=f"r{i}", values={"wind.speed_mps": 1.0})
+            for i in range(2)]  # fmt: skip
+    verdict = readiness("nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, hung)
+    assert not verdict.ready and verdict.inconclusive
+    assert verdict.lines[0].startswith("VERDICT: NMPC NOT READY (inconclusive): 2 of 3 runs errored (harness")
+    text = "\n".join(verdict.lines)
+    assert "collision avoidance" not in text and "fails" not in text
+    assert "r0: error here" in text
+    collided = _summary(
+        "collision", False, point=0, plant="pointmass", run_id="c0", values={"wind.speed_mps": 1.0}
+    )
+    verdict = readiness(
+        "nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, [*hung, collided]
+    )
+    assert not verdict.ready and not verdict.inconclusive
+    assert verdict.lines[0] == (
+        "VERDICT: NMPC NOT READY: 1 of 2 runs fail a requirement (and 2 runs errored: harness errors, not the law's)."
+    )
+    assert "1 of 1 runs fail collision avoidance" in verdict.lines[1]

@@ -450,13 +450,18 @@ def law_comparison(rows) -> list:
 def campaign_document(folder: Path) -> Document:
     folder = Path(folder)
     campaign = read_json(folder / "campaign.json", ("name", "sweep", "points"))
-    rows = read_summary(folder)
+    every_run = read_summary(folder)
     sweep = campaign["sweep"]
     laws = law_keys(sweep["grid"])
-    for r in rows:
+    for r in every_run:
         r["law"] = law_label(r, laws)
+    # a run that never flew (a harness error) says nothing about the law: it is left out of
+    # every rate and figure, and listed apart
+    rows = [r for r in every_run if r["outcome"] != "error"]
+    errored = [r for r in every_run if r["outcome"] == "error"]
     grid_keys = [k for k in sweep["grid"] if k not in laws]
-    sections = [Section("Executive summary", executive_summary(rows, grid_keys) or ["No finished runs."])]
+    summary = executive_summary(rows, grid_keys) or ["No run flew." if errored else "No finished runs."]
+    sections = [Section("Executive summary", [*_errored_sentence(errored, len(every_run)), *summary])]
     unreadable = unreadable_runs(folder)
     if unreadable:  # a truncated summary.json: the run is unfinished, and said so
         sections[0].blocks.append(
@@ -474,9 +479,9 @@ def campaign_document(folder: Path) -> Document:
         Section("What was swept and what was held", [held, Table(["key", "values or distribution"], swept)])
     )
     by_param = Section("Success against each swept parameter")
-    for key in grid_keys:
+    for key in grid_keys if rows else ():
         by_param.blocks.append(success_figure(rows, key))
-    if len(grid_keys) == 2:
+    if len(grid_keys) == 2 and rows:
         by_param.blocks.append(heatmaps(rows, grid_keys))
     if not grid_keys:
         by_param.blocks.append("Nothing was swept on a grid.")
@@ -500,7 +505,8 @@ def campaign_document(folder: Path) -> Document:
         )
     if len({(r["plant"], r["law"]) for r in rows}) > 1:
         sections.insert(1, Section("Laws compared", law_comparison(rows)))
-    sections.append(Section("Distributions", [distributions(rows)]))
+    if rows:
+        sections.append(Section("Distributions", [distributions(rows)]))
     if any(r.get("overall", "") != "" for r in rows):
         sections.append(Section("Robustness margins", [margin_figure(rows), *margin_tables(rows)]))
 
@@ -513,7 +519,8 @@ def campaign_document(folder: Path) -> Document:
                 p["plant"],
                 p["controller"],
                 p["runs"],
-                p["success_rate"],
+                p.get("errored", 0),
+                math.nan if p["success_rate"] is None else p["success_rate"],
                 f"{fmt(p['success_ci95'][0])} - {fmt(p['success_ci95'][1])}",
                 p["min_separation_m"].get("median", float("nan")),
                 p["max_abs_los_deg"].get("max", float("nan")),
@@ -530,7 +537,8 @@ def campaign_document(folder: Path) -> Document:
                         "plant",
                         "controller",
                         "runs",
-                        "success rate",
+                        "errored",
+                        "success rate (of the runs that flew)",
                         "95 % interval",
                         "median closest approach [m]",
                         "largest LOS [deg]",
@@ -559,6 +567,8 @@ def campaign_document(folder: Path) -> Document:
     if failed_rows:
         blocks.append(Table(["run", "outcome", "failed", "explanation"], failed_rows))
     sections.append(Section("Failed runs", blocks))
+    if errored:
+        sections.append(_errored_section(errored))
 
     scenario_cache = {}
     for rank, r in enumerate(
@@ -597,14 +607,49 @@ def campaign_document(folder: Path) -> Document:
             s.blocks.append(Figure("destination line of sight", los(sc, {r["controller"]: trace})))
         sections.append(s)
     title = f"Campaign report: '{campaign['name']}'"
+    n_failed = sum(not r["passed"] for r in rows)
     subtitle = (
-        f"{campaign['runs_finished']} runs ({campaign['runs_failed']} failed a requirement) in "
+        f"{len(every_run)} runs ({n_failed} failed a requirement, {len(errored)} errored) in "
         f"{campaign['time_taken_s']:.0f} s; harness {campaign['version']}; from {folder}"
     )
-    n_failed = sum(not r["passed"] for r in rows)
-    line = (
-        f"FAIL: {n_failed} of {len(rows)} runs fail a requirement"
-        if n_failed
-        else f"PASS: all {len(rows)} runs meet every requirement"
+    line, passed = _verdict(n_failed, len(rows), len(errored))
+    return Document(title, subtitle, sections, line, passed)
+
+
+def _verdict(n_failed: int, n_flown: int, n_errored: int) -> tuple[str, bool | None]:
+    """The title block's line and colour: red for a requirement that failed; neutral where
+    runs errored and none failed (the evidence is incomplete); green only when every run flew
+    and held."""
+    errors = f"{n_errored} runs errored (harness errors, not the law's)"
+    if n_failed:
+        return f"FAIL: {n_failed} of {n_flown} runs fail a requirement" + (
+            f"; {errors}" if n_errored else ""
+        ), False
+    if n_errored:
+        held = f"every requirement held in the other {n_flown}" if n_flown else "no run flew"
+        return f"INCONCLUSIVE: {errors}; {held}", None
+    if n_flown:
+        return f"PASS: all {n_flown} runs meet every requirement", True
+    return "No finished runs", None
+
+
+def _errored_sentence(errored: list[dict], total: int) -> list[str]:
+    if not errored:
+        return []
+    return [
+        f"{len(errored)} of {total} runs errored (harness errors, not the law's: they never flew) and are "
+        "left out of every rate and figure below; see 'Runs that errored'."
+    ]
+
+
+def _errored_section(errored: list[dict]) -> Section:
+    listed = [[r["run_id"], r["reason"], r["command"]] for r in errored[:FAILED_ROWS]]
+    return Section(
+        "Runs that errored",
+        [
+            f"{len(errored)} runs did not fly: a harness error (a run past the per-run timeout, a crash, a "
+            "setting found bad late), not a failure of the law. Fix the cause and run them again."
+            + (f" The first {FAILED_ROWS} are listed." if len(errored) > FAILED_ROWS else ""),
+            Table(["run", "reason", "repeat it alone"], listed),
+        ],
     )
-    return Document(title, subtitle, sections, line, not n_failed if rows else None)

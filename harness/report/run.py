@@ -126,6 +126,19 @@ def _flatten(node, prefix="") -> list[tuple[str, str]]:
     return [(prefix[:-1], json.dumps(node) if isinstance(node, list) else node)]
 
 
+def _at(summary: dict, *path):
+    """A nested value of a summary, or "" where a run that never flew has none."""
+    node = summary
+    for key in path:
+        node = node.get(key) if isinstance(node, dict) else None
+    return "" if node is None else node
+
+
+def _fmt_all(template: str, *values) -> str:
+    """The values in the template, or "" where any is missing."""
+    return "" if "" in values else template.format(*values)
+
+
 def key_numbers(summaries: dict[str, dict]) -> Table:
     labels = list(summaries)
     rows = []
@@ -135,33 +148,38 @@ def key_numbers(summaries: dict[str, dict]) -> Table:
 
     add("outcome", lambda s: s["outcome"])
     add("reason", lambda s: s.get("reason", ""))
-    add("simulated time [s]", lambda s: s["sim_time_s"])
-    add("final distance to the destination [m]", lambda s: s["final_distance_m"])
+    add("simulated time [s]", lambda s: _at(s, "sim_time_s"))
+    add("final distance to the destination [m]", lambda s: _at(s, "final_distance_m"))
     for obstacle in summaries[labels[0]].get("min_separation_m", {}):
         add(
             f"closest approach to '{obstacle}' [m]",
             lambda s, o=obstacle: s["min_separation_m"].get(o, float("nan")),
         )
-    add("largest lateral LOS [deg]", lambda s: s["visibility"]["max_abs_lat_deg"])
-    add("largest longitudinal LOS [deg]", lambda s: s["visibility"]["max_abs_lon_deg"])
-    add("time outside the valid area [s]", lambda s: s["visibility"]["time_outside_s"])
-    add("control effort", lambda s: s["control_effort"])
+    add("largest lateral LOS [deg]", lambda s: _at(s, "visibility", "max_abs_lat_deg"))
+    add("largest longitudinal LOS [deg]", lambda s: _at(s, "visibility", "max_abs_lon_deg"))
+    add("time outside the valid area [s]", lambda s: _at(s, "visibility", "time_outside_s"))
+    add("control effort", lambda s: _at(s, "control_effort"))
     add(
         "u_gamma min / max [m/s^2]",
-        lambda s: f"{s['inputs']['u_gamma_min']:.4g} / {s['inputs']['u_gamma_max']:.4g}",
-    )
-    add("largest |u_psi| [m/s^2]", lambda s: s["inputs"]["u_psi_max_abs"])
-    add("time at an input limit [%]", lambda s: 100 * s["inputs"]["saturated_fraction"])
-    add(
-        "solve time median / p99 / max [ms]",
-        lambda s: (
-            f"{s['solver']['median_ms']:.3g} / {s['solver']['p99_ms']:.3g} / {s['solver']['max_ms']:.3g}"
+        lambda s: _fmt_all(
+            "{:.4g} / {:.4g}", _at(s, "inputs", "u_gamma_min"), _at(s, "inputs", "u_gamma_max")
         ),
     )
-    add("solver failures", lambda s: s["solver"]["failures"])
-    add("realtime factor", lambda s: s["realtime_factor"])
+    add("largest |u_psi| [m/s^2]", lambda s: _at(s, "inputs", "u_psi_max_abs"))
+    add(
+        "time at an input limit [%]",
+        lambda s: "" if (share := _at(s, "inputs", "saturated_fraction")) == "" else 100 * share,
+    )
+    add(
+        "solve time median / p99 / max [ms]",
+        lambda s: _fmt_all(
+            "{:.3g} / {:.3g} / {:.3g}", *(_at(s, "solver", k) for k in ("median_ms", "p99_ms", "max_ms"))
+        ),
+    )
+    add("solver failures", lambda s: _at(s, "solver", "failures"))
+    add("realtime factor", lambda s: _at(s, "realtime_factor"))
     for key in MARGIN_NAMES:  # >= 0 exactly where the requirement holds
-        add(f"margin {key}", lambda s, k=key: _blank((s["robustness"] or {}).get(k)))
+        add(f"margin {key}", lambda s, k=key: _at(s, "robustness", k))
     return Table(["quantity"] + labels, rows)
 
 
@@ -245,8 +263,7 @@ def run_document(folder: Path) -> Document:
     scenario = read_scenario_json(first / "scenario.json") if (first / "scenario.json").is_file() else None
     s0 = next(iter(summaries.values()))
     verdict = [
-        f"{label.upper()}: {'meets every requirement' if s['passed'] else 'FAILS: ' + ', '.join(k for k, ok in s['requirements'].items() if not ok)} "
-        f"({s['outcome']}: {s.get('reason', '')}). {s.get('explanation', '')}".rstrip()
+        f"{label.upper()}: {_judged(s)} ({s['outcome']}: {s.get('reason', '')}). {s.get('explanation', '')}".rstrip()
         for label, s in summaries.items()
     ]
     sections = [Section("Verdict", verdict)]
@@ -292,10 +309,27 @@ def run_document(folder: Path) -> Document:
     plants = sorted({s["plant"] for s in summaries.values()})
     title = f"Run report: scenario '{s0['scenario']}' on {', '.join(plants)}"
     subtitle = f"{', '.join(c.upper() for c in summaries)}; seed {s0['seed']}; from {folder}"
-    failing = [label.upper() for label, s in summaries.items() if not s["passed"]]
-    line = (
-        f"FAIL: {', '.join(failing)} {'fails' if len(failing) == 1 else 'fail'} a requirement"
-        if failing
-        else f"PASS: {', '.join(c.upper() for c in summaries)} {'meets' if len(summaries) == 1 else 'meet'} every requirement"
-    )
-    return Document(title, subtitle, sections, line, not failing)
+    line, passed = _run_verdict(summaries)
+    return Document(title, subtitle, sections, line, passed)
+
+
+def _judged(summary: dict) -> str:
+    if summary["outcome"] == "error":
+        return "did not fly (a harness error, not the law's)"
+    if summary["passed"]:
+        return "meets every requirement"
+    return "FAILS: " + ", ".join(k for k, ok in summary["requirements"].items() if not ok)
+
+
+def _run_verdict(summaries: dict[str, dict]) -> tuple[str, bool | None]:
+    """Red for a law that failed a requirement; neutral for a run that never flew (no evidence)."""
+    failing = [label.upper() for label, s in summaries.items() if not s["passed"] and s["outcome"] != "error"]
+    errored = [label.upper() for label, s in summaries.items() if s["outcome"] == "error"]
+    errors = f"{', '.join(errored)} did not fly (harness error, not the law's)"
+    if failing:
+        verb = "fails" if len(failing) == 1 else "fail"
+        return f"FAIL: {', '.join(failing)} {verb} a requirement" + (f"; {errors}" if errored else ""), False
+    if errored:
+        return f"INCONCLUSIVE: {errors}", None
+    verb = "meets" if len(summaries) == 1 else "meet"
+    return f"PASS: {', '.join(c.upper() for c in summaries)} {verb} every requirement", True
