@@ -198,6 +198,22 @@ def _blank(value):
 TIMING_COLUMNS = ("solve_median_ms", "wall_time_s")
 
 
+def summary_csv_text(runs: dict[str, dict], keys: list[str]) -> str:
+    """summary.csv of run summaries (by id, in order); `keys`: the sweep's keys, one column each."""
+    rows = [_row(s, keys) for s in runs.values()]
+    buf = io.StringIO()
+    if rows:
+        writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+        writer.writeheader()
+        writer.writerows(rows)
+    return buf.getvalue()
+
+
+def sweep_keys(sweep: dict) -> list[str]:
+    """summary.csv's value columns of a sweep (as campaign.json holds it)."""
+    return list(sweep["grid"]) + sorted(sweep["random"])
+
+
 def rebuild_summaries(
     out: Path,
     sweep: Sweep,
@@ -205,17 +221,12 @@ def rebuild_summaries(
     expected: int | None = None,
     scenario_spec: str | None = None,
     unwritten: dict[str, dict] | None = None,
+    sweep_spec: str | None = None,
 ) -> dict:
-    """`unwritten`: failed runs whose folder could not be written, counted in with those on disk."""
+    """`unwritten`: failed runs whose folder could not be written, counted in with those on disk;
+    `sweep_spec`: the sweep as the user named it (the report's resume command)."""
     runs = dict(sorted({**finished_runs(out), **(unwritten or {})}.items()))
-    keys = list(sweep.grid) + sorted(sweep.random)
-    rows = [_row(s, keys) for s in runs.values()]
-    buf = io.StringIO()
-    if rows:
-        writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-        writer.writeheader()
-        writer.writerows(rows)
-    _atomic_text(out / "summary.csv", buf.getvalue())
+    _atomic_text(out / "summary.csv", summary_csv_text(runs, sweep_keys(sweep.model_dump(mode="json"))))
 
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for s in runs.values():
@@ -260,6 +271,7 @@ def rebuild_summaries(
     campaign = {
         "name": sweep.name,
         "sweep": sweep.model_dump(mode="json"),
+        "sweep_spec": sweep_spec,
         "version": __version__,
         "scenario_spec": scenario_spec or sweep.scenario,
         "scenario": _resolved_scenario(scenario_spec),
@@ -424,7 +436,9 @@ def batch(
     workers: int | None = None,
     scheduler: str | None = None,
     resume: bool = False,
+    sweep_spec: str | None = None,
 ) -> dict:
+    """`sweep_spec`: the sweep as the user named it, kept in campaign.json for the resume command."""
     out = Path(out)
     done, failures = set(), 0  # ids only: memory does not grow with the summaries
     for d in _run_dirs(out):
@@ -442,7 +456,8 @@ def batch(
     for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
         shutil.rmtree(stale, ignore_errors=True)  # half-written by a killed campaign
     total = sweep.run_count
-    rebuild_summaries(out, sweep, None, total, scenario_spec)  # campaign.json from the start, for --resume
+    # campaign.json from the start, for --resume
+    rebuild_summaries(out, sweep, None, total, scenario_spec, sweep_spec=sweep_spec)
     started = time.time()
     todo = expand(sweep, scenario_spec, skip=done)
     bar = _progress(total, min(len(done), total))
@@ -464,5 +479,5 @@ def batch(
             run_local(todo, out, sweep, workers or os.cpu_count() or 1, on_done, on_failed)
     finally:
         bar.close()
-        campaign = rebuild_summaries(out, sweep, started, total, scenario_spec, unwritten)
+        campaign = rebuild_summaries(out, sweep, started, total, scenario_spec, unwritten, sweep_spec)
     return campaign

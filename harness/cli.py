@@ -537,7 +537,7 @@ def cmd_batch(args) -> int:
     if args.workers is not None and args.workers < 1:
         raise UsageError("--workers: expected a positive number")
     try:
-        campaign = batch(sweep, scenario_spec, out, args.workers, args.scheduler, args.resume)
+        campaign = batch(sweep, scenario_spec, out, args.workers, args.scheduler, args.resume, args.sweep)
     except (FileExistsError, CampaignError) as exc:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:

@@ -409,3 +409,38 @@ def test_run_report_of_a_run_that_errored_is_neutral_and_blames_no_requirement(t
         in page
     )
     assert "FAIL" not in page.split("Requirements")[0]
+
+
+@pytest.mark.parametrize("stop", ["interrupted", "killed"])
+def test_report_of_an_incomplete_campaign_says_so_in_a_neutral_colour(tmp_path, stop):
+    """A campaign stopped after 1 of its 2 runs: Ctrl-C rebuilds summary.csv from the run on disk,
+    SIGKILL leaves summary.csv and campaign.json as they were written at the start (no rows,
+    runs_finished 0). The report reads the run on disk, says 'incomplete: 1 of 2 runs' with the
+    resume command, and is neither green nor 'PASS'."""
+    from harness.batch import rebuild_summaries
+    from harness.sweep import load_sweep
+
+    sweep = tmp_path / "two.toml"
+    sweep.write_text(
+        'name = "two"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n[grid]\n"seed" = [1, 2]\n'
+    )
+    out = tmp_path / "out"
+    proc = harness("batch", str(sweep), "--out", str(out), "--workers", "1")
+    assert proc.returncode == 0, proc.stdout + proc.stderr  # the paper's runs pass
+    shutil.rmtree(out / "runs" / "p001-s0000-pointmass-nmpc")
+    loaded, _, scenario = load_sweep(str(sweep))
+    rebuild_summaries(out, loaded, None, 2, scenario, sweep_spec=str(sweep))
+    if stop == "killed":
+        (out / "summary.csv").write_text("")
+        (out / "campaign.json").write_text(
+            (out / "campaign.json").read_text().replace('"runs_finished": 1', '"runs_finished": 0')
+        )
+    html_path, _ = build_report(out, tmp_path / "report")
+    page = html_path.read_text()
+    resume = f"complete it with harness batch {sweep} --out {out} --resume"
+    assert f'<div class="verdict">INCOMPLETE: 1 of 2 runs; {resume}</div>' in page
+    assert "PASS" not in page and f"The campaign is incomplete: 1 of 2 runs; {resume}." in page
+    assert (
+        row_of(table(parse(page), "Each law per grid point", "grid point"), "grid point", "seed=1")["runs"]
+        == "1"
+    )

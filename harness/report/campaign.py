@@ -3,6 +3,8 @@ it stops, over what was swept."""
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -11,11 +13,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
 
-from ..batch import unreadable_runs, wilson_interval
+from ..batch import finished_runs, summary_csv_text, sweep_keys, unreadable_runs, wilson_interval
 from ..figures import los, planes
 from ..scenario import load_scenario
 from ..sweep import toml_value
 from ..verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
+from . import ReportInputError
 from .document import Document, Figure, Section, Table, fmt
 from .run import read_csv_table, read_json, read_summary_json, trace_of
 
@@ -34,9 +37,33 @@ def _value(text: str):
         return text
 
 
+SUMMARY_COLUMNS = ("run_id", "plant", "controller", "passed")
+
+
 def read_summary(folder: Path) -> list[dict]:
     """summary.csv's rows, or ReportInputError naming the file."""
-    rows = read_csv_table(folder / "summary.csv", ("run_id", "plant", "controller", "passed"))
+    return _typed(read_csv_table(folder / "summary.csv", SUMMARY_COLUMNS))
+
+
+def campaign_rows(folder: Path, sweep: dict) -> list[dict]:
+    """summary.csv's rows; where it lacks runs that are on disk (a campaign killed before it
+    rebuilt summary.csv), the runs on disk instead, with the rows of runs whose folder could
+    not be written."""
+    on_disk = finished_runs(folder)
+    try:
+        rows = read_summary(folder)
+    except ReportInputError:
+        if not on_disk:
+            raise
+        rows = []
+    if set(on_disk) <= {r["run_id"] for r in rows}:
+        return rows
+    text = summary_csv_text(on_disk, sweep_keys(sweep))
+    unwritten = [r for r in rows if r["run_id"] not in on_disk]
+    return _typed(list(csv.DictReader(io.StringIO(text)))) + unwritten
+
+
+def _typed(rows: list[dict]) -> list[dict]:
     for r in rows:
         r["passed"] = r["passed"] == "True"
         r["law"] = r["controller"].upper()  # campaign_document adds the law keys' values
@@ -450,8 +477,8 @@ def law_comparison(rows) -> list:
 def campaign_document(folder: Path) -> Document:
     folder = Path(folder)
     campaign = read_json(folder / "campaign.json", ("name", "sweep", "points"))
-    every_run = read_summary(folder)
     sweep = campaign["sweep"]
+    every_run = campaign_rows(folder, sweep)
     laws = law_keys(sweep["grid"])
     for r in every_run:
         r["law"] = law_label(r, laws)
@@ -461,6 +488,8 @@ def campaign_document(folder: Path) -> Document:
     errored = [r for r in every_run if r["outcome"] == "error"]
     grid_keys = [k for k in sweep["grid"] if k not in laws]
     summary = executive_summary(rows, grid_keys) or ["No run flew." if errored else "No finished runs."]
+    incomplete = _incomplete(campaign, folder, len(every_run))
+    summary = [*([f"The campaign is {incomplete}."] if incomplete else []), *summary]
     sections = [Section("Executive summary", [*_errored_sentence(errored, len(every_run)), *summary])]
     unreadable = unreadable_runs(folder)
     if unreadable:  # a truncated summary.json: the run is unfinished, and said so
@@ -612,20 +641,32 @@ def campaign_document(folder: Path) -> Document:
         f"{len(every_run)} runs ({n_failed} failed a requirement, {len(errored)} errored) in "
         f"{campaign['time_taken_s']:.0f} s; harness {campaign['version']}; from {folder}"
     )
-    line, passed = _verdict(n_failed, len(rows), len(errored))
+    line, passed = _verdict(n_failed, len(rows), len(errored), incomplete)
     return Document(title, subtitle, sections, line, passed)
 
 
-def _verdict(n_failed: int, n_flown: int, n_errored: int) -> tuple[str, bool | None]:
-    """The title block's line and colour: red for a requirement that failed; neutral where
-    runs errored and none failed (the evidence is incomplete); green only when every run flew
-    and held."""
-    errors = f"{n_errored} runs errored (harness errors, not the law's)"
+def _incomplete(campaign: dict, folder: Path, finished: int) -> str | None:
+    """'incomplete: N of M runs; complete it with ...' for an interrupted campaign, else None."""
+    expected = campaign.get("runs_expected")
+    if not expected or finished >= expected:
+        return None
+    sweep = campaign.get("sweep_spec") or "SWEEP.toml"
+    return f"incomplete: {finished} of {expected} runs; complete it with harness batch {sweep} --out {folder} --resume"
+
+
+def _verdict(n_failed: int, n_flown: int, n_errored: int, incomplete: str | None) -> tuple[str, bool | None]:
+    """The title block's line and colour: red for a requirement that failed; neutral where the
+    campaign is incomplete or runs errored and none failed (evidence is missing); green only
+    when every run of the campaign flew and held."""
+    errors = f"{n_errored} runs errored (harness errors, not the law's)" if n_errored else None
+    notes = "".join(f"; {note}" for note in (errors, incomplete) if note)
     if n_failed:
-        return f"FAIL: {n_failed} of {n_flown} runs fail a requirement" + (
-            f"; {errors}" if n_errored else ""
-        ), False
-    if n_errored:
+        return f"FAIL: {n_failed} of {n_flown} runs fail a requirement{notes}", False
+    if incomplete:
+        return f"INCOMPLETE: {incomplete.removeprefix('incomplete: ')}" + (
+            f"; {errors}" if errors else ""
+        ), None
+    if errors:
         held = f"every requirement held in the other {n_flown}" if n_flown else "no run flew"
         return f"INCONCLUSIVE: {errors}; {held}", None
     if n_flown:
