@@ -429,6 +429,55 @@ def _check_resume(out: Path, sweep: Sweep, scenario_spec: str) -> None:
         )
 
 
+RUN_FILES = {"summary.json", "trace.csv.gz"}  # what _write_run_dir puts in a run folder
+CAMPAIGN_FILES = {"campaign.json", "summary.csv", RUNS}
+
+
+def previous_outputs(folder: Path, sweep: Sweep, scenario_spec: str) -> list[Path]:
+    """The files a previous campaign of this very sweep wrote in `folder`, which a fresh one may
+    replace; CampaignError where the folder holds anything else (another campaign, or a file
+    the harness did not write), which must not be lost."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise CampaignError(f"{folder}: expected a campaign folder, but it is a file")
+    if not folder.is_dir() or not any(folder.iterdir()):
+        return []
+    try:
+        old_sweep = json.loads((folder / "campaign.json").read_text()).get("sweep")
+    except (OSError, ValueError, AttributeError):
+        old_sweep = None
+    if old_sweep != json.loads(json.dumps(sweep.model_dump(mode="json"))):
+        raise CampaignError(
+            f"{folder}: holds files that are not a previous output of campaign '{sweep.name}'; "
+            "move them or choose another --out"
+        )
+    ids = {spec.run_id for spec in expand(sweep, scenario_spec)}
+    runs = sorted((folder / RUNS).iterdir()) if (folder / RUNS).is_dir() else []
+    foreign = [p for p in folder.iterdir() if p.name not in CAMPAIGN_FILES]
+    foreign += [d for d in runs if not _own_run_dir(d, ids)]
+    if foreign:
+        raise CampaignError(
+            f"{folder}: holds files the harness did not write ({', '.join(map(str, foreign[:3]))}); "
+            "move them or choose another --out"
+        )
+    return [*runs, *(folder / name for name in ("campaign.json", "summary.csv"))]
+
+
+def _own_run_dir(d: Path, ids: set[str]) -> bool:
+    """A run folder this campaign writes (or half-wrote), holding only what a run writes."""
+    named = d.name in ids or d.name.startswith(".tmp-")
+    return named and d.is_dir() and not d.is_symlink() and {f.name for f in d.iterdir()} <= RUN_FILES
+
+
+def remove_outputs(paths: list[Path]) -> None:
+    """Delete the files `previous_outputs` listed (and nothing else)."""
+    for path in paths:
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
+
+
 def batch(
     sweep: Sweep,
     scenario_spec: str,

@@ -421,13 +421,24 @@ def _with_settings(sweep, overrides: tuple[str, ...]):
     return sweep.model_copy(update={"grid": grid})
 
 
-def _validation_campaign(sweep, scenario_spec: str, out: Path) -> tuple[dict, list[dict]]:
-    """A campaign afresh; its failures are findings."""
-    import shutil
+def _previous_campaign(sweep, scenario_spec: str, out: Path) -> list[Path]:
+    """validate's own previous output of this campaign in `out` (replaced); anything else there
+    is refused (exit 2), before anything runs."""
+    from .batch import CampaignError, previous_outputs
 
-    from .batch import batch, finished_runs
+    try:
+        return previous_outputs(out, sweep, scenario_spec)
+    except CampaignError as exc:
+        raise UsageError(f"--out {out.parent}: {exc}") from None
 
-    shutil.rmtree(out, ignore_errors=True)
+
+def _validation_campaign(
+    sweep, scenario_spec: str, out: Path, previous: list[Path]
+) -> tuple[dict, list[dict]]:
+    """A campaign afresh, over `previous` (its own earlier output); its failures are findings."""
+    from .batch import batch, finished_runs, remove_outputs
+
+    remove_outputs(previous)
     campaign = batch(sweep, scenario_spec, out)
     print(f"campaign '{sweep.name}': {_tally(campaign)}, {campaign['time_taken_s']:.0f} s")
     for point in campaign["points"]:
@@ -451,6 +462,7 @@ def cmd_validate(args) -> int:
 
         sweep, _, campaign_scenario = load_sweep(args.sweep or "paper-robustness")
         campaign_sweep = _with_settings(sweep, settings)
+        previous = _previous_campaign(campaign_sweep, campaign_scenario, args.out / "campaign")
     rows = []
     for name, scenario in scenarios.items():
         for plant in PLANTS:
@@ -508,7 +520,7 @@ def cmd_validate(args) -> int:
     campaign, campaign_runs = None, []
     if campaign_sweep is not None:
         campaign, campaign_runs = _validation_campaign(
-            campaign_sweep, campaign_scenario, args.out / "campaign"
+            campaign_sweep, campaign_scenario, args.out / "campaign", previous
         )
         reports.insert(0, build_report(args.out / "campaign", args.out / "report"))
     print(f"outputs in {args.out}")

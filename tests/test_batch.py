@@ -503,3 +503,25 @@ def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
     assert (campaign["runs_failed"], campaign["runs_errored"]) == (0, 2)
     (point,) = campaign["points"]
     assert (point["runs"], point["errored"], point["success_rate"]) == (2, 2, None)
+
+
+def test_previous_outputs_of_the_same_campaign_are_listed_and_anything_else_refused(tmp_path):
+    """What validate may replace in DIR/campaign: the files a campaign of the same sweep wrote,
+    never a file the harness did not write, nor another campaign."""
+    from harness.batch import CampaignError, previous_outputs, remove_outputs
+    from harness.sweep import load_sweep
+
+    path, out = tiny_sweep(tmp_path, samples=2), tmp_path / "out"
+    assert batch_main(path, out) == 1
+    sweep, _, scenario = load_sweep(str(path))
+    own = previous_outputs(out, sweep, scenario)
+    assert sorted(p.name for p in own) == sorted([*finished_runs(out), "campaign.json", "summary.csv"])
+    (out / "runs" / "p000-s0000-pointmass-nmpc" / "notes.txt").write_text("mine\n")
+    with pytest.raises(CampaignError, match="holds files the harness did not write"):
+        previous_outputs(out, sweep, scenario)
+    other, _, _ = load_sweep(str(tiny_sweep(tmp_path, samples=3, name="other.toml")))
+    with pytest.raises(CampaignError, match="not a previous output of campaign 'tiny'"):
+        previous_outputs(out, other, scenario)
+    (out / "runs" / "p000-s0000-pointmass-nmpc" / "notes.txt").unlink()
+    remove_outputs(previous_outputs(out, sweep, scenario))
+    assert sorted(p.name for p in out.rglob("*")) == ["runs"]

@@ -111,3 +111,20 @@ def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requiremen
         "VERDICT: NMPC NOT READY: 1 of 2 runs fail a requirement (and 2 runs errored: harness errors, not the law's)."
     )
     assert "1 of 1 runs fail collision avoidance" in verdict.lines[1]
+
+
+def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_write(tmp_path):
+    """validate replaces only its own previous output of the same campaign: a note in
+    DIR/campaign, or another campaign there, is refused before anything runs, and kept."""
+    sweep = tmp_path / "tiny.toml"
+    sweep.write_text(SWEEP.format(name="tiny", scenario="paper"))
+    notes = tmp_path / "o" / "campaign" / "important-notes.txt"
+    notes.parent.mkdir(parents=True)
+    notes.write_text("precious\n")
+    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert (
+        f"--out {tmp_path / 'o'}: {notes.parent}: holds files that are not a previous output" in proc.stderr
+    )
+    assert notes.read_text() == "precious\n" and sorted((tmp_path / "o").iterdir()) == [notes.parent]
