@@ -406,19 +406,44 @@ def _short(value) -> str:
 
 def _with_settings(sweep, overrides: tuple[str, ...]):
     """The sweep with each --set KEY=VALUE as a one-value grid key (every run gets it, and its
-    repeat command says so); a key the sweep already varies is refused."""
+    repeat command says so); a key the sweep varies, or a part or a whole of one
+    (uav.position_m against uav.position_m.1), is refused: applied after, it would cancel it."""
     from .scenario import _parse_value
 
     grid = dict(sweep.grid)
     for assignment in overrides:
         key, text = assignment.split("=", 1)
         key = key.strip()
-        if key in sweep.grid or key in sweep.random:
+        varied = next((k for k in (*sweep.grid, *sweep.random) if _overlaps(key, k)), None)
+        if varied is not None:
+            what = "this key" if varied == key else f"{varied}"
             raise UsageError(
-                f"--set {key}: the campaign '{sweep.name}' varies this key; set it in a sweep file"
+                f"--set {key}: the campaign '{sweep.name}' varies {what}; set it in a sweep file"
             )
         grid[key] = [_parse_value(text.strip())]
     return sweep.model_copy(update={"grid": grid})
+
+
+def _overlaps(key: str, other: str) -> bool:
+    """The same scenario key, or one inside the other (`wind` and `wind.speed_mps`)."""
+    return key == other or key.startswith(other + ".") or other.startswith(key + ".")
+
+
+def _check_campaign_runs(sweep, scenario_spec: str) -> None:
+    """Every run of the campaign, with the settings, makes a valid scenario: bad input is found
+    before anything flies, not as errored runs at the end (each distinct scenario loaded once)."""
+    from .sweep import expand
+
+    checked = set()
+    for spec in expand(sweep, scenario_spec):
+        if (spec.scenario, spec.overrides) in checked:
+            continue
+        checked.add((spec.scenario, spec.overrides))
+        try:
+            load_scenario(spec.scenario, spec.overrides, spec.seed)
+        except ScenarioError as exc:
+            source = f"--set, in run {spec.run_id} of campaign '{sweep.name}'"
+            raise ScenarioError(source, exc.key, exc.message) from None
 
 
 def _previous_campaign(sweep, scenario_spec: str, out: Path) -> list[Path]:
@@ -462,6 +487,7 @@ def cmd_validate(args) -> int:
 
         sweep, _, campaign_scenario = load_sweep(args.sweep or "paper-robustness")
         campaign_sweep = _with_settings(sweep, settings)
+        _check_campaign_runs(campaign_sweep, campaign_scenario)
         previous = _previous_campaign(campaign_sweep, campaign_scenario, args.out / "campaign")
     rows = []
     for name, scenario in scenarios.items():

@@ -82,6 +82,39 @@ def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
     assert proc.returncode == 2 and "varies this key" in proc.stderr and not (tmp_path / "o").exists()
 
 
+@pytest.mark.parametrize(
+    "varied, setting",
+    [("uav.position_m.1", "uav.position_m=[-600.0,-40.0,70.0]"), ("uav.position_m", "uav.position_m.1=60.0")],
+)
+def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_path, varied, setting):
+    """A parent key set after a varied child (or a child over a varied parent) would cancel the
+    variation, every run flying the same value: refused like the varied key itself."""
+    values = "[-40.0, 60.0]" if varied.endswith(".1") else "[[-600.0, -40.0, 70.0], [-600.0, 60.0, 70.0]]"
+    sweep = tmp_path / "pos.toml"
+    sweep.write_text(
+        f'name = "pos"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n[grid]\n"{varied}" = {values}\n'
+    )
+    proc = harness_validate("--quick", "--sweep", str(sweep), "--set", setting, "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2, proc.stderr
+    key = setting.split("=")[0]
+    assert proc.stderr == f"error: --set {key}: the campaign 'pos' varies {varied}; set it in a sweep file\n"
+    assert not (tmp_path / "o").exists()
+
+
+def test_validate_checks_every_campaign_run_with_the_settings_before_anything_flies(tmp_path):
+    """A setting valid for the scenarios but not with a campaign's values (a 0.5 s duration at a
+    camera of 1 Hz) is refused up front, naming the run, not found as errored runs at the end."""
+    sweep = tmp_path / "short.toml"
+    sweep.write_text(SWEEP.format(name="short", scenario="paper").replace("[200.0]", "[200.0, 0.5]"))
+    proc = harness_validate(
+        "--quick", "--sweep", str(sweep), "--set", "camera.rate_hz=1", "--out", str(tmp_path / "o")
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("error: --set, in run p001-s0000-pointmass-nmpc of campaign 'short': ")
+    assert "expected duration_s of at least one control step" in proc.stderr and proc.stderr.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
 def _summary(outcome: str, passed: bool, **identity) -> dict:
     requirements = dict.fromkeys(("reached", "no_collision", "visibility", "input_bounds", "solver"), passed)
     return {"outcome": outcome, "passed": passed, "requirements": requirements, "controller": "nmpc",
