@@ -123,6 +123,12 @@ class Sweep(BaseModel):
     grid: dict[str, list[Any]] = Field(default_factory=dict)
     random: dict[str, Distribution] = Field(default_factory=dict)
 
+    @field_validator("name")
+    @classmethod
+    def _safe_name(cls, name: str) -> str:
+        """A folder name under reports/campaigns/, as a scenario's name: no '..', no '/'."""
+        return Scenario._safe_name(name)
+
     @field_validator("grid")
     @classmethod
     def _non_empty(cls, grid):

@@ -284,6 +284,9 @@ def _grid_of(n_keys, n_values):
         pytest.param(
             _grid_of(4, 100), "100,000,000 runs, more than the limit of 100,000; pass --yes", id="1e8"
         ),
+        # the name is a folder under reports/campaigns/: it must not climb out, nor be absolute
+        ('name = "../../../escaped"\n', "key 'name': expected at most 64 letters, digits, '_', '-' or '.'"),
+        ('name = "/tmp/escaped"\n', "key 'name': expected at most 64 letters, digits, '_', '-' or '.'"),
     ],
 )
 def test_bad_sweep_input_exits_2_with_one_line(tmp_path, capsys, text, message):

@@ -123,8 +123,9 @@ def campaign(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("campaign")
     sweep = tmp / "sweep.toml"
     sweep.write_text(
-        'name = "<script>alert(1)</script>"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
+        'name = "escapes"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
         'samples = 1\ntimeout_s = 12\n[grid]\n"uav.airspeed_mps" = [5.0, 6.0]\n'
+        '"aircraft.model" = ["<script>alert(1)</script>"]\n'
         '"nmpc.max_iterations" = [10, 100000000]\n"nmpc.gradient_tol" = [1e-300]\n'
         '"nmpc.solver" = ["gd"]\n'
     )
