@@ -525,7 +525,9 @@ def batch(
         if scheduler:
             run_dask(todo, out, sweep, scheduler, on_done, on_failed)
         else:
-            run_local(todo, out, sweep, workers or os.cpu_count() or 1, on_done, on_failed)
+            # no more processes than runs to do: each worker is a forked process from the start
+            pool_size = min(workers or os.cpu_count() or 1, max(1, total - len(done)))
+            run_local(todo, out, sweep, pool_size, on_done, on_failed)
     finally:
         bar.close()
         campaign = rebuild_summaries(out, sweep, started, total, scenario_spec, unwritten, sweep_spec)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import sys
 import traceback
 from pathlib import Path
@@ -82,6 +83,22 @@ def _positive_int(text: str) -> int:
         value = 0
     if value < 1:
         raise argparse.ArgumentTypeError(f"expected a positive whole number, got {text!r}")
+    return value
+
+
+WORKERS_PER_CORE = 4  # more local workers than this per core only thrash
+
+
+def _workers(text: str) -> int:
+    """--workers: a positive whole number, at most WORKERS_PER_CORE x the cores of this machine."""
+    cores = os.cpu_count() or 1
+    limit = WORKERS_PER_CORE * cores
+    value = _positive_int(text)
+    if value > limit:
+        raise argparse.ArgumentTypeError(
+            f"expected at most {limit} local worker processes ({WORKERS_PER_CORE} x the {cores} cores here), "
+            f"got {value}; use --scheduler for more"
+        )
     return value
 
 
@@ -179,7 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
     bat = sub.add_parser("batch", help="a campaign over model mismatch (local processes or Dask)")
     bat.add_argument("sweep", help="built-in sweep name or a sweep TOML file")
     bat.add_argument("--out", type=Path, help="campaign folder (default reports/campaigns/NAME)")
-    bat.add_argument("--workers", type=int, help="local worker processes (default: every core)")
+    bat.add_argument(
+        "--workers", type=_workers, help="local worker processes (default: every core; at most the runs)"
+    )
     bat.add_argument(
         "--scheduler",
         type=_scheduler_address,
@@ -196,7 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     fal.add_argument("--out", type=_out_folder, help="folder (default reports/falsify/NAME)")
     fal.add_argument("--budget", type=_positive_int, help="runs per search (default: the spec's)")
     fal.add_argument("--method", choices=("cmaes", "random"), help="default: the spec's")
-    fal.add_argument("--workers", type=_positive_int, help="local worker processes (default: every core)")
+    fal.add_argument("--workers", type=_workers, help="local worker processes (default: every core)")
     fal.add_argument("--scheduler", type=_scheduler_address, metavar="ADDRESS", help="a Dask cluster")
     fal.add_argument("--resume", action="store_true", help="continue an interrupted search in --out")
     fal.add_argument("--seed", type=int, help="the first search's seed (default: the spec's)")
@@ -572,8 +591,6 @@ def cmd_batch(args) -> int:
 
     sweep, source, scenario_spec = load_sweep(args.sweep, max_runs=None if args.yes else MAX_RUNS)
     out = args.out or Path("reports/campaigns") / sweep.name
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers: expected a positive number")
     try:
         campaign = batch(sweep, scenario_spec, out, args.workers, args.scheduler, args.resume, args.sweep)
     except (FileExistsError, CampaignError) as exc:

@@ -218,7 +218,7 @@ class Executor:
         else:
             from pebble import ProcessPool
 
-            self.pool = ProcessPool(max_workers=workers)
+            self.pool = ProcessPool(max_workers=min(workers, spec.budget))  # a batch never exceeds the budget
 
     def run(self, runs: list[Run]) -> list[dict]:
         sp = self.spec

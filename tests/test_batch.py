@@ -528,3 +528,30 @@ def test_previous_outputs_of_the_same_campaign_are_listed_and_anything_else_refu
     (out / "runs" / "p000-s0000-pointmass-nmpc" / "notes.txt").unlink()
     remove_outputs(previous_outputs(out, sweep, scenario))
     assert sorted(p.name for p in out.rglob("*")) == ["runs"]
+
+
+def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, capsys):
+    """--workers 8 for 2 runs forks 2 processes (batch), and a search's pool no more than its
+    budget (falsify); more than 4 x the cores is refused."""
+    import pebble
+
+    from harness.falsify import Executor, Spec
+
+    sizes, pool = [], pebble.ProcessPool
+
+    def recording(max_workers, **kw):
+        sizes.append(max_workers)
+        return pool(max_workers=max_workers, **kw)
+
+    monkeypatch.setattr(pebble, "ProcessPool", recording)
+    assert main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "out"), "--workers", "8"]) == 1
+    spec = Spec(budget=3, space={"wind.speed_mps": {"low": 0.0, "high": 1.0}})
+    Executor(tmp_path / "f", spec, 8, None).close()
+    assert sizes == [2, 3]
+    too_many = str(4 * os.cpu_count() + 1)
+    assert (
+        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "o2"), "--workers", too_many]) == 2
+    )
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and f"argument --workers: expected at most {4 * os.cpu_count()} local" in err
+    assert not (tmp_path / "o2").exists()
