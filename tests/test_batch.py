@@ -531,27 +531,32 @@ def test_previous_outputs_of_the_same_campaign_are_listed_and_anything_else_refu
 
 
 def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, capsys):
-    """--workers 8 for 2 runs forks 2 processes (batch), and a search's pool no more than its
-    budget (falsify); more than 4 x the cores is refused."""
+    """--workers at its most (4 x the cores, at least 4) for 2 runs forks 2 processes (batch),
+    and a search's pool no more than its budget (falsify); one more worker is refused."""
     import pebble
 
     from harness.falsify import Executor, Spec
 
-    sizes, pool = [], pebble.ProcessPool
+    sizes, pool, most = [], pebble.ProcessPool, 4 * os.cpu_count()
 
     def recording(max_workers, **kw):
         sizes.append(max_workers)
         return pool(max_workers=max_workers, **kw)
 
     monkeypatch.setattr(pebble, "ProcessPool", recording)
-    assert main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "out"), "--workers", "8"]) == 1
-    spec = Spec(budget=3, space={"wind.speed_mps": {"low": 0.0, "high": 1.0}})
-    Executor(tmp_path / "f", spec, 8, None).close()
-    assert sizes == [2, 3]
-    too_many = str(4 * os.cpu_count() + 1)
     assert (
-        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "o2"), "--workers", too_many]) == 2
+        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "out"), "--workers", str(most)])
+        == 1
+    )
+    spec = Spec(budget=3, space={"wind.speed_mps": {"low": 0.0, "high": 1.0}})
+    Executor(tmp_path / "f", spec, most, None).close()
+    assert sizes == [2, 3]
+    assert (
+        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "o2"), "--workers", str(most + 1)])
+        == 2
     )
     err = capsys.readouterr().err
-    assert err.count("\n") == 1 and f"argument --workers: expected at most {4 * os.cpu_count()} local" in err
+    assert (
+        err.count("\n") == 1 and f"argument --workers: expected at most {most} local worker processes" in err
+    )
     assert not (tmp_path / "o2").exists()
