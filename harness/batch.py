@@ -41,8 +41,25 @@ WINDOW_PER_WORKER = 4  # runs scheduled ahead per worker: memory does not grow w
 REQUIREMENT_KEYS = REQUIREMENT_NAMES  # the old spelling, for scripts that import it
 
 
+SCHEDULER_TIMEOUT_S = 10.0  # a scheduler that has not answered by then is taken as absent
+
+
 class CampaignError(ValueError):
     """A campaign folder that does not fit the request (a changed sweep on --resume)."""
+
+
+class SchedulerError(ValueError):
+    """--scheduler names no Dask scheduler that answers: bad input, found before anything is written."""
+
+
+def connect_scheduler(address: str):
+    """A Dask client of the scheduler at `address`, or SchedulerError within SCHEDULER_TIMEOUT_S."""
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, TimeoutError, TypeError, ValueError) as exc:  # TypeError: tls:// without its config
+        raise SchedulerError(f"--scheduler {address}: no Dask scheduler answered ({exc})") from None
 
 
 def _write_run_dir(out: Path, spec: RunSpec, summary: RunSummary, trace_csv: str | None) -> None:
@@ -383,11 +400,12 @@ def _settle(future, spec: RunSpec, sweep: Sweep, on_failed) -> dict:
         return on_failed(spec, *_failure_reason(exc, sweep.timeout_s))
 
 
-def run_dask(todo: Iterable[RunSpec], out: Path, sweep: Sweep, scheduler: str, on_done, on_failed) -> None:
-    """Runs on a Dask cluster, at most WINDOW_PER_WORKER per worker thread submitted at a time."""
-    from distributed import Client, as_completed
+def run_dask(todo: Iterable[RunSpec], out: Path, sweep: Sweep, client, on_done, on_failed) -> None:
+    """Runs on a Dask cluster (its client, closed here), at most WINDOW_PER_WORKER per worker
+    thread submitted at a time."""
+    from distributed import as_completed
 
-    with Client(scheduler, timeout=30) as client:
+    with client:
         todo, pending = iter(todo), {}
 
         def submit(specs):
@@ -501,6 +519,7 @@ def batch(
         )
     if resume:
         _check_resume(out, sweep, scenario_spec)
+    client = connect_scheduler(scheduler) if scheduler else None  # before anything is written
     out.mkdir(parents=True, exist_ok=True)
     for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
         shutil.rmtree(stale, ignore_errors=True)  # half-written by a killed campaign
@@ -522,8 +541,8 @@ def batch(
         return _record_failure(out, spec, reason, wall_time_s, unwritten)
 
     try:
-        if scheduler:
-            run_dask(todo, out, sweep, scheduler, on_done, on_failed)
+        if client is not None:
+            run_dask(todo, out, sweep, client, on_done, on_failed)
         else:
             # no more processes than runs to do: each worker is a forked process from the start
             pool_size = min(workers or os.cpu_count() or 1, max(1, total - len(done)))

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .batch import SchedulerError
 from .closed_loop import PLANTS
 from .plants.jsbsim_model import AirframeError
 from .scenario import ScenarioError, builtin_names, load_scenario
@@ -129,18 +130,15 @@ def _mavlink_url(text: str) -> str:
 
 
 def _scheduler_address(text: str) -> str:
-    """A Dask scheduler address: tcp://, tls://, ucx:// HOST:PORT, inproc://..., or HOST:PORT."""
+    """A Dask scheduler address: tcp://HOST:PORT, tls://HOST:PORT (its certificates from the Dask
+    configuration), or HOST:PORT (tcp). Whether one answers is checked before a campaign starts."""
     scheme, sep, rest = text.partition("://")
     if not sep:
         scheme, rest = "tcp", text
-    if scheme == "inproc":
-        ok = bool(rest)
-    else:
-        host, _, port = rest.rpartition(":")
-        ok = scheme in ("tcp", "tls", "ucx") and bool(host) and port.isdigit() and 1 <= int(port) <= 65535
-    if not ok:
+    host, _, port = rest.rpartition(":")
+    if not (scheme in ("tcp", "tls") and host and port.isdigit() and 1 <= int(port) <= 65535):
         raise argparse.ArgumentTypeError(
-            f"expected tcp://HOST:PORT (or tls://, ucx://, inproc://) or HOST:PORT, got {text!r}"
+            f"expected tcp://HOST:PORT (or tls://HOST:PORT) or HOST:PORT, got {text!r}"
         )
     return text
 
@@ -752,7 +750,7 @@ def main(argv=None) -> int:
             "falsify": cmd_falsify,
             "report": cmd_report,
         }[args.command](args)
-    except (ScenarioError, UsageError, AirframeError) as exc:
+    except (ScenarioError, UsageError, AirframeError, SchedulerError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

@@ -212,9 +212,9 @@ class Executor:
         self.out, self.spec, self.scheduler = out, spec, scheduler
         self.unwritten: dict = {}
         if scheduler:
-            from distributed import Client
+            from .batch import connect_scheduler
 
-            self.client = Client(scheduler, timeout=30)
+            self.client = connect_scheduler(scheduler)
         else:
             from pebble import ProcessPool
 

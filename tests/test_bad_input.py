@@ -85,10 +85,13 @@ def test_bad_scenario_file_is_refused(tmp_path, capsys, text, message):
     assert [p.name for p in tmp_path.iterdir()] == ["s.toml"]
 
 
-@pytest.mark.parametrize("address", ["garbage://x", "tcp://host", "tcp://host:99999", "nonsense"])
+@pytest.mark.parametrize(
+    "address",
+    ["garbage://x", "tcp://host", "tcp://host:99999", "nonsense", "inproc://nothing", "ucx://host:1"],
+)
 def test_bad_scheduler_address_is_refused(capsys, address):
     err = refused(capsys, ["batch", "paper-robustness", "--scheduler", address])
-    assert "argument --scheduler: expected tcp://HOST:PORT (or tls://, ucx://, inproc://) or HOST:PORT" in err
+    assert "argument --scheduler: expected tcp://HOST:PORT (or tls://HOST:PORT) or HOST:PORT" in err
 
 
 def test_unresolvable_host_warns_once_and_the_run_completes(tmp_path, capsys):

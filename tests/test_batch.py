@@ -560,3 +560,22 @@ def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, cap
         err.count("\n") == 1 and f"argument --workers: expected at most {most} local worker processes" in err
     )
     assert not (tmp_path / "o2").exists()
+
+
+def test_a_scheduler_that_does_not_answer_is_refused_before_anything_is_written(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    start = time.monotonic()
+    assert (
+        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "out"), "--scheduler", address])
+        == 2
+    )
+    assert time.monotonic() - start < 25  # within the 10 s connect timeout, not distributed's 30 s
+    err = capsys.readouterr().err
+    assert (
+        err.startswith(f"error: --scheduler {address}: no Dask scheduler answered (") and err.count("\n") == 1
+    )
+    assert not (tmp_path / "out").exists()
