@@ -28,8 +28,10 @@ import time
 from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from . import __version__
 from .sweep import RunSpec, Sweep, expand
@@ -60,6 +62,46 @@ def connect_scheduler(address: str):
         return Client(address, timeout=SCHEDULER_TIMEOUT_S)
     except (OSError, TimeoutError, TypeError, ValueError) as exc:  # TypeError: tls:// without its config
         raise SchedulerError(f"--scheduler {address}: no Dask scheduler answered ({exc})") from None
+
+
+class _Record(BaseModel):
+    # frozen and validated; fields added by later versions are ignored (CONTRACTS: extend freely)
+    model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
+
+
+class PointRecord(_Record):
+    """One grid point x plant x controller of campaign.json: its runs and their statistics."""
+
+    point: int = Field(ge=0)
+    plant: str
+    controller: str
+    values: dict[str, Any]
+    runs: int = Field(ge=0)
+    errored: int = Field(0, ge=0)
+    success_rate: float | None = Field(ge=0.0, le=1.0)  # over the runs that flew; None: none did
+    success_ci95: tuple[float, float]
+    outcomes: dict[str, int]
+    min_separation_m: dict[str, float]
+    max_abs_los_deg: dict[str, float]
+    control_effort: dict[str, float]
+    robustness: dict[str, dict[str, float]]
+
+
+class CampaignRecord(_Record):
+    """campaign.json: written at the start of a campaign (for --resume) and rebuilt at its end."""
+
+    name: str
+    sweep: Sweep
+    sweep_spec: str | None = None
+    version: str
+    scenario_spec: str | None = None
+    scenario: dict[str, Any] | None = None
+    runs_expected: int | None = Field(None, ge=0)
+    runs_finished: int = Field(ge=0)
+    runs_failed: int = Field(ge=0)
+    runs_errored: int = Field(0, ge=0)
+    points: list[PointRecord]
+    time_taken_s: float = Field(0.0, ge=0.0)
 
 
 def _write_run_dir(out: Path, spec: RunSpec, summary: RunSummary, trace_csv: str | None) -> None:
@@ -303,6 +345,7 @@ def rebuild_summaries(
     if previous.is_file():  # time taken adds up over resumed sessions
         elapsed += json.loads(previous.read_text()).get("time_taken_s", 0.0)
     campaign["time_taken_s"] = elapsed
+    campaign = CampaignRecord.model_validate(campaign).model_dump(mode="json")  # as the report reads it
     _atomic_text(previous, json.dumps(campaign, indent=2) + "\n")
     return campaign
 

@@ -167,12 +167,24 @@ def test_report_on_malformed_run_files_names_the_file(run_dir, tmp_path, capsys,
     assert not (folder / "report").exists()
 
 
-CAMPAIGN = {"name": "c", "sweep": {"grid": {}, "random": {}}, "points": []}
+CAMPAIGN = {
+    "name": "c",
+    "sweep": {"grid": {}, "random": {}},
+    "points": [],
+    "version": "0",
+    "runs_finished": 0,
+    "runs_failed": 0,
+}
+SWEEP_OF = CAMPAIGN["sweep"]
 CAMPAIGN_CASES = {
     "broken campaign.json": ('{"name": "c", "swe', "run_id,plant,controller,passed\n", "campaign.json: expected a JSON file"),
     "campaign.json without points": ('{"name": "c"}', "run_id,plant,controller,passed\n", "campaign.json: expected the key(s) sweep, points"),
     "ragged summary.csv": (json.dumps(CAMPAIGN), "run_id,plant,controller,passed\na,pointmass\n", "summary.csv: row 1: expected one field per column"),
     "summary.csv without columns": (json.dumps(CAMPAIGN), "x,y\n1,2\n", "summary.csv: expected the column(s) run_id, plant, controller, passed"),
+    "points not a list": (json.dumps({**CAMPAIGN, "points": "x"}), "", "campaign.json: key 'points': Input should be a valid list"),
+    "sweep null": (json.dumps({**CAMPAIGN, "sweep": None}), "", "campaign.json: key 'sweep': Input should be a valid dictionary"),
+    "grid value not a list": (json.dumps({**CAMPAIGN, "sweep": {**SWEEP_OF, "grid": {"wind.speed_mps": 5}}}), "", "campaign.json: key 'sweep.grid.wind.speed_mps': Input should be a valid list"),
+    "point without its keys": (json.dumps({**CAMPAIGN, "points": [{"point": 0}]}), "", "campaign.json: key 'points.0.plant': Field required"),
 }  # fmt: skip
 
 

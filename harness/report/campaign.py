@@ -12,8 +12,16 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
+from pydantic import ValidationError
 
-from ..batch import finished_runs, summary_csv_text, sweep_keys, unreadable_runs, wilson_interval
+from ..batch import (
+    CampaignRecord,
+    finished_runs,
+    summary_csv_text,
+    sweep_keys,
+    unreadable_runs,
+    wilson_interval,
+)
 from ..figures import los, planes
 from ..scenario import load_scenario
 from ..sweep import toml_value
@@ -38,6 +46,18 @@ def _value(text: str):
 
 
 SUMMARY_COLUMNS = ("run_id", "plant", "controller", "passed")
+
+
+def read_campaign(path: Path) -> dict:
+    """campaign.json, validated (harness.batch.CampaignRecord), as the JSON reads; or
+    ReportInputError naming the file and the key."""
+    data = read_json(path, ("name", "sweep", "points"))
+    try:
+        return CampaignRecord.model_validate(data).model_dump(mode="json")
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(part) for part in err["loc"])
+        raise ReportInputError(f"{path}: key '{key}': {err['msg'].removeprefix('Value error, ')}") from None
 
 
 def read_summary(folder: Path) -> list[dict]:
@@ -476,7 +496,7 @@ def law_comparison(rows) -> list:
 
 def campaign_document(folder: Path) -> Document:
     folder = Path(folder)
-    campaign = read_json(folder / "campaign.json", ("name", "sweep", "points"))
+    campaign = read_campaign(folder / "campaign.json")
     sweep = campaign["sweep"]
     every_run = campaign_rows(folder, sweep)
     laws = law_keys(sweep["grid"])
