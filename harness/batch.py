@@ -273,20 +273,8 @@ def sweep_keys(sweep: dict) -> list[str]:
     return list(sweep["grid"]) + sorted(sweep["random"])
 
 
-def rebuild_summaries(
-    out: Path,
-    sweep: Sweep,
-    started: float | None = None,
-    expected: int | None = None,
-    scenario_spec: str | None = None,
-    unwritten: dict[str, dict] | None = None,
-    sweep_spec: str | None = None,
-) -> dict:
-    """`unwritten`: failed runs whose folder could not be written, counted in with those on disk;
-    `sweep_spec`: the sweep as the user named it (the report's resume command)."""
-    runs = dict(sorted({**finished_runs(out), **(unwritten or {})}.items()))
-    _atomic_text(out / "summary.csv", summary_csv_text(runs, sweep_keys(sweep.model_dump(mode="json"))))
-
+def point_records(runs: dict[str, dict], grid_keys: list[str]) -> list[dict]:
+    """campaign.json's points: per grid point, plant and controller, its runs' statistics."""
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for s in runs.values():
         groups[(s["point"], s["plant"], s["controller"])].append(s)
@@ -312,7 +300,7 @@ def rebuild_summaries(
                 "point": p,
                 "plant": plant,
                 "controller": controller,
-                "values": {k: members[0]["values"][k] for k in sweep.grid},
+                "values": {k: members[0]["values"][k] for k in grid_keys},
                 "runs": len(members),
                 "errored": errored,
                 "success_rate": ok / flown if flown else None,
@@ -327,6 +315,24 @@ def rebuild_summaries(
                 "robustness": margins,
             }
         )
+    return points
+
+
+def rebuild_summaries(
+    out: Path,
+    sweep: Sweep,
+    started: float | None = None,
+    expected: int | None = None,
+    scenario_spec: str | None = None,
+    unwritten: dict[str, dict] | None = None,
+    sweep_spec: str | None = None,
+) -> dict:
+    """`unwritten`: failed runs whose folder could not be written, counted in with those on disk;
+    `sweep_spec`: the sweep as the user named it (the report's resume command)."""
+    runs = dict(sorted({**finished_runs(out), **(unwritten or {})}.items()))
+    _atomic_text(out / "summary.csv", summary_csv_text(runs, sweep_keys(sweep.model_dump(mode="json"))))
+
+    points = point_records(runs, list(sweep.grid))
     campaign = {
         "name": sweep.name,
         "sweep": sweep.model_dump(mode="json"),

@@ -431,11 +431,10 @@ def test_report_of_an_incomplete_campaign_says_so_in_a_neutral_colour(tmp_path, 
     shutil.rmtree(out / "runs" / "p001-s0000-pointmass-nmpc")
     loaded, _, scenario = load_sweep(str(sweep))
     rebuild_summaries(out, loaded, None, 2, scenario, sweep_spec=str(sweep))
-    if stop == "killed":
+    if stop == "killed":  # the summaries as written at the start, before any run finished
         (out / "summary.csv").write_text("")
-        (out / "campaign.json").write_text(
-            (out / "campaign.json").read_text().replace('"runs_finished": 1', '"runs_finished": 0')
-        )
+        at_start = {**json.loads((out / "campaign.json").read_text()), "runs_finished": 0, "points": []}
+        (out / "campaign.json").write_text(json.dumps(at_start))
     html_path, _ = build_report(out, tmp_path / "report")
     page = html_path.read_text()
     resume = f"complete it with harness batch {sweep} --out {out} --resume"

@@ -17,6 +17,7 @@ from pydantic import ValidationError
 from ..batch import (
     CampaignRecord,
     finished_runs,
+    point_records,
     summary_csv_text,
     sweep_keys,
     unreadable_runs,
@@ -65,10 +66,10 @@ def read_summary(folder: Path) -> list[dict]:
     return _typed(read_csv_table(folder / "summary.csv", SUMMARY_COLUMNS))
 
 
-def campaign_rows(folder: Path, sweep: dict) -> list[dict]:
-    """summary.csv's rows; where it lacks runs that are on disk (a campaign killed before it
-    rebuilt summary.csv), the runs on disk instead, with the rows of runs whose folder could
-    not be written."""
+def campaign_runs(folder: Path, campaign: dict) -> tuple[list[dict], list[dict]]:
+    """(summary.csv's rows, campaign.json's points); where summary.csv lacks runs that are on
+    disk (a campaign killed before it rebuilt its summaries), both from the runs on disk, with
+    the rows of runs whose folder could not be written."""
     on_disk = finished_runs(folder)
     try:
         rows = read_summary(folder)
@@ -77,10 +78,13 @@ def campaign_rows(folder: Path, sweep: dict) -> list[dict]:
             raise
         rows = []
     if set(on_disk) <= {r["run_id"] for r in rows}:
-        return rows
+        return rows, campaign["points"]
+    sweep = campaign["sweep"]
     text = summary_csv_text(on_disk, sweep_keys(sweep))
     unwritten = [r for r in rows if r["run_id"] not in on_disk]
-    return _typed(list(csv.DictReader(io.StringIO(text)))) + unwritten
+    return _typed(list(csv.DictReader(io.StringIO(text)))) + unwritten, point_records(
+        on_disk, list(sweep["grid"])
+    )
 
 
 def _typed(rows: list[dict]) -> list[dict]:
@@ -498,7 +502,7 @@ def campaign_document(folder: Path) -> Document:
     folder = Path(folder)
     campaign = read_campaign(folder / "campaign.json")
     sweep = campaign["sweep"]
-    every_run = campaign_rows(folder, sweep)
+    every_run, points = campaign_runs(folder, campaign)
     laws = law_keys(sweep["grid"])
     for r in every_run:
         r["law"] = law_label(r, laws)
@@ -560,7 +564,7 @@ def campaign_document(folder: Path) -> Document:
         sections.append(Section("Robustness margins", [margin_figure(rows), *margin_tables(rows)]))
 
     table = []
-    for p in campaign["points"]:
+    for p in points:
         values = ", ".join(f"{k}={fmt(v)}" for k, v in p["values"].items()) or "nominal"
         table.append(
             [
