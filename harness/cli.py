@@ -16,6 +16,7 @@ import numpy as np
 from .batch import SchedulerError
 from .closed_loop import PLANTS
 from .plants.jsbsim_model import AirframeError
+from .plants.sections import check_plant_keys, override_keys
 from .scenario import ScenarioError, builtin_names, load_scenario
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
@@ -47,12 +48,21 @@ def _first_existing(path: Path) -> Path | None:
     return next((p for p in (path, *path.parents) if p.exists()), None)
 
 
+def _check_creatable(found: Path | None) -> None:
+    """Refuse an output whose nearest existing folder takes nothing new (read-only, /proc)."""
+    from .outputs import can_create_in
+
+    if found is not None and not can_create_in(found):
+        raise argparse.ArgumentTypeError(f"expected a place to write, but nothing can be created in {found}")
+
+
 def _out_folder(text: str) -> Path:
     """An output folder: an existing folder, or one that can be made (no file in the way)."""
     path = Path(text)
     found = _first_existing(path)
     if found is not None and not found.is_dir():
         raise argparse.ArgumentTypeError(f"expected a folder, but {found} is a file")
+    _check_creatable(found)
     return path
 
 
@@ -64,7 +74,12 @@ def _tlog_file(text: str) -> Path:
     found = _first_existing(path.parent)
     if found is not None and not found.is_dir():
         raise argparse.ArgumentTypeError(f"expected a file in a folder, but {found} is a file")
+    _check_creatable(found)
     return path
+
+
+# --realtime: slower than 1/100 a run of minutes lasts days; faster than 1000 nothing is paced
+REALTIME_RANGE = (0.01, 1000.0)
 
 
 def _factor(text: str) -> float:
@@ -72,8 +87,11 @@ def _factor(text: str) -> float:
         value = float(text)
     except ValueError:
         value = math.nan
-    if not (math.isfinite(value) and value > 0.0):
-        raise argparse.ArgumentTypeError(f"expected a positive factor of real time, got {text!r}")
+    low, high = REALTIME_RANGE
+    if not low <= value <= high:  # nan fails too
+        raise argparse.ArgumentTypeError(
+            f"expected a factor of real time from {low:g} to {high:g}, got {text!r}"
+        )
     return value
 
 
@@ -193,7 +211,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     bat = sub.add_parser("batch", help="a campaign over model mismatch (local processes or Dask)")
     bat.add_argument("sweep", help="built-in sweep name or a sweep TOML file")
-    bat.add_argument("--out", type=Path, help="campaign folder (default reports/campaigns/NAME)")
+    bat.add_argument("--out", type=_out_folder, help="campaign folder (default reports/campaigns/NAME)")
     bat.add_argument(
         "--workers", type=_workers, help="local worker processes (default: every core; at most the runs)"
     )
@@ -317,7 +335,7 @@ def _run_one(
         if video is not None:
             from .video import OnboardVideo
 
-            onboard = OnboardVideo(scenario, video)
+            onboard = OnboardVideo(scenario, video, out_dir / "frames")  # the run's, for its report
         result = run(scenario, plant, controller, on_tick, on_frame=onboard.add if onboard else None)
     except BaseException:  # bad input found by the plant (trim), an interrupt: leave nothing behind
         stream.discard()
@@ -356,24 +374,69 @@ def _describe(summary: dict) -> str:
     )
 
 
+def _run_plan(args, base: Path) -> dict[str, tuple[Path, Path, Path | None]]:
+    """Each controller's (folder, tlog, video) for ``harness run``."""
+    single = len(args.controller) == 1
+    plan = {}
+    for controller in args.controller:
+        out_dir = base if single else base / controller
+        tlog = args.tlog
+        if tlog is not None and not single:
+            tlog = tlog.with_stem(f"{tlog.stem}-{controller}")
+        video = _video_path(args.video, out_dir, None if single else controller)
+        plan[controller] = (out_dir, tlog or out_dir / "telemetry.tlog", video)
+    return plan
+
+
+def _refuse_colliding_outputs(args, base: Path, plan: dict) -> None:
+    """Two outputs of one command on one path: the later would silently replace the earlier."""
+    from .figures import FIGURES
+    from .video import KEY_FRAMES
+
+    claimed: dict[Path, str] = {}
+
+    def claim(path: Path, what: str) -> None:
+        key = path.resolve()  # absolute, '..' and existing symlinks followed
+        if key in claimed:
+            raise UsageError(f"{what} and {claimed[key]} are both {path}: expected separate files")
+        claimed[key] = what
+
+    figures = (*FIGURES, "fig_autopilot.png") if not args.no_figures else ()
+    for name in figures if len(plan) > 1 else ():
+        claim(base / name, f"the overlaid figure {name}")
+    for out_dir, tlog, video in plan.values():
+        for name in ("summary.json", "trace.csv", "scenario.json", *figures):
+            claim(out_dir / name, f"the run's {name}")
+        claim(tlog, "--tlog" if args.tlog else "the run's telemetry.tlog")
+        if video is not None:
+            claim(video, "--video" if args.video else "the run's camera.mp4")
+            claim(out_dir / "frames", "the video's frames folder")
+            for name in KEY_FRAMES:
+                claim(out_dir / "frames" / f"{name}.png", f"the video's key frame {name}.png")
+
+
 def cmd_run(args) -> int:
     from .figures import write_figures
 
     scenario = load_scenario(args.scenario, tuple(args.overrides), args.seed)
+    check_plant_keys(override_keys(args.overrides), [args.plant], "--set")
+    if args.video is not None:
+        from .video import VideoError, check_video_size
+
+        try:
+            check_video_size(scenario.camera.width_px, scenario.camera.height_px)
+        except VideoError as exc:
+            raise UsageError(str(exc)) from None
     base = args.out or Path("reports/runs") / f"{scenario.name}-{args.plant}"
     try:
         _out_folder(str(base))
     except argparse.ArgumentTypeError as exc:
         raise UsageError(f"output folder: {exc}") from None
     single = len(args.controller) == 1
+    plan = _run_plan(args, base)
+    _refuse_colliding_outputs(args, base, plan)
     results = {}
-    for controller in args.controller:
-        out_dir = base if single else base / controller
-        tlog = (
-            args.tlog
-            if single or args.tlog is None
-            else args.tlog.with_stem(f"{args.tlog.stem}-{controller}")
-        )
+    for controller, (out_dir, tlog, video) in plan.items():
         results[controller] = _run_one(
             scenario,
             args.plant,
@@ -384,7 +447,7 @@ def cmd_run(args) -> int:
             args.realtime,
             args.sysid,
             not args.deterministic_tlog,
-            _video_path(args.video, out_dir, None if single else controller),
+            video,
         )
         print(_describe(results[controller].summary))
         if not args.no_figures:
@@ -504,6 +567,7 @@ def cmd_validate(args) -> int:
 
         sweep, _, campaign_scenario = load_sweep(args.sweep or "paper-robustness")
         campaign_sweep = _with_settings(sweep, settings)
+        check_plant_keys(override_keys(settings), sweep.plants, f"--set, campaign '{sweep.name}'")
         _check_campaign_runs(campaign_sweep, campaign_scenario)
         previous = _previous_campaign(campaign_sweep, campaign_scenario, args.out / "campaign")
     rows = []
@@ -681,6 +745,12 @@ def cmd_falsify(args) -> int:
             f"  {method}: falsified {st['falsified']} of {st['searches']} "
             f"({100 * st['falsification_rate']:.0f} %), {runs}"
         )
+    errors, runs = report["errors"], sum(s["evaluations"] for s in report["searches"])
+    if errors:
+        print(f"{errors} runs errored (never flew; not counterexamples): see their summary.json 'reason'")
+    if runs and errors == runs:
+        print(f"every run errored: a harness error, not a verdict on {spec.controller}; outputs in {out}")
+        return EXIT_INTERNAL
     if report["falsified"]:
         values = ", ".join(f"{k} = {v}" for k, v in best["values"].items())
         print(

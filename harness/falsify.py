@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import csv
 import io
+import itertools
 import json
 import math
 import os
@@ -33,11 +34,28 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
-from .batch import RUNS, _blank, _failure_reason, _record_failure, execute_run, finished_runs
+from .batch import (
+    RUNS,
+    _blank,
+    _failure_reason,
+    _record_failure,
+    _resolved_scenario,
+    execute_run,
+    finished_runs,
+)
 from .outputs import write_atomic
-from .scenario import ScenarioError, load_scenario
+from .scenario import ScenarioError, _describe, load_scenario
 from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, scenario_of, toml_value
 from .sweep import RunSpec as Run
 from .verdict.requirements import MARGIN_NAMES
@@ -46,7 +64,7 @@ METHODS = ("cmaes", "random")
 
 
 class _Model(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class Interval(_Model):
@@ -62,14 +80,48 @@ class Interval(_Model):
             raise ValueError(f"expected low < high, got low = {self.low:g}, high = {self.high:g}")
         return self
 
+    def at(self, x: float) -> float | int:
+        """The value at a fraction x of the range (an integer key: rounded, as searched)."""
+        value = self.low + x * (self.high - self.low)
+        return int(round(value)) if self.integer else float(value)
+
+    def corners(self, angle: bool) -> list[float | int]:
+        """The values where a placement's extremes can lie: the ends (as searched), and for an
+        angle the quarter turns between them (a cosine's or sine's extremes)."""
+        inner = [90.0 * k for k in range(math.ceil(self.low / 90.0), math.floor(self.high / 90.0) + 1)]
+        return list(dict.fromkeys([self.at(0.0), *(inner if angle else []), self.at(1.0)]))
+
 
 class Values(_Model):
     """A choice among values."""
 
-    values: list[Any] = Field(min_length=1)
+    values: list[Any]
+
+    @field_validator("values")
+    @classmethod
+    def _not_empty(cls, values):
+        if not values:
+            raise ValueError("the list of values is empty: give at least one")
+        return values
 
 
-Dimension = Annotated[Interval | Values, Field(union_mode="left_to_right")]
+def _dimension_kind(data: Any) -> str | None:
+    """A range or a choice, told by its keys: the error is the one of what the user meant."""
+    if isinstance(data, (Interval, Values)):
+        return type(data).__name__
+    if isinstance(data, dict):
+        return "Values" if "values" in data else "Interval"
+    return None
+
+
+Dimension = Annotated[
+    Annotated[Interval, Tag("Interval")] | Annotated[Values, Tag("Values")],
+    Discriminator(
+        _dimension_kind,
+        custom_error_type="dimension",
+        custom_error_message="expected a range {low = ..., high = ...} or a choice {values = [...]}",
+    ),
+]
 
 
 class Spec(_Model):
@@ -107,10 +159,8 @@ class Spec(_Model):
             dim = self.space[key]
             if isinstance(dim, Values):
                 out[key] = dim.values[min(int(xi * len(dim.values)), len(dim.values) - 1)]
-            elif dim.integer:
-                out[key] = int(round(dim.low + xi * (dim.high - dim.low)))
             else:
-                out[key] = float(dim.low + xi * (dim.high - dim.low))
+                out[key] = dim.at(float(xi))
         return out
 
     def as_sweep(self) -> Sweep:
@@ -119,8 +169,8 @@ class Spec(_Model):
         for key, dim in self.space.items():
             if isinstance(dim, Values):
                 random[key] = Choice(dist="choice", values=dim.values)
-            elif dim.integer:
-                random[key] = Choice(dist="choice", values=[int(dim.low), int(dim.high)])
+            elif dim.integer:  # the values the search produces: its ends rounded
+                random[key] = Choice(dist="choice", values=[dim.at(0.0), dim.at(1.0)])
             else:
                 random[key] = Uniform(dist="uniform", low=dim.low, high=dim.high)
         return Sweep(
@@ -144,8 +194,10 @@ def builtin_specs() -> list[str]:
 
 
 def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]:
-    """(spec, its source label, the scenario spec its runs load); ScenarioError on bad input."""
-    parsed, source, base = read_toml_model(spec, "specs", "spec", Spec, overrides)
+    """(spec, its source label, the scenario spec its runs load); ScenarioError on bad input.
+    ``overrides``: the command's flags (--budget, ...) by key, None where not given."""
+    parsed, source, base = read_toml_model(spec, "specs", "spec", Spec)
+    parsed = _with_flags(parsed, overrides or {})
     scenario_spec = scenario_of(parsed.scenario, base, source)
     sweep = parsed.as_sweep()
     try:
@@ -154,7 +206,68 @@ def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]
         raise ScenarioError(
             source, exc.key.replace("random.", "space.", 1) if exc.key else None, exc.message
         ) from None
+    _check_objective_applies(parsed, scenario_spec, source)
+    _check_placements(parsed, scenario_spec, source)
     return parsed, source, scenario_spec
+
+
+PLACEMENT_KEYS = ("uav.position_m", "uav.airspeed_mps", "destination.position_m")  # encounter_motion's inputs
+
+
+def _placement_keys(spec: Spec, scenario_spec: str) -> list[str]:
+    """The searched keys that move an encounter's intruder, where there is one."""
+    keys = [k for k in spec.keys if ".encounter." in k or k.startswith(PLACEMENT_KEYS)]
+    has_encounter = any(".encounter." in k for k in keys) or any(
+        o.encounter is not None for o in load_scenario(scenario_spec).obstacles
+    )
+    return keys if has_encounter else []
+
+
+def _check_placements(spec: Spec, scenario_spec: str, source: str) -> None:
+    """An intruder's position follows from several keys at once (its speed times its time, ...):
+    each bound alone can be valid while a combination places it out of range. Every combination
+    of the placement keys' corners must load, so no run errors once the search has started."""
+    keys = _placement_keys(spec, scenario_spec)
+    if len(keys) < 2:
+        return  # one key's ends are checked with the others (_check_keys)
+    dims = [spec.space[k] for k in keys]
+    choices = [
+        d.values if isinstance(d, Values) else d.corners(k.endswith("_deg")) for k, d in zip(keys, dims)
+    ]
+    for combo in itertools.product(*choices):
+        try:
+            load_scenario(scenario_spec, tuple(f"{k}={toml_value(v)}" for k, v in zip(keys, combo)))
+        except ScenarioError as exc:
+            at = ", ".join(f"{k} = {toml_value(v)}" for k, v in zip(keys, combo))
+            why = f"{exc.key}: {exc.message}" if exc.key else exc.message
+            raise ScenarioError(
+                source,
+                " and ".join(f"space.{k}" for k in keys),
+                f"at {at} the scenario is refused ({why}); narrow these bounds",
+            ) from None
+
+
+def _with_flags(spec: Spec, flags: dict) -> Spec:
+    """The spec with the flags' values; a bad one is blamed on its flag, not on the file."""
+    given = {k: v for k, v in flags.items() if v is not None}
+    try:
+        return Spec.model_validate({**spec.model_dump(), **given})
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        raise ScenarioError(f"--{err['loc'][0]}", None, _describe(err)) from None
+
+
+def _check_objective_applies(spec: Spec, scenario_spec: str, source: str) -> None:
+    """no_collision_m has no value without obstacles: every run's objective would be missing."""
+    if spec.objective != "no_collision_m" or any(k.split(".")[0] == "obstacles" for k in spec.keys):
+        return
+    if not load_scenario(scenario_spec).obstacles:
+        raise ScenarioError(
+            source,
+            "objective",
+            f"no_collision_m needs obstacles, and the scenario '{spec.scenario}' has none: "
+            "choose another objective",
+        )
 
 
 # -- methods -------------------------------------------------------------------------------
@@ -173,6 +286,11 @@ class RandomSearch:
         pass
 
 
+def cma_seed(seed: int) -> int:
+    """cma's own seed, from any search seed >= 0: cma takes [1, 2**32 - 1] (0 means the clock)."""
+    return int(np.random.SeedSequence([seed, 1]).generate_state(1)[0]) % (2**32 - 1) + 1
+
+
 class CmaSearch:
     """CMA-ES (the `cma` package) in the unit box, from a random start."""
 
@@ -180,7 +298,7 @@ class CmaSearch:
         import cma
 
         x0 = np.random.default_rng(seed).uniform(0.2, 0.8, max(dim, 2))
-        options = {"bounds": [0.0, 1.0], "seed": seed + 1, "verbose": -9, "CMA_stds": None}
+        options = {"bounds": [0.0, 1.0], "seed": cma_seed(seed), "verbose": -9, "CMA_stds": None}
         if population:
             options["popsize"] = population
         self.dim = dim
@@ -263,12 +381,34 @@ def run_seed(spec_seed: int, search: int, evaluation: int) -> int:
     return int(np.random.SeedSequence([spec_seed, search, evaluation, 7]).generate_state(1)[0] % 2**31)
 
 
-def objective_of(summary: dict, objective: str) -> float:
-    """The margin minimised; a run without margins (an error) counts as -inf: it failed."""
+def run_seed_of(values: dict, spec_seed: int, search: int, evaluation: int) -> int:
+    """A searched `seed` key is the run's seed (as a sweep's is); else one derived from the spec's."""
+    return int(values["seed"]) if "seed" in values else run_seed(spec_seed, search, evaluation)
+
+
+def objective_of(summary: dict, objective: str) -> float | None:
+    """The margin minimised, or None where the run has none: a run that errored (it never flew)
+    is no counterexample, and its objective is missing, not -inf."""
+    if summary.get("outcome") == "error":
+        return None
     value = (summary.get("robustness") or {}).get(objective)
-    if value is None:
-        return -math.inf if not summary.get("passed") else math.inf
-    return float(value)
+    return None if value is None else float(value)
+
+
+def scored(rows: list[dict]) -> list[dict]:
+    """The rows with an objective: the runs that flew."""
+    return [r for r in rows if r["objective"] is not None]
+
+
+def told(ys: list[float | None]) -> list[float] | None:
+    """The values told to the method: a missing one as the generation's median (as cma itself
+    would, without its warning), so it neither attracts nor repels the search; None where the
+    whole generation is missing (nothing to learn from it)."""
+    known = [y for y in ys if y is not None]
+    if not known:
+        return None
+    median = float(np.median(known))
+    return [median if y is None else y for y in ys]
 
 
 @dataclass
@@ -280,11 +420,15 @@ class SearchResult:
 
     @property
     def first_falsified_at(self) -> int | None:
-        return next((r["evaluation"] for r in self.rows if r["objective"] < 0.0), None)
+        return next((r["evaluation"] for r in scored(self.rows) if r["objective"] < 0.0), None)
 
     @property
     def best(self) -> dict | None:
-        return min(self.rows, key=lambda r: r["objective"]) if self.rows else None
+        return min(scored(self.rows), key=lambda r: r["objective"], default=None)
+
+    @property
+    def errors(self) -> int:
+        return len(self.rows) - len(scored(self.rows))
 
 
 def search(
@@ -297,8 +441,10 @@ def search(
     minimise: bool,
     workers: int,
     on_row=None,
+    on_batch=None,
 ) -> SearchResult:
-    """One search: ask, evaluate (or read back from ``done``), tell, until falsified or the budget."""
+    """One search: ask, evaluate (or read back from ``done``), tell, until falsified or the budget;
+    ``on_batch(result so far)`` after each batch."""
     seed = spec.seed + index
     method = make_method(method_name, len(spec.searched), seed, spec, workers)
     result = SearchResult(index, method_name, seed, [])
@@ -315,12 +461,15 @@ def search(
                     scenario_spec,
                     spec.plant,
                     spec.controller,
-                    run_seed(spec.seed, index, k),
+                    run_seed_of(values, spec.seed, index, k),
                     index,
                     k,
                     values,
                 )
             )
+        for r in runs:
+            if r.run_id in done:
+                _check_read_back(executor.out, r, done[r.run_id])
         todo = [r for r in runs if r.run_id not in done]
         fresh = dict(zip((r.run_id for r in todo), executor.run(todo))) if todo else {}
         ys = []
@@ -328,23 +477,23 @@ def search(
             summary = done.get(r.run_id) or fresh[r.run_id]
             row = _row(spec, r, summary, method_name)
             result.rows.append(row)
-            ys.append(row["objective"] if math.isfinite(row["objective"]) else -1e6)
+            ys.append(row["objective"])
             if on_row is not None:
                 on_row(row)
-        method.tell(xs, ys)
+        if (values := told(ys)) is not None:
+            method.tell(xs, values)
+        if on_batch is not None:
+            on_batch(result)
         if not minimise and result.first_falsified_at is not None:
             break
     return result
 
 
 def _row(spec: Spec, run: Run, s: dict, method: str) -> dict:
+    """evaluations.csv's row: where the run sits, its values, its result."""
     margins = s.get("robustness") or {}
-    return {
-        "search": run.point,
-        "method": method,
-        "evaluation": run.sample,
-        "run_id": run.run_id,
-        **{k: run.values[k] for k in spec.keys},
+    where = {"search": run.point, "method": method, "evaluation": run.sample, "run_id": run.run_id}
+    result = {
         "outcome": s["outcome"],
         "passed": s["passed"],
         "objective": objective_of(s, spec.objective),
@@ -353,6 +502,11 @@ def _row(spec: Spec, run: Run, s: dict, method: str) -> dict:
         "seed": run.seed,
         "command": run.command,
     }
+    values, columns = {k: run.values[k] for k in spec.keys}, {**where, **result}
+    clash = [k for k in values if k in columns and columns[k] != values[k]]
+    if clash:  # a column written twice keeps one value: never lose the other silently
+        raise ValueError(f"space key(s) {clash} hold other values than evaluations.csv's columns")
+    return {**where, **values, **result}
 
 
 # -- outputs -------------------------------------------------------------------------------
@@ -392,8 +546,6 @@ def falsifying_toml(spec: Spec, scenario_spec: str, row: dict) -> str:
             lines.append(f"{key} = {toml_value(value)}")
     for key, table in tables:
         lines += ["", f"[{key}]", *(f"{k} = {toml_value(v)}" for k, v in table.items() if v is not None)]
-    if "obstacles" in data and not data["obstacles"]:
-        lines.insert(3, "obstacles = []")
     for key, items in arrays:
         for item in items:
             lines += ["", f"[[{key}]]", *(f"{k} = {toml_value(v)}" for k, v in item.items() if v is not None)]
@@ -401,8 +553,11 @@ def falsifying_toml(spec: Spec, scenario_spec: str, row: dict) -> str:
 
 
 def write_outputs(
-    out: Path, spec: Spec, scenario_spec: str, results: list[SearchResult], repeat: bool
+    out: Path, spec: Spec, scenario_spec: str, results: list[SearchResult], repeat: bool, complete: bool
 ) -> dict:
+    """evaluations.csv, falsify.json and (falsified) falsifying.toml; ``complete``: every search
+    ran to its end (written False at the start and after each batch, so an interrupted search's
+    outputs say so and hold what it ran)."""
     rows = [r for res in results for r in res.rows]
     buf = io.StringIO()
     if rows:
@@ -413,22 +568,25 @@ def write_outputs(
     mine = [r for r in results if r.method == spec.method]
     first = mine[0] if mine else results[0]
     # a counterexample is one whichever search found it (random's, with --repeat, too)
-    best = min((r for res in results for r in res.rows), key=lambda r: r["objective"], default=None)
+    best = min(scored(rows), key=lambda r: r["objective"], default=None)
     falsified = best is not None and best["objective"] < 0.0
     report = {
         "name": spec.name,
         "spec": spec.model_dump(mode="json"),
         "scenario_spec": scenario_spec,
+        "scenario": _resolved_scenario(scenario_spec),  # its content, compared on --resume
         "method": spec.method,
         "objective": spec.objective,
         "budget": spec.budget,
         "falsified": falsified,
+        "complete": complete,
         "evaluations": len(first.rows),
+        "errors": sum(r.errors for r in results),  # runs that never flew, in every search
         "first_falsified_at": first.first_falsified_at,
         "best": None
         if best is None
         else {
-            "robustness": best["objective"] if math.isfinite(best["objective"]) else None,
+            "robustness": best["objective"],
             "values": {k: best[k] for k in spec.keys},
             "outcome": best["outcome"],
             "explanation": best["explanation"],
@@ -441,10 +599,9 @@ def write_outputs(
                 "seed": r.seed,
                 "falsified": r.first_falsified_at is not None,
                 "evaluations": len(r.rows),
+                "errors": r.errors,
                 "first_falsified_at": r.first_falsified_at,
-                "best_robustness": r.best["objective"]
-                if r.best and math.isfinite(r.best["objective"])
-                else None,
+                "best_robustness": r.best["objective"] if r.best else None,
             }
             for r in results
         ],
@@ -466,21 +623,68 @@ def write_outputs(
 # -- the command ---------------------------------------------------------------------------
 
 
-def _check_resume(out: Path, spec: Spec) -> None:
-    previous = out / "falsify.json"
-    if not previous.is_file():
-        return
+OTHER_KINDS = {"campaign.json": "a batch campaign", "summary.json": "a run", "verdict.json": "a validate"}
+
+
+def _check_folder_kind(out: Path) -> None:
+    """A falsify folder only: runs of a campaign (or a run's own files) must not mix with a search's."""
+    for marker, kind in OTHER_KINDS.items():
+        if (out / marker).is_file():
+            raise ScenarioError(
+                str(out), None, f"is {kind} folder ({marker}), not a search's: choose another --out"
+            )
+
+
+def _previous_report(out: Path, runs: int) -> dict | None:
+    """falsify.json of the search being resumed; refused where runs are on disk without a readable one."""
+    path = out / "falsify.json"
     try:
-        old = json.loads(previous.read_text())["spec"]
-    except (ValueError, KeyError, OSError):
+        old = json.loads(path.read_text())
+    except FileNotFoundError:
+        old = None
+    except (OSError, ValueError) as exc:
+        old = exc
+    if isinstance(old, dict) and isinstance(old.get("spec"), dict):
+        return old
+    if runs:
+        what = "no falsify.json" if old is None else "an unreadable falsify.json"
+        raise ScenarioError(
+            str(out),
+            None,
+            f"holds {runs} finished runs but {what}: which search they belong to is unknown; choose another --out",
+        )
+    return None
+
+
+def _check_resume(out: Path, spec: Spec, scenario_spec: str, runs: int) -> None:
+    """Refuse to resume a search whose spec or scenario (its content) has changed."""
+    old = _previous_report(out, runs)
+    if old is None:
         return
     new = spec.model_dump(mode="json")
-    changed = sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
+    changed = sorted(k for k in set(old["spec"]) | set(new) if old["spec"].get(k) != new.get(k))
+    if old.get("scenario") not in (None, _resolved_scenario(scenario_spec)):
+        changed.append("scenario (its content)")
     if changed:
         raise ScenarioError(
             str(out),
             None,
             f"--resume with a changed spec ({', '.join(changed)} differ); restore it or choose another --out",
+        )
+
+
+def _check_read_back(out: Path, run: Run, summary: dict) -> None:
+    """A run read back on --resume must be the one the search asks for: same values, seed, plant
+    and controller (a folder tampered with, or mixed, is refused rather than trusted)."""
+    asked = json.loads(json.dumps({"values": run.values, "seed": run.seed, "plant": run.plant,
+                                   "controller": run.controller}))  # fmt: skip
+    flown = {k: summary.get(k) for k in asked}
+    if flown != asked:
+        differ = ", ".join(k for k in asked if flown[k] != asked[k])
+        raise ScenarioError(
+            str(out / RUNS / run.run_id / "summary.json"),
+            None,
+            f"was flown with another {differ} than the search asks on --resume; choose another --out",
         )
 
 
@@ -495,18 +699,21 @@ def falsify(
     minimise: bool = False,
 ) -> dict:
     out = Path(out)
+    _check_folder_kind(out)
     done = finished_runs(out)
+    if done:
+        _previous_report(out, len(done))  # runs without their search's falsify.json: not resumable
     if done and not resume:
         raise FileExistsError(
             f"{out} holds {len(done)} finished runs; pass --resume to continue that search or choose another --out"
         )
     if resume:
-        _check_resume(out, spec)
+        _check_resume(out, spec, scenario_spec, len(done))
     out.mkdir(parents=True, exist_ok=True)
     for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
         shutil.rmtree(stale, ignore_errors=True)
     write_outputs(
-        out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False
+        out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False, complete=False
     )  # the spec, for --resume
     workers = workers or os.cpu_count() or 1
     plan = [(spec.method, k) for k in range(repeat)]
@@ -517,23 +724,30 @@ def falsify(
 
     def on_row(row):
         nonlocal best
-        best = min(best, row["objective"])
+        if row["objective"] is not None:
+            best = min(best, row["objective"])
         bar.set_postfix(best=f"{best:.3g}", refresh=False)
         bar.update(1)
 
     results: list[SearchResult] = []
+
+    def on_batch(current):
+        write_outputs(out, spec, scenario_spec, [*results, current], repeat > 1, complete=False)
+
     executor = Executor(out, spec, workers, scheduler)
     started = time.time()
     try:
         for method, k in plan:
-            results.append(search(spec, scenario_spec, executor, method, k, done, minimise, workers, on_row))
+            results.append(
+                search(spec, scenario_spec, executor, method, k, done, minimise, workers, on_row, on_batch)
+            )
     except BaseException:
         executor.close(cancel=True)
         raise
     finally:
         bar.close()
     executor.close()
-    report = write_outputs(out, spec, scenario_spec, results, repeat > 1)
+    report = write_outputs(out, spec, scenario_spec, results, repeat > 1, complete=True)
     report["time_taken_s"] = time.time() - started
     return report
 

@@ -50,7 +50,7 @@ def _clip(text: str, limit: int = 200) -> str:
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
 
 class Home(_Section):
@@ -115,6 +115,17 @@ def encounter_motion(uav: Uav, destination: Destination, encounter: Encounter):
     return position, velocity
 
 
+def _check_placement(index: int, position_m) -> None:
+    """An encounter's derived position is named by the encounter the user wrote, not by the
+    position_m it never wrote."""
+    if max(abs(c) for c in position_m) > POSITION_LIMIT_M:
+        where = ", ".join(f"{c:.0f}" for c in position_m)
+        raise ValueError(
+            f"obstacles.{index}.encounter: places the obstacle at ({where}) m, beyond "
+            f"{POSITION_LIMIT_M:g} m from home: expected an earlier time_s, a lower speed_mps or smaller misses"
+        )
+
+
 class Obstacle(_Section):
     name: str
     position_m: Position3
@@ -150,10 +161,15 @@ PAPER_OBSTACLES = (
 )
 
 
+# The detector reads a blob's edge in a 3 x 3 and its background in a 5 x 5 neighbourhood: a frame
+# narrower than this holds no blob clear of its edges (and 1 px has no pixel area to difference).
+MIN_FRAME_PX = 8
+
+
 class Camera(_Section):
     focal_px: float = Field(695.0, gt=0.0)
-    width_px: int = Field(640, gt=0)
-    height_px: int = Field(480, gt=0)
+    width_px: int = Field(640, ge=MIN_FRAME_PX)
+    height_px: int = Field(480, ge=MIN_FRAME_PX)
     rate_hz: float = Field(20.0, gt=0.0, le=1000.0)
     pixel_noise_px: float = Field(0.0, ge=0.0, description="std of white image noise")
     boresight: Literal["trim", "body"] = Field(
@@ -182,6 +198,38 @@ class Camera(_Section):
     beacon_radius_m: float = Field(2.0, gt=0.0, le=50.0, description="rendered: the destination's beacon")
     min_blob_area_px: float = Field(2.0, ge=0.0, description="rendered: smaller blobs are ignored")
 
+    @model_validator(mode="after")
+    def _distortion_invertible(self):
+        """The detector undistorts every pixel of the frame: the radial map must increase up to the
+        frame's corner, or some pixels have no undistorted ray (and the ideal canvas is unbounded)."""
+        corner = math.hypot(self.width_px, self.height_px) / (2.0 * self.focal_px)
+        peak = distortion_peak(self.k1, self.k2)
+        if peak <= corner:
+            raise ValueError(
+                f"camera.k1 = {self.k1:g}, camera.k2 = {self.k2:g}: the radial distortion "
+                f"r (1 + k1 r^2 + k2 r^4) turns back at r_d = {peak:.3f}, inside the frame's corner at "
+                f"r_d = {corner:.3f} (hypot(width_px, height_px) / 2 / focal_px); expected it to "
+                "increase up to the corner: k1, k2 nearer 0 or a longer focal_px"
+            )
+        return self
+
+
+def distortion_peak(k1: float, k2: float) -> float:
+    """The largest distorted radius r_d = r (1 + k1 r^2 + k2 r^4) reached while it still increases
+    (normalised radii; inf where it always does): r_d at the first r > 0 where its derivative
+    1 + 3 k1 r^2 + 5 k2 r^4 vanishes, a quadratic in s = r^2."""
+    a, b = 5.0 * k2, 3.0 * k1
+    if a == 0.0:
+        roots = [-1.0 / b] if b < 0.0 else []
+    else:
+        disc = b * b - 4.0 * a
+        roots = [(-b + sign * math.sqrt(disc)) / (2.0 * a) for sign in (-1.0, 1.0)] if disc >= 0.0 else []
+    positive = [s for s in roots if s > 0.0]
+    if not positive:
+        return math.inf
+    r = math.sqrt(min(positive))
+    return r * (1.0 + k1 * r * r + k2 * r**4)
+
 
 class Sensors(_Section):
     range_max_m: float = Field(300.0, gt=0.0, description="range sensor's reach")
@@ -200,7 +248,9 @@ class Tracker(_Section):
 
 
 class PointMass(_Section):
-    substeps: int = Field(4, ge=1, le=100, description="RK4 steps per control tick")
+    substeps: int = Field(
+        4, ge=1, le=100, description="RK4 steps per control tick (at least: none is longer than 0.05 s)"
+    )
 
 
 class Aircraft(_Section):
@@ -294,9 +344,16 @@ class Scenario(_Section):
                     position = velocity = (0.0, 0.0, 0.0)
                 else:
                     position, velocity = encounter_motion(uav, destination, encounter)
+                    _check_placement(i, position)
                 o = {**o, "position_m": position, "velocity_mps": velocity}
             obstacles.append(o)
         return {**data, "obstacles": obstacles}
+
+    @field_validator("obstacles", mode="before")
+    @classmethod
+    def _array_as_tuple(cls, obstacles):
+        """A TOML array of tables (strict mode takes no list for a tuple)."""
+        return tuple(obstacles) if isinstance(obstacles, list) else obstacles
 
     @field_validator("obstacles")
     @classmethod
@@ -332,6 +389,16 @@ def builtin_names() -> list[str]:
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
+PYDANTIC_WRAPPER = re.compile(r"[a-z-]+\[.*\]")  # "function-after[_ordered(), Interval]", ...
+
+
+def error_key(loc: tuple) -> str | None:
+    """The dotted key a user wrote, from a pydantic error's location: without the names of union
+    members (capitalised: "Interval") and of validator wrappers, which are pydantic's, not theirs."""
+    parts = [str(p) for p in loc if not (str(p)[:1].isupper() or PYDANTIC_WRAPPER.fullmatch(str(p)))]
+    return ".".join(parts) or None
+
+
 def _describe(err: dict) -> str:
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
@@ -346,8 +413,7 @@ def _validate(data: dict, source: str) -> Scenario:
         return Scenario.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        key = ".".join(str(part) for part in err["loc"]) or None
-        raise ScenarioError(source, key, _describe(err)) from None
+        raise ScenarioError(source, error_key(err["loc"]), _describe(err)) from None
 
 
 def _parse_value(text: str) -> Any:

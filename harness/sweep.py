@@ -32,8 +32,8 @@ more than ``max_runs`` (``harness batch``: MAX_RUNS unless ``--yes``).
 from __future__ import annotations
 
 import itertools
-import json
 import math
+import re
 import shlex
 import tomllib
 from collections.abc import Container, Iterator
@@ -45,14 +45,15 @@ from typing import Annotated, Any, Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .scenario import Scenario, ScenarioError, load_scenario, resolve_path
+from .plants.sections import check_plant_keys
+from .scenario import Scenario, ScenarioError, _describe, error_key, load_scenario, resolve_path
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
 NOT_OVERRIDES = ("seed", "scenario")  # grid keys that are not scenario keys (module docstring)
 
 
 class _Dist(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     @model_validator(mode="after")
     def _ordered(self):
@@ -110,7 +111,7 @@ Distribution = Annotated[Uniform | Normal | LogUniform | Choice, Field(discrimin
 
 
 class Sweep(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
     name: str = "sweep"
     scenario: str = "paper"
@@ -172,14 +173,49 @@ def draw(sweep: Sweep, point: int, sample: int) -> dict[str, Any]:
     return out
 
 
+TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+
+
+def toml_string(text: str) -> str:
+    """A TOML basic string: quotes, backslashes and control characters escaped, any other
+    character (accents, emoji) as it is."""
+    return '"' + "".join(TOML_ESCAPES.get(c, _control(c)) for c in text) + '"'
+
+
+def _control(c: str) -> str:
+    return f"\\u{ord(c):04X}" if ord(c) < 0x20 or ord(c) == 0x7F else c
+
+
 def toml_value(value: Any) -> str:
+    """A value as TOML reads it back: strings, booleans, integers, floats (inf and nan too),
+    arrays, and tables as inline tables."""
     if isinstance(value, str):
-        return json.dumps(value)  # a TOML basic string
-    if isinstance(value, bool):
+        return toml_string(value)
+    if isinstance(value, (bool, np.bool_)):
         return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return _toml_float(float(value))
     if isinstance(value, (list, tuple)):
         return "[" + ", ".join(toml_value(v) for v in value) + "]"
-    return repr(float(value)) if isinstance(value, float) else str(value)
+    if isinstance(value, dict):  # TOML has no null: a key left out takes its default
+        items = (f"{toml_key(k)} = {toml_value(v)}" for k, v in value.items() if v is not None)
+        return "{" + ", ".join(items) + "}"
+    raise TypeError(f"no TOML value for {type(value).__name__} {value!r}")
+
+
+def _toml_float(x: float) -> str:
+    if math.isnan(x):
+        return "nan"
+    if math.isinf(x):
+        return "inf" if x > 0 else "-inf"
+    return repr(x)  # 0.1, 1e+16, 5e-324: all TOML floats
+
+
+def toml_key(key: str) -> str:
+    return key if BARE_KEY.fullmatch(key) else toml_string(key)
 
 
 @dataclass(frozen=True)
@@ -267,9 +303,7 @@ def read_toml_model(spec: str, folder: str, kind: str, model, overrides: dict | 
         return model.model_validate(data), source, base
     except ValidationError as exc:
         err = exc.errors()[0]
-        parts = [str(p) for p in err["loc"] if not str(p)[:1].isupper()]  # not a union member's name
-        msg = "unknown key" if err["type"] == "extra_forbidden" else err["msg"].removeprefix("Value error, ")
-        raise ScenarioError(source, ".".join(parts) or None, msg) from None
+        raise ScenarioError(source, error_key(err["loc"]), _describe(err)) from None
 
 
 def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:
@@ -304,7 +338,7 @@ def scenario_of(scenario: str, base: Path | None, source: str, key: str = "scena
 
 def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
     """Every grid value and choice, and every distribution's support, must make valid scenarios
-    (on every scenario of a `scenario` grid key)."""
+    (on every scenario of a `scenario` grid key), and every key must be one the plants read."""
     scenarios = sweep.grid.get("scenario", [scenario_spec])
     for value in scenarios:
         if not isinstance(value, str):
@@ -323,6 +357,8 @@ def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
             ends = [x for x in d.support if math.isfinite(x)] or [d.mean]
             for x in ends:
                 _try(spec, {key: x}, source, label)
+    check_plant_keys(sweep.grid, sweep.plants, source, "grid.")
+    check_plant_keys(sweep.random, sweep.plants, source, "random.")
 
 
 def _field(key: str):

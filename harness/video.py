@@ -5,7 +5,7 @@
            destination's LOS, the NMPC's predicted image paths, time, events)
         -> MP4 (H.264 through imageio-ffmpeg, at the camera's rate)
         -> key frames (first detection, avoidance start, closest approach, the end)
-           as PNG beside it, for the run report's strip
+           as PNG in the run's folder (DIR/frames), for the run report's strip
 
 Written to a temporary name and renamed at the end: a run that fails to start
 or is interrupted leaves no half-written video.
@@ -21,6 +21,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .outputs import can_create_in
 from .perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
 from .sensors.camera import camera_point
 
@@ -35,8 +36,28 @@ _GREEN, _YELLOW, _ORANGE, _CYAN, _RED, _WHITE = (
 )
 
 
+# H.264 codes 8 x 8 blocks (and I420 halves the chroma): frames are padded, black, right and
+# below, to a multiple of this, rather than resampled by ffmpeg
+_BLOCK_PX = 8
+# 4K: the largest frame common H.264 decoders play (libx264 itself stops at 16384 px a side)
+MAX_VIDEO_SIDE_PX = 4096
+
+
 class VideoError(ValueError):
-    """A video path that cannot be written."""
+    """A video path that cannot be written, or a frame too large to encode."""
+
+
+def check_video_size(width_px: int, height_px: int) -> None:
+    """Refuse (VideoError) before a run a camera frame too large for the video."""
+    if max(width_px, height_px) > MAX_VIDEO_SIDE_PX:
+        raise VideoError(
+            f"--video: expected camera.width_px and camera.height_px of at most {MAX_VIDEO_SIDE_PX} px "
+            f"(4K, what H.264 players decode), got {width_px} x {height_px}"
+        )
+
+
+def _padded(size_px: int) -> int:
+    return -(-size_px // _BLOCK_PX) * _BLOCK_PX
 
 
 def check_video_path(path: Path) -> Path:
@@ -47,7 +68,7 @@ def check_video_path(path: Path) -> Path:
     if path.suffix.lower() != ".mp4":
         raise VideoError(f"--video: expected a .mp4 file, got {path}")
     parent = next((p for p in (path.parent, *path.parent.parents) if p.exists()), Path("."))
-    if not parent.is_dir() or not os.access(parent, os.W_OK):
+    if not parent.is_dir() or not can_create_in(parent):
         raise VideoError(f"--video: cannot write under {parent}")
     return path
 
@@ -59,13 +80,16 @@ def _px(optics: Optics, u: float, v: float) -> tuple[int, int]:
 
 class OnboardVideo:
     """``add(state, result, perceived)`` every tick (the closed loop's ``on_frame``), then
-    ``close()`` to finish the file, or ``discard()`` to leave nothing."""
+    ``close()`` to finish the file (and the key frames in ``frames_dir``), or ``discard()`` to
+    leave nothing."""
 
-    def __init__(self, scenario, path: Path):
+    def __init__(self, scenario, path: Path, frames_dir: Path):
         import imageio_ffmpeg
 
-        self.scenario, self.path = scenario, check_video_path(path)
+        self.scenario, self.path, self.frames_dir = scenario, check_video_path(path), Path(frames_dir)
         cam = scenario.camera
+        check_video_size(cam.width_px, cam.height_px)
+        self._size = (_padded(cam.width_px), _padded(cam.height_px))
         self.optics = Optics(cam.focal_px, cam.width_px, cam.height_px, cam.k1, cam.k2)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         fd, self._tmp = tempfile.mkstemp(dir=self.path.parent, prefix=f".{self.path.stem}.", suffix=".mp4")
@@ -73,11 +97,11 @@ class OnboardVideo:
         fps = round(cam.rate_hz)
         self._writer = imageio_ffmpeg.write_frames(
             self._tmp,
-            (cam.width_px, cam.height_px),
+            self._size,
             fps=fps,
             codec="libx264",
             pix_fmt_in="yuv420p",  # converted here (OpenCV, SIMD): half the bytes through the pipe
-            macro_block_size=8,
+            macro_block_size=_BLOCK_PX,
             output_params=["-loglevel", "error", "-preset", "ultrafast", "-tune", "zerolatency"],
         )
         self._writer.send(None)
@@ -146,7 +170,7 @@ class OnboardVideo:
 
     def add(self, state, result, perceived) -> None:
         img = self._annotate(self._grey(state, perceived), state, result, perceived)
-        self._writer.send(cv2.cvtColor(img, cv2.COLOR_BGR2YUV_I420))
+        self._writer.send(cv2.cvtColor(self._pad(img), cv2.COLOR_BGR2YUV_I420))
         self.frames += 1
         if not self._detected and perceived.scene.obstacles:
             self._detected = True
@@ -163,6 +187,12 @@ class OnboardVideo:
             self.key_frames["closest-approach"] = img
         self._last = img
 
+    def _pad(self, img: np.ndarray) -> np.ndarray:
+        (width, height), (h, w) = self._size, img.shape[:2]
+        if (w, h) == (width, height):
+            return img
+        return cv2.copyMakeBorder(img, 0, height - h, 0, width - w, cv2.BORDER_CONSTANT, value=0)
+
     def _obstacles_now(self, state):
         from .closed_loop import obstacle_position
 
@@ -170,14 +200,14 @@ class OnboardVideo:
 
     # -- the end -----------------------------------------------------------------------------
     def close(self) -> None:
-        """Finish the MP4 (renamed into place) and write the key frames beside it."""
+        """Finish the MP4 (renamed into place) and write the key frames."""
         self._writer.close()
         os.chmod(self._tmp, 0o644)  # mkstemp's 0600 is for the temporary name only
         os.replace(self._tmp, self.path)
         if self.frames:
             self.key_frames["end"] = self._last
-        folder = self.path.parent / "frames"
-        folder.mkdir(exist_ok=True)
+        folder = self.frames_dir
+        folder.mkdir(parents=True, exist_ok=True)
         for name in KEY_FRAMES:
             if name in self.key_frames:
                 cv2.imwrite(str(folder / f"{name}.png"), self.key_frames[name])

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from harness.perception.detect import detect
+from harness.perception.detect import MAX_BLOBS_PER_CLASS, denoise_sigma_px, detect, detect_frame
 from harness.perception.render import (
     BEACON_DN,
     GROUND_DN,
@@ -173,6 +173,36 @@ def test_distortion_round_trips(k1, k2):
     assert np.abs(distort_points(points, optics) - points).max() > 5  # it does distort
 
 
+def _reaches_the_corner(k1: float, k2: float, optics: Optics) -> bool:
+    """Geometric reference: walking out from the centre while the slope of r_d = r (1 + k1 r^2 +
+    k2 r^4), 1 + 3 k1 r^2 + 5 k2 r^4, stays positive, does r_d reach the frame's corner?"""
+    r = np.linspace(0.0, 5.0, 500_001)
+    slope = 1 + 3 * k1 * r**2 + 5 * k2 * r**4
+    rising = r[: np.argmax(slope <= 0)] if (slope <= 0).any() else r
+    corner = math.hypot(optics.width_px, optics.height_px) / (2 * optics.focal_px)
+    return float(np.max(rising * (1 + k1 * rising**2 + k2 * rising**4))) > corner
+
+
+@pytest.mark.parametrize(
+    "k1, k2, focal_px",
+    [(-0.5, 0.0, 695), (-0.44, 0.0, 695), (-0.45, 0.0, 695), (-0.1, 0.0, 300), (-0.1, 0.0, 695),
+     (-0.5, -0.5, 695), (0.0, -0.5, 695), (0.0, -0.5, 300), (-0.5, 0.5, 695), (0.5, -0.5, 300),
+     (0.5, 0.5, 695), (-0.3, 0.1, 400)],
+)  # fmt: skip
+def test_a_lens_is_refused_where_its_distortion_turns_back_inside_the_frame(k1, k2, focal_px):
+    from harness.scenario import ScenarioError, load_scenario
+
+    settings = (f"camera.k1={k1}", f"camera.k2={k2}", f"camera.focal_px={focal_px}")
+    optics = Optics(focal_px, 640, 480, k1, k2)
+    if not _reaches_the_corner(k1, k2, optics):
+        with pytest.raises(ScenarioError, match=r"key 'camera': camera.k1 = .* turns back .* frame's corner"):
+            load_scenario("paper", settings)
+        return
+    load_scenario("paper", settings)
+    corners = np.array([[-0.5, -0.5], [639.5, -0.5], [-0.5, 479.5], [639.5, 479.5]])
+    assert np.abs(distort_points(undistort_points(corners, optics), optics) - corners).max() < 1e-6
+
+
 @pytest.mark.parametrize("kind", [OBSTACLE, BEACON])
 def test_distorted_sphere_detected_at_its_undistorted_centroid(kind):
     optics = Optics(695, 640, 480, k1=0.1)
@@ -232,3 +262,32 @@ def test_motion_blur_smears_along_the_image_motion():
     blurred = frame(objects, effects=Effects(exposure_s=0.02), rates=(0.0, 0.5, 0.0))[:200] != SKY_DN
     assert blurred.any(axis=0).sum() - sharp.any(axis=0).sum() >= 6  # wider
     assert abs(blurred.any(axis=1).sum() - sharp.any(axis=1).sum()) <= 1  # not taller
+
+
+@pytest.mark.parametrize("noise_dn", [25.0, 100.0])  # the documented range ends at 100
+def test_a_noisy_frame_gives_its_spheres_not_clutter(noise_dn):
+    objects = [sphere(OBSTACLE, 8, 160, 150), sphere(OBSTACLE, 6, 20, 200), sphere(BEACON, 8, 350, 240, 3.0)]
+    effects = Effects(noise_dn=noise_dn)
+    found = detect_frame(frame(objects, effects=effects, seed=1), OPTICS, effects=effects)
+    assert len(found.blobs) <= 6 and found.dropped == 0  # without denoising: tens of thousands
+    for obj in objects:
+        u, v = analytic_centroid_px(OPTICS, obj.centre_cam_m, obj.radius_m)
+        errors = [math.hypot(b.u_px - u, b.v_px - v) for b in found.blobs if b.kind == obj.kind]
+        assert min(errors) < 1.5
+
+
+def test_a_noise_free_frame_is_not_denoised():
+    assert denoise_sigma_px(Effects()) == 0.0 and denoise_sigma_px(Effects(noise_dn=8.0)) == 0.0
+    assert denoise_sigma_px(Effects(noise_dn=100.0)) > 1.0
+
+
+def test_clutter_beyond_the_cap_is_dropped_and_counted_and_the_largest_kept():
+    obstacle = sphere(OBSTACLE, 0, 0, 150)
+    image = frame([obstacle])
+    image[300::4, ::4] = 0  # isolated dark pixels on the ground, below the obstacle: 1 px clutter
+    clutter = int((image[300:] == 0).sum())
+    found = detect_frame(image, OPTICS)
+    obstacles = [b for b in found.blobs if b.kind == OBSTACLE]
+    assert found.dropped == clutter + 1 - MAX_BLOBS_PER_CLASS
+    assert len(obstacles) <= MAX_BLOBS_PER_CLASS
+    assert_seen_at(max(obstacles, key=lambda b: b.area_px), obstacle)

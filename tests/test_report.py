@@ -122,10 +122,13 @@ def campaign(tmp_path_factory):
     could hang and leave the report nothing but zeros to show."""
     tmp = tmp_path_factory.mktemp("campaign")
     sweep = tmp / "sweep.toml"
+    scenario = tmp / "<script>alert(1)</script>.toml"  # a name the report must escape
+    scenario.parent.mkdir()
+    scenario.write_text("")
     sweep.write_text(
-        'name = "escapes"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
+        'name = "escapes"\nscenario = "<script>alert(1)</script>.toml"\n'
+        'plants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
         'samples = 1\ntimeout_s = 12\n[grid]\n"uav.airspeed_mps" = [5.0, 6.0]\n'
-        '"aircraft.model" = ["<script>alert(1)</script>"]\n'
         '"nmpc.max_iterations" = [10, 100000000]\n"nmpc.gradient_tol" = [1e-300]\n'
         '"nmpc.solver" = ["gd"]\n'
     )

@@ -7,11 +7,13 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import Any, Literal
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import TwoSlopeNorm
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from ..figures import los, planes
 from ..scenario import ScenarioError, load_scenario
@@ -24,17 +26,88 @@ from .run import read_csv_table, read_json, read_summary_json, trace_of
 
 SMALLEST_ROWS = 10
 MARKERS = "os^Dv<>"
-REPORT_KEYS = (
-    "name",
-    "spec",
-    "method",
-    "objective",
-    "budget",
-    "falsified",
-    "evaluations",
-    "best",
-    "searches",
-)
+
+
+class _Json(BaseModel):
+    """Part of falsify.json, as `harness falsify` writes it: wrong types are refused when read
+    (strict: "ten" is no count), keys added by later versions ignored."""
+
+    model_config = ConfigDict(strict=True, frozen=True, extra="ignore")
+
+
+class SpaceEntry(_Json):
+    low: float | None = None
+    high: float | None = None
+    integer: bool = False
+    values: list[Any] | None = None
+
+    @model_validator(mode="after")
+    def _range_or_values(self):
+        if (self.low is None or self.high is None) and self.values is None:
+            raise ValueError("expected low and high, or values")
+        return self
+
+
+class SpecJson(_Json):
+    scenario: str = ""
+    plant: str = ""
+    controller: str = ""
+    space: dict[str, SpaceEntry] = Field(default_factory=dict)
+
+
+class BestJson(_Json):
+    robustness: float | None
+    values: dict[str, Any]
+    outcome: str
+    explanation: str = ""
+    run_id: str
+
+
+class SearchJson(_Json):
+    search: int = Field(ge=0)
+    method: str
+    seed: int
+    falsified: bool
+    evaluations: int = Field(ge=0)
+    errors: int = Field(0, ge=0)
+    first_falsified_at: int | None
+    best_robustness: float | None
+
+
+class StatsJson(_Json):
+    searches: int = Field(ge=0)
+    falsified: int = Field(ge=0)
+    falsification_rate: float
+    median_runs_to_falsify: float | None
+    mean_runs_to_falsify: float | None
+
+
+class FalsifyJson(_Json):
+    name: str
+    spec: SpecJson
+    scenario_spec: str | None = None
+    method: str
+    objective: Literal[MARGIN_NAMES]
+    budget: int = Field(gt=0)
+    falsified: bool
+    complete: bool = True  # written by versions before it: finished
+    evaluations: int = Field(ge=0)
+    errors: int = Field(0, ge=0)
+    first_falsified_at: int | None = None
+    best: BestJson | None
+    searches: list[SearchJson]
+    repeat: dict[str, StatsJson] | None = None
+
+
+def read_falsify_json(path: Path) -> dict:
+    """falsify.json, validated, as the JSON reads (with defaults); ReportInputError naming the
+    file and the key."""
+    try:
+        return FalsifyJson.model_validate(read_json(path)).model_dump()
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(p) for p in err["loc"]) or "(top level)"
+        raise ReportInputError(f"{path}: key '{key}': {err['msg'].removeprefix('Value error, ')}") from None
 
 
 def is_falsify(folder: Path) -> bool:
@@ -44,11 +117,12 @@ def is_falsify(folder: Path) -> bool:
 def read_evaluations(path: Path) -> list[dict]:
     """evaluations.csv's rows (numbers as numbers), or ReportInputError naming the file."""
     needed = ("search", "method", "evaluation", "run_id", "passed", "objective")
-    rows = read_csv_table(path, needed, empty_ok=True)
+    # an empty file: a search before its first evaluation; a header without its columns: cut short
+    rows = read_csv_table(path, needed, empty_ok=path.is_file() and path.stat().st_size == 0)
     for i, r in enumerate(rows, 1):
         try:
             r["search"], r["evaluation"] = int(r["search"]), int(r["evaluation"])
-            r["objective"] = float(r["objective"])
+            r["objective"] = float(r["objective"]) if r["objective"] else math.nan  # blank: errored
         except ValueError:
             raise ReportInputError(
                 f"{path}: row {i}: expected numbers in search, evaluation, objective"
@@ -240,9 +314,21 @@ def run_section(folder: Path, report: dict, rows: list[dict]) -> Section:
     return s
 
 
+def _runs_done(folder: Path, report: dict) -> int | None:
+    """The runs of the first search done so far where it is neither falsified nor finished (an
+    interrupted search: its runs on disk may be ahead of its evaluations), else None."""
+    n, budget = report["evaluations"], report["budget"]
+    if report["falsified"] or (report.get("complete", True) and n >= budget):
+        return None
+    on_disk = [
+        d for d in (folder / "runs").glob(f"{report['method']}-s00-e*") if (d / "summary.json").is_file()
+    ]
+    return max(n, len(on_disk))
+
+
 def falsify_document(folder: Path) -> Document:
     folder = Path(folder)
-    report = read_json(folder / "falsify.json", REPORT_KEYS)
+    report = read_falsify_json(folder / "falsify.json")
     rows = read_evaluations(folder / "evaluations.csv")
     spec, objective, best, method = report["spec"], report["objective"], report["best"], report["method"]
     scale = BY_MARGIN[objective].scale if objective in BY_MARGIN else 1.0
@@ -252,19 +338,34 @@ def falsify_document(folder: Path) -> Document:
     first, n, budget = report.get("first_falsified_at"), report["evaluations"], report["budget"]
     n_searches = sum(x["method"] == method for x in report["searches"])
     over = f" over its {n_searches} searches (seeds)" if n_searches > 1 else ""
-    if best is None:
-        verdict = [f"No run was evaluated (budget {budget})."]
-    else:
+    errors = report.get("errors", 0)
+    done = _runs_done(folder, report)
+    resume = f"resume with harness falsify SPEC --out {folder} --resume (its spec and flags)"
+    if done is not None:  # neither falsified nor finished: say so, never a pass
+        verdict = [f"Incomplete: {done} of {budget} runs; {resume}. None so far has {objective} < 0."]
+    elif best is None:
+        verdict = [
+            f"No run flew: all {errors} runs errored (a harness error, not a verdict on the law)."
+            if errors
+            else f"No run was evaluated (budget {budget})."
+        ]
+    if best is not None:
         robustness = fmt(float(best["robustness"])) if best["robustness"] is not None else "not finite"
         smallest = (
             f"The smallest {objective}{over}: {robustness} at {_values_text(best['values'])} "
             f"({best['run_id']}, {best['outcome']}). {best.get('explanation') or ''}".strip()
         )
-        if not report["falsified"]:
+        if done is not None:
+            verdict.append(smallest)
+        elif not report["falsified"]:
+            who = (
+                f"none of {n_searches} {method} searches found a run"
+                if n_searches > 1
+                else f"the {method} search found no run"
+            )
             verdict = [
-                f"Not falsified within the budget of {budget} runs: "
-                + (f"none of {n_searches} {method} searches" if n_searches > 1 else f"the {method} search")
-                + f" found a run with {objective} < 0 (where a requirement fails). {smallest}"
+                f"Not falsified within the budget of {budget} runs: {who} with {objective} < 0 "
+                f"(where a requirement fails). {smallest}"
             ]
         elif first is not None:
             verdict = [
@@ -276,10 +377,10 @@ def falsify_document(folder: Path) -> Document:
                 f"Falsified, but not by the first {method} search ({n} runs, budget {budget}): one of its "
                 f"{n_searches} searches found a run where a requirement fails. {smallest}"
             ]
-        if not report["falsified"] and n < budget:
-            verdict.append(
-                f"The search stopped after {n} of {budget} runs: complete it with harness falsify --resume."
-            )
+    if errors and best is not None:
+        verdict.append(
+            f"{errors} run(s) errored (never flew): not counterexamples, and not in the search's minimum."
+        )
     summary_rows = [
         ["falsified", "yes" if report["falsified"] else "no"],
         ["method", method],
@@ -296,9 +397,11 @@ def falsify_document(folder: Path) -> Document:
         ]
     sections = [Section("Verdict", [*verdict, Table(["quantity", "value"], summary_rows)])]
 
-    ranges = {k: f"{fmt(d['low'])} to {fmt(d['high'])}" for k, d in space.items() if "low" in d}
-    ranges |= {
-        k: ", ".join(fmt(_show(v)) for v in d.get("values", [])) for k, d in space.items() if "low" not in d
+    ranges = {
+        k: f"{fmt(d['low'])} to {fmt(d['high'])}"
+        if d["values"] is None
+        else ", ".join(fmt(_show(v)) for v in d["values"])
+        for k, d in space.items()
     }
     sections.append(
         Section(
@@ -331,7 +434,7 @@ def falsify_document(folder: Path) -> Document:
         sections.append(
             Section(f"{objective} against evaluation", [objective_figure(rows, objective, scale), table])
         )
-        smallest = sorted(rows, key=lambda r: r["objective"])[:SMALLEST_ROWS]
+        smallest = sorted(rows, key=lambda r: (math.isnan(r["objective"]), r["objective"]))[:SMALLEST_ROWS]
         sections.append(
             Section(
                 "Explored points",
@@ -391,9 +494,14 @@ def falsify_document(folder: Path) -> Document:
         f"{method} minimising {objective}; {'FALSIFIED' if report['falsified'] else 'not falsified'}; "
         f"from {folder}"
     )
-    line = (
-        f"FALSIFIED: {objective} < 0 found within {n} runs"
-        if report["falsified"]
-        else f"Not falsified: {objective} stayed >= 0 over {n} runs (a search, not a proof)"
-    )
-    return Document(title, subtitle, sections, line, not report["falsified"])
+    if report["falsified"]:
+        line, passed = f"FALSIFIED: {objective} < 0 found within {n} runs", False
+    elif done is not None:
+        line, passed = f"Incomplete: {done} of {budget} runs; {resume}", None
+    elif best is None:  # nothing flew: no verdict on the law either way
+        line, passed = verdict[0], None
+    else:
+        lost = next((x["errors"] for x in report["searches"] if x["method"] == method), 0)  # its own
+        flew = f"{n - lost} runs that flew ({lost} errored)" if lost else f"{n} runs"
+        line, passed = f"Not falsified: {objective} stayed >= 0 over {flew} (a search, not a proof)", True
+    return Document(title, subtitle, sections, line, passed)
