@@ -28,8 +28,10 @@ import time
 from collections import defaultdict
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from pydantic import BaseModel, ConfigDict, Field
 
 from . import __version__
 from .sweep import RunSpec, Sweep, expand
@@ -41,8 +43,65 @@ WINDOW_PER_WORKER = 4  # runs scheduled ahead per worker: memory does not grow w
 REQUIREMENT_KEYS = REQUIREMENT_NAMES  # the old spelling, for scripts that import it
 
 
+SCHEDULER_TIMEOUT_S = 10.0  # a scheduler that has not answered by then is taken as absent
+
+
 class CampaignError(ValueError):
     """A campaign folder that does not fit the request (a changed sweep on --resume)."""
+
+
+class SchedulerError(ValueError):
+    """--scheduler names no Dask scheduler that answers: bad input, found before anything is written."""
+
+
+def connect_scheduler(address: str):
+    """A Dask client of the scheduler at `address`, or SchedulerError within SCHEDULER_TIMEOUT_S."""
+    from distributed import Client
+
+    try:
+        return Client(address, timeout=SCHEDULER_TIMEOUT_S)
+    except (OSError, TimeoutError, TypeError, ValueError) as exc:  # TypeError: tls:// without its config
+        raise SchedulerError(f"--scheduler {address}: no Dask scheduler answered ({exc})") from None
+
+
+class _Record(BaseModel):
+    # frozen and validated; fields added by later versions are ignored (CONTRACTS: extend freely)
+    model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
+
+
+class PointRecord(_Record):
+    """One grid point x plant x controller of campaign.json: its runs and their statistics."""
+
+    point: int = Field(ge=0)
+    plant: str
+    controller: str
+    values: dict[str, Any]
+    runs: int = Field(ge=0)
+    errored: int = Field(0, ge=0)
+    success_rate: float | None = Field(ge=0.0, le=1.0)  # over the runs that flew; None: none did
+    success_ci95: tuple[float, float]
+    outcomes: dict[str, int]
+    min_separation_m: dict[str, float]
+    max_abs_los_deg: dict[str, float]
+    control_effort: dict[str, float]
+    robustness: dict[str, dict[str, float]]
+
+
+class CampaignRecord(_Record):
+    """campaign.json: written at the start of a campaign (for --resume) and rebuilt at its end."""
+
+    name: str
+    sweep: Sweep
+    sweep_spec: str | None = None
+    version: str
+    scenario_spec: str | None = None
+    scenario: dict[str, Any] | None = None
+    runs_expected: int | None = Field(None, ge=0)
+    runs_finished: int = Field(ge=0)
+    runs_failed: int = Field(ge=0)
+    runs_errored: int = Field(0, ge=0)
+    points: list[PointRecord]
+    time_taken_s: float = Field(0.0, ge=0.0)
 
 
 def _write_run_dir(out: Path, spec: RunSpec, summary: RunSummary, trace_csv: str | None) -> None:
@@ -121,6 +180,17 @@ def _read_run(d: Path) -> dict | None:
     return s.model_dump(mode="json") if s.run_id == d.name and s.command is not None else None
 
 
+def is_error(summary: dict) -> bool:
+    """A run that never flew (a harness timeout, a crash, a setting found bad late): it says
+    nothing about the law, so it is counted apart from the requirement failures."""
+    return summary["outcome"] == "error"
+
+
+def failed_requirement(summary: dict) -> bool:
+    """A run that flew and failed a requirement: evidence against the law."""
+    return not summary["passed"] and not is_error(summary)
+
+
 def finished_runs(out: Path) -> dict[str, dict]:
     """The runs on disk with a readable summary.json, by id; any other is unfinished (redone on resume)."""
     return {d.name: s for d in _run_dirs(out) if (s := _read_run(d)) is not None}
@@ -187,30 +257,31 @@ def _blank(value):
 TIMING_COLUMNS = ("solve_median_ms", "wall_time_s")
 
 
-def rebuild_summaries(
-    out: Path,
-    sweep: Sweep,
-    started: float | None = None,
-    expected: int | None = None,
-    scenario_spec: str | None = None,
-    unwritten: dict[str, dict] | None = None,
-) -> dict:
-    """`unwritten`: failed runs whose folder could not be written, counted in with those on disk."""
-    runs = dict(sorted({**finished_runs(out), **(unwritten or {})}.items()))
-    keys = list(sweep.grid) + sorted(sweep.random)
+def summary_csv_text(runs: dict[str, dict], keys: list[str]) -> str:
+    """summary.csv of run summaries (by id, in order); `keys`: the sweep's keys, one column each."""
     rows = [_row(s, keys) for s in runs.values()]
     buf = io.StringIO()
     if rows:
         writer = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
         writer.writeheader()
         writer.writerows(rows)
-    _atomic_text(out / "summary.csv", buf.getvalue())
+    return buf.getvalue()
 
+
+def sweep_keys(sweep: dict) -> list[str]:
+    """summary.csv's value columns of a sweep (as campaign.json holds it)."""
+    return list(sweep["grid"]) + sorted(sweep["random"])
+
+
+def point_records(runs: dict[str, dict], grid_keys: list[str]) -> list[dict]:
+    """campaign.json's points: per grid point, plant and controller, its runs' statistics."""
     groups: dict[tuple, list[dict]] = defaultdict(list)
     for s in runs.values():
         groups[(s["point"], s["plant"], s["controller"])].append(s)
     points = []
     for (p, plant, controller), members in sorted(groups.items()):
+        errored = sum(is_error(m) for m in members)
+        flown = len(members) - errored  # the rates are over the runs that flew
         ok = sum(bool(m["passed"]) for m in members)
         seps = [min(m["min_separation_m"].values()) for m in members if m.get("min_separation_m")]
         los = [
@@ -223,15 +294,16 @@ def rebuild_summaries(
             k: _stats([m["robustness"][k] for m in members if (m.get("robustness") or {}).get(k) is not None])
             for k in MARGIN_NAMES
         }
-        lo, hi = wilson_interval(ok, len(members))
+        lo, hi = wilson_interval(ok, flown)
         points.append(
             {
                 "point": p,
                 "plant": plant,
                 "controller": controller,
-                "values": {k: members[0]["values"][k] for k in sweep.grid},
+                "values": {k: members[0]["values"][k] for k in grid_keys},
                 "runs": len(members),
-                "success_rate": ok / len(members),
+                "errored": errored,
+                "success_rate": ok / flown if flown else None,
                 "success_ci95": [lo, hi],
                 "outcomes": {
                     o: sum(m["outcome"] == o for m in members)
@@ -243,15 +315,35 @@ def rebuild_summaries(
                 "robustness": margins,
             }
         )
+    return points
+
+
+def rebuild_summaries(
+    out: Path,
+    sweep: Sweep,
+    started: float | None = None,
+    expected: int | None = None,
+    scenario_spec: str | None = None,
+    unwritten: dict[str, dict] | None = None,
+    sweep_spec: str | None = None,
+) -> dict:
+    """`unwritten`: failed runs whose folder could not be written, counted in with those on disk;
+    `sweep_spec`: the sweep as the user named it (the report's resume command)."""
+    runs = dict(sorted({**finished_runs(out), **(unwritten or {})}.items()))
+    _atomic_text(out / "summary.csv", summary_csv_text(runs, sweep_keys(sweep.model_dump(mode="json"))))
+
+    points = point_records(runs, list(sweep.grid))
     campaign = {
         "name": sweep.name,
         "sweep": sweep.model_dump(mode="json"),
+        "sweep_spec": sweep_spec,
         "version": __version__,
         "scenario_spec": scenario_spec or sweep.scenario,
         "scenario": _resolved_scenario(scenario_spec),
         "runs_expected": expected,
         "runs_finished": len(runs),
-        "runs_failed": sum(not s["passed"] for s in runs.values()),
+        "runs_failed": sum(failed_requirement(s) for s in runs.values()),
+        "runs_errored": sum(is_error(s) for s in runs.values()),
         "points": points,
     }
     previous = out / "campaign.json"
@@ -259,6 +351,7 @@ def rebuild_summaries(
     if previous.is_file():  # time taken adds up over resumed sessions
         elapsed += json.loads(previous.read_text()).get("time_taken_s", 0.0)
     campaign["time_taken_s"] = elapsed
+    campaign = CampaignRecord.model_validate(campaign).model_dump(mode="json")  # as the report reads it
     _atomic_text(previous, json.dumps(campaign, indent=2) + "\n")
     return campaign
 
@@ -356,11 +449,12 @@ def _settle(future, spec: RunSpec, sweep: Sweep, on_failed) -> dict:
         return on_failed(spec, *_failure_reason(exc, sweep.timeout_s))
 
 
-def run_dask(todo: Iterable[RunSpec], out: Path, sweep: Sweep, scheduler: str, on_done, on_failed) -> None:
-    """Runs on a Dask cluster, at most WINDOW_PER_WORKER per worker thread submitted at a time."""
-    from distributed import Client, as_completed
+def run_dask(todo: Iterable[RunSpec], out: Path, sweep: Sweep, client, on_done, on_failed) -> None:
+    """Runs on a Dask cluster (its client, closed here), at most WINDOW_PER_WORKER per worker
+    thread submitted at a time."""
+    from distributed import as_completed
 
-    with Client(scheduler, timeout=30) as client:
+    with client:
         todo, pending = iter(todo), {}
 
         def submit(specs):
@@ -402,6 +496,55 @@ def _check_resume(out: Path, sweep: Sweep, scenario_spec: str) -> None:
         )
 
 
+RUN_FILES = {"summary.json", "trace.csv.gz"}  # what _write_run_dir puts in a run folder
+CAMPAIGN_FILES = {"campaign.json", "summary.csv", RUNS}
+
+
+def previous_outputs(folder: Path, sweep: Sweep, scenario_spec: str) -> list[Path]:
+    """The files a previous campaign of this very sweep wrote in `folder`, which a fresh one may
+    replace; CampaignError where the folder holds anything else (another campaign, or a file
+    the harness did not write), which must not be lost."""
+    folder = Path(folder)
+    if folder.exists() and not folder.is_dir():
+        raise CampaignError(f"{folder}: expected a campaign folder, but it is a file")
+    if not folder.is_dir() or not any(folder.iterdir()):
+        return []
+    try:
+        old_sweep = json.loads((folder / "campaign.json").read_text()).get("sweep")
+    except (OSError, ValueError, AttributeError):
+        old_sweep = None
+    if old_sweep != json.loads(json.dumps(sweep.model_dump(mode="json"))):
+        raise CampaignError(
+            f"{folder}: holds files that are not a previous output of campaign '{sweep.name}'; "
+            "move them or choose another --out"
+        )
+    ids = {spec.run_id for spec in expand(sweep, scenario_spec)}
+    runs = sorted((folder / RUNS).iterdir()) if (folder / RUNS).is_dir() else []
+    foreign = [p for p in folder.iterdir() if p.name not in CAMPAIGN_FILES]
+    foreign += [d for d in runs if not _own_run_dir(d, ids)]
+    if foreign:
+        raise CampaignError(
+            f"{folder}: holds files the harness did not write ({', '.join(map(str, foreign[:3]))}); "
+            "move them or choose another --out"
+        )
+    return [*runs, *(folder / name for name in ("campaign.json", "summary.csv"))]
+
+
+def _own_run_dir(d: Path, ids: set[str]) -> bool:
+    """A run folder this campaign writes (or half-wrote), holding only what a run writes."""
+    named = d.name in ids or d.name.startswith(".tmp-")
+    return named and d.is_dir() and not d.is_symlink() and {f.name for f in d.iterdir()} <= RUN_FILES
+
+
+def remove_outputs(paths: list[Path]) -> None:
+    """Delete the files `previous_outputs` listed (and nothing else)."""
+    for path in paths:
+        if path.is_dir():
+            shutil.rmtree(path)
+        else:
+            path.unlink(missing_ok=True)
+
+
 def batch(
     sweep: Sweep,
     scenario_spec: str,
@@ -409,13 +552,15 @@ def batch(
     workers: int | None = None,
     scheduler: str | None = None,
     resume: bool = False,
+    sweep_spec: str | None = None,
 ) -> dict:
+    """`sweep_spec`: the sweep as the user named it, kept in campaign.json for the resume command."""
     out = Path(out)
     done, failures = set(), 0  # ids only: memory does not grow with the summaries
     for d in _run_dirs(out):
         if (s := _read_run(d)) is not None:
             done.add(d.name)
-            failures += not s["passed"]
+            failures += failed_requirement(s)
     if done and not resume:
         raise FileExistsError(
             f"{out} holds {len(done)} finished runs; pass --resume to complete that campaign "
@@ -423,11 +568,13 @@ def batch(
         )
     if resume:
         _check_resume(out, sweep, scenario_spec)
+    client = connect_scheduler(scheduler) if scheduler else None  # before anything is written
     out.mkdir(parents=True, exist_ok=True)
     for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
         shutil.rmtree(stale, ignore_errors=True)  # half-written by a killed campaign
     total = sweep.run_count
-    rebuild_summaries(out, sweep, None, total, scenario_spec)  # campaign.json from the start, for --resume
+    # campaign.json from the start, for --resume
+    rebuild_summaries(out, sweep, None, total, scenario_spec, sweep_spec=sweep_spec)
     started = time.time()
     todo = expand(sweep, scenario_spec, skip=done)
     bar = _progress(total, min(len(done), total))
@@ -435,7 +582,7 @@ def batch(
 
     def on_done(summary):
         nonlocal failures
-        failures += not summary["passed"]
+        failures += failed_requirement(summary)
         bar.set_postfix(failed=failures, refresh=False)
         bar.update(1)
 
@@ -443,11 +590,13 @@ def batch(
         return _record_failure(out, spec, reason, wall_time_s, unwritten)
 
     try:
-        if scheduler:
-            run_dask(todo, out, sweep, scheduler, on_done, on_failed)
+        if client is not None:
+            run_dask(todo, out, sweep, client, on_done, on_failed)
         else:
-            run_local(todo, out, sweep, workers or os.cpu_count() or 1, on_done, on_failed)
+            # no more processes than runs to do: each worker is a forked process from the start
+            pool_size = min(workers or os.cpu_count() or 1, max(1, total - len(done)))
+            run_local(todo, out, sweep, pool_size, on_done, on_failed)
     finally:
         bar.close()
-        campaign = rebuild_summaries(out, sweep, started, total, scenario_spec, unwritten)
+        campaign = rebuild_summaries(out, sweep, started, total, scenario_spec, unwritten, sweep_spec)
     return campaign

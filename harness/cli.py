@@ -6,12 +6,14 @@ from __future__ import annotations
 import argparse
 import contextlib
 import math
+import os
 import sys
 import traceback
 from pathlib import Path
 
 import numpy as np
 
+from .batch import SchedulerError
 from .closed_loop import PLANTS
 from .plants.jsbsim_model import AirframeError
 from .plants.sections import check_plant_keys, override_keys
@@ -103,6 +105,22 @@ def _positive_int(text: str) -> int:
     return value
 
 
+WORKERS_PER_CORE = 4  # more local workers than this per core only thrash
+
+
+def _workers(text: str) -> int:
+    """--workers: a positive whole number, at most WORKERS_PER_CORE x the cores of this machine."""
+    cores = os.cpu_count() or 1
+    limit = WORKERS_PER_CORE * cores
+    value = _positive_int(text)
+    if value > limit:
+        raise argparse.ArgumentTypeError(
+            f"expected at most {limit} local worker processes ({WORKERS_PER_CORE} x the {cores} cores here), "
+            f"got {value}; use --scheduler for more"
+        )
+    return value
+
+
 def _video_file(text: str) -> str:
     if text:
         from .video import VideoError, check_video_path
@@ -130,18 +148,15 @@ def _mavlink_url(text: str) -> str:
 
 
 def _scheduler_address(text: str) -> str:
-    """A Dask scheduler address: tcp://, tls://, ucx:// HOST:PORT, inproc://..., or HOST:PORT."""
+    """A Dask scheduler address: tcp://HOST:PORT, tls://HOST:PORT (its certificates from the Dask
+    configuration), or HOST:PORT (tcp). Whether one answers is checked before a campaign starts."""
     scheme, sep, rest = text.partition("://")
     if not sep:
         scheme, rest = "tcp", text
-    if scheme == "inproc":
-        ok = bool(rest)
-    else:
-        host, _, port = rest.rpartition(":")
-        ok = scheme in ("tcp", "tls", "ucx") and bool(host) and port.isdigit() and 1 <= int(port) <= 65535
-    if not ok:
+    host, _, port = rest.rpartition(":")
+    if not (scheme in ("tcp", "tls") and host and port.isdigit() and 1 <= int(port) <= 65535):
         raise argparse.ArgumentTypeError(
-            f"expected tcp://HOST:PORT (or tls://, ucx://, inproc://) or HOST:PORT, got {text!r}"
+            f"expected tcp://HOST:PORT (or tls://HOST:PORT) or HOST:PORT, got {text!r}"
         )
     return text
 
@@ -197,7 +212,9 @@ def build_parser() -> argparse.ArgumentParser:
     bat = sub.add_parser("batch", help="a campaign over model mismatch (local processes or Dask)")
     bat.add_argument("sweep", help="built-in sweep name or a sweep TOML file")
     bat.add_argument("--out", type=_out_folder, help="campaign folder (default reports/campaigns/NAME)")
-    bat.add_argument("--workers", type=int, help="local worker processes (default: every core)")
+    bat.add_argument(
+        "--workers", type=_workers, help="local worker processes (default: every core; at most the runs)"
+    )
     bat.add_argument(
         "--scheduler",
         type=_scheduler_address,
@@ -214,7 +231,7 @@ def build_parser() -> argparse.ArgumentParser:
     fal.add_argument("--out", type=_out_folder, help="folder (default reports/falsify/NAME)")
     fal.add_argument("--budget", type=_positive_int, help="runs per search (default: the spec's)")
     fal.add_argument("--method", choices=("cmaes", "random"), help="default: the spec's")
-    fal.add_argument("--workers", type=_positive_int, help="local worker processes (default: every core)")
+    fal.add_argument("--workers", type=_workers, help="local worker processes (default: every core)")
     fal.add_argument("--scheduler", type=_scheduler_address, metavar="ADDRESS", help="a Dask cluster")
     fal.add_argument("--resume", action="store_true", help="continue an interrupted search in --out")
     fal.add_argument("--seed", type=int, help="the first search's seed (default: the spec's)")
@@ -469,40 +486,68 @@ def _short(value) -> str:
 
 def _with_settings(sweep, overrides: tuple[str, ...]):
     """The sweep with each --set KEY=VALUE as a one-value grid key (every run gets it, and its
-    repeat command says so); a key the sweep already varies is refused."""
+    repeat command says so); a key the sweep varies, or a part or a whole of one
+    (uav.position_m against uav.position_m.1), is refused: applied after, it would cancel it."""
     from .scenario import _parse_value
 
     grid = dict(sweep.grid)
     for assignment in overrides:
         key, text = assignment.split("=", 1)
         key = key.strip()
-        if key in sweep.grid or key in sweep.random:
+        varied = next((k for k in (*sweep.grid, *sweep.random) if _overlaps(key, k)), None)
+        if varied is not None:
+            what = "this key" if varied == key else f"{varied}"
             raise UsageError(
-                f"--set {key}: the campaign '{sweep.name}' varies this key; set it in a sweep file"
+                f"--set {key}: the campaign '{sweep.name}' varies {what}; set it in a sweep file"
             )
         grid[key] = [_parse_value(text.strip())]
     return sweep.model_copy(update={"grid": grid})
 
 
-def _validation_campaign(sweep, scenario_spec: str, out: Path) -> tuple[dict, list[dict]]:
-    """A campaign afresh; its failures are findings."""
-    import shutil
+def _overlaps(key: str, other: str) -> bool:
+    """The same scenario key, or one inside the other (`wind` and `wind.speed_mps`)."""
+    return key == other or key.startswith(other + ".") or other.startswith(key + ".")
 
-    from .batch import batch, finished_runs
 
-    shutil.rmtree(out, ignore_errors=True)
+def _check_campaign_runs(sweep, scenario_spec: str) -> None:
+    """Every run of the campaign, with the settings, makes a valid scenario: bad input is found
+    before anything flies, not as errored runs at the end (each distinct scenario loaded once)."""
+    from .sweep import expand
+
+    checked = set()
+    for spec in expand(sweep, scenario_spec):
+        if (spec.scenario, spec.overrides) in checked:
+            continue
+        checked.add((spec.scenario, spec.overrides))
+        try:
+            load_scenario(spec.scenario, spec.overrides, spec.seed)
+        except ScenarioError as exc:
+            source = f"--set, in run {spec.run_id} of campaign '{sweep.name}'"
+            raise ScenarioError(source, exc.key, exc.message) from None
+
+
+def _previous_campaign(sweep, scenario_spec: str, out: Path) -> list[Path]:
+    """validate's own previous output of this campaign in `out` (replaced); anything else there
+    is refused (exit 2), before anything runs."""
+    from .batch import CampaignError, previous_outputs
+
+    try:
+        return previous_outputs(out, sweep, scenario_spec)
+    except CampaignError as exc:
+        raise UsageError(f"--out {out.parent}: {exc}") from None
+
+
+def _validation_campaign(
+    sweep, scenario_spec: str, out: Path, previous: list[Path]
+) -> tuple[dict, list[dict]]:
+    """A campaign afresh, over `previous` (its own earlier output); its failures are findings."""
+    from .batch import batch, finished_runs, remove_outputs
+
+    remove_outputs(previous)
     campaign = batch(sweep, scenario_spec, out)
-    print(
-        f"campaign '{sweep.name}': {campaign['runs_finished']} runs in {campaign['time_taken_s']:.0f} s, "
-        f"{campaign['runs_failed']} failed a requirement"
-    )
+    print(f"campaign '{sweep.name}': {_tally(campaign)}, {campaign['time_taken_s']:.0f} s")
     for point in campaign["points"]:
-        lo, hi = point["success_ci95"]
-        values = ", ".join(f"{k}={_short(v)}" for k, v in point["values"].items()) or "nominal"
-        print(
-            f"  {values:<40} {point['controller']:<5} success {100 * point['success_rate']:5.1f} % "
-            f"[{100 * lo:.0f}, {100 * hi:.0f}]"
-        )
+        print(f"  {_point_values(point, _short):<40} {point['controller']:<5} {_success(point)}")
     return campaign, list(finished_runs(out).values())
 
 
@@ -523,6 +568,8 @@ def cmd_validate(args) -> int:
         sweep, _, campaign_scenario = load_sweep(args.sweep or "paper-robustness")
         campaign_sweep = _with_settings(sweep, settings)
         check_plant_keys(override_keys(settings), sweep.plants, f"--set, campaign '{sweep.name}'")
+        _check_campaign_runs(campaign_sweep, campaign_scenario)
+        previous = _previous_campaign(campaign_sweep, campaign_scenario, args.out / "campaign")
     rows = []
     for name, scenario in scenarios.items():
         for plant in PLANTS:
@@ -580,7 +627,7 @@ def cmd_validate(args) -> int:
     campaign, campaign_runs = None, []
     if campaign_sweep is not None:
         campaign, campaign_runs = _validation_campaign(
-            campaign_sweep, campaign_scenario, args.out / "campaign"
+            campaign_sweep, campaign_scenario, args.out / "campaign", previous
         )
         reports.insert(0, build_report(args.out / "campaign", args.out / "report"))
     print(f"outputs in {args.out}")
@@ -595,6 +642,8 @@ def cmd_validate(args) -> int:
     )
     print("the PID is the paper's baseline: reported above, not required to pass")
     print("\n".join(verdict.lines))
+    if verdict.inconclusive:  # runs errored and none failed: a harness error, not the law's
+        return EXIT_INTERNAL
     return EXIT_OK if verdict.ready else EXIT_FAILED
 
 
@@ -604,10 +653,8 @@ def cmd_batch(args) -> int:
 
     sweep, source, scenario_spec = load_sweep(args.sweep, max_runs=None if args.yes else MAX_RUNS)
     out = args.out or Path("reports/campaigns") / sweep.name
-    if args.workers is not None and args.workers < 1:
-        raise UsageError("--workers: expected a positive number")
     try:
-        campaign = batch(sweep, scenario_spec, out, args.workers, args.scheduler, args.resume)
+        campaign = batch(sweep, scenario_spec, out, args.workers, args.scheduler, args.resume, args.sweep)
     except (FileExistsError, CampaignError) as exc:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
@@ -617,20 +664,45 @@ def cmd_batch(args) -> int:
             file=sys.stderr,
         )
         return 130
-    failed, total = campaign["runs_failed"], campaign["runs_finished"]
-    print(
-        f"campaign '{sweep.name}' ({source}): {total} runs, {failed} failed a requirement, "
-        f"{campaign['time_taken_s']:.0f} s"
-    )
+    print(f"campaign '{sweep.name}' ({source}): {_tally(campaign)}, {campaign['time_taken_s']:.0f} s")
     for point in campaign["points"]:
-        lo, hi = point["success_ci95"]
-        values = ", ".join(f"{k}={v}" for k, v in point["values"].items()) or "nominal"
         print(
-            f"  {values:<40} {point['plant']:<9} {point['controller']:<5} success "
-            f"{100 * point['success_rate']:5.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] of {point['runs']}"
+            f"  {_point_values(point, str):<40} {point['plant']:<9} {point['controller']:<5} {_success(point)}"
         )
     print(f"outputs in {out} (summary.csv, campaign.json, runs/)")
-    return EXIT_OK if failed == 0 else EXIT_FAILED
+    return _campaign_status(campaign)
+
+
+def _campaign_status(campaign: dict) -> int:
+    """1 where a run that flew failed a requirement (a finding about the law, whatever the
+    errored runs would have shown); else 3 where a run errored (a harness error: the campaign
+    holds no pass to claim); else 0."""
+    if campaign["runs_failed"]:
+        return EXIT_FAILED
+    return EXIT_INTERNAL if campaign.get("runs_errored") else EXIT_OK
+
+
+def _tally(campaign: dict) -> str:
+    errored = campaign.get("runs_errored", 0)
+    return f"{campaign['runs_finished']} runs, {campaign['runs_failed']} failed a requirement" + (
+        f", {errored} runs errored (harness errors, not the law's)" if errored else ""
+    )
+
+
+def _point_values(point: dict, show) -> str:
+    return ", ".join(f"{k}={show(v)}" for k, v in point["values"].items()) or "nominal"
+
+
+def _success(point: dict) -> str:
+    """A grid point's success rate over the runs that flew, and its errored runs apart."""
+    errored = point.get("errored", 0)
+    flown = point["runs"] - errored
+    if not flown:
+        return f"no run flew ({errored} errored)"
+    lo, hi = point["success_ci95"]
+    return f"success {100 * point['success_rate']:5.1f} % [{100 * lo:.0f}, {100 * hi:.0f}] of {flown}" + (
+        f" ({errored} errored)" if errored else ""
+    )
 
 
 def cmd_falsify(args) -> int:
@@ -748,7 +820,7 @@ def main(argv=None) -> int:
             "falsify": cmd_falsify,
             "report": cmd_report,
         }[args.command](args)
-    except (ScenarioError, UsageError, AirframeError) as exc:
+    except (ScenarioError, UsageError, AirframeError, SchedulerError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
     except KeyboardInterrupt:

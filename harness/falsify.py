@@ -330,13 +330,13 @@ class Executor:
         self.out, self.spec, self.scheduler = out, spec, scheduler
         self.unwritten: dict = {}
         if scheduler:
-            from distributed import Client
+            from .batch import connect_scheduler
 
-            self.client = Client(scheduler, timeout=30)
+            self.client = connect_scheduler(scheduler)
         else:
             from pebble import ProcessPool
 
-            self.pool = ProcessPool(max_workers=workers)
+            self.pool = ProcessPool(max_workers=min(workers, spec.budget))  # a batch never exceeds the budget
 
     def run(self, runs: list[Run]) -> list[dict]:
         sp = self.spec

@@ -141,10 +141,13 @@ def test_a_spec_or_sweep_of_the_wrong_type_is_refused(tmp_path, capsys, command,
     assert [p.name for p in tmp_path.iterdir()] == ["f.toml"]
 
 
-@pytest.mark.parametrize("address", ["garbage://x", "tcp://host", "tcp://host:99999", "nonsense"])
+@pytest.mark.parametrize(
+    "address",
+    ["garbage://x", "tcp://host", "tcp://host:99999", "nonsense", "inproc://nothing", "ucx://host:1"],
+)
 def test_bad_scheduler_address_is_refused(capsys, address):
     err = refused(capsys, ["batch", "paper-robustness", "--scheduler", address])
-    assert "argument --scheduler: expected tcp://HOST:PORT (or tls://, ucx://, inproc://) or HOST:PORT" in err
+    assert "argument --scheduler: expected tcp://HOST:PORT (or tls://HOST:PORT) or HOST:PORT" in err
 
 
 def test_unresolvable_host_warns_once_and_the_run_completes(tmp_path, capsys):
@@ -222,12 +225,24 @@ def test_report_on_malformed_run_files_names_the_file(run_dir, tmp_path, capsys,
     assert not (folder / "report").exists()
 
 
-CAMPAIGN = {"name": "c", "sweep": {"grid": {}, "random": {}}, "points": []}
+CAMPAIGN = {
+    "name": "c",
+    "sweep": {"grid": {}, "random": {}},
+    "points": [],
+    "version": "0",
+    "runs_finished": 0,
+    "runs_failed": 0,
+}
+SWEEP_OF = CAMPAIGN["sweep"]
 CAMPAIGN_CASES = {
     "broken campaign.json": ('{"name": "c", "swe', "run_id,plant,controller,passed\n", "campaign.json: expected a JSON file"),
     "campaign.json without points": ('{"name": "c"}', "run_id,plant,controller,passed\n", "campaign.json: expected the key(s) sweep, points"),
     "ragged summary.csv": (json.dumps(CAMPAIGN), "run_id,plant,controller,passed\na,pointmass\n", "summary.csv: row 1: expected one field per column"),
     "summary.csv without columns": (json.dumps(CAMPAIGN), "x,y\n1,2\n", "summary.csv: expected the column(s) run_id, plant, controller, passed"),
+    "points not a list": (json.dumps({**CAMPAIGN, "points": "x"}), "", "campaign.json: key 'points': Input should be a valid list"),
+    "sweep null": (json.dumps({**CAMPAIGN, "sweep": None}), "", "campaign.json: key 'sweep': Input should be a valid dictionary"),
+    "grid value not a list": (json.dumps({**CAMPAIGN, "sweep": {**SWEEP_OF, "grid": {"wind.speed_mps": 5}}}), "", "campaign.json: key 'sweep.grid.wind.speed_mps': Input should be a valid list"),
+    "point without its keys": (json.dumps({**CAMPAIGN, "points": [{"point": 0}]}), "", "campaign.json: key 'points.0.plant': Field required"),
 }  # fmt: skip
 
 

@@ -168,7 +168,7 @@ def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
     start = time.time()
     proc = harness("batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1")
     assert time.time() - start < 60
-    assert proc.returncode == 1
+    assert proc.returncode == 3  # a harness error: the run never flew
     (row,) = rows(tmp_path / "out" / "summary.csv")
     assert row["outcome"] == "error" and "timeout" in row["reason"]
 
@@ -292,6 +292,9 @@ def _grid_of(n_keys, n_values):
         pytest.param(
             _grid_of(4, 100), "100,000,000 runs, more than the limit of 100,000; pass --yes", id="1e8"
         ),
+        # the name is a folder under reports/campaigns/: it must not climb out, nor be absolute
+        ('name = "../../../escaped"\n', "key 'name': expected at most 64 letters, digits, '_', '-' or '.'"),
+        ('name = "/tmp/escaped"\n', "key 'name': expected at most 64 letters, digits, '_', '-' or '.'"),
     ],
 )
 def test_bad_sweep_input_exits_2_with_one_line(tmp_path, capsys, text, message):
@@ -497,3 +500,91 @@ def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypat
     assert main(["batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 1
     assert pulled[0] == 12 and len(ahead) == 12
     assert max(ahead) < harness.batch.WINDOW_PER_WORKER * 1
+
+
+def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
+    """Runs cut off by the harness's timeout never flew: they are no requirement failure
+    (exit 3, a harness error, counted apart in the summary line and campaign.json)."""
+    path = tiny_sweep(tmp_path, samples=2)
+    path.write_text(path.read_text().replace("timeout_s = 60", "timeout_s = 0.01"))
+    assert batch_main(path, tmp_path / "out") == 3
+    printed = capsys.readouterr().out
+    assert "2 runs, 0 failed a requirement, 2 runs errored (harness errors, not the law's)" in printed
+    assert "no run flew (2 errored)" in printed
+    campaign = json.loads((tmp_path / "out" / "campaign.json").read_text())
+    assert (campaign["runs_failed"], campaign["runs_errored"]) == (0, 2)
+    (point,) = campaign["points"]
+    assert (point["runs"], point["errored"], point["success_rate"]) == (2, 2, None)
+
+
+def test_previous_outputs_of_the_same_campaign_are_listed_and_anything_else_refused(tmp_path):
+    """What validate may replace in DIR/campaign: the files a campaign of the same sweep wrote,
+    never a file the harness did not write, nor another campaign."""
+    from harness.batch import CampaignError, previous_outputs, remove_outputs
+    from harness.sweep import load_sweep
+
+    path, out = tiny_sweep(tmp_path, samples=2), tmp_path / "out"
+    assert batch_main(path, out) == 1
+    sweep, _, scenario = load_sweep(str(path))
+    own = previous_outputs(out, sweep, scenario)
+    assert sorted(p.name for p in own) == sorted([*finished_runs(out), "campaign.json", "summary.csv"])
+    (out / "runs" / "p000-s0000-pointmass-nmpc" / "notes.txt").write_text("mine\n")
+    with pytest.raises(CampaignError, match="holds files the harness did not write"):
+        previous_outputs(out, sweep, scenario)
+    other, _, _ = load_sweep(str(tiny_sweep(tmp_path, samples=3, name="other.toml")))
+    with pytest.raises(CampaignError, match="not a previous output of campaign 'tiny'"):
+        previous_outputs(out, other, scenario)
+    (out / "runs" / "p000-s0000-pointmass-nmpc" / "notes.txt").unlink()
+    remove_outputs(previous_outputs(out, sweep, scenario))
+    assert sorted(p.name for p in out.rglob("*")) == ["runs"]
+
+
+def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, capsys):
+    """--workers at its most (4 x the cores, at least 4) for 2 runs forks 2 processes (batch),
+    and a search's pool no more than its budget (falsify); one more worker is refused."""
+    import pebble
+
+    from harness.falsify import Executor, Spec
+
+    sizes, pool, most = [], pebble.ProcessPool, 4 * os.cpu_count()
+
+    def recording(max_workers, **kw):
+        sizes.append(max_workers)
+        return pool(max_workers=max_workers, **kw)
+
+    monkeypatch.setattr(pebble, "ProcessPool", recording)
+    assert (
+        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "out"), "--workers", str(most)])
+        == 1
+    )
+    spec = Spec(budget=3, space={"wind.speed_mps": {"low": 0.0, "high": 1.0}})
+    Executor(tmp_path / "f", spec, most, None).close()
+    assert sizes == [2, 3]
+    assert (
+        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "o2"), "--workers", str(most + 1)])
+        == 2
+    )
+    err = capsys.readouterr().err
+    assert (
+        err.count("\n") == 1 and f"argument --workers: expected at most {most} local worker processes" in err
+    )
+    assert not (tmp_path / "o2").exists()
+
+
+def test_a_scheduler_that_does_not_answer_is_refused_before_anything_is_written(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    start = time.monotonic()
+    assert (
+        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "out"), "--scheduler", address])
+        == 2
+    )
+    assert time.monotonic() - start < 25  # within the 10 s connect timeout, not distributed's 30 s
+    err = capsys.readouterr().err
+    assert (
+        err.startswith(f"error: --scheduler {address}: no Dask scheduler answered (") and err.count("\n") == 1
+    )
+    assert not (tmp_path / "out").exists()

@@ -103,3 +103,84 @@ def test_validate_judges_the_wind_its_point_mass_campaign_flew(tmp_path):
     assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 1 of 4 runs fail a requirement")
     assert "wind.speed_mps = 10, wind.direction_deg = 0 on pointmass: 1 of 1 runs fail" in lines[verdict + 1]
     assert "No law could have arrived" in lines[verdict + 1]
+
+
+@pytest.mark.parametrize(
+    "varied, setting",
+    [("uav.position_m.1", "uav.position_m=[-600.0,-40.0,70.0]"), ("uav.position_m", "uav.position_m.1=60.0")],
+)
+def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_path, varied, setting):
+    """A parent key set after a varied child (or a child over a varied parent) would cancel the
+    variation, every run flying the same value: refused like the varied key itself."""
+    values = "[-40.0, 60.0]" if varied.endswith(".1") else "[[-600.0, -40.0, 70.0], [-600.0, 60.0, 70.0]]"
+    sweep = tmp_path / "pos.toml"
+    sweep.write_text(
+        f'name = "pos"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n[grid]\n"{varied}" = {values}\n'
+    )
+    proc = harness_validate("--quick", "--sweep", str(sweep), "--set", setting, "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2, proc.stderr
+    key = setting.split("=")[0]
+    assert proc.stderr == f"error: --set {key}: the campaign 'pos' varies {varied}; set it in a sweep file\n"
+    assert not (tmp_path / "o").exists()
+
+
+def test_validate_checks_every_campaign_run_with_the_settings_before_anything_flies(tmp_path):
+    """A setting valid for the scenarios but not with a campaign's values (a 0.5 s duration at a
+    camera of 1 Hz) is refused up front, naming the run, not found as errored runs at the end."""
+    sweep = tmp_path / "short.toml"
+    sweep.write_text(SWEEP.format(name="short", scenario="paper").replace("[200.0]", "[200.0, 0.5]"))
+    proc = harness_validate(
+        "--quick", "--sweep", str(sweep), "--set", "camera.rate_hz=1", "--out", str(tmp_path / "o")
+    )
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("error: --set, in run p001-s0000-pointmass-nmpc of campaign 'short': ")
+    assert "expected duration_s of at least one control step" in proc.stderr and proc.stderr.count("\n") == 1
+    assert not (tmp_path / "o").exists()
+
+
+def _summary(outcome: str, passed: bool, **identity) -> dict:
+    requirements = dict.fromkeys(("reached", "no_collision", "visibility", "input_bounds", "solver"), passed)
+    return {"outcome": outcome, "passed": passed, "requirements": requirements, "controller": "nmpc",
+            "reason": f"{outcome} here", "explanation": "", **identity}  # fmt: skip
+
+
+def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requirement():
+    from harness.verdict.readiness import readiness
+
+    campaign = {"name": "c", "sweep": {"grid": {"wind.speed_mps": [1.0]}, "random": {}}}
+    hung = [_summary("error", False, point=0, plant="pointmass", run_id=f"r{i}", values={"wind.speed_mps": 1.0})
+            for i in range(2)]  # fmt: skip
+    verdict = readiness("nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, hung)
+    assert not verdict.ready and verdict.inconclusive
+    assert verdict.lines[0].startswith("VERDICT: NMPC NOT READY (inconclusive): 2 of 3 runs errored (harness")
+    text = "\n".join(verdict.lines)
+    assert "collision avoidance" not in text and "fails" not in text
+    assert "r0: error here" in text
+    collided = _summary(
+        "collision", False, point=0, plant="pointmass", run_id="c0", values={"wind.speed_mps": 1.0}
+    )
+    verdict = readiness(
+        "nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, [*hung, collided]
+    )
+    assert not verdict.ready and not verdict.inconclusive
+    assert verdict.lines[0] == (
+        "VERDICT: NMPC NOT READY: 1 of 2 runs fail a requirement (and 2 runs errored: harness errors, not the law's)."
+    )
+    assert "1 of 1 runs fail collision avoidance" in verdict.lines[1]
+
+
+def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_write(tmp_path):
+    """validate replaces only its own previous output of the same campaign: a note in
+    DIR/campaign, or another campaign there, is refused before anything runs, and kept."""
+    sweep = tmp_path / "tiny.toml"
+    sweep.write_text(SWEEP.format(name="tiny", scenario="paper"))
+    notes = tmp_path / "o" / "campaign" / "important-notes.txt"
+    notes.parent.mkdir(parents=True)
+    notes.write_text("precious\n")
+    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
+    assert (
+        f"--out {tmp_path / 'o'}: {notes.parent}: holds files that are not a previous output" in proc.stderr
+    )
+    assert notes.read_text() == "precious\n" and sorted((tmp_path / "o").iterdir()) == [notes.parent]

@@ -3,6 +3,8 @@ it stops, over what was swept."""
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -10,12 +12,22 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
+from pydantic import ValidationError
 
-from ..batch import unreadable_runs, wilson_interval
+from ..batch import (
+    CampaignRecord,
+    finished_runs,
+    point_records,
+    summary_csv_text,
+    sweep_keys,
+    unreadable_runs,
+    wilson_interval,
+)
 from ..figures import los, planes
 from ..scenario import load_scenario
 from ..sweep import toml_value
 from ..verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
+from . import ReportInputError
 from .document import Document, Figure, Section, Table, fmt
 from .run import read_csv_table, read_json, read_summary_json, trace_of
 
@@ -34,9 +46,48 @@ def _value(text: str):
         return text
 
 
+SUMMARY_COLUMNS = ("run_id", "plant", "controller", "passed")
+
+
+def read_campaign(path: Path) -> dict:
+    """campaign.json, validated (harness.batch.CampaignRecord), as the JSON reads; or
+    ReportInputError naming the file and the key."""
+    data = read_json(path, ("name", "sweep", "points"))
+    try:
+        return CampaignRecord.model_validate(data).model_dump(mode="json")
+    except ValidationError as exc:
+        err = exc.errors()[0]
+        key = ".".join(str(part) for part in err["loc"])
+        raise ReportInputError(f"{path}: key '{key}': {err['msg'].removeprefix('Value error, ')}") from None
+
+
 def read_summary(folder: Path) -> list[dict]:
     """summary.csv's rows, or ReportInputError naming the file."""
-    rows = read_csv_table(folder / "summary.csv", ("run_id", "plant", "controller", "passed"))
+    return _typed(read_csv_table(folder / "summary.csv", SUMMARY_COLUMNS))
+
+
+def campaign_runs(folder: Path, campaign: dict) -> tuple[list[dict], list[dict]]:
+    """(summary.csv's rows, campaign.json's points); where summary.csv lacks runs that are on
+    disk (a campaign killed before it rebuilt its summaries), both from the runs on disk, with
+    the rows of runs whose folder could not be written."""
+    on_disk = finished_runs(folder)
+    try:
+        rows = read_summary(folder)
+    except ReportInputError:
+        if not on_disk:
+            raise
+        rows = []
+    if set(on_disk) <= {r["run_id"] for r in rows}:
+        return rows, campaign["points"]
+    sweep = campaign["sweep"]
+    text = summary_csv_text(on_disk, sweep_keys(sweep))
+    unwritten = [r for r in rows if r["run_id"] not in on_disk]
+    return _typed(list(csv.DictReader(io.StringIO(text)))) + unwritten, point_records(
+        on_disk, list(sweep["grid"])
+    )
+
+
+def _typed(rows: list[dict]) -> list[dict]:
     for r in rows:
         r["passed"] = r["passed"] == "True"
         r["law"] = r["controller"].upper()  # campaign_document adds the law keys' values
@@ -449,14 +500,21 @@ def law_comparison(rows) -> list:
 
 def campaign_document(folder: Path) -> Document:
     folder = Path(folder)
-    campaign = read_json(folder / "campaign.json", ("name", "sweep", "points"))
-    rows = read_summary(folder)
+    campaign = read_campaign(folder / "campaign.json")
     sweep = campaign["sweep"]
+    every_run, points = campaign_runs(folder, campaign)
     laws = law_keys(sweep["grid"])
-    for r in rows:
+    for r in every_run:
         r["law"] = law_label(r, laws)
+    # a run that never flew (a harness error) says nothing about the law: it is left out of
+    # every rate and figure, and listed apart
+    rows = [r for r in every_run if r["outcome"] != "error"]
+    errored = [r for r in every_run if r["outcome"] == "error"]
     grid_keys = [k for k in sweep["grid"] if k not in laws]
-    sections = [Section("Executive summary", executive_summary(rows, grid_keys) or ["No finished runs."])]
+    summary = executive_summary(rows, grid_keys) or ["No run flew." if errored else "No finished runs."]
+    incomplete = _incomplete(campaign, folder, len(every_run))
+    summary = [*([f"The campaign is {incomplete}."] if incomplete else []), *summary]
+    sections = [Section("Executive summary", [*_errored_sentence(errored, len(every_run)), *summary])]
     unreadable = unreadable_runs(folder)
     if unreadable:  # a truncated summary.json: the run is unfinished, and said so
         sections[0].blocks.append(
@@ -474,9 +532,9 @@ def campaign_document(folder: Path) -> Document:
         Section("What was swept and what was held", [held, Table(["key", "values or distribution"], swept)])
     )
     by_param = Section("Success against each swept parameter")
-    for key in grid_keys:
+    for key in grid_keys if rows else ():
         by_param.blocks.append(success_figure(rows, key))
-    if len(grid_keys) == 2:
+    if len(grid_keys) == 2 and rows:
         by_param.blocks.append(heatmaps(rows, grid_keys))
     if not grid_keys:
         by_param.blocks.append("Nothing was swept on a grid.")
@@ -500,12 +558,13 @@ def campaign_document(folder: Path) -> Document:
         )
     if len({(r["plant"], r["law"]) for r in rows}) > 1:
         sections.insert(1, Section("Laws compared", law_comparison(rows)))
-    sections.append(Section("Distributions", [distributions(rows)]))
+    if rows:
+        sections.append(Section("Distributions", [distributions(rows)]))
     if any(r.get("overall", "") != "" for r in rows):
         sections.append(Section("Robustness margins", [margin_figure(rows), *margin_tables(rows)]))
 
     table = []
-    for p in campaign["points"]:
+    for p in points:
         values = ", ".join(f"{k}={fmt(v)}" for k, v in p["values"].items()) or "nominal"
         table.append(
             [
@@ -513,7 +572,8 @@ def campaign_document(folder: Path) -> Document:
                 p["plant"],
                 p["controller"],
                 p["runs"],
-                p["success_rate"],
+                p.get("errored", 0),
+                math.nan if p["success_rate"] is None else p["success_rate"],
                 f"{fmt(p['success_ci95'][0])} - {fmt(p['success_ci95'][1])}",
                 p["min_separation_m"].get("median", float("nan")),
                 p["max_abs_los_deg"].get("max", float("nan")),
@@ -530,7 +590,8 @@ def campaign_document(folder: Path) -> Document:
                         "plant",
                         "controller",
                         "runs",
-                        "success rate",
+                        "errored",
+                        "success rate (of the runs that flew)",
                         "95 % interval",
                         "median closest approach [m]",
                         "largest LOS [deg]",
@@ -559,6 +620,8 @@ def campaign_document(folder: Path) -> Document:
     if failed_rows:
         blocks.append(Table(["run", "outcome", "failed", "explanation"], failed_rows))
     sections.append(Section("Failed runs", blocks))
+    if errored:
+        sections.append(_errored_section(errored))
 
     scenario_cache = {}
     for rank, r in enumerate(
@@ -597,14 +660,61 @@ def campaign_document(folder: Path) -> Document:
             s.blocks.append(Figure("destination line of sight", los(sc, {r["controller"]: trace})))
         sections.append(s)
     title = f"Campaign report: '{campaign['name']}'"
+    n_failed = sum(not r["passed"] for r in rows)
     subtitle = (
-        f"{campaign['runs_finished']} runs ({campaign['runs_failed']} failed a requirement) in "
+        f"{len(every_run)} runs ({n_failed} failed a requirement, {len(errored)} errored) in "
         f"{campaign['time_taken_s']:.0f} s; harness {campaign['version']}; from {folder}"
     )
-    n_failed = sum(not r["passed"] for r in rows)
-    line = (
-        f"FAIL: {n_failed} of {len(rows)} runs fail a requirement"
-        if n_failed
-        else f"PASS: all {len(rows)} runs meet every requirement"
+    line, passed = _verdict(n_failed, len(rows), len(errored), incomplete)
+    return Document(title, subtitle, sections, line, passed)
+
+
+def _incomplete(campaign: dict, folder: Path, finished: int) -> str | None:
+    """'incomplete: N of M runs; complete it with ...' for an interrupted campaign, else None."""
+    expected = campaign.get("runs_expected")
+    if not expected or finished >= expected:
+        return None
+    sweep = campaign.get("sweep_spec") or "SWEEP.toml"
+    return f"incomplete: {finished} of {expected} runs; complete it with harness batch {sweep} --out {folder} --resume"
+
+
+def _verdict(n_failed: int, n_flown: int, n_errored: int, incomplete: str | None) -> tuple[str, bool | None]:
+    """The title block's line and colour: red for a requirement that failed; neutral where the
+    campaign is incomplete or runs errored and none failed (evidence is missing); green only
+    when every run of the campaign flew and held."""
+    errors = f"{n_errored} runs errored (harness errors, not the law's)" if n_errored else None
+    notes = "".join(f"; {note}" for note in (errors, incomplete) if note)
+    if n_failed:
+        return f"FAIL: {n_failed} of {n_flown} runs fail a requirement{notes}", False
+    if incomplete:
+        return f"INCOMPLETE: {incomplete.removeprefix('incomplete: ')}" + (
+            f"; {errors}" if errors else ""
+        ), None
+    if errors:
+        held = f"every requirement held in the other {n_flown}" if n_flown else "no run flew"
+        return f"INCONCLUSIVE: {errors}; {held}", None
+    if n_flown:
+        return f"PASS: all {n_flown} runs meet every requirement", True
+    return "No finished runs", None
+
+
+def _errored_sentence(errored: list[dict], total: int) -> list[str]:
+    if not errored:
+        return []
+    return [
+        f"{len(errored)} of {total} runs errored (harness errors, not the law's: they never flew) and are "
+        "left out of every rate and figure below; see 'Runs that errored'."
+    ]
+
+
+def _errored_section(errored: list[dict]) -> Section:
+    listed = [[r["run_id"], r["reason"], r["command"]] for r in errored[:FAILED_ROWS]]
+    return Section(
+        "Runs that errored",
+        [
+            f"{len(errored)} runs did not fly: a harness error (a run past the per-run timeout, a crash, a "
+            "setting found bad late), not a failure of the law. Fix the cause and run them again."
+            + (f" The first {FAILED_ROWS} are listed." if len(errored) > FAILED_ROWS else ""),
+            Table(["run", "reason", "repeat it alone"], listed),
+        ],
     )
-    return Document(title, subtitle, sections, line, not n_failed if rows else None)
