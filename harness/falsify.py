@@ -709,13 +709,8 @@ def falsify(
         )
     if resume:
         _check_resume(out, spec, scenario_spec, len(done))
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
-        shutil.rmtree(stale, ignore_errors=True)
-    write_outputs(
-        out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False, complete=False
-    )  # the spec, for --resume
     workers = workers or os.cpu_count() or 1
+    executor = Executor(out, spec, workers, scheduler)  # a scheduler that does not answer: nothing written
     plan = [(spec.method, k) for k in range(repeat)]
     if repeat > 1 and spec.method != "random":
         plan += [("random", k) for k in range(repeat)]
@@ -734,9 +729,14 @@ def falsify(
     def on_batch(current):
         write_outputs(out, spec, scenario_spec, [*results, current], repeat > 1, complete=False)
 
-    executor = Executor(out, spec, workers, scheduler)
     started = time.time()
     try:
+        out.mkdir(parents=True, exist_ok=True)
+        for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
+            shutil.rmtree(stale, ignore_errors=True)
+        write_outputs(
+            out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False, complete=False
+        )  # the spec, for --resume
         for method, k in plan:
             results.append(
                 search(spec, scenario_spec, executor, method, k, done, minimise, workers, on_row, on_batch)

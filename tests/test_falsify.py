@@ -408,3 +408,15 @@ def test_cmaes_takes_any_seed(seed):
     assert all(((x >= 0) & (x <= 1)).all() and x.shape == (3,) for x in first)
     np.testing.assert_array_equal(first, again)  # deterministic given the seed
     assert not np.array_equal(first, CmaSearch(3, seed + 1, None, 0.3).ask())
+
+
+def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    out = tmp_path / "o"
+    assert main(["falsify", str(spec_file(tmp_path)), "--out", str(out), "--scheduler", address]) == 2
+    assert capsys.readouterr().err.startswith(f"error: --scheduler {address}: no Dask scheduler answered (")
+    assert not out.exists()
