@@ -129,7 +129,9 @@ def step_path(previous: PlantState, state: PlantState) -> tuple[np.ndarray, np.n
     """(times, positions) the aircraft passed through from ``previous`` to ``state``, both ends
     included: the plant's own (sub)steps, or the straight chord from a plant that gives none."""
     if state.path_ned_m is None:
-        return np.array([previous.time_s, state.time_s]), np.array([previous.position_ned_m, state.position_ned_m])
+        return np.array([previous.time_s, state.time_s]), np.array(
+            [previous.position_ned_m, state.position_ned_m]
+        )
     return state.path_time_s, state.path_ned_m
 
 

@@ -277,6 +277,14 @@ def test_bad_falsify_spec_names_the_key_written_or_the_flag(tmp_path, capsys, di
 
 def test_an_encounter_placed_too_far_is_named_by_the_encounter(capsys):
     """The derived position is not a key the user wrote: the error names the encounter."""
-    argv = ["run", "encounter", "--plant", "pointmass", "--no-figures", "--set", "obstacles.0.encounter.time_s=36000"]
+    argv = [
+        "run",
+        "encounter",
+        "--plant",
+        "pointmass",
+        "--no-figures",
+        "--set",
+        "obstacles.0.encounter.time_s=36000",
+    ]
     err = refused(capsys, argv)
     assert "obstacles.0.encounter: places the obstacle at" in err and "position_m" not in err

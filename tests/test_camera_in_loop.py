@@ -145,10 +145,19 @@ def test_two_laws_on_one_video_path_keep_their_own_key_frames(tmp_path):
     ("args", "message"),
     [
         (["--set", 'camera.model="pinhole"'], "key 'camera.model'"),
-        (["--set", "camera.width_px=20000", "--video"], "--video: expected camera.width_px and camera.height_px of at most 4096 px"),
+        (
+            ["--set", "camera.width_px=20000", "--video"],
+            "--video: expected camera.width_px and camera.height_px of at most 4096 px",
+        ),
         (["--set", "camera.k1=0.9"], "key 'camera.k1'"),
-        (["--set", RENDERED[0], "--set", "camera.width_px=1"], "key 'camera.width_px': Input should be greater than or equal to 8"),
-        (["--set", RENDERED[0], "--set", "camera.height_px=1"], "key 'camera.height_px': Input should be greater than or equal to 8"),
+        (
+            ["--set", RENDERED[0], "--set", "camera.width_px=1"],
+            "key 'camera.width_px': Input should be greater than or equal to 8",
+        ),
+        (
+            ["--set", RENDERED[0], "--set", "camera.height_px=1"],
+            "key 'camera.height_px': Input should be greater than or equal to 8",
+        ),
         (["--video", "somewhere/"], "--video"),
         (["--video", "clip.avi"], "expected a .mp4 file"),
     ],

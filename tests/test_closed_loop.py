@@ -223,7 +223,9 @@ def test_pointmass_headwind_slows_the_ground_speed_by_the_wind():
     level = (GRAVITY_MPS2, 0.0)
     _, calm = _fly_pointmass(level, 10.0)
     start, windy = _fly_pointmass(level, 10.0, "wind.speed_mps=2", "wind.direction_deg=0")
-    assert np.linalg.norm(calm.velocity_ned_mps) - np.linalg.norm(windy.velocity_ned_mps) == pytest.approx(2.0)
+    assert np.linalg.norm(calm.velocity_ned_mps) - np.linalg.norm(windy.velocity_ned_mps) == pytest.approx(
+        2.0
+    )
     assert windy.position_ned_m[0] - start.position_ned_m[0] == pytest.approx(3.0 * 10.0)
 
 

@@ -154,7 +154,10 @@ BAD = {
     "low > high": (None, "expected low < high"),
     "empty space": (None, "key 'space'"),
     "non-positive budget": (None, "key 'budget'"),
-    "a key the plant does not read": (None, "key 'space.aircraft.mass_scale': only the jsbsim plant reads it"),
+    "a key the plant does not read": (
+        None,
+        "key 'space.aircraft.mass_scale': only the jsbsim plant reads it",
+    ),
 }
 
 

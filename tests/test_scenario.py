@@ -63,7 +63,13 @@ def test_types_are_strict_but_ints_fill_floats_and_arrays_fill_vectors(tmp_path)
     assert s.duration_s == 5.0 and isinstance(s.duration_s, float)
     assert s.uav.position_m == (-600.0, -40.0, 70.0) and s.pid.kp == (1.0, 2.0)
     assert s.camera.width_px == 320 and s.wind.speed_mps == 2.0 and s.tracker.enabled is False
-    for wrong in ("duration_s=true", 'duration_s="5"', "tracker.enabled=yes", "tracker.enabled=1", "seed=1.0"):
+    for wrong in (
+        "duration_s=true",
+        'duration_s="5"',
+        "tracker.enabled=yes",
+        "tracker.enabled=1",
+        "seed=1.0",
+    ):
         with pytest.raises(ScenarioError, match="Input should be a valid"):
             load_scenario(str(f), (wrong,))
 

@@ -83,9 +83,14 @@ def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
 
 
 def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path):
-    proc = harness_validate("--set", "pointmass.substeps=8", "--out", str(tmp_path / "o"))  # a JSBSim campaign
+    proc = harness_validate(
+        "--set", "pointmass.substeps=8", "--out", str(tmp_path / "o")
+    )  # a JSBSim campaign
     assert proc.returncode == 2 and not (tmp_path / "o").exists()
-    assert "--set, campaign 'paper-robustness': key 'pointmass.substeps': only the pointmass plant" in proc.stderr
+    assert (
+        "--set, campaign 'paper-robustness': key 'pointmass.substeps': only the pointmass plant"
+        in proc.stderr
+    )
 
 
 @pytest.mark.slow

@@ -49,7 +49,12 @@ _AUTOPILOT_SENSORS = (
     "aero/beta-rad",
 )
 # where the aircraft is, read at every JSBSim step for the path the verdict judges
-_PATH_SENSORS = ("simulation/sim-time-sec", "position/lat-geod-deg", "position/long-gc-deg", "position/h-sl-ft")
+_PATH_SENSORS = (
+    "simulation/sim-time-sec",
+    "position/lat-geod-deg",
+    "position/long-gc-deg",
+    "position/h-sl-ft",
+)
 _SURFACE_COMMANDS = (
     "fcs/elevator-cmd-norm",
     "fcs/aileron-cmd-norm",

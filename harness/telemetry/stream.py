@@ -147,7 +147,9 @@ class TelemetryStream:
             else ned_to_geodetic(state.position_ned_m, *self._home)
         )
         vn, ve, vd = (float(v) for v in state.velocity_ned_mps)
-        yaw = math.radians(row.get("psi_body_deg", math.degrees(state.heading_rad)))  # the nose, not the track
+        yaw = math.radians(
+            row.get("psi_body_deg", math.degrees(state.heading_rad))
+        )  # the nose, not the track
         rates = self._rates(state, row)
 
         if self._due_now("HEARTBEAT"):
