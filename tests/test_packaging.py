@@ -3,6 +3,7 @@
 import json
 import subprocess
 import sys
+import sysconfig
 import tomllib
 from pathlib import Path
 
@@ -27,18 +28,24 @@ def run(*args, **kw):
 
 
 def test_a_wheel_installed_in_a_fresh_venv_flies_jsbsim(tmp_path):
-    """Build the wheel, install it alone into a new venv (the dependencies come from this
-    environment's site-packages, so the test needs no network) and fly the paper briefly, from
-    a folder outside the source tree."""
+    """Build the wheel, install it alone into a new venv and fly the paper briefly, from a
+    folder outside the source tree. The venv finds the dependencies in this environment's
+    site-packages through a plain path file (no network needed); a path file does not run the
+    .pth files there, so this project's own editable install stays out of it."""
     built = run(
         sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w", str(tmp_path / "dist"), str(ROOT)
     )
     assert built.returncode == 0, built.stderr[-2000:]
     (wheel,) = (tmp_path / "dist").glob("*.whl")
     venv = tmp_path / "venv"
-    made = run(sys.executable, "-m", "venv", "--system-site-packages", str(venv))
+    made = run(sys.executable, "-m", "venv", str(venv))
     assert made.returncode == 0, made.stderr
     python = venv / "bin" / "python"
+    site_dir = run(
+        str(python), "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"
+    ).stdout.strip()
+    ours = dict.fromkeys(sysconfig.get_paths()[k] for k in ("purelib", "platlib"))
+    (Path(site_dir) / "dependencies.pth").write_text("".join(f"{path}\n" for path in ours))
     installed = run(str(python), "-m", "pip", "install", "--no-deps", "-q", str(wheel))
     assert installed.returncode == 0, installed.stderr[-2000:]
 

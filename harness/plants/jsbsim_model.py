@@ -28,6 +28,9 @@ from scipy.optimize import least_squares
 
 from ..geometry import body_to_ned
 
+# JSBSim's own data (engines, systems) ships in its package; its default lookup searches only
+# the interpreter's site folders and fails where jsbsim is on sys.path another way
+JSBSIM_ROOT = str(Path(jsbsim.__file__).parent)
 FT = 0.3048  # m per ft
 SLUG = 14.5939029  # kg per slug
 # The airframes are package data (aircraft/ in the source tree), so a wheel flies too; pip
@@ -104,7 +107,7 @@ def write_variant(
 
 def new_fdm(model: str, aircraft_dir: Path, dt_s: float) -> jsbsim.FGFDMExec:
     model_path(model, aircraft_dir)  # our message, not JSBSim's, for a missing file
-    fdm = jsbsim.FGFDMExec(None)
+    fdm = jsbsim.FGFDMExec(JSBSIM_ROOT)
     fdm.set_debug_level(0)
     fdm.set_aircraft_path(str(aircraft_dir))
     try:
