@@ -506,7 +506,9 @@ def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
     """Runs cut off by the harness's timeout never flew: they are no requirement failure
     (exit 3, a harness error, counted apart in the summary line and campaign.json)."""
     path = tiny_sweep(tmp_path, samples=2)
-    path.write_text(path.read_text().replace("timeout_s = 60", "timeout_s = 0.01"))
+    # 200 s of flight take seconds of wall time: cut off at 0.01 s whatever the machine's speed
+    text = path.read_text().replace("timeout_s = 60", "timeout_s = 0.01")
+    path.write_text(text.replace('"duration_s" = [2.0]', '"duration_s" = [200.0]'))
     assert batch_main(path, tmp_path / "out") == 3
     printed = capsys.readouterr().out
     assert "2 runs, 0 failed a requirement, 2 runs errored (harness errors, not the law's)" in printed
