@@ -34,29 +34,6 @@ def validate(tmp_path, scenario, *extra):
 
 
 @pytest.mark.slow
-def test_validate_fails_when_its_campaign_fails(tmp_path):
-    code, lines = validate(tmp_path, "blind-collision")
-    verdict = next(i for i, line in enumerate(lines) if line.startswith("VERDICT"))
-    assert code == 1, "\n".join(lines)
-    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 1 of 4 runs fail a requirement")
-    assert (
-        "1 of 1 runs fail collision avoidance, reaching the destination (1 collision)" in lines[verdict + 1]
-    )
-    assert "It hit '" in lines[verdict + 1]  # the explanation travels with it
-    assert verdict >= len(lines) - 3  # the verdict is the end of the output
-
-
-@pytest.mark.slow
-def test_validate_passes_when_every_nmpc_run_passes(tmp_path):
-    code, lines = validate(tmp_path, "paper")
-    assert code == 0, "\n".join(lines)
-    assert lines[-1].startswith("VERDICT: NMPC READY within the conditions tested")
-    assert "paper on jsbsim" in lines[-1] and "campaign 'v-paper'" in lines[-1]
-    assert "paper-rendered on jsbsim" in lines[-1]  # the camera in the loop is judged too
-    assert any(line.startswith("paper on JSBSim, rendered camera against geometric") for line in lines)
-
-
-@pytest.mark.slow
 def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
     """`--set` makes the law under validation a variant: every scenario run and every campaign
     run flies it (the campaign's repeat commands say so), and the verdict names it."""
@@ -69,6 +46,9 @@ def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
     assert lines[-1].startswith(
         "VERDICT: NMPC with nmpc.threat=collision-course, nmpc.los_reference=terminal READY"
     )
+    assert "paper on jsbsim" in lines[-1] and "campaign 'v-paper'" in lines[-1]
+    assert "paper-rendered on jsbsim" in lines[-1]  # the camera in the loop is judged too
+    assert any(line.startswith("paper on JSBSim, rendered camera against geometric") for line in lines)
     out = tmp_path / "o"
     flown = json.loads((out / "paper" / "jsbsim-nmpc" / "scenario.json").read_text())["nmpc"]
     assert (flown["threat"], flown["los_reference"]) == ("collision-course", "terminal")
@@ -94,20 +74,31 @@ def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path):
 
 
 @pytest.mark.slow
-def test_validate_judges_the_wind_its_point_mass_campaign_flew(tmp_path):
-    """A 10 m/s headwind at 5 m/s airspeed: the point-mass is blown back, and the verdict says so."""
-    sweep = tmp_path / "headwind.toml"
+def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(tmp_path):
+    """One validate (each costs minutes): the blind collision in calm air, a failure the harness
+    must report, not hide; and in a 10 m/s headwind at 5 m/s airspeed the point-mass is blown
+    back, a failure of the wind, which the verdict says (the point-mass flies the wind)."""
+    sweep = tmp_path / "blind-headwind.toml"
     sweep.write_text(
-        'name = "headwind"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
-        '[grid]\n"wind.speed_mps" = [10.0]\n"wind.direction_deg" = [0.0]\n'
+        'name = "blind-headwind"\nscenario = "blind-collision"\nplants = ["pointmass"]\n'
+        'controllers = ["nmpc"]\n[grid]\n"wind.speed_mps" = [0.0, 10.0]\n"wind.direction_deg" = [0.0]\n'
     )
     proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
     lines = proc.stdout.strip().splitlines()
     assert proc.returncode == 1, "\n".join(lines)
     verdict = next(i for i, line in enumerate(lines) if line.startswith("VERDICT"))
-    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 1 of 4 runs fail a requirement")
-    assert "wind.speed_mps = 10, wind.direction_deg = 0 on pointmass: 1 of 1 runs fail" in lines[verdict + 1]
-    assert "No law could have arrived" in lines[verdict + 1]
+    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 2 of 5 runs fail a requirement"), lines[
+        verdict
+    ]
+    calm, windy = lines[verdict + 1 : verdict + 3]
+    assert (
+        "wind.speed_mps = 0, wind.direction_deg = 0 on pointmass: 1 of 1 runs fail collision avoidance"
+        in calm
+    )
+    assert "It hit '" in calm  # the explanation travels with it
+    assert "wind.speed_mps = 10, wind.direction_deg = 0 on pointmass: 1 of 1 runs fail" in windy
+    assert "No law could have arrived" in windy
+    assert verdict >= len(lines) - 4  # the verdict is the end of the output
 
 
 @pytest.mark.parametrize(
