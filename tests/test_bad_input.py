@@ -153,7 +153,9 @@ def test_bad_scheduler_address_is_refused(capsys, address):
 def test_unresolvable_host_warns_once_and_the_run_completes(tmp_path, capsys):
     start = time.monotonic()
     code = main([*RUN, "--out", "out", "--mavlink", "udpout:nohost.invalid:14550"])
-    assert time.monotonic() - start < 30
+    # one lookup may wait out the resolver's own timeout (37 s seen where the nameserver did not
+    # answer); a lookup per packet would wait that long some 20 times a second of flight
+    assert time.monotonic() - start < 120
     err = capsys.readouterr().err
     assert code == 1  # a 1 s timeout, as without telemetry
     assert err.count("warning") == 1 and "cannot resolve host 'nohost.invalid'" in err
