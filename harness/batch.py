@@ -35,6 +35,7 @@ from pydantic import BaseModel, ConfigDict, Field
 
 from . import __version__
 from .sweep import RunSpec, Sweep, expand
+from .verdict.readiness import failed_requirement, is_error
 from .verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 from .verdict.summary import RunSummary, SummaryError, error_summary, read_summary
 
@@ -178,17 +179,6 @@ def _read_run(d: Path) -> dict | None:
     except SummaryError:
         return None
     return s.model_dump(mode="json") if s.run_id == d.name and s.command is not None else None
-
-
-def is_error(summary: dict) -> bool:
-    """A run that never flew (a harness timeout, a crash, a setting found bad late): it says
-    nothing about the law, so it is counted apart from the requirement failures."""
-    return summary["outcome"] == "error"
-
-
-def failed_requirement(summary: dict) -> bool:
-    """A run that flew and failed a requirement: evidence against the law."""
-    return not summary["passed"] and not is_error(summary)
 
 
 def finished_runs(out: Path) -> dict[str, dict]:

@@ -58,6 +58,7 @@ from .outputs import write_atomic
 from .scenario import ScenarioError, _describe, load_scenario
 from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, scenario_of, toml_value
 from .sweep import RunSpec as Run
+from .verdict.readiness import is_error
 from .verdict.requirements import MARGIN_NAMES
 
 METHODS = ("cmaes", "random")
@@ -389,7 +390,7 @@ def run_seed_of(values: dict, spec_seed: int, search: int, evaluation: int) -> i
 def objective_of(summary: dict, objective: str) -> float | None:
     """The margin minimised, or None where the run has none: a run that errored (it never flew)
     is no counterexample, and its objective is missing, not -inf."""
-    if summary.get("outcome") == "error":
+    if is_error(summary):
         return None
     value = (summary.get("robustness") or {}).get(objective)
     return None if value is None else float(value)

@@ -26,8 +26,7 @@ MAX_SUBSTEP_S = 0.05  # the longest RK4 step (a 20 Hz tick; the default flies 4 
 def over_ground(airspeed_mps: float, gamma_rad: float, psi_rad: float, wind_ned: np.ndarray):
     """(flight path, course) over ground: the air-relative angles plus the angles through which
     the wind turns the velocity, horizontally and then vertically. Written so that calm air gives
-    the air-relative angles back exactly, also past 90 deg of flight path (the point-mass
-    reference trace is held to 1e-6 m)."""
+    the air-relative angles back exactly, also past 90 deg of flight path."""
     c, s = math.cos(psi_rad), math.sin(psi_rad)
     h_air, climb_air = airspeed_mps * math.cos(gamma_rad), airspeed_mps * math.sin(gamma_rad)
     along, cross = wind_ned[0] * c + wind_ned[1] * s, wind_ned[1] * c - wind_ned[0] * s  # nose axes

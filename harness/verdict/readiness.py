@@ -26,13 +26,15 @@ def _failed(summary: dict) -> list[str]:
     return [k for k in _CAUSE_FIRST if not summary.get("requirements", {}).get(k, False)]
 
 
-def _errored(summary: dict) -> bool:
-    """A run that never flew (a harness error): no evidence for or against the law."""
+def is_error(summary: dict) -> bool:
+    """A run that never flew (a harness timeout, a crash, a setting found bad late): no evidence
+    for or against the law, so it is counted apart from the requirement failures."""
     return summary.get("outcome") == "error"
 
 
-def _fails(summary: dict) -> bool:
-    return not summary["passed"] and not _errored(summary)
+def failed_requirement(summary: dict) -> bool:
+    """A run that flew and failed a requirement: evidence against the law."""
+    return not summary["passed"] and not is_error(summary)
 
 
 def _values(values: dict) -> str:
@@ -79,10 +81,10 @@ def readiness(
     inconclusive (NOT READY for want of evidence)."""
     who = law.upper() + (f" with {', '.join(settings)}" if settings else "")
     mine = [s for s in campaign_runs if s.get("controller") == law]
-    failed_scenarios = {label: s for label, s in scenario_runs.items() if _fails(s)}
-    failed_campaign = [s for s in mine if _fails(s)]
-    errored = [(label, s) for label, s in scenario_runs.items() if _errored(s)]
-    errored += [(s.get("run_id", ""), s) for s in mine if _errored(s)]
+    failed_scenarios = {label: s for label, s in scenario_runs.items() if failed_requirement(s)}
+    failed_campaign = [s for s in mine if failed_requirement(s)]
+    errored = [(label, s) for label, s in scenario_runs.items() if is_error(s)]
+    errored += [(s.get("run_id", ""), s) for s in mine if is_error(s)]
     total = len(scenario_runs) + len(mine)
     if not failed_scenarios and not failed_campaign:
         return _no_failure(who, scenario_runs, campaign, mine, errored, total)
@@ -127,14 +129,14 @@ def _campaign_failures(campaign: dict | None, mine: list[dict]) -> list[str]:
     for s in mine:
         by_point[(s.get("point"), s.get("plant"))].append(s)
     bad = sorted(
-        ((key, runs) for key, runs in by_point.items() if any(_fails(r) for r in runs)),
-        key=lambda kv: -sum(_fails(r) for r in kv[1]),
+        ((key, runs) for key, runs in by_point.items() if any(failed_requirement(r) for r in runs)),
+        key=lambda kv: -sum(failed_requirement(r) for r in kv[1]),
     )
     grid = list(campaign.get("sweep", {}).get("grid", {})) if campaign else []
     lines = []
     for (_, plant), runs in bad[:_POINTS_SHOWN]:
-        failing = [r for r in runs if _fails(r)]
-        flown = [r for r in runs if not _errored(r)]
+        failing = [r for r in runs if failed_requirement(r)]
+        flown = [r for r in runs if not is_error(r)]
         reqs = sorted({k for r in failing for k in _failed(r)}, key=_CAUSE_FIRST.index)
         outcomes = defaultdict(int)
         for r in failing:
@@ -147,7 +149,7 @@ def _campaign_failures(campaign: dict | None, mine: list[dict]) -> list[str]:
         )
     if len(bad) > _POINTS_SHOWN:
         lines.append(f"  ... and {len(bad) - _POINTS_SHOWN} more failing grid points (campaign report).")
-    held = sum(any(not _errored(r) for r in runs) for runs in by_point.values()) - len(bad)
+    held = sum(any(not is_error(r) for r in runs) for runs in by_point.values()) - len(bad)
     if campaign is not None and held:
         lines.append(
             f"  Every requirement held at the campaign's other {held} of {len(by_point)} grid points."
