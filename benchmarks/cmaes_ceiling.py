@@ -11,7 +11,7 @@ case. 100 seeds each; the random column is the exact chance that 60 uniform draw
 
 import numpy as np
 
-from harness.falsify import CmaSearch
+from harness.falsify.search import CmaSearch
 
 BUDGET, SEEDS = 60, 100
 CENTRE = np.array([0.37, 0.61, 0.52, 0.44, 0.70])

@@ -7,8 +7,8 @@ loop timed with perf_counter around the call, the best of three runs of the pape
 import sys
 import time
 
-import harness.closed_loop as loop
-from harness.scenario import load_scenario
+import harness.sim.closed_loop as loop
+from harness.config.scenario import load_scenario
 
 
 def timed(owner, name: str, label: str, spent: dict) -> None:

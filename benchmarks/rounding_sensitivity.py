@@ -16,8 +16,8 @@ import argparse
 
 import numpy as np
 
-from harness.closed_loop import run
-from harness.scenario import load_scenario
+from harness.config.scenario import load_scenario
+from harness.sim.closed_loop import run
 
 # the paper scenario's start: uav.position_m, airspeed_mps, heading_deg (JSBSim's initial
 # conditions pass through geodetic coordinates, which round ulps of position away)

@@ -95,7 +95,7 @@ def test_500_run_campaign_memory_and_throughput(tmp_path: Path):
 
 
 def test_2_million_run_sweep_expands_in_constant_memory(benchmark):
-    from harness.sweep import Sweep, expand
+    from harness.campaign.sweep import Sweep, expand
 
     sweep = Sweep.model_validate(
         {

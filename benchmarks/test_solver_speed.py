@@ -10,9 +10,9 @@ import pytest
 
 from controllers.nmpc import Nmpc, NmpcConfig
 from controllers.ocp import cost_and_gradient
-from harness.bench import collect
-from harness.closed_loop import run
-from harness.scenario import load_scenario
+from harness.config.scenario import load_scenario
+from harness.sim.closed_loop import run
+from harness.tools.bench import collect
 
 
 @pytest.fixture(scope="module")

@@ -13,11 +13,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .batch import SchedulerError
-from .closed_loop import PLANTS
-from .plants.jsbsim_model import AirframeError
-from .plants.sections import check_plant_keys, override_keys
-from .scenario import ScenarioError, builtin_names, load_scenario
+from harness.campaign.batch import SchedulerError
+from harness.config.scenario import ScenarioError, builtin_names, load_scenario
+from harness.plants.jsbsim_model import AirframeError
+from harness.plants.sections import check_plant_keys, override_keys
+from harness.sim.closed_loop import PLANTS
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3
 VALIDATION_GEOMETRIES = ("mirror", "head-on", "slalom", "heading-off")
@@ -33,7 +33,7 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _controllers(text: str) -> list[str]:
-    from .closed_loop import CONTROLLERS
+    from harness.sim.closed_loop import CONTROLLERS
 
     names = [c.strip() for c in text.split(",") if c.strip()]
     bad = [c for c in names if c not in CONTROLLERS]
@@ -50,7 +50,7 @@ def _first_existing(path: Path) -> Path | None:
 
 def _check_creatable(found: Path | None) -> None:
     """Refuse an output whose nearest existing folder takes nothing new (read-only, /proc)."""
-    from .outputs import can_create_in
+    from harness.sim.outputs import can_create_in
 
     if found is not None and not can_create_in(found):
         raise argparse.ArgumentTypeError(f"expected a place to write, but nothing can be created in {found}")
@@ -123,7 +123,7 @@ def _workers(text: str) -> int:
 
 def _video_file(text: str) -> str:
     if text:
-        from .video import VideoError, check_video_path
+        from harness.sim.video import VideoError, check_video_path
 
         try:
             check_video_path(Path(text))
@@ -133,7 +133,7 @@ def _video_file(text: str) -> str:
 
 
 def _mavlink_url(text: str) -> str:
-    from .telemetry.link import network_address
+    from harness.telemetry.link import network_address
 
     try:
         address = network_address(text)
@@ -282,7 +282,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _telemetry_arguments(parser) -> None:
-    from .telemetry.link import DEFAULT_URL
+    from harness.telemetry.link import DEFAULT_URL
 
     parser.add_argument(
         "--mavlink",
@@ -315,10 +315,10 @@ def _run_one(
     video: Path | None = None,
 ):
     """One run with its outputs; every run records its telemetry (and, if asked, its video)."""
-    from .closed_loop import run
-    from .outputs import write_run
-    from .telemetry.pacing import Pacer
-    from .telemetry.stream import TelemetryStream
+    from harness.sim.closed_loop import run
+    from harness.sim.outputs import write_run
+    from harness.telemetry.pacing import Pacer
+    from harness.telemetry.stream import TelemetryStream
 
     tlog = tlog or out_dir / "telemetry.tlog"
     created = [p for p in (tlog.parent, *tlog.parent.parents) if not p.exists()]
@@ -333,7 +333,7 @@ def _run_one(
     onboard = None
     try:
         if video is not None:
-            from .video import OnboardVideo
+            from harness.sim.video import OnboardVideo
 
             onboard = OnboardVideo(scenario, video, out_dir / "frames")  # the run's, for its report
         result = run(scenario, plant, controller, on_tick, on_frame=onboard.add if onboard else None)
@@ -390,8 +390,8 @@ def _run_plan(args, base: Path) -> dict[str, tuple[Path, Path, Path | None]]:
 
 def _refuse_colliding_outputs(args, base: Path, plan: dict) -> None:
     """Two outputs of one command on one path: the later would silently replace the earlier."""
-    from .figures import FIGURES
-    from .video import KEY_FRAMES
+    from harness.report.figures import FIGURES
+    from harness.sim.video import KEY_FRAMES
 
     claimed: dict[Path, str] = {}
 
@@ -416,12 +416,12 @@ def _refuse_colliding_outputs(args, base: Path, plan: dict) -> None:
 
 
 def cmd_run(args) -> int:
-    from .figures import write_figures
+    from harness.report.figures import write_figures
 
     scenario = load_scenario(args.scenario, tuple(args.overrides), args.seed)
     check_plant_keys(override_keys(args.overrides), [args.plant], "--set")
     if args.video is not None:
-        from .video import VideoError, check_video_size
+        from harness.sim.video import VideoError, check_video_size
 
         try:
             check_video_size(scenario.camera.width_px, scenario.camera.height_px)
@@ -488,7 +488,7 @@ def _with_settings(sweep, overrides: tuple[str, ...]):
     """The sweep with each --set KEY=VALUE as a one-value grid key (every run gets it, and its
     repeat command says so); a key the sweep varies, or a part or a whole of one
     (uav.position_m against uav.position_m.1), is refused: applied after, it would cancel it."""
-    from .scenario import _parse_value
+    from harness.config.scenario import _parse_value
 
     grid = dict(sweep.grid)
     for assignment in overrides:
@@ -512,7 +512,7 @@ def _overlaps(key: str, other: str) -> bool:
 def _check_campaign_runs(sweep, scenario_spec: str) -> None:
     """Every run of the campaign, with the settings, makes a valid scenario: bad input is found
     before anything flies, not as errored runs at the end (each distinct scenario loaded once)."""
-    from .sweep import expand
+    from harness.campaign.sweep import expand
 
     checked = set()
     for spec in expand(sweep, scenario_spec):
@@ -529,7 +529,7 @@ def _check_campaign_runs(sweep, scenario_spec: str) -> None:
 def _previous_campaign(sweep, scenario_spec: str, out: Path) -> list[Path]:
     """validate's own previous output of this campaign in `out` (replaced); anything else there
     is refused (exit 2), before anything runs."""
-    from .batch import CampaignError, previous_outputs
+    from harness.campaign.batch import CampaignError, previous_outputs
 
     try:
         return previous_outputs(out, sweep, scenario_spec)
@@ -541,7 +541,7 @@ def _validation_campaign(
     sweep, scenario_spec: str, out: Path, previous: list[Path]
 ) -> tuple[dict, list[dict]]:
     """A campaign afresh, over `previous` (its own earlier output); its failures are findings."""
-    from .batch import batch, finished_runs, remove_outputs
+    from harness.campaign.batch import batch, finished_runs, remove_outputs
 
     remove_outputs(previous)
     campaign = batch(sweep, scenario_spec, out)
@@ -552,9 +552,9 @@ def _validation_campaign(
 
 
 def cmd_validate(args) -> int:
-    from .figures import write_figures
-    from .report import build_report
-    from .verdict.readiness import readiness
+    from harness.report import build_report
+    from harness.report.figures import write_figures
+    from harness.verdict.readiness import readiness
 
     names = ("paper",) if args.quick else ("paper", *VALIDATION_GEOMETRIES)
     settings = tuple(args.overrides)
@@ -563,7 +563,7 @@ def cmd_validate(args) -> int:
     scenarios = {name: load_scenario(name, settings) for name in names}
     campaign_sweep = None
     if args.sweep or not args.quick:
-        from .sweep import load_sweep
+        from harness.campaign.sweep import load_sweep
 
         sweep, _, campaign_scenario = load_sweep(args.sweep or "paper-robustness")
         campaign_sweep = _with_settings(sweep, settings)
@@ -648,8 +648,8 @@ def cmd_validate(args) -> int:
 
 
 def cmd_batch(args) -> int:
-    from .batch import CampaignError, batch
-    from .sweep import MAX_RUNS, load_sweep
+    from harness.campaign.batch import CampaignError, batch
+    from harness.campaign.sweep import MAX_RUNS, load_sweep
 
     sweep, source, scenario_spec = load_sweep(args.sweep, max_runs=None if args.yes else MAX_RUNS)
     out = args.out or Path("reports/campaigns") / sweep.name
@@ -706,7 +706,7 @@ def _success(point: dict) -> str:
 
 
 def cmd_falsify(args) -> int:
-    from .falsify import falsify, load_spec
+    from harness.falsify.search import falsify, load_spec
 
     spec, source, scenario_spec = load_spec(
         args.spec, {"budget": args.budget, "method": args.method, "seed": args.seed}
@@ -770,7 +770,7 @@ def cmd_falsify(args) -> int:
 
 
 def cmd_report(args) -> int:
-    from .report import ReportInputError, build_report
+    from harness.report import ReportInputError, build_report
 
     if not args.dir.is_dir():
         raise UsageError(f"{args.dir}: no such folder")
@@ -785,7 +785,7 @@ def cmd_report(args) -> int:
 def cmd_bench(args) -> int:
     import json
 
-    from .bench import bench, table
+    from harness.tools.bench import bench, table
 
     result = bench(with_ipopt=not args.no_ipopt)
     print(json.dumps(result, indent=2) if args.json else table(result))
@@ -793,8 +793,8 @@ def cmd_bench(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from .telemetry.link import LinkError
-    from .telemetry.replay import ReplayError, replay
+    from harness.telemetry.link import LinkError
+    from harness.telemetry.replay import ReplayError, replay
 
     if not args.tlog.is_file():
         raise UsageError(f"{args.tlog}: no such telemetry file")

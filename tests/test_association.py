@@ -7,6 +7,7 @@ import math
 import numpy as np
 import pytest
 
+from harness.config.scenario import Tracker
 from harness.perception.associate import (
     ImageTracker,
     RangeReturn,
@@ -17,7 +18,6 @@ from harness.perception.associate import (
     scene_obstacles,
 )
 from harness.perception.types import BEACON, OBSTACLE, Blob, Optics
-from harness.scenario import Tracker
 
 F = 695.0
 OPTICS = Optics(F, 640, 480)

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
+from harness.config.scenario import load_scenario
 from harness.plants.jsbsim_plant import JsbsimPlant
-from harness.scenario import load_scenario
 
 G = 9.81
 DT = 0.05
@@ -77,8 +77,8 @@ def test_achieved_accelerations_follow_commands():
 def test_decoupling_gains_come_from_the_linear_model():
     """README: the rudder and aileron cross-feeds cancel N_da, N_p, N_r and L_r of the
     airframe's linear model at 5 m/s; the bank gain gives a 0.3 s roll time constant."""
-    from harness.autopilot import AutopilotConfig
     from harness.plants.jsbsim_model import AIRCRAFT_DIR, Perturbation, linearize, trim
+    from harness.sim.autopilot import AutopilotConfig
 
     t = trim("sparrow", AIRCRAFT_DIR, Perturbation(), alt_msl_m=230.0, airspeed_mps=5.0, flight_path_rad=0.0)
     lin = linearize("sparrow", AIRCRAFT_DIR, Perturbation(), t, 230.0)
@@ -97,7 +97,7 @@ def test_compiled_law_saturates_and_stops_integrating_like_its_source():
     and its conditional integration holds an integrator while its output is saturated."""
     import numpy as np
 
-    from harness.autopilot import Autopilot, AutopilotConfig, Trim, autopilot_law
+    from harness.sim.autopilot import Autopilot, AutopilotConfig, Trim, autopilot_law
 
     trim_ = Trim(-0.02, 0.4, 0.0, 3.0, 2.0, -5.0, 8.0)
     for config in (AutopilotConfig(), AutopilotConfig(gain_scale=0.7, speed_protection=False)):
@@ -125,7 +125,7 @@ def test_the_law_unpacks_its_gains_in_the_order_they_are_packed():
     import ast
     import inspect
 
-    from harness.autopilot import AutopilotConfig, Trim, autopilot_gains, autopilot_law
+    from harness.sim.autopilot import AutopilotConfig, Trim, autopilot_gains, autopilot_law
 
     tree = ast.parse(inspect.getsource(autopilot_law.py_func))
     unpack = next(

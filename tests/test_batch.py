@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from harness.batch import TIMING_COLUMNS, finished_runs, unreadable_runs, wilson_interval
+from harness.campaign.batch import TIMING_COLUMNS, finished_runs, unreadable_runs, wilson_interval
 from harness.cli import main
 
 # 95 % Wilson intervals of k successes in 2 runs (scipy.stats.binomtest(k, 2).proportion_ci(method="wilson"),
@@ -194,7 +194,7 @@ def test_bad_sweep_file_exits_2(tmp_path, text, key):
 
 
 def test_builtin_sweeps_load():
-    from harness.sweep import builtin_sweeps, expand, load_sweep
+    from harness.campaign.sweep import builtin_sweeps, expand, load_sweep
 
     names = builtin_sweeps()
     assert {"paper-robustness", "wind", "turbulence", "airframe", "sensors", "timing"} <= set(names)
@@ -318,8 +318,8 @@ def test_binary_sweep_file_exits_2(tmp_path, capsys):
 
 def test_builtin_sweeps_stay_inside_their_keys_bounds():
     """Every draw of every built-in sweep (its first 200 samples) makes a valid scenario."""
-    from harness.scenario import load_scenario
-    from harness.sweep import builtin_sweeps, draw, load_sweep
+    from harness.campaign.sweep import builtin_sweeps, draw, load_sweep
+    from harness.config.scenario import load_scenario
 
     for name in builtin_sweeps():
         sweep, _, scenario = load_sweep(name)
@@ -329,7 +329,7 @@ def test_builtin_sweeps_stay_inside_their_keys_bounds():
 
 
 def test_truncated_normal_is_deterministic_and_inside_its_bounds(tmp_path):
-    from harness.sweep import draw, load_sweep
+    from harness.campaign.sweep import draw, load_sweep
 
     path = tiny_sweep(
         tmp_path,
@@ -343,9 +343,9 @@ def test_truncated_normal_is_deterministic_and_inside_its_bounds(tmp_path):
 
 
 def test_too_many_runs_need_yes(tmp_path, capsys, monkeypatch):
-    import harness.sweep
+    import harness.campaign.sweep
 
-    monkeypatch.setattr(harness.sweep, "MAX_RUNS", 1)
+    monkeypatch.setattr(harness.campaign.sweep, "MAX_RUNS", 1)
     path = tiny_sweep(tmp_path, samples=2)
     assert batch_main(path, tmp_path / "out") == 2
     err = capsys.readouterr().err
@@ -363,7 +363,7 @@ def test_a_seed_key_sets_the_runs_seed(tmp_path):
         assert json.loads((out / "runs" / r["run_id"] / "summary.json").read_text())["seed"] == int(r["seed"])
         assert f"--seed {r['seed']}" in r["command"] and "seed=" not in r["command"]
 
-    from harness.sweep import expand, load_sweep
+    from harness.campaign.sweep import expand, load_sweep
 
     drawn = tiny_sweep(tmp_path, samples=6, extra='[random]\n"seed" = {dist = "choice", values = [11, 13]}')
     sweep, _, scenario = load_sweep(str(drawn))
@@ -373,7 +373,7 @@ def test_a_seed_key_sets_the_runs_seed(tmp_path):
 def test_a_scenario_key_makes_the_geometry_a_dimension(tmp_path, capsys):
     """grid.scenario: built-in names and paths relative to the sweep file, each run loading its own,
     its command repeating it; a name that is no scenario exits 2 naming grid.scenario."""
-    from harness.scenario import load_scenario
+    from harness.config.scenario import load_scenario
 
     (tmp_path / "mine.toml").write_text("duration_s = 3.0\n[uav]\nheading_deg = 30.0\n")
     out = tmp_path / "out"
@@ -403,9 +403,9 @@ def test_a_scenario_key_makes_the_geometry_a_dimension(tmp_path, capsys):
 def test_a_quote_in_a_value_keeps_the_command_repeatable(tmp_path):
     import shlex
 
+    from harness.campaign.sweep import expand, load_sweep
     from harness.cli import build_parser
-    from harness.scenario import load_scenario
-    from harness.sweep import expand, load_sweep
+    from harness.config.scenario import load_scenario
 
     path = tiny_sweep(tmp_path, samples=1, extra='"aircraft.model" = ["it\'s"]')
     path.write_text(path.read_text().replace('"pointmass"', '"jsbsim"'))  # the plant that reads it
@@ -471,10 +471,10 @@ def test_resume_with_a_changed_sweep_is_refused(tmp_path, capsys, change):
 
 
 def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypatch):
-    import harness.batch
+    import harness.campaign.batch
 
     pulled, ahead = [0], []
-    expand = harness.batch.expand
+    expand = harness.campaign.batch.expand
 
     def counting(*args, **kw):
         for spec in expand(*args, **kw):
@@ -494,12 +494,12 @@ def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypat
         def close(self):
             pass
 
-    monkeypatch.setattr(harness.batch, "expand", counting)
-    monkeypatch.setattr(harness.batch, "_progress", lambda total, initial: Bar())
+    monkeypatch.setattr(harness.campaign.batch, "expand", counting)
+    monkeypatch.setattr(harness.campaign.batch, "_progress", lambda total, initial: Bar())
     path = tiny_sweep(tmp_path, samples=12)
     assert main(["batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 1
     assert pulled[0] == 12 and len(ahead) == 12
-    assert max(ahead) < harness.batch.WINDOW_PER_WORKER * 1
+    assert max(ahead) < harness.campaign.batch.WINDOW_PER_WORKER * 1
 
 
 def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
@@ -522,8 +522,8 @@ def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
 def test_previous_outputs_of_the_same_campaign_are_listed_and_anything_else_refused(tmp_path):
     """What validate may replace in DIR/campaign: the files a campaign of the same sweep wrote,
     never a file the harness did not write, nor another campaign."""
-    from harness.batch import CampaignError, previous_outputs, remove_outputs
-    from harness.sweep import load_sweep
+    from harness.campaign.batch import CampaignError, previous_outputs, remove_outputs
+    from harness.campaign.sweep import load_sweep
 
     path, out = tiny_sweep(tmp_path, samples=2), tmp_path / "out"
     assert batch_main(path, out) == 1
@@ -546,7 +546,7 @@ def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, cap
     and a search's pool no more than its budget (falsify); one more worker is refused."""
     import pebble
 
-    from harness.falsify import Executor, Spec
+    from harness.falsify.search import Executor, Spec
 
     sizes, pool, most = [], pebble.ProcessPool, 4 * os.cpu_count()
 

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 from harness.cli import main
-from harness.closed_loop import run
+from harness.config.scenario import load_scenario
 from harness.perception import World
 from harness.perception.rendered import RenderedPerception
-from harness.scenario import load_scenario
+from harness.sim.closed_loop import run
 
 RENDERED = ('camera.model="rendered"',)
 

@@ -10,8 +10,8 @@ import pytest
 from rounding import ROUNDING_TOLERANCE_M
 
 from controllers.design_model import GRAVITY_MPS2
-from harness.closed_loop import run
-from harness.scenario import load_scenario
+from harness.config.scenario import load_scenario
+from harness.sim.closed_loop import run
 
 CONTRACT_TRACE = [
     "t_s",

@@ -185,7 +185,7 @@ def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, case):
 
 
 def test_builtin_specs_load():
-    from harness.falsify import builtin_specs, load_spec
+    from harness.falsify.search import builtin_specs, load_spec
 
     assert {"paper-wind", "moving-obstacle"} <= set(builtin_specs())
     for name in builtin_specs():
@@ -197,8 +197,8 @@ def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
     """Keys inside an optional section (an obstacle's encounter) get the same range check."""
     from pathlib import Path
 
-    from harness.falsify import load_spec
-    from harness.scenario import ScenarioError
+    from harness.config.scenario import ScenarioError
+    from harness.falsify.search import load_spec
 
     text = (Path(__file__).parents[1] / "harness" / "specs" / "encounter.toml").read_text()
     assert 'speed_mps" = {low = 1.0' in text
@@ -224,7 +224,7 @@ def test_runs_that_errored_are_no_counterexample(tmp_path):
 
 
 def test_an_errored_run_is_missing_to_the_search_not_its_best():
-    from harness.falsify import SearchResult, objective_of, told
+    from harness.falsify.search import SearchResult, objective_of, told
 
     error = {"outcome": "error", "passed": False, "robustness": None}
     assert objective_of(error, "overall") is None
@@ -247,7 +247,7 @@ def test_an_objective_that_cannot_apply_is_refused(tmp_path, capsys):
 
 
 def test_a_passing_runs_null_margin_is_not_the_best_value():
-    from harness.falsify import objective_of, told
+    from harness.falsify.search import objective_of, told
 
     passed = {"outcome": "reached", "passed": True, "robustness": {"no_collision_m": None}}
     assert objective_of(passed, "no_collision_m") is None
@@ -257,8 +257,8 @@ def test_a_passing_runs_null_margin_is_not_the_best_value():
 def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
     import numpy as np
 
-    from harness.falsify import load_spec
-    from harness.scenario import ScenarioError
+    from harness.config.scenario import ScenarioError
+    from harness.falsify.search import load_spec
 
     path = spec_file(tmp_path)
     text = path.read_text().replace(
@@ -277,8 +277,8 @@ def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
 def test_encounter_placements_are_checked_at_every_corner_before_running(tmp_path):
     """Each bound alone places the intruder inside the limits; late and fast together do not.
     The refusal names the space keys written, not the derived obstacles.0.position_m."""
-    from harness.falsify import load_spec
-    from harness.scenario import ScenarioError
+    from harness.config.scenario import ScenarioError
+    from harness.falsify.search import load_spec
 
     path = tmp_path / "enc.toml"
     path.write_text(
@@ -305,7 +305,7 @@ TOML_VALUES = [
 def test_toml_value_reads_back_as_written(value):
     import tomllib
 
-    from harness.sweep import toml_value
+    from harness.campaign.sweep import toml_value
 
     got = tomllib.loads(f"v = {toml_value(value)}")["v"]
     assert got == (list(value) if isinstance(value, tuple) else value)
@@ -318,9 +318,9 @@ def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
     """No obstacles (obstacles = [] once), an encounter's inline table, an emoji string."""
     import tomllib
 
-    from harness.falsify import falsifying_toml, load_spec
-    from harness.scenario import load_scenario
-    from harness.sweep import toml_value
+    from harness.campaign.sweep import toml_value
+    from harness.config.scenario import load_scenario
+    from harness.falsify.search import falsifying_toml, load_spec
 
     (tmp_path / "noobs.toml").write_text('name = "noobs"\nobstacles = []\n')
     name = "noobs.toml" if scenario == "noobs" else "encounter"
@@ -405,7 +405,7 @@ def test_cmaes_takes_any_seed(seed):
     """--seed S with --repeat K seeds searches S .. S + K - 1: cma needs its own in [1, 2**32 - 1]."""
     import numpy as np
 
-    from harness.falsify import CmaSearch
+    from harness.falsify.search import CmaSearch
 
     first, again = (CmaSearch(3, seed, None, 0.3).ask() for _ in range(2))
     assert all(((x >= 0) & (x <= 1)).all() and x.shape == (3,) for x in first)

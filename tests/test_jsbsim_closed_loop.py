@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from harness.closed_loop import run
-from harness.scenario import load_scenario
+from harness.config.scenario import load_scenario
+from harness.sim.closed_loop import run
 
 JSBSIM_COLUMNS = (
     "u_gamma_ach",

@@ -12,9 +12,9 @@ from controllers.design_model import camera_axes
 from controllers.nmpc import Nmpc, NmpcConfig
 from controllers.ocp import TERM_NAMES, _collision_course_threat, cost_terms
 from controllers.types import ImageObject, Scene, VehicleState
-from harness.closed_loop import run
-from harness.geometry import closest_approach
-from harness.scenario import load_scenario
+from harness.config.scenario import load_scenario
+from harness.sim.closed_loop import run
+from harness.sim.geometry import closest_approach
 
 F = 695.0
 VARIANT = NmpcConfig(threat="collision-course").ocp_params(5.0, F)

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from rounding import ROUNDING_TOLERANCE_M
 
-from harness.closed_loop import run
-from harness.scenario import load_scenario
+from harness.config.scenario import load_scenario
+from harness.sim.closed_loop import run
 
 REFERENCE = np.load(Path(__file__).parent / "data" / "paper_reference_traces.npz")
 PLANTS = ["pointmass", "jsbsim"]

@@ -190,7 +190,7 @@ def _reaches_the_corner(k1: float, k2: float, optics: Optics) -> bool:
      (0.5, 0.5, 695), (-0.3, 0.1, 400)],
 )  # fmt: skip
 def test_a_lens_is_refused_where_its_distortion_turns_back_inside_the_frame(k1, k2, focal_px):
-    from harness.scenario import ScenarioError, load_scenario
+    from harness.config.scenario import ScenarioError, load_scenario
 
     settings = (f"camera.k1={k1}", f"camera.k2={k2}", f"camera.focal_px={focal_px}")
     optics = Optics(focal_px, 640, 480, k1, k2)

@@ -421,8 +421,8 @@ def test_report_of_an_incomplete_campaign_says_so_in_a_neutral_colour(tmp_path, 
     SIGKILL leaves summary.csv and campaign.json as they were written at the start (no rows,
     runs_finished 0). The report reads the run on disk, says 'incomplete: 1 of 2 runs' with the
     resume command, and is neither green nor 'PASS'."""
-    from harness.batch import rebuild_summaries
-    from harness.sweep import load_sweep
+    from harness.campaign.batch import rebuild_summaries
+    from harness.campaign.sweep import load_sweep
 
     sweep = tmp_path / "two.toml"
     sweep.write_text(

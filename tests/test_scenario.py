@@ -6,7 +6,7 @@ import sys
 
 import pytest
 
-from harness.scenario import ScenarioError, builtin_names, load_scenario
+from harness.config.scenario import ScenarioError, builtin_names, load_scenario
 
 
 def test_paper_defaults_match_the_contract():
@@ -148,7 +148,7 @@ def test_an_encounter_places_the_intruder_at_its_closest_approach(time_s, right,
 
     import numpy as np
 
-    from harness.closed_loop import obstacle_position
+    from harness.sim.closed_loop import obstacle_position
 
     keys = {"time_s": time_s, "miss_right_m": right, "miss_down_m": down}
     keys |= {"approach_deg": approach, "speed_mps": speed}
@@ -167,7 +167,7 @@ def test_an_encounter_places_the_intruder_at_its_closest_approach(time_s, right,
 
 
 def test_an_encounter_survives_a_dump_and_rejects_a_position_beside_it(tmp_path):
-    from harness.scenario import Scenario
+    from harness.config.scenario import Scenario
 
     s = load_scenario("encounter")
     data = s.model_dump(mode="json")

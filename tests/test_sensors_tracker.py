@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from harness.scenario import Tracker
-from harness.sensors.camera import CameraSensor
-from harness.tracker import update_tracks
+from harness.config.scenario import Tracker
+from harness.perception.camera import CameraSensor
+from harness.perception.tracker import update_tracks
 
 LEVEL_NORTH = np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0]])  # right=east, down, forward=north
 ORIGIN = np.zeros(3)

@@ -8,7 +8,7 @@ from scipy.optimize import minimize
 from controllers.nmpc import Nmpc, NmpcConfig
 from controllers.ocp import cost, cost_and_gradient
 from controllers.solvers import CONVERGED, STALLED, bfgs, shift_inverse_hessian
-from harness.bench import collect
+from harness.tools.bench import collect
 
 
 @pytest.fixture(scope="module")
@@ -68,7 +68,7 @@ def test_bfgs_from_cold_and_warm_inverse_hessians(instances):
 
 def test_ipopt_formulation_is_the_same_cost(instances):
     pytest.importorskip("casadi")
-    from harness.bench_ipopt import IpoptReference
+    from harness.tools.bench_ipopt import IpoptReference
 
     rng = np.random.default_rng(0)
     for inst in instances:

@@ -20,8 +20,8 @@ os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 
 from harness.cli import _run_one
-from harness.outputs import read_trace
-from harness.scenario import load_scenario
+from harness.config.scenario import load_scenario
+from harness.sim.outputs import read_trace
 from harness.telemetry.stream import run_parameters
 from harness.telemetry.tlog import read_messages
 

@@ -11,10 +11,10 @@ import sys
 import numpy as np
 import pytest
 
-from harness.closed_loop import run
+from harness.config.scenario import load_scenario
 from harness.perception import GeometricPerception, World
-from harness.random_streams import STREAMS, stream
-from harness.scenario import load_scenario
+from harness.sim.closed_loop import run
+from harness.sim.random_streams import STREAMS, stream
 from harness.verdict.margins import (
     input_margin_mps2,
     no_collision_margins,

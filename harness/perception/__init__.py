@@ -7,7 +7,7 @@ Any object with ``reset()`` and ``perceive(state, world) -> Perceived`` plugs
 into the closed loop.
 """
 
-from .geometric import (
+from harness.perception.geometric import (
     FrameDelivery,
     GeometricPerception,
     Perceived,

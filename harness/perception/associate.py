@@ -10,7 +10,7 @@
     truth -> Scorer.add_frame (pixel error, misses, false detections, merges, splits,
              swaps) -> summary()     the truth scores the pipeline, it never reaches a track
 
-Each track is harness.tracker's constant-velocity filter (same state, covariance and
+Each track is harness.perception.tracker's constant-velocity filter (same state, covariance and
 noise keys), under an id ("T1", "T2", ... in birth order, tentative tracks included)
 instead of the obstacle's true name. Decisions:
 
@@ -42,10 +42,9 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from controllers.types import ImageObject
-
-from ..scenario import Tracker as TrackerConfig
-from ..tracker import cv_initial_covariance, cv_predict, cv_update
-from .types import BEACON, OBSTACLE, Blob, Kind, Optics
+from harness.config.scenario import Tracker as TrackerConfig
+from harness.perception.tracker import cv_initial_covariance, cv_predict, cv_update
+from harness.perception.types import BEACON, OBSTACLE, Blob, Kind, Optics
 
 _UNGATED = 1e9  # cost of a pair outside the gate: any set of gated pairs is cheaper
 _MIN_DEPTH_M = 1.0  # a track closer than this in front of the camera is not imaged
@@ -105,7 +104,7 @@ def pair_ranges(
 @dataclass(frozen=True)
 class ImageTrack:
     """One anonymous obstacle track (NED; covariance 2x2 over (position, velocity) per axis).
-    ``name`` is its id, "T1", "T2", ... as harness.tracker.Track's is the obstacle's name."""
+    ``name`` is its id, "T1", "T2", ... as harness.perception.tracker.Track's is the obstacle's name."""
 
     name: str
     time_s: float

@@ -25,8 +25,15 @@ import cv2
 import numpy as np
 from numba import njit
 
-from .render import BEACON_DN, GROUND_DN, OBSTACLE_LIT_DN, SKY_DN, tone_dn, undistorted_pixel_grid
-from .types import BEACON, OBSTACLE, Blob, Effects, Kind, Optics
+from harness.perception.render import (
+    BEACON_DN,
+    GROUND_DN,
+    OBSTACLE_LIT_DN,
+    SKY_DN,
+    tone_dn,
+    undistorted_pixel_grid,
+)
+from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Kind, Optics
 
 _KERNEL_3, _KERNEL_5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
 _DEFAULT_EFFECTS = Effects()

@@ -19,11 +19,10 @@ from typing import Any
 import numpy as np
 
 from controllers.types import ImageObject, Scene
-
-from ..plants.base import PlantState
-from ..random_streams import stream
-from ..sensors.camera import CameraSensor, Detection, camera_point
-from ..tracker import Track, update_tracks
+from harness.perception.camera import CameraSensor, Detection, camera_point
+from harness.perception.tracker import Track, update_tracks
+from harness.plants.base import PlantState
+from harness.sim.random_streams import stream
 
 _MIN_DEPTH_M = 1.0  # an object behind the camera is pinned here (LOS near +-90 deg)
 

@@ -26,7 +26,7 @@ import numpy as np
 from numba import njit
 from scipy.special import ndtri
 
-from .types import BEACON, Effects, Optics, RenderObject
+from harness.perception.types import BEACON, Effects, Optics, RenderObject
 
 # Grey levels (DN) of the scene's classes; the detector's thresholds lie halfway between them.
 SKY_DN = 150.0

@@ -21,15 +21,21 @@ from dataclasses import dataclass
 import numpy as np
 
 from controllers.types import ImageObject, Scene
-
-from ..plants.base import PlantState
-from ..random_streams import stream
-from ..sensors.camera import camera_point
-from .associate import ImageTracker, RangeReturn, Scorer, TruthObject, pair_ranges, scene_obstacles
-from .detect import detect_frame
-from .geometric import Perceived, World, image_point_columns
-from .render import analytic_centroid_px, render
-from .types import BEACON, OBSTACLE, Blob, Effects, Frame, Optics, RenderObject
+from harness.perception.associate import (
+    ImageTracker,
+    RangeReturn,
+    Scorer,
+    TruthObject,
+    pair_ranges,
+    scene_obstacles,
+)
+from harness.perception.camera import camera_point
+from harness.perception.detect import detect_frame
+from harness.perception.geometric import Perceived, World, image_point_columns
+from harness.perception.render import analytic_centroid_px, render
+from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Frame, Optics, RenderObject
+from harness.plants.base import PlantState
+from harness.sim.random_streams import stream
 
 _MIN_DEPTH_M = 1.0
 

@@ -1,6 +1,6 @@
 """What flows through the rendered camera's pipeline (camera frame: x right,
 y down, z forward; image points in pixels from the principal point, u right,
-v down, as harness.sensors.camera; pixel indices (col, row) from the top left).
+v down, as harness.perception.camera; pixel indices (col, row) from the top left).
 
     truth -> RenderObject -> render.py -> Frame -> detect.py -> Blob
           -> associate.py (tracks, ids) -> Scene

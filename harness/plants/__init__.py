@@ -1,6 +1,6 @@
 """Plants: the truth the controllers fly. Each has reset() -> PlantState and
 step(u, dt) -> PlantState, u = [u_gamma, u_psi] in m/s^2."""
 
-from .base import PlantState
+from harness.plants.base import PlantState
 
 __all__ = ["PlantState"]

@@ -26,7 +26,7 @@ os.environ.setdefault("JSBSIM_DEBUG", "0")  # no start-up banner for every FGFDM
 import jsbsim
 from scipy.optimize import least_squares
 
-from ..geometry import body_to_ned
+from harness.sim.geometry import body_to_ned
 
 # JSBSim's own data (engines, systems) ships in its package; its default lookup searches only
 # the interpreter's site folders and fails where jsbsim is on sys.path another way

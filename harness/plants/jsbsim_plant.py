@@ -17,14 +17,9 @@ import math
 import numpy as np
 
 from controllers.design_model import GRAVITY_MPS2
-
-from ..autopilot import Autopilot, Surfaces, autopilot_law
-from ..autopilot import Trim as AutopilotTrim
-from ..geometry import body_to_ned, camera_axes_from_frd, camera_mount, geodetic_to_ned, ned_to_geodetic
-from ..random_streams import stream_seed
-from ..scenario import Scenario
-from .base import EnvelopeExit, PlantState, wind_ned_mps
-from .jsbsim_model import (
+from harness.config.scenario import Scenario
+from harness.plants.base import EnvelopeExit, PlantState, wind_ned_mps
+from harness.plants.jsbsim_model import (
     FT,
     SLUG,
     AirframeError,
@@ -36,6 +31,16 @@ from .jsbsim_model import (
     trim,
     variant_dir,
 )
+from harness.sim.autopilot import Autopilot, Surfaces, autopilot_law
+from harness.sim.autopilot import Trim as AutopilotTrim
+from harness.sim.geometry import (
+    body_to_ned,
+    camera_axes_from_frd,
+    camera_mount,
+    geodetic_to_ned,
+    ned_to_geodetic,
+)
+from harness.sim.random_streams import stream_seed
 
 _TURBULENCE_TYPE = {"none": 0, "milspec": 3, "tustin": 4}
 # autopilot_law's measurements, in its order (airspeed in ft/s), and the surfaces it commands

@@ -15,10 +15,9 @@ import math
 import numpy as np
 
 from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics, vehicle_rk4
-
-from ..geometry import body_to_ned, camera_axes_from_frd, camera_mount
-from ..scenario import Scenario
-from .base import PlantState, wind_ned_mps
+from harness.config.scenario import Scenario
+from harness.plants.base import PlantState, wind_ned_mps
+from harness.sim.geometry import body_to_ned, camera_axes_from_frd, camera_mount
 
 MAX_SUBSTEP_S = 0.05  # the longest RK4 step (a 20 Hz tick; the default flies 4 of 12.5 ms)
 

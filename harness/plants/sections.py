@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from collections.abc import Iterable
 
-from ..scenario import ScenarioError
+from harness.config.scenario import ScenarioError
 
 # the sections (or dotted keys) only that plant reads; every other key is read by all plants
 PLANT_SECTIONS: dict[str, tuple[str, ...]] = {

@@ -14,10 +14,10 @@ class ReportInputError(ValueError):
 
 def build_report(source: Path, out_dir: Path) -> tuple[Path, Path]:
     """Report on a run folder, a folder of runs (nmpc/, pid/), a falsification or a campaign folder."""
-    from .campaign import campaign_document, is_campaign
-    from .document import write
-    from .falsify import falsify_document, is_falsify
-    from .run import run_document
+    from harness.report.campaign import campaign_document, is_campaign
+    from harness.report.document import write
+    from harness.report.falsify import falsify_document, is_falsify
+    from harness.report.run import run_document
 
     source = Path(source)
     if is_falsify(source):

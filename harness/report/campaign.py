@@ -14,7 +14,7 @@ import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
 from pydantic import ValidationError
 
-from ..batch import (
+from harness.campaign.batch import (
     CampaignRecord,
     finished_runs,
     point_records,
@@ -23,13 +23,13 @@ from ..batch import (
     unreadable_runs,
     wilson_interval,
 )
-from ..figures import los, planes
-from ..scenario import load_scenario
-from ..sweep import toml_value
-from ..verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
-from . import ReportInputError
-from .document import Document, Figure, Section, Table, fmt
-from .run import read_csv_table, read_json, read_summary_json, trace_of
+from harness.campaign.sweep import toml_value
+from harness.config.scenario import load_scenario
+from harness.report import ReportInputError
+from harness.report.document import Document, Figure, Section, Table, fmt
+from harness.report.figures import los, planes
+from harness.report.run import read_csv_table, read_json, read_summary_json, trace_of
+from harness.verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
 
 WORST_RUNS = 5
 FAILED_ROWS = 100
@@ -50,7 +50,7 @@ SUMMARY_COLUMNS = ("run_id", "plant", "controller", "passed")
 
 
 def read_campaign(path: Path) -> dict:
-    """campaign.json, validated (harness.batch.CampaignRecord), as the JSON reads; or
+    """campaign.json, validated (harness.campaign.batch.CampaignRecord), as the JSON reads; or
     ReportInputError naming the file and the key."""
     data = read_json(path, ("name", "sweep", "points"))
     try:

@@ -20,8 +20,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-from .. import __version__
-from ..outputs import write_atomic
+from harness import __version__
+from harness.sim.outputs import write_atomic
 
 matplotlib.rcParams["svg.hashsalt"] = "harness-report"  # SVG ids that do not change run to run
 

@@ -15,14 +15,14 @@ from matplotlib.cm import ScalarMappable
 from matplotlib.colors import TwoSlopeNorm
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from ..figures import los, planes
-from ..scenario import ScenarioError, load_scenario
-from ..sweep import toml_value
-from ..verdict.requirements import BY_MARGIN, MARGIN_NAMES
-from . import ReportInputError
-from .campaign import _value, polar_keys
-from .document import Document, Figure, Section, Table, fmt
-from .run import read_csv_table, read_json, read_summary_json, trace_of
+from harness.campaign.sweep import toml_value
+from harness.config.scenario import ScenarioError, load_scenario
+from harness.report import ReportInputError
+from harness.report.campaign import _value, polar_keys
+from harness.report.document import Document, Figure, Section, Table, fmt
+from harness.report.figures import los, planes
+from harness.report.run import read_csv_table, read_json, read_summary_json, trace_of
+from harness.verdict.requirements import BY_MARGIN, MARGIN_NAMES
 
 SMALLEST_ROWS = 10
 MARKERS = "os^Dv<>"

@@ -11,13 +11,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from ..figures import paper_figures
-from ..outputs import read_trace
-from ..scenario import ScenarioError, _validate
-from ..verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
-from ..verdict.summary import SummaryError, read_summary
-from . import ReportInputError
-from .document import Document, Figure, Section, Table
+from harness.config.scenario import ScenarioError, _validate
+from harness.report import ReportInputError
+from harness.report.document import Document, Figure, Section, Table
+from harness.report.figures import paper_figures
+from harness.sim.outputs import read_trace
+from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
+from harness.verdict.summary import SummaryError, read_summary
 
 # CONTRACTS.md, trace.csv: the columns a report needs, numbers in every row (and sep_<obstacle>_m)
 TRACE_COLUMNS = [
@@ -189,7 +189,7 @@ def _blank(value):
 
 def key_frame_strip(folder: Path) -> Figure | None:
     """The onboard video's key frames (harness run --video), side by side."""
-    from ..video import KEY_FRAMES
+    from harness.sim.video import KEY_FRAMES
 
     frames = [(name, folder / f"{name}.png") for name in KEY_FRAMES if (folder / f"{name}.png").is_file()]
     if not frames:

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .link import LiveLink
-from .pacing import Pacer
-from .tlog import read_messages
+from harness.telemetry.link import LiveLink
+from harness.telemetry.pacing import Pacer
+from harness.telemetry.tlog import read_messages
 
 
 class ReplayError(ValueError):

@@ -13,10 +13,10 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import common as mav
 
-from ..geometry import ned_to_geodetic
-from ..scenario import Scenario
-from .link import LiveLink
-from .tlog import TlogWriter
+from harness.config.scenario import Scenario
+from harness.sim.geometry import ned_to_geodetic
+from harness.telemetry.link import LiveLink
+from harness.telemetry.tlog import TlogWriter
 
 PERIOD_S = {
     "HEARTBEAT": 1.0,

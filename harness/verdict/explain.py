@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..plants.sections import plants_reading
-from .margins import closest_approach_m, segment_distances
-from .wind import along_and_cross, crosswind_limit_mps, ground_speed_along_mps, wind_to_ned
+from harness.plants.sections import plants_reading
+from harness.verdict.margins import closest_approach_m, segment_distances
+from harness.verdict.wind import along_and_cross, crosswind_limit_mps, ground_speed_along_mps, wind_to_ned
 
 _LOOKBACK_S = 30.0  # the history a collision is explained by
 _CONSTANT_BEARING_DEG = 3.0  # drift of the off-axis angle below which a bearing is "near-constant"

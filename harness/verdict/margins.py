@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .requirements import overall
+from harness.verdict.requirements import overall
 
 _BOUND_SNAP = 1e-9  # an input clipped to the box edge lands within rounding of it: on the edge
 

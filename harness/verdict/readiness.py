@@ -7,7 +7,7 @@ from __future__ import annotations
 from collections import defaultdict
 from dataclasses import dataclass
 
-from .requirements import LABELS, REQUIREMENT_NAMES
+from harness.verdict.requirements import LABELS, REQUIREMENT_NAMES
 
 _POINTS_SHOWN = 5
 # the cause first: a run that collides or loses the destination does not reach it either

@@ -15,8 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from controllers.design_model import GRAVITY_MPS2
-
-from .requirements import REQUIREMENT_NAMES
+from harness.verdict.requirements import REQUIREMENT_NAMES
 
 OUTCOMES = ("reached", "collision", "timeout", "diverged", "error")
 
@@ -102,7 +101,7 @@ class RunSummary(_Model):
         return json.dumps(self.model_dump(mode="json"), indent=2, allow_nan=False) + "\n"
 
     def write(self, path: Path) -> None:
-        from ..outputs import write_atomic
+        from harness.sim.outputs import write_atomic
 
         write_atomic(Path(path), self.to_json())
 

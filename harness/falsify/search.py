@@ -45,7 +45,7 @@ from pydantic import (
     model_validator,
 )
 
-from .batch import (
+from harness.campaign.batch import (
     RUNS,
     _blank,
     _failure_reason,
@@ -54,12 +54,20 @@ from .batch import (
     execute_run,
     finished_runs,
 )
-from .outputs import write_atomic
-from .scenario import ScenarioError, _describe, load_scenario
-from .sweep import Choice, Sweep, Uniform, _check_keys, read_toml_model, scenario_of, toml_value
-from .sweep import RunSpec as Run
-from .verdict.readiness import is_error
-from .verdict.requirements import MARGIN_NAMES
+from harness.campaign.sweep import (
+    Choice,
+    Sweep,
+    Uniform,
+    _check_keys,
+    read_toml_model,
+    scenario_of,
+    toml_value,
+)
+from harness.campaign.sweep import RunSpec as Run
+from harness.config.scenario import ScenarioError, _describe, load_scenario
+from harness.sim.outputs import write_atomic
+from harness.verdict.readiness import is_error
+from harness.verdict.requirements import MARGIN_NAMES
 
 METHODS = ("cmaes", "random")
 
@@ -190,14 +198,14 @@ class Spec(_Model):
 
 
 def builtin_specs() -> list[str]:
-    folder = resources.files("harness") / "specs"
+    folder = resources.files("harness.falsify") / "specs"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
 def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]:
     """(spec, its source label, the scenario spec its runs load); ScenarioError on bad input.
     ``overrides``: the command's flags (--budget, ...) by key, None where not given."""
-    parsed, source, base = read_toml_model(spec, "specs", "spec", Spec)
+    parsed, source, base = read_toml_model(spec, "harness.falsify", "specs", "spec", Spec)
     parsed = _with_flags(parsed, overrides or {})
     scenario_spec = scenario_of(parsed.scenario, base, source)
     sweep = parsed.as_sweep()
@@ -331,7 +339,7 @@ class Executor:
         self.out, self.spec, self.scheduler = out, spec, scheduler
         self.unwritten: dict = {}
         if scheduler:
-            from .batch import connect_scheduler
+            from harness.campaign.batch import connect_scheduler
 
             self.client = connect_scheduler(scheduler)
         else:

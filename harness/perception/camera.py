@@ -7,7 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ..scenario import Scenario
+from harness.config.scenario import Scenario
 
 
 @dataclass(frozen=True)
@@ -66,7 +66,7 @@ class CameraSensor:
         self, name, camera_axes_ned, camera_pos_ned, point_ned, pixel_rng, range_rng
     ) -> Detection | None:
         """The detection of one object, or None when it is outside the image. Pixel and
-        range noise come from their own generators (harness.random_streams)."""
+        range noise come from their own generators (harness.sim.random_streams)."""
         p_cam = camera_point(camera_axes_ned, camera_pos_ned, point_ned)
         if not self.in_view(p_cam):
             return None

@@ -30,8 +30,7 @@ from pydantic import (
 from controllers.config_types import POSITION_LIMIT_M, SPEED_LIMIT_MPS, Position3, Vec3, Velocity3
 from controllers.nmpc import NmpcConfig
 from controllers.pid import PidConfig
-
-from .autopilot import AutopilotConfig
+from harness.sim.autopilot import AutopilotConfig
 
 
 class ScenarioError(ValueError):
@@ -385,7 +384,7 @@ class Scenario(_Section):
 
 
 def builtin_names() -> list[str]:
-    folder = resources.files("harness") / "scenarios"
+    folder = resources.files("harness.config") / "scenarios"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
@@ -454,7 +453,7 @@ def resolve_path(spec: str) -> tuple[str, str]:
     """(source label, TOML text) of a built-in name or a file path."""
     if spec in builtin_names():
         return f"built-in scenario '{spec}'", (
-            resources.files("harness") / "scenarios" / f"{spec}.toml"
+            resources.files("harness.config") / "scenarios" / f"{spec}.toml"
         ).read_text()
     path = Path(spec)
     if not path.is_file():

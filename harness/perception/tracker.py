@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .scenario import Tracker as TrackerConfig
+from harness.config.scenario import Tracker as TrackerConfig
 
 _INITIAL_SPEED_STD_MPS = 10.0
 

@@ -33,11 +33,11 @@ from typing import Any
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
-from . import __version__
-from .sweep import RunSpec, Sweep, expand
-from .verdict.readiness import failed_requirement, is_error
-from .verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
-from .verdict.summary import RunSummary, SummaryError, error_summary, read_summary
+from harness import __version__
+from harness.campaign.sweep import RunSpec, Sweep, expand
+from harness.verdict.readiness import failed_requirement, is_error
+from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
+from harness.verdict.summary import RunSummary, SummaryError, error_summary, read_summary
 
 RUNS = "runs"
 WINDOW_PER_WORKER = 4  # runs scheduled ahead per worker: memory does not grow with the campaign
@@ -147,9 +147,9 @@ def _failed_summary(spec: RunSpec, reason: str, wall_time_s: float) -> RunSummar
 
 def execute_run(spec: RunSpec, out: str, keep_trace: bool, timeout_s: float | None = None) -> dict:
     """One run of a campaign, in whatever process it lands; returns its summary row."""
-    from .closed_loop import run
-    from .outputs import trace_csv
-    from .scenario import load_scenario
+    from harness.config.scenario import load_scenario
+    from harness.sim.closed_loop import run
+    from harness.sim.outputs import trace_csv
 
     start = time.perf_counter()
     try:
@@ -348,7 +348,7 @@ def rebuild_summaries(
 
 def _resolved_scenario(scenario_spec: str | None) -> dict | None:
     """The scenario the runs start from, as JSON reads it back (a resume compares it)."""
-    from .scenario import ScenarioError, load_scenario
+    from harness.config.scenario import ScenarioError, load_scenario
 
     if scenario_spec is None:
         return None
@@ -373,7 +373,7 @@ def _stats(values: list[float]) -> dict:
 
 
 def _atomic_text(path: Path, text: str) -> None:
-    from .outputs import write_atomic
+    from harness.sim.outputs import write_atomic
 
     write_atomic(path, text)
 

@@ -45,8 +45,8 @@ from typing import Annotated, Any, Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from .plants.sections import check_plant_keys
-from .scenario import Scenario, ScenarioError, _describe, error_key, load_scenario, resolve_path
+from harness.config.scenario import Scenario, ScenarioError, _describe, error_key, load_scenario, resolve_path
+from harness.plants.sections import check_plant_keys
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
 NOT_OVERRIDES = ("seed", "scenario")  # grid keys that are not scenario keys (module docstring)
@@ -267,19 +267,19 @@ def expand(sweep: Sweep, scenario_spec: str, skip: Container[str] = ()) -> Itera
 
 
 def builtin_sweeps() -> list[str]:
-    folder = resources.files("harness") / "sweeps"
+    folder = resources.files("harness.campaign") / "sweeps"
     return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
 
 
-def read_toml_model(spec: str, folder: str, kind: str, model, overrides: dict | None = None):
+def read_toml_model(spec: str, package: str, folder: str, kind: str, model, overrides: dict | None = None):
     """(validated model, source label, the folder relative paths in it are taken from) of a
     built-in name in harness/FOLDER/ or a TOML path; ScenarioError naming the file and key.
     ``overrides`` (top-level keys, None left out) are applied before validation."""
     names = sorted(
-        p.name[:-5] for p in (resources.files("harness") / folder).iterdir() if p.name.endswith(".toml")
+        p.name[:-5] for p in resources.files(package).joinpath(folder).iterdir() if p.name.endswith(".toml")
     )
     if spec in names:
-        text = (resources.files("harness") / folder / f"{spec}.toml").read_text()
+        text = resources.files(package).joinpath(folder, f"{spec}.toml").read_text()
         source, base = f"built-in {kind} '{spec}'", None
     else:
         path = Path(spec)
@@ -309,7 +309,7 @@ def read_toml_model(spec: str, folder: str, kind: str, model, overrides: dict | 
 def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:
     """(sweep, its source label, the scenario spec its runs load) from a built-in name or a path.
     A scenario path is taken relative to the sweep file; more runs than `max_runs` are refused."""
-    sweep, source, base = read_toml_model(spec, "sweeps", "sweep", Sweep)
+    sweep, source, base = read_toml_model(spec, "harness.campaign", "sweeps", "sweep", Sweep)
     if max_runs is not None and sweep.run_count > max_runs:
         message = f"{sweep.run_count:,} runs, more than the limit of {max_runs:,}; pass --yes to run them"
         raise ScenarioError(source, None, message)

@@ -23,16 +23,15 @@ from controllers.design_model import camera_axes
 from controllers.nmpc import Nmpc
 from controllers.pid import Pid
 from controllers.types import ControlResult, Scene, VehicleState
-
-from .perception import GeometricPerception, Perceived, World
-from .plants.base import EnvelopeExit, Plant, PlantState
-from .plants.sections import PLANTS
-from .scenario import Scenario
-from .sensors.camera import camera_point
-from .trace_schema import columns
-from .verdict.explain import explain
-from .verdict.margins import Truth, robustness, segment_distances
-from .verdict.summary import RunSummary, summarize
+from harness.config.scenario import Scenario
+from harness.perception import GeometricPerception, Perceived, World
+from harness.perception.camera import camera_point
+from harness.plants.base import EnvelopeExit, Plant, PlantState
+from harness.plants.sections import PLANTS
+from harness.sim.trace_schema import columns
+from harness.verdict.explain import explain
+from harness.verdict.margins import Truth, robustness, segment_distances
+from harness.verdict.summary import RunSummary, summarize
 
 CONTROLLERS = ("nmpc", "pid")
 
@@ -82,7 +81,7 @@ def make_controller(scenario: Scenario, name: str) -> Controller:
 def make_perception(scenario: Scenario) -> Perception:
     """The scenario's camera model: "geometric" (centres projected) or "rendered" (frames)."""
     if scenario.camera.model == "rendered":
-        from .perception.rendered import RenderedPerception
+        from harness.perception.rendered import RenderedPerception
 
         return RenderedPerception(scenario)
     return GeometricPerception(scenario)
@@ -90,11 +89,11 @@ def make_perception(scenario: Scenario) -> Perception:
 
 def make_plant(scenario: Scenario, name: str) -> Plant:
     if name == "pointmass":
-        from .plants.pointmass import PointMassPlant
+        from harness.plants.pointmass import PointMassPlant
 
         return PointMassPlant(scenario)
     if name == "jsbsim":
-        from .plants.jsbsim_plant import JsbsimPlant
+        from harness.plants.jsbsim_plant import JsbsimPlant
 
         return JsbsimPlant(scenario)
     raise ValueError(f"unknown plant {name!r}; expected one of {', '.join(PLANTS)}")

@@ -21,9 +21,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .outputs import can_create_in
-from .perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
-from .sensors.camera import camera_point
+from harness.perception.camera import camera_point
+from harness.perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
+from harness.sim.outputs import can_create_in
 
 KEY_FRAMES = ("first-detection", "avoidance-start", "closest-approach", "end")
 _GREEN, _YELLOW, _ORANGE, _CYAN, _RED, _WHITE = (
@@ -114,8 +114,8 @@ class OnboardVideo:
     def _grey(self, state, perceived) -> np.ndarray:
         if perceived.frame is not None:
             return perceived.frame.image
-        from .closed_loop import obstacle_position
-        from .perception.render import render
+        from harness.perception.render import render
+        from harness.sim.closed_loop import obstacle_position
 
         sc, axes, pos = self.scenario, state.camera_axes_ned, state.position_ned_m
         objects = [
@@ -194,7 +194,7 @@ class OnboardVideo:
         return cv2.copyMakeBorder(img, 0, height - h, 0, width - w, cv2.BORDER_CONSTANT, value=0)
 
     def _obstacles_now(self, state):
-        from .closed_loop import obstacle_position
+        from harness.sim.closed_loop import obstacle_position
 
         return [obstacle_position(o, state.time_s) for o in self.scenario.obstacles]
 

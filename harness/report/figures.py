@@ -14,8 +14,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.patches import Circle
 
-from .outputs import write_atomic
-from .scenario import Scenario
+from harness.config.scenario import Scenario
+from harness.sim.outputs import write_atomic
 
 FIGURES = ("fig7b_trajectory_3d.png", "fig8_planes.png", "fig9_los.png", "fig10_inputs.png")
 _STYLE = {"nmpc": dict(lw=2.4, color="tab:blue"), "pid": dict(lw=1.0, color="tab:red")}

@@ -21,9 +21,8 @@ import numpy as np
 from controllers.nmpc import Nmpc, initial_state
 from controllers.ocp import TERM_NAMES, OcpParams, cost, cost_terms
 from controllers.solvers import NONFINITE
-
-from .closed_loop import run, vehicle_estimate
-from .scenario import load_scenario
+from harness.config.scenario import load_scenario
+from harness.sim.closed_loop import run, vehicle_estimate
 
 BANK_RUNS = (
     ("paper", "pointmass", ()),
@@ -131,7 +130,7 @@ def run_solvers(bank: list[Instance], with_ipopt: bool = True) -> tuple[dict[str
     try:
         if not with_ipopt:
             raise ImportError("IPOPT not asked for")
-        from .bench_ipopt import IpoptReference
+        from harness.tools.bench_ipopt import IpoptReference
 
         by_params: dict[OcpParams, IpoptReference] = {}
         st = stats["ipopt"] = SolverStats()
@@ -192,9 +191,9 @@ def closed_loop_rtf(plant: str, repeats: int = 3, camera: str = "geometric") -> 
 def frame_pipeline_ms(frames: int = 400) -> dict:
     """Render + detect + associate one 640 x 480 frame of the paper scenario (two obstacles and
     the beacon in view, as at t = 30 s of a straight flight), one core: median and p99 in ms."""
-    from .perception import World
-    from .perception.rendered import RenderedPerception
-    from .plants.pointmass import PointMassPlant
+    from harness.perception import World
+    from harness.perception.rendered import RenderedPerception
+    from harness.plants.pointmass import PointMassPlant
 
     scenario = load_scenario("paper", ('camera.model="rendered"', "uav.position_m=[-560.0, -35.0, 75.0]"))
     plant, perception = PointMassPlant(scenario), RenderedPerception(scenario)
