@@ -495,7 +495,7 @@ def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypat
             pass
 
     monkeypatch.setattr(harness.campaign.batch, "expand", counting)
-    monkeypatch.setattr(harness.campaign.batch, "_progress", lambda total, initial: Bar())
+    monkeypatch.setattr(harness.campaign.batch, "progress", lambda total, initial: Bar())
     path = tiny_sweep(tmp_path, samples=12)
     assert main(["batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 1
     assert pulled[0] == 12 and len(ahead) == 12
@@ -546,7 +546,7 @@ def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, cap
     and a search's pool no more than its budget (falsify); one more worker is refused."""
     import pebble
 
-    from harness.falsify.search import Executor, Spec
+    from harness.falsify.search import Spec, open_search_executor
 
     sizes, pool, most = [], pebble.ProcessPool, 4 * os.cpu_count()
 
@@ -560,7 +560,7 @@ def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, cap
         == 1
     )
     spec = Spec(budget=3, space={"wind.speed_mps": {"low": 0.0, "high": 1.0}})
-    Executor(tmp_path / "f", spec, most, None).close()
+    open_search_executor(tmp_path / "f", spec, most, None).close()
     assert sizes == [2, 3]
     assert (
         main(["batch", str(tiny_sweep(tmp_path)), "--out", str(tmp_path / "o2"), "--workers", str(most + 1)])

@@ -45,7 +45,14 @@ from typing import Annotated, Any, Literal, get_args
 import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from harness.config.scenario import Scenario, ScenarioError, _describe, error_key, load_scenario, resolve_path
+from harness.config.scenario import (
+    Scenario,
+    ScenarioError,
+    describe_error,
+    error_key,
+    load_scenario,
+    resolve_path,
+)
 from harness.plants.sections import check_plant_keys
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
@@ -303,7 +310,7 @@ def read_toml_model(spec: str, package: str, folder: str, kind: str, model, over
         return model.model_validate(data), source, base
     except ValidationError as exc:
         err = exc.errors()[0]
-        raise ScenarioError(source, error_key(err["loc"]), _describe(err)) from None
+        raise ScenarioError(source, error_key(err["loc"]), describe_error(err)) from None
 
 
 def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:
@@ -320,7 +327,7 @@ def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]
             for v in sweep.grid["scenario"]
         ]
         sweep = sweep.model_copy(update={"grid": {**sweep.grid, "scenario": resolved}})
-    _check_keys(sweep, scenario_spec, source)
+    check_keys(sweep, scenario_spec, source)
     return sweep, source, scenario_spec
 
 
@@ -336,7 +343,7 @@ def scenario_of(scenario: str, base: Path | None, source: str, key: str = "scena
     return scenario
 
 
-def _check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
+def check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
     """Every grid value and choice, and every distribution's support, must make valid scenarios
     (on every scenario of a `scenario` grid key), and every key must be one the plants read."""
     scenarios = sweep.grid.get("scenario", [scenario_spec])

@@ -398,7 +398,7 @@ def error_key(loc: tuple) -> str | None:
     return ".".join(parts) or None
 
 
-def _describe(err: dict) -> str:
+def describe_error(err: dict) -> str:
     msg = err["msg"].removeprefix("Value error, ")
     if err["type"] == "extra_forbidden":
         return "unknown key"
@@ -412,7 +412,7 @@ def _validate(data: dict, source: str) -> Scenario:
         return Scenario.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        raise ScenarioError(source, error_key(err["loc"]), _describe(err)) from None
+        raise ScenarioError(source, error_key(err["loc"]), describe_error(err)) from None
 
 
 def _parse_value(text: str) -> Any:

@@ -25,8 +25,6 @@ import itertools
 import json
 import math
 import os
-import shutil
-import sys
 import time
 from dataclasses import dataclass
 from importlib import resources
@@ -45,29 +43,31 @@ from pydantic import (
     model_validator,
 )
 
-from harness.campaign.batch import (
-    RUNS,
-    _blank,
-    _failure_reason,
-    _record_failure,
-    _resolved_scenario,
-    execute_run,
-    finished_runs,
+from harness.campaign import fields
+from harness.campaign.rundirs import RUNS, clear_partial_runs, finished_runs
+from harness.campaign.runtime import (
+    RunOptions,
+    connect_scheduler,
+    open_executor,
+    progress,
+    refuse_unless_resuming,
+    resolved_scenario,
+    scenario_changed,
 )
 from harness.campaign.sweep import (
     Choice,
     Sweep,
     Uniform,
-    _check_keys,
+    check_keys,
     read_toml_model,
     scenario_of,
     toml_value,
 )
 from harness.campaign.sweep import RunSpec as Run
-from harness.config.scenario import ScenarioError, _describe, load_scenario
+from harness.config.scenario import ScenarioError, describe_error, load_scenario
 from harness.sim.outputs import write_atomic
-from harness.verdict.readiness import is_error
 from harness.verdict.requirements import MARGIN_NAMES
+from harness.verdict.summary import RunSummary
 
 METHODS = ("cmaes", "random")
 
@@ -210,7 +210,7 @@ def load_spec(spec: str, overrides: dict | None = None) -> tuple[Spec, str, str]
     scenario_spec = scenario_of(parsed.scenario, base, source)
     sweep = parsed.as_sweep()
     try:
-        _check_keys(sweep, scenario_spec, source)
+        check_keys(sweep, scenario_spec, source)
     except ScenarioError as exc:  # the sweep's labels say random.KEY: here it is space.KEY
         raise ScenarioError(
             source, exc.key.replace("random.", "space.", 1) if exc.key else None, exc.message
@@ -238,7 +238,7 @@ def _check_placements(spec: Spec, scenario_spec: str, source: str) -> None:
     of the placement keys' corners must load, so no run errors once the search has started."""
     keys = _placement_keys(spec, scenario_spec)
     if len(keys) < 2:
-        return  # one key's ends are checked with the others (_check_keys)
+        return  # one key's ends are checked with the others (check_keys)
     dims = [spec.space[k] for k in keys]
     choices = [
         d.values if isinstance(d, Values) else d.corners(k.endswith("_deg")) for k, d in zip(keys, dims)
@@ -263,7 +263,7 @@ def _with_flags(spec: Spec, flags: dict) -> Spec:
         return Spec.model_validate({**spec.model_dump(), **given})
     except ValidationError as exc:
         err = exc.errors()[0]
-        raise ScenarioError(f"--{err['loc'][0]}", None, _describe(err)) from None
+        raise ScenarioError(f"--{err['loc'][0]}", None, describe_error(err)) from None
 
 
 def _check_objective_applies(spec: Spec, scenario_spec: str, source: str) -> None:
@@ -331,59 +331,18 @@ def make_method(name: str, dim: int, seed: int, spec: Spec, workers: int):
 # -- execution -----------------------------------------------------------------------------
 
 
-class Executor:
-    """Runs batches of runs on local processes (one pebble pool for the whole search) or on a
-    Dask cluster, each a normal run folder; a crash or a hang is a failed run."""
+def open_search_executor(out: Path, spec: Spec, workers: int, scheduler: str | None):
+    """The campaign runtime for a search: one pool (or client) for all its batches, of no more
+    processes than the budget (a batch never exceeds it); a scheduler that does not answer:
+    SchedulerError, before anything is written."""
+    client = connect_scheduler(scheduler) if scheduler else None
+    options = RunOptions(out, spec.name, spec.traces, spec.timeout_s)
+    return open_executor(options, min(workers, spec.budget), client)
 
-    def __init__(self, out: Path, spec: Spec, workers: int, scheduler: str | None):
-        self.out, self.spec, self.scheduler = out, spec, scheduler
-        self.unwritten: dict = {}
-        if scheduler:
-            from harness.campaign.batch import connect_scheduler
 
-            self.client = connect_scheduler(scheduler)
-        else:
-            from pebble import ProcessPool
-
-            self.pool = ProcessPool(max_workers=min(workers, spec.budget))  # a batch never exceeds the budget
-
-    def run(self, runs: list[Run]) -> list[dict]:
-        sp = self.spec
-        if self.scheduler:
-            futures = [
-                self.client.submit(
-                    execute_run,
-                    r,
-                    str(self.out.resolve()),
-                    sp.traces,
-                    sp.timeout_s,
-                    key=f"{sp.name}-{r.run_id}",
-                    pure=False,
-                )
-                for r in runs
-            ]
-        else:
-            futures = [
-                self.pool.schedule(
-                    execute_run, args=(r, str(self.out), sp.traces, None), timeout=sp.timeout_s
-                )
-                for r in runs
-            ]
-        out = []
-        for r, future in zip(runs, futures):
-            try:
-                out.append(future.result())
-            except Exception as exc:
-                out.append(_record_failure(self.out, r, *_failure_reason(exc, sp.timeout_s), self.unwritten))
-        return out
-
-    def close(self, cancel: bool = False) -> None:
-        """Shut the executor down; ``cancel`` stops the runs in flight (an interrupted search)."""
-        if self.scheduler:
-            self.client.close()
-        else:
-            self.pool.stop() if cancel else self.pool.close()
-            self.pool.join()
+def run_batch(executor, runs: list[Run]) -> dict[str, RunSummary]:
+    """The summaries of a batch of runs, by id, once all have finished."""
+    return {s.run_id: s for s in executor.run(runs)}
 
 
 def run_seed(spec_seed: int, search: int, evaluation: int) -> int:
@@ -395,12 +354,12 @@ def run_seed_of(values: dict, spec_seed: int, search: int, evaluation: int) -> i
     return int(values["seed"]) if "seed" in values else run_seed(spec_seed, search, evaluation)
 
 
-def objective_of(summary: dict, objective: str) -> float | None:
+def objective_of(summary: RunSummary, objective: str) -> float | None:
     """The margin minimised, or None where the run has none: a run that errored (it never flew)
     is no counterexample, and its objective is missing, not -inf."""
-    if is_error(summary):
+    if fields.errored(summary):
         return None
-    value = (summary.get("robustness") or {}).get(objective)
+    value = fields.margin(summary, objective)
     return None if value is None else float(value)
 
 
@@ -443,7 +402,7 @@ class SearchResult:
 def search(
     spec: Spec,
     scenario_spec: str,
-    executor: Executor,
+    executor,
     method_name: str,
     index: int,
     done: dict[str, dict],
@@ -478,9 +437,8 @@ def search(
             )
         for r in runs:
             if r.run_id in done:
-                _check_read_back(executor.out, r, done[r.run_id])
-        todo = [r for r in runs if r.run_id not in done]
-        fresh = dict(zip((r.run_id for r in todo), executor.run(todo))) if todo else {}
+                _check_read_back(executor.options.out, r, done[r.run_id])
+        fresh = run_batch(executor, [r for r in runs if r.run_id not in done])
         ys = []
         for r in runs:
             summary = done.get(r.run_id) or fresh[r.run_id]
@@ -498,16 +456,15 @@ def search(
     return result
 
 
-def _row(spec: Spec, run: Run, s: dict, method: str) -> dict:
+def _row(spec: Spec, run: Run, s: RunSummary, method: str) -> dict:
     """evaluations.csv's row: where the run sits, its values, its result."""
-    margins = s.get("robustness") or {}
     where = {"search": run.point, "method": method, "evaluation": run.sample, "run_id": run.run_id}
     result = {
-        "outcome": s["outcome"],
-        "passed": s["passed"],
+        "outcome": fields.outcome(s),
+        "passed": s.passed,
         "objective": objective_of(s, spec.objective),
-        **{k: _blank(margins.get(k)) for k in MARGIN_NAMES},
-        "explanation": s.get("explanation", ""),
+        **{k: fields.blank(fields.margin(s, k)) for k in MARGIN_NAMES},
+        "explanation": s.explanation,
         "seed": run.seed,
         "command": run.command,
     }
@@ -583,7 +540,7 @@ def write_outputs(
         "name": spec.name,
         "spec": spec.model_dump(mode="json"),
         "scenario_spec": scenario_spec,
-        "scenario": _resolved_scenario(scenario_spec),  # its content, compared on --resume
+        "scenario": resolved_scenario(scenario_spec),  # its content, compared on --resume
         "method": spec.method,
         "objective": spec.objective,
         "budget": spec.budget,
@@ -672,7 +629,7 @@ def _check_resume(out: Path, spec: Spec, scenario_spec: str, runs: int) -> None:
         return
     new = spec.model_dump(mode="json")
     changed = sorted(k for k in set(old["spec"]) | set(new) if old["spec"].get(k) != new.get(k))
-    if old.get("scenario") not in (None, _resolved_scenario(scenario_spec)):
+    if scenario_changed(old.get("scenario"), scenario_spec):
         changed.append("scenario (its content)")
     if changed:
         raise ScenarioError(
@@ -682,12 +639,12 @@ def _check_resume(out: Path, spec: Spec, scenario_spec: str, runs: int) -> None:
         )
 
 
-def _check_read_back(out: Path, run: Run, summary: dict) -> None:
+def _check_read_back(out: Path, run: Run, summary: RunSummary) -> None:
     """A run read back on --resume must be the one the search asks for: same values, seed, plant
     and controller (a folder tampered with, or mixed, is refused rather than trusted)."""
     asked = json.loads(json.dumps({"values": run.values, "seed": run.seed, "plant": run.plant,
                                    "controller": run.controller}))  # fmt: skip
-    flown = {k: summary.get(k) for k in asked}
+    flown = {k: getattr(summary, k) for k in asked}
     if flown != asked:
         differ = ", ".join(k for k in asked if flown[k] != asked[k])
         raise ScenarioError(
@@ -712,18 +669,15 @@ def falsify(
     done = finished_runs(out)
     if done:
         _previous_report(out, len(done))  # runs without their search's falsify.json: not resumable
-    if done and not resume:
-        raise FileExistsError(
-            f"{out} holds {len(done)} finished runs; pass --resume to continue that search or choose another --out"
-        )
+    refuse_unless_resuming(out, len(done), resume, "continue that search")
     if resume:
         _check_resume(out, spec, scenario_spec, len(done))
     workers = workers or os.cpu_count() or 1
-    executor = Executor(out, spec, workers, scheduler)  # a scheduler that does not answer: nothing written
+    executor = open_search_executor(out, spec, workers, scheduler)  # no scheduler: nothing written
     plan = [(spec.method, k) for k in range(repeat)]
     if repeat > 1 and spec.method != "random":
         plan += [("random", k) for k in range(repeat)]
-    bar = _progress(spec.budget * len(plan))
+    bar = progress(spec.budget * len(plan))
     best = math.inf
 
     def on_row(row):
@@ -741,8 +695,7 @@ def falsify(
     started = time.time()
     try:
         out.mkdir(parents=True, exist_ok=True)
-        for stale in (out / RUNS).glob(".tmp-*") if (out / RUNS).is_dir() else ():
-            shutil.rmtree(stale, ignore_errors=True)
+        clear_partial_runs(out)
         write_outputs(
             out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False, complete=False
         )  # the spec, for --resume
@@ -759,15 +712,3 @@ def falsify(
     report = write_outputs(out, spec, scenario_spec, results, repeat > 1, complete=True)
     report["time_taken_s"] = time.time() - started
     return report
-
-
-def _progress(total: int):
-    from tqdm import tqdm
-
-    return tqdm(
-        total=total,
-        unit="run",
-        dynamic_ncols=True,
-        file=sys.stderr,
-        disable=not sys.stderr.isatty() and os.environ.get("HARNESS_PROGRESS") != "1",
-    )
