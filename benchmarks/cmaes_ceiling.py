@@ -11,7 +11,7 @@ case. 100 seeds each; the random column is the exact chance that 60 uniform draw
 
 import numpy as np
 
-from harness.falsify.search import CmaSearch
+from harness.falsify.optimisers import CmaSearch
 
 BUDGET, SEEDS = 60, 100
 CENTRE = np.array([0.37, 0.61, 0.52, 0.44, 0.70])
@@ -20,7 +20,7 @@ CENTRE = np.array([0.37, 0.61, 0.52, 0.44, 0.70])
 def falsified(margin, dim: int, population: int, step_size: float, seed: int) -> bool:
     method, used = CmaSearch(dim, seed, population, step_size), 0
     while used < BUDGET:
-        xs = method.ask()[: BUDGET - used]
+        xs = method.ask(BUDGET - used)
         ys = [margin(x) for x in xs]
         if min(ys) < 0.0:
             return True

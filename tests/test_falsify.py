@@ -200,7 +200,7 @@ def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
     from harness.config.scenario import ScenarioError
     from harness.falsify.search import load_spec
 
-    text = (Path(__file__).parents[1] / "harness" / "specs" / "encounter.toml").read_text()
+    text = (Path(__file__).parents[1] / "harness" / "falsify" / "specs" / "encounter.toml").read_text()
     assert 'speed_mps" = {low = 1.0' in text
     bad = tmp_path / "bad.toml"
     bad.write_text(text.replace('speed_mps" = {low = 1.0', 'speed_mps" = {low = -1.0'))
@@ -223,12 +223,21 @@ def test_runs_that_errored_are_no_counterexample(tmp_path):
     assert all(r["objective"] == "" and r["outcome"] == "error" for r in evaluations(out))
 
 
+def evaluation(k: int, objective: float | None):
+    from harness.falsify.records import Evaluation
+
+    return Evaluation(search=0, method="cmaes", evaluation=k, run_id=f"cmaes-s00-e{k:04d}", values={},
+                      outcome="error" if objective is None else "reached", passed=False, objective=objective,
+                      margins={}, explanation="", seed=k, command="harness run paper")  # fmt: skip
+
+
 def test_an_errored_run_is_missing_to_the_search_not_its_best():
     from harness.falsify.search import SearchResult, objective_of, told
+    from harness.verdict.summary import error_summary
 
-    error = {"outcome": "error", "passed": False, "robustness": None}
+    error = error_summary("paper", "pointmass", "nmpc", 0, "worker failed: boom", 0.0)
     assert objective_of(error, "overall") is None
-    rows = [{"evaluation": 1, "objective": None}, {"evaluation": 2, "objective": 0.5}]
+    rows = [evaluation(1, None), evaluation(2, 0.5)]
     result = SearchResult(0, "cmaes", 0, rows)
     assert result.first_falsified_at is None and result.best == rows[1] and result.errors == 1
     assert told([None, 0.5, 1.5]) == [1.0, 0.5, 1.5]  # the median of the others, not -inf
@@ -248,8 +257,14 @@ def test_an_objective_that_cannot_apply_is_refused(tmp_path, capsys):
 
 def test_a_passing_runs_null_margin_is_not_the_best_value():
     from harness.falsify.search import objective_of, told
+    from harness.verdict.summary import Robustness, error_summary
 
-    passed = {"outcome": "reached", "passed": True, "robustness": {"no_collision_m": None}}
+    margins = Robustness(
+        no_collision_m=None, visibility_deg=1.0, reached_m=1.0, input_bounds_mps2=1.0, overall=1.0
+    )
+    passed = error_summary("paper", "pointmass", "nmpc", 0, "", 1.0).model_copy(
+        update={"outcome": "reached", "passed": True, "robustness": margins}
+    )
     assert objective_of(passed, "no_collision_m") is None
     assert told([objective_of(passed, "no_collision_m"), 2.0]) == [2.0, 2.0]  # was -1e6: the best
 
@@ -330,13 +345,16 @@ def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
         '"aircraft.model" = {values = ["🚀 rocket", "sparrow"]}\n"wind.speed_mps" = {low = 0.0, high = 2.0}\n'
     )
     spec, _, scenario_spec = load_spec(str(path))
-    row = {"aircraft.model": "🚀 rocket", "wind.speed_mps": 1.25, "seed": 17, "outcome": "timeout",
-           "evaluation": 3, "search": 0, "method": "random", "objective": -2.0}  # fmt: skip
+    from harness.falsify.records import Evaluation
+
+    row = Evaluation(search=0, method="random", evaluation=3, run_id="random-s00-e0003",
+                     values={"aircraft.model": "🚀 rocket", "wind.speed_mps": 1.25}, outcome="timeout",
+                     passed=False, objective=-2.0, margins={}, explanation="", seed=17, command="")  # fmt: skip
     text = falsifying_toml(spec, scenario_spec, row)
     tomllib.loads(text)  # valid TOML
     (tmp_path / "falsifying.toml").write_text(text, encoding="utf-8")
     again = load_scenario(str(tmp_path / "falsifying.toml"))
-    overrides = tuple(f"{k}={toml_value(row[k])}" for k in spec.keys)
+    overrides = tuple(f"{k}={toml_value(row.values[k])}" for k in spec.keys)
     expected = load_scenario(scenario_spec, overrides, 17).model_copy(update={"name": again.name})
     assert again == expected and again.aircraft.model == "🚀 rocket"
 
@@ -405,12 +423,12 @@ def test_cmaes_takes_any_seed(seed):
     """--seed S with --repeat K seeds searches S .. S + K - 1: cma needs its own in [1, 2**32 - 1]."""
     import numpy as np
 
-    from harness.falsify.search import CmaSearch
+    from harness.falsify.optimisers import CmaSearch
 
-    first, again = (CmaSearch(3, seed, None, 0.3).ask() for _ in range(2))
+    first, again = (CmaSearch(3, seed, None, 0.3).ask(100) for _ in range(2))
     assert all(((x >= 0) & (x <= 1)).all() and x.shape == (3,) for x in first)
     np.testing.assert_array_equal(first, again)  # deterministic given the seed
-    assert not np.array_equal(first, CmaSearch(3, seed + 1, None, 0.3).ask())
+    assert not np.array_equal(first, CmaSearch(3, seed + 1, None, 0.3).ask(100))
 
 
 def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys):

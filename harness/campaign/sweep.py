@@ -35,24 +35,16 @@ import itertools
 import math
 import re
 import shlex
-import tomllib
 from collections.abc import Container, Iterator
 from dataclasses import dataclass
-from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal, get_args
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
-from harness.config.scenario import (
-    Scenario,
-    ScenarioError,
-    describe_error,
-    error_key,
-    load_scenario,
-    resolve_path,
-)
+from harness.config.loading import ScenarioError, builtin_names, load_model
+from harness.config.scenario import Scenario, load_scenario, resolve_path
 from harness.plants.sections import check_plant_keys
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
@@ -274,49 +266,13 @@ def expand(sweep: Sweep, scenario_spec: str, skip: Container[str] = ()) -> Itera
 
 
 def builtin_sweeps() -> list[str]:
-    folder = resources.files("harness.campaign") / "sweeps"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
-
-
-def read_toml_model(spec: str, package: str, folder: str, kind: str, model, overrides: dict | None = None):
-    """(validated model, source label, the folder relative paths in it are taken from) of a
-    built-in name in harness/FOLDER/ or a TOML path; ScenarioError naming the file and key.
-    ``overrides`` (top-level keys, None left out) are applied before validation."""
-    names = sorted(
-        p.name[:-5] for p in resources.files(package).joinpath(folder).iterdir() if p.name.endswith(".toml")
-    )
-    if spec in names:
-        text = resources.files(package).joinpath(folder, f"{spec}.toml").read_text()
-        source, base = f"built-in {kind} '{spec}'", None
-    else:
-        path = Path(spec)
-        if not path.is_file():
-            raise ScenarioError(str(path), None, f"no such {kind} file (built-ins: {', '.join(names)})")
-        source, base = str(path), path.parent
-        try:
-            text = path.read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            raise ScenarioError(source, None, "not a text file: expected TOML in UTF-8") from None
-        except OSError as exc:
-            raise ScenarioError(source, None, f"cannot read: {exc.strerror or exc}") from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, None, f"malformed TOML: {exc}") from None
-    except RecursionError:
-        raise ScenarioError(source, None, "malformed TOML: nested too deeply") from None
-    data.update({k: v for k, v in (overrides or {}).items() if v is not None})
-    try:
-        return model.model_validate(data), source, base
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        raise ScenarioError(source, error_key(err["loc"]), describe_error(err)) from None
+    return builtin_names("harness.campaign", "sweeps")
 
 
 def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:
     """(sweep, its source label, the scenario spec its runs load) from a built-in name or a path.
     A scenario path is taken relative to the sweep file; more runs than `max_runs` are refused."""
-    sweep, source, base = read_toml_model(spec, "harness.campaign", "sweeps", "sweep", Sweep)
+    sweep, source, base = load_model(spec, "harness.campaign", "sweeps", "sweep", Sweep)
     if max_runs is not None and sweep.run_count > max_runs:
         message = f"{sweep.run_count:,} runs, more than the limit of {max_runs:,}; pass --yes to run them"
         raise ScenarioError(source, None, message)

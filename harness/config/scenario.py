@@ -13,8 +13,6 @@ from __future__ import annotations
 import math
 import re
 import tomllib
-from importlib import resources
-from pathlib import Path
 from typing import Any, Literal
 
 from pydantic import (
@@ -30,22 +28,11 @@ from pydantic import (
 from controllers.config_types import POSITION_LIMIT_M, SPEED_LIMIT_MPS, Position3, Vec3, Velocity3
 from controllers.nmpc import NmpcConfig
 from controllers.pid import PidConfig
+from harness.config import loading
+from harness.config.loading import ScenarioError, clip, describe_error, error_key, validate
 from harness.sim.autopilot import AutopilotConfig
 
-
-class ScenarioError(ValueError):
-    """Bad scenario input: names the source (file or --set), the key and what was expected."""
-
-    def __init__(self, source: str, key: str | None, message: str):
-        self.source, self.key, self.message = source, key, message
-        where = f"{source}: key '{_clip(key)}'" if key else source
-        super().__init__(f"{where}: {message}")
-
-
-def _clip(text: str, limit: int = 200) -> str:
-    """Echoed input, cut: a message names what was wrong, it does not repeat 50 MB of it."""
-    text = str(text)
-    return text if len(text) <= limit else f"{text[:limit]}... ({len(text)} characters)"
+__all__ = ["ScenarioError", "Scenario", "builtin_names", "describe_error", "error_key", "load_scenario"]
 
 
 class _Section(BaseModel):
@@ -384,35 +371,7 @@ class Scenario(_Section):
 
 
 def builtin_names() -> list[str]:
-    folder = resources.files("harness.config") / "scenarios"
-    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
-
-
-PYDANTIC_WRAPPER = re.compile(r"[a-z-]+\[.*\]")  # "function-after[_ordered(), Interval]", ...
-
-
-def error_key(loc: tuple) -> str | None:
-    """The dotted key a user wrote, from a pydantic error's location: without the names of union
-    members (capitalised: "Interval") and of validator wrappers, which are pydantic's, not theirs."""
-    parts = [str(p) for p in loc if not (str(p)[:1].isupper() or PYDANTIC_WRAPPER.fullmatch(str(p)))]
-    return ".".join(parts) or None
-
-
-def describe_error(err: dict) -> str:
-    msg = err["msg"].removeprefix("Value error, ")
-    if err["type"] == "extra_forbidden":
-        return "unknown key"
-    if "input" in err and err["type"] not in ("missing",) and not isinstance(err["input"], dict):
-        return f"{_clip(msg)}; got {_clip(repr(err['input']))}"
-    return msg
-
-
-def _validate(data: dict, source: str) -> Scenario:
-    try:
-        return Scenario.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        raise ScenarioError(source, error_key(err["loc"]), describe_error(err)) from None
+    return loading.builtin_names("harness.config", "scenarios")
 
 
 def _parse_value(text: str) -> Any:
@@ -428,7 +387,7 @@ def _apply_override(data: dict, assignment: str) -> None:
     key, text = assignment.split("=", 1)
     parts = key.strip().split(".")
     if not all(parts):
-        raise ScenarioError("--set", None, f"expected KEY=VALUE with a dotted key, got {_clip(assignment)!r}")
+        raise ScenarioError("--set", None, f"expected KEY=VALUE with a dotted key, got {clip(assignment)!r}")
     node: Any = data
     for depth, part in enumerate(parts):
         last = depth == len(parts) - 1
@@ -451,33 +410,14 @@ def _apply_override(data: dict, assignment: str) -> None:
 
 def resolve_path(spec: str) -> tuple[str, str]:
     """(source label, TOML text) of a built-in name or a file path."""
-    if spec in builtin_names():
-        return f"built-in scenario '{spec}'", (
-            resources.files("harness.config") / "scenarios" / f"{spec}.toml"
-        ).read_text()
-    path = Path(spec)
-    if not path.is_file():
-        raise ScenarioError(
-            str(path),
-            None,
-            f"no such file, and not a built-in scenario (built-ins: {', '.join(builtin_names())})",
-        )
-    try:
-        return str(path), path.read_text()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ScenarioError(str(path), None, f"cannot read: {exc}") from None
+    source, _, text = loading.locate(spec, "harness.config", "scenarios", "scenario")
+    return source, text
 
 
 def load_scenario(spec: str, overrides: tuple[str, ...] = (), seed: int | None = None) -> Scenario:
     """The scenario from a built-in name or a TOML path, then ``--set`` overrides and the seed."""
-    source, text = resolve_path(spec)
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise ScenarioError(source, None, f"malformed TOML: {exc}") from None
-    except RecursionError:
-        raise ScenarioError(source, None, "malformed TOML: nested too deeply") from None
-    scenario = _validate(data, source)
+    data, source, _ = loading.load_toml(spec, "harness.config", "scenarios", "scenario")
+    scenario = validate(Scenario, data, source)
     if not overrides and seed is None:
         return scenario
     merged = scenario.model_dump(mode="python")
@@ -486,7 +426,7 @@ def load_scenario(spec: str, overrides: tuple[str, ...] = (), seed: int | None =
         _apply_override(merged, assignment)
     if seed is not None:
         merged["seed"] = seed
-    return _validate(merged, "--set" if overrides else "--seed")
+    return validate(Scenario, merged, "--set" if overrides else "--seed")
 
 
 def _to_lists(node: Any) -> Any:
