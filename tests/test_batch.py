@@ -29,13 +29,12 @@ controllers = ["nmpc", "pid"]
 samples = {samples}
 timeout_s = {timeout}
 [grid]
-"wind.speed_mps" = [0.0, 1.0]
+"wind.direction_deg" = [0.0, 90.0]
 "duration_s" = [{duration}]
 [random]
-"camera.pixel_noise_px" = {{dist = "uniform", low = 0.0, high = 1.0}}
+"wind.speed_mps" = {{dist = "uniform", low = 0.0, high = 1.5}}
 "sensors.range_max_m" = {{dist = "loguniform", low = 290.0, high = 310.0}}
-"tracker.enabled" = {{dist = "choice", values = [true, false]}}
-"""
+"""  # the point-mass flies the wind: each sample's trajectory, and so the statistics, differ
 
 
 def sweep_file(tmp_path, samples=2, timeout=120, duration=200.0, name="sweep.toml"):
@@ -82,7 +81,7 @@ def test_campaign_layout_and_statistics(local_campaign):
         assert (out / "runs" / r["run_id"] / "trace.csv.gz").is_file()
     campaign = json.loads((out / "campaign.json").read_text())
     assert campaign["runs_finished"] == 8 and campaign["version"] and campaign["time_taken_s"] > 0
-    assert campaign["sweep"]["grid"]["wind.speed_mps"] == [0.0, 1.0]
+    assert campaign["sweep"]["grid"]["wind.direction_deg"] == [0.0, 90.0]
     assert len(campaign["points"]) == 4  # grid points x controllers, 2 samples each
     for point in campaign["points"]:
         members = [
@@ -94,14 +93,19 @@ def test_campaign_layout_and_statistics(local_campaign):
         assert point["runs"] == 2 and point["success_rate"] == passed / 2
         assert point["success_ci95"] == pytest.approx(WILSON_OF_2[passed], abs=1e-6)
         seps = sorted(min(m["min_separation_m"].values()) for m in members)
-        stats = point["min_separation_m"]
+        efforts = sorted(m["control_effort"] for m in members)
+        assert seps[0] < seps[1] and efforts[0] < efforts[1]  # two winds, two trajectories
+        stats, effort = point["min_separation_m"], point["control_effort"]
         assert (stats["min"], stats["median"], stats["max"]) == pytest.approx(
             (seps[0], (seps[0] + seps[1]) / 2, seps[1])
+        )
+        assert (effort["min"], effort["mean"], effort["max"]) == pytest.approx(
+            (efforts[0], (efforts[0] + efforts[1]) / 2, efforts[1])
         )
     # NMPC and PID of one sample fly the same draws and seed
     by_sample = {}
     for r in table:
-        by_sample.setdefault((r["point"], r["sample"]), set()).add((r["seed"], r["camera.pixel_noise_px"]))
+        by_sample.setdefault((r["point"], r["sample"]), set()).add((r["seed"], r["wind.speed_mps"]))
     assert all(len(v) == 1 for v in by_sample.values())
 
 
@@ -193,14 +197,27 @@ def test_bad_sweep_file_exits_2(tmp_path, text, key):
     assert not (tmp_path / "out").exists()
 
 
-def test_builtin_sweeps_load():
+def test_builtin_sweeps_expand_into_their_runs():
+    """Each built-in sweep yields run_count runs, distinct ids, every plant x controller of every
+    grid point and sample, each with every swept key's value; its first run's scenario loads."""
     from harness.campaign.sweep import builtin_sweeps, expand, load_sweep
+    from harness.config.scenario import load_scenario
 
     names = builtin_sweeps()
     assert {"paper-robustness", "wind", "turbulence", "airframe", "sensors", "timing"} <= set(names)
     for name in names:
         sweep, _, scenario = load_sweep(name)
-        assert expand(sweep, scenario)
+        specs = list(expand(sweep, scenario))
+        assert len(specs) == sweep.run_count == len({s.run_id for s in specs}), name
+        laws = {(s.point, s.sample): set() for s in specs}
+        for s in specs:
+            laws[(s.point, s.sample)].add((s.plant, s.controller))
+            assert set(s.values) == set(sweep.grid) | set(sweep.random), (name, s.run_id)
+        every = {(p, c) for p in sweep.plants for c in sweep.controllers}
+        assert all(found == every for found in laws.values()), name
+        assert len(laws) == sweep.run_count // len(every)
+        first = specs[0]
+        load_scenario(first.scenario, first.overrides, first.seed)
 
 
 def test_wilson_interval_known_values():

@@ -24,15 +24,26 @@ budget = {budget}
 method = "{method}"
 objective = "{objective}"
 [space]
-"duration_s" = {{values = [8.0]}}
-"wind.speed_mps" = {{low = 0.0, high = 2.0}}
-"uav.heading_deg" = {{low = -20.0, high = 20.0}}
+{space}"""
+EVERYWHERE = """"duration_s" = {values = [8.0]}
+"wind.speed_mps" = {low = 0.0, high = 2.0}
+"uav.heading_deg" = {low = -20.0, high = 20.0}
 """
+# 150 s to fly 601 m: below 4 m/s of airspeed the destination is out of reach, above it is reached
+# (a third of the range fails)
+BY_AIRSPEED = """"duration_s" = {values = [150.0]}
+"uav.airspeed_mps" = {low = 3.0, high = 6.0}
+"uav.heading_deg" = {low = -20.0, high = 20.0}
+"""
+# 150 s in a headwind: above about 1 m/s it is too slow to arrive, below it arrives
+BY_WIND = BY_AIRSPEED.replace(
+    '"uav.airspeed_mps" = {low = 3.0, high = 6.0}', '"wind.speed_mps" = {low = 0.0, high = 2.0}'
+)
 
 
-def spec_file(tmp_path, name="q", budget=6, method="random", objective="reached_m"):
+def spec_file(tmp_path, name="q", budget=6, method="random", objective="reached_m", space=EVERYWHERE):
     path = tmp_path / f"{name}.toml"
-    path.write_text(QUICK.format(name=name, budget=budget, method=method, objective=objective))
+    path.write_text(QUICK.format(name=name, budget=budget, method=method, objective=objective, space=space))
     return path
 
 
@@ -53,14 +64,24 @@ def evaluations(folder, drop=("command",)):
 
 
 def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
+    """Some candidates pass and some fail: CMA-ES's first generation (6 runs) holds passing runs
+    before its first failure (run 5, at 3.7 m/s); the search finishes that generation and asks
+    no other; the failure repeats alone."""
     out = tmp_path / "f"
-    proc = harness("falsify", str(spec_file(tmp_path, method="cmaes")), "--out", str(out), "--workers", "2")
+    spec = spec_file(tmp_path, method="cmaes", budget=12, space=BY_AIRSPEED)
+    proc = harness("falsify", str(spec), "--out", str(out), "--workers", "2")
     assert proc.returncode == 1, proc.stderr
     report = json.loads((out / "falsify.json").read_text())
-    assert report["falsified"] and report["first_falsified_at"] == 1
-    assert report["evaluations"] <= 6  # the first generation already holds a counterexample
+    rows = evaluations(out)
+    first = report["first_falsified_at"]
+    assert report["falsified"] and first == 5 and report["evaluations"] == len(rows) == 6
+    assert all(float(r["objective"]) >= 0.0 for r in rows[: first - 1])  # it had to look
+    for r in rows:  # the failure region is where physics puts it: 601 m in 150 s needs 4 m/s
+        airspeed = float(r["uav.airspeed_mps"])
+        assert (float(r["objective"]) < 0.0) == (airspeed < 4.0), r
     best = report["best"]
-    assert best["robustness"] < 0 and best["outcome"] == "timeout" and "too slow" in best["explanation"]
+    assert best["run_id"] == rows[first - 1]["run_id"] and best["robustness"] < 0
+    assert best["outcome"] == "timeout" and "too slow" in best["explanation"]
     again = harness(
         "run",
         str(out / "falsifying.toml"),
@@ -84,24 +105,32 @@ def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
 
 
 def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
+    """Two random searches where some runs arrive and some do not: each goes on past its first
+    failure to the budget, and the comparison counts the runs to each search's first failure
+    (run 1 of one search, run 4 of the other, whose first 3 runs arrived)."""
     out = tmp_path / "r"
-    code = main(
-        ["falsify", str(spec_file(tmp_path, budget=4)), "--out", str(out), "--minimise", "--repeat", "2"]
-    )
+    spec = spec_file(tmp_path, budget=4, space=BY_WIND)
+    code = main(["falsify", str(spec), "--out", str(out), "--minimise", "--repeat", "2"])
     assert code == 1
     report = json.loads((out / "falsify.json").read_text())
     assert [s["evaluations"] for s in report["searches"]] == [4, 4]  # random only: it is the method
     assert report["complete"] is True
+    rows = evaluations(out)
+    assert len(rows) == 8 and len({r["run_id"] for r in rows}) == 8
+    assert all(float(r["objective"]) == float(r["reached_m"]) for r in rows)
+    failing = [float(r["objective"]) < 0.0 for r in rows]
+    assert 0 < sum(failing) < len(rows)  # passes and failures: the search had to find them
+    firsts = [next(int(r["evaluation"]) for r in rows if r["search"] == str(k) and float(r["objective"]) < 0)
+              for k in (0, 1)]  # fmt: skip
+    assert firsts == [1, 4]
+    assert [s["first_falsified_at"] for s in report["searches"]] == firsts
     assert report["repeat"]["random"] == {
         "searches": 2,
         "falsified": 2,
         "falsification_rate": 1.0,
-        "median_runs_to_falsify": 1.0,
-        "mean_runs_to_falsify": 1.0,
+        "median_runs_to_falsify": 2.5,
+        "mean_runs_to_falsify": 2.5,
     }
-    rows = evaluations(out)
-    assert len(rows) == 8 and len({r["run_id"] for r in rows}) == 8
-    assert all(float(r["objective"]) == float(r["reached_m"]) for r in rows)
 
 
 def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
@@ -148,39 +177,50 @@ def test_dask_gives_the_same_evaluations_as_local_processes(tmp_path, dask_clust
     assert evaluations(tmp_path / "dask") == evaluations(tmp_path / "local")
 
 
-BAD = {
-    "unknown key": ('colour = "red"\n', "key 'colour': unknown key"),
-    "bounds outside the key's range": (None, "space.wind.speed_mps"),
-    "low > high": (None, "expected low < high"),
-    "empty space": (None, "key 'space'"),
-    "non-positive budget": (None, "key 'budget'"),
+RANGE = "low = 0.0, high = 2.0"
+BAD = {  # how the file is spoilt, the key the one line must name, and what it says was expected
+    "unknown key": (lambda t: 'colour = "red"\n' + t, "colour", "unknown key"),
+    "bounds outside the key's range": (
+        lambda t: t.replace(RANGE, "low = -1.0, high = 2.0"),
+        "space.wind.speed_mps",
+        "outside the key's range [0, 30]",
+    ),
+    "low > high": (
+        lambda t: t.replace(RANGE, "low = 3.0, high = 2.0"),
+        "space.wind.speed_mps",
+        "expected low < high, got low = 3, high = 2",
+    ),
+    "empty space": (lambda t: t[: t.index("[space]")] + "[space]\n", "space", "at least 1 item"),
+    "non-positive budget": (
+        lambda t: t.replace("budget = 6", "budget = 0"),
+        "budget",
+        "greater than 0; got 0",
+    ),
     "a key the plant does not read": (
-        None,
-        "key 'space.aircraft.mass_scale': only the jsbsim plant reads it",
+        lambda t: t + '"aircraft.mass_scale" = {low = 0.9, high = 1.1}\n',
+        "space.aircraft.mass_scale",
+        "only the jsbsim plant reads it, and these runs fly pointmass",
+    ),
+    "two faults, the first reported": (
+        lambda t: t.replace("budget = 6", "budget = 0").replace(RANGE, "low = 3.0, high = 2.0"),
+        "budget",
+        "greater than 0",
     ),
 }
 
 
 @pytest.mark.parametrize("case", list(BAD))
-def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, case):
+def test_a_bad_spec_is_one_line_naming_the_file_and_key_and_nothing_runs(tmp_path, capsys, case):
+    """What a user relies on: exit 2, one line "error: FILE: key 'KEY': what was expected",
+    before any folder is made or any run flies."""
+    spoil, key, expected = BAD[case]
     path = spec_file(tmp_path)
-    text = path.read_text()
-    if case == "unknown key":
-        text = BAD[case][0] + text
-    elif case == "bounds outside the key's range":
-        text = text.replace("low = 0.0, high = 2.0", "low = -1.0, high = 2.0")
-    elif case == "low > high":
-        text = text.replace("low = 0.0, high = 2.0", "low = 3.0, high = 2.0")
-    elif case == "empty space":
-        text = text[: text.index("[space]")] + "[space]\n"
-    elif case == "a key the plant does not read":
-        text += '"aircraft.mass_scale" = {low = 0.9, high = 1.1}\n'
-    else:
-        text = text.replace("budget = 6", "budget = 0")
-    path.write_text(text)
+    path.write_text(spoil(path.read_text()))
     code = main(["falsify", str(path), "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2 and len(err) == 1 and BAD[case][1] in err[0], err
+    assert code == 2 and len(err) == 1, err
+    prefix = f"error: {path}: key '{key}': "
+    assert err[0].startswith(prefix) and expected in err[0][len(prefix) :], err
     assert not (tmp_path / "o").exists()
 
 
