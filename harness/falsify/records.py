@@ -7,11 +7,12 @@ import csv
 import io
 import json
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
 from harness.falsify.spec import Spec
+from harness.verdict.requirements import MARGIN_NAMES
 
 
 class _Json(BaseModel):
@@ -102,7 +103,7 @@ class FalsifyJson(_Json):
     scenario_spec: str | None = None
     scenario: dict[str, Any] | None = None  # its content, compared on --resume
     method: str
-    objective: str
+    objective: Literal[MARGIN_NAMES]
     budget: int = Field(gt=0)
     falsified: bool
     complete: bool = True  # written by versions before it: finished

@@ -1,8 +1,10 @@
 """``harness falsify``: search for the conditions where the law fails (DESIGN.md,
-"Robustness and falsification"; CONTRACTS.md, "Additions").
+"Robustness and falsification"; CONTRACTS.md, "Additions"). The search loop only: the spec is
+spec.py's, the optimisers optimisers.py's, the records records.py's, and the runs fly on the
+campaign runtime (harness/campaign/runtime.py), as a batch campaign's do.
 
     spec (space of scenario keys, objective margin, budget, method)
-      -> a search: candidates in the unit box, asked in batches from the method
+      -> a search: candidates in the unit box, asked in batches from the optimiser
          (CMA-ES through `cma`, or uniform random search), mapped to key values
       -> each candidate a normal run folder (DIR/runs/<run_id>, its seed and repeat
          command), evaluated in parallel on local processes or a Dask cluster
@@ -59,7 +61,7 @@ from harness.sim.outputs import write_atomic
 from harness.verdict.requirements import MARGIN_NAMES
 from harness.verdict.summary import RunSummary
 
-__all__ = ["Spec", "builtin_specs", "falsify", "load_spec", "run_falsify"]  # what the command line imports
+__all__ = ["Spec", "builtin_specs", "falsify", "load_spec", "run_falsify"]  # the command line's, and scripts'
 
 # -- execution -----------------------------------------------------------------------------
 

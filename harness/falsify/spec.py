@@ -99,7 +99,7 @@ class Spec(_Model):
     plant: Literal["pointmass", "jsbsim"] = "jsbsim"
     controller: Literal["nmpc", "pid"] = "nmpc"
     budget: int = Field(60, gt=0, le=100000, description="runs per search")
-    method: Literal["cmaes", "random"] = "cmaes"
+    method: Literal[METHODS] = "cmaes"  # the optimisers registered (optimisers.OPTIMISERS)
     objective: Literal[MARGIN_NAMES] = "overall"
     seed: int = Field(0, ge=0)
     population: int | None = Field(None, ge=2, le=1000, description="CMA-ES; default 4 + 3 ln(dim)")
