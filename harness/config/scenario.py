@@ -414,10 +414,16 @@ def resolve_path(spec: str) -> tuple[str, str]:
     return source, text
 
 
+def _validate(data: dict, source: str) -> Scenario:
+    """A scenario from data; ScenarioError naming `source` and the key (the report reads
+    scenario.json through it)."""
+    return validate(Scenario, data, source)
+
+
 def load_scenario(spec: str, overrides: tuple[str, ...] = (), seed: int | None = None) -> Scenario:
     """The scenario from a built-in name or a TOML path, then ``--set`` overrides and the seed."""
     data, source, _ = loading.load_toml(spec, "harness.config", "scenarios", "scenario")
-    scenario = validate(Scenario, data, source)
+    scenario = _validate(data, source)
     if not overrides and seed is None:
         return scenario
     merged = scenario.model_dump(mode="python")
@@ -426,7 +432,7 @@ def load_scenario(spec: str, overrides: tuple[str, ...] = (), seed: int | None =
         _apply_override(merged, assignment)
     if seed is not None:
         merged["seed"] = seed
-    return validate(Scenario, merged, "--set" if overrides else "--seed")
+    return _validate(merged, "--set" if overrides else "--seed")
 
 
 def _to_lists(node: Any) -> Any:
