@@ -54,3 +54,32 @@ def test_falsify_json_reads_back_as_written_and_the_best_is_the_lowest_objective
     (tmp_path / "falsify.json").write_text((tmp_path / "falsify.json").read_text()[:40])
     with pytest.raises(ValueError):
         read_falsify(tmp_path / "falsify.json")
+
+
+def test_summary_fields_read_requirements_and_outcomes_in_either_shape():
+    """fields.py is the one place that knows RunSummary's shape: requirements as a dict or a
+    model, an outcome as a string or an enum."""
+    from enum import StrEnum
+    from types import SimpleNamespace
+
+    from pydantic import BaseModel
+
+    from harness.campaign import fields
+
+    class Held(BaseModel):
+        reached: bool
+        visibility: bool
+
+    class Outcome(StrEnum):
+        error = "error"
+        reached = "reached"
+
+    as_dict = SimpleNamespace(requirements={"reached": True}, outcome="reached", passed=True)
+    as_model = SimpleNamespace(
+        requirements=Held(reached=False, visibility=True), outcome=Outcome.error, passed=False
+    )
+    assert fields.requirement(as_dict, "reached") and not fields.requirement(as_dict, "visibility")
+    assert not fields.requirement(as_model, "reached") and fields.requirement(as_model, "visibility")
+    assert (fields.outcome(as_dict), fields.outcome(as_model)) == ("reached", "error")
+    assert fields.errored(as_model) and not fields.failed(as_model)  # it never flew: no evidence
+    assert not fields.errored(as_dict) and not fields.failed(as_dict)

@@ -431,22 +431,21 @@ def run_falsify(
     def on_batch(current):
         write_outputs(out, spec, scenario_spec, [*results, current], repeat > 1, complete=False)
 
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-        clear_partial_runs(out)
-        write_outputs(
-            out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False, complete=False
-        )  # the spec, for --resume
-        for method, k in plan:
-            results.append(
-                search(spec, scenario_spec, executor, method, k, done, minimise, workers, on_row, on_batch)
-            )
-    except BaseException:
-        executor.close(cancel=True)
-        raise
-    finally:
-        bar.close()
-    executor.close()
+    with executor:  # an exception (Ctrl-C) stops the runs in flight
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            clear_partial_runs(out)
+            write_outputs(
+                out, spec, scenario_spec, [SearchResult(0, spec.method, spec.seed, [])], False, complete=False
+            )  # the spec, for --resume
+            for method, k in plan:
+                results.append(
+                    search(
+                        spec, scenario_spec, executor, method, k, done, minimise, workers, on_row, on_batch
+                    )
+                )
+        finally:
+            bar.close()
     return write_outputs(out, spec, scenario_spec, results, repeat > 1, complete=True)
 
 
