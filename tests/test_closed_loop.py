@@ -39,22 +39,16 @@ def paper_runs():
 
 
 def assert_nmpc_meets_requirements(summary, scenario):
-    assert summary["outcome"] == "reached", summary["reason"]
-    assert summary["requirements"] == {
-        "reached": True,
-        "no_collision": True,
-        "visibility": True,
-        "input_bounds": True,
-        "solver": True,
-    }
+    assert summary.outcome == "reached", summary.reason
+    assert summary.requirements.failed() == []
     for o in scenario.obstacles:
-        assert summary["min_separation_m"][o.name] > o.radius_m
-    vis = summary["visibility"]
-    assert max(vis["max_abs_lat_deg"], vis["max_abs_lon_deg"]) <= 15.0 and vis["time_outside_s"] == 0.0
+        assert summary.min_separation_m[o.name] > o.radius_m
+    vis = summary.visibility
+    assert max(vis.max_abs_lat_deg, vis.max_abs_lon_deg) <= 15.0 and vis.time_outside_s == 0.0
     nm = scenario.nmpc
-    inp = summary["inputs"]
-    assert nm.u_gamma_min_mps2 <= inp["u_gamma_min"] <= inp["u_gamma_max"] <= nm.u_gamma_max_mps2
-    assert inp["u_psi_max_abs"] <= nm.u_psi_max_mps2 and summary["solver"]["failures"] == 0
+    inp = summary.inputs
+    assert nm.u_gamma_min_mps2 <= inp.u_gamma_min <= inp.u_gamma_max <= nm.u_gamma_max_mps2
+    assert inp.u_psi_max_abs <= nm.u_psi_max_mps2 and summary.solver.failures == 0
 
 
 def test_paper_nmpc_reaches_with_visibility_and_inputs(paper_runs):
@@ -63,12 +57,12 @@ def test_paper_nmpc_reaches_with_visibility_and_inputs(paper_runs):
 
 def test_paper_pid_completes_without_collision_and_saturates(paper_runs):
     s = paper_runs["pid"].summary
-    assert s["outcome"] == "reached" and s["requirements"]["no_collision"]
-    assert s["inputs"]["saturated_fraction"] > 0.0  # its inputs are cut off at the limits
+    assert s.outcome == "reached" and s.requirements.no_collision
+    assert s.inputs.saturated_fraction > 0.0  # its inputs are cut off at the limits
 
 
 def test_nmpc_uses_less_effort_than_pid(paper_runs):
-    ratio = paper_runs["nmpc"].summary["control_effort"] / paper_runs["pid"].summary["control_effort"]
+    ratio = paper_runs["nmpc"].summary.control_effort / paper_runs["pid"].summary.control_effort
     assert ratio < 1.0
 
 

@@ -33,8 +33,8 @@ def _cli(*args, timeout=300):
 
 
 def assert_passes(summary):
-    assert summary["outcome"] == "reached", summary["reason"]
-    assert summary["passed"], summary["requirements"]
+    assert summary.outcome == "reached", summary.reason
+    assert summary.passed, summary.requirements
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_tailwind_collision_course_is_reported_not_hidden():
     The harness must say so: outcome collision, exit status 1."""
     sc = load_scenario("paper", ("wind.speed_mps=1.0", "wind.direction_deg=180"))
     s = run(sc, "jsbsim", "nmpc").summary
-    assert s["outcome"] == "collision" and "moving" in s["reason"] and not s["passed"]
+    assert s.outcome == "collision" and "moving" in s.reason and not s.passed
 
 
 @pytest.mark.parametrize("name", ["mirror", "head-on", "slalom", "heading-off"])
@@ -100,7 +100,7 @@ def test_leaving_the_envelope_is_diverged_with_a_reason():
     # a pitch-unstable airframe that the autopilot, at 1 % of its gains, cannot hold
     sc = load_scenario("paper", ("aircraft.pitch_stiffness_scale=-1.5", "autopilot.gain_scale=0.01"))
     s = run(sc, "jsbsim", "nmpc").summary
-    assert s["outcome"] == "diverged" and "envelope" in s["reason"]
+    assert s.outcome == "diverged" and "envelope" in s.reason
 
 
 def test_cli_jsbsim_is_the_default_plant(tmp_path):

@@ -80,7 +80,7 @@ def test_a_destination_on_the_tick_chord_but_off_the_flown_arc_is_not_reached():
     assert true_closest > 9.0  # the arc bulges 9.9 m from its chord: 0 m on the chord, not reached
     sets = (*ONE_SLOW_TICK, f"destination.position_m={on_chord.tolist()}", "destination.arrival_radius_m=5")
     s = run(load_scenario("paper", sets), "pointmass", _Held(TURN)).summary
-    assert s.outcome == "timeout" and not s.requirements["reached"]
+    assert s.outcome == "timeout" and not s.requirements.reached
     assert s.robustness.reached_m == pytest.approx(5.0 - true_closest, abs=1e-3)
 
 
@@ -89,7 +89,7 @@ def test_an_obstacle_on_the_flown_arc_but_off_the_tick_chord_is_hit():
     mid_arc = arc[len(arc) // 2]  # 9.9 m from the chord: an obstacle of radius 5 there is missed by it
     obstacle = f'obstacles=[{{name = "mid", position_m = {mid_arc.tolist()}, radius_m = 5.0}}]'
     s = run(load_scenario("paper", (*ONE_SLOW_TICK, obstacle)), "pointmass", _Held(TURN)).summary
-    assert s.outcome == "collision" and not s.requirements["no_collision"]
+    assert s.outcome == "collision" and not s.requirements.no_collision
     assert s.robustness.no_collision_m == pytest.approx(-5.0, abs=1e-3)  # through its centre
 
 
@@ -209,7 +209,7 @@ def test_sweeping_the_controllers_limit_does_not_move_the_bar():
     loose = load_scenario("heading-off", ("nmpc.u_psi_max_mps2=0.4", "duration_s=30"))
     s = run(loose, "pointmass", "nmpc").summary
     assert s.inputs.u_psi_max_abs > 0.2  # the law used its wider box ...
-    assert not s.requirements["input_bounds"]  # ... which the mission does not allow
+    assert not s.requirements.input_bounds  # ... which the mission does not allow
     assert s.robustness.input_bounds_mps2 == pytest.approx(0.2 - s.inputs.u_psi_max_abs)
 
 
@@ -217,7 +217,7 @@ def test_collision_margin_and_explanation():
     sc = load_scenario("blind-collision")
     s = run(sc, "pointmass", "nmpc").summary
     assert s.outcome == "collision"
-    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    _assert_signs_agree(s.requirements.model_dump(), s.robustness.model_dump())
     name = min(s.robustness.no_collision_by_obstacle_m, key=s.robustness.no_collision_by_obstacle_m.get)
     assert s.robustness.no_collision_m < 0 and f"'{name}'" in s.explanation
 
@@ -227,7 +227,7 @@ def test_diverged_run_is_explained():
     sc = load_scenario("paper", ("uav.heading_deg=20", "aircraft.max_bank_deg=1", "duration_s=30"))
     s = run(sc, "jsbsim", "nmpc").summary
     assert s.outcome == "diverged"
-    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    _assert_signs_agree(s.requirements.model_dump(), s.robustness.model_dump())
     assert s.explanation.startswith("It left the flight envelope (upset")
     assert "s before: bank up to" in s.explanation
 
@@ -254,7 +254,7 @@ def test_explanations_name_the_cause(wind, expected):
     sc = load_scenario("paper", (f"wind.speed_mps={wind[0]}", f"wind.direction_deg={wind[1]}"))
     s = run(sc, "jsbsim", "nmpc").summary
     assert not s.passed
-    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    _assert_signs_agree(s.requirements.model_dump(), s.robustness.model_dump())
     for phrase in expected:
         assert phrase in s.explanation, s.explanation
     assert 1 <= len(re.findall(r"\.\s+[A-Z]", s.explanation)) + 1 <= 3
@@ -323,9 +323,35 @@ def test_summary_round_trip_and_truncation(tmp_path):
     s = run(load_scenario("paper", ("duration_s=5",)), "pointmass", "nmpc").summary
     s.write(tmp_path / "summary.json")
     assert read_summary(tmp_path / "summary.json") == s
+    read_summary(tmp_path / "summary.json").write(tmp_path / "again.json")
+    assert (tmp_path / "again.json").read_bytes() == (tmp_path / "summary.json").read_bytes()
     (tmp_path / "summary.json").write_text(s.to_json()[:200])
     with pytest.raises(SummaryError, match="summary.json: not a valid run summary"):
         read_summary(tmp_path / "summary.json")
+
+
+@pytest.mark.parametrize("name", ["summary-timeout.json", "summary-error.json"])
+def test_a_summary_written_before_the_typed_model_reads_and_writes_back_byte_identical(name, tmp_path):
+    """tests/data: summary.json files written by commit 3b8d73c (requirements a dict, outcome a
+    string; a campaign run's identity): typed on reading, the same bytes on writing."""
+    from pathlib import Path
+
+    from harness.verdict.summary import Outcome, Requirements
+
+    old = Path(__file__).parent / "data" / name
+    s = read_summary(old)
+    assert isinstance(s.outcome, Outcome) and isinstance(s.requirements, Requirements)
+    assert s.errored == (name == "summary-error.json") and s.requirements.failed() == s.failed_requirements
+    s.write(tmp_path / "summary.json")
+    assert (tmp_path / "summary.json").read_bytes() == old.read_bytes()
+
+
+def test_the_summarys_outcomes_are_the_loops():
+    """closed_loop.py still defines its own Outcome (another slice): the two must not drift."""
+    from harness.sim.closed_loop import Outcome as LoopOutcome
+    from harness.verdict.summary import Outcome
+
+    assert [(o.name, o.value) for o in LoopOutcome] == [(o.name, o.value) for o in Outcome]
 
 
 # -- random streams ------------------------------------------------------------------------

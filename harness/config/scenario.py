@@ -415,6 +415,11 @@ def _validate(data: dict, source: str) -> Scenario:
         raise ScenarioError(source, error_key(err["loc"]), _describe(err)) from None
 
 
+def validate_scenario(data: dict, source: str) -> Scenario:
+    """A scenario from its JSON object (a run's scenario.json); ScenarioError naming ``source``."""
+    return _validate(data, source)
+
+
 def _parse_value(text: str) -> Any:
     try:
         return tomllib.loads(f"v = {text}")["v"]

@@ -3,8 +3,6 @@ it stops, over what was swept."""
 
 from __future__ import annotations
 
-import csv
-import io
 import math
 from collections import defaultdict
 from pathlib import Path
@@ -12,24 +10,16 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
-from pydantic import ValidationError
 
-from harness.campaign.batch import (
-    CampaignRecord,
-    finished_runs,
-    point_records,
-    summary_csv_text,
-    sweep_keys,
-    unreadable_runs,
-    wilson_interval,
-)
+from harness.campaign.batch import CampaignRecord, unreadable_runs, wilson_interval
 from harness.campaign.sweep import toml_value
 from harness.config.scenario import load_scenario
-from harness.report import ReportInputError
+from harness.report.campaign_data import SummaryRow, campaign_runs, read_campaign
 from harness.report.document import Document, Figure, Section, Table, fmt
 from harness.report.figures import los, planes
-from harness.report.run import read_csv_table, read_json, read_summary_json, trace_of
+from harness.report.run import read_summary_json, trace_of
 from harness.verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
+from harness.verdict.summary import Outcome
 
 WORST_RUNS = 5
 FAILED_ROWS = 100
@@ -39,77 +29,20 @@ def is_campaign(folder: Path) -> bool:
     return (Path(folder) / "campaign.json").is_file()
 
 
-def _value(text: str):
-    try:
-        return float(text)
-    except ValueError:
-        return text
-
-
-SUMMARY_COLUMNS = ("run_id", "plant", "controller", "passed")
-
-
-def read_campaign(path: Path) -> dict:
-    """campaign.json, validated (harness.campaign.batch.CampaignRecord), as the JSON reads; or
-    ReportInputError naming the file and the key."""
-    data = read_json(path, ("name", "sweep", "points"))
-    try:
-        return CampaignRecord.model_validate(data).model_dump(mode="json")
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        key = ".".join(str(part) for part in err["loc"])
-        raise ReportInputError(f"{path}: key '{key}': {err['msg'].removeprefix('Value error, ')}") from None
-
-
-def read_summary(folder: Path) -> list[dict]:
-    """summary.csv's rows, or ReportInputError naming the file."""
-    return _typed(read_csv_table(folder / "summary.csv", SUMMARY_COLUMNS))
-
-
-def campaign_runs(folder: Path, campaign: dict) -> tuple[list[dict], list[dict]]:
-    """(summary.csv's rows, campaign.json's points); where summary.csv lacks runs that are on
-    disk (a campaign killed before it rebuilt its summaries), both from the runs on disk, with
-    the rows of runs whose folder could not be written."""
-    on_disk = finished_runs(folder)
-    try:
-        rows = read_summary(folder)
-    except ReportInputError:
-        if not on_disk:
-            raise
-        rows = []
-    if set(on_disk) <= {r["run_id"] for r in rows}:
-        return rows, campaign["points"]
-    sweep = campaign["sweep"]
-    text = summary_csv_text(on_disk, sweep_keys(sweep))
-    unwritten = [r for r in rows if r["run_id"] not in on_disk]
-    return _typed(list(csv.DictReader(io.StringIO(text)))) + unwritten, point_records(
-        on_disk, list(sweep["grid"])
-    )
-
-
-def _typed(rows: list[dict]) -> list[dict]:
-    for r in rows:
-        r["passed"] = r["passed"] == "True"
-        r["law"] = r["controller"].upper()  # campaign_document adds the law keys' values
-        for k in REQUIREMENT_NAMES:
-            r[f"req_{k}"] = r.get(f"req_{k}") == "True"
-    return rows
-
-
 def _groups(rows, key):
     out = defaultdict(list)
     for r in rows:
-        out[(r["plant"], r["law"], _value(r[key]))].append(r)
+        out[(r.plant, r.law, r.value(key))].append(r)
     return out
 
 
-def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
+def executive_summary(rows: list[SummaryRow], grid_keys: list[str]) -> list[str]:
     """Sentences: per law and plant, for each requirement, the swept values where it fails."""
     sentences = []
-    combos = sorted({(r["plant"], r["law"]) for r in rows})
+    combos = sorted({(r.plant, r.law) for r in rows})
     for plant, law in combos:
-        mine = [r for r in rows if r["plant"] == plant and r["law"] == law]
-        n_ok = sum(r["passed"] for r in mine)
+        mine = [r for r in rows if r.plant == plant and r.law == law]
+        n_ok = sum(r.passed for r in mine)
         lo, hi = wilson_interval(n_ok, len(mine))
         who = f"{law} on {plant}"
         sentences.append(
@@ -117,13 +50,13 @@ def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
             f"({100 * n_ok / len(mine):.0f} %, 95 % interval {100 * lo:.0f} to {100 * hi:.0f} %)."
         )
         for req in REQUIREMENT_NAMES:
-            failing = [r for r in mine if not r[f"req_{req}"]]
+            failing = [r for r in mine if not r.requirements.holds(req)]
             if not failing:
                 continue
             located = False
             by_point = defaultdict(list)
             for r in mine:
-                by_point[tuple(_value(r[k]) for k in grid_keys)].append(r[f"req_{req}"])
+                by_point[tuple(r.value(k) for k in grid_keys)].append(r.requirements.holds(req))
             bad_points = {p: float(np.mean(v)) for p, v in by_point.items() if np.mean(v) < 1.0}
             if grid_keys and len(by_point) >= 4 and len(bad_points) <= 3:
                 where = "; ".join(
@@ -139,7 +72,7 @@ def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
             for key in grid_keys:
                 by_value = defaultdict(list)
                 for r in mine:
-                    by_value[_value(r[key])].append(r[f"req_{req}"])
+                    by_value[r.value(key)].append(r.requirements.holds(req))
                 rates = {v: np.mean(oks) for v, oks in by_value.items()}
                 bad = [
                     v
@@ -173,14 +106,14 @@ def executive_summary(rows: list[dict], grid_keys: list[str]) -> list[str]:
 
 def success_figure(rows, key) -> Figure:
     fig, ax = plt.subplots(figsize=(8, 3.4))
-    for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
-        groups = _groups([r for r in rows if r["plant"] == plant and r["law"] == law], key)
+    for plant, law in sorted({(r.plant, r.law) for r in rows}):
+        groups = _groups([r for r in rows if r.plant == plant and r.law == law], key)
         values = sorted({v for (_, _, v) in groups}, key=lambda v: (isinstance(v, str), v))
         x = np.arange(len(values)) if any(isinstance(v, str) for v in values) else np.asarray(values, float)
         rate, lo, hi = [], [], []
         for v in values:
             members = groups[(plant, law, v)]
-            k = sum(m["passed"] for m in members)
+            k = sum(m.passed for m in members)
             a, b = wilson_interval(k, len(members))
             rate.append(k / len(members))
             lo.append(a)
@@ -199,9 +132,9 @@ def success_figure(rows, key) -> Figure:
 
 
 def heatmaps(rows, keys) -> Figure:
-    combos = sorted({(r["plant"], r["law"]) for r in rows})
-    a_vals = sorted({_value(r[keys[0]]) for r in rows}, key=str)
-    b_vals = sorted({_value(r[keys[1]]) for r in rows}, key=str)
+    combos = sorted({(r.plant, r.law) for r in rows})
+    a_vals = sorted({r.value(keys[0]) for r in rows}, key=str)
+    b_vals = sorted({r.value(keys[1]) for r in rows}, key=str)
     if all(isinstance(v, float) for v in a_vals):
         a_vals = sorted(a_vals)
     if all(isinstance(v, float) for v in b_vals):
@@ -214,13 +147,10 @@ def heatmaps(rows, keys) -> Figure:
                 m = [
                     r
                     for r in rows
-                    if r["plant"] == plant
-                    and r["law"] == law
-                    and _value(r[keys[0]]) == a
-                    and _value(r[keys[1]]) == b
+                    if r.plant == plant and r.law == law and r.value(keys[0]) == a and r.value(keys[1]) == b
                 ]
                 if m:
-                    grid[i, j] = np.mean([r["passed"] for r in m])
+                    grid[i, j] = np.mean([r.passed for r in m])
         im = ax.imshow(grid, vmin=0, vmax=1, cmap="RdYlGn", origin="lower", aspect="auto")
         ax.set_xticks(range(len(a_vals)), [fmt(v) for v in a_vals], fontsize=7)
         ax.set_yticks(range(len(b_vals)), [fmt(v) for v in b_vals], fontsize=7)
@@ -246,9 +176,9 @@ def law_keys(grid: dict) -> list[str]:
     ]
 
 
-def law_label(row: dict, keys: list[str]) -> str:
-    """The controller and the values of the law keys: 'NMPC threat=collision-course'."""
-    return " ".join([row["controller"].upper()] + [f"{k.rsplit('.', 1)[-1]}={row[k]}" for k in keys])
+def law_label(row: SummaryRow, keys: list[str]) -> str:
+    """The controller and the values of the law keys, as written: 'NMPC threat=collision-course'."""
+    return " ".join([row.controller.upper()] + [f"{k.rsplit('.', 1)[-1]}={row.values[k]}" for k in keys])
 
 
 def polar_keys(grid: dict) -> tuple[str, str] | None:
@@ -285,28 +215,28 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
     """Per plant and law: the smallest overall margin and the success rate of each cell of a
     direction x speed grid, as polar maps (the direction the wind blows from, north up, clockwise)."""
     direction, speed = keys
-    d_vals = sorted({float(r[direction]) for r in rows})
-    s_vals = sorted({float(r[speed]) for r in rows})
+    d_vals = sorted({float(r.value(direction)) for r in rows})
+    s_vals = sorted({float(r.value(speed)) for r in rows})
     edges, radius = cell_edges(d_vals, circular=True), cell_edges(s_vals)
     # a quad's sides are straight on polar axes: each cell is drawn as `steps` quads of <= 3 deg
     steps = max(1, math.ceil(np.diff(edges).max() / 3.0))
     theta = np.radians(np.concatenate([np.linspace(a, b, steps + 1)[:-1] for a, b in zip(edges, edges[1:])]))
     theta = np.append(theta, np.radians(edges[-1]))
     figures = []
-    for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
+    for plant, law in sorted({(r.plant, r.law) for r in rows}):
         worst, rate = np.full((2, len(s_vals), len(d_vals)), np.nan)
         for i, sp in enumerate(s_vals):
             for j, d in enumerate(d_vals):
                 m = [
                     r
                     for r in rows
-                    if (r["plant"], r["law"]) == (plant, law)
-                    and float(r[speed]) == sp
-                    and float(r[direction]) == d
+                    if (r.plant, r.law) == (plant, law)
+                    and float(r.value(speed)) == sp
+                    and float(r.value(direction)) == d
                 ]
                 if m:
-                    worst[i, j] = min(_margin(r, "overall") for r in m)
-                    rate[i, j] = np.mean([r["passed"] for r in m])
+                    worst[i, j] = min(r.margin("overall") for r in m)
+                    rate[i, j] = np.mean([r.passed for r in m])
         fig, axes = plt.subplots(1, 2, figsize=(10, 4.8), subplot_kw={"projection": "polar"})
         panels = (
             (worst, TwoSlopeNorm(0.0, -POLAR_CLIP, POLAR_CLIP), "smallest overall margin", "extend"),
@@ -357,10 +287,10 @@ def polar_maps(rows, keys: tuple[str, str]) -> list[Figure]:
 
 def distributions(rows) -> Figure:
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
-    for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
-        mine = [r for r in rows if r["plant"] == plant and r["law"] == law]
-        sep = [float(r["min_separation_m"]) for r in mine if r["min_separation_m"] not in ("", None)]
-        los_ = [float(r["max_abs_los_deg"]) for r in mine if r["max_abs_los_deg"] not in ("", None)]
+    for plant, law in sorted({(r.plant, r.law) for r in rows}):
+        mine = [r for r in rows if r.plant == plant and r.law == law]
+        sep = [r.min_separation_m for r in mine if r.min_separation_m is not None]
+        los_ = [r.max_abs_los_deg for r in mine if r.max_abs_los_deg is not None]
         a.hist(sep, bins=30, alpha=0.5, label=f"{law} ({plant})")
         b.hist(los_, bins=30, alpha=0.5, label=f"{law} ({plant})")
     a.set_xlabel("closest approach to any obstacle [m]")
@@ -372,20 +302,14 @@ def distributions(rows) -> Figure:
     return Figure("distributions over the campaign", fig)
 
 
-def _margin(r, key) -> float:
-    """A run's margin from summary.csv; a run without one (an error) counts as -inf."""
-    text = r.get(key, "")
-    return float(text) if text not in ("", None) else -math.inf
-
-
 def margin_figure(rows) -> Figure:
-    keys = [k for k in MARGIN_NAMES if any(r.get(k, "") != "" for r in rows)]
+    keys = [k for k in MARGIN_NAMES if any(r.margin(k) > -math.inf for r in rows)]
     fig, axes = plt.subplots(1, len(keys), figsize=(2.3 * len(keys), 2.9), squeeze=False)
     for ax, key in zip(axes[0], keys):
         floor = -3.0 * (BY_MARGIN[key].scale if key in BY_MARGIN else 1.0)  # far failures pile up here
         clipped = 0
-        for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
-            values = np.array([_margin(r, key) for r in rows if (r["plant"], r["law"]) == (plant, law)])
+        for plant, law in sorted({(r.plant, r.law) for r in rows}):
+            values = np.array([r.margin(key) for r in rows if (r.plant, r.law) == (plant, law)])
             values = values[values > -math.inf]
             clipped += int((values < floor).sum())
             if values.size:
@@ -402,10 +326,10 @@ def margin_figure(rows) -> Figure:
 def margin_tables(rows) -> list:
     """The smallest margins per plant and law, and the runs with the smallest overall margin."""
     stats = []
-    for plant, law in sorted({(r["plant"], r["law"]) for r in rows}):
-        mine = [r for r in rows if (r["plant"], r["law"]) == (plant, law)]
+    for plant, law in sorted({(r.plant, r.law) for r in rows}):
+        mine = [r for r in rows if (r.plant, r.law) == (plant, law)]
         for key in MARGIN_NAMES:
-            values = np.array([_margin(r, key) for r in mine if r.get(key, "") != ""])
+            values = np.array([m for r in mine if (m := r.margin(key)) > -math.inf])
             if values.size:
                 stats.append(
                     [
@@ -418,7 +342,7 @@ def margin_tables(rows) -> list:
                     ]
                 )
     scales = ", ".join(f"{k} / {fmt(BY_MARGIN[k].scale)}" for k in BY_MARGIN)
-    smallest = sorted(rows, key=lambda r: _margin(r, "overall"))[:WORST_RUNS]
+    smallest = sorted(rows, key=lambda r: r.margin("overall"))[:WORST_RUNS]
     return [
         "A margin is >= 0 exactly where its requirement holds (metres, degrees, m/s^2); `overall` is the "
         f"smallest of {scales} (an input on the box's edge does not lower it). The smallest margins say "
@@ -426,7 +350,7 @@ def margin_tables(rows) -> list:
         Table(["law", "margin", "smallest", "5th percentile", "median", "runs below 0"], stats),
         Table(
             ["run", "overall", "outcome", "explanation"],
-            [[r["run_id"], _margin(r, "overall"), r["outcome"], r.get("explanation", "")] for r in smallest],
+            [[r.run_id, r.margin("overall"), r.outcome.value, r.explanation] for r in smallest],
         ),
     ]
 
@@ -439,39 +363,44 @@ def _rate(k: int, n: int) -> str:
 def law_comparison(rows) -> list:
     """Each law (controller and law keys) on each plant over the same runs: how often each
     requirement holds, with its 95 % Wilson interval, the smallest margins and the effort."""
-    series = sorted({(r["plant"], r["law"]) for r in rows})
+    series = sorted({(r.plant, r.law) for r in rows})
     table = []
     for plant, law in series:
-        mine = [r for r in rows if (r["plant"], r["law"]) == (plant, law)]
+        mine = [r for r in rows if (r.plant, r.law) == (plant, law)]
         n = len(mine)
-        effort = [float(r["control_effort"]) for r in mine if r.get("control_effort", "") != ""]
+        effort = [r.control_effort for r in mine if r.control_effort is not None]
         table.append(
             [
                 f"{law} on {plant}",
-                _rate(sum(r["passed"] for r in mine), n),
+                _rate(sum(r.passed for r in mine), n),
                 *(
-                    _rate(sum(r[f"req_{k}"] for r in mine), n)
+                    _rate(sum(r.requirements.holds(k) for r in mine), n)
                     for k in ("reached", "no_collision", "visibility")
                 ),
-                sum(r["outcome"] == "collision" for r in mine),
-                min(_margin(r, "no_collision_m") for r in mine),
-                min(_margin(r, "overall") for r in mine),
+                sum(r.outcome is Outcome.COLLISION for r in mine),
+                min(r.margin("no_collision_m") for r in mine),
+                min(r.margin("overall") for r in mine),
                 float(np.median(effort)) if effort else float("nan"),
             ]
         )
     fig, ax = plt.subplots(figsize=(8.5, 0.5 + 0.45 * len(series) * 4))
     names = ["every requirement", "reached", "no collision", "visibility"]
-    keys = ["passed", "req_reached", "req_no_collision", "req_visibility"]
+    shares = (
+        lambda r: r.passed,
+        lambda r: r.requirements.reached,
+        lambda r: r.requirements.no_collision,
+        lambda r: r.requirements.visibility,
+    )
     height = 0.8 / len(series)
     for i, (plant, law) in enumerate(series):
-        mine = [r for r in rows if (r["plant"], r["law"]) == (plant, law)]
-        k = np.array([sum(r[key] for r in mine) for key in keys])
+        mine = [r for r in rows if (r.plant, r.law) == (plant, law)]
+        k = np.array([sum(share(r) for r in mine) for share in shares])
         lo, hi = np.array([wilson_interval(int(x), len(mine)) for x in k]).T
-        y = np.arange(len(keys)) + i * height
+        y = np.arange(len(names)) + i * height
         rate = k / len(mine)
         error = np.maximum([rate - lo, hi - rate], 0.0)  # rounding can put an end a hair inside
         ax.barh(y, rate, height, xerr=error, label=f"{law} on {plant}", capsize=2)
-    ax.set_yticks(np.arange(len(keys)) + 0.4 - height / 2, names)
+    ax.set_yticks(np.arange(len(names)) + 0.4 - height / 2, names)
     ax.invert_yaxis()
     ax.set_xlim(0, 1.02)
     ax.set_xlabel("share of the runs (bars: 95 % Wilson interval)")
@@ -498,19 +427,27 @@ def law_comparison(rows) -> list:
     ]
 
 
+def _blank(value):
+    return "" if value is None else value
+
+
+def _distribution(dist) -> str:
+    """A random key's distribution as campaign.json writes it: 'dist uniform, low 1, high 5'."""
+    return ", ".join(f"{p} {fmt(v)}" for p, v in dist.model_dump(mode="json").items())
+
+
 def campaign_document(folder: Path) -> Document:
     folder = Path(folder)
     campaign = read_campaign(folder / "campaign.json")
-    sweep = campaign["sweep"]
+    sweep = campaign.sweep
     every_run, points = campaign_runs(folder, campaign)
-    laws = law_keys(sweep["grid"])
-    for r in every_run:
-        r["law"] = law_label(r, laws)
+    laws = law_keys(sweep.grid)
+    every_run = [r.model_copy(update={"law": law_label(r, laws)}) for r in every_run]
     # a run that never flew (a harness error) says nothing about the law: it is left out of
     # every rate and figure, and listed apart
-    rows = [r for r in every_run if r["outcome"] != "error"]
-    errored = [r for r in every_run if r["outcome"] == "error"]
-    grid_keys = [k for k in sweep["grid"] if k not in laws]
+    rows = [r for r in every_run if not r.errored]
+    errored = [r for r in every_run if r.errored]
+    grid_keys = [k for k in sweep.grid if k not in laws]
     summary = executive_summary(rows, grid_keys) or ["No run flew." if errored else "No finished runs."]
     incomplete = _incomplete(campaign, folder, len(every_run))
     summary = [*([f"The campaign is {incomplete}."] if incomplete else []), *summary]
@@ -521,12 +458,12 @@ def campaign_document(folder: Path) -> Document:
             f"{len(unreadable)} run folder(s) hold no readable summary.json and are left out (complete them "
             f"with harness batch ... --resume): " + ", ".join(d.name for d in unreadable[:20])
         )
-    swept = [[k, ", ".join(fmt(v) for v in vs)] for k, vs in sweep["grid"].items()]
-    swept += [[k, ", ".join(f"{p} {fmt(v)}" for p, v in d.items())] for k, d in sweep["random"].items()]
+    swept = [[k, ", ".join(fmt(v) for v in vs)] for k, vs in sweep.grid.items()]
+    swept += [[k, _distribution(d)] for k, d in sweep.random.items()]
     held = (
-        f"Everything else is held at the scenario '{sweep['scenario']}': plants {', '.join(sweep['plants'])}, "
-        f"controllers {', '.join(sweep['controllers'])}, {sweep['samples']} sample(s) per grid point, "
-        f"campaign seed {sweep['seed']}."
+        f"Everything else is held at the scenario '{sweep.scenario}': plants {', '.join(sweep.plants)}, "
+        f"controllers {', '.join(sweep.controllers)}, {sweep.samples} sample(s) per grid point, "
+        f"campaign seed {sweep.seed}."
     )
     sections.append(
         Section("What was swept and what was held", [held, Table(["key", "values or distribution"], swept)])
@@ -539,7 +476,7 @@ def campaign_document(folder: Path) -> Document:
     if not grid_keys:
         by_param.blocks.append("Nothing was swept on a grid.")
     sections.append(by_param)
-    polar = polar_keys(sweep["grid"])
+    polar = polar_keys(sweep.grid)
     if polar is not None and rows:
         sections.append(
             Section(
@@ -548,36 +485,37 @@ def campaign_document(folder: Path) -> Document:
                     "Where the law holds over the swept wind, one cell per grid point: a cell's colour is "
                     "its worst run, so a single failure there shows red"
                     + (
-                        f" (each cell pools the {len(sweep['grid']['scenario'])} scenarios swept)."
-                        if len(sweep["grid"].get("scenario", [])) > 1
+                        f" (each cell pools the {len(sweep.grid['scenario'])} scenarios swept)."
+                        if len(sweep.grid.get("scenario", [])) > 1
                         else "."
                     ),
                     *polar_maps(rows, polar),
                 ],
             )
         )
-    if len({(r["plant"], r["law"]) for r in rows}) > 1:
+    if len({(r.plant, r.law) for r in rows}) > 1:
         sections.insert(1, Section("Laws compared", law_comparison(rows)))
     if rows:
         sections.append(Section("Distributions", [distributions(rows)]))
-    if any(r.get("overall", "") != "" for r in rows):
+    if any(r.margins["overall"] is not None for r in rows):
         sections.append(Section("Robustness margins", [margin_figure(rows), *margin_tables(rows)]))
 
     table = []
     for p in points:
-        values = ", ".join(f"{k}={fmt(v)}" for k, v in p["values"].items()) or "nominal"
+        values = ", ".join(f"{k}={fmt(v)}" for k, v in p.values.items()) or "nominal"
         table.append(
             [
                 values,
-                p["plant"],
-                p["controller"],
-                p["runs"],
-                p.get("errored", 0),
-                math.nan if p["success_rate"] is None else p["success_rate"],
-                f"{fmt(p['success_ci95'][0])} - {fmt(p['success_ci95'][1])}",
-                p["min_separation_m"].get("median", float("nan")),
-                p["max_abs_los_deg"].get("max", float("nan")),
-                p["control_effort"].get("median", float("nan")),
+                p.plant,
+                p.controller,
+                p.runs,
+                p.errored,
+                math.nan if p.success_rate is None else p.success_rate,
+                f"{fmt(p.success_ci95[0])} - {fmt(p.success_ci95[1])}",
+                # statistics of the runs that have the number, by statistic ({} where none has)
+                p.min_separation_m.get("median", math.nan),
+                p.max_abs_los_deg.get("max", math.nan),
+                p.control_effort.get("median", math.nan),
             ]
         )
     sections.append(
@@ -603,14 +541,9 @@ def campaign_document(folder: Path) -> Document:
         )
     )
 
-    failed = [r for r in rows if not r["passed"]]
+    failed = [r for r in rows if not r.passed]
     failed_rows = [
-        [
-            r["run_id"],
-            r["outcome"],
-            ", ".join(k for k in REQUIREMENT_NAMES if not r[f"req_{k}"]),
-            r.get("explanation") or r["reason"],
-        ]
+        [r.run_id, r.outcome.value, ", ".join(r.requirements.failed()), r.explanation or r.reason]
         for r in failed[:FAILED_ROWS]
     ]
     blocks = [
@@ -624,24 +557,21 @@ def campaign_document(folder: Path) -> Document:
         sections.append(_errored_section(errored))
 
     scenario_cache = {}
-    for rank, r in enumerate(
-        sorted(rows, key=lambda r: (r["passed"], _margin(r, "overall")))[:WORST_RUNS], 1
-    ):
-        run_dir = folder / "runs" / r["run_id"]
+    for rank, r in enumerate(sorted(rows, key=lambda r: (r.passed, r.margin("overall")))[:WORST_RUNS], 1):
+        run_dir = folder / "runs" / r.run_id
         s = Section(
-            f"Worst run {rank}: {r['run_id']}",
+            f"Worst run {rank}: {r.run_id}",
             [
-                f"{r['controller'].upper()} on {r['plant']}: {r['outcome']} ({r['reason']}). "
-                + (r.get("explanation") or ""),
-                f"Repeat it alone: {r['command']}",
+                f"{r.controller.upper()} on {r.plant}: {r.outcome} ({r.reason}). " + r.explanation,
+                f"Repeat it alone: {r.command}",
                 Table(
                     ["quantity", "value"],
                     [
-                        ["overall margin", _value(r.get("overall", ""))],
-                        ["closest approach [m]", _value(r["min_separation_m"])],
-                        ["largest LOS [deg]", _value(r["max_abs_los_deg"])],
-                        ["control effort", _value(r["control_effort"])],
-                        ["seed", r["seed"]],
+                        ["overall margin", _blank(r.margins["overall"])],
+                        ["closest approach [m]", _blank(r.min_separation_m)],
+                        ["largest LOS [deg]", _blank(r.max_abs_los_deg)],
+                        ["control effort", _blank(r.control_effort)],
+                        ["seed", _blank(r.seed)],
                     ],
                 ),
             ],
@@ -650,31 +580,31 @@ def campaign_document(folder: Path) -> Document:
         if trace is None:
             s.blocks.append("No trace was recorded for this run.")
         else:
-            values = dict(read_summary_json(run_dir / "summary.json")["values"])
-            spec = values.pop("scenario", None) or campaign.get("scenario_spec", sweep["scenario"])
+            values = dict(read_summary_json(run_dir / "summary.json").values)
+            spec = values.pop("scenario", None) or campaign.scenario_spec or sweep.scenario
             overrides = tuple(f"{k}={toml_value(v)}" for k, v in values.items())
             if (spec, overrides) not in scenario_cache:
                 scenario_cache[spec, overrides] = load_scenario(spec, overrides)
             sc = scenario_cache[spec, overrides]
-            s.blocks.append(Figure("x-y and x-z planes", planes(sc, {r["controller"]: trace})))
-            s.blocks.append(Figure("destination line of sight", los(sc, {r["controller"]: trace})))
+            s.blocks.append(Figure("x-y and x-z planes", planes(sc, {r.controller: trace})))
+            s.blocks.append(Figure("destination line of sight", los(sc, {r.controller: trace})))
         sections.append(s)
-    title = f"Campaign report: '{campaign['name']}'"
-    n_failed = sum(not r["passed"] for r in rows)
+    title = f"Campaign report: '{campaign.name}'"
+    n_failed = sum(not r.passed for r in rows)
     subtitle = (
         f"{len(every_run)} runs ({n_failed} failed a requirement, {len(errored)} errored) in "
-        f"{campaign['time_taken_s']:.0f} s; harness {campaign['version']}; from {folder}"
+        f"{campaign.time_taken_s:.0f} s; harness {campaign.version}; from {folder}"
     )
     line, passed = _verdict(n_failed, len(rows), len(errored), incomplete)
     return Document(title, subtitle, sections, line, passed)
 
 
-def _incomplete(campaign: dict, folder: Path, finished: int) -> str | None:
+def _incomplete(campaign: CampaignRecord, folder: Path, finished: int) -> str | None:
     """'incomplete: N of M runs; complete it with ...' for an interrupted campaign, else None."""
-    expected = campaign.get("runs_expected")
+    expected = campaign.runs_expected
     if not expected or finished >= expected:
         return None
-    sweep = campaign.get("sweep_spec") or "SWEEP.toml"
+    sweep = campaign.sweep_spec or "SWEEP.toml"
     return f"incomplete: {finished} of {expected} runs; complete it with harness batch {sweep} --out {folder} --resume"
 
 
@@ -698,7 +628,7 @@ def _verdict(n_failed: int, n_flown: int, n_errored: int, incomplete: str | None
     return "No finished runs", None
 
 
-def _errored_sentence(errored: list[dict], total: int) -> list[str]:
+def _errored_sentence(errored: list[SummaryRow], total: int) -> list[str]:
     if not errored:
         return []
     return [
@@ -707,8 +637,8 @@ def _errored_sentence(errored: list[dict], total: int) -> list[str]:
     ]
 
 
-def _errored_section(errored: list[dict]) -> Section:
-    listed = [[r["run_id"], r["reason"], r["command"]] for r in errored[:FAILED_ROWS]]
+def _errored_section(errored: list[SummaryRow]) -> Section:
+    listed = [[r.run_id, r.reason, r.command] for r in errored[:FAILED_ROWS]]
     return Section(
         "Runs that errored",
         [

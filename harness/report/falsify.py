@@ -18,11 +18,13 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from harness.campaign.sweep import toml_value
 from harness.config.scenario import ScenarioError, load_scenario
 from harness.report import ReportInputError
-from harness.report.campaign import _value, polar_keys
+from harness.report.campaign import polar_keys
+from harness.report.campaign_data import parse_cell
 from harness.report.document import Document, Figure, Section, Table, fmt
 from harness.report.figures import los, planes
 from harness.report.run import read_csv_table, read_json, read_summary_json, trace_of
 from harness.verdict.requirements import BY_MARGIN, MARGIN_NAMES
+from harness.verdict.summary import RunSummary
 
 SMALLEST_ROWS = 10
 MARKERS = "os^Dv<>"
@@ -99,11 +101,10 @@ class FalsifyJson(_Json):
     repeat: dict[str, StatsJson] | None = None
 
 
-def read_falsify_json(path: Path) -> dict:
-    """falsify.json, validated, as the JSON reads (with defaults); ReportInputError naming the
-    file and the key."""
+def read_falsify_json(path: Path) -> FalsifyJson:
+    """falsify.json as its model (with defaults); ReportInputError naming the file and the key."""
     try:
-        return FalsifyJson.model_validate(read_json(path)).model_dump()
+        return FalsifyJson.model_validate(read_json(path))
     except ValidationError as exc:
         err = exc.errors()[0]
         key = ".".join(str(p) for p in err["loc"]) or "(top level)"
@@ -114,20 +115,45 @@ def is_falsify(folder: Path) -> bool:
     return (Path(folder) / "falsify.json").is_file()
 
 
-def read_evaluations(path: Path) -> list[dict]:
-    """evaluations.csv's rows (numbers as numbers), or ReportInputError naming the file."""
+class Evaluation(BaseModel):
+    """One row of evaluations.csv (falsify/search.py writes it): a run of a search."""
+
+    model_config = ConfigDict(frozen=True)
+
+    search: int
+    method: str
+    evaluation: int
+    run_id: str
+    passed: bool
+    objective: float  # NaN: the run errored, it has no margin
+    outcome: str = ""
+    command: str = ""
+    cells: dict[str, str]  # every column as written: the searched keys' values among them
+
+    def value(self, key: str) -> float | str:
+        """A searched key's value: a number, or the text of a choice ("" where the row has none)."""
+        return parse_cell(self.cells.get(key, ""))
+
+
+def read_evaluations(path: Path) -> list[Evaluation]:
+    """evaluations.csv's rows as models, or ReportInputError naming the file."""
     needed = ("search", "method", "evaluation", "run_id", "passed", "objective")
     # an empty file: a search before its first evaluation; a header without its columns: cut short
-    rows = read_csv_table(path, needed, empty_ok=path.is_file() and path.stat().st_size == 0)
-    for i, r in enumerate(rows, 1):
+    table = read_csv_table(path, needed, empty_ok=path.is_file() and path.stat().st_size == 0)
+    rows = []
+    for i, cells in enumerate(table, 1):
         try:
-            r["search"], r["evaluation"] = int(r["search"]), int(r["evaluation"])
-            r["objective"] = float(r["objective"]) if r["objective"] else math.nan  # blank: errored
+            numbers = dict(
+                search=int(cells["search"]),
+                evaluation=int(cells["evaluation"]),
+                objective=float(cells["objective"]) if cells["objective"] else math.nan,  # blank: errored
+            )
         except ValueError:
             raise ReportInputError(
                 f"{path}: row {i}: expected numbers in search, evaluation, objective"
             ) from None
-        r["passed"] = r["passed"] == "True"
+        fields = {k: cells[k] for k in ("method", "run_id", "outcome", "command") if k in cells}
+        rows.append(Evaluation(**fields, **numbers, passed=cells["passed"] == "True", cells=cells))
     return rows
 
 
@@ -148,13 +174,13 @@ def _values_text(values: dict) -> str:
 def _norm(rows, scale: float) -> TwoSlopeNorm:
     """Diverging at 0: green up to +scale, red down to the smallest finite value found (at most
     -scale), so that every failing run shows red."""
-    low = min((r["objective"] for r in rows if math.isfinite(r["objective"])), default=0.0)
+    low = min((r.objective for r in rows if math.isfinite(r.objective)), default=0.0)
     return TwoSlopeNorm(0.0, -scale if low >= 0.0 else max(low, -scale), scale)
 
 
 def _coordinates(rows, key) -> tuple[np.ndarray, list[str] | None]:
     """A searched key's values as numbers, or positions with their labels (a choice)."""
-    values = [_value(r.get(key, "")) for r in rows]
+    values = [r.value(key) for r in rows]
     if all(isinstance(v, float) for v in values):
         return np.array(values), None
     labels = sorted({str(v) for v in values})
@@ -162,21 +188,19 @@ def _coordinates(rows, key) -> tuple[np.ndarray, list[str] | None]:
 
 
 def objective_figure(rows, objective: str, scale: float) -> Figure:
-    methods = list(dict.fromkeys(r["method"] for r in rows))
+    methods = list(dict.fromkeys(r.method for r in rows))
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    for search in sorted({(r["method"], r["search"]) for r in rows}):
-        mine = sorted(
-            (r for r in rows if (r["method"], r["search"]) == search), key=lambda r: r["evaluation"]
-        )
-        x = np.array([r["evaluation"] for r in mine])
-        y = np.array([r["objective"] if math.isfinite(r["objective"]) else np.nan for r in mine])
+    for search in sorted({(r.method, r.search) for r in rows}):
+        mine = sorted((r for r in rows if (r.method, r.search) == search), key=lambda r: r.evaluation)
+        x = np.array([r.evaluation for r in mine])
+        y = np.array([r.objective if math.isfinite(r.objective) else np.nan for r in mine])
         colour = f"C{methods.index(search[0])}"
         ax.plot(x, y, "o", ms=3, color=colour, alpha=0.6)
         ax.step(x, np.fmin.accumulate(y), where="post", color=colour, lw=1.3, alpha=0.8)
     for i, m in enumerate(methods):
         ax.plot([], [], "o-", ms=3, color=f"C{i}", label=m)
     ax.axhline(0.0, color="k", lw=1)
-    finite = [abs(r["objective"]) for r in rows if math.isfinite(r["objective"])]
+    finite = [abs(r.objective) for r in rows if math.isfinite(r.objective)]
     symlog = max(finite, default=0.0) > 10 * scale
     if symlog:
         ax.set_yscale("symlog", linthresh=scale)
@@ -185,7 +209,7 @@ def objective_figure(rows, objective: str, scale: float) -> Figure:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    errors = sum(not math.isfinite(r["objective"]) for r in rows)
+    errors = sum(not math.isfinite(r.objective) for r in rows)
     return Figure(
         f"{objective} of each run (points) and its running minimum (line), per search, coloured by method; "
         "below the black line a requirement fails"
@@ -203,8 +227,8 @@ def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id
     nrows = math.ceil(len(pairs) / ncols)
     fig = plt.figure(figsize=(4.4 * ncols + 1.0, 4.0 * nrows + 0.4), layout="constrained")
     norm = _norm(rows, scale)
-    colour = np.clip([r["objective"] for r in rows], -2 * scale, 2 * scale)  # -inf (an error) shows red
-    methods = list(dict.fromkeys(r["method"] for r in rows))
+    colour = np.clip([r.objective for r in rows], -2 * scale, 2 * scale)  # -inf (an error) shows red
+    methods = list(dict.fromkeys(r.method for r in rows))
     axes = []
     for n, (a, b) in enumerate(pairs, 1):
         polar = polar_keys({a: [], b: []}) if b else None
@@ -219,14 +243,14 @@ def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id
         else:
             (x, x_labels), (y, y_labels) = _coordinates(rows, a), _coordinates(rows, b) if b else (None, None)
             if y is None:
-                y = np.array([r["objective"] for r in rows])
+                y = np.array([r.objective for r in rows])
             for set_ticks, labels in ((ax.set_xticks, x_labels), (ax.set_yticks, y_labels)):
                 if labels:
                     set_ticks(range(len(labels)), labels)
             ax.set_xlabel(a, fontsize=8)
             ax.set_ylabel(b or objective, fontsize=8)
         for i, m in enumerate(methods):
-            mine = np.array([r["method"] == m for r in rows])
+            mine = np.array([r.method == m for r in rows])
             ax.scatter(
                 x[mine],
                 y[mine],
@@ -239,7 +263,7 @@ def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id
                 linewidths=0.3,
             )
             ax.scatter([], [], marker=MARKERS[i % 7], color="0.6", edgecolors="0.3", label=m)
-        best = np.array([r["run_id"] == best_id for r in rows])
+        best = np.array([r.run_id == best_id for r in rows])
         if best.any():
             ax.scatter(
                 x[best], y[best], marker="*", s=220, facecolors="none", edgecolors="k", label="best run"
@@ -256,48 +280,49 @@ def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id
     )
 
 
-def _scenario(folder: Path, report: dict, summary: dict):
+def _scenario(folder: Path, report: FalsifyJson, summary: RunSummary):
     """The run's scenario: the spec's with the run's values (as campaign.py rebuilds its worst
     runs), else falsifying.toml for the falsifying run."""
-    spec = report.get("scenario_spec") or report["spec"]["scenario"]
+    spec = report.scenario_spec or report.spec.scenario
     try:
-        return load_scenario(
-            spec, tuple(f"{k}={toml_value(v)}" for k, v in (summary.get("values") or {}).items())
-        )
+        return load_scenario(spec, tuple(f"{k}={toml_value(v)}" for k, v in summary.values.items()))
     except ScenarioError:
         toml = folder / "falsifying.toml"
-        if summary.get("run_id") != report["best"]["run_id"] or not toml.is_file():
+        if summary.run_id != report.best.run_id or not toml.is_file():
             raise
         return load_scenario(str(toml))
 
 
-def run_section(folder: Path, report: dict, rows: list[dict]) -> Section:
-    best = report["best"]
-    falsified = report["falsified"]
-    s = Section(f"{'Falsifying' if falsified else 'Best'} run: {best['run_id']}")
-    s.blocks.append(f"Outcome: {best['outcome']}. {best.get('explanation') or ''}".strip())
-    row = next((r for r in rows if r["run_id"] == best["run_id"]), None)
-    if row is not None and row.get("command"):
-        s.blocks.append(f"Repeat it alone: {row['command']}")
+def _margin(summary: RunSummary, key: str) -> float:
+    """A margin of the run for a table ('-' where it has none: it never flew, or no obstacle)."""
+    return _number(None if summary.robustness is None else getattr(summary.robustness, key))
+
+
+def run_section(folder: Path, report: FalsifyJson, rows: list[Evaluation]) -> Section:
+    best = report.best
+    falsified = report.falsified
+    s = Section(f"{'Falsifying' if falsified else 'Best'} run: {best.run_id}")
+    s.blocks.append(f"Outcome: {best.outcome}. {best.explanation}".strip())
+    row = next((r for r in rows if r.run_id == best.run_id), None)
+    if row is not None and row.command:
+        s.blocks.append(f"Repeat it alone: {row.command}")
     if falsified and (folder / "falsifying.toml").is_file():
-        spec = report["spec"]
         s.blocks.append(
             "Or from the scenario file with every searched key written out: harness run "
-            f"{folder / 'falsifying.toml'} --plant {spec.get('plant', '')} "
-            f"--controller {spec.get('controller', '')}"
+            f"{folder / 'falsifying.toml'} --plant {report.spec.plant} "
+            f"--controller {report.spec.controller}"
         )
-    run_dir = folder / "runs" / best["run_id"]
+    run_dir = folder / "runs" / best.run_id
     if not (run_dir / "summary.json").is_file():
         s.blocks.append(f"No summary.json in {run_dir}.")
         return s
     summary = read_summary_json(run_dir / "summary.json")
-    margins = summary.get("robustness") or {}
     s.blocks.append(
         Table(
             ["quantity", "value"],
-            [[f"margin {k}", _number(margins.get(k))] for k in MARGIN_NAMES]
-            + [[k, _show(v)] for k, v in (summary.get("values") or {}).items()]
-            + [["seed", summary["seed"]]],
+            [[f"margin {k}", _margin(summary, k)] for k in MARGIN_NAMES]
+            + [[k, _show(v)] for k, v in summary.values.items()]
+            + [["seed", summary.seed]],
         )
     )
     trace = trace_of(run_dir)
@@ -309,20 +334,18 @@ def run_section(folder: Path, report: dict, rows: list[dict]) -> Section:
     except ScenarioError as exc:
         s.blocks.append(f"The run's scenario could not be rebuilt for its figures: {exc}")
         return s
-    s.blocks.append(Figure("x-y and x-z planes", planes(sc, {summary["controller"]: trace})))
-    s.blocks.append(Figure("destination line of sight", los(sc, {summary["controller"]: trace})))
+    s.blocks.append(Figure("x-y and x-z planes", planes(sc, {summary.controller: trace})))
+    s.blocks.append(Figure("destination line of sight", los(sc, {summary.controller: trace})))
     return s
 
 
-def _runs_done(folder: Path, report: dict) -> int | None:
+def _runs_done(folder: Path, report: FalsifyJson) -> int | None:
     """The runs of the first search done so far where it is neither falsified nor finished (an
     interrupted search: its runs on disk may be ahead of its evaluations), else None."""
-    n, budget = report["evaluations"], report["budget"]
-    if report["falsified"] or (report.get("complete", True) and n >= budget):
+    n, budget = report.evaluations, report.budget
+    if report.falsified or (report.complete and n >= budget):
         return None
-    on_disk = [
-        d for d in (folder / "runs").glob(f"{report['method']}-s00-e*") if (d / "summary.json").is_file()
-    ]
+    on_disk = [d for d in (folder / "runs").glob(f"{report.method}-s00-e*") if (d / "summary.json").is_file()]
     return max(n, len(on_disk))
 
 
@@ -330,15 +353,15 @@ def falsify_document(folder: Path) -> Document:
     folder = Path(folder)
     report = read_falsify_json(folder / "falsify.json")
     rows = read_evaluations(folder / "evaluations.csv")
-    spec, objective, best, method = report["spec"], report["objective"], report["best"], report["method"]
+    spec, objective, best, method = report.spec, report.objective, report.best, report.method
     scale = BY_MARGIN[objective].scale if objective in BY_MARGIN else 1.0
-    space = spec.get("space") or {}
-    keys = list(space) or list((best or {}).get("values") or {})
+    space = spec.space
+    keys = list(space) or (list(best.values) if best else [])
 
-    first, n, budget = report.get("first_falsified_at"), report["evaluations"], report["budget"]
-    n_searches = sum(x["method"] == method for x in report["searches"])
+    first, n, budget = report.first_falsified_at, report.evaluations, report.budget
+    n_searches = sum(x.method == method for x in report.searches)
     over = f" over its {n_searches} searches (seeds)" if n_searches > 1 else ""
-    errors = report.get("errors", 0)
+    errors = report.errors
     done = _runs_done(folder, report)
     resume = f"resume with harness falsify SPEC --out {folder} --resume (its spec and flags)"
     if done is not None:  # neither falsified nor finished: say so, never a pass
@@ -350,14 +373,14 @@ def falsify_document(folder: Path) -> Document:
             else f"No run was evaluated (budget {budget})."
         ]
     if best is not None:
-        robustness = fmt(float(best["robustness"])) if best["robustness"] is not None else "not finite"
+        robustness = fmt(float(best.robustness)) if best.robustness is not None else "not finite"
         smallest = (
-            f"The smallest {objective}{over}: {robustness} at {_values_text(best['values'])} "
-            f"({best['run_id']}, {best['outcome']}). {best.get('explanation') or ''}".strip()
+            f"The smallest {objective}{over}: {robustness} at {_values_text(best.values)} "
+            f"({best.run_id}, {best.outcome}). {best.explanation}".strip()
         )
         if done is not None:
             verdict.append(smallest)
-        elif not report["falsified"]:
+        elif not report.falsified:
             who = (
                 f"none of {n_searches} {method} searches found a run"
                 if n_searches > 1
@@ -382,7 +405,7 @@ def falsify_document(folder: Path) -> Document:
             f"{errors} run(s) errored (never flew): not counterexamples, and not in the search's minimum."
         )
     summary_rows = [
-        ["falsified", "yes" if report["falsified"] else "no"],
+        ["falsified", "yes" if report.falsified else "no"],
         ["method", method],
         ["objective", objective],
         ["budget [runs]", budget],
@@ -390,25 +413,25 @@ def falsify_document(folder: Path) -> Document:
         ["first falsified at", _number(first)],
     ]
     if best is not None:
-        summary_rows += [["best robustness", _number(best["robustness"])], ["best run", best["run_id"]]]
+        summary_rows += [["best robustness", _number(best.robustness)], ["best run", best.run_id]]
         summary_rows += [
-            ["outcome", best["outcome"]],
-            *([f"best {k}", _show(v)] for k, v in best["values"].items()),
+            ["outcome", best.outcome],
+            *([f"best {k}", _show(v)] for k, v in best.values.items()),
         ]
     sections = [Section("Verdict", [*verdict, Table(["quantity", "value"], summary_rows)])]
 
     ranges = {
-        k: f"{fmt(d['low'])} to {fmt(d['high'])}"
-        if d["values"] is None
-        else ", ".join(fmt(_show(v)) for v in d["values"])
+        k: f"{fmt(d.low)} to {fmt(d.high)}"
+        if d.values is None
+        else ", ".join(fmt(_show(v)) for v in d.values)
         for k, d in space.items()
     }
     sections.append(
         Section(
             "What was searched",
             [
-                f"Scenario '{spec.get('scenario', '')}' on {spec.get('plant', '')} with "
-                f"{spec.get('controller', '')}; everything not searched is held at the scenario's value. The "
+                f"Scenario '{spec.scenario}' on {spec.plant} with "
+                f"{spec.controller}; everything not searched is held at the scenario's value. The "
                 f"{method} search minimises {objective} (< 0: a requirement fails) over {len(space)} "
                 f"key(s), at most {budget} runs a search.",
                 Table(["key", "range or values"], [[k, ranges[k]] for k in space]),
@@ -418,15 +441,15 @@ def falsify_document(folder: Path) -> Document:
 
     searches = [
         [
-            x["search"],
-            x["method"],
-            x["seed"],
-            "yes" if x["falsified"] else "no",
-            x["evaluations"],
-            _number(x["first_falsified_at"]),
-            _number(x["best_robustness"]),
+            x.search,
+            x.method,
+            x.seed,
+            "yes" if x.falsified else "no",
+            x.evaluations,
+            _number(x.first_falsified_at),
+            _number(x.best_robustness),
         ]
-        for x in report["searches"]
+        for x in report.searches
     ]
     header = ["search", "method", "seed", "falsified", "evaluations", "first falsified at"]
     table = Table([*header, f"smallest {objective}"], searches)
@@ -434,21 +457,22 @@ def falsify_document(folder: Path) -> Document:
         sections.append(
             Section(f"{objective} against evaluation", [objective_figure(rows, objective, scale), table])
         )
-        smallest = sorted(rows, key=lambda r: (math.isnan(r["objective"]), r["objective"]))[:SMALLEST_ROWS]
+        smallest = sorted(rows, key=lambda r: (math.isnan(r.objective), r.objective))[:SMALLEST_ROWS]
         sections.append(
             Section(
                 "Explored points",
                 [
-                    *(
-                        [explored_figure(rows, keys, objective, scale, best and best["run_id"])]
-                        if keys
-                        else []
-                    ),
+                    *([explored_figure(rows, keys, objective, scale, best and best.run_id)] if keys else []),
                     Table(
                         ["run", "method", "evaluation", *keys, "outcome", objective],
                         [
-                            [r["run_id"], r["method"], r["evaluation"], *(_value(r.get(k, "")) for k in keys)]
-                            + [r.get("outcome", ""), r["objective"]]
+                            [
+                                r.run_id,
+                                r.method,
+                                r.evaluation,
+                                *(r.value(k) for k in keys),
+                            ]
+                            + [r.outcome, r.objective]
                             for r in smallest
                         ],
                         f"The {len(smallest)} runs with the smallest {objective}",
@@ -461,17 +485,17 @@ def falsify_document(folder: Path) -> Document:
     if best is not None:
         sections.append(run_section(folder, report, rows))
 
-    if report.get("repeat"):
+    if report.repeat:
         stats = [
             [
                 m,
-                x["searches"],
-                x["falsified"],
-                x["falsification_rate"],
-                _number(x["median_runs_to_falsify"]),
-                _number(x["mean_runs_to_falsify"]),
+                x.searches,
+                x.falsified,
+                x.falsification_rate,
+                _number(x.median_runs_to_falsify),
+                _number(x.mean_runs_to_falsify),
             ]
-            for m, x in report["repeat"].items()
+            for m, x in report.repeat.items()
         ]
         sections.append(
             Section(
@@ -488,20 +512,20 @@ def falsify_document(folder: Path) -> Document:
                 ],
             )
         )
-    title = f"Falsification report: '{report['name']}'"
+    title = f"Falsification report: '{report.name}'"
     subtitle = (
-        f"{spec.get('controller', '')} on {spec.get('plant', '')}, scenario '{spec.get('scenario', '')}'; "
-        f"{method} minimising {objective}; {'FALSIFIED' if report['falsified'] else 'not falsified'}; "
+        f"{spec.controller} on {spec.plant}, scenario '{spec.scenario}'; "
+        f"{method} minimising {objective}; {'FALSIFIED' if report.falsified else 'not falsified'}; "
         f"from {folder}"
     )
-    if report["falsified"]:
+    if report.falsified:
         line, passed = f"FALSIFIED: {objective} < 0 found within {n} runs", False
     elif done is not None:
         line, passed = f"Incomplete: {done} of {budget} runs; {resume}", None
     elif best is None:  # nothing flew: no verdict on the law either way
         line, passed = verdict[0], None
     else:
-        lost = next((x["errors"] for x in report["searches"] if x["method"] == method), 0)  # its own
+        lost = next((x.errors for x in report.searches if x.method == method), 0)  # its own
         flew = f"{n - lost} runs that flew ({lost} errored)" if lost else f"{n} runs"
         line, passed = f"Not falsified: {objective} stayed >= 0 over {flew} (a search, not a proof)", True
     return Document(title, subtitle, sections, line, passed)

@@ -11,13 +11,13 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 
-from harness.config.scenario import ScenarioError, _validate
+from harness.config.scenario import ScenarioError, validate_scenario
 from harness.report import ReportInputError
 from harness.report.document import Document, Figure, Section, Table
 from harness.report.figures import paper_figures
 from harness.sim.outputs import read_trace
 from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
-from harness.verdict.summary import SummaryError, read_summary
+from harness.verdict.summary import RunSummary, SummaryError, read_summary
 
 # CONTRACTS.md, trace.csv: the columns a report needs, numbers in every row (and sep_<obstacle>_m)
 TRACE_COLUMNS = [
@@ -60,17 +60,17 @@ def read_csv_table(path: Path, columns: tuple[str, ...], empty_ok: bool = False)
     return rows
 
 
-def read_summary_json(path: Path) -> dict:
-    """A run's summary.json, validated (harness.verdict.summary), as the JSON reads."""
+def read_summary_json(path: Path) -> RunSummary:
+    """A run's summary.json as its model (harness.verdict.summary), or ReportInputError naming the file."""
     try:
-        return read_summary(path).model_dump(mode="json")
+        return read_summary(path)
     except SummaryError as exc:
         raise ReportInputError(str(exc)) from None
 
 
 def read_scenario_json(path: Path):
     try:
-        return _validate(read_json(path), str(path))
+        return validate_scenario(read_json(path), str(path))
     except ScenarioError as exc:
         raise ReportInputError(str(exc)) from None
 
@@ -104,7 +104,7 @@ def read_run_trace(path: Path) -> dict:
 def find_runs(folder: Path) -> dict[str, Path]:
     """label -> run folder: the folder itself, or its sub-folders that hold a summary.json."""
     if (folder / "summary.json").is_file():
-        return {read_summary_json(folder / "summary.json")["controller"]: folder}
+        return {read_summary_json(folder / "summary.json").controller: folder}
     runs = {d.name: d for d in sorted(folder.iterdir()) if d.is_dir() and (d / "summary.json").is_file()}
     if not runs:
         raise FileNotFoundError(f"{folder}: no summary.json here or in its sub-folders, and no campaign.json")
@@ -126,12 +126,10 @@ def _flatten(node, prefix="") -> list[tuple[str, str]]:
     return [(prefix[:-1], json.dumps(node) if isinstance(node, list) else node)]
 
 
-def _at(summary: dict, *path):
-    """A nested value of a summary, or "" where a run that never flew has none."""
-    node = summary
-    for key in path:
-        node = node.get(key) if isinstance(node, dict) else None
-    return "" if node is None else node
+def _part(group, field: str):
+    """A field of a summary's group (visibility, inputs, solver, robustness), or "" where a run
+    that never flew has none."""
+    return "" if group is None else _blank(getattr(group, field))
 
 
 def _fmt_all(template: str, *values) -> str:
@@ -139,47 +137,45 @@ def _fmt_all(template: str, *values) -> str:
     return "" if "" in values else template.format(*values)
 
 
-def key_numbers(summaries: dict[str, dict]) -> Table:
+def key_numbers(summaries: dict[str, RunSummary]) -> Table:
     labels = list(summaries)
     rows = []
 
     def add(name, get):
         rows.append([name] + [get(summaries[c]) for c in labels])
 
-    add("outcome", lambda s: s["outcome"])
-    add("reason", lambda s: s.get("reason", ""))
-    add("simulated time [s]", lambda s: _at(s, "sim_time_s"))
-    add("final distance to the destination [m]", lambda s: _at(s, "final_distance_m"))
-    for obstacle in summaries[labels[0]].get("min_separation_m", {}):
+    add("outcome", lambda s: s.outcome.value)
+    add("reason", lambda s: s.reason)
+    add("simulated time [s]", lambda s: _blank(s.sim_time_s))
+    add("final distance to the destination [m]", lambda s: _blank(s.final_distance_m))
+    for obstacle in summaries[labels[0]].min_separation_m:
         add(
             f"closest approach to '{obstacle}' [m]",
-            lambda s, o=obstacle: s["min_separation_m"].get(o, float("nan")),
+            lambda s, o=obstacle: s.min_separation_m.get(o, float("nan")),
         )
-    add("largest lateral LOS [deg]", lambda s: _at(s, "visibility", "max_abs_lat_deg"))
-    add("largest longitudinal LOS [deg]", lambda s: _at(s, "visibility", "max_abs_lon_deg"))
-    add("time outside the valid area [s]", lambda s: _at(s, "visibility", "time_outside_s"))
-    add("control effort", lambda s: _at(s, "control_effort"))
+    add("largest lateral LOS [deg]", lambda s: _part(s.visibility, "max_abs_lat_deg"))
+    add("largest longitudinal LOS [deg]", lambda s: _part(s.visibility, "max_abs_lon_deg"))
+    add("time outside the valid area [s]", lambda s: _part(s.visibility, "time_outside_s"))
+    add("control effort", lambda s: _blank(s.control_effort))
     add(
         "u_gamma min / max [m/s^2]",
-        lambda s: _fmt_all(
-            "{:.4g} / {:.4g}", _at(s, "inputs", "u_gamma_min"), _at(s, "inputs", "u_gamma_max")
-        ),
+        lambda s: _fmt_all("{:.4g} / {:.4g}", _part(s.inputs, "u_gamma_min"), _part(s.inputs, "u_gamma_max")),
     )
-    add("largest |u_psi| [m/s^2]", lambda s: _at(s, "inputs", "u_psi_max_abs"))
+    add("largest |u_psi| [m/s^2]", lambda s: _part(s.inputs, "u_psi_max_abs"))
     add(
         "time at an input limit [%]",
-        lambda s: "" if (share := _at(s, "inputs", "saturated_fraction")) == "" else 100 * share,
+        lambda s: "" if s.inputs is None else 100 * s.inputs.saturated_fraction,
     )
     add(
         "solve time median / p99 / max [ms]",
         lambda s: _fmt_all(
-            "{:.3g} / {:.3g} / {:.3g}", *(_at(s, "solver", k) for k in ("median_ms", "p99_ms", "max_ms"))
+            "{:.3g} / {:.3g} / {:.3g}", *(_part(s.solver, k) for k in ("median_ms", "p99_ms", "max_ms"))
         ),
     )
-    add("solver failures", lambda s: _at(s, "solver", "failures"))
-    add("realtime factor", lambda s: _at(s, "realtime_factor"))
+    add("solver failures", lambda s: _part(s.solver, "failures"))
+    add("realtime factor", lambda s: _blank(s.realtime_factor))
     for key in MARGIN_NAMES:  # >= 0 exactly where the requirement holds
-        add(f"margin {key}", lambda s, k=key: _at(s, "robustness", k))
+        add(f"margin {key}", lambda s, k=key: _part(s.robustness, k))
     return Table(["quantity"] + labels, rows)
 
 
@@ -263,7 +259,7 @@ def run_document(folder: Path) -> Document:
     scenario = read_scenario_json(first / "scenario.json") if (first / "scenario.json").is_file() else None
     s0 = next(iter(summaries.values()))
     verdict = [
-        f"{label.upper()}: {_judged(s)} ({s['outcome']}: {s.get('reason', '')}). {s.get('explanation', '')}".rstrip()
+        f"{label.upper()}: {_judged(s)} ({s.outcome}: {s.reason}). {s.explanation}".rstrip()
         for label, s in summaries.items()
     ]
     sections = [Section("Verdict", verdict)]
@@ -273,10 +269,7 @@ def run_document(folder: Path) -> Document:
             [
                 Table(
                     ["requirement"] + list(summaries),
-                    [
-                        [r] + [s["requirements"].get(r, False) for s in summaries.values()]
-                        for r in REQUIREMENT_NAMES
-                    ],
+                    [[r] + [s.requirements.holds(r) for s in summaries.values()] for r in REQUIREMENT_NAMES],
                     "Reached: within the arrival radius. No collision: every obstacle's centre farther than its radius, "
                     "checked between ticks. Visibility: the destination in view and within the valid area while farther "
                     "than the terminal range. Input bounds: Table II's ranges. Solver: no failure.",
@@ -306,25 +299,25 @@ def run_document(folder: Path) -> Document:
                 [Table(["key", "value"], [[k, v] for k, v in _flatten(scenario.model_dump(mode="json"))])],
             )
         )
-    plants = sorted({s["plant"] for s in summaries.values()})
-    title = f"Run report: scenario '{s0['scenario']}' on {', '.join(plants)}"
-    subtitle = f"{', '.join(c.upper() for c in summaries)}; seed {s0['seed']}; from {folder}"
+    plants = sorted({s.plant for s in summaries.values()})
+    title = f"Run report: scenario '{s0.scenario}' on {', '.join(plants)}"
+    subtitle = f"{', '.join(c.upper() for c in summaries)}; seed {s0.seed}; from {folder}"
     line, passed = _run_verdict(summaries)
     return Document(title, subtitle, sections, line, passed)
 
 
-def _judged(summary: dict) -> str:
-    if summary["outcome"] == "error":
+def _judged(summary: RunSummary) -> str:
+    if summary.errored:
         return "did not fly (a harness error, not the law's)"
-    if summary["passed"]:
+    if summary.passed:
         return "meets every requirement"
-    return "FAILS: " + ", ".join(k for k, ok in summary["requirements"].items() if not ok)
+    return "FAILS: " + ", ".join(summary.requirements.failed())
 
 
-def _run_verdict(summaries: dict[str, dict]) -> tuple[str, bool | None]:
+def _run_verdict(summaries: dict[str, RunSummary]) -> tuple[str, bool | None]:
     """Red for a law that failed a requirement; neutral for a run that never flew (no evidence)."""
-    failing = [label.upper() for label, s in summaries.items() if not s["passed"] and s["outcome"] != "error"]
-    errored = [label.upper() for label, s in summaries.items() if s["outcome"] == "error"]
+    failing = [label.upper() for label, s in summaries.items() if s.failed_a_requirement]
+    errored = [label.upper() for label, s in summaries.items() if s.errored]
     errors = f"{', '.join(errored)} did not fly (harness error, not the law's)"
     if failing:
         verb = "fails" if len(failing) == 1 else "fail"

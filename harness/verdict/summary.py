@@ -8,6 +8,8 @@ margin cannot disagree."""
 from __future__ import annotations
 
 import json
+from collections.abc import Mapping
+from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +19,16 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError
 from controllers.design_model import GRAVITY_MPS2
 from harness.verdict.requirements import REQUIREMENT_NAMES
 
-OUTCOMES = ("reached", "collision", "timeout", "diverged", "error")
+
+class Outcome(StrEnum):
+    """How a run ended; the JSON holds the value ("reached", ...). harness/sim/closed_loop.py
+    still defines its own copy (another slice): tests/test_verdict.py keeps the two equal."""
+
+    REACHED = "reached"
+    COLLISION = "collision"
+    TIMEOUT = "timeout"
+    DIVERGED = "diverged"
+    ERROR = "error"
 
 
 class SummaryError(ValueError):
@@ -27,9 +38,26 @@ class SummaryError(ValueError):
 class _Model(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
-    def __getitem__(self, key: str):
-        """``summary["visibility"]["bound_deg"]`` reads as the JSON does."""
-        return getattr(self, key)
+
+class Requirements(_Model):
+    """One verdict per requirement (REQUIREMENT_NAMES, in that order: the JSON's key order).
+    A run that never flew holds none."""
+
+    reached: bool = False
+    no_collision: bool = False
+    visibility: bool = False
+    input_bounds: bool = False
+    solver: bool = False
+
+    def holds(self, name: str) -> bool:
+        return getattr(self, name)
+
+    def failed(self, order: tuple[str, ...] = REQUIREMENT_NAMES) -> list[str]:
+        """The names of those that fail, in ``order``."""
+        return [name for name in order if not self.holds(name)]
+
+
+assert tuple(Requirements.model_fields) == REQUIREMENT_NAMES
 
 
 class Visibility(_Model):
@@ -74,7 +102,7 @@ class RunSummary(_Model):
     plant: str
     controller: str
     seed: int
-    outcome: str = Field(pattern="^(" + "|".join(OUTCOMES) + ")$")
+    outcome: Outcome
     reason: str
     explanation: str = ""  # what happened, in words; empty for a run that passed
     sim_time_s: float | None = None
@@ -88,7 +116,7 @@ class RunSummary(_Model):
     solver: SolverStats | None = None
     robustness: Robustness | None = None
     perception: dict[str, Any] | None = None  # measurement quality (the rendered camera scores itself)
-    requirements: dict[str, bool] = Field(default_factory=lambda: dict.fromkeys(REQUIREMENT_NAMES, False))
+    requirements: Requirements = Field(default_factory=Requirements)
     passed: bool
     # where the run sits in a campaign, and how to repeat it alone
     run_id: str | None = None
@@ -96,6 +124,12 @@ class RunSummary(_Model):
     sample: int | None = None
     values: dict[str, Any] = Field(default_factory=dict)
     command: str | None = None
+
+    def __getitem__(self, key: str):
+        """TRANSITIONAL, for harness/cli.py alone (another slice: _describe, cmd_run, _effort_ratio
+        still write ``summary["control_effort"]``): the JSON's value. Delete once cli.py reads
+        attributes; harness/verdict and harness/report do not use it."""
+        return self.model_dump(mode="json")[key]
 
     def to_json(self) -> str:
         return json.dumps(self.model_dump(mode="json"), indent=2, allow_nan=False) + "\n"
@@ -107,7 +141,24 @@ class RunSummary(_Model):
 
     @property
     def failed_requirements(self) -> list[str]:
-        return [k for k in REQUIREMENT_NAMES if not self.requirements.get(k, False)]
+        return self.requirements.failed()
+
+    @property
+    def errored(self) -> bool:
+        """It never flew (a harness timeout, a crash, a setting found bad late): no evidence for
+        or against the law, so it is counted apart from the requirement failures."""
+        return self.outcome is Outcome.ERROR
+
+    @property
+    def failed_a_requirement(self) -> bool:
+        """It flew and failed a requirement: evidence against the law."""
+        return not self.passed and not self.errored
+
+
+def as_summary(summary: RunSummary | Mapping) -> RunSummary:
+    """The model of a summary given as its JSON object (callers outside verdict/ and report/ that
+    still hold the dump: batch.py, falsify/search.py, cli.py), or the model itself."""
+    return summary if isinstance(summary, RunSummary) else RunSummary.model_validate(summary)
 
 
 def read_summary(path: Path) -> RunSummary:
@@ -131,7 +182,7 @@ def error_summary(scenario: str, plant: str, controller: str, seed: int, reason:
         plant=plant,
         controller=controller,
         seed=seed,
-        outcome="error",
+        outcome=Outcome.ERROR,
         reason=reason,
         explanation=f"The run did not complete: {reason}.",
         wall_time_s=wall_time_s,
@@ -153,7 +204,7 @@ def summarize(
     scenario,
     plant: str,
     controller: str,
-    outcome: str,
+    outcome: Outcome,
     reason: str,
     trace: dict,
     truth,
@@ -202,14 +253,14 @@ def summarize(
     )
 
     margin = Robustness(**robustness)
-    requirements = {
-        "reached": margin.reached_m >= 0.0,
-        "no_collision": margin.no_collision_m is None or margin.no_collision_m >= 0.0,
-        "visibility": margin.visibility_deg >= 0.0,
-        "input_bounds": margin.input_bounds_mps2 >= 0.0,
-        "solver": solver.failures == 0,
-    }
-    passed = all(requirements.values())
+    requirements = Requirements(
+        reached=margin.reached_m >= 0.0,
+        no_collision=margin.no_collision_m is None or margin.no_collision_m >= 0.0,
+        visibility=margin.visibility_deg >= 0.0,
+        input_bounds=margin.input_bounds_mps2 >= 0.0,
+        solver=solver.failures == 0,
+    )
+    passed = not requirements.failed()
     per_obstacle = robustness["no_collision_by_obstacle_m"]
     radii = {o.name: o.radius_m for o in scenario.obstacles}
     return RunSummary(
