@@ -194,6 +194,21 @@ def test_campaign_margins_agree_with_requirements(kinds_campaign):
     assert failures == {"visibility", "input_bounds", "reached"}
 
 
+def test_campaign_files_read_as_models_write_back_byte_identical(kinds_campaign):
+    """summary.csv rebuilt from the runs' summary.json read as RunSummary, and campaign.json
+    read as CampaignRecord and dumped, are the bytes the campaign wrote."""
+    import json
+
+    from harness.campaign.batch import CampaignRecord, finished_runs, summary_csv_text, sweep_keys
+
+    out, _ = kinds_campaign
+    written = (out / "campaign.json").read_bytes()
+    campaign = CampaignRecord.model_validate_json(written)
+    assert (json.dumps(campaign.model_dump(mode="json"), indent=2) + "\n").encode() == written
+    keys = sweep_keys(campaign.sweep.model_dump(mode="json"))
+    assert summary_csv_text(finished_runs(out), keys).encode() == (out / "summary.csv").read_bytes()
+
+
 def test_mission_bounds_not_the_controllers(kinds_campaign):
     """The requirement reads [requirements]: the NMPC's own box is unchanged at 0.2, the
     mission's 0.1 makes its 0.18 m/s^2 turns a failure, by the margin it exceeds."""
