@@ -23,6 +23,7 @@ from harness.perception.camera import CameraSensor, Detection, camera_point
 from harness.perception.tracker import Track, update_tracks
 from harness.plants.base import PlantState
 from harness.sim.random_streams import stream
+from harness.sim.trace_schema import image_columns
 
 _MIN_DEPTH_M = 1.0  # an object behind the camera is pinned here (LOS near +-90 deg)
 
@@ -174,7 +175,8 @@ def image_point_columns(state: PlantState, focal_px: float, truth_ned: dict, det
         p = camera_point(state.camera_axes_ned, state.position_ned_m, pos)
         u, v = (focal_px * p[0] / p[2], focal_px * p[1] / p[2]) if p[2] > 0 else (np.nan, np.nan)
         det = detected.get(name)
-        out[f"img_{name}_true_u_px"], out[f"img_{name}_true_v_px"] = u, v
-        out[f"img_{name}_det_u_px"] = det.u_px if det is not None else np.nan
-        out[f"img_{name}_det_v_px"] = det.v_px if det is not None else np.nan
+        out.update(zip(image_columns(name, "true"), (u, v)))
+        out.update(
+            zip(image_columns(name, "det"), (det.u_px, det.v_px) if det is not None else (np.nan, np.nan))
+        )
     return out

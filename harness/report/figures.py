@@ -16,6 +16,7 @@ from matplotlib.patches import Circle
 
 from harness.config.scenario import Scenario
 from harness.sim.outputs import write_atomic
+from harness.sim.trace_schema import Trace
 
 FIGURES = ("fig7b_trajectory_3d.png", "fig8_planes.png", "fig9_los.png", "fig10_inputs.png")
 _STYLE = {"nmpc": dict(lw=2.4, color="tab:blue"), "pid": dict(lw=1.0, color="tab:red")}
@@ -34,7 +35,7 @@ def _style(label: str) -> dict:
 
 
 def _obstacle_track(trace: dict, name: str) -> np.ndarray:
-    return np.column_stack([trace[f"obs_{name}_{a}_m"] for a in "xyz"])
+    return Trace(trace).obstacle_position(name)
 
 
 def _marks(trace: dict) -> np.ndarray:

@@ -16,6 +16,7 @@ from harness.report import ReportInputError
 from harness.report.document import Document, Figure, Section, Table
 from harness.report.figures import paper_figures
 from harness.sim.outputs import read_trace
+from harness.sim.trace_schema import Trace, separation_column
 from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 from harness.verdict.summary import RunSummary, SummaryError, read_summary
 
@@ -92,7 +93,7 @@ def read_run_trace(path: Path) -> dict:
             f"{path}: line {ragged} has {len(rows[ragged - 1])} fields, expected {len(rows[0])} as in the header"
         )
     trace = read_trace(path)
-    required = [*TRACE_COLUMNS, *(k for k in trace if k.startswith("sep_"))]
+    required = [*TRACE_COLUMNS, *map(separation_column, Trace(trace).obstacles())]
     for key in required:
         if key not in trace:
             raise ReportInputError(f"{path}: expected a column '{key}'")
@@ -206,19 +207,16 @@ def detection_error_figure(traces: dict[str, dict]) -> Figure | None:
     """Detection error (detected minus true image point) against range and time, per object."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
     drawn = False
-    for label, tr in traces.items():
-        for key in tr:
-            if not (key.startswith("img_") and key.endswith("_det_u_px")):
-                continue
-            name = key[4:-9]
-            du = tr[key] - tr[f"img_{name}_true_u_px"]
-            dv = tr[f"img_{name}_det_v_px"] - tr[f"img_{name}_true_v_px"]
-            err = np.hypot(du, dv)
+    for label, columns in traces.items():
+        tr = Trace(columns)
+        for name in tr.imaged():
+            (du, dv), (tu, tv) = tr.image_point(name, "det"), tr.image_point(name, "true")
+            err = np.hypot(du - tu, dv - tv)
             ok = np.isfinite(err)
             if not ok.any():
                 continue
-            rng_key = "dest_range_m" if name == "destination" else f"sep_{name}_m"
-            a.plot(tr[rng_key][ok], err[ok], ".", ms=2, label=f"{label.upper()} {name}")
+            rng = tr["dest_range_m"] if name == "destination" else tr.separation(name)
+            a.plot(rng[ok], err[ok], ".", ms=2, label=f"{label.upper()} {name}")
             b.plot(tr["t_s"][ok], err[ok], ".", ms=2)
             drawn = True
     if not drawn:

@@ -28,7 +28,13 @@ from harness.perception import GeometricPerception, Perceived, World
 from harness.perception.camera import camera_point
 from harness.plants.base import EnvelopeExit, Plant, PlantState
 from harness.plants.sections import PLANTS
-from harness.sim.trace_schema import columns
+from harness.sim.trace_schema import (
+    columns,
+    obstacle_position_columns,
+    off_axis_column,
+    separation_column,
+    tracked_column,
+)
 from harness.verdict.explain import explain
 from harness.verdict.margins import Truth, robustness, segment_distances
 from harness.verdict.summary import RunSummary, summarize
@@ -210,12 +216,12 @@ def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: 
     }
     row.update(perceived.columns)
     for name, pos in world.obstacles_ned_m.items():
-        row[f"sep_{name}_m"] = math.dist(pos, state.position_ned_m)
-        row[f"obs_{name}_x_m"], row[f"obs_{name}_y_m"], row[f"obs_{name}_z_m"] = pos
-        row[f"obs_{name}_offaxis_deg"] = _off_axis_deg(
+        row[separation_column(name)] = math.dist(pos, state.position_ned_m)
+        row.update(zip(obstacle_position_columns(name), pos))
+        row[off_axis_column(name)] = _off_axis_deg(
             camera_point(state.camera_axes_ned, state.position_ned_m, pos)
         )
-        row[f"obs_{name}_tracked"] = int(name in tracked)
+        row[tracked_column(name)] = int(name in tracked)
     row.update(state.extras)
     return row
 

@@ -1,8 +1,16 @@
 """The trace's columns (trace.csv, one row per control step; CONTRACTS.md "trace.csv").
 Every row of a run has the same columns: these, one group per obstacle, then the
-plant's own (``PlantState.extras``, e.g. the JSBSim surfaces)."""
+plant's own (``PlantState.extras``, e.g. the JSBSim surfaces).
+
+The per-object column names are built here only: the functions below (for writing a row)
+and ``Trace`` (for reading one), so that a renamed column cannot leave a reader behind."""
 
 from __future__ import annotations
+
+from collections.abc import Iterable, Iterator, Mapping
+from typing import Literal
+
+import numpy as np
 
 BASE_COLUMNS: dict[str, str] = {
     "t_s": "simulation time",
@@ -33,26 +41,113 @@ BASE_COLUMNS: dict[str, str] = {
     "threat": "obstacle threat term; > 0 while avoiding",
 }
 
+_SEPARATION = "sep_{name}_m"
+_POSITION = ("obs_{name}_x_m", "obs_{name}_y_m", "obs_{name}_z_m")
+_OFF_AXIS = "obs_{name}_offaxis_deg"
+_TRACKED = "obs_{name}_tracked"
+_IMAGE = {
+    "true": ("img_{name}_true_u_px", "img_{name}_true_v_px"),
+    "det": ("img_{name}_det_u_px", "img_{name}_det_v_px"),
+}
+ImagePoint = Literal["true", "det"]  # the object's centre projected, or what perception detected
+
 OBSTACLE_COLUMNS: dict[str, str] = {
-    "sep_{name}_m": "distance between centres (truth)",
-    "obs_{name}_x_m": "obstacle north (truth)",
-    "obs_{name}_y_m": "obstacle east",
-    "obs_{name}_z_m": "obstacle down",
-    "obs_{name}_offaxis_deg": "angle of its centre off the optical axis (truth; past 90 behind)",
-    "obs_{name}_tracked": "1 when it is in the controller's scene",
+    _SEPARATION: "distance between centres (truth)",
+    _POSITION[0]: "obstacle north (truth)",
+    _POSITION[1]: "obstacle east",
+    _POSITION[2]: "obstacle down",
+    _OFF_AXIS: "angle of its centre off the optical axis (truth; past 90 behind)",
+    _TRACKED: "1 when it is in the controller's scene",
 }
 
 
 PERCEPTION_COLUMNS: dict[str, str] = {
-    "img_{name}_true_u_px": "the object's true image point (its centre projected), px right of centre",
-    "img_{name}_true_v_px": "px below centre",
-    "img_{name}_det_u_px": "what perception detected (NaN: not detected)",
-    "img_{name}_det_v_px": "",
+    _IMAGE["true"][0]: "the object's true image point (its centre projected), px right of centre",
+    _IMAGE["true"][1]: "px below centre",
+    _IMAGE["det"][0]: "what perception detected (NaN: not detected)",
+    _IMAGE["det"][1]: "",
 }
+
+
+def separation_column(name: str) -> str:
+    """The distance between the UAV's and obstacle ``name``'s centres (truth)."""
+    return _SEPARATION.format(name=name)
+
+
+def obstacle_position_columns(name: str) -> tuple[str, str, str]:
+    """Obstacle ``name``'s north, east, down (truth)."""
+    return tuple(c.format(name=name) for c in _POSITION)
+
+
+def off_axis_column(name: str) -> str:
+    return _OFF_AXIS.format(name=name)
+
+
+def tracked_column(name: str) -> str:
+    return _TRACKED.format(name=name)
+
+
+def image_columns(name: str, point: ImagePoint) -> tuple[str, str]:
+    """(u, v) of object ``name``'s true or detected image point ("destination" or an obstacle)."""
+    return tuple(c.format(name=name) for c in _IMAGE[point])
+
+
+def _names(template: str, keys: Iterable[str]) -> list[str]:
+    """The object names of the keys that fit a template, in the keys' order."""
+    head, tail = template.split("{name}")
+    return [k[len(head) : len(k) - len(tail)] for k in keys if k.startswith(head) and k.endswith(tail)]
+
+
+class Trace(Mapping):
+    """A trace's columns (a run's, or trace.csv read back) by name, and its per-object
+    groups by object name: ``trace.separation("o1")`` instead of ``trace["sep_o1_m"]``."""
+
+    def __init__(self, columns: Mapping[str, np.ndarray]):
+        self._columns = columns
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self._columns[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._columns)
+
+    def __len__(self) -> int:
+        return len(self._columns)
+
+    def obstacles(self) -> list[str]:
+        """The obstacles the trace has a group of."""
+        return _names(_SEPARATION, self._columns)
+
+    def imaged(self) -> list[str]:
+        """The objects whose image points the trace holds (perception's columns)."""
+        return _names(_IMAGE["det"][0], self._columns)
+
+    def separation(self, name: str) -> np.ndarray:
+        return self._columns[separation_column(name)]
+
+    def obstacle_position(self, name: str) -> np.ndarray:
+        """(rows, 3): north, east, down."""
+        return np.column_stack([self._columns[c] for c in obstacle_position_columns(name)])
+
+    def off_axis(self, name: str) -> np.ndarray | None:
+        """None in a trace without it (written before the column existed)."""
+        return self._columns.get(off_axis_column(name))
+
+    def tracked(self, name: str) -> np.ndarray | None:
+        return self._columns.get(tracked_column(name))
+
+    def image_point(self, name: str, point: ImagePoint) -> tuple[np.ndarray, np.ndarray]:
+        u, v = image_columns(name, point)
+        return self._columns[u], self._columns[v]
 
 
 def columns(obstacle_names, plant_extras, perception_columns=()) -> tuple[str, ...]:
     """Base, the perception's (PERCEPTION_COLUMNS for the destination and each obstacle),
     one group per obstacle, the plant's."""
-    per_obstacle = [c.format(name=n) for n in obstacle_names for c in OBSTACLE_COLUMNS]
+    per_obstacle = [c for n in obstacle_names for c in obstacle_columns(n)]
     return (*BASE_COLUMNS, *perception_columns, *per_obstacle, *plant_extras)
+
+
+def obstacle_columns(name: str) -> tuple[str, ...]:
+    """Obstacle ``name``'s group, in OBSTACLE_COLUMNS' order."""
+    return tuple(c.format(name=name) for c in OBSTACLE_COLUMNS)

@@ -15,6 +15,7 @@ from pymavlink.dialects.v20 import common as mav
 
 from harness.config.scenario import Scenario
 from harness.sim.geometry import ned_to_geodetic
+from harness.sim.trace_schema import obstacle_position_columns
 from harness.telemetry.link import LiveLink
 from harness.telemetry.tlog import TlogWriter
 
@@ -278,7 +279,7 @@ class TelemetryStream:
 
     def _obstacles(self, row) -> None:
         for i, o in enumerate(self.scenario.obstacles):
-            ned = [row[f"obs_{o.name}_{a}_m"] for a in "xyz"]
+            ned = [row[c] for c in obstacle_position_columns(o.name)]
             lat, lon, alt = ned_to_geodetic(ned, *self._home)
             vn, ve, vd = o.velocity_mps
             self._send(

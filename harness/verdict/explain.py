@@ -11,6 +11,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness.plants.sections import plants_reading
+from harness.sim.trace_schema import Trace, separation_column
 from harness.verdict.margins import closest_approach_m, segment_distances
 from harness.verdict.wind import along_and_cross, crosswind_limit_mps, ground_speed_along_mps, wind_to_ned
 
@@ -56,11 +57,13 @@ def collision(summary, trace, truth, scenario) -> list[str]:
     ]
     t = trace["t_s"]
     window = (t >= t_hit - _LOOKBACK_S) & (t <= t_hit)
-    off = trace.get(f"obs_{name}_offaxis_deg")
+    columns = Trace(trace)
+    off = columns.off_axis(name)
     gate = scenario.nmpc.los_threshold_deg
     if off is not None and window.any():
         in_front = window & (off < 90.0)
-        seen = trace.get(f"obs_{name}_tracked", np.ones_like(t))
+        seen = columns.tracked(name)
+        seen = np.ones_like(t) if seen is None else seen  # a trace from before the column
         span = float(t_hit - t[window][0])
         if not np.any(seen[window] > 0):
             sentences.append(
@@ -69,7 +72,7 @@ def collision(summary, trace, truth, scenario) -> list[str]:
             )
         elif in_front.any():
             lo, hi = float(off[in_front].min()), float(off[in_front].max())
-            depth = trace[f"sep_{name}_m"] * np.cos(np.radians(off))  # its camera-frame depth
+            depth = columns.separation(name) * np.cos(np.radians(off))  # its camera-frame depth
             inside = (t <= t_hit) & (off < gate) & (depth < scenario.nmpc.depth_threshold_m)  # whole run
             if not (in_front & (off < gate)).any():
                 bearing = ", on a near-constant bearing" if hi - lo < _CONSTANT_BEARING_DEG else ""
@@ -79,7 +82,7 @@ def collision(summary, trace, truth, scenario) -> list[str]:
                 )
             elif inside.any():
                 k_in = int(np.argmax(inside))
-                sep = _at(trace, f"sep_{name}_m", k_in)
+                sep = _at(trace, separation_column(name), k_in)
                 sentences.append(
                     f"It entered eq. (26)'s gate ({gate:g} deg, {scenario.nmpc.depth_threshold_m:g} m) at "
                     f"t = {t[k_in]:.1f} s, {t_hit - t[k_in]:.1f} s before the hit, {sep:.0f} m away."
