@@ -212,11 +212,13 @@ def test_campaign_files_read_as_models_write_back_byte_identical(kinds_campaign)
 def test_mission_bounds_not_the_controllers(kinds_campaign):
     """The requirement reads [requirements]: the NMPC's own box is unchanged at 0.2, the
     mission's 0.1 makes its 0.18 m/s^2 turns a failure, by the margin it exceeds."""
-    _, rows = kinds_campaign
+    out, rows = kinds_campaign
     strict = [r for r in rows if float(r["requirements.u_psi_max_mps2"]) == 0.1]
     assert strict and all(r["req_input_bounds"] == "False" for r in strict)
     for r in strict:
-        assert -0.1 < float(r["input_bounds_mps2"]) < 0.0
+        turn = read_summary(out / "runs" / r["run_id"] / "summary.json").inputs.u_psi_max_abs
+        assert 0.1 < turn <= 0.2 + 1e-9  # past the mission's box, within the NMPC's own
+        assert float(r["input_bounds_mps2"]) == pytest.approx(0.1 - turn, abs=1e-12)  # judged on 0.1
         assert "outside the mission's box" in r["explanation"]
 
 
@@ -304,13 +306,13 @@ def test_a_point_mass_timeout_in_a_wind_stronger_than_the_airspeed_is_the_winds(
 
 
 def test_turbulence_is_named_only_where_the_plant_flies_it():
-    from types import SimpleNamespace
-
     from harness.verdict.explain import _wind
+    from harness.verdict.summary import error_summary
 
     sc = load_scenario("paper", ("wind.speed_mps=2", 'wind.turbulence="milspec"'))
-    assert _wind(SimpleNamespace(plant="jsbsim"), sc) == "in a 2 m/s wind from 0 deg with milspec turbulence"
-    assert _wind(SimpleNamespace(plant="pointmass"), sc) == "in a 2 m/s wind from 0 deg"
+    on = {plant: error_summary("paper", plant, "nmpc", 0, "", 0.0) for plant in ("jsbsim", "pointmass")}
+    assert _wind(on["jsbsim"], sc) == "in a 2 m/s wind from 0 deg with milspec turbulence"
+    assert _wind(on["pointmass"], sc) == "in a 2 m/s wind from 0 deg"
 
 
 def test_crosswind_limits_from_the_wind_triangle():

@@ -13,6 +13,7 @@ import numpy as np
 from harness.plants.sections import plants_reading
 from harness.sim.trace_schema import Trace, separation_column
 from harness.verdict.margins import closest_approach_m, segment_distances
+from harness.verdict.summary import Outcome
 from harness.verdict.wind import along_and_cross, crosswind_limit_mps, ground_speed_along_mps, wind_to_ned
 
 _LOOKBACK_S = 30.0  # the history a collision is explained by
@@ -121,7 +122,7 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
     t_min, end = float(truth.time_s[k]), float(truth.time_s[-1])
     crab = _at(trace, "crab_deg", _row_at(trace, t_min))
     r_end = float(np.linalg.norm(truth.uav_ned_m[-1] - dest))
-    if summary.outcome != "timeout":
+    if summary.outcome is not Outcome.TIMEOUT:
         return [f"It did not reach the destination: closest {d[k]:.1f} m at t = {t_min:.1f} s."]
     tail = truth.time_s >= end - 10.0
     closing = -np.polyfit(truth.time_s[tail], np.linalg.norm(truth.uav_ned_m[tail] - dest, axis=1), 1)[0]
@@ -278,12 +279,12 @@ def explain(summary, trace: dict, truth, scenario) -> str:
     """One to three sentences on why ``summary`` failed ("" when it passed)."""
     if summary.passed:
         return ""
-    if summary.outcome == "error":
+    if summary.errored:
         return f"The run did not complete: {summary.reason}."
     failed = summary.failed_requirements
-    if summary.outcome == "diverged":
+    if summary.outcome is Outcome.DIVERGED:
         first = diverged
-    elif summary.outcome == "collision" or "no_collision" in failed:
+    elif summary.outcome is Outcome.COLLISION or "no_collision" in failed:
         first = collision
     else:
         first = _BY_REQUIREMENT[failed[0]]
