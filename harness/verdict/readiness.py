@@ -11,7 +11,10 @@ from typing import TYPE_CHECKING
 
 from harness.campaign.sweep import Choice, Sweep
 from harness.verdict.requirements import LABELS, REQUIREMENT_NAMES
-from harness.verdict.summary import RunSummary, as_summary
+from harness.verdict.summary import RunSummary, as_summary, failed_requirement, is_error
+
+# is_error and failed_requirement live with the model; batch.py and falsify/search.py import them here
+__all__ = ["Readiness", "failed_requirement", "is_error", "readiness"]
 
 if TYPE_CHECKING:  # batch.py imports this module
     from harness.campaign.batch import CampaignRecord
@@ -31,17 +34,6 @@ class Readiness:
 
 def _failed(summary: RunSummary) -> list[str]:
     return summary.requirements.failed(_CAUSE_FIRST)
-
-
-def is_error(summary: RunSummary | Mapping) -> bool:
-    """A run that never flew (RunSummary.errored); a summary's JSON object is read as the model
-    (batch.py and falsify/search.py still pass those)."""
-    return as_summary(summary).errored
-
-
-def failed_requirement(summary: RunSummary | Mapping) -> bool:
-    """A run that flew and failed a requirement (RunSummary.failed_a_requirement)."""
-    return as_summary(summary).failed_a_requirement
 
 
 def _as_campaign(campaign: CampaignRecord | Mapping | None) -> CampaignRecord | None:

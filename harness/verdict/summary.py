@@ -155,6 +155,21 @@ class RunSummary(_Model):
         return not self.passed and not self.errored
 
 
+def is_error(summary: RunSummary | Mapping) -> bool:
+    """RunSummary.errored; a summary's JSON object (batch.py and falsify/search.py still pass
+    those, tests partial ones) is judged by its outcome alone, as before the model."""
+    if isinstance(summary, RunSummary):
+        return summary.errored
+    return summary.get("outcome") == Outcome.ERROR
+
+
+def failed_requirement(summary: RunSummary | Mapping) -> bool:
+    """RunSummary.failed_a_requirement, of the model or of its JSON object (is_error)."""
+    if isinstance(summary, RunSummary):
+        return summary.failed_a_requirement
+    return not summary["passed"] and not is_error(summary)
+
+
 def as_summary(summary: RunSummary | Mapping) -> RunSummary:
     """The model of a summary given as its JSON object (callers outside verdict/ and report/ that
     still hold the dump: batch.py, falsify/search.py, cli.py), or the model itself."""
