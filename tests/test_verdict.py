@@ -80,7 +80,7 @@ def test_a_destination_on_the_tick_chord_but_off_the_flown_arc_is_not_reached():
     assert true_closest > 9.0  # the arc bulges 9.9 m from its chord: 0 m on the chord, not reached
     sets = (*ONE_SLOW_TICK, f"destination.position_m={on_chord.tolist()}", "destination.arrival_radius_m=5")
     s = run(load_scenario("paper", sets), "pointmass", _Held(TURN)).summary
-    assert s.outcome == "timeout" and not s.requirements["reached"]
+    assert s.outcome == "timeout" and not s.requirements.reached
     assert s.robustness.reached_m == pytest.approx(5.0 - true_closest, abs=1e-3)
 
 
@@ -89,7 +89,7 @@ def test_an_obstacle_on_the_flown_arc_but_off_the_tick_chord_is_hit():
     mid_arc = arc[len(arc) // 2]  # 9.9 m from the chord: an obstacle of radius 5 there is missed by it
     obstacle = f'obstacles=[{{name = "mid", position_m = {mid_arc.tolist()}, radius_m = 5.0}}]'
     s = run(load_scenario("paper", (*ONE_SLOW_TICK, obstacle)), "pointmass", _Held(TURN)).summary
-    assert s.outcome == "collision" and not s.requirements["no_collision"]
+    assert s.outcome == "collision" and not s.requirements.no_collision
     assert s.robustness.no_collision_m == pytest.approx(-5.0, abs=1e-3)  # through its centre
 
 
@@ -194,14 +194,31 @@ def test_campaign_margins_agree_with_requirements(kinds_campaign):
     assert failures == {"visibility", "input_bounds", "reached"}
 
 
+def test_campaign_files_read_as_models_write_back_byte_identical(kinds_campaign):
+    """summary.csv rebuilt from the runs' summary.json read as RunSummary, and campaign.json
+    read as CampaignRecord and dumped, are the bytes the campaign wrote."""
+    import json
+
+    from harness.campaign.batch import CampaignRecord, finished_runs, summary_csv_text, sweep_keys
+
+    out, _ = kinds_campaign
+    written = (out / "campaign.json").read_bytes()
+    campaign = CampaignRecord.model_validate_json(written)
+    assert (json.dumps(campaign.model_dump(mode="json"), indent=2) + "\n").encode() == written
+    keys = sweep_keys(campaign.sweep.model_dump(mode="json"))
+    assert summary_csv_text(finished_runs(out), keys).encode() == (out / "summary.csv").read_bytes()
+
+
 def test_mission_bounds_not_the_controllers(kinds_campaign):
     """The requirement reads [requirements]: the NMPC's own box is unchanged at 0.2, the
     mission's 0.1 makes its 0.18 m/s^2 turns a failure, by the margin it exceeds."""
-    _, rows = kinds_campaign
+    out, rows = kinds_campaign
     strict = [r for r in rows if float(r["requirements.u_psi_max_mps2"]) == 0.1]
     assert strict and all(r["req_input_bounds"] == "False" for r in strict)
     for r in strict:
-        assert -0.1 < float(r["input_bounds_mps2"]) < 0.0
+        turn = read_summary(out / "runs" / r["run_id"] / "summary.json").inputs.u_psi_max_abs
+        assert 0.1 < turn <= 0.2 + 1e-9  # past the mission's box, within the NMPC's own
+        assert float(r["input_bounds_mps2"]) == pytest.approx(0.1 - turn, abs=1e-12)  # judged on 0.1
         assert "outside the mission's box" in r["explanation"]
 
 
@@ -209,7 +226,7 @@ def test_sweeping_the_controllers_limit_does_not_move_the_bar():
     loose = load_scenario("heading-off", ("nmpc.u_psi_max_mps2=0.4", "duration_s=30"))
     s = run(loose, "pointmass", "nmpc").summary
     assert s.inputs.u_psi_max_abs > 0.2  # the law used its wider box ...
-    assert not s.requirements["input_bounds"]  # ... which the mission does not allow
+    assert not s.requirements.input_bounds  # ... which the mission does not allow
     assert s.robustness.input_bounds_mps2 == pytest.approx(0.2 - s.inputs.u_psi_max_abs)
 
 
@@ -217,7 +234,7 @@ def test_collision_margin_and_explanation():
     sc = load_scenario("blind-collision")
     s = run(sc, "pointmass", "nmpc").summary
     assert s.outcome == "collision"
-    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    _assert_signs_agree(s.requirements.model_dump(), s.robustness.model_dump())
     name = min(s.robustness.no_collision_by_obstacle_m, key=s.robustness.no_collision_by_obstacle_m.get)
     assert s.robustness.no_collision_m < 0 and f"'{name}'" in s.explanation
 
@@ -227,7 +244,7 @@ def test_diverged_run_is_explained():
     sc = load_scenario("paper", ("uav.heading_deg=20", "aircraft.max_bank_deg=1", "duration_s=30"))
     s = run(sc, "jsbsim", "nmpc").summary
     assert s.outcome == "diverged"
-    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    _assert_signs_agree(s.requirements.model_dump(), s.robustness.model_dump())
     assert s.explanation.startswith("It left the flight envelope (upset")
     assert "s before: bank up to" in s.explanation
 
@@ -254,7 +271,7 @@ def test_explanations_name_the_cause(wind, expected):
     sc = load_scenario("paper", (f"wind.speed_mps={wind[0]}", f"wind.direction_deg={wind[1]}"))
     s = run(sc, "jsbsim", "nmpc").summary
     assert not s.passed
-    _assert_signs_agree(s.requirements, s.robustness.model_dump())
+    _assert_signs_agree(s.requirements.model_dump(), s.robustness.model_dump())
     for phrase in expected:
         assert phrase in s.explanation, s.explanation
     assert 1 <= len(re.findall(r"\.\s+[A-Z]", s.explanation)) + 1 <= 3
@@ -289,13 +306,13 @@ def test_a_point_mass_timeout_in_a_wind_stronger_than_the_airspeed_is_the_winds(
 
 
 def test_turbulence_is_named_only_where_the_plant_flies_it():
-    from types import SimpleNamespace
-
     from harness.verdict.explain import _wind
+    from harness.verdict.summary import error_summary
 
     sc = load_scenario("paper", ("wind.speed_mps=2", 'wind.turbulence="milspec"'))
-    assert _wind(SimpleNamespace(plant="jsbsim"), sc) == "in a 2 m/s wind from 0 deg with milspec turbulence"
-    assert _wind(SimpleNamespace(plant="pointmass"), sc) == "in a 2 m/s wind from 0 deg"
+    on = {plant: error_summary("paper", plant, "nmpc", 0, "", 0.0) for plant in ("jsbsim", "pointmass")}
+    assert _wind(on["jsbsim"], sc) == "in a 2 m/s wind from 0 deg with milspec turbulence"
+    assert _wind(on["pointmass"], sc) == "in a 2 m/s wind from 0 deg"
 
 
 def test_crosswind_limits_from_the_wind_triangle():
@@ -323,9 +340,35 @@ def test_summary_round_trip_and_truncation(tmp_path):
     s = run(load_scenario("paper", ("duration_s=5",)), "pointmass", "nmpc").summary
     s.write(tmp_path / "summary.json")
     assert read_summary(tmp_path / "summary.json") == s
+    read_summary(tmp_path / "summary.json").write(tmp_path / "again.json")
+    assert (tmp_path / "again.json").read_bytes() == (tmp_path / "summary.json").read_bytes()
     (tmp_path / "summary.json").write_text(s.to_json()[:200])
     with pytest.raises(SummaryError, match="summary.json: not a valid run summary"):
         read_summary(tmp_path / "summary.json")
+
+
+@pytest.mark.parametrize("name", ["summary-timeout.json", "summary-error.json"])
+def test_a_summary_written_before_the_typed_model_reads_and_writes_back_byte_identical(name, tmp_path):
+    """tests/data: summary.json files written by commit 3b8d73c (requirements a dict, outcome a
+    string; a campaign run's identity): typed on reading, the same bytes on writing."""
+    from pathlib import Path
+
+    from harness.verdict.summary import Outcome, Requirements
+
+    old = Path(__file__).parent / "data" / name
+    s = read_summary(old)
+    assert isinstance(s.outcome, Outcome) and isinstance(s.requirements, Requirements)
+    assert s.errored == (name == "summary-error.json") and s.requirements.failed() == s.failed_requirements
+    s.write(tmp_path / "summary.json")
+    assert (tmp_path / "summary.json").read_bytes() == old.read_bytes()
+
+
+def test_the_summarys_outcomes_are_the_loops():
+    """closed_loop.py still defines its own Outcome (another slice): the two must not drift."""
+    from harness.sim.closed_loop import Outcome as LoopOutcome
+    from harness.verdict.summary import Outcome
+
+    assert [(o.name, o.value) for o in LoopOutcome] == [(o.name, o.value) for o in Outcome]
 
 
 # -- random streams ------------------------------------------------------------------------

@@ -374,6 +374,11 @@ def builtin_names() -> list[str]:
     return loading.builtin_names("harness.config", "scenarios")
 
 
+def validate_scenario(data: dict, source: str) -> Scenario:
+    """A scenario from its JSON object (a run's scenario.json); ScenarioError naming ``source``."""
+    return _validate(data, source)
+
+
 def _parse_value(text: str) -> Any:
     try:
         return tomllib.loads(f"v = {text}")["v"]

@@ -11,7 +11,9 @@ from __future__ import annotations
 import numpy as np
 
 from harness.plants.sections import plants_reading
+from harness.sim.trace_schema import Trace, separation_column
 from harness.verdict.margins import closest_approach_m, segment_distances
+from harness.verdict.summary import Outcome
 from harness.verdict.wind import along_and_cross, crosswind_limit_mps, ground_speed_along_mps, wind_to_ned
 
 _LOOKBACK_S = 30.0  # the history a collision is explained by
@@ -56,11 +58,13 @@ def collision(summary, trace, truth, scenario) -> list[str]:
     ]
     t = trace["t_s"]
     window = (t >= t_hit - _LOOKBACK_S) & (t <= t_hit)
-    off = trace.get(f"obs_{name}_offaxis_deg")
+    columns = Trace(trace)
+    off = columns.off_axis(name)
     gate = scenario.nmpc.los_threshold_deg
     if off is not None and window.any():
         in_front = window & (off < 90.0)
-        seen = trace.get(f"obs_{name}_tracked", np.ones_like(t))
+        seen = columns.tracked(name)
+        seen = np.ones_like(t) if seen is None else seen  # a trace from before the column
         span = float(t_hit - t[window][0])
         if not np.any(seen[window] > 0):
             sentences.append(
@@ -69,7 +73,7 @@ def collision(summary, trace, truth, scenario) -> list[str]:
             )
         elif in_front.any():
             lo, hi = float(off[in_front].min()), float(off[in_front].max())
-            depth = trace[f"sep_{name}_m"] * np.cos(np.radians(off))  # its camera-frame depth
+            depth = columns.separation(name) * np.cos(np.radians(off))  # its camera-frame depth
             inside = (t <= t_hit) & (off < gate) & (depth < scenario.nmpc.depth_threshold_m)  # whole run
             if not (in_front & (off < gate)).any():
                 bearing = ", on a near-constant bearing" if hi - lo < _CONSTANT_BEARING_DEG else ""
@@ -79,7 +83,7 @@ def collision(summary, trace, truth, scenario) -> list[str]:
                 )
             elif inside.any():
                 k_in = int(np.argmax(inside))
-                sep = _at(trace, f"sep_{name}_m", k_in)
+                sep = _at(trace, separation_column(name), k_in)
                 sentences.append(
                     f"It entered eq. (26)'s gate ({gate:g} deg, {scenario.nmpc.depth_threshold_m:g} m) at "
                     f"t = {t[k_in]:.1f} s, {t_hit - t[k_in]:.1f} s before the hit, {sep:.0f} m away."
@@ -118,7 +122,7 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
     t_min, end = float(truth.time_s[k]), float(truth.time_s[-1])
     crab = _at(trace, "crab_deg", _row_at(trace, t_min))
     r_end = float(np.linalg.norm(truth.uav_ned_m[-1] - dest))
-    if summary.outcome != "timeout":
+    if summary.outcome is not Outcome.TIMEOUT:
         return [f"It did not reach the destination: closest {d[k]:.1f} m at t = {t_min:.1f} s."]
     tail = truth.time_s >= end - 10.0
     closing = -np.polyfit(truth.time_s[tail], np.linalg.norm(truth.uav_ned_m[tail] - dest, axis=1), 1)[0]
@@ -275,12 +279,12 @@ def explain(summary, trace: dict, truth, scenario) -> str:
     """One to three sentences on why ``summary`` failed ("" when it passed)."""
     if summary.passed:
         return ""
-    if summary.outcome == "error":
+    if summary.errored:
         return f"The run did not complete: {summary.reason}."
     failed = summary.failed_requirements
-    if summary.outcome == "diverged":
+    if summary.outcome is Outcome.DIVERGED:
         first = diverged
-    elif summary.outcome == "collision" or "no_collision" in failed:
+    elif summary.outcome is Outcome.COLLISION or "no_collision" in failed:
         first = collision
     else:
         first = _BY_REQUIREMENT[failed[0]]
