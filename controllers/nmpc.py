@@ -14,7 +14,7 @@ from .config_types import Pair
 from .design_model import GRAVITY_MPS2, OBJECT_SIZE, VEHICLE_SIZE
 from .ocp import TERM_NAMES, OcpParams, report
 from .solvers import NONFINITE, STATUS_NAMES, bfgs, gradient_descent, shift_inverse_hessian
-from .types import ControlResult, Scene, VehicleState
+from .types import ControlResult, ImageObject, Scene, VehicleState
 
 
 class NmpcConfig(BaseModel):
@@ -139,11 +139,25 @@ class NmpcMemory:
 class Nmpc:
     """The paper's controller. ``solve`` is pure: the warm start travels in ``memory``."""
 
+    name = "nmpc"
+
     def __init__(self, config: NmpcConfig, airspeed_mps: float, focal_px: float):
         self.config = config
         self.params = config.ocp_params(airspeed_mps, focal_px)
         self._lo = np.array([config.u_gamma_min_mps2, -config.u_psi_max_mps2])
         self._hi = np.array([config.u_gamma_max_mps2, config.u_psi_max_mps2])
+
+    def warm_up(self) -> None:
+        """Load the compiled solver, cold (no memory) and warm-started (memory, and with BFGS
+        an inverse Hessian), on a representative problem: the destination ahead and an obstacle
+        in view, in level flight. ``solve`` is pure, so this changes no later result; it only
+        keeps the compilation out of the first timed solves."""
+        vehicle = VehicleState(self.params.airspeed, 0.0, 0.0, (0.0, 0.0, -70.0))
+        scene = Scene(
+            ImageObject("destination", 10.0, -5.0, 500.0),
+            (ImageObject("obstacle", -20.0, 10.0, 150.0, (1.0, 0.0, 0.0)),),
+        )
+        self.solve(vehicle, scene, self.solve(vehicle, scene, None).memory)
 
     def initial_memory(self):
         return None

@@ -52,7 +52,10 @@ class PidMemory:
 
 
 class Pid:
-    """PID + reactive avoidance; ``solve`` is pure, the integrators travel in ``memory``."""
+    """PID + reactive avoidance; ``solve`` is pure, the integrators travel in ``memory``.
+    Nothing compiled: no ``warm_up``."""
+
+    name = "pid"
 
     def __init__(self, config: PidConfig, limits: NmpcConfig, focal_px: float, dt_s: float):
         self.config, self.limits, self.focal_px, self.dt_s = config, limits, focal_px, dt_s

@@ -174,10 +174,18 @@ def test_plant_perception_and_controller_plug_in_as_objects():
     from harness.plants.pointmass import PointMassPlant
 
     class Straight:  # holds level flight, sees nothing
+        name = "straight"
+        warmed_before_solving = None
+
+        def warm_up(self):
+            Straight.warmed_before_solving = Straight.warmed_before_solving is None
+
         def initial_memory(self):
             return ()
 
         def solve(self, vehicle, scene, memory):
+            if Straight.warmed_before_solving is None:
+                Straight.warmed_before_solving = False
             u = np.array([9.81, 0.0])
             return ControlResult(u, u, False, "ok", 0.0, memory=memory)
 
@@ -192,7 +200,34 @@ def test_plant_perception_and_controller_plug_in_as_objects():
     result = run(scenario, PointMassPlant(scenario), Straight(), perception=Counting(scenario))
     assert Counting.calls == len(result.trace["t_s"]) == 200
     assert np.allclose(result.trace["psi_deg"], 0.0) and result.summary.controller == "straight"
+    assert Straight.warmed_before_solving  # the optional hook, once and before the first solve
+    assert result.plant == "pointmass" and result.perception == "geometric"
     assert result.summary.outcome == "timeout" and result.summary.explanation
+
+
+def test_nmpc_warm_up_changes_no_solve():
+    """The loop warms the NMPC up before the run (compiling its kernels); a solve sequence after
+    a warm-up must equal the same sequence without one, warm start and inverse Hessian included."""
+    from controllers.types import ImageObject, Scene, VehicleState
+    from harness.sim.closed_loop import WarmsUp, make_controller
+
+    scenario = load_scenario("paper")
+    vehicle = VehicleState(5.0, 0.02, 0.1, (-600.0, -40.0, -70.0))
+    scene = Scene(ImageObject("destination", 40.0, -12.0, 600.0), (ImageObject("static", -30.0, 5.0, 180.0),))
+
+    def sequence(warm):
+        nmpc = make_controller(scenario, "nmpc")
+        assert isinstance(nmpc, WarmsUp)
+        if warm:
+            nmpc.warm_up()
+        first = nmpc.solve(vehicle, scene, nmpc.initial_memory())
+        return first, nmpc.solve(vehicle, scene, first.memory)
+
+    for cold, warmed in zip(sequence(False), sequence(True)):
+        np.testing.assert_array_equal(cold.u, warmed.u)
+        np.testing.assert_array_equal(cold.memory.inputs, warmed.memory.inputs)
+        np.testing.assert_array_equal(cold.memory.inverse_hessian, warmed.memory.inverse_hessian)
+    assert not isinstance(make_controller(scenario, "pid"), WarmsUp)  # nothing compiled to load
 
 
 # -- the steady wind on the point-mass plant (eq. 1 is flight through the air mass) ------------

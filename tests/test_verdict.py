@@ -44,6 +44,8 @@ def test_closest_approach_between_ticks():
 class _Held:
     """A law that holds one input: the path it flies is known without the harness."""
 
+    name = "held"
+
     def __init__(self, u):
         self.u = np.asarray(u, float)
 

@@ -5,8 +5,11 @@
 
 Plant, perception and controller are objects behind small protocols (``Plant``
 in plants/base.py, ``Perception`` and ``Controller`` below), so a rendered
-camera or a new law plugs in without editing the loop. Ground truth is used only
-for the plant, the sensors and the verdict.
+camera or a new law plugs in without editing the loop. Optional abilities are
+protocols of their own (``WarmsUp``: compiled code to load before the run;
+``ScoresItself``: a perception that reports its measurement quality), and every
+part is named explicitly (its ``name``, or the name it was made from), never by
+its class. Ground truth is used only for the plant, the sensors and the verdict.
 """
 
 from __future__ import annotations
@@ -15,7 +18,7 @@ import math
 import time
 from dataclasses import dataclass
 from enum import StrEnum
-from typing import Any, Protocol
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
@@ -50,10 +53,31 @@ class Perception(Protocol):
     def perceive(self, state: PlantState, world: World) -> Perceived: ...
 
 
+class NamedPlant(Plant, Protocol):
+    name: str  # "pointmass", "jsbsim", ...
+
+
 class Controller(Protocol):
+    name: str  # in the summary and the outputs: "nmpc", "pid", ...
+
     def initial_memory(self) -> Any: ...
 
     def solve(self, vehicle: VehicleState, scene: Scene, memory: Any) -> ControlResult: ...
+
+
+@runtime_checkable
+class WarmsUp(Protocol):
+    """A controller with compiled code to load before the run, so that no timed solve pays for
+    it. ``warm_up`` must leave the controller as it was: the run's results do not depend on it."""
+
+    def warm_up(self) -> None: ...
+
+
+@runtime_checkable
+class ScoresItself(Protocol):
+    """A perception that scores its own measurements (the summary's ``perception`` entry)."""
+
+    def summary(self) -> dict: ...
 
 
 @dataclass(frozen=True)
@@ -67,6 +91,7 @@ class RunResult:
     summary: RunSummary
     final_state: PlantState
     truth: Truth
+    perception: str = "geometric"  # the perception's name
 
 
 def make_controller(scenario: Scenario, name: str) -> Controller:
@@ -87,7 +112,7 @@ def make_perception(scenario: Scenario) -> Perception:
     return GeometricPerception(scenario)
 
 
-def make_plant(scenario: Scenario, name: str) -> Plant:
+def make_plant(scenario: Scenario, name: str) -> NamedPlant:
     if name == "pointmass":
         from harness.plants.pointmass import PointMassPlant
 
@@ -222,31 +247,34 @@ def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: 
 
 def run(
     scenario: Scenario,
-    plant: str | Plant = "pointmass",
+    plant: str | NamedPlant = "pointmass",
     controller: str | Controller = "nmpc",
     on_tick=None,
     deadline_s: float | None = None,
     perception: Perception | None = None,
     on_frame=None,
+    perception_name: str | None = None,
 ) -> RunResult:
     """Fly one scenario. ``plant`` and ``controller`` are names (PLANTS, CONTROLLERS) or
-    objects; ``perception`` defaults to the geometric camera. ``on_tick(state, result, row,
-    scene)`` is called every control step (telemetry, pacing); it observes, it cannot change
-    the run; ``on_frame(state, result, perceived)`` likewise, for the onboard video.
-    ``deadline_s`` is a wall-clock limit, checked every step: past it the run ends with
-    outcome ``error``."""
-    plant_name = plant if isinstance(plant, str) else getattr(plant, "name", type(plant).__name__)
-    controller_name = controller if isinstance(controller, str) else type(controller).__name__.lower()
+    objects with a ``name``; ``perception`` defaults to the scenario's camera model, which also
+    names it unless ``perception_name`` does. ``on_tick(state, result, row, scene)`` is called
+    every control step (telemetry, pacing); it observes, it cannot change the run;
+    ``on_frame(state, result, perceived)`` likewise, for the onboard video. ``deadline_s`` is a
+    wall-clock limit, checked every step: past it the run ends with outcome ``error``."""
     controller = make_controller(scenario, controller) if isinstance(controller, str) else controller
     plant = make_plant(scenario, plant) if isinstance(plant, str) else plant
+    plant_name, controller_name = plant.name, controller.name
+    perception_name = perception_name or scenario.camera.model
     perception = perception or make_perception(scenario)
     perception.reset()
     dt = scenario.control_dt_s
     dest_pos = np.asarray(scenario.destination.position_m, float)
     n_steps = int(round(scenario.duration_s / dt))
+    if isinstance(controller, WarmsUp):  # compiled code loads here, outside the timed solves
+        controller.warm_up()
 
     rows: list[dict] = []
-    memory, warmed = controller.initial_memory(), False
+    memory = controller.initial_memory()
     outcome, reason = Outcome.TIMEOUT, f"destination not reached within {scenario.duration_s:g} s"
     wall_start = time.perf_counter()
     state = plant.reset()
@@ -262,11 +290,6 @@ def run(
             )
             perceived = perception.perceive(state, world)
             vehicle = vehicle_estimate(state)
-            if memory is None and not warmed:  # load the compiled solver (both paths) outside the timed calls
-                controller.solve(
-                    vehicle, perceived.scene, controller.solve(vehicle, perceived.scene, memory).memory
-                )
-                warmed = True
             result = controller.solve(vehicle, perceived.scene, memory)
             memory = result.memory
             row = _row(state, result, perceived, world)
@@ -325,9 +348,10 @@ def run(
     summary = summarize(
         scenario, plant_name, controller_name, outcome.value, reason, trace, truth, margins, wall_time
     )
-    quality = getattr(perception, "summary", None)  # measurement quality, where perception scores itself
-    if quality is not None:
-        summary = summary.model_copy(update={"perception": quality()})
+    if isinstance(perception, ScoresItself):  # measurement quality, where perception scores itself
+        summary = summary.model_copy(update={"perception": perception.summary()})
     if not summary.passed:
         summary = summary.model_copy(update={"explanation": explain(summary, trace, truth, scenario)})
-    return RunResult(scenario, plant_name, controller_name, outcome, reason, trace, summary, state, truth)
+    return RunResult(
+        scenario, plant_name, controller_name, outcome, reason, trace, summary, state, truth, perception_name
+    )
