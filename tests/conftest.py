@@ -1,4 +1,11 @@
-"""Shared test fixtures."""
+"""Shared test fixtures, and the test tiers.
+
+Every test carries exactly one tier marker (pyproject.toml): ``unit`` (pure math, models,
+parsers), ``loop`` (flies a closed loop in-process), ``cli`` (starts the harness CLI) or
+``campaign`` (runs a batch, falsify or validate campaign). Collection fails on a test with none
+or two, so that a new test is placed in a tier; a ``unit`` test that flies a loop, starts the
+CLI or a Python subprocess fails, so that the fast tier stays fast.
+"""
 
 import os
 import socket
@@ -6,6 +13,55 @@ import subprocess
 import sys
 
 import pytest
+
+TIERS = ("unit", "loop", "cli", "campaign")
+
+
+@pytest.hookimpl(tryfirst=True)  # before -m deselects: every collected test is checked
+def pytest_collection_modifyitems(config, items):
+    wrong = []
+    for item in items:
+        tiers = sorted({m.name for m in item.iter_markers() if m.name in TIERS})
+        if len(tiers) != 1:
+            wrong.append(f"  {item.nodeid}: {', '.join(tiers) or 'no tier'}")
+    if wrong:
+        raise pytest.UsageError(
+            f"every test needs exactly one tier marker of {', '.join(TIERS)} (a module's `pytestmark = "
+            "pytest.mark.unit` or `@pytest.mark.unit` on the test; see tests/conftest.py):\n"
+            + "\n".join(wrong)
+        )
+
+
+class TierViolation(AssertionError):
+    pass
+
+
+@pytest.fixture(autouse=True)
+def _unit_stays_unit(request, monkeypatch):
+    """A ``unit`` test may not fly the loop, start the CLI or start Python in a subprocess."""
+    if request.node.get_closest_marker("unit") is None:
+        return
+
+    def refuse(what):
+        def refused(*args, **kwargs):
+            raise TierViolation(f"a unit test {what}: mark it loop, cli or campaign (tests/conftest.py)")
+
+        return refused
+
+    import harness.cli
+    import harness.sim.closed_loop
+
+    monkeypatch.setattr(harness.sim.closed_loop, "vehicle_estimate", refuse("flew the closed loop"))
+    monkeypatch.setattr(harness.cli, "build_parser", refuse("started the harness CLI"))
+    popen_init = subprocess.Popen.__init__
+
+    def popen(self, args, *rest, **kwargs):
+        program = os.path.basename(str(args if isinstance(args, str | os.PathLike) else args[0]).split()[0])
+        if program.startswith("python") or program == os.path.basename(sys.executable):
+            refuse(f"started {program} in a subprocess")()
+        popen_init(self, args, *rest, **kwargs)
+
+    monkeypatch.setattr(subprocess.Popen, "__init__", popen)
 
 
 def free_port() -> int:

@@ -23,6 +23,8 @@ from harness.plants.jsbsim_model import (
     write_variant,
 )
 
+pytestmark = pytest.mark.unit
+
 NOMINAL = Perturbation()
 ALT_M = 230.0
 

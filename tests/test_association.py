@@ -19,6 +19,8 @@ from harness.perception.associate import (
 )
 from harness.perception.types import BEACON, OBSTACLE, Blob, Optics
 
+pytestmark = pytest.mark.unit
+
 F = 695.0
 OPTICS = Optics(F, 640, 480)
 LEVEL_NORTH = np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0]])  # right=east, down, forward=north

@@ -15,6 +15,8 @@ import pytest
 from harness.config.scenario import load_scenario
 from harness.plants.jsbsim_plant import JsbsimPlant
 
+pytestmark = pytest.mark.unit
+
 G = 9.81
 DT = 0.05
 

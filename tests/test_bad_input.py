@@ -10,6 +10,8 @@ import pytest
 
 from harness.cli import main
 
+pytestmark = pytest.mark.cli
+
 RUN = ["run", "paper", "--plant", "pointmass", "--no-figures", "--set", "duration_s=1"]
 DEEP = "[" * 100_000 + "]" * 100_000
 BIG = "[" + ", ".join(["1.0"] * 200_000) + "]"

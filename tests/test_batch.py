@@ -72,6 +72,7 @@ def local_campaign(tmp_path_factory):
     return tmp / "out", sweep_file(tmp)
 
 
+@pytest.mark.campaign
 def test_campaign_layout_and_statistics(local_campaign):
     out, _ = local_campaign
     table = rows(out / "summary.csv", ())
@@ -105,6 +106,7 @@ def test_campaign_layout_and_statistics(local_campaign):
     assert all(len(v) == 1 for v in by_sample.values())
 
 
+@pytest.mark.campaign
 def test_any_run_repeats_alone(local_campaign, tmp_path):
     out, _ = local_campaign
     row = rows(out / "summary.csv")[3]
@@ -117,6 +119,7 @@ def test_any_run_repeats_alone(local_campaign, tmp_path):
         assert alone[key] == inside[key], key
 
 
+@pytest.mark.campaign
 def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path, dask_cluster):
     out, sweep = local_campaign
     proc = harness("batch", str(sweep), "--out", str(tmp_path / "dask"), "--scheduler", dask_cluster)
@@ -124,6 +127,7 @@ def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path, dask_clus
     assert rows(tmp_path / "dask" / "summary.csv") == rows(out / "summary.csv")
 
 
+@pytest.mark.campaign
 def test_sigkill_halfway_then_resume(tmp_path):
     sweep = sweep_file(tmp_path, samples=3)  # 12 runs
     out = tmp_path / "out"
@@ -158,6 +162,7 @@ def test_sigkill_halfway_then_resume(tmp_path):
     assert refused.returncode == 2 and "--resume" in refused.stderr
 
 
+@pytest.mark.campaign
 def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
     path = tmp_path / "hang.toml"
     path.write_text(
@@ -173,6 +178,7 @@ def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
     assert row["outcome"] == "error" and "timeout" in row["reason"]
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize(
     "text, key",
     [
@@ -193,6 +199,7 @@ def test_bad_sweep_file_exits_2(tmp_path, text, key):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.unit
 def test_builtin_sweeps_load():
     from harness.campaign.sweep import builtin_sweeps, expand, load_sweep
 
@@ -203,6 +210,7 @@ def test_builtin_sweeps_load():
         assert expand(sweep, scenario)
 
 
+@pytest.mark.unit
 def test_wilson_interval_known_values():
     # checked against scipy.stats.binomtest(k, n).proportion_ci(method="wilson") and the quadratic's roots
     assert wilson_interval(8, 10) == pytest.approx((0.4901625, 0.9433178), abs=1e-7)
@@ -243,6 +251,7 @@ def _grid_of(n_keys, n_values):
     return "[grid]\n" + "".join(f'"{k}" = [{values}]\n' for k in keys[:n_keys])
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize(
     "text, message",
     [
@@ -308,6 +317,7 @@ def test_bad_sweep_input_exits_2_with_one_line(tmp_path, capsys, text, message):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.cli
 def test_binary_sweep_file_exits_2(tmp_path, capsys):
     path = tmp_path / "sweep.toml"
     path.write_bytes(b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR\xff\xfe")
@@ -316,6 +326,7 @@ def test_binary_sweep_file_exits_2(tmp_path, capsys):
     assert err == f"error: {path}: not a text file: expected TOML in UTF-8\n"
 
 
+@pytest.mark.unit
 def test_builtin_sweeps_stay_inside_their_keys_bounds():
     """Every draw of every built-in sweep (its first 200 samples) makes a valid scenario."""
     from harness.campaign.sweep import builtin_sweeps, draw, load_sweep
@@ -328,6 +339,7 @@ def test_builtin_sweeps_stay_inside_their_keys_bounds():
             load_scenario(scenario, tuple(f"{k}={v!r}".lower() for k, v in values.items() if k != "seed"))
 
 
+@pytest.mark.unit
 def test_truncated_normal_is_deterministic_and_inside_its_bounds(tmp_path):
     from harness.campaign.sweep import draw, load_sweep
 
@@ -342,6 +354,7 @@ def test_truncated_normal_is_deterministic_and_inside_its_bounds(tmp_path):
     assert sum(values) / len(values) == pytest.approx(0.61, abs=0.05)  # mean of N(0, 1) on [0, 1.5]: 0.6119
 
 
+@pytest.mark.campaign
 def test_too_many_runs_need_yes(tmp_path, capsys, monkeypatch):
     import harness.campaign.sweep
 
@@ -354,6 +367,7 @@ def test_too_many_runs_need_yes(tmp_path, capsys, monkeypatch):
     assert len(rows(tmp_path / "out" / "summary.csv")) == 2
 
 
+@pytest.mark.campaign
 def test_a_seed_key_sets_the_runs_seed(tmp_path):
     out = tmp_path / "out"
     assert batch_main(tiny_sweep(tmp_path, samples=1, extra='"seed" = [5, 7]'), out) == 1
@@ -370,6 +384,7 @@ def test_a_seed_key_sets_the_runs_seed(tmp_path):
     assert {spec.seed for spec in expand(sweep, scenario)} == {11, 13}
 
 
+@pytest.mark.campaign
 def test_a_scenario_key_makes_the_geometry_a_dimension(tmp_path, capsys):
     """grid.scenario: built-in names and paths relative to the sweep file, each run loading its own,
     its command repeating it; a name that is no scenario exits 2 naming grid.scenario."""
@@ -400,6 +415,7 @@ def test_a_scenario_key_makes_the_geometry_a_dimension(tmp_path, capsys):
     assert err.count("\n") == 1 and "key 'grid.scenario': 'no-such-geometry': no such file" in err, err
 
 
+@pytest.mark.cli
 def test_a_quote_in_a_value_keeps_the_command_repeatable(tmp_path):
     import shlex
 
@@ -416,6 +432,7 @@ def test_a_quote_in_a_value_keeps_the_command_repeatable(tmp_path):
     assert repeated.aircraft.model == "it's" and repeated.duration_s == 2.0 and repeated.seed == spec.seed
 
 
+@pytest.mark.campaign
 def test_an_unwritable_run_folder_fails_that_run_and_the_campaign_goes_on(tmp_path):
     out = tmp_path / "out"
     (out / "runs").mkdir(parents=True)
@@ -431,6 +448,7 @@ def test_an_unwritable_run_folder_fails_that_run_and_the_campaign_goes_on(tmp_pa
     assert not list((out / "runs").glob(".tmp-*"))
 
 
+@pytest.mark.campaign
 def test_a_truncated_summary_is_redone_on_resume(tmp_path):
     sweep, out = tiny_sweep(tmp_path, samples=3), tmp_path / "out"
     assert batch_main(sweep, out) == 1
@@ -450,6 +468,7 @@ def test_a_truncated_summary_is_redone_on_resume(tmp_path):
     assert {d: (out / "runs" / d / "summary.json").stat().st_mtime_ns for d in before} == before
 
 
+@pytest.mark.campaign
 @pytest.mark.parametrize("change", ["samples", "scenario"])
 def test_resume_with_a_changed_sweep_is_refused(tmp_path, capsys, change):
     scenario = tmp_path / "scenario.toml"
@@ -470,6 +489,7 @@ def test_resume_with_a_changed_sweep_is_refused(tmp_path, capsys, change):
     assert len(finished_runs(out)) == 1
 
 
+@pytest.mark.campaign
 def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypatch):
     import harness.campaign.batch
 
@@ -502,6 +522,7 @@ def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypat
     assert max(ahead) < harness.campaign.batch.WINDOW_PER_WORKER * 1
 
 
+@pytest.mark.campaign
 def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
     """Runs cut off by the harness's timeout never flew: they are no requirement failure
     (exit 3, a harness error, counted apart in the summary line and campaign.json)."""
@@ -519,6 +540,7 @@ def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
     assert (point["runs"], point["errored"], point["success_rate"]) == (2, 2, None)
 
 
+@pytest.mark.campaign
 def test_previous_outputs_of_the_same_campaign_are_listed_and_anything_else_refused(tmp_path):
     """What validate may replace in DIR/campaign: the files a campaign of the same sweep wrote,
     never a file the harness did not write, nor another campaign."""
@@ -541,6 +563,7 @@ def test_previous_outputs_of_the_same_campaign_are_listed_and_anything_else_refu
     assert sorted(p.name for p in out.rglob("*")) == ["runs"]
 
 
+@pytest.mark.campaign
 def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, capsys):
     """--workers at its most (4 x the cores, at least 4) for 2 runs forks 2 processes (batch),
     and a search's pool no more than its budget (falsify); one more worker is refused."""
@@ -573,6 +596,7 @@ def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, cap
     assert not (tmp_path / "o2").exists()
 
 
+@pytest.mark.cli
 def test_a_scheduler_that_does_not_answer_is_refused_before_anything_is_written(tmp_path, capsys):
     import socket
 

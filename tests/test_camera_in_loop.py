@@ -19,6 +19,7 @@ def paper_rendered():
     return run(load_scenario("paper", RENDERED), "pointmass", "nmpc")
 
 
+@pytest.mark.loop
 def test_paper_passes_with_the_rendered_camera(paper_rendered):
     s = paper_rendered.summary
     assert s.passed, s.explanation
@@ -36,6 +37,7 @@ def test_paper_passes_with_the_rendered_camera(paper_rendered):
     assert np.median(err) < 1.0  # area centroid vs the centre's projection: the ellipse offset is small
 
 
+@pytest.mark.loop
 @pytest.mark.slow
 @pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
 @pytest.mark.parametrize("name", ["paper", "mirror", "head-on", "slalom", "heading-off"])
@@ -60,6 +62,7 @@ def _frames(scenario, ticks):
     return out, perception
 
 
+@pytest.mark.unit
 def test_same_seed_same_frames_with_noise():
     sc = load_scenario("paper", (*RENDERED, "camera.noise_dn=6.0"))
     a, _ = _frames(sc, 5)
@@ -69,12 +72,14 @@ def test_same_seed_same_frames_with_noise():
     assert a[-1].frame.image.tobytes() != c[-1].frame.image.tobytes()
 
 
+@pytest.mark.unit
 def test_the_smallest_frame_renders_and_detects_with_distortion():
     sc = load_scenario("paper", (*RENDERED, "camera.width_px=8", "camera.height_px=8", "camera.k1=0.1"))
     ticks, _ = _frames(sc, 2)
     assert ticks[-1].frame.image.shape == (8, 8)
 
 
+@pytest.mark.unit
 def test_latency_reaches_the_tracker_late():
     """The capture time travels with a frame: with 0.2 s latency the tracker has seen only
     frames captured 0.2 s or more before the control time."""
@@ -84,6 +89,7 @@ def test_latency_reaches_the_tracker_late():
     assert perception.last_capture.frame.capture_time_s == pytest.approx(29 * 0.05 - 0.2)
 
 
+@pytest.mark.cli
 def test_video_is_written_and_reads_back(tmp_path):
     import imageio_ffmpeg
 
@@ -115,6 +121,7 @@ def test_video_is_written_and_reads_back(tmp_path):
     assert "Onboard camera at the key events" in html and "detected minus true image point" in html
 
 
+@pytest.mark.cli
 def test_an_odd_frame_size_is_padded_in_the_video(tmp_path):
     import cv2
     import imageio_ffmpeg
@@ -130,6 +137,7 @@ def test_an_odd_frame_size_is_padded_in_the_video(tmp_path):
     assert cv2.imread(str(out / "frames" / "end.png")).shape == (9, 641, 3)  # the key frames are not
 
 
+@pytest.mark.cli
 def test_two_laws_on_one_video_path_keep_their_own_key_frames(tmp_path):
     out = tmp_path / "run"
     code = main(["run", "paper", "--plant", "pointmass", "--controller", "nmpc,pid", "--set", "duration_s=0.5",
@@ -141,6 +149,7 @@ def test_two_laws_on_one_video_path_keep_their_own_key_frames(tmp_path):
     assert not (tmp_path / "frames").exists()
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -171,6 +180,7 @@ def test_bad_camera_input_exits_2(tmp_path, monkeypatch, capsys, args, message):
     assert not (tmp_path / "out").exists()
 
 
+@pytest.mark.cli
 def test_video_under_a_file_exits_2_and_leaves_nothing(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     (tmp_path / "afile").write_text("x")
@@ -181,6 +191,7 @@ def test_video_under_a_file_exits_2_and_leaves_nothing(tmp_path, monkeypatch, ca
     assert sorted(p.name for p in tmp_path.iterdir()) == ["afile"]
 
 
+@pytest.mark.unit
 def test_an_occluded_destination_is_not_visible():
     """An obstacle on the line of sight hides the beacon: not detected, the scene's destination
     is predicted from the waypoint, and the truth knows it was hidden (no miss is counted)."""

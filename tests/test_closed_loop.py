@@ -57,21 +57,25 @@ def assert_nmpc_meets_requirements(summary, scenario):
     assert inp["u_psi_max_abs"] <= nm.u_psi_max_mps2 and summary["solver"]["failures"] == 0
 
 
+@pytest.mark.loop
 def test_paper_nmpc_reaches_with_visibility_and_inputs(paper_runs):
     assert_nmpc_meets_requirements(paper_runs["nmpc"].summary, load_scenario("paper"))
 
 
+@pytest.mark.loop
 def test_paper_pid_completes_without_collision_and_saturates(paper_runs):
     s = paper_runs["pid"].summary
     assert s["outcome"] == "reached" and s["requirements"]["no_collision"]
     assert s["inputs"]["saturated_fraction"] > 0.0  # its inputs are cut off at the limits
 
 
+@pytest.mark.loop
 def test_nmpc_uses_less_effort_than_pid(paper_runs):
     ratio = paper_runs["nmpc"].summary["control_effort"] / paper_runs["pid"].summary["control_effort"]
     assert ratio < 1.0
 
 
+@pytest.mark.loop
 def test_trace_has_contract_columns_and_obstacle_separations(paper_runs):
     trace = paper_runs["nmpc"].trace
     for key in CONTRACT_TRACE + ["sep_static_m", "sep_moving_m"]:
@@ -82,12 +86,14 @@ def test_trace_has_contract_columns_and_obstacle_separations(paper_runs):
     np.testing.assert_allclose(trace["sep_static_m"], d, rtol=1e-9)
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("name", ["mirror", "head-on", "slalom", "heading-off"])
 def test_nmpc_passes_held_out_geometries(name):
     scenario = load_scenario(name)
     assert_nmpc_meets_requirements(run(scenario, "pointmass", "nmpc").summary, scenario)
 
 
+@pytest.mark.loop
 def test_mirror_image_gives_mirrored_trajectory(paper_runs):
     mirrored = run(load_scenario("mirror"), "pointmass", "nmpc").trace
     original = paper_runs["nmpc"].trace
@@ -97,6 +103,7 @@ def test_mirror_image_gives_mirrored_trajectory(paper_runs):
     np.testing.assert_allclose(mirrored["x_m"][:n], original["x_m"][:n], atol=ROUNDING_TOLERANCE_M)
 
 
+@pytest.mark.cli
 def test_unseen_obstacle_on_collision_course_is_reported_as_collision(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "harness", "run", "blind-collision", "--out", str(tmp_path), "--no-figures"],
@@ -110,6 +117,7 @@ def test_unseen_obstacle_on_collision_course_is_reported_as_collision(tmp_path):
     assert "crossing" in summary["reason"]
 
 
+@pytest.mark.loop
 def test_same_seed_same_trace_other_seed_differs():
     sets = ("camera.pixel_noise_px=1.0", "sensors.range_noise_m=0.5", "duration_s=30")
     a = run(load_scenario("paper", sets, seed=7), "pointmass", "nmpc").trace
@@ -121,6 +129,7 @@ def test_same_seed_same_trace_other_seed_differs():
     assert not np.array_equal(a["u_psi_cmd"], c["u_psi_cmd"])
 
 
+@pytest.mark.cli
 def test_cli_run_writes_contract_outputs(tmp_path):
     proc = subprocess.run(
         [
@@ -167,6 +176,7 @@ def test_cli_run_writes_contract_outputs(tmp_path):
         assert (tmp_path / fig).stat().st_size > 10_000
 
 
+@pytest.mark.loop
 def test_plant_perception_and_controller_plug_in_as_objects():
     """A new law and a new perception pipeline fly without editing the loop."""
     from controllers.types import ControlResult
@@ -205,6 +215,7 @@ def test_plant_perception_and_controller_plug_in_as_objects():
     assert result.summary.outcome == "timeout" and result.summary.explanation
 
 
+@pytest.mark.unit
 def test_nmpc_warm_up_changes_no_solve():
     """The loop warms the NMPC up before the run (compiling its kernels); a solve sequence after
     a warm-up must equal the same sequence without one, warm start and inverse Hessian included."""
@@ -245,6 +256,7 @@ def _fly_pointmass(u, seconds, *sets):
     return start, end
 
 
+@pytest.mark.unit
 def test_pointmass_crosswind_drifts_the_track_by_the_wind_triangle():
     level = (GRAVITY_MPS2, 0.0)
     start, end = _fly_pointmass(level, 20.0, "wind.speed_mps=3", "wind.direction_deg=270")  # blows east
@@ -254,6 +266,7 @@ def test_pointmass_crosswind_drifts_the_track_by_the_wind_triangle():
     assert np.degrees(end.psi_rad) == pytest.approx(np.degrees(np.arctan2(3.0, 5.0)))  # course over ground
 
 
+@pytest.mark.unit
 def test_pointmass_headwind_slows_the_ground_speed_by_the_wind():
     level = (GRAVITY_MPS2, 0.0)
     _, calm = _fly_pointmass(level, 10.0)
@@ -264,6 +277,7 @@ def test_pointmass_headwind_slows_the_ground_speed_by_the_wind():
     assert windy.position_ned_m[0] - start.position_ned_m[0] == pytest.approx(3.0 * 10.0)
 
 
+@pytest.mark.unit
 def test_pointmass_in_wind_is_the_calm_air_path_carried_by_the_air_mass():
     """Turning and climbing: the ground path is the still-air path plus wind * t, the ground velocity
     the still-air velocity plus the wind, and the flight path over ground steeper into the wind."""
@@ -285,6 +299,7 @@ def test_pointmass_in_wind_is_the_calm_air_path_carried_by_the_air_mass():
     assert windy.gamma_rad > calm.gamma_rad  # into a 2.5 m/s wind from 30 deg: steeper over ground
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("gamma_deg", [-60.0, 0.0, 7.3, 89.0, 120.0, 200.0])
 def test_pointmass_in_calm_air_reports_the_air_angles_exactly(gamma_deg):
     from harness.plants.pointmass import over_ground
@@ -294,6 +309,7 @@ def test_pointmass_in_calm_air_reports_the_air_angles_exactly(gamma_deg):
     assert over_ground(5.0, gamma, psi, np.zeros(3)) == (gamma, psi)
 
 
+@pytest.mark.loop
 def test_pointmass_run_in_wind_flies_another_trace_than_calm_air():
     calm = run(load_scenario("paper", ("duration_s=10",)), "pointmass", "nmpc").trace
     windy = run(load_scenario("paper", ("duration_s=10", "wind.speed_mps=3")), "pointmass", "nmpc").trace
@@ -304,6 +320,7 @@ def test_pointmass_run_in_wind_flies_another_trace_than_calm_air():
 # -- the truth the verdict judges: the plant's own substeps ------------------------------------
 
 
+@pytest.mark.loop
 def test_paper_margins_on_the_substeps_agree_with_the_tick_chords_at_20_hz(paper_runs):
     """At 20 Hz the chord between ticks is straight to well under a centimetre: judging the
     plant's substeps (4 a tick) moves the paper run's separations by micrometres, not more."""
@@ -329,6 +346,7 @@ def test_paper_margins_on_the_substeps_agree_with_the_tick_chords_at_20_hz(paper
         assert margin == pytest.approx(on_chords[name], abs=0.03)
 
 
+@pytest.mark.unit
 def test_pointmass_path_holds_its_substeps_and_none_is_longer_than_50_ms():
     from harness.plants.pointmass import PointMassPlant
 

@@ -16,6 +16,8 @@ from controllers.design_model import (
     vehicle_dynamics,
 )
 
+pytestmark = pytest.mark.unit
+
 F = 695.0
 H = 1e-5
 

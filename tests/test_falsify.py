@@ -52,6 +52,7 @@ def evaluations(folder, drop=("command",)):
         return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(fh)]
 
 
+@pytest.mark.campaign
 def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
     out = tmp_path / "f"
     proc = harness("falsify", str(spec_file(tmp_path, method="cmaes")), "--out", str(out), "--workers", "2")
@@ -83,6 +84,7 @@ def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
         assert node == value
 
 
+@pytest.mark.campaign
 def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
     out = tmp_path / "r"
     code = main(
@@ -104,6 +106,7 @@ def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
     assert all(float(r["objective"]) == float(r["reached_m"]) for r in rows)
 
 
+@pytest.mark.campaign
 def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
     spec, out = spec_file(tmp_path, budget=10), tmp_path / "k"
     cmd = [
@@ -138,6 +141,7 @@ def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
     assert evaluations(out) == evaluations(fresh)  # the same search, interrupted or not
 
 
+@pytest.mark.campaign
 def test_dask_gives_the_same_evaluations_as_local_processes(tmp_path, dask_cluster):
     spec = spec_file(tmp_path, budget=6, method="cmaes")
     assert harness("falsify", str(spec), "--out", str(tmp_path / "local"), "--minimise").returncode == 1
@@ -161,6 +165,7 @@ BAD = {
 }
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize("case", list(BAD))
 def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, case):
     path = spec_file(tmp_path)
@@ -184,6 +189,7 @@ def test_bad_specs_exit_2_with_one_line(tmp_path, capsys, case):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.unit
 def test_builtin_specs_load():
     from harness.falsify.search import builtin_specs, load_spec
 
@@ -193,6 +199,7 @@ def test_builtin_specs_load():
         assert spec.budget > 0 and spec.space
 
 
+@pytest.mark.unit
 def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
     """Keys inside an optional section (an obstacle's encounter) get the same range check."""
     from pathlib import Path
@@ -208,6 +215,7 @@ def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
         load_spec(str(bad))
 
 
+@pytest.mark.campaign
 def test_runs_that_errored_are_no_counterexample(tmp_path):
     """Every run cut off by the harness's timeout: no FALSIFIED, no falsifying.toml, the errors
     counted apart, and exit 3 (a harness error) with a plain line, not a traceback."""
@@ -223,6 +231,7 @@ def test_runs_that_errored_are_no_counterexample(tmp_path):
     assert all(r["objective"] == "" and r["outcome"] == "error" for r in evaluations(out))
 
 
+@pytest.mark.unit
 def test_an_errored_run_is_missing_to_the_search_not_its_best():
     from harness.falsify.search import SearchResult, objective_of, told
 
@@ -235,6 +244,7 @@ def test_an_errored_run_is_missing_to_the_search_not_its_best():
     assert told([None, None]) is None
 
 
+@pytest.mark.cli
 def test_an_objective_that_cannot_apply_is_refused(tmp_path, capsys):
     (tmp_path / "noobs.toml").write_text('name = "noobs"\nobstacles = []\n')
     path = spec_file(tmp_path, objective="no_collision_m")
@@ -246,6 +256,7 @@ def test_an_objective_that_cannot_apply_is_refused(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.unit
 def test_a_passing_runs_null_margin_is_not_the_best_value():
     from harness.falsify.search import objective_of, told
 
@@ -254,6 +265,7 @@ def test_a_passing_runs_null_margin_is_not_the_best_value():
     assert told([objective_of(passed, "no_collision_m"), 2.0]) == [2.0, 2.0]  # was -1e6: the best
 
 
+@pytest.mark.unit
 def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
     import numpy as np
 
@@ -274,6 +286,7 @@ def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
     assert reached == {100}
 
 
+@pytest.mark.unit
 def test_encounter_placements_are_checked_at_every_corner_before_running(tmp_path):
     """Each bound alone places the intruder inside the limits; late and fast together do not.
     The refusal names the space keys written, not the derived obstacles.0.position_m."""
@@ -301,6 +314,7 @@ TOML_VALUES = [
 ]  # fmt: skip
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("value", TOML_VALUES, ids=range(len(TOML_VALUES)))
 def test_toml_value_reads_back_as_written(value):
     import tomllib
@@ -313,6 +327,7 @@ def test_toml_value_reads_back_as_written(value):
     assert math.isnan(tomllib.loads(f"v = {toml_value(math.nan)}")["v"])
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("scenario", ["noobs", "encounter"])
 def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
     """No obstacles (obstacles = [] once), an encounter's inline table, an emoji string."""
@@ -341,6 +356,7 @@ def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
     assert again == expected and again.aircraft.model == "🚀 rocket"
 
 
+@pytest.mark.campaign
 def test_a_searched_seed_is_the_seed_the_run_flies(tmp_path):
     """As a sweep's `seed` key: the run's seed, the csv's one seed column and the repeat command."""
     path = spec_file(tmp_path, budget=3)
@@ -357,6 +373,7 @@ def test_a_searched_seed_is_the_seed_the_run_flies(tmp_path):
         assert 0 <= int(row["seed"]) <= 1000 and f"--seed {row['seed']} " in row["command"] + " "
 
 
+@pytest.mark.campaign
 def test_resume_checks_the_runs_it_reads_back_and_the_folder(tmp_path, capsys):
     """A changed scenario file, a lost or broken falsify.json, a run flown with other values, a
     folder of another kind: each refused (exit 2) rather than mixed into the search."""
@@ -400,6 +417,7 @@ def test_resume_checks_the_runs_it_reads_back_and_the_folder(tmp_path, capsys):
         assert sorted(p.name for p in other.iterdir()) == [marker]
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("seed", [0, 2**32 - 2, 2**32 - 1, 2**32, 2**64 + 5])
 def test_cmaes_takes_any_seed(seed):
     """--seed S with --repeat K seeds searches S .. S + K - 1: cma needs its own in [1, 2**32 - 1]."""
@@ -413,6 +431,7 @@ def test_cmaes_takes_any_seed(seed):
     assert not np.array_equal(first, CmaSearch(3, seed + 1, None, 0.3).ask())
 
 
+@pytest.mark.cli
 def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys):
     import socket
 

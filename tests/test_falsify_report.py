@@ -65,6 +65,7 @@ def wind_campaign(tmp_path_factory):
     return out, rows
 
 
+@pytest.mark.unit
 def test_polar_keys_and_cell_edges():
     assert polar_keys({"wind.speed_mps": [0, 1], "wind.direction_deg": [0, 90]}) == WIND
     assert polar_keys({"wind.speed_mps": [0, 1], "wind.direction_deg": [0, 90], "duration_s": [30.0]}) == WIND
@@ -79,6 +80,7 @@ def test_polar_keys_and_cell_edges():
     np.testing.assert_allclose(cell_edges([1, 2]), [0.5, 1.5, 2.5])
 
 
+@pytest.mark.campaign
 def test_polar_map_colours_follow_the_margins(wind_campaign):
     """Each cell's value is the smallest `overall` of its runs from summary.csv (-inf for the run
     without one), its colour red below 0 and green above, clipped to [-1, 1]; the second panel is
@@ -121,6 +123,7 @@ def test_polar_map_colours_follow_the_margins(wind_campaign):
     assert MAP in parse(page).sections and "<img>" in parse(page).sections[MAP]
 
 
+@pytest.mark.campaign
 def test_no_polar_map_without_a_wind_pair(tmp_path):
     out = batch(tmp_path, '"wind.speed_mps" = [0.0, 1.0]\n"uav.airspeed_mps" = [5.0, 6.0]')
     parsed = parse(build_report(out, out / "report")[0].read_text())
@@ -204,6 +207,7 @@ def falsified(tmp_path_factory):
     return folder, report, rows
 
 
+@pytest.mark.cli
 def test_falsify_report_sections_numbers_and_escaping(falsified):
     folder, report, rows = falsified
     html_path, pdf_path = build_report(folder, folder / "report")
@@ -266,6 +270,7 @@ def test_falsify_report_sections_numbers_and_escaping(falsified):
     assert parsed.sections[run_section].count("<img>") == 2  # planes and LOS
 
 
+@pytest.mark.cli
 def test_falsify_figures_follow_the_evaluations(falsified):
     """The objective figure's lines are each search's running minimum; the explored points carry
     the objectives as colours (an error at the bottom of the range)."""
@@ -292,6 +297,7 @@ def test_falsify_figures_follow_the_evaluations(falsified):
     plt.close("all")
 
 
+@pytest.mark.cli
 def test_falsify_report_not_falsified_without_trace(falsified, tmp_path):
     folder, report, _ = falsified
     copy = tmp_path / "f"
@@ -313,6 +319,7 @@ def test_falsify_report_not_falsified_without_trace(falsified, tmp_path):
     assert "Repeated searches" not in parsed.sections
 
 
+@pytest.mark.cli
 def test_falsify_report_bad_evaluations(falsified, tmp_path):
     folder, _, _ = falsified
     copy = tmp_path / "f"
@@ -326,6 +333,7 @@ def test_falsify_report_bad_evaluations(falsified, tmp_path):
     assert proc.returncode == 2 and "evaluations.csv" in proc.stderr and "Traceback" not in proc.stderr
 
 
+@pytest.mark.cli
 def test_report_of_an_interrupted_search_says_incomplete_not_pass(falsified, tmp_path):
     """falsify.json as written at the start (no evaluation yet), one run on disk: neither the pass
     colour nor 'over 0 runs', but how far it got and how to resume."""
@@ -359,6 +367,7 @@ BAD_FALSIFY_JSON = {
 }  # fmt: skip
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize("change, message", BAD_FALSIFY_JSON.values(), ids=BAD_FALSIFY_JSON.keys())
 def test_report_refuses_falsify_json_of_the_wrong_types(falsified, tmp_path, change, message):
     folder, report, _ = falsified
@@ -369,6 +378,7 @@ def test_report_refuses_falsify_json_of_the_wrong_types(falsified, tmp_path, cha
         falsify_document(copy)
 
 
+@pytest.mark.cli
 def test_report_refuses_evaluations_cut_inside_their_header(falsified, tmp_path):
     folder, _, _ = falsified
     copy = tmp_path / "f"
@@ -382,6 +392,7 @@ def test_report_refuses_evaluations_cut_inside_their_header(falsified, tmp_path)
     )
 
 
+@pytest.mark.cli
 def test_report_of_a_search_whose_runs_all_errored_is_no_pass(falsified, tmp_path):
     folder, report, _ = falsified
     copy = tmp_path / "f"

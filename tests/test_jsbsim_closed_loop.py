@@ -42,6 +42,7 @@ def paper_jsbsim():
     return run(load_scenario("paper"), "jsbsim", "nmpc")
 
 
+@pytest.mark.loop
 def test_jsbsim_path_holds_its_steps_for_the_verdict(paper_jsbsim):
     """The truth the verdict judges: every 120 Hz JSBSim step, 6 a tick, from the start on."""
     from harness.plants.jsbsim_plant import JsbsimPlant
@@ -57,15 +58,18 @@ def test_jsbsim_path_holds_its_steps_for_the_verdict(paper_jsbsim):
     assert len(paper_jsbsim.truth.time_s) == 6 * len(paper_jsbsim.trace["t_s"]) + 1
 
 
+@pytest.mark.loop
 def test_paper_nmpc_on_jsbsim_calm_air(paper_jsbsim):
     assert_passes(paper_jsbsim.summary)
 
 
+@pytest.mark.loop
 def test_airspeed_held_within_0_3_mps_rms_in_calm_air(paper_jsbsim):
     v = paper_jsbsim.trace["airspeed_mps"]
     assert np.sqrt(np.mean((v - 5.0) ** 2)) < 0.3
 
 
+@pytest.mark.loop
 def test_trace_has_autopilot_columns_and_achieved_accelerations(paper_jsbsim):
     tr = paper_jsbsim.trace
     for key in JSBSIM_COLUMNS:
@@ -75,12 +79,14 @@ def test_trace_has_autopilot_columns_and_achieved_accelerations(paper_jsbsim):
     assert np.sqrt(np.mean(err**2)) < 0.05
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("direction_deg", [0.0, 90.0, 270.0])
 def test_paper_nmpc_on_jsbsim_in_1_mps_wind(direction_deg):
     sc = load_scenario("paper", ("wind.speed_mps=1.0", f"wind.direction_deg={direction_deg}"))
     assert_passes(run(sc, "jsbsim", "nmpc").summary)
 
 
+@pytest.mark.loop
 def test_tailwind_collision_course_is_reported_not_hidden():
     """A 1 m/s wind from the south (a tailwind) puts the moving obstacle on a constant-bearing
     collision course about 20 deg off the nose, at the edge of eq. (26)'s gate; the paper's
@@ -91,11 +97,13 @@ def test_tailwind_collision_course_is_reported_not_hidden():
     assert s["outcome"] == "collision" and "moving" in s["reason"] and not s["passed"]
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("name", ["mirror", "head-on", "slalom", "heading-off"])
 def test_held_out_geometries_on_jsbsim(name):
     assert_passes(run(load_scenario(name), "jsbsim", "nmpc").summary)
 
 
+@pytest.mark.loop
 def test_leaving_the_envelope_is_diverged_with_a_reason():
     # a pitch-unstable airframe that the autopilot, at 1 % of its gains, cannot hold
     sc = load_scenario("paper", ("aircraft.pitch_stiffness_scale=-1.5", "autopilot.gain_scale=0.01"))
@@ -103,12 +111,14 @@ def test_leaving_the_envelope_is_diverged_with_a_reason():
     assert s["outcome"] == "diverged" and "envelope" in s["reason"]
 
 
+@pytest.mark.cli
 def test_cli_jsbsim_is_the_default_plant(tmp_path):
     proc = _cli("run", "paper", "--out", str(tmp_path), "--set", "duration_s=5", "--no-figures")
     assert proc.returncode == 1, proc.stderr  # 5 s: timeout, a requirement fails
     assert json.loads((tmp_path / "summary.json").read_text())["plant"] == "jsbsim"
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize(
     "override, expected",
     [
@@ -134,6 +144,7 @@ def calm_airspeed_std():
     return run(load_scenario("paper", sets, seed=1), "jsbsim", "nmpc").trace["airspeed_mps"].std()
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("kind", ["milspec", "tustin"])
 def test_turbulence_is_seeded(kind, calm_airspeed_std):
     sets = ("duration_s=20", f'wind.turbulence="{kind}"', "wind.speed_mps=2")

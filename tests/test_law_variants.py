@@ -54,6 +54,7 @@ def with_wide_threat(s0, vel, V):
     return np.concatenate([s0, [U, Vp, Z]]), np.vstack([vel, v])
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("crab", [False, True])
 def test_costate_gradient_with_the_variants_matches_finite_differences(crab):
     s0, U, vel, _ = active_problem("paper")
@@ -65,6 +66,7 @@ def test_costate_gradient_with_the_variants_matches_finite_differences(crab):
     assert rel < 1e-6, f"largest relative gradient error {rel:.2e}"
 
 
+@pytest.mark.unit
 def test_collision_course_partials_match_finite_differences():
     rng = np.random.default_rng(3)
     p = tilted(VARIANT)
@@ -89,6 +91,7 @@ def logistic(x):
     return 1 / (1 + math.exp(-x))
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("crab_deg", [0.0, 15.0])
 @pytest.mark.parametrize("offset_m, speed", [(0.0, 3.0), (5.0, 2.0), (12.0, 4.0), (20.0, 1.0)])
 def test_threat_is_the_closest_approach_of_straight_lines(offset_m, speed, crab_deg):
@@ -114,6 +117,7 @@ def test_threat_is_the_closest_approach_of_straight_lines(offset_m, speed, crab_
     assert threat == pytest.approx(expected, rel=1e-6, abs=1e-12)  # |d|^2's floor shifts it by 1e-9
 
 
+@pytest.mark.unit
 def test_threat_counts_close_encounters_within_the_lookahead():
     V = VARIANT.airspeed
 
@@ -129,6 +133,7 @@ def test_threat_counts_close_encounters_within_the_lookahead():
     assert _collision_course_threat(0.0, 0.0, F * 30 / 150, 0.0, 150.0, 0.0, 0.0, 0.0, VARIANT)[0] == 0.0
 
 
+@pytest.mark.unit
 def test_paper_law_has_no_collision_course_term():
     s0, U, vel, p = active_problem("paper")
     assert dict(zip(TERM_NAMES, cost_terms(s0, U, vel, p)))["collision_course"] == 0.0
@@ -144,6 +149,7 @@ def constant_bearing_scene():
     return VehicleState(V, 0.0, 0.0, (0.0, 0.0, 0.0)), Scene(dest, (obstacle,))
 
 
+@pytest.mark.unit
 def test_collision_course_variant_turns_away_where_the_paper_law_does_not():
     vehicle, scene = constant_bearing_scene()
     paper = Nmpc(NmpcConfig(), 13.0, F).solve(vehicle, scene, None)
@@ -153,6 +159,7 @@ def test_collision_course_variant_turns_away_where_the_paper_law_does_not():
     assert variant.u[1] < -0.1  # obstacle on the right: turn left
 
 
+@pytest.mark.unit
 def test_flight_path_reference_steers_the_marker_onto_the_destination():
     """Destination 4 deg right in the image, the track (marker) 4 deg right too: no turn."""
     vehicle = VehicleState(13.0, 0.0, 0.0, (0.0, 0.0, 0.0), 13.0, camera_rotation(4.0, 0.0))
@@ -166,6 +173,7 @@ def test_flight_path_reference_steers_the_marker_onto_the_destination():
     assert abs(track.u[1]) < 1e-3
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize(
     "depth_m, weight", [(800.0, 0.0), (200.0, 0.0), (175.0, 0.5), (150.0, 1.0), (20.0, 1.0)]
 )
@@ -181,6 +189,7 @@ def test_terminal_reference_hands_over_from_the_image_centre_to_the_marker(depth
         assert terminal.solve(vehicle, scene, None).u == pytest.approx(same.solve(vehicle, scene, None).u)
 
 
+@pytest.mark.loop
 def test_on_the_point_mass_both_references_coincide():
     """The design model's velocity is its optical axis: the marker sits at the image centre."""
     traces = [
@@ -201,6 +210,7 @@ TERMINAL = ("nmpc.threat=collision-course", "nmpc.los_reference=terminal")
 VARIANTS = {"collision-course": BOTH[:1], "flight-path": BOTH[1:], "both": BOTH, "terminal": TERMINAL}
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
 @pytest.mark.parametrize("name", ["paper", "mirror", "head-on", "slalom", "heading-off"])
 @pytest.mark.parametrize("law", [BOTH, TERMINAL], ids=["flight-path", "terminal"])
@@ -209,6 +219,7 @@ def test_held_out_geometries_pass_with_both_variants_and_unchanged_weights(name,
     assert summary.passed, summary.explanation
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
 def test_variants_cost_no_more_than_15_percent_effort_in_calm_air(plant):
     """In the paper scenario the paper's law already avoids both obstacles: a variant that only
@@ -221,6 +232,7 @@ def test_variants_cost_no_more_than_15_percent_effort_in_calm_air(plant):
         )
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("law", [BOTH, TERMINAL], ids=["flight-path", "terminal"])
 def test_an_obstacle_the_camera_never_sees_stays_invisible(law):
     """The blind-side case: no track, no threat, whichever law; the collision is reported."""
@@ -229,6 +241,7 @@ def test_an_obstacle_the_camera_never_sees_stays_invisible(law):
     assert "no track of it" in summary.explanation
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("law", [BOTH, TERMINAL], ids=["flight-path", "terminal"])
 def test_both_variants_avoid_the_tailwind_collision_of_the_paper_law(law):
     """1 m/s from 180 deg on JSBSim: the paper's law hits 'moving' (tests/test_jsbsim_closed_loop.py

@@ -9,6 +9,8 @@ from controllers.nmpc import Nmpc, NmpcConfig
 from controllers.ocp import TERM_NAMES, _box_penalty, cost, cost_and_gradient, cost_terms, stage_cost
 from controllers.types import ImageObject, Scene, VehicleState
 
+pytestmark = pytest.mark.unit
+
 H = 1e-6
 
 

@@ -7,6 +7,8 @@ import sysconfig
 import tomllib
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
@@ -18,6 +20,7 @@ def packages_in_tree() -> set[str]:
     return found
 
 
+@pytest.mark.unit
 def test_the_package_list_names_every_package_in_the_tree():
     listed = set(tomllib.loads((ROOT / "pyproject.toml").read_text())["tool"]["setuptools"]["packages"])
     assert listed == packages_in_tree()
@@ -27,6 +30,7 @@ def run(*args, **kw):
     return subprocess.run(args, capture_output=True, text=True, check=False, timeout=900, **kw)
 
 
+@pytest.mark.cli
 def test_a_wheel_installed_in_a_fresh_venv_flies_jsbsim(tmp_path):
     """Build the wheel, install it alone into a new venv and fly the paper briefly, from a
     folder outside the source tree. The venv finds the dependencies in this environment's

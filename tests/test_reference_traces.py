@@ -15,6 +15,8 @@ from rounding import ROUNDING_TOLERANCE_M
 from harness.config.scenario import load_scenario
 from harness.sim.closed_loop import run
 
+pytestmark = pytest.mark.loop
+
 REFERENCE = np.load(Path(__file__).parent / "data" / "paper_reference_traces.npz")
 PLANTS = ["pointmass", "jsbsim"]
 

@@ -20,6 +20,8 @@ from harness.perception.render import (
 )
 from harness.perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
 
+pytestmark = pytest.mark.unit
+
 OPTICS = Optics(695, 640, 480)
 F = OPTICS.focal_px
 CX, CY = OPTICS.principal_point_px

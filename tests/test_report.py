@@ -145,6 +145,7 @@ def campaign(tmp_path_factory):
     return tmp / "out", html_path, pdf_path
 
 
+@pytest.mark.cli
 def test_run_report_numbers_equal_the_summaries(compared_runs):
     """Each cell of the requirements and key-numbers tables, in its controller's column,
     holds the number of that controller's summary.json."""
@@ -176,6 +177,7 @@ def test_run_report_numbers_equal_the_summaries(compared_runs):
     assert "http://" not in html_path.read_text() and "https://" not in html_path.read_text()
 
 
+@pytest.mark.campaign
 def test_campaign_report_numbers_names_failures_and_escapes(campaign):
     """The per-point, failed-run and worst-run tables hold what summary.csv says of the runs
     they were built from (recomputed here from the csv rows, not read back from campaign.json)."""
@@ -239,6 +241,7 @@ def test_campaign_report_numbers_names_failures_and_escapes(campaign):
     assert float(collision["min_separation_m"]) < 5.0  # inside the moving obstacle's 5 m radius
 
 
+@pytest.mark.cli
 def test_html_renders_in_headless_chromium(compared_runs, tmp_path):
     browser = shutil.which("chromium") or shutil.which("chromium-browser")
     if browser is None:
@@ -292,6 +295,7 @@ def _pdf_pages_and_outline(pdf_path):
     return [page.extract_text() for page in reader.pages], list(titles(reader.outline))
 
 
+@pytest.mark.campaign
 def test_pdf_is_the_paginated_document(campaign, tmp_path):
     """The campaign PDF: page 1 holds the title block, the verdict and the executive summary;
     every page has at least 40 words or a figure; the outline lists every section; every page
@@ -320,6 +324,7 @@ def test_pdf_is_the_paginated_document(campaign, tmp_path):
     assert len(list(tmp_path.glob("page*.png"))) == n
 
 
+@pytest.mark.campaign
 def test_contents_and_figure_numbers_are_the_same_in_html_and_pdf(campaign):
     _, html_path, pdf_path = campaign
     page = html_path.read_text()
@@ -334,6 +339,7 @@ def test_contents_and_figure_numbers_are_the_same_in_html_and_pdf(campaign):
     assert "Contents" in text and "What was swept and what was held" in text
 
 
+@pytest.mark.cli
 def test_without_a_pdf_engine_the_html_is_still_written(compared_runs, tmp_path, monkeypatch, capsys):
     import builtins
 
@@ -355,6 +361,7 @@ def test_without_a_pdf_engine_the_html_is_still_written(compared_runs, tmp_path,
     )
 
 
+@pytest.mark.cli
 def test_report_command(compared_runs, tmp_path):
     out, _, pdf_path = compared_runs
     proc = harness("report", str(out / "nmpc"), "--out", str(tmp_path / "r"))
@@ -364,6 +371,7 @@ def test_report_command(compared_runs, tmp_path):
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
 
 
+@pytest.mark.campaign
 def test_campaign_report_compares_laws_side_by_side(tmp_path):
     """A grid key that picks a law variant (nmpc.threat) is compared like a controller: one row
     per law over the same runs, each number recomputed here from summary.csv, and one polar
@@ -398,6 +406,7 @@ def test_campaign_report_compares_laws_side_by_side(tmp_path):
     assert maps.count("<img>") == 2
 
 
+@pytest.mark.unit
 def test_run_report_of_a_run_that_errored_is_neutral_and_blames_no_requirement(tmp_path):
     """A run that never flew (a harness error) has no metrics: its report says so in a neutral
     colour, neither FAIL nor a list of failed requirements."""
@@ -415,6 +424,7 @@ def test_run_report_of_a_run_that_errored_is_neutral_and_blames_no_requirement(t
     assert "FAIL" not in page.split("Requirements")[0]
 
 
+@pytest.mark.campaign
 @pytest.mark.parametrize("stop", ["interrupted", "killed"])
 def test_report_of_an_incomplete_campaign_says_so_in_a_neutral_colour(tmp_path, stop):
     """A campaign stopped after 1 of its 2 runs: Ctrl-C rebuilds summary.csv from the run on disk,

@@ -9,6 +9,7 @@ import pytest
 from harness.config.scenario import ScenarioError, builtin_names, load_scenario
 
 
+@pytest.mark.unit
 def test_paper_defaults_match_the_contract():
     s = load_scenario("paper")
     assert s.name == "paper" and s.duration_s == 200.0 and s.seed == 0
@@ -44,6 +45,7 @@ def test_paper_defaults_match_the_contract():
     )
 
 
+@pytest.mark.unit
 def test_file_gives_only_changes_and_obstacle_list_replaces(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(
@@ -56,6 +58,7 @@ def test_file_gives_only_changes_and_obstacle_list_replaces(tmp_path):
     assert load_scenario(str(f)).obstacles == ()
 
 
+@pytest.mark.unit
 def test_types_are_strict_but_ints_fill_floats_and_arrays_fill_vectors(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text("duration_s = 5\n[uav]\nposition_m = [-600, -40, 70]\n[pid]\nkp = [1, 2]\n")
@@ -74,6 +77,7 @@ def test_types_are_strict_but_ints_fill_floats_and_arrays_fill_vectors(tmp_path)
             load_scenario(str(f), (wrong,))
 
 
+@pytest.mark.unit
 def test_set_overrides_and_seed():
     s = load_scenario("paper", ("nmpc.horizon=30", "obstacles.1.radius_m=7", "name=custom"), seed=4)
     assert s.nmpc.horizon == 30 and s.obstacles[1].radius_m == 7.0 and s.name == "custom" and s.seed == 4
@@ -83,6 +87,7 @@ def test_set_overrides_and_seed():
         load_scenario("paper", ("obstacles.5.radius_m=1",))
 
 
+@pytest.mark.unit
 def test_builtins_all_load():
     for name in builtin_names():
         load_scenario(name)
@@ -105,6 +110,7 @@ def _cli(*args):
     )
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_scenario_file_exits_2_naming_file_and_key(tmp_path, case):
     text, key, expected = BAD[case]
@@ -121,6 +127,7 @@ def test_bad_scenario_file_exits_2_naming_file_and_key(tmp_path, case):
     assert not out.exists()  # nothing half-written
 
 
+@pytest.mark.cli
 def test_missing_file_and_bad_set_exit_2(tmp_path):
     proc = _cli("run", str(tmp_path / "nope.toml"), "--no-figures")
     assert proc.returncode == 2 and "nope.toml" in proc.stderr and "no such file" in proc.stderr
@@ -139,6 +146,7 @@ def _nominal_position(s, time_s):
     return start + (goal - start) * min(1.0, s.uav.airspeed_mps * time_s / length)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize(
     "time_s, right, down, approach, speed",
     [(50.0, 0.0, 0.0, 90.0, 4.0), (30.0, 12.0, -7.0, 200.0, 2.5), (80.0, -40.0, 3.0, 315.0, 6.0)],
@@ -166,6 +174,7 @@ def test_an_encounter_places_the_intruder_at_its_closest_approach(time_s, right,
     assert math.isclose(course_from_track, approach % 360.0, abs_tol=1e-9)
 
 
+@pytest.mark.unit
 def test_an_encounter_survives_a_dump_and_rejects_a_position_beside_it(tmp_path):
     from harness.config.scenario import Scenario
 

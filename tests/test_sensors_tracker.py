@@ -9,6 +9,8 @@ from harness.config.scenario import Tracker
 from harness.perception.camera import CameraSensor
 from harness.perception.tracker import update_tracks
 
+pytestmark = pytest.mark.unit
+
 LEVEL_NORTH = np.array([[0.0, 1, 0], [0, 0, 1], [1, 0, 0]])  # right=east, down, forward=north
 ORIGIN = np.zeros(3)
 

@@ -10,6 +10,8 @@ from controllers.ocp import cost, cost_and_gradient
 from controllers.solvers import CONVERGED, STALLED, bfgs, shift_inverse_hessian
 from harness.tools.bench import collect
 
+pytestmark = pytest.mark.loop
+
 
 @pytest.fixture(scope="module")
 def instances():

@@ -130,6 +130,7 @@ def received(tmp_path_factory):
     return run, data, read_trace(out / "trace.csv"), out
 
 
+@pytest.mark.cli
 def test_receiver_sees_heartbeat_first_and_every_listed_message(received):
     run, data, trace, _ = received
     assert run.returncode == 1, run.stderr  # 30 s is a timeout: the run itself is reported
@@ -149,6 +150,7 @@ def test_receiver_sees_heartbeat_first_and_every_listed_message(received):
     assert any(t.startswith("obstacle static detected") for t in data["statustext"])
 
 
+@pytest.mark.cli
 def test_positions_and_attitude_equal_the_trace(received):
     _, data, trace, _ = received
     t_ms = np.round(trace["t_s"] * 1e3).astype(int)
@@ -164,6 +166,7 @@ def test_positions_and_attitude_equal_the_trace(received):
     assert len(data["global_position"]) > 50
 
 
+@pytest.mark.cli
 def test_live_stream_equals_the_tlog(received):
     _, data, _, out = received
     recorded = message_counts(out / "telemetry.tlog")
@@ -176,6 +179,7 @@ def _record(tmp_path, name, **kw):
     return result, tmp_path / name / "telemetry.tlog"
 
 
+@pytest.mark.loop
 def test_tlog_round_trip_and_same_seed_same_file(tmp_path):
     from harness.telemetry.stream import TelemetryStream
 
@@ -207,6 +211,7 @@ def test_tlog_round_trip_and_same_seed_same_file(tmp_path):
         assert m.lat == round(trace["lat_deg"][i] * 1e7) and m.lon == round(trace["lon_deg"][i] * 1e7)
 
 
+@pytest.mark.loop
 def test_default_tlog_differs_only_in_the_wall_clock_solve_time(tmp_path):
     _, a = _record(tmp_path, "a")
     _, b = _record(tmp_path, "b")
@@ -218,6 +223,7 @@ def test_default_tlog_differs_only_in_the_wall_clock_solve_time(tmp_path):
             assert x.get_msgbuf() == y.get_msgbuf()
 
 
+@pytest.mark.loop
 def test_mavlogdump_reads_the_tlog(tmp_path):
     _, path = _record(tmp_path, "a")
     script = shutil.which("mavlogdump.py")
@@ -291,6 +297,7 @@ class FuzzPeer(threading.Thread):
                 self.sock.sendto(packets.pop(0), vehicle)
 
 
+@pytest.mark.loop
 def test_inbound_fuzz_changes_nothing_and_requests_are_answered(tmp_path):
     scenario = load_scenario("paper", ("duration_s=25",))
     quiet = _run_one(scenario, "jsbsim", "nmpc", tmp_path / "quiet")
@@ -317,6 +324,7 @@ def test_inbound_fuzz_changes_nothing_and_requests_are_answered(tmp_path):
     assert item.seq == 0 and item.command == mav.MAV_CMD_NAV_WAYPOINT and item.x != 0
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize("url", ["udpout:127.0.0.1:{port}", "tcp:127.0.0.1:{port}"])
 def test_absent_receiver_never_fails_the_run(tmp_path, url):
     port = free_port()  # nobody listens there
@@ -327,6 +335,7 @@ def test_absent_receiver_never_fails_the_run(tmp_path, url):
     assert (tmp_path / "telemetry.tlog").stat().st_size > 0
 
 
+@pytest.mark.cli
 def test_replay_streams_the_recording(tmp_path):
     _, path = _record(tmp_path, "a")
     port = free_port()
@@ -338,6 +347,7 @@ def test_replay_streams_the_recording(tmp_path):
     assert data["counts"] == recorded
 
 
+@pytest.mark.cli
 def test_mavproxy_detects_the_vehicle_and_its_position(tmp_path):
     mavproxy = shutil.which("mavproxy.py")
     if mavproxy is None:

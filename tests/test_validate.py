@@ -33,6 +33,7 @@ def validate(tmp_path, scenario, *extra):
     return proc.returncode, proc.stdout.strip().splitlines()
 
 
+@pytest.mark.campaign
 @pytest.mark.slow
 def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
     """`--set` makes the law under validation a variant: every scenario run and every campaign
@@ -57,11 +58,13 @@ def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
     assert all("--set 'nmpc.threat=\"collision-course\"'" in r["command"] for r in rows)
 
 
+@pytest.mark.cli
 def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
     proc = harness_validate("--set", "wind.speed_mps=1", "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "varies this key" in proc.stderr and not (tmp_path / "o").exists()
 
 
+@pytest.mark.cli
 def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path):
     proc = harness_validate(
         "--set", "pointmass.substeps=8", "--out", str(tmp_path / "o")
@@ -73,6 +76,7 @@ def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path):
     )
 
 
+@pytest.mark.campaign
 @pytest.mark.slow
 def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(tmp_path):
     """One validate (each costs minutes): the blind collision in calm air, a failure the harness
@@ -101,6 +105,7 @@ def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(tmp_path
     assert verdict >= len(lines) - 4  # the verdict is the end of the output
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize(
     "varied, setting",
     [("uav.position_m.1", "uav.position_m=[-600.0,-40.0,70.0]"), ("uav.position_m", "uav.position_m.1=60.0")],
@@ -120,6 +125,7 @@ def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_p
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.cli
 def test_validate_checks_every_campaign_run_with_the_settings_before_anything_flies(tmp_path):
     """A setting valid for the scenarios but not with a campaign's values (a 0.5 s duration at a
     camera of 1 Hz) is refused up front, naming the run, not found as errored runs at the end."""
@@ -140,6 +146,7 @@ def _summary(outcome: str, passed: bool, **identity) -> dict:
             "reason": f"{outcome} here", "explanation": "", **identity}  # fmt: skip
 
 
+@pytest.mark.unit
 def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requirement():
     from harness.verdict.readiness import readiness
 
@@ -165,6 +172,7 @@ def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requiremen
     assert "1 of 1 runs fail collision avoidance" in verdict.lines[1]
 
 
+@pytest.mark.cli
 def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_write(tmp_path):
     """validate replaces only its own previous output of the same campaign: a note in
     DIR/campaign, or another campaign there, is refused before anything runs, and kept."""

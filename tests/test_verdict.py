@@ -28,6 +28,7 @@ from harness.verdict.summary import SummaryError, read_summary
 # -- margins on constructed traces --------------------------------------------------------
 
 
+@pytest.mark.unit
 def test_closest_approach_between_ticks():
     # the UAV passes 3 m from a static obstacle half-way between two ticks 20 m apart
     uav = np.array([[-10.0, 3.0, 0.0], [10.0, 3.0, 0.0]])
@@ -75,6 +76,7 @@ def _fine_arc(scenario, steps=20000):
     return np.array(path)
 
 
+@pytest.mark.loop
 def test_a_destination_on_the_tick_chord_but_off_the_flown_arc_is_not_reached():
     arc = _fine_arc(load_scenario("paper", ONE_SLOW_TICK))
     on_chord = (arc[0] + arc[-1]) / 2
@@ -86,6 +88,7 @@ def test_a_destination_on_the_tick_chord_but_off_the_flown_arc_is_not_reached():
     assert s.robustness.reached_m == pytest.approx(5.0 - true_closest, abs=1e-3)
 
 
+@pytest.mark.loop
 def test_an_obstacle_on_the_flown_arc_but_off_the_tick_chord_is_hit():
     arc = _fine_arc(load_scenario("paper", ONE_SLOW_TICK))
     mid_arc = arc[len(arc) // 2]  # 9.9 m from the chord: an obstacle of radius 5 there is missed by it
@@ -95,6 +98,7 @@ def test_an_obstacle_on_the_flown_arc_but_off_the_tick_chord_is_hit():
     assert s.robustness.no_collision_m == pytest.approx(-5.0, abs=1e-3)  # through its centre
 
 
+@pytest.mark.unit
 def test_visibility_margin_counts_out_of_view_and_behind():
     lat = np.array([1.0, -9.0, 40.0, 170.0])
     lon = np.array([2.0, 3.0, 0.0, 0.0])
@@ -107,6 +111,7 @@ def test_visibility_margin_counts_out_of_view_and_behind():
     assert visibility_margin_deg(lat, lon, np.zeros(4, bool), 15.0) == 15.0
 
 
+@pytest.mark.unit
 def test_reached_margin_is_the_final_track_on_arrival():
     dest = (0.0, 0.0, 0.0)
     # flying along y = 4 towards x = 0: closest approach 4 m, reached with a 6 m margin
@@ -119,6 +124,7 @@ def test_reached_margin_is_the_final_track_on_arrival():
     assert reached_margin_m(miss, dest, 10.0, arrived=False) == pytest.approx(-7.0)
 
 
+@pytest.mark.unit
 def test_input_margin_against_the_box():
     box = (9.61, 10.1, 0.2)
     assert input_margin_mps2([9.8, 9.9], [0.05, -0.1], box) == pytest.approx(0.1)
@@ -128,6 +134,7 @@ def test_input_margin_against_the_box():
     assert input_margin_mps2([10.3], [0.0], box) == pytest.approx(-0.2)
 
 
+@pytest.mark.unit
 def test_overall_scales_and_choices():
     m = {"no_collision_m": 7.0, "visibility_deg": 9.0, "reached_m": 8.0, "input_bounds_mps2": 0.0}
     assert overall(m) == pytest.approx(min(7 / 10, 9 / 15, 8 / 10))
@@ -181,6 +188,7 @@ def kinds_campaign(tmp_path_factory):
         return tmp / "out", list(csv.DictReader(fh))
 
 
+@pytest.mark.campaign
 def test_campaign_margins_agree_with_requirements(kinds_campaign):
     out, rows = kinds_campaign
     assert len(rows) == 8
@@ -196,6 +204,7 @@ def test_campaign_margins_agree_with_requirements(kinds_campaign):
     assert failures == {"visibility", "input_bounds", "reached"}
 
 
+@pytest.mark.campaign
 def test_mission_bounds_not_the_controllers(kinds_campaign):
     """The requirement reads [requirements]: the NMPC's own box is unchanged at 0.2, the
     mission's 0.1 makes its 0.18 m/s^2 turns a failure, by the margin it exceeds."""
@@ -207,6 +216,7 @@ def test_mission_bounds_not_the_controllers(kinds_campaign):
         assert "outside the mission's box" in r["explanation"]
 
 
+@pytest.mark.loop
 def test_sweeping_the_controllers_limit_does_not_move_the_bar():
     loose = load_scenario("heading-off", ("nmpc.u_psi_max_mps2=0.4", "duration_s=30"))
     s = run(loose, "pointmass", "nmpc").summary
@@ -215,6 +225,7 @@ def test_sweeping_the_controllers_limit_does_not_move_the_bar():
     assert s.robustness.input_bounds_mps2 == pytest.approx(0.2 - s.inputs.u_psi_max_abs)
 
 
+@pytest.mark.loop
 def test_collision_margin_and_explanation():
     sc = load_scenario("blind-collision")
     s = run(sc, "pointmass", "nmpc").summary
@@ -224,6 +235,7 @@ def test_collision_margin_and_explanation():
     assert s.robustness.no_collision_m < 0 and f"'{name}'" in s.explanation
 
 
+@pytest.mark.loop
 @pytest.mark.slow
 def test_diverged_run_is_explained():
     sc = load_scenario("paper", ("uav.heading_deg=20", "aircraft.max_bank_deg=1", "duration_s=30"))
@@ -237,6 +249,7 @@ def test_diverged_run_is_explained():
 # -- explanations of the findings ----------------------------------------------------------
 
 
+@pytest.mark.loop
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("wind", "expected"),
@@ -262,6 +275,7 @@ def test_explanations_name_the_cause(wind, expected):
     assert 1 <= len(re.findall(r"\.\s+[A-Z]", s.explanation)) + 1 <= 3
 
 
+@pytest.mark.unit
 def test_wind_or_guidance_from_the_wind_triangle():
     """A timeout is the wind's when no straight flight could arrive, the guidance's when one could."""
     from types import SimpleNamespace
@@ -280,6 +294,7 @@ def test_wind_or_guidance_from_the_wind_triangle():
     assert "would have arrived at t = 240 s" in text and "it flew 849 m over ground" in text
 
 
+@pytest.mark.loop
 def test_a_point_mass_timeout_in_a_wind_stronger_than_the_airspeed_is_the_winds():
     sc = load_scenario("paper", ("wind.speed_mps=10", "wind.direction_deg=0", "duration_s=10"))
     s = run(sc, "pointmass", "nmpc").summary
@@ -290,6 +305,7 @@ def test_a_point_mass_timeout_in_a_wind_stronger_than_the_airspeed_is_the_winds(
     assert "No law could have arrived: a straight flight from the start makes 0.0 m/s" in s.explanation
 
 
+@pytest.mark.unit
 def test_turbulence_is_named_only_where_the_plant_flies_it():
     from types import SimpleNamespace
 
@@ -300,6 +316,7 @@ def test_turbulence_is_named_only_where_the_plant_flies_it():
     assert _wind(SimpleNamespace(plant="pointmass"), sc) == "in a 2 m/s wind from 0 deg"
 
 
+@pytest.mark.unit
 def test_crosswind_limits_from_the_wind_triangle():
     from harness.verdict.wind import (
         along_and_cross,
@@ -321,6 +338,7 @@ def test_crosswind_limits_from_the_wind_triangle():
     )  # stronger than the airspeed: the track cannot be held
 
 
+@pytest.mark.loop
 def test_summary_round_trip_and_truncation(tmp_path):
     s = run(load_scenario("paper", ("duration_s=5",)), "pointmass", "nmpc").summary
     s.write(tmp_path / "summary.json")
@@ -347,6 +365,7 @@ def _ranges(scenario, ticks=40):
     return out, perception
 
 
+@pytest.mark.unit
 def test_switching_one_noise_source_leaves_the_others_unchanged():
     base = ("sensors.range_noise_m=2.0", "camera.drop_rate=0.3", "uav.position_m=[-500.0, -40.0, 75.0]")
     quiet = load_scenario("paper", base)
@@ -364,12 +383,14 @@ def test_switching_one_noise_source_leaves_the_others_unchanged():
     assert a.range_m == b.range_m and a.u_px != b.u_px
 
 
+@pytest.mark.unit
 def test_streams_are_children_of_the_run_seed():
     for i, name in enumerate(STREAMS):
         child = np.random.SeedSequence(11).spawn(len(STREAMS))[i]
         assert stream(11, name).random() == np.random.default_rng(child).random()
 
 
+@pytest.mark.campaign
 def test_campaign_report_shows_margins_and_names_unreadable_runs(kinds_campaign, tmp_path):
     import shutil
 
