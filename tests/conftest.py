@@ -64,6 +64,29 @@ def _unit_stays_unit(request, monkeypatch):
     monkeypatch.setattr(subprocess.Popen, "__init__", popen)
 
 
+def run_harness(*args, timeout: float = 900, cwd=None, env: dict | None = None, **kwargs):
+    """``python -m harness ARGS`` in a subprocess: its CompletedProcess, text captured, the exit
+    status not checked (the tests judge it). ``env`` adds variables to this process's
+    environment; ``timeout`` (s) bounds a run that hangs."""
+    return subprocess.run(
+        [sys.executable, "-m", "harness", *map(str, args)],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        check=False,
+        cwd=cwd,
+        env=None if env is None else {**os.environ, **env},
+        **kwargs,
+    )
+
+
+@pytest.fixture(scope="session")
+def harness_cli():
+    """The harness CLI in a subprocess: ``harness_cli("run", "paper", ..., timeout=, cwd=, env=)``.
+    Session-scoped (it holds nothing), so module fixtures can use it too."""
+    return run_harness
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

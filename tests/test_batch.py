@@ -44,17 +44,6 @@ def sweep_file(tmp_path, samples=2, timeout=120, duration=200.0, name="sweep.tom
     return path
 
 
-def harness(*args, timeout=600, **kw):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args],
-        capture_output=True,
-        text=True,
-        timeout=timeout,
-        check=False,
-        **kw,
-    )
-
-
 def rows(path: Path, drop=TIMING_COLUMNS):
     with open(path, newline="") as fh:
         out = list(csv.DictReader(fh))
@@ -65,9 +54,9 @@ def rows(path: Path, drop=TIMING_COLUMNS):
 
 
 @pytest.fixture(scope="module")
-def local_campaign(tmp_path_factory):
+def local_campaign(harness_cli, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("local")
-    proc = harness("batch", str(sweep_file(tmp)), "--out", str(tmp / "out"), "--workers", "2")
+    proc = harness_cli("batch", str(sweep_file(tmp)), "--out", str(tmp / "out"), "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     return tmp / "out", sweep_file(tmp)
 
@@ -107,12 +96,11 @@ def test_campaign_layout_and_statistics(local_campaign):
 
 
 @pytest.mark.campaign
-def test_any_run_repeats_alone(local_campaign, tmp_path):
+def test_any_run_repeats_alone(harness_cli, local_campaign, tmp_path):
     out, _ = local_campaign
     row = rows(out / "summary.csv")[3]
-    args = row["command"].split(" ", 1)[1]
-    cmd = f"{sys.executable} -m harness {args} --plant pointmass --out {tmp_path} --no-figures"
-    subprocess.run(cmd, shell=True, capture_output=True, text=True, timeout=300, check=False)
+    args = shlex.split(row["command"].split(" ", 1)[1])  # the words a shell gives the command
+    harness_cli(*args, "--plant", "pointmass", "--out", tmp_path, "--no-figures", timeout=300)
     alone = json.loads((tmp_path / "summary.json").read_text())
     inside = json.loads((out / "runs" / row["run_id"] / "summary.json").read_text())
     for key in ("outcome", "min_separation_m", "control_effort", "visibility", "seed"):
@@ -120,15 +108,15 @@ def test_any_run_repeats_alone(local_campaign, tmp_path):
 
 
 @pytest.mark.campaign
-def test_dask_cluster_gives_the_same_summary(local_campaign, tmp_path, dask_cluster):
+def test_dask_cluster_gives_the_same_summary(harness_cli, local_campaign, tmp_path, dask_cluster):
     out, sweep = local_campaign
-    proc = harness("batch", str(sweep), "--out", str(tmp_path / "dask"), "--scheduler", dask_cluster)
+    proc = harness_cli("batch", str(sweep), "--out", str(tmp_path / "dask"), "--scheduler", dask_cluster)
     assert proc.returncode == 0, proc.stderr
     assert rows(tmp_path / "dask" / "summary.csv") == rows(out / "summary.csv")
 
 
 @pytest.mark.campaign
-def test_sigkill_halfway_then_resume(tmp_path):
+def test_sigkill_halfway_then_resume(harness_cli, tmp_path):
     sweep = sweep_file(tmp_path, samples=3)  # 12 runs
     out = tmp_path / "out"
     proc = subprocess.Popen(
@@ -148,22 +136,22 @@ def test_sigkill_halfway_then_resume(tmp_path):
     before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("p*")}
     assert 4 <= len(before) < 12
     assert json.loads((out / "campaign.json").read_text())["sweep"]["samples"] == 3  # written at the start
-    resumed = harness("batch", str(sweep), "--out", str(out), "--resume", "--workers", "2")
+    resumed = harness_cli("batch", str(sweep), "--out", str(out), "--resume", "--workers", "2")
     assert resumed.returncode == 0, resumed.stderr
     after = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("p*")}
     assert len(after) == 12 and not list((out / "runs").glob(".tmp-*"))
     assert all(after[k] == v for k, v in before.items())  # nothing finished was redone
     table = rows(out / "summary.csv")
     assert sorted(r["run_id"] for r in table) == sorted(after)
-    again = harness("batch", str(sweep), "--out", str(out), "--resume")
+    again = harness_cli("batch", str(sweep), "--out", str(out), "--resume")
     assert again.returncode == 0
     assert {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("p*")} == after
-    refused = harness("batch", str(sweep), "--out", str(out))
+    refused = harness_cli("batch", str(sweep), "--out", str(out))
     assert refused.returncode == 2 and "--resume" in refused.stderr
 
 
 @pytest.mark.campaign
-def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
+def test_a_hanging_run_is_cut_off_and_recorded(harness_cli, tmp_path):
     path = tmp_path / "hang.toml"
     path.write_text(
         'name = "hang"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\ntimeout_s = 4\n'
@@ -171,7 +159,7 @@ def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
         '"nmpc.gradient_tol" = [1e-300]\n'
     )
     start = time.time()
-    proc = harness("batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1")
+    proc = harness_cli("batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1")
     assert time.time() - start < 60
     assert proc.returncode == 3  # a harness error: the run never flew
     (row,) = rows(tmp_path / "out" / "summary.csv")
@@ -190,10 +178,10 @@ def test_a_hanging_run_is_cut_off_and_recorded(tmp_path):
         ('name = "x"\n[grid]\n"wind.speed_mps" = [-1.0]\n', "grid.wind.speed_mps"),
     ],
 )
-def test_bad_sweep_file_exits_2(tmp_path, text, key):
+def test_bad_sweep_file_exits_2(harness_cli, tmp_path, text, key):
     path = tmp_path / "bad.toml"
     path.write_text(text)
-    proc = harness("batch", str(path), "--out", str(tmp_path / "out"))
+    proc = harness_cli("batch", str(path), "--out", str(tmp_path / "out"))
     assert proc.returncode == 2, proc.stderr
     assert str(path) in proc.stderr and key in proc.stderr and "Traceback" not in proc.stderr
     assert not (tmp_path / "out").exists()

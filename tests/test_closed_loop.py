@@ -2,8 +2,6 @@
 with the same parameters for every geometry: no per-scenario tuning."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -104,13 +102,8 @@ def test_mirror_image_gives_mirrored_trajectory(paper_runs):
 
 
 @pytest.mark.cli
-def test_unseen_obstacle_on_collision_course_is_reported_as_collision(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "harness", "run", "blind-collision", "--out", str(tmp_path), "--no-figures"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+def test_unseen_obstacle_on_collision_course_is_reported_as_collision(harness_cli, tmp_path):
+    proc = harness_cli("run", "blind-collision", "--out", tmp_path, "--no-figures", timeout=300)
     assert proc.returncode == 1, proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["outcome"] == "collision" and not summary["passed"]
@@ -130,24 +123,9 @@ def test_same_seed_same_trace_other_seed_differs():
 
 
 @pytest.mark.cli
-def test_cli_run_writes_contract_outputs(tmp_path):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "harness",
-            "run",
-            "paper",
-            "--controller",
-            "nmpc,pid",
-            "--out",
-            str(tmp_path),
-            "--set",
-            "duration_s=20",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+def test_cli_run_writes_contract_outputs(harness_cli, tmp_path):
+    proc = harness_cli(
+        "run", "paper", "--controller", "nmpc,pid", "--out", tmp_path, "--set", "duration_s=20", timeout=300
     )
     assert proc.returncode == 1, proc.stderr  # 20 s is too short to arrive: a requirement fails
     for c in ("nmpc", "pid"):

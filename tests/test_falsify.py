@@ -36,33 +36,24 @@ def spec_file(tmp_path, name="q", budget=6, method="random", objective="reached_
     return path
 
 
-def harness(*args, **kw):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        check=False,
-        **kw,
-    )
-
-
 def evaluations(folder, drop=("command",)):
     with open(folder / "evaluations.csv", newline="") as fh:
         return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(fh)]
 
 
 @pytest.mark.campaign
-def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
+def test_stops_at_the_first_falsifying_case_which_repeats_alone(harness_cli, tmp_path):
     out = tmp_path / "f"
-    proc = harness("falsify", str(spec_file(tmp_path, method="cmaes")), "--out", str(out), "--workers", "2")
+    proc = harness_cli(
+        "falsify", str(spec_file(tmp_path, method="cmaes")), "--out", str(out), "--workers", "2"
+    )
     assert proc.returncode == 1, proc.stderr
     report = json.loads((out / "falsify.json").read_text())
     assert report["falsified"] and report["first_falsified_at"] == 1
     assert report["evaluations"] <= 6  # the first generation already holds a counterexample
     best = report["best"]
     assert best["robustness"] < 0 and best["outcome"] == "timeout" and "too slow" in best["explanation"]
-    again = harness(
+    again = harness_cli(
         "run",
         str(out / "falsifying.toml"),
         "--plant",
@@ -107,7 +98,7 @@ def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
 
 
 @pytest.mark.campaign
-def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
+def test_sigkill_then_resume_evaluates_no_run_twice(harness_cli, tmp_path):
     spec, out = spec_file(tmp_path, budget=10), tmp_path / "k"
     cmd = [
         sys.executable,
@@ -130,22 +121,24 @@ def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
     before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("random-*")}
     assert json.loads((out / "falsify.json").read_text())["complete"] is False  # the report says so
     assert 3 <= len(before) < 10
-    resumed = harness("falsify", str(spec), "--out", str(out), "--minimise", "--workers", "2", "--resume")
+    resumed = harness_cli("falsify", str(spec), "--out", str(out), "--minimise", "--workers", "2", "--resume")
     assert resumed.returncode == 1, resumed.stderr
     rows = evaluations(out)
     assert len(rows) == 10 and len({r["run_id"] for r in rows}) == 10
     for name, mtime in before.items():  # read back, not run again
         assert (out / "runs" / name / "summary.json").stat().st_mtime_ns == mtime
     fresh = tmp_path / "fresh"
-    assert harness("falsify", str(spec), "--out", str(fresh), "--minimise", "--workers", "2").returncode == 1
+    assert (
+        harness_cli("falsify", str(spec), "--out", str(fresh), "--minimise", "--workers", "2").returncode == 1
+    )
     assert evaluations(out) == evaluations(fresh)  # the same search, interrupted or not
 
 
 @pytest.mark.campaign
-def test_dask_gives_the_same_evaluations_as_local_processes(tmp_path, dask_cluster):
+def test_dask_gives_the_same_evaluations_as_local_processes(harness_cli, tmp_path, dask_cluster):
     spec = spec_file(tmp_path, budget=6, method="cmaes")
-    assert harness("falsify", str(spec), "--out", str(tmp_path / "local"), "--minimise").returncode == 1
-    proc = harness(
+    assert harness_cli("falsify", str(spec), "--out", str(tmp_path / "local"), "--minimise").returncode == 1
+    proc = harness_cli(
         "falsify", str(spec), "--out", str(tmp_path / "dask"), "--minimise", "--scheduler", dask_cluster
     )
     assert proc.returncode == 1, proc.stderr
@@ -216,13 +209,13 @@ def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
 
 
 @pytest.mark.campaign
-def test_runs_that_errored_are_no_counterexample(tmp_path):
+def test_runs_that_errored_are_no_counterexample(harness_cli, tmp_path):
     """Every run cut off by the harness's timeout: no FALSIFIED, no falsifying.toml, the errors
     counted apart, and exit 3 (a harness error) with a plain line, not a traceback."""
     path = spec_file(tmp_path, budget=2)
     path.write_text(path.read_text().replace("[space]", "timeout_s = 0.05\n[space]"))
     out = tmp_path / "e"
-    proc = harness("falsify", str(path), "--out", str(out), "--workers", "1")
+    proc = harness_cli("falsify", str(path), "--out", str(out), "--workers", "1")
     assert proc.returncode == 3 and "Traceback" not in proc.stderr, proc.stderr
     assert "2 runs errored" in proc.stdout and "every run errored" in proc.stdout
     report = json.loads((out / "falsify.json").read_text())

@@ -1,8 +1,6 @@
 """The NMPC flown on the JSBSim airframe through the autopilot (issue 3)."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -24,12 +22,6 @@ JSBSIM_COLUMNS = (
     "beta_deg",
     "phi_deg",
 )
-
-
-def _cli(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args], capture_output=True, text=True, timeout=timeout, check=False
-    )
 
 
 def assert_passes(summary):
@@ -112,8 +104,8 @@ def test_leaving_the_envelope_is_diverged_with_a_reason():
 
 
 @pytest.mark.cli
-def test_cli_jsbsim_is_the_default_plant(tmp_path):
-    proc = _cli("run", "paper", "--out", str(tmp_path), "--set", "duration_s=5", "--no-figures")
+def test_cli_jsbsim_is_the_default_plant(harness_cli, tmp_path):
+    proc = harness_cli("run", "paper", "--out", str(tmp_path), "--set", "duration_s=5", "--no-figures")
     assert proc.returncode == 1, proc.stderr  # 5 s: timeout, a requirement fails
     assert json.loads((tmp_path / "summary.json").read_text())["plant"] == "jsbsim"
 
@@ -127,8 +119,8 @@ def test_cli_jsbsim_is_the_default_plant(tmp_path):
         ("uav.airspeed_mps=30", "outside the airframe's envelope"),
     ],
 )
-def test_bad_airframe_inputs_exit_2(tmp_path, override, expected):
-    proc = _cli(
+def test_bad_airframe_inputs_exit_2(harness_cli, tmp_path, override, expected):
+    proc = harness_cli(
         "run", "paper", "--plant", "jsbsim", "--set", override, "--out", str(tmp_path / "o"), "--no-figures"
     )
     assert proc.returncode == 2, proc.stderr

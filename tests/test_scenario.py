@@ -1,9 +1,6 @@
 """Scenario files: defaults are the paper's (CONTRACTS.md), bad input exits 2
 with one message that names the file and the key."""
 
-import subprocess
-import sys
-
 import pytest
 
 from harness.config.scenario import ScenarioError, builtin_names, load_scenario
@@ -104,20 +101,14 @@ BAD = {
 }
 
 
-def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args], capture_output=True, text=True, timeout=120
-    )
-
-
 @pytest.mark.cli
 @pytest.mark.parametrize("case", sorted(BAD))
-def test_bad_scenario_file_exits_2_naming_file_and_key(tmp_path, case):
+def test_bad_scenario_file_exits_2_naming_file_and_key(harness_cli, tmp_path, case):
     text, key, expected = BAD[case]
     f = tmp_path / "bad.toml"
     f.write_text(text)
     out = tmp_path / "out"
-    proc = _cli("run", str(f), "--out", str(out), "--no-figures")
+    proc = harness_cli("run", str(f), "--out", str(out), "--no-figures")
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr
@@ -128,12 +119,14 @@ def test_bad_scenario_file_exits_2_naming_file_and_key(tmp_path, case):
 
 
 @pytest.mark.cli
-def test_missing_file_and_bad_set_exit_2(tmp_path):
-    proc = _cli("run", str(tmp_path / "nope.toml"), "--no-figures")
+def test_missing_file_and_bad_set_exit_2(harness_cli, tmp_path):
+    proc = harness_cli("run", str(tmp_path / "nope.toml"), "--no-figures")
     assert proc.returncode == 2 and "nope.toml" in proc.stderr and "no such file" in proc.stderr
-    proc = _cli("run", "paper", "--set", "uav.airspeed_mps=fast", "--no-figures", "--out", str(tmp_path))
+    proc = harness_cli(
+        "run", "paper", "--set", "uav.airspeed_mps=fast", "--no-figures", "--out", str(tmp_path)
+    )
     assert proc.returncode == 2 and "uav.airspeed_mps" in proc.stderr and "--set" in proc.stderr
-    proc = _cli("run", "paper", "--controller", "lqr")
+    proc = harness_cli("run", "paper", "--controller", "lqr")
     assert proc.returncode == 2 and "lqr" in proc.stderr and "Traceback" not in proc.stderr
 
 

@@ -53,12 +53,6 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def harness(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args], capture_output=True, text=True, timeout=timeout, check=False
-    )
-
-
 READY_TIMEOUT_S = 30.0  # a bound, not a wait: each helper returns as soon as its peer is ready
 
 
@@ -103,9 +97,9 @@ def wait_until_udp_bound(port: int, proc: subprocess.Popen, timeout_s: float = R
     pytest.fail(f"nothing bound UDP port {port} within {timeout_s:g} s")
 
 
-def run_paper(plant: str, out, duration_s: float, *extra: str):
+def run_paper(harness_cli, plant: str, out, duration_s: float, *extra: str):
     """``harness run paper`` for ``duration_s`` of simulation, without figures."""
-    return harness(
+    return harness_cli(
         "run",
         "paper",
         "--plant",
@@ -120,12 +114,14 @@ def run_paper(plant: str, out, duration_s: float, *extra: str):
 
 
 @pytest.fixture(scope="module")
-def received(tmp_path_factory):
+def received(harness_cli, tmp_path_factory):
     """A JSBSim run streamed to a pymavlink receiver in another process."""
     out = tmp_path_factory.mktemp("live")
     port = free_port()
     peer = start_peer(port)
-    run = run_paper("jsbsim", out, 30, "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "10")
+    run = run_paper(
+        harness_cli, "jsbsim", out, 30, "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "10"
+    )
     data = peer_data(peer)
     return run, data, read_trace(out / "trace.csv"), out
 
@@ -326,9 +322,9 @@ def test_inbound_fuzz_changes_nothing_and_requests_are_answered(tmp_path):
 
 @pytest.mark.cli
 @pytest.mark.parametrize("url", ["udpout:127.0.0.1:{port}", "tcp:127.0.0.1:{port}"])
-def test_absent_receiver_never_fails_the_run(tmp_path, url):
+def test_absent_receiver_never_fails_the_run(harness_cli, tmp_path, url):
     port = free_port()  # nobody listens there
-    run = run_paper("pointmass", tmp_path, 10, "--mavlink", url.format(port=port))
+    run = run_paper(harness_cli, "pointmass", tmp_path, 10, "--mavlink", url.format(port=port))
     assert run.returncode == 1, run.stderr  # a 10 s timeout, as without telemetry
     assert json.loads((tmp_path / "summary.json").read_text())["sim_time_s"] == pytest.approx(10.0)
     assert run.stderr.count("warning") <= 1 and "Traceback" not in run.stderr
@@ -336,11 +332,11 @@ def test_absent_receiver_never_fails_the_run(tmp_path, url):
 
 
 @pytest.mark.cli
-def test_replay_streams_the_recording(tmp_path):
+def test_replay_streams_the_recording(harness_cli, tmp_path):
     _, path = _record(tmp_path, "a")
     port = free_port()
     peer = start_peer(port)
-    run = harness("replay", str(path), "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "20")
+    run = harness_cli("replay", str(path), "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "20")
     data = peer_data(peer)
     assert run.returncode == 0, run.stderr
     recorded = message_counts(path)
@@ -348,7 +344,7 @@ def test_replay_streams_the_recording(tmp_path):
 
 
 @pytest.mark.cli
-def test_mavproxy_detects_the_vehicle_and_its_position(tmp_path):
+def test_mavproxy_detects_the_vehicle_and_its_position(harness_cli, tmp_path):
     mavproxy = shutil.which("mavproxy.py")
     if mavproxy is None:
         pytest.skip("MAVProxy is not installed (pip install --no-deps mavproxy pyserial)")
@@ -369,7 +365,14 @@ def test_mavproxy_detects_the_vehicle_and_its_position(tmp_path):
     wait_until_udp_bound(master, proxy)
     peer = start_peer(forward)
     run = run_paper(
-        "pointmass", tmp_path / "run", 20, "--mavlink", f"udpout:127.0.0.1:{master}", "--realtime", "10"
+        harness_cli,
+        "pointmass",
+        tmp_path / "run",
+        20,
+        "--mavlink",
+        f"udpout:127.0.0.1:{master}",
+        "--realtime",
+        "10",
     )
     forwarded = peer_data(peer)
     proxy.terminate()

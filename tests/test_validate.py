@@ -1,9 +1,6 @@
 """`harness validate`: its exit status and its last lines follow the law under
 validation in every run, its campaign included (issue 10)."""
 
-import subprocess
-import sys
-
 import pytest
 
 SWEEP = """
@@ -16,33 +13,23 @@ controllers = ["nmpc", "pid"]
 """
 
 
-def harness_validate(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", "validate", *args],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        check=False,
-    )
-
-
-def validate(tmp_path, scenario, *extra):
+def validate(harness_cli, tmp_path, scenario, *extra):
     sweep = tmp_path / f"{scenario}.toml"
     sweep.write_text(SWEEP.format(name=f"v-{scenario}", scenario=scenario))
-    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"), *extra)
+    proc = harness_cli("validate", "--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"), *extra)
     return proc.returncode, proc.stdout.strip().splitlines()
 
 
 @pytest.mark.campaign
 @pytest.mark.slow
-def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
+def test_validate_judges_a_variant_in_every_run_and_names_it(harness_cli, tmp_path):
     """`--set` makes the law under validation a variant: every scenario run and every campaign
     run flies it (the campaign's repeat commands say so), and the verdict names it."""
     import csv
     import json
 
     settings = ("--set", "nmpc.threat=collision-course", "--set", "nmpc.los_reference=terminal")
-    code, lines = validate(tmp_path, "paper", *settings)
+    code, lines = validate(harness_cli, tmp_path, "paper", *settings)
     assert code == 0, "\n".join(lines)
     assert lines[-1].startswith(
         "VERDICT: NMPC with nmpc.threat=collision-course, nmpc.los_reference=terminal READY"
@@ -59,15 +46,15 @@ def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
 
 
 @pytest.mark.cli
-def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
-    proc = harness_validate("--set", "wind.speed_mps=1", "--out", str(tmp_path / "o"))
+def test_validate_refuses_a_setting_the_campaign_varies(harness_cli, tmp_path):
+    proc = harness_cli("validate", "--set", "wind.speed_mps=1", "--out", str(tmp_path / "o"))
     assert proc.returncode == 2 and "varies this key" in proc.stderr and not (tmp_path / "o").exists()
 
 
 @pytest.mark.cli
-def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path):
-    proc = harness_validate(
-        "--set", "pointmass.substeps=8", "--out", str(tmp_path / "o")
+def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(harness_cli, tmp_path):
+    proc = harness_cli(
+        "validate", "--set", "pointmass.substeps=8", "--out", str(tmp_path / "o")
     )  # a JSBSim campaign
     assert proc.returncode == 2 and not (tmp_path / "o").exists()
     assert (
@@ -78,7 +65,7 @@ def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path):
 
 @pytest.mark.campaign
 @pytest.mark.slow
-def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(tmp_path):
+def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(harness_cli, tmp_path):
     """One validate (each costs minutes): the blind collision in calm air, a failure the harness
     must report, not hide; and in a 10 m/s headwind at 5 m/s airspeed the point-mass is blown
     back, a failure of the wind, which the verdict says (the point-mass flies the wind)."""
@@ -87,7 +74,7 @@ def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(tmp_path
         'name = "blind-headwind"\nscenario = "blind-collision"\nplants = ["pointmass"]\n'
         'controllers = ["nmpc"]\n[grid]\n"wind.speed_mps" = [0.0, 10.0]\n"wind.direction_deg" = [0.0]\n'
     )
-    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
+    proc = harness_cli("validate", "--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
     lines = proc.stdout.strip().splitlines()
     assert proc.returncode == 1, "\n".join(lines)
     verdict = next(i for i, line in enumerate(lines) if line.startswith("VERDICT"))
@@ -110,7 +97,9 @@ def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(tmp_path
     "varied, setting",
     [("uav.position_m.1", "uav.position_m=[-600.0,-40.0,70.0]"), ("uav.position_m", "uav.position_m.1=60.0")],
 )
-def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_path, varied, setting):
+def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(
+    harness_cli, tmp_path, varied, setting
+):
     """A parent key set after a varied child (or a child over a varied parent) would cancel the
     variation, every run flying the same value: refused like the varied key itself."""
     values = "[-40.0, 60.0]" if varied.endswith(".1") else "[[-600.0, -40.0, 70.0], [-600.0, 60.0, 70.0]]"
@@ -118,7 +107,9 @@ def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_p
     sweep.write_text(
         f'name = "pos"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n[grid]\n"{varied}" = {values}\n'
     )
-    proc = harness_validate("--quick", "--sweep", str(sweep), "--set", setting, "--out", str(tmp_path / "o"))
+    proc = harness_cli(
+        "validate", "--quick", "--sweep", str(sweep), "--set", setting, "--out", str(tmp_path / "o")
+    )
     assert proc.returncode == 2, proc.stderr
     key = setting.split("=")[0]
     assert proc.stderr == f"error: --set {key}: the campaign 'pos' varies {varied}; set it in a sweep file\n"
@@ -126,13 +117,20 @@ def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_p
 
 
 @pytest.mark.cli
-def test_validate_checks_every_campaign_run_with_the_settings_before_anything_flies(tmp_path):
+def test_validate_checks_every_campaign_run_with_the_settings_before_anything_flies(harness_cli, tmp_path):
     """A setting valid for the scenarios but not with a campaign's values (a 0.5 s duration at a
     camera of 1 Hz) is refused up front, naming the run, not found as errored runs at the end."""
     sweep = tmp_path / "short.toml"
     sweep.write_text(SWEEP.format(name="short", scenario="paper").replace("[200.0]", "[200.0, 0.5]"))
-    proc = harness_validate(
-        "--quick", "--sweep", str(sweep), "--set", "camera.rate_hz=1", "--out", str(tmp_path / "o")
+    proc = harness_cli(
+        "validate",
+        "--quick",
+        "--sweep",
+        str(sweep),
+        "--set",
+        "camera.rate_hz=1",
+        "--out",
+        str(tmp_path / "o"),
     )
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.startswith("error: --set, in run p001-s0000-pointmass-nmpc of campaign 'short': ")
@@ -173,7 +171,7 @@ def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requiremen
 
 
 @pytest.mark.cli
-def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_write(tmp_path):
+def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_write(harness_cli, tmp_path):
     """validate replaces only its own previous output of the same campaign: a note in
     DIR/campaign, or another campaign there, is refused before anything runs, and kept."""
     sweep = tmp_path / "tiny.toml"
@@ -181,7 +179,7 @@ def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_wr
     notes = tmp_path / "o" / "campaign" / "important-notes.txt"
     notes.parent.mkdir(parents=True)
     notes.write_text("precious\n")
-    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
+    proc = harness_cli("validate", "--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
     assert (
