@@ -121,19 +121,98 @@ def test_compiled_law_saturates_and_stops_integrating_like_its_source():
     assert out[1] == 1.0 and out[-1][1] == 0.1
 
 
-def test_the_law_unpacks_its_gains_in_the_order_they_are_packed():
-    """``Autopilot.gains`` is packed in ``autopilot_gains``'s order and unpacked by name inside
-    the compiled law: the two lists must be the same, or a gain silently takes another's value."""
-    import ast
-    import inspect
+def test_every_gain_acts_where_its_name_says():
+    """``Autopilot.gains`` is packed in ``autopilot_gains``'s order and unpacked positionally in
+    the compiled law: a mismatch makes a gain silently take another's value. So each gain, moved
+    alone by name, must move the law's outputs as the module's equations say it does: the
+    partial derivative it has there (away from every limit), or, for a limit, the output it
+    binds on (at a point where it binds)."""
+    from harness.sim.autopilot import Autopilot, AutopilotConfig, Trim, autopilot_gains, autopilot_law
 
-    from harness.sim.autopilot import AutopilotConfig, Trim, autopilot_gains, autopilot_law
+    config, trim_, v_cmd, dt = AutopilotConfig(), Trim(-0.02, 0.4, 0.0, 3.0, 2.0, -5.0, 8.0), 5.0, 1 / 120
+    named = autopilot_gains(config, trim_, v_cmd)
+    names, packed = list(named), Autopilot(config, trim_, v_cmd).gains
+    ELEV, AIL, RUD, THR, PHI_C, GAMMA_REF, I_BANK = 0, 1, 2, 3, 4, 6, 7
 
-    tree = ast.parse(inspect.getsource(autopilot_law.py_func))
-    unpack = next(
-        node
-        for node in ast.walk(tree)
-        if isinstance(node, ast.Assign) and isinstance(node.value, ast.Name) and node.value.id == "g"
+    def law(gains, u_gamma, u_psi, airspeed, gamma, phi, p, q, r, beta, state):
+        out = autopilot_law(gains, u_gamma, u_psi, airspeed, gamma, phi, p, q, r, beta, state, dt)
+        return np.array([*out[:-1], *out[-1]])
+
+    def moved(name, value):
+        gains = packed.copy()
+        gains[names.index(name)] = value
+        return gains
+
+    # away from every limit: small errors, nothing saturates, no reference is clipped
+    point = dict(
+        u_gamma=9.9, u_psi=0.3, airspeed=5.3, gamma=0.03, phi=0.02, p=0.01, q=0.02, r=0.015, beta=0.02
     )
-    packed = tuple(autopilot_gains(AutopilotConfig(), Trim(-0.02, 0.4, 0.0, 3.0, 2.0, -5.0, 8.0), 5.0))
-    assert tuple(t.id for t in unpack.targets[0].elts) == packed
+    state = (0.031, 0.01, 0.005, 0.01, 0.02)
+    base = law(packed, **point, state=state)
+    assert np.all(np.abs(base[:4]) < 0.9) and 0.0 < base[THR] < 1.0  # no surface or throttle at a limit
+
+    def partial(name, output, h=1e-6):
+        x = named[name]
+        up, down = (law(moved(name, x + s), **point, state=state)[output] for s in (h, -h))
+        return (up - down) / (2 * h)
+
+    g = named
+    phi_c, V = math.atan2(point["u_psi"], point["u_gamma"]), point["airspeed"]
+    e_phi, r_turn = phi_c - point["phi"], G * math.sin(point["phi"]) / V
+    gamma_ref, e_v = base[GAMMA_REF], v_cmd - V
+    gamma_dot_c = (point["u_gamma"] - G * math.cos(point["gamma"])) / V
+    q_turn = G * math.sin(point["phi"]) * math.tan(point["phi"]) / V
+    e_q = (
+        gamma_dot_c * math.cos(point["phi"])
+        + q_turn
+        + g["k_gamma"] * (gamma_ref - point["gamma"])
+        - point["q"]
+    )
+    climb = math.sin(gamma_ref) - math.sin(g["flight_path_trim_rad"])
+    expected = {  # name: (output, its partial derivative there), from the module's equations
+        "k_bank": (AIL, e_phi),
+        "ki_bank": (I_BANK, e_phi * dt),
+        "k_roll_rate": (AIL, -point["p"]),
+        "k_yaw_rate_aileron": (AIL, -point["r"]),
+        "k_aileron_rudder": (RUD, -base[AIL]),
+        "k_roll_rate_rudder": (RUD, -point["p"]),
+        "k_turn_rudder": (RUD, -r_turn),
+        "k_yaw_rate": (RUD, point["r"] - r_turn),
+        "k_sideslip": (RUD, -point["beta"]),
+        "ki_sideslip": (RUD, -point["beta"] * dt),
+        "k_gamma": (ELEV, -(g["k_pitch_rate"] + g["ki_pitch_rate"] * dt) * (gamma_ref - point["gamma"])),
+        "k_pitch_rate": (ELEV, -e_q),
+        "ki_pitch_rate": (ELEV, -e_q * dt),
+        "elevator_trim": (ELEV, 1.0),
+        "throttle_trim": (THR, 1.0),
+        "k_airspeed": (THR, e_v),
+        "ki_airspeed": (THR, e_v * dt),
+        "airspeed_cmd_mps": (THR, g["k_airspeed"] + g["ki_airspeed"] * dt),
+        "weight_n": (THR, climb / g["thrust_per_throttle_n"]),
+        "thrust_per_throttle_n": (THR, -g["weight_n"] * climb / g["thrust_per_throttle_n"] ** 2),
+        "flight_path_trim_rad": (
+            THR,
+            -g["weight_n"] * math.cos(g["flight_path_trim_rad"]) / g["thrust_per_throttle_n"],
+        ),
+    }
+    for name, (output, slope) in expected.items():
+        assert partial(name, output) == pytest.approx(slope, rel=1e-5, abs=1e-9), name
+
+    # the limits, each where it binds: the output is the limit itself
+    steep = dict(point, u_psi=6.0)  # a bank command beyond the limit
+    assert law(packed, **steep, state=state)[PHI_C] == pytest.approx(g["bank_limit_rad"], abs=1e-15)
+    far = law(packed, **point, state=(0.5, *state[1:]))  # a reference far above the flight path
+    assert far[GAMMA_REF] == pytest.approx(point["gamma"] + g["gamma_window_rad"], abs=1e-15)
+    climbing = dict(point, gamma=0.45)  # more climb than full power holds at the trim airspeed
+    held = law(packed, **climbing, state=(0.46, *state[1:]))
+    assert held[GAMMA_REF] == pytest.approx(g["gamma_ref_high_rad"], abs=1e-15)
+    unprotected = law(moved("speed_protection", 0.0), **climbing, state=(0.46, *state[1:]))
+    assert unprotected[GAMMA_REF] > g["gamma_ref_high_rad"] + 0.01  # the flag is what clips it
+    diving = dict(point, gamma=-0.3)
+    assert law(packed, **diving, state=(-0.3, *state[1:]))[GAMMA_REF] == pytest.approx(
+        g["gamma_ref_low_rad"], abs=1e-15
+    )
+    full = law(packed, **point, state=(state[0], 0.7, *state[2:]))  # the bank integrator past its cap
+    assert full[I_BANK] == pytest.approx(g["integrator_limit"], abs=1e-15)
+    checked = {*expected, "bank_limit_rad", "gamma_window_rad", "gamma_ref_high_rad", "speed_protection"}
+    assert checked | {"gamma_ref_low_rad", "integrator_limit"} == set(names)  # every gain, once
