@@ -87,6 +87,38 @@ def harness_cli():
     return run_harness
 
 
+_FLOWN: dict = {}
+
+
+def fly_cached(scenario, plant: str = "pointmass", controller: str = "nmpc", *sets: str, seed=None):
+    """The RunResult of ``run(scenario, plant, controller)``, flown once a session: ``scenario``
+    is a name or path with ``--set`` strings and a seed (as load_scenario), or a Scenario. The
+    key is the resolved scenario's JSON with the plant and the law, so two spellings of one run
+    share it. The trace's arrays are read-only: tests that share a run only read it."""
+    from harness.config.scenario import load_scenario
+    from harness.sim.closed_loop import run
+
+    if isinstance(scenario, str):
+        scenario = load_scenario(scenario, tuple(sets), seed=seed)
+    elif sets or seed is not None:
+        raise TypeError("settings and a seed go with a scenario name, not a Scenario")
+    key = (scenario.model_dump_json(), plant, controller)
+    if key not in _FLOWN:
+        result = run(scenario, plant, controller)
+        for column in result.trace.values():
+            column.setflags(write=False)
+        _FLOWN[key] = result
+    return _FLOWN[key]
+
+
+@pytest.fixture(scope="session")
+def flown_run():
+    """``flown_run("paper", "jsbsim", "nmpc", "wind.speed_mps=1")``: a closed-loop run flown at
+    most once in the session (``fly_cached``), for tests that read its summary and trace. A
+    test about the flight itself (the same run twice, seeding) flies its own."""
+    return fly_cached
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

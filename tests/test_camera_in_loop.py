@@ -9,14 +9,13 @@ from harness.cli import main
 from harness.config.scenario import load_scenario
 from harness.perception import World
 from harness.perception.rendered import RenderedPerception
-from harness.sim.closed_loop import run
 
 RENDERED = ('camera.model="rendered"',)
 
 
 @pytest.fixture(scope="module")
-def paper_rendered():
-    return run(load_scenario("paper", RENDERED), "pointmass", "nmpc")
+def paper_rendered(flown_run):
+    return flown_run("paper", "pointmass", "nmpc", *RENDERED)
 
 
 @pytest.mark.loop
@@ -41,10 +40,8 @@ def test_paper_passes_with_the_rendered_camera(paper_rendered):
 @pytest.mark.slow
 @pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
 @pytest.mark.parametrize("name", ["paper", "mirror", "head-on", "slalom", "heading-off"])
-def test_geometries_pass_on_both_plants_with_the_rendered_camera(name, plant):
-    if (name, plant) == ("paper", "pointmass"):
-        pytest.skip("the module fixture covers it")
-    s = run(load_scenario(name, RENDERED), plant, "nmpc").summary
+def test_geometries_pass_on_both_plants_with_the_rendered_camera(flown_run, name, plant):
+    s = flown_run(name, plant, "nmpc", *RENDERED).summary  # paper on the point mass: the fixture's run
     assert s.passed, s.explanation
 
 

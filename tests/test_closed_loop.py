@@ -31,9 +31,8 @@ CONTRACT_TRACE = [
 
 
 @pytest.fixture(scope="module")
-def paper_runs():
-    scenario = load_scenario("paper")
-    return {c: run(scenario, "pointmass", c) for c in ("nmpc", "pid")}
+def paper_runs(flown_run):
+    return {c: flown_run("paper", "pointmass", c) for c in ("nmpc", "pid")}
 
 
 def assert_nmpc_meets_requirements(summary, scenario):
@@ -86,14 +85,14 @@ def test_trace_has_contract_columns_and_obstacle_separations(paper_runs):
 
 @pytest.mark.loop
 @pytest.mark.parametrize("name", ["mirror", "head-on", "slalom", "heading-off"])
-def test_nmpc_passes_held_out_geometries(name):
+def test_nmpc_passes_held_out_geometries(flown_run, name):
     scenario = load_scenario(name)
-    assert_nmpc_meets_requirements(run(scenario, "pointmass", "nmpc").summary, scenario)
+    assert_nmpc_meets_requirements(flown_run(scenario, "pointmass", "nmpc").summary, scenario)
 
 
 @pytest.mark.loop
-def test_mirror_image_gives_mirrored_trajectory(paper_runs):
-    mirrored = run(load_scenario("mirror"), "pointmass", "nmpc").trace
+def test_mirror_image_gives_mirrored_trajectory(flown_run, paper_runs):
+    mirrored = flown_run("mirror", "pointmass", "nmpc").trace
     original = paper_runs["nmpc"].trace
     n = min(len(mirrored["t_s"]), len(original["t_s"]))
     # the mirror differs from the original by rounding (tests/rounding.py)

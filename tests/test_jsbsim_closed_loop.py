@@ -30,8 +30,8 @@ def assert_passes(summary):
 
 
 @pytest.fixture(scope="module")
-def paper_jsbsim():
-    return run(load_scenario("paper"), "jsbsim", "nmpc")
+def paper_jsbsim(flown_run):
+    return flown_run("paper", "jsbsim", "nmpc")
 
 
 @pytest.mark.loop
@@ -79,13 +79,12 @@ def test_paper_nmpc_on_jsbsim_in_1_mps_wind(direction_deg):
 
 
 @pytest.mark.loop
-def test_tailwind_collision_course_is_reported_not_hidden():
+def test_tailwind_collision_course_is_reported_not_hidden(flown_run):
     """A 1 m/s wind from the south (a tailwind) puts the moving obstacle on a constant-bearing
     collision course about 20 deg off the nose, at the edge of eq. (26)'s gate; the paper's
     threat term barely reacts there (the same happens on the point-mass plant at 6 m/s).
     The harness must say so: outcome collision, exit status 1."""
-    sc = load_scenario("paper", ("wind.speed_mps=1.0", "wind.direction_deg=180"))
-    s = run(sc, "jsbsim", "nmpc").summary
+    s = flown_run("paper", "jsbsim", "nmpc", "wind.speed_mps=1.0", "wind.direction_deg=180").summary
     assert s["outcome"] == "collision" and "moving" in s["reason"] and not s["passed"]
 
 

@@ -190,10 +190,10 @@ def test_terminal_reference_hands_over_from_the_image_centre_to_the_marker(depth
 
 
 @pytest.mark.loop
-def test_on_the_point_mass_both_references_coincide():
+def test_on_the_point_mass_both_references_coincide(flown_run):
     """The design model's velocity is its optical axis: the marker sits at the image centre."""
     traces = [
-        run(load_scenario("paper", (f"nmpc.los_reference={ref}",)), "pointmass", "nmpc").trace
+        flown_run("paper", "pointmass", "nmpc", f"nmpc.los_reference={ref}").trace
         for ref in ("image", "flight-path", "terminal")
     ]
     # the marker is off the centre by rounding only (1e-16 rad), which the loop amplifies like
@@ -214,19 +214,19 @@ VARIANTS = {"collision-course": BOTH[:1], "flight-path": BOTH[1:], "both": BOTH,
 @pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
 @pytest.mark.parametrize("name", ["paper", "mirror", "head-on", "slalom", "heading-off"])
 @pytest.mark.parametrize("law", [BOTH, TERMINAL], ids=["flight-path", "terminal"])
-def test_held_out_geometries_pass_with_both_variants_and_unchanged_weights(name, plant, law):
-    summary = run(load_scenario(name, law), plant, "nmpc").summary
+def test_held_out_geometries_pass_with_both_variants_and_unchanged_weights(flown_run, name, plant, law):
+    summary = flown_run(name, plant, "nmpc", *law).summary
     assert summary.passed, summary.explanation
 
 
 @pytest.mark.loop
 @pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
-def test_variants_cost_no_more_than_15_percent_effort_in_calm_air(plant):
+def test_variants_cost_no_more_than_15_percent_effort_in_calm_air(flown_run, plant):
     """In the paper scenario the paper's law already avoids both obstacles: a variant that only
     acts on predicted misses closer than R adds little."""
-    paper = run(load_scenario("paper"), plant, "nmpc").summary.control_effort
+    paper = flown_run("paper", plant, "nmpc").summary.control_effort
     for name, sets in VARIANTS.items():
-        effort = run(load_scenario("paper", sets), plant, "nmpc").summary.control_effort
+        effort = flown_run("paper", plant, "nmpc", *sets).summary.control_effort
         assert effort <= 1.15 * paper, (
             f"{name} on {plant}: effort {effort:.3f} against the paper's {paper:.3f}"
         )

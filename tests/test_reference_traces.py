@@ -22,8 +22,10 @@ PLANTS = ["pointmass", "jsbsim"]
 
 
 @pytest.fixture(scope="module")
-def paper_traces():
-    return {plant: run(load_scenario("paper"), plant, "nmpc").trace for plant in PLANTS}
+def paper_traces(flown_run):
+    """The session's paper runs (shared with the other files that read them); the test of the
+    same run twice flies its own second one."""
+    return {plant: flown_run("paper", plant, "nmpc").trace for plant in PLANTS}
 
 
 @pytest.mark.parametrize("plant", PLANTS)

@@ -5,8 +5,6 @@ independent random streams, the mission's bounds (issue 10)."""
 import csv
 import math
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -173,16 +171,10 @@ controllers = ["nmpc"]
 
 
 @pytest.fixture(scope="module")
-def kinds_campaign(tmp_path_factory):
+def kinds_campaign(harness_cli, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("kinds")
     (tmp / "kinds.toml").write_text(CAMPAIGN)
-    proc = subprocess.run(
-        [sys.executable, "-m", "harness", "batch", str(tmp / "kinds.toml"), "--out", str(tmp / "out")],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
+    proc = harness_cli("batch", tmp / "kinds.toml", "--out", tmp / "out", timeout=600)
     assert proc.returncode == 1, proc.stderr  # some runs fail: exit 1
     with open(tmp / "out" / "summary.csv", newline="") as fh:
         return tmp / "out", list(csv.DictReader(fh))
@@ -265,9 +257,10 @@ def test_diverged_run_is_explained():
         ),
     ],
 )
-def test_explanations_name_the_cause(wind, expected):
-    sc = load_scenario("paper", (f"wind.speed_mps={wind[0]}", f"wind.direction_deg={wind[1]}"))
-    s = run(sc, "jsbsim", "nmpc").summary
+def test_explanations_name_the_cause(flown_run, wind, expected):
+    s = flown_run(
+        "paper", "jsbsim", "nmpc", f"wind.speed_mps={wind[0]}", f"wind.direction_deg={wind[1]}"
+    ).summary
     assert not s.passed
     _assert_signs_agree(s.requirements, s.robustness.model_dump())
     for phrase in expected:
