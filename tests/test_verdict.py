@@ -401,3 +401,34 @@ def test_campaign_report_shows_margins_and_names_unreadable_runs(kinds_campaign,
     assert "hold no readable summary.json and are left out" in html and broken in html
     failed = next(r for r in rows if r["passed"] != "True" and r["run_id"] != broken)
     assert failed["explanation"].split(". ")[0].replace("'", "&#x27;") in html
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("law", ["nmpc", "pid"])
+def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
+    """tests/data/campaign-laws (make_fixtures.py, `harness batch`): the verdict read from the
+    run folders counts the failures summary.csv lists for the law, and names their grid point;
+    the other law's runs do not count."""
+    import json
+    from pathlib import Path
+
+    from harness.campaign.batch import finished_runs
+    from harness.verdict.readiness import readiness
+
+    folder = Path(__file__).parent / "data" / "campaign-laws"
+    with open(folder / "summary.csv", newline="") as fh:
+        table = [r for r in csv.DictReader(fh) if r["controller"] == law]
+    failing = [r for r in table if r["passed"] == "False"]
+    assert 0 < len(failing) < len(table)  # the fixture holds both kinds
+    verdict = readiness(
+        law, {}, json.loads((folder / "campaign.json").read_text()), list(finished_runs(folder).values())
+    )
+    assert not verdict.ready and not verdict.inconclusive
+    assert (
+        verdict.lines[0]
+        == f"VERDICT: {law.upper()} NOT READY: {len(failing)} of {len(table)} runs fail a requirement."
+    )
+    for r in failing:
+        assert f"uav.airspeed_mps = {float(r['uav.airspeed_mps']):g} on {r['plant']}" in "\n".join(
+            verdict.lines
+        )
