@@ -407,8 +407,8 @@ def test_campaign_report_shows_margins_and_names_unreadable_runs(kinds_campaign,
 @pytest.mark.parametrize("law", ["nmpc", "pid"])
 def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
     """tests/data/campaign-laws (make_fixtures.py, `harness batch`): the verdict read from the
-    run folders counts the failures summary.csv lists for the law, and names their grid point;
-    the other law's runs do not count."""
+    run folders counts the failures and the errored runs summary.csv lists for the law, apart,
+    and names the failures' grid points; the other law's runs do not count."""
     import json
     from pathlib import Path
 
@@ -418,17 +418,17 @@ def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
     folder = Path(__file__).parent / "data" / "campaign-laws"
     with open(folder / "summary.csv", newline="") as fh:
         table = [r for r in csv.DictReader(fh) if r["controller"] == law]
-    failing = [r for r in table if r["passed"] == "False"]
-    assert 0 < len(failing) < len(table)  # the fixture holds both kinds
-    verdict = readiness(
-        law, {}, json.loads((folder / "campaign.json").read_text()), list(finished_runs(folder).values())
-    )
+    errored = [r for r in table if r["outcome"] == "error"]
+    failing = [r for r in table if r["passed"] == "False" and r["outcome"] != "error"]
+    assert 0 < len(failing) < len(table)  # the fixture holds runs that pass and runs that fail
+    campaign = json.loads((folder / "campaign.json").read_text())
+    verdict = readiness(law, {}, campaign, list(finished_runs(folder).values()))
     assert not verdict.ready and not verdict.inconclusive
-    assert (
-        verdict.lines[0]
-        == f"VERDICT: {law.upper()} NOT READY: {len(failing)} of {len(table)} runs fail a requirement."
-    )
+    counted = f"VERDICT: {law.upper()} NOT READY: {len(failing)} of {len(table) - len(errored)} runs fail"
+    assert verdict.lines[0].startswith(counted)
+    assert (f"(and {len(errored)} runs errored" in verdict.lines[0]) == bool(errored)
     for r in failing:
-        assert f"uav.airspeed_mps = {float(r['uav.airspeed_mps']):g} on {r['plant']}" in "\n".join(
-            verdict.lines
+        point = (
+            f"scenario = {r['scenario']}, uav.airspeed_mps = {float(r['uav.airspeed_mps']):g} on {r['plant']}"
         )
+        assert any(line.strip().startswith(point) for line in verdict.lines), point

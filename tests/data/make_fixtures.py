@@ -1,16 +1,18 @@
 """Regenerate the committed campaign and falsification folders of tests/data with the harness
 itself, so that the report and readiness tests read them instead of flying campaigns:
 
-    python tests/data/make_fixtures.py
+    python tests/data/make_fixtures.py [campaign-laws campaign-wind falsify-small]
 
-- campaign-laws/   `harness batch campaign-laws.toml`: 4 runs (NMPC and PID at 5 and 6 m/s),
-                   traces kept only for the runs that fail (the report draws those);
+- campaign-laws/   `harness batch campaign-laws.toml`: 8 runs (NMPC and PID at 5 and 6 m/s, on
+                   the paper scenario and on hang.toml, where the NMPC's runs error), traces
+                   kept only for the paper scenario's runs that fail (the report draws those);
 - campaign-wind/   `harness batch campaign-wind.toml`: 24 runs of 5 s, no traces;
 - falsify-small/   `harness falsify falsify-small.toml --repeat 2 --minimise`: 12 runs of 8 s,
                    the trace kept only for the best run (the report draws that one).
 
 The folders are written from tests/data (relative paths in campaign.json and the commands),
-replacing the previous ones. Exit statuses 0 and 1 (some runs fail a requirement) are expected.
+replacing the previous ones. Exit statuses 0, 1 (some runs fail a requirement) and 3 (some
+runs errored: hang.toml's, on purpose) are expected.
 """
 
 import json
@@ -34,14 +36,16 @@ def harness(*args: str) -> None:
         timeout=1800,
         check=False,
     )
-    if proc.returncode not in (0, 1):
+    if proc.returncode not in (0, 1, 3):  # 1: some runs fail a requirement, 3: some errored
         raise SystemExit(f"harness {' '.join(args)}: exit {proc.returncode}\n{proc.stderr}")
 
 
 def drop_passing_traces(folder: Path) -> None:
-    """The campaign report draws only the runs that fail: the others' traces go."""
+    """The campaign report draws only the runs that fail: the others' traces go, and so do those
+    of runs on a scenario file (hang.toml), whose drawing would load it from the reader's cwd."""
     for summary in sorted((folder / "runs").glob("*/summary.json")):
-        if json.loads(summary.read_text())["passed"]:
+        s = json.loads(summary.read_text())
+        if s["passed"] or str(s["values"].get("scenario", "")).endswith(".toml"):
             for trace in summary.parent.glob("trace.csv*"):
                 trace.unlink()
 
@@ -54,12 +58,20 @@ def drop_traces_but_the_best(folder: Path) -> None:
             trace.unlink()
 
 
-def main() -> None:
-    for name in ("campaign-laws", "campaign-wind", "falsify-small"):
+def main(names: list[str]) -> None:
+    names = names or ["campaign-laws", "campaign-wind", "falsify-small"]
+    for name in names:
         shutil.rmtree(HERE / name, ignore_errors=True)
-    harness("batch", "campaign-laws.toml", "--out", "campaign-laws", "--workers", "2")
-    drop_passing_traces(HERE / "campaign-laws")
-    harness("batch", "campaign-wind.toml", "--out", "campaign-wind", "--workers", "2")
+    if "campaign-laws" in names:
+        harness("batch", "campaign-laws.toml", "--out", "campaign-laws", "--workers", "2")
+        drop_passing_traces(HERE / "campaign-laws")
+    if "campaign-wind" in names:
+        harness("batch", "campaign-wind.toml", "--out", "campaign-wind", "--workers", "2")
+    if "falsify-small" in names:
+        falsify()
+
+
+def falsify() -> None:
     harness(
         "falsify", "falsify-small.toml", "--out", "falsify-small", "--workers", "2", "--repeat", "2",
         "--minimise",
@@ -68,4 +80,4 @@ def main() -> None:
 
 
 if __name__ == "__main__":
-    main()
+    main(sys.argv[1:])
