@@ -2,8 +2,6 @@
 with the same parameters for every geometry: no per-scenario tuning."""
 
 import json
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -33,9 +31,8 @@ CONTRACT_TRACE = [
 
 
 @pytest.fixture(scope="module")
-def paper_runs():
-    scenario = load_scenario("paper")
-    return {c: run(scenario, "pointmass", c) for c in ("nmpc", "pid")}
+def paper_runs(flown_run):
+    return {c: flown_run("paper", "pointmass", c) for c in ("nmpc", "pid")}
 
 
 def assert_nmpc_meets_requirements(summary, scenario):
@@ -51,21 +48,28 @@ def assert_nmpc_meets_requirements(summary, scenario):
     assert inp.u_psi_max_abs <= nm.u_psi_max_mps2 and summary.solver.failures == 0
 
 
+@pytest.mark.loop
 def test_paper_nmpc_reaches_with_visibility_and_inputs(paper_runs):
     assert_nmpc_meets_requirements(paper_runs["nmpc"].summary, load_scenario("paper"))
 
 
+@pytest.mark.loop
 def test_paper_pid_completes_without_collision_and_saturates(paper_runs):
     s = paper_runs["pid"].summary
     assert s.outcome == "reached" and s.requirements.no_collision
     assert s.inputs.saturated_fraction > 0.0  # its inputs are cut off at the limits
 
 
-def test_nmpc_uses_less_effort_than_pid(paper_runs):
+@pytest.mark.loop
+def test_nmpc_uses_a_fifth_less_effort_than_pid(paper_runs):
+    """The README's effort ratio, 0.80 (3.40 / 4.25). Measured: moving the start by 2 m (y -38,
+    -42; x -598 with z 72) moves it by at most 0.003 (0.798-0.799); sensor noise (0.5 px, 0.5 m,
+    seeds 1-5) by 0.03 (0.769-0.773): 0.01 admits the first, not a shift the size of the second."""
     ratio = paper_runs["nmpc"].summary.control_effort / paper_runs["pid"].summary.control_effort
-    assert ratio < 1.0
+    assert ratio == pytest.approx(0.80, abs=0.01)
 
 
+@pytest.mark.loop
 def test_trace_has_contract_columns_and_obstacle_separations(paper_runs):
     trace = paper_runs["nmpc"].trace
     for key in CONTRACT_TRACE + ["sep_static_m", "sep_moving_m"]:
@@ -76,14 +80,16 @@ def test_trace_has_contract_columns_and_obstacle_separations(paper_runs):
     np.testing.assert_allclose(trace["sep_static_m"], d, rtol=1e-9)
 
 
+@pytest.mark.loop
 @pytest.mark.parametrize("name", ["mirror", "head-on", "slalom", "heading-off"])
-def test_nmpc_passes_held_out_geometries(name):
+def test_nmpc_passes_held_out_geometries(flown_run, name):
     scenario = load_scenario(name)
-    assert_nmpc_meets_requirements(run(scenario, "pointmass", "nmpc").summary, scenario)
+    assert_nmpc_meets_requirements(flown_run(scenario, "pointmass", "nmpc").summary, scenario)
 
 
-def test_mirror_image_gives_mirrored_trajectory(paper_runs):
-    mirrored = run(load_scenario("mirror"), "pointmass", "nmpc").trace
+@pytest.mark.loop
+def test_mirror_image_gives_mirrored_trajectory(flown_run, paper_runs):
+    mirrored = flown_run("mirror", "pointmass", "nmpc").trace
     original = paper_runs["nmpc"].trace
     n = min(len(mirrored["t_s"]), len(original["t_s"]))
     # the mirror differs from the original by rounding (tests/rounding.py)
@@ -91,19 +97,16 @@ def test_mirror_image_gives_mirrored_trajectory(paper_runs):
     np.testing.assert_allclose(mirrored["x_m"][:n], original["x_m"][:n], atol=ROUNDING_TOLERANCE_M)
 
 
-def test_unseen_obstacle_on_collision_course_is_reported_as_collision(tmp_path):
-    proc = subprocess.run(
-        [sys.executable, "-m", "harness", "run", "blind-collision", "--out", str(tmp_path), "--no-figures"],
-        capture_output=True,
-        text=True,
-        timeout=300,
-    )
+@pytest.mark.cli
+def test_unseen_obstacle_on_collision_course_is_reported_as_collision(harness_cli, tmp_path):
+    proc = harness_cli("run", "blind-collision", "--out", tmp_path, "--no-figures", timeout=300)
     assert proc.returncode == 1, proc.stderr
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["outcome"] == "collision" and not summary["passed"]
     assert "crossing" in summary["reason"]
 
 
+@pytest.mark.loop
 def test_same_seed_same_trace_other_seed_differs():
     sets = ("camera.pixel_noise_px=1.0", "sensors.range_noise_m=0.5", "duration_s=30")
     a = run(load_scenario("paper", sets, seed=7), "pointmass", "nmpc").trace
@@ -115,24 +118,10 @@ def test_same_seed_same_trace_other_seed_differs():
     assert not np.array_equal(a["u_psi_cmd"], c["u_psi_cmd"])
 
 
-def test_cli_run_writes_contract_outputs(tmp_path):
-    proc = subprocess.run(
-        [
-            sys.executable,
-            "-m",
-            "harness",
-            "run",
-            "paper",
-            "--controller",
-            "nmpc,pid",
-            "--out",
-            str(tmp_path),
-            "--set",
-            "duration_s=20",
-        ],
-        capture_output=True,
-        text=True,
-        timeout=300,
+@pytest.mark.cli
+def test_cli_run_writes_contract_outputs(harness_cli, tmp_path):
+    proc = harness_cli(
+        "run", "paper", "--controller", "nmpc,pid", "--out", tmp_path, "--set", "duration_s=20", timeout=300
     )
     assert proc.returncode == 1, proc.stderr  # 20 s is too short to arrive: a requirement fails
     for c in ("nmpc", "pid"):
@@ -161,6 +150,7 @@ def test_cli_run_writes_contract_outputs(tmp_path):
         assert (tmp_path / fig).stat().st_size > 10_000
 
 
+@pytest.mark.loop
 def test_plant_perception_and_controller_plug_in_as_objects():
     """A new law and a new perception pipeline fly without editing the loop."""
     from controllers.types import ControlResult
@@ -168,10 +158,18 @@ def test_plant_perception_and_controller_plug_in_as_objects():
     from harness.plants.pointmass import PointMassPlant
 
     class Straight:  # holds level flight, sees nothing
+        name = "straight"
+        warmed_before_solving = None
+
+        def warm_up(self):
+            Straight.warmed_before_solving = Straight.warmed_before_solving is None
+
         def initial_memory(self):
             return ()
 
         def solve(self, vehicle, scene, memory):
+            if Straight.warmed_before_solving is None:
+                Straight.warmed_before_solving = False
             u = np.array([9.81, 0.0])
             return ControlResult(u, u, False, "ok", 0.0, memory=memory)
 
@@ -186,7 +184,35 @@ def test_plant_perception_and_controller_plug_in_as_objects():
     result = run(scenario, PointMassPlant(scenario), Straight(), perception=Counting(scenario))
     assert Counting.calls == len(result.trace["t_s"]) == 200
     assert np.allclose(result.trace["psi_deg"], 0.0) and result.summary.controller == "straight"
+    assert Straight.warmed_before_solving  # the optional hook, once and before the first solve
+    assert result.plant == "pointmass" and result.perception == "geometric"
     assert result.summary.outcome == "timeout" and result.summary.explanation
+
+
+@pytest.mark.unit
+def test_nmpc_warm_up_changes_no_solve():
+    """The loop warms the NMPC up before the run (compiling its kernels); a solve sequence after
+    a warm-up must equal the same sequence without one, warm start and inverse Hessian included."""
+    from controllers.types import ImageObject, Scene, VehicleState
+    from harness.sim.closed_loop import WarmsUp, make_controller
+
+    scenario = load_scenario("paper")
+    vehicle = VehicleState(5.0, 0.02, 0.1, (-600.0, -40.0, -70.0))
+    scene = Scene(ImageObject("destination", 40.0, -12.0, 600.0), (ImageObject("static", -30.0, 5.0, 180.0),))
+
+    def sequence(warm):
+        nmpc = make_controller(scenario, "nmpc")
+        assert isinstance(nmpc, WarmsUp)
+        if warm:
+            nmpc.warm_up()
+        first = nmpc.solve(vehicle, scene, nmpc.initial_memory())
+        return first, nmpc.solve(vehicle, scene, first.memory)
+
+    for cold, warmed in zip(sequence(False), sequence(True)):
+        np.testing.assert_array_equal(cold.u, warmed.u)
+        np.testing.assert_array_equal(cold.memory.inputs, warmed.memory.inputs)
+        np.testing.assert_array_equal(cold.memory.inverse_hessian, warmed.memory.inverse_hessian)
+    assert not isinstance(make_controller(scenario, "pid"), WarmsUp)  # nothing compiled to load
 
 
 # -- the steady wind on the point-mass plant (eq. 1 is flight through the air mass) ------------
@@ -204,6 +230,7 @@ def _fly_pointmass(u, seconds, *sets):
     return start, end
 
 
+@pytest.mark.unit
 def test_pointmass_crosswind_drifts_the_track_by_the_wind_triangle():
     level = (GRAVITY_MPS2, 0.0)
     start, end = _fly_pointmass(level, 20.0, "wind.speed_mps=3", "wind.direction_deg=270")  # blows east
@@ -213,6 +240,7 @@ def test_pointmass_crosswind_drifts_the_track_by_the_wind_triangle():
     assert np.degrees(end.psi_rad) == pytest.approx(np.degrees(np.arctan2(3.0, 5.0)))  # course over ground
 
 
+@pytest.mark.unit
 def test_pointmass_headwind_slows_the_ground_speed_by_the_wind():
     level = (GRAVITY_MPS2, 0.0)
     _, calm = _fly_pointmass(level, 10.0)
@@ -223,6 +251,7 @@ def test_pointmass_headwind_slows_the_ground_speed_by_the_wind():
     assert windy.position_ned_m[0] - start.position_ned_m[0] == pytest.approx(3.0 * 10.0)
 
 
+@pytest.mark.unit
 def test_pointmass_in_wind_is_the_calm_air_path_carried_by_the_air_mass():
     """Turning and climbing: the ground path is the still-air path plus wind * t, the ground velocity
     the still-air velocity plus the wind, and the flight path over ground steeper into the wind."""
@@ -244,6 +273,7 @@ def test_pointmass_in_wind_is_the_calm_air_path_carried_by_the_air_mass():
     assert windy.gamma_rad > calm.gamma_rad  # into a 2.5 m/s wind from 30 deg: steeper over ground
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("gamma_deg", [-60.0, 0.0, 7.3, 89.0, 120.0, 200.0])
 def test_pointmass_in_calm_air_reports_the_air_angles_exactly(gamma_deg):
     from harness.plants.pointmass import over_ground
@@ -253,6 +283,7 @@ def test_pointmass_in_calm_air_reports_the_air_angles_exactly(gamma_deg):
     assert over_ground(5.0, gamma, psi, np.zeros(3)) == (gamma, psi)
 
 
+@pytest.mark.loop
 def test_pointmass_run_in_wind_flies_another_trace_than_calm_air():
     calm = run(load_scenario("paper", ("duration_s=10",)), "pointmass", "nmpc").trace
     windy = run(load_scenario("paper", ("duration_s=10", "wind.speed_mps=3")), "pointmass", "nmpc").trace
@@ -263,6 +294,7 @@ def test_pointmass_run_in_wind_flies_another_trace_than_calm_air():
 # -- the truth the verdict judges: the plant's own substeps ------------------------------------
 
 
+@pytest.mark.loop
 def test_paper_margins_on_the_substeps_agree_with_the_tick_chords_at_20_hz(paper_runs):
     """At 20 Hz the chord between ticks is straight to well under a centimetre: judging the
     plant's substeps (4 a tick) moves the paper run's separations by micrometres, not more."""
@@ -288,6 +320,7 @@ def test_paper_margins_on_the_substeps_agree_with_the_tick_chords_at_20_hz(paper
         assert margin == pytest.approx(on_chords[name], abs=0.03)
 
 
+@pytest.mark.unit
 def test_pointmass_path_holds_its_substeps_and_none_is_longer_than_50_ms():
     from harness.plants.pointmass import PointMassPlant
 

@@ -47,29 +47,19 @@ def spec_file(tmp_path, name="q", budget=6, method="random", objective="reached_
     return path
 
 
-def harness(*args, **kw):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        check=False,
-        **kw,
-    )
-
-
 def evaluations(folder, drop=("command",)):
     with open(folder / "evaluations.csv", newline="") as fh:
         return [{k: v for k, v in r.items() if k not in drop} for r in csv.DictReader(fh)]
 
 
-def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
+@pytest.mark.campaign
+def test_stops_at_the_first_falsifying_case_which_repeats_alone(harness_cli, tmp_path):
     """Some candidates pass and some fail: CMA-ES's first generation (6 runs) holds passing runs
     before its first failure (run 5, at 3.7 m/s); the search finishes that generation and asks
     no other; the failure repeats alone."""
     out = tmp_path / "f"
     spec = spec_file(tmp_path, method="cmaes", budget=12, space=BY_AIRSPEED)
-    proc = harness("falsify", str(spec), "--out", str(out), "--workers", "2")
+    proc = harness_cli("falsify", str(spec), "--out", str(out), "--workers", "2")
     assert proc.returncode == 1, proc.stderr
     report = json.loads((out / "falsify.json").read_text())
     rows = evaluations(out)
@@ -82,7 +72,7 @@ def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
     best = report["best"]
     assert best["run_id"] == rows[first - 1]["run_id"] and best["robustness"] < 0
     assert best["outcome"] == "timeout" and "too slow" in best["explanation"]
-    again = harness(
+    again = harness_cli(
         "run",
         str(out / "falsifying.toml"),
         "--plant",
@@ -104,6 +94,7 @@ def test_stops_at_the_first_falsifying_case_which_repeats_alone(tmp_path):
         assert node == value
 
 
+@pytest.mark.campaign
 def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
     """Two random searches where some runs arrive and some do not: each goes on past its first
     failure to the budget, and the comparison counts the runs to each search's first failure
@@ -133,7 +124,8 @@ def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
     }
 
 
-def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
+@pytest.mark.campaign
+def test_sigkill_then_resume_evaluates_no_run_twice(harness_cli, tmp_path):
     spec, out = spec_file(tmp_path, budget=10), tmp_path / "k"
     cmd = [
         sys.executable,
@@ -156,21 +148,24 @@ def test_sigkill_then_resume_evaluates_no_run_twice(tmp_path):
     before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("random-*")}
     assert json.loads((out / "falsify.json").read_text())["complete"] is False  # the report says so
     assert 3 <= len(before) < 10
-    resumed = harness("falsify", str(spec), "--out", str(out), "--minimise", "--workers", "2", "--resume")
+    resumed = harness_cli("falsify", str(spec), "--out", str(out), "--minimise", "--workers", "2", "--resume")
     assert resumed.returncode == 1, resumed.stderr
     rows = evaluations(out)
     assert len(rows) == 10 and len({r["run_id"] for r in rows}) == 10
     for name, mtime in before.items():  # read back, not run again
         assert (out / "runs" / name / "summary.json").stat().st_mtime_ns == mtime
     fresh = tmp_path / "fresh"
-    assert harness("falsify", str(spec), "--out", str(fresh), "--minimise", "--workers", "2").returncode == 1
+    assert (
+        harness_cli("falsify", str(spec), "--out", str(fresh), "--minimise", "--workers", "2").returncode == 1
+    )
     assert evaluations(out) == evaluations(fresh)  # the same search, interrupted or not
 
 
-def test_dask_gives_the_same_evaluations_as_local_processes(tmp_path, dask_cluster):
+@pytest.mark.campaign
+def test_dask_gives_the_same_evaluations_as_local_processes(harness_cli, tmp_path, dask_cluster):
     spec = spec_file(tmp_path, budget=6, method="cmaes")
-    assert harness("falsify", str(spec), "--out", str(tmp_path / "local"), "--minimise").returncode == 1
-    proc = harness(
+    assert harness_cli("falsify", str(spec), "--out", str(tmp_path / "local"), "--minimise").returncode == 1
+    proc = harness_cli(
         "falsify", str(spec), "--out", str(tmp_path / "dask"), "--minimise", "--scheduler", dask_cluster
     )
     assert proc.returncode == 1, proc.stderr
@@ -209,6 +204,7 @@ BAD = {  # how the file is spoilt, the key the one line must name, and what it s
 }
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize("case", list(BAD))
 def test_a_bad_spec_is_one_line_naming_the_file_and_key_and_nothing_runs(tmp_path, capsys, case):
     """What a user relies on: exit 2, one line "error: FILE: key 'KEY': what was expected",
@@ -224,6 +220,7 @@ def test_a_bad_spec_is_one_line_naming_the_file_and_key_and_nothing_runs(tmp_pat
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.unit
 def test_builtin_specs_load():
     from harness.falsify.search import builtin_specs, load_spec
 
@@ -233,6 +230,7 @@ def test_builtin_specs_load():
         assert spec.budget > 0 and spec.space
 
 
+@pytest.mark.unit
 def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
     """Keys inside an optional section (an obstacle's encounter) get the same range check."""
     from pathlib import Path
@@ -248,13 +246,14 @@ def test_encounter_keys_are_checked_against_their_bounds(tmp_path):
         load_spec(str(bad))
 
 
-def test_runs_that_errored_are_no_counterexample(tmp_path):
+@pytest.mark.campaign
+def test_runs_that_errored_are_no_counterexample(harness_cli, tmp_path):
     """Every run cut off by the harness's timeout: no FALSIFIED, no falsifying.toml, the errors
     counted apart, and exit 3 (a harness error) with a plain line, not a traceback."""
     path = spec_file(tmp_path, budget=2)
     path.write_text(path.read_text().replace("[space]", "timeout_s = 0.05\n[space]"))
     out = tmp_path / "e"
-    proc = harness("falsify", str(path), "--out", str(out), "--workers", "1")
+    proc = harness_cli("falsify", str(path), "--out", str(out), "--workers", "1")
     assert proc.returncode == 3 and "Traceback" not in proc.stderr, proc.stderr
     assert "2 runs errored" in proc.stdout and "every run errored" in proc.stdout
     report = json.loads((out / "falsify.json").read_text())
@@ -271,6 +270,7 @@ def evaluation(k: int, objective: float | None):
                       margins={}, explanation="", seed=k, command="harness run paper")  # fmt: skip
 
 
+@pytest.mark.unit
 def test_an_errored_run_is_missing_to_the_search_not_its_best():
     from harness.falsify.search import SearchResult, objective_of, told
     from harness.verdict.summary import error_summary
@@ -284,6 +284,7 @@ def test_an_errored_run_is_missing_to_the_search_not_its_best():
     assert told([None, None]) is None
 
 
+@pytest.mark.cli
 def test_an_objective_that_cannot_apply_is_refused(tmp_path, capsys):
     (tmp_path / "noobs.toml").write_text('name = "noobs"\nobstacles = []\n')
     path = spec_file(tmp_path, objective="no_collision_m")
@@ -295,6 +296,7 @@ def test_an_objective_that_cannot_apply_is_refused(tmp_path, capsys):
     assert not (tmp_path / "o").exists()
 
 
+@pytest.mark.unit
 def test_a_passing_runs_null_margin_is_not_the_best_value():
     from harness.falsify.search import objective_of, told
     from harness.verdict.summary import Robustness, error_summary
@@ -309,6 +311,7 @@ def test_a_passing_runs_null_margin_is_not_the_best_value():
     assert told([objective_of(passed, "no_collision_m"), 2.0]) == [2.0, 2.0]  # was -1e6: the best
 
 
+@pytest.mark.unit
 def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
     import numpy as np
 
@@ -329,6 +332,7 @@ def test_integer_keys_are_checked_at_the_values_the_search_rounds_to(tmp_path):
     assert reached == {100}
 
 
+@pytest.mark.unit
 def test_encounter_placements_are_checked_at_every_corner_before_running(tmp_path):
     """Each bound alone places the intruder inside the limits; late and fast together do not.
     The refusal names the space keys written, not the derived obstacles.0.position_m."""
@@ -356,6 +360,7 @@ TOML_VALUES = [
 ]  # fmt: skip
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("value", TOML_VALUES, ids=range(len(TOML_VALUES)))
 def test_toml_value_reads_back_as_written(value):
     import tomllib
@@ -368,6 +373,7 @@ def test_toml_value_reads_back_as_written(value):
     assert math.isnan(tomllib.loads(f"v = {toml_value(math.nan)}")["v"])
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("scenario", ["noobs", "encounter"])
 def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
     """No obstacles (obstacles = [] once), an encounter's inline table, an emoji string."""
@@ -399,6 +405,7 @@ def test_falsifying_toml_is_toml_that_repeats_the_run(tmp_path, scenario):
     assert again == expected and again.aircraft.model == "🚀 rocket"
 
 
+@pytest.mark.campaign
 def test_a_searched_seed_is_the_seed_the_run_flies(tmp_path):
     """As a sweep's `seed` key: the run's seed, the csv's one seed column and the repeat command."""
     path = spec_file(tmp_path, budget=3)
@@ -415,6 +422,7 @@ def test_a_searched_seed_is_the_seed_the_run_flies(tmp_path):
         assert 0 <= int(row["seed"]) <= 1000 and f"--seed {row['seed']} " in row["command"] + " "
 
 
+@pytest.mark.campaign
 def test_resume_checks_the_runs_it_reads_back_and_the_folder(tmp_path, capsys):
     """A changed scenario file, a lost or broken falsify.json, a run flown with other values, a
     folder of another kind: each refused (exit 2) rather than mixed into the search."""
@@ -458,6 +466,7 @@ def test_resume_checks_the_runs_it_reads_back_and_the_folder(tmp_path, capsys):
         assert sorted(p.name for p in other.iterdir()) == [marker]
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("seed", [0, 2**32 - 2, 2**32 - 1, 2**32, 2**64 + 5])
 def test_cmaes_takes_any_seed(seed):
     """--seed S with --repeat K seeds searches S .. S + K - 1: cma needs its own in [1, 2**32 - 1]."""
@@ -471,6 +480,7 @@ def test_cmaes_takes_any_seed(seed):
     assert not np.array_equal(first, CmaSearch(3, seed + 1, None, 0.3).ask(100))
 
 
+@pytest.mark.cli
 def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys):
     import socket
 

@@ -10,6 +10,8 @@ import pytest
 from harness.falsify.optimisers import OPTIMISERS, make_optimiser
 from harness.falsify.spec import METHODS
 
+pytestmark = pytest.mark.unit
+
 CENTRE = np.array([0.3, 0.7, 0.55])
 
 

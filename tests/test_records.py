@@ -14,6 +14,8 @@ from harness.falsify.records import Evaluation, read_falsify
 from harness.falsify.search import SearchResult, write_outputs
 from harness.falsify.spec import Spec
 
+pytestmark = pytest.mark.unit
+
 
 def test_campaign_json_reads_back_as_written_with_its_point_statistics(tmp_path):
     sweep = Sweep(

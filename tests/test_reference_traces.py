@@ -15,13 +15,17 @@ from rounding import ROUNDING_TOLERANCE_M
 from harness.config.scenario import load_scenario
 from harness.sim.closed_loop import run
 
+pytestmark = pytest.mark.loop
+
 REFERENCE = np.load(Path(__file__).parent / "data" / "paper_reference_traces.npz")
 PLANTS = ["pointmass", "jsbsim"]
 
 
 @pytest.fixture(scope="module")
-def paper_traces():
-    return {plant: run(load_scenario("paper"), plant, "nmpc").trace for plant in PLANTS}
+def paper_traces(flown_run):
+    """The session's paper runs (shared with the other files that read them); the test of the
+    same run twice flies its own second one."""
+    return {plant: flown_run("paper", plant, "nmpc").trace for plant in PLANTS}
 
 
 @pytest.mark.parametrize("plant", PLANTS)

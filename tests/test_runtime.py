@@ -9,6 +9,8 @@ from harness.campaign.runtime import LocalExecutor, RunOptions, connect_schedule
 from harness.campaign.sweep import RunSpec, Sweep, expand
 from harness.verdict.summary import RunSummary
 
+pytestmark = pytest.mark.campaign
+
 TIMING = {"wall_time_s", "realtime_factor", "solver"}  # what differs from one machine to the next
 
 

@@ -1,14 +1,12 @@
 """Scenario files: defaults are the paper's (CONTRACTS.md), bad input exits 2
 with one message that names the file and the key."""
 
-import subprocess
-import sys
-
 import pytest
 
 from harness.config.scenario import ScenarioError, builtin_names, load_scenario
 
 
+@pytest.mark.unit
 def test_paper_defaults_match_the_contract():
     s = load_scenario("paper")
     assert s.name == "paper" and s.duration_s == 200.0 and s.seed == 0
@@ -44,6 +42,7 @@ def test_paper_defaults_match_the_contract():
     )
 
 
+@pytest.mark.unit
 def test_file_gives_only_changes_and_obstacle_list_replaces(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text(
@@ -56,6 +55,7 @@ def test_file_gives_only_changes_and_obstacle_list_replaces(tmp_path):
     assert load_scenario(str(f)).obstacles == ()
 
 
+@pytest.mark.unit
 def test_types_are_strict_but_ints_fill_floats_and_arrays_fill_vectors(tmp_path):
     f = tmp_path / "s.toml"
     f.write_text("duration_s = 5\n[uav]\nposition_m = [-600, -40, 70]\n[pid]\nkp = [1, 2]\n")
@@ -74,6 +74,7 @@ def test_types_are_strict_but_ints_fill_floats_and_arrays_fill_vectors(tmp_path)
             load_scenario(str(f), (wrong,))
 
 
+@pytest.mark.unit
 def test_set_overrides_and_seed():
     s = load_scenario("paper", ("nmpc.horizon=30", "obstacles.1.radius_m=7", "name=custom"), seed=4)
     assert s.nmpc.horizon == 30 and s.obstacles[1].radius_m == 7.0 and s.name == "custom" and s.seed == 4
@@ -83,6 +84,7 @@ def test_set_overrides_and_seed():
         load_scenario("paper", ("obstacles.5.radius_m=1",))
 
 
+@pytest.mark.unit
 def test_builtins_all_load():
     for name in builtin_names():
         load_scenario(name)
@@ -99,19 +101,14 @@ BAD = {
 }
 
 
-def _cli(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args], capture_output=True, text=True, timeout=120
-    )
-
-
+@pytest.mark.cli
 @pytest.mark.parametrize("case", sorted(BAD))
-def test_bad_scenario_file_exits_2_naming_file_and_key(tmp_path, case):
+def test_bad_scenario_file_exits_2_naming_file_and_key(harness_cli, tmp_path, case):
     text, key, expected = BAD[case]
     f = tmp_path / "bad.toml"
     f.write_text(text)
     out = tmp_path / "out"
-    proc = _cli("run", str(f), "--out", str(out), "--no-figures")
+    proc = harness_cli("run", str(f), "--out", str(out), "--no-figures")
     assert proc.returncode == 2, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "Traceback" not in proc.stderr
@@ -121,12 +118,15 @@ def test_bad_scenario_file_exits_2_naming_file_and_key(tmp_path, case):
     assert not out.exists()  # nothing half-written
 
 
-def test_missing_file_and_bad_set_exit_2(tmp_path):
-    proc = _cli("run", str(tmp_path / "nope.toml"), "--no-figures")
+@pytest.mark.cli
+def test_missing_file_and_bad_set_exit_2(harness_cli, tmp_path):
+    proc = harness_cli("run", str(tmp_path / "nope.toml"), "--no-figures")
     assert proc.returncode == 2 and "nope.toml" in proc.stderr and "no such file" in proc.stderr
-    proc = _cli("run", "paper", "--set", "uav.airspeed_mps=fast", "--no-figures", "--out", str(tmp_path))
+    proc = harness_cli(
+        "run", "paper", "--set", "uav.airspeed_mps=fast", "--no-figures", "--out", str(tmp_path)
+    )
     assert proc.returncode == 2 and "uav.airspeed_mps" in proc.stderr and "--set" in proc.stderr
-    proc = _cli("run", "paper", "--controller", "lqr")
+    proc = harness_cli("run", "paper", "--controller", "lqr")
     assert proc.returncode == 2 and "lqr" in proc.stderr and "Traceback" not in proc.stderr
 
 
@@ -139,6 +139,7 @@ def _nominal_position(s, time_s):
     return start + (goal - start) * min(1.0, s.uav.airspeed_mps * time_s / length)
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize(
     "time_s, right, down, approach, speed",
     [(50.0, 0.0, 0.0, 90.0, 4.0), (30.0, 12.0, -7.0, 200.0, 2.5), (80.0, -40.0, 3.0, 315.0, 6.0)],
@@ -166,6 +167,7 @@ def test_an_encounter_places_the_intruder_at_its_closest_approach(time_s, right,
     assert math.isclose(course_from_track, approach % 360.0, abs_tol=1e-9)
 
 
+@pytest.mark.unit
 def test_an_encounter_survives_a_dump_and_rejects_a_position_beside_it(tmp_path):
     from harness.config.scenario import Scenario
 

@@ -53,12 +53,6 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def harness(*args, timeout=300):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", *args], capture_output=True, text=True, timeout=timeout, check=False
-    )
-
-
 READY_TIMEOUT_S = 30.0  # a bound, not a wait: each helper returns as soon as its peer is ready
 
 
@@ -103,9 +97,9 @@ def wait_until_udp_bound(port: int, proc: subprocess.Popen, timeout_s: float = R
     pytest.fail(f"nothing bound UDP port {port} within {timeout_s:g} s")
 
 
-def run_paper(plant: str, out, duration_s: float, *extra: str):
+def run_paper(harness_cli, plant: str, out, duration_s: float, *extra: str):
     """``harness run paper`` for ``duration_s`` of simulation, without figures."""
-    return harness(
+    return harness_cli(
         "run",
         "paper",
         "--plant",
@@ -120,16 +114,19 @@ def run_paper(plant: str, out, duration_s: float, *extra: str):
 
 
 @pytest.fixture(scope="module")
-def received(tmp_path_factory):
+def received(harness_cli, tmp_path_factory):
     """A JSBSim run streamed to a pymavlink receiver in another process."""
     out = tmp_path_factory.mktemp("live")
     port = free_port()
     peer = start_peer(port)
-    run = run_paper("jsbsim", out, 30, "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "10")
+    run = run_paper(
+        harness_cli, "jsbsim", out, 30, "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "10"
+    )
     data = peer_data(peer)
     return run, data, read_trace(out / "trace.csv"), out
 
 
+@pytest.mark.cli
 def test_receiver_sees_heartbeat_first_and_every_listed_message(received):
     run, data, trace, _ = received
     assert run.returncode == 1, run.stderr  # 30 s is a timeout: the run itself is reported
@@ -149,6 +146,7 @@ def test_receiver_sees_heartbeat_first_and_every_listed_message(received):
     assert any(t.startswith("obstacle static detected") for t in data["statustext"])
 
 
+@pytest.mark.cli
 def test_positions_and_attitude_equal_the_trace(received):
     _, data, trace, _ = received
     t_ms = np.round(trace["t_s"] * 1e3).astype(int)
@@ -164,6 +162,7 @@ def test_positions_and_attitude_equal_the_trace(received):
     assert len(data["global_position"]) > 50
 
 
+@pytest.mark.cli
 def test_live_stream_equals_the_tlog(received):
     _, data, _, out = received
     recorded = message_counts(out / "telemetry.tlog")
@@ -176,6 +175,7 @@ def _record(tmp_path, name, **kw):
     return result, tmp_path / name / "telemetry.tlog"
 
 
+@pytest.mark.loop
 def test_tlog_round_trip_and_same_seed_same_file(tmp_path):
     from harness.telemetry.stream import TelemetryStream
 
@@ -207,6 +207,7 @@ def test_tlog_round_trip_and_same_seed_same_file(tmp_path):
         assert m.lat == round(trace["lat_deg"][i] * 1e7) and m.lon == round(trace["lon_deg"][i] * 1e7)
 
 
+@pytest.mark.loop
 def test_default_tlog_differs_only_in_the_wall_clock_solve_time(tmp_path):
     _, a = _record(tmp_path, "a")
     _, b = _record(tmp_path, "b")
@@ -218,6 +219,7 @@ def test_default_tlog_differs_only_in_the_wall_clock_solve_time(tmp_path):
             assert x.get_msgbuf() == y.get_msgbuf()
 
 
+@pytest.mark.loop
 def test_mavlogdump_reads_the_tlog(tmp_path):
     _, path = _record(tmp_path, "a")
     script = shutil.which("mavlogdump.py")
@@ -291,6 +293,7 @@ class FuzzPeer(threading.Thread):
                 self.sock.sendto(packets.pop(0), vehicle)
 
 
+@pytest.mark.loop
 def test_inbound_fuzz_changes_nothing_and_requests_are_answered(tmp_path):
     scenario = load_scenario("paper", ("duration_s=25",))
     quiet = _run_one(scenario, "jsbsim", "nmpc", tmp_path / "quiet")
@@ -317,28 +320,31 @@ def test_inbound_fuzz_changes_nothing_and_requests_are_answered(tmp_path):
     assert item.seq == 0 and item.command == mav.MAV_CMD_NAV_WAYPOINT and item.x != 0
 
 
+@pytest.mark.cli
 @pytest.mark.parametrize("url", ["udpout:127.0.0.1:{port}", "tcp:127.0.0.1:{port}"])
-def test_absent_receiver_never_fails_the_run(tmp_path, url):
+def test_absent_receiver_never_fails_the_run(harness_cli, tmp_path, url):
     port = free_port()  # nobody listens there
-    run = run_paper("pointmass", tmp_path, 10, "--mavlink", url.format(port=port))
+    run = run_paper(harness_cli, "pointmass", tmp_path, 10, "--mavlink", url.format(port=port))
     assert run.returncode == 1, run.stderr  # a 10 s timeout, as without telemetry
     assert json.loads((tmp_path / "summary.json").read_text())["sim_time_s"] == pytest.approx(10.0)
     assert run.stderr.count("warning") <= 1 and "Traceback" not in run.stderr
     assert (tmp_path / "telemetry.tlog").stat().st_size > 0
 
 
-def test_replay_streams_the_recording(tmp_path):
+@pytest.mark.cli
+def test_replay_streams_the_recording(harness_cli, tmp_path):
     _, path = _record(tmp_path, "a")
     port = free_port()
     peer = start_peer(port)
-    run = harness("replay", str(path), "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "20")
+    run = harness_cli("replay", str(path), "--mavlink", f"udpout:127.0.0.1:{port}", "--realtime", "20")
     data = peer_data(peer)
     assert run.returncode == 0, run.stderr
     recorded = message_counts(path)
     assert data["counts"] == recorded
 
 
-def test_mavproxy_detects_the_vehicle_and_its_position(tmp_path):
+@pytest.mark.cli
+def test_mavproxy_detects_the_vehicle_and_its_position(harness_cli, tmp_path):
     mavproxy = shutil.which("mavproxy.py")
     if mavproxy is None:
         pytest.skip("MAVProxy is not installed (pip install --no-deps mavproxy pyserial)")
@@ -359,7 +365,14 @@ def test_mavproxy_detects_the_vehicle_and_its_position(tmp_path):
     wait_until_udp_bound(master, proxy)
     peer = start_peer(forward)
     run = run_paper(
-        "pointmass", tmp_path / "run", 20, "--mavlink", f"udpout:127.0.0.1:{master}", "--realtime", "10"
+        harness_cli,
+        "pointmass",
+        tmp_path / "run",
+        20,
+        "--mavlink",
+        f"udpout:127.0.0.1:{master}",
+        "--realtime",
+        "10",
     )
     forwarded = peer_data(peer)
     proxy.terminate()

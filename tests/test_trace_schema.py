@@ -2,6 +2,7 @@
 written trace.csv by object name."""
 
 import numpy as np
+import pytest
 
 from harness.sim.outputs import read_trace, trace_csv
 from harness.sim.trace_schema import (
@@ -14,6 +15,8 @@ from harness.sim.trace_schema import (
     separation_column,
     tracked_column,
 )
+
+pytestmark = pytest.mark.unit
 
 OBSTACLES = ("o1", "wall-2")
 IMAGED = ("destination", *OBSTACLES)

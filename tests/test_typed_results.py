@@ -9,6 +9,8 @@ from harness.verdict.readiness import readiness
 from harness.verdict.requirements import REQUIREMENT_NAMES
 from harness.verdict.summary import Requirements, RunSummary, error_summary
 
+pytestmark = pytest.mark.unit
+
 
 @pytest.fixture
 def no_dict_access(monkeypatch):

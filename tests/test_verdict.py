@@ -5,8 +5,6 @@ independent random streams, the mission's bounds (issue 10)."""
 import csv
 import math
 import re
-import subprocess
-import sys
 
 import numpy as np
 import pytest
@@ -28,6 +26,7 @@ from harness.verdict.summary import SummaryError, read_summary
 # -- margins on constructed traces --------------------------------------------------------
 
 
+@pytest.mark.unit
 def test_closest_approach_between_ticks():
     # the UAV passes 3 m from a static obstacle half-way between two ticks 20 m apart
     uav = np.array([[-10.0, 3.0, 0.0], [10.0, 3.0, 0.0]])
@@ -43,6 +42,8 @@ def test_closest_approach_between_ticks():
 
 class _Held:
     """A law that holds one input: the path it flies is known without the harness."""
+
+    name = "held"
 
     def __init__(self, u):
         self.u = np.asarray(u, float)
@@ -73,6 +74,7 @@ def _fine_arc(scenario, steps=20000):
     return np.array(path)
 
 
+@pytest.mark.loop
 def test_a_destination_on_the_tick_chord_but_off_the_flown_arc_is_not_reached():
     arc = _fine_arc(load_scenario("paper", ONE_SLOW_TICK))
     on_chord = (arc[0] + arc[-1]) / 2
@@ -84,6 +86,7 @@ def test_a_destination_on_the_tick_chord_but_off_the_flown_arc_is_not_reached():
     assert s.robustness.reached_m == pytest.approx(5.0 - true_closest, abs=1e-3)
 
 
+@pytest.mark.loop
 def test_an_obstacle_on_the_flown_arc_but_off_the_tick_chord_is_hit():
     arc = _fine_arc(load_scenario("paper", ONE_SLOW_TICK))
     mid_arc = arc[len(arc) // 2]  # 9.9 m from the chord: an obstacle of radius 5 there is missed by it
@@ -93,6 +96,7 @@ def test_an_obstacle_on_the_flown_arc_but_off_the_tick_chord_is_hit():
     assert s.robustness.no_collision_m == pytest.approx(-5.0, abs=1e-3)  # through its centre
 
 
+@pytest.mark.unit
 def test_visibility_margin_counts_out_of_view_and_behind():
     lat = np.array([1.0, -9.0, 40.0, 170.0])
     lon = np.array([2.0, 3.0, 0.0, 0.0])
@@ -105,6 +109,7 @@ def test_visibility_margin_counts_out_of_view_and_behind():
     assert visibility_margin_deg(lat, lon, np.zeros(4, bool), 15.0) == 15.0
 
 
+@pytest.mark.unit
 def test_reached_margin_is_the_final_track_on_arrival():
     dest = (0.0, 0.0, 0.0)
     # flying along y = 4 towards x = 0: closest approach 4 m, reached with a 6 m margin
@@ -117,6 +122,7 @@ def test_reached_margin_is_the_final_track_on_arrival():
     assert reached_margin_m(miss, dest, 10.0, arrived=False) == pytest.approx(-7.0)
 
 
+@pytest.mark.unit
 def test_input_margin_against_the_box():
     box = (9.61, 10.1, 0.2)
     assert input_margin_mps2([9.8, 9.9], [0.05, -0.1], box) == pytest.approx(0.1)
@@ -126,6 +132,7 @@ def test_input_margin_against_the_box():
     assert input_margin_mps2([10.3], [0.0], box) == pytest.approx(-0.2)
 
 
+@pytest.mark.unit
 def test_overall_scales_and_choices():
     m = {"no_collision_m": 7.0, "visibility_deg": 9.0, "reached_m": 8.0, "input_bounds_mps2": 0.0}
     assert overall(m) == pytest.approx(min(7 / 10, 9 / 15, 8 / 10))
@@ -164,21 +171,16 @@ controllers = ["nmpc"]
 
 
 @pytest.fixture(scope="module")
-def kinds_campaign(tmp_path_factory):
+def kinds_campaign(harness_cli, tmp_path_factory):
     tmp = tmp_path_factory.mktemp("kinds")
     (tmp / "kinds.toml").write_text(CAMPAIGN)
-    proc = subprocess.run(
-        [sys.executable, "-m", "harness", "batch", str(tmp / "kinds.toml"), "--out", str(tmp / "out")],
-        capture_output=True,
-        text=True,
-        timeout=600,
-        check=False,
-    )
+    proc = harness_cli("batch", tmp / "kinds.toml", "--out", tmp / "out", timeout=600)
     assert proc.returncode == 1, proc.stderr  # some runs fail: exit 1
     with open(tmp / "out" / "summary.csv", newline="") as fh:
         return tmp / "out", list(csv.DictReader(fh))
 
 
+@pytest.mark.campaign
 def test_campaign_margins_agree_with_requirements(kinds_campaign):
     out, rows = kinds_campaign
     assert len(rows) == 8
@@ -194,6 +196,7 @@ def test_campaign_margins_agree_with_requirements(kinds_campaign):
     assert failures == {"visibility", "input_bounds", "reached"}
 
 
+@pytest.mark.campaign
 def test_campaign_files_read_as_models_write_back_byte_identical(kinds_campaign):
     """summary.csv rebuilt from the runs' summary.json read as RunSummary, and campaign.json
     read as CampaignRecord and dumped, are the bytes the campaign wrote."""
@@ -209,6 +212,7 @@ def test_campaign_files_read_as_models_write_back_byte_identical(kinds_campaign)
     assert summary_csv_text(finished_runs(out), keys).encode() == (out / "summary.csv").read_bytes()
 
 
+@pytest.mark.campaign
 def test_mission_bounds_not_the_controllers(kinds_campaign):
     """The requirement reads [requirements]: the NMPC's own box is unchanged at 0.2, the
     mission's 0.1 makes its 0.18 m/s^2 turns a failure, by the margin it exceeds."""
@@ -222,6 +226,7 @@ def test_mission_bounds_not_the_controllers(kinds_campaign):
         assert "outside the mission's box" in r["explanation"]
 
 
+@pytest.mark.loop
 def test_sweeping_the_controllers_limit_does_not_move_the_bar():
     loose = load_scenario("heading-off", ("nmpc.u_psi_max_mps2=0.4", "duration_s=30"))
     s = run(loose, "pointmass", "nmpc").summary
@@ -230,6 +235,7 @@ def test_sweeping_the_controllers_limit_does_not_move_the_bar():
     assert s.robustness.input_bounds_mps2 == pytest.approx(0.2 - s.inputs.u_psi_max_abs)
 
 
+@pytest.mark.loop
 def test_collision_margin_and_explanation():
     sc = load_scenario("blind-collision")
     s = run(sc, "pointmass", "nmpc").summary
@@ -239,6 +245,7 @@ def test_collision_margin_and_explanation():
     assert s.robustness.no_collision_m < 0 and f"'{name}'" in s.explanation
 
 
+@pytest.mark.loop
 @pytest.mark.slow
 def test_diverged_run_is_explained():
     sc = load_scenario("paper", ("uav.heading_deg=20", "aircraft.max_bank_deg=1", "duration_s=30"))
@@ -252,6 +259,7 @@ def test_diverged_run_is_explained():
 # -- explanations of the findings ----------------------------------------------------------
 
 
+@pytest.mark.loop
 @pytest.mark.slow
 @pytest.mark.parametrize(
     ("wind", "expected"),
@@ -267,9 +275,10 @@ def test_diverged_run_is_explained():
         ),
     ],
 )
-def test_explanations_name_the_cause(wind, expected):
-    sc = load_scenario("paper", (f"wind.speed_mps={wind[0]}", f"wind.direction_deg={wind[1]}"))
-    s = run(sc, "jsbsim", "nmpc").summary
+def test_explanations_name_the_cause(flown_run, wind, expected):
+    s = flown_run(
+        "paper", "jsbsim", "nmpc", f"wind.speed_mps={wind[0]}", f"wind.direction_deg={wind[1]}"
+    ).summary
     assert not s.passed
     _assert_signs_agree(s.requirements.model_dump(), s.robustness.model_dump())
     for phrase in expected:
@@ -277,6 +286,7 @@ def test_explanations_name_the_cause(wind, expected):
     assert 1 <= len(re.findall(r"\.\s+[A-Z]", s.explanation)) + 1 <= 3
 
 
+@pytest.mark.unit
 def test_wind_or_guidance_from_the_wind_triangle():
     """A timeout is the wind's when no straight flight could arrive, the guidance's when one could."""
     from types import SimpleNamespace
@@ -295,6 +305,7 @@ def test_wind_or_guidance_from_the_wind_triangle():
     assert "would have arrived at t = 240 s" in text and "it flew 849 m over ground" in text
 
 
+@pytest.mark.loop
 def test_a_point_mass_timeout_in_a_wind_stronger_than_the_airspeed_is_the_winds():
     sc = load_scenario("paper", ("wind.speed_mps=10", "wind.direction_deg=0", "duration_s=10"))
     s = run(sc, "pointmass", "nmpc").summary
@@ -305,6 +316,7 @@ def test_a_point_mass_timeout_in_a_wind_stronger_than_the_airspeed_is_the_winds(
     assert "No law could have arrived: a straight flight from the start makes 0.0 m/s" in s.explanation
 
 
+@pytest.mark.unit
 def test_turbulence_is_named_only_where_the_plant_flies_it():
     from harness.verdict.explain import _wind
     from harness.verdict.summary import error_summary
@@ -315,6 +327,7 @@ def test_turbulence_is_named_only_where_the_plant_flies_it():
     assert _wind(on["pointmass"], sc) == "in a 2 m/s wind from 0 deg"
 
 
+@pytest.mark.unit
 def test_crosswind_limits_from_the_wind_triangle():
     from harness.verdict.wind import (
         along_and_cross,
@@ -336,6 +349,7 @@ def test_crosswind_limits_from_the_wind_triangle():
     )  # stronger than the airspeed: the track cannot be held
 
 
+@pytest.mark.loop
 def test_summary_round_trip_and_truncation(tmp_path):
     s = run(load_scenario("paper", ("duration_s=5",)), "pointmass", "nmpc").summary
     s.write(tmp_path / "summary.json")
@@ -347,6 +361,7 @@ def test_summary_round_trip_and_truncation(tmp_path):
         read_summary(tmp_path / "summary.json")
 
 
+@pytest.mark.unit
 @pytest.mark.parametrize("name", ["summary-timeout.json", "summary-error.json"])
 def test_a_summary_written_before_the_typed_model_reads_and_writes_back_byte_identical(name, tmp_path):
     """tests/data: summary.json files written by commit 3b8d73c (requirements a dict, outcome a
@@ -363,6 +378,7 @@ def test_a_summary_written_before_the_typed_model_reads_and_writes_back_byte_ide
     assert (tmp_path / "summary.json").read_bytes() == old.read_bytes()
 
 
+@pytest.mark.unit
 def test_the_summarys_outcomes_are_the_loops():
     """closed_loop.py still defines its own Outcome (another slice): the two must not drift."""
     from harness.sim.closed_loop import Outcome as LoopOutcome
@@ -388,6 +404,7 @@ def _ranges(scenario, ticks=40):
     return out, perception
 
 
+@pytest.mark.unit
 def test_switching_one_noise_source_leaves_the_others_unchanged():
     base = ("sensors.range_noise_m=2.0", "camera.drop_rate=0.3", "uav.position_m=[-500.0, -40.0, 75.0]")
     quiet = load_scenario("paper", base)
@@ -405,12 +422,14 @@ def test_switching_one_noise_source_leaves_the_others_unchanged():
     assert a.range_m == b.range_m and a.u_px != b.u_px
 
 
+@pytest.mark.unit
 def test_streams_are_children_of_the_run_seed():
     for i, name in enumerate(STREAMS):
         child = np.random.SeedSequence(11).spawn(len(STREAMS))[i]
         assert stream(11, name).random() == np.random.default_rng(child).random()
 
 
+@pytest.mark.campaign
 def test_campaign_report_shows_margins_and_names_unreadable_runs(kinds_campaign, tmp_path):
     import shutil
 
@@ -428,3 +447,34 @@ def test_campaign_report_shows_margins_and_names_unreadable_runs(kinds_campaign,
     assert "hold no readable summary.json and are left out" in html and broken in html
     failed = next(r for r in rows if r["passed"] != "True" and r["run_id"] != broken)
     assert failed["explanation"].split(". ")[0].replace("'", "&#x27;") in html
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("law", ["nmpc", "pid"])
+def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
+    """tests/data/campaign-laws (make_fixtures.py, `harness batch`): the verdict read from the
+    run folders counts the failures and the errored runs summary.csv lists for the law, apart,
+    and names the failures' grid points; the other law's runs do not count."""
+    import json
+    from pathlib import Path
+
+    from harness.campaign.batch import finished_runs
+    from harness.verdict.readiness import readiness
+
+    folder = Path(__file__).parent / "data" / "campaign-laws"
+    with open(folder / "summary.csv", newline="") as fh:
+        table = [r for r in csv.DictReader(fh) if r["controller"] == law]
+    errored = [r for r in table if r["outcome"] == "error"]
+    failing = [r for r in table if r["passed"] == "False" and r["outcome"] != "error"]
+    assert 0 < len(failing) < len(table)  # the fixture holds runs that pass and runs that fail
+    campaign = json.loads((folder / "campaign.json").read_text())
+    verdict = readiness(law, {}, campaign, list(finished_runs(folder).values()))
+    assert not verdict.ready and not verdict.inconclusive
+    counted = f"VERDICT: {law.upper()} NOT READY: {len(failing)} of {len(table) - len(errored)} runs fail"
+    assert verdict.lines[0].startswith(counted)
+    assert (f"(and {len(errored)} runs errored" in verdict.lines[0]) == bool(errored)
+    for r in failing:
+        point = (
+            f"scenario = {r['scenario']}, uav.airspeed_mps = {float(r['uav.airspeed_mps']):g} on {r['plant']}"
+        )
+        assert any(line.strip().startswith(point) for line in verdict.lines), point
