@@ -4,7 +4,6 @@ requirement failed, 2 bad input (one message, no traceback), 3 internal error.""
 from __future__ import annotations
 
 import argparse
-import contextlib
 import math
 import os
 import sys
@@ -78,11 +77,9 @@ def _tlog_file(text: str) -> Path:
     return path
 
 
-# --realtime: slower than 1/100 a run of minutes lasts days; faster than 1000 nothing is paced
-REALTIME_RANGE = (0.01, 1000.0)
-
-
 def _factor(text: str) -> float:
+    from harness.telemetry.pacing import REALTIME_RANGE
+
     try:
         value = float(text)
     except ValueError:
@@ -302,56 +299,6 @@ def _telemetry_arguments(parser) -> None:
     )
 
 
-def _run_one(
-    scenario,
-    plant: str,
-    controller: str,
-    out_dir: Path,
-    tlog: Path | None = None,
-    mavlink: str | None = None,
-    realtime: float | None = None,
-    sysid: int = 1,
-    wall_clock: bool = True,
-    video: Path | None = None,
-):
-    """One run with its outputs; every run records its telemetry (and, if asked, its video)."""
-    from harness.sim.closed_loop import run
-    from harness.sim.outputs import write_run
-    from harness.telemetry.pacing import Pacer
-    from harness.telemetry.stream import TelemetryStream
-
-    tlog = tlog or out_dir / "telemetry.tlog"
-    created = [p for p in (tlog.parent, *tlog.parent.parents) if not p.exists()]
-    stream = TelemetryStream(scenario, tlog, mavlink, sysid, wall_clock)
-    pacer = Pacer(realtime) if realtime else None
-
-    def on_tick(state, result, row, scene):
-        stream.on_tick(state, result, row, scene)
-        if pacer is not None:
-            pacer.wait_until(state.time_s)
-
-    onboard = None
-    try:
-        if video is not None:
-            from harness.sim.video import OnboardVideo
-
-            onboard = OnboardVideo(scenario, video, out_dir / "frames")  # the run's, for its report
-        result = run(scenario, plant, controller, on_tick, on_frame=onboard.add if onboard else None)
-    except BaseException:  # bad input found by the plant (trim), an interrupt: leave nothing behind
-        stream.discard()
-        if onboard is not None:
-            onboard.discard()
-        for folder in created:  # innermost first
-            with contextlib.suppress(OSError):
-                folder.rmdir()
-        raise
-    stream.close(result.summary)
-    if onboard is not None:
-        onboard.close()
-    write_run(result, out_dir)
-    return result
-
-
 def _video_path(flag: str | None, out_dir: Path, controller: str | None) -> Path | None:
     """--video: absent, DIR/camera.mp4, or PATH (PATH-CONTROLLER.mp4 when several laws fly)."""
     if flag is None:
@@ -391,6 +338,7 @@ def _run_plan(args, base: Path) -> dict[str, tuple[Path, Path, Path | None]]:
 def _refuse_colliding_outputs(args, base: Path, plan: dict) -> None:
     """Two outputs of one command on one path: the later would silently replace the earlier."""
     from harness.report.figures import FIGURES
+    from harness.sim.outputs import RUN_FILES
     from harness.sim.video import KEY_FRAMES
 
     claimed: dict[Path, str] = {}
@@ -405,7 +353,7 @@ def _refuse_colliding_outputs(args, base: Path, plan: dict) -> None:
     for name in figures if len(plan) > 1 else ():
         claim(base / name, f"the overlaid figure {name}")
     for out_dir, tlog, video in plan.values():
-        for name in ("summary.json", "trace.csv", "scenario.json", *figures):
+        for name in (*RUN_FILES, *figures):
             claim(out_dir / name, f"the run's {name}")
         claim(tlog, "--tlog" if args.tlog else "the run's telemetry.tlog")
         if video is not None:
@@ -417,6 +365,7 @@ def _refuse_colliding_outputs(args, base: Path, plan: dict) -> None:
 
 def cmd_run(args) -> int:
     from harness.report.figures import write_figures
+    from harness.sim.session import RunRequest, fly
 
     scenario = load_scenario(args.scenario, tuple(args.overrides), args.seed)
     check_plant_keys(override_keys(args.overrides), [args.plant], "--set")
@@ -437,7 +386,7 @@ def cmd_run(args) -> int:
     _refuse_colliding_outputs(args, base, plan)
     results = {}
     for controller, (out_dir, tlog, video) in plan.items():
-        results[controller] = _run_one(
+        request = RunRequest(
             scenario,
             args.plant,
             controller,
@@ -446,9 +395,10 @@ def cmd_run(args) -> int:
             args.mavlink,
             args.realtime,
             args.sysid,
-            not args.deterministic_tlog,
+            args.deterministic_tlog,
             video,
         )
+        results[controller] = fly(request)
         print(_describe(results[controller].summary))
         if not args.no_figures:
             write_figures(scenario, {controller: results[controller].trace}, out_dir)
@@ -554,6 +504,7 @@ def _validation_campaign(
 def cmd_validate(args) -> int:
     from harness.report import build_report
     from harness.report.figures import write_figures
+    from harness.sim.session import RunRequest, fly
     from harness.verdict.readiness import readiness
 
     names = ("paper",) if args.quick else ("paper", *VALIDATION_GEOMETRIES)
@@ -574,13 +525,14 @@ def cmd_validate(args) -> int:
     for name, scenario in scenarios.items():
         for plant in PLANTS:
             results = {
-                c: _run_one(scenario, plant, c, args.out / name / f"{plant}-{c}") for c in ("nmpc", "pid")
+                c: fly(RunRequest(scenario, plant, c, args.out / name / f"{plant}-{c}"))
+                for c in ("nmpc", "pid")
             }
             write_figures(scenario, {c: r.trace for c, r in results.items()}, args.out / name / plant)
             rows.append((name, plant, results))
     rendered = load_scenario("paper", (*settings, 'camera.model="rendered"'))  # the camera in the loop
     results = {
-        c: _run_one(rendered, "jsbsim", c, args.out / "paper-rendered" / f"jsbsim-{c}")
+        c: fly(RunRequest(rendered, "jsbsim", c, args.out / "paper-rendered" / f"jsbsim-{c}"))
         for c in ("nmpc", "pid")
     }
     write_figures(rendered, {c: r.trace for c, r in results.items()}, args.out / "paper-rendered" / "jsbsim")

@@ -19,9 +19,9 @@ import pytest
 os.environ.setdefault("MAVLINK20", "1")
 from pymavlink.dialects.v20 import common as mav
 
-from harness.cli import _run_one
 from harness.config.scenario import load_scenario
 from harness.sim.outputs import read_trace
+from harness.sim.session import RunRequest, fly
 from harness.telemetry.stream import run_parameters
 from harness.telemetry.tlog import read_messages
 
@@ -172,7 +172,7 @@ def test_live_stream_equals_the_tlog(received):
 
 def _record(tmp_path, name, **kw):
     scenario = load_scenario("paper", ("duration_s=25",), seed=3)
-    result = _run_one(scenario, "jsbsim", "nmpc", tmp_path / name, **kw)
+    result = fly(RunRequest(scenario, "jsbsim", "nmpc", tmp_path / name, **kw))
     return result, tmp_path / name / "telemetry.tlog"
 
 
@@ -188,10 +188,10 @@ def test_tlog_round_trip_and_same_seed_same_file(tmp_path):
 
     TelemetryStream.close = spy
     try:
-        result, a = _record(tmp_path, "a", wall_clock=False)
+        result, a = _record(tmp_path, "a", deterministic_tlog=True)
     finally:
         TelemetryStream.close = original
-    _, b = _record(tmp_path, "b", wall_clock=False)
+    _, b = _record(tmp_path, "b", deterministic_tlog=True)
     assert a.read_bytes() == b.read_bytes()
     messages = read_messages(a)
     counts = {}
@@ -293,13 +293,20 @@ class FuzzPeer(threading.Thread):
 
 def test_inbound_fuzz_changes_nothing_and_requests_are_answered(tmp_path):
     scenario = load_scenario("paper", ("duration_s=25",))
-    quiet = _run_one(scenario, "jsbsim", "nmpc", tmp_path / "quiet")
+    quiet = fly(RunRequest(scenario, "jsbsim", "nmpc", tmp_path / "quiet"))
     port = free_port()
     peer = FuzzPeer(port)
     peer.start()
     try:
-        loud = _run_one(
-            scenario, "jsbsim", "nmpc", tmp_path / "loud", mavlink=f"udpout:127.0.0.1:{port}", realtime=5.0
+        loud = fly(
+            RunRequest(
+                scenario,
+                "jsbsim",
+                "nmpc",
+                tmp_path / "loud",
+                mavlink=f"udpout:127.0.0.1:{port}",
+                realtime=5.0,
+            )
         )
     finally:
         peer.stop.set()

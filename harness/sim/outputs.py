@@ -55,6 +55,9 @@ def trace_csv(trace: dict[str, np.ndarray]) -> str:
     return buf.getvalue()
 
 
+RUN_FILES = ("summary.json", "trace.csv", "scenario.json")  # what write_run writes in a run folder
+
+
 def write_run(result, out_dir: Path) -> None:
     out_dir = Path(out_dir)
     write_atomic(out_dir / "scenario.json", result.scenario.model_dump_json(indent=2) + "\n")

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import time
 
+# --realtime: slower than 1/100 a run of minutes lasts days; faster than 1000 nothing is paced
+REALTIME_RANGE = (0.01, 1000.0)
+
 
 class Pacer:
     def __init__(self, factor: float):
