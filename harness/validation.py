@@ -1,0 +1,202 @@
+"""``harness validate`` as data: a ``ValidationPlan`` says what is flown and judged, and
+``run_validation`` returns a ``ValidationResult`` naming each check it passed, failed or could
+not judge (a harness error), with the verdict, the reports and the exit status. The CLI only
+builds the plan from its flags and prints the result (validation_text.py)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+
+import numpy as np
+
+from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK
+from harness.plants.sections import PLANTS
+from harness.verdict.readiness import Readiness, failed_requirement, is_error
+
+DEFAULT_OUT = Path("reports/latest")
+HELD_OUT_GEOMETRIES = ("mirror", "head-on", "slalom", "heading-off")
+DEFAULT_SWEEP = "paper-robustness"
+RENDERED = "paper-rendered"  # the paper scenario on JSBSim again, the rendered camera in the loop
+RENDERED_SETTING = 'camera.model="rendered"'
+LAWS = ("nmpc", "pid")  # closed_loop.CONTROLLERS, without importing the closed loop to plan
+
+
+@dataclass(frozen=True)
+class ValidationPlan:
+    """Scenarios x plants x (law, baseline); the rendered-camera check; the campaign (a sweep
+    name or file, None for none); the --set settings every run takes; the output folder."""
+
+    scenarios: tuple[str, ...]
+    out: Path = DEFAULT_OUT
+    plants: tuple[str, ...] = PLANTS
+    law: str = "nmpc"  # under validation: the verdict is on it
+    baseline: str = "pid"  # flown and reported beside it, not required to pass
+    rendered_camera: bool = True
+    sweep: str | None = None
+    overrides: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        object.__setattr__(self, "out", Path(self.out))
+        for name in ("scenarios", "plants", "overrides"):
+            object.__setattr__(self, name, tuple(getattr(self, name)))
+        if not self.scenarios or len(set(self.scenarios)) != len(self.scenarios):
+            raise ValueError(f"scenarios: expected distinct names, got {self.scenarios}")
+        if not self.plants or not set(self.plants) <= set(PLANTS):
+            raise ValueError(f"plants: expected some of {', '.join(PLANTS)}, got {self.plants}")
+        if self.law not in LAWS or self.baseline not in LAWS or self.law == self.baseline:
+            raise ValueError(f"law, baseline: expected two of {', '.join(LAWS)}")
+        if self.rendered_camera and ("paper" not in self.scenarios or "jsbsim" not in self.plants):
+            raise ValueError("rendered_camera: it is judged against paper on jsbsim, which the plan lacks")
+        bad = [s for s in self.overrides if "=" not in s]
+        if bad:
+            raise ValueError(f"overrides: expected KEY=VALUE, got {bad}")
+
+    @property
+    def laws(self) -> tuple[str, str]:
+        return (self.law, self.baseline)
+
+
+def default_plan(
+    quick: bool, sweep: str | None = None, overrides: tuple[str, ...] = (), out: Path = DEFAULT_OUT
+) -> ValidationPlan:
+    """The plan of ``harness validate``: the paper scenario and the held-out geometries on both
+    plants, the rendered camera, and the paper-robustness campaign; --quick flies the paper
+    scenario only, and no campaign unless a sweep is named."""
+    scenarios = ("paper",) if quick else ("paper", *HELD_OUT_GEOMETRIES)
+    campaign = sweep or (None if quick else DEFAULT_SWEEP)
+    return ValidationPlan(scenarios, out, sweep=campaign, overrides=tuple(overrides))
+
+
+class Status(StrEnum):
+    PASSED = "passed"
+    FAILED = "failed"  # a requirement failed: a finding about the law
+    ERROR = "error"  # the harness could not judge: no evidence either way
+
+
+@dataclass(frozen=True)
+class Check:
+    name: str  # "paper/pointmass/nmpc", "rendered camera", "campaign NAME", "reports written"
+    status: Status
+    detail: str = ""
+
+
+def exit_status(checks) -> int:
+    """1 where a requirement failed (whatever the errors would have shown); else 3 where the
+    harness could not judge a check, or none was made; else 0."""
+    statuses = {c.status for c in checks}
+    if Status.FAILED in statuses:
+        return EXIT_FAILED
+    return EXIT_INTERNAL if Status.ERROR in statuses or not statuses else EXIT_OK
+
+
+@dataclass(frozen=True)
+class ScenarioRuns:
+    """One scenario on one plant: each law's run summary (RunSummary), in the plan's order."""
+
+    scenario: str  # as the table names it: "paper", "mirror", "paper-rendered"
+    plant: str
+    summaries: dict
+
+
+@dataclass(frozen=True)
+class ValidationResult:
+    plan: ValidationPlan
+    runs: tuple[ScenarioRuns, ...]
+    deviations_m: tuple[tuple[str, float], ...]  # scenario -> the law's JSBSim vs point-mass path
+    campaign: dict | None  # campaign.json
+    reports: tuple[tuple[Path, Path | None], ...]  # (HTML, PDF or None)
+    verdict: Readiness
+    checks: tuple[Check, ...] = field(default=())
+
+    @property
+    def exit_status(self) -> int:
+        return exit_status(self.checks)
+
+    def summary(self, scenario: str, plant: str, law: str):
+        return next(r.summaries[law] for r in self.runs if (r.scenario, r.plant) == (scenario, plant))
+
+
+def _status(summary: dict) -> Status:
+    if is_error(summary):
+        return Status.ERROR
+    return Status.FAILED if failed_requirement(summary) else Status.PASSED
+
+
+def run_checks(
+    law: str, runs, campaign: dict | None, campaign_runs: list[dict], reports
+) -> tuple[Check, ...]:
+    """The named checks: each scenario run of the law (the rendered camera's by that name), the
+    law's runs of the campaign together, and the reports on disk."""
+    checks = []
+    for r in runs:
+        s = r.summaries[law].model_dump()
+        name = "rendered camera" if r.scenario == RENDERED else f"{r.scenario}/{r.plant}/{law}"
+        checks.append(Check(name, _status(s), s.get("reason", "")))
+    if campaign is not None:
+        mine = [s for s in campaign_runs if s.get("controller") == law]
+        failed = sum(failed_requirement(s) for s in mine)
+        errored = sum(is_error(s) for s in mine)
+        status = Status.FAILED if failed else Status.ERROR if errored else Status.PASSED
+        detail = f"{failed} of {len(mine) - errored} runs fail a requirement, {errored} errored"
+        checks.append(Check(f"campaign {campaign['name']}", status, detail))
+    missing = [str(html) for html, _ in reports if not Path(html).is_file()]
+    checks.append(Check("reports written", Status.ERROR if missing else Status.PASSED, ", ".join(missing)))
+    return tuple(checks)
+
+
+def max_deviation_m(a: dict, b: dict) -> float:
+    """Largest distance between two runs' positions at the same times."""
+    n = min(len(a["t_s"]), len(b["t_s"]))
+    pa = np.column_stack([a[k][:n] for k in ("x_m", "y_m", "z_m")])
+    pb = np.column_stack([b[k][:n] for k in ("x_m", "y_m", "z_m")])
+    return float(np.max(np.linalg.norm(pa - pb, axis=1))) if n else 0.0
+
+
+def run_validation(plan: ValidationPlan) -> ValidationResult:
+    """Every scenario and the campaign loaded with the settings, and bad input refused
+    (ScenarioError, UsageError), before anything flies; then the scenario runs and their
+    figures, the rendered camera, the reports, the campaign, and the verdict on the law."""
+    from harness.config.scenario import load_scenario
+    from harness.report import build_report
+    from harness.validation_campaign import fly_campaign, prepare_campaign
+    from harness.verdict.readiness import readiness
+
+    scenarios = {name: load_scenario(name, plan.overrides) for name in plan.scenarios}
+    prepared = plan.sweep and prepare_campaign(plan.sweep, plan.overrides, plan.out / "campaign")
+    flown = [
+        _fly(plan, name, scenario, plant) for name, scenario in scenarios.items() for plant in plan.plants
+    ]
+    if plan.rendered_camera:
+        rendered = load_scenario("paper", (*plan.overrides, RENDERED_SETTING))
+        flown.append(_fly(plan, RENDERED, rendered, "jsbsim"))
+    traces = {(name, plant): t for name, plant, _, t in flown}
+    deviations = tuple(
+        (name, max_deviation_m(traces[(name, "pointmass")], traces[(name, "jsbsim")]))
+        for name in plan.scenarios
+        if {(name, "pointmass"), (name, "jsbsim")} <= traces.keys()
+    )
+    runs = tuple(ScenarioRuns(name, plant, summaries) for name, plant, summaries, _ in flown)
+    reports = [build_report(plan.out / "paper", plan.out / "report" / "paper")]  # both plants and laws
+    campaign, campaign_runs = None, []
+    if prepared:
+        campaign, campaign_runs = fly_campaign(prepared)
+        reports.insert(0, build_report(plan.out / "campaign", plan.out / "report"))
+    scenario_runs = {f"{r.scenario} on {r.plant}": r.summaries[plan.law].model_dump() for r in runs}
+    verdict = readiness(plan.law, scenario_runs, campaign, campaign_runs, plan.overrides)
+    checks = run_checks(plan.law, runs, campaign, campaign_runs, reports)
+    return ValidationResult(plan, runs, deviations, campaign, tuple(reports), verdict, checks)
+
+
+def _fly(plan: ValidationPlan, name: str, scenario, plant: str):
+    """Each law on one scenario and plant, with their overlaid figures: (name, plant, law ->
+    summary, the law's trace)."""
+    from harness.report.figures import write_figures
+    from harness.sim.session import RunRequest, fly
+
+    results = {
+        law: fly(RunRequest(scenario, plant, law, plan.out / name / f"{plant}-{law}")) for law in plan.laws
+    }
+    write_figures(scenario, {law: r.trace for law, r in results.items()}, plan.out / name / plant)
+    return name, plant, {law: r.summary for law, r in results.items()}, results[plan.law].trace

@@ -1,0 +1,79 @@
+"""A ``ValidationResult`` as the lines ``harness validate`` prints (the README quotes them):
+the runs' table, the rendered camera against the geometric, each plant's deviation, the
+campaign, the outputs and reports, and the verdict last."""
+
+from __future__ import annotations
+
+from harness.tools.campaign_text import campaign_lines, short
+from harness.validation import RENDERED, ValidationResult
+
+HEADER = (
+    f"{'scenario':<15} {'plant':<9} {'ctrl':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
+    f"{'effort':>7} {'saturated':>9} {'solve p99 [ms]':>14} {'overall':>7} {'passed':>6}"
+)
+PAPER_EFFORT_RATIO = 0.5334  # NMPC / PID control effort in the paper, its scenario
+
+
+def result_lines(result: ValidationResult) -> list[str]:
+    plan = result.plan
+    lines = [HEADER]
+    for runs in result.runs:
+        lines += [_row(runs.scenario, runs.plant, law, s) for law, s in runs.summaries.items()]
+        lines.append(
+            f"{'':<15} control effort {plan.law.upper()} / {plan.baseline.upper()} = "
+            f"{effort_ratio(runs.summaries[plan.law], runs.summaries[plan.baseline]):.4f} "
+            f"(paper, its scenario: {PAPER_EFFORT_RATIO})"
+        )
+    if plan.rendered_camera:
+        lines.append(
+            _rendered_line(
+                result.summary("paper", "jsbsim", plan.law), result.summary(RENDERED, "jsbsim", plan.law)
+            )
+        )
+    lines += [
+        f"{name}: {plan.law.upper()} on JSBSim deviates from its point-mass trajectory by at most {m:.1f} m"
+        for name, m in result.deviations_m
+    ]
+    if result.campaign is not None:
+        lines += campaign_lines(result.campaign, plant_column=False, show=short)
+    lines.append(f"outputs in {plan.out}")
+    lines += [
+        f"report: {html}" + (f" (and {pdf.name})" if pdf else " (no PDF: see above)")
+        for html, pdf in result.reports
+    ]
+    lines.append(f"the {plan.baseline.upper()} is the paper's baseline: reported above, not required to pass")
+    lines += result.verdict.lines
+    return lines
+
+
+def effort_ratio(law, baseline) -> float:
+    return law.control_effort / max(baseline.control_effort, 1e-12)
+
+
+def _max_los_deg(s) -> float:
+    return max(s.visibility.max_abs_lat_deg, s.visibility.max_abs_lon_deg)
+
+
+def _row(scenario: str, plant: str, law: str, s) -> str:
+    return (
+        f"{scenario:<15} {plant:<9} {law:<5} {s.outcome:<9} "
+        f"{min(s.min_separation_m.values(), default=0):>11.1f} "
+        f"{_max_los_deg(s):>13.1f} "
+        f"{s.control_effort:>7.2f} {100 * s.inputs.saturated_fraction:>8.1f}% "
+        f"{s.solver.p99_ms:>14.2f} {s.robustness.overall:>7.2f} {s.passed!s:>6}"
+    )
+
+
+def _rendered_line(geo, ren) -> str:
+    """The law on JSBSim with the rendered camera against the geometric one, and how well the
+    rendered camera detected (no detection: no error, '-')."""
+    quality = ren.perception or {}
+    px = lambda key: "-" if quality.get(key) is None else f"{quality[key]:.3f}"
+    return (
+        f"paper on JSBSim, rendered camera against geometric: min separation {min(ren.min_separation_m.values()):.1f} "
+        f"vs {min(geo.min_separation_m.values()):.1f} m, max LOS {_max_los_deg(ren):.1f} "
+        f"vs {_max_los_deg(geo):.1f} deg, effort {ren.control_effort:.2f} "
+        f"vs {geo.control_effort:.2f}; detection error median {px('pixel_error_px_median')} px, "
+        f"p95 {px('pixel_error_px_p95')} px, {quality.get('swaps')} identity swaps, "
+        f"{quality.get('merges')} merged frames"
+    )

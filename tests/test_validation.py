@@ -1,0 +1,205 @@
+"""``harness validate`` as data, with no simulation: the default plan, the named checks and the
+exit status they give, and the printed lines of a result (harness/validation*.py)."""
+
+from pathlib import Path
+
+import pytest
+
+from harness.tools.campaign_text import campaign_lines, short
+from harness.validation import (
+    HELD_OUT_GEOMETRIES,
+    Check,
+    ScenarioRuns,
+    Status,
+    ValidationPlan,
+    ValidationResult,
+    default_plan,
+    exit_status,
+    run_checks,
+)
+from harness.validation_text import result_lines
+from harness.verdict.readiness import Readiness, readiness
+from harness.verdict.summary import RunSummary
+
+
+def summary(controller="nmpc", plant="jsbsim", outcome="reached", passed=True, **extra) -> RunSummary:
+    return RunSummary.model_validate(
+        {
+            "scenario": "paper", "plant": plant, "controller": controller, "seed": 0, "outcome": outcome,
+            "reason": f"{outcome} here", "wall_time_s": 1.0, "sim_time_s": 40.0,
+            "min_separation_m": {"obstacle-1": 12.34},
+            "visibility": {"bound_deg": 30.0, "max_abs_lat_deg": 11.0, "max_abs_lon_deg": 7.5, "time_outside_s": 0.0},
+            "inputs": {"u_gamma_min": -1.0, "u_gamma_max": 1.0, "u_psi_max_abs": 1.0, "within_bounds": True,
+                       "clipped_steps": 0, "saturated_fraction": 0.125},
+            "control_effort": 2.0 if controller == "nmpc" else 4.0,
+            "solver": {"calls": 10, "median_ms": 1.0, "p99_ms": 3.25, "max_ms": 4.0, "failures": 0,
+                       "not_converged": 0, "mean_iterations": 5.0},
+            "robustness": {"no_collision_m": 2.0, "visibility_deg": 19.0, "reached_m": 1.0,
+                           "input_bounds_mps2": 0.5, "overall": 0.5},
+            "requirements": dict.fromkeys(("reached", "no_collision", "visibility", "input_bounds", "solver"), passed),
+            "passed": passed, **extra,
+        }
+    )  # fmt: skip
+
+
+def runs(scenario, plant, nmpc=None):
+    return ScenarioRuns(scenario, plant, {"nmpc": nmpc or summary(plant=plant), "pid": summary("pid", plant)})
+
+
+CAMPAIGN = {
+    "name": "tiny",
+    "time_taken_s": 12.4,
+    "runs_finished": 4,
+    "runs_failed": 1,
+    "points": [
+        {"values": {"wind.speed_mps": 10.0}, "plant": "pointmass", "controller": "nmpc", "runs": 2,
+         "success_rate": 0.5, "success_ci95": [0.1, 0.9]},
+        {"values": {"wind.speed_mps": 10.0}, "plant": "pointmass", "controller": "pid", "runs": 2, "errored": 2,
+         "success_rate": 0.0, "success_ci95": [0.0, 0.0]},
+    ],
+}  # fmt: skip
+
+
+def test_the_quick_plan_flies_the_paper_scenario_and_no_campaign_unless_one_is_named():
+    plan = default_plan(quick=True)
+    assert plan.scenarios == ("paper",) and plan.sweep is None
+    assert plan.plants == ("pointmass", "jsbsim") and plan.laws == ("nmpc", "pid")
+    assert plan.rendered_camera and plan.out == Path("reports/latest") and plan.overrides == ()
+    named = default_plan(True, "my.toml", ["nmpc.threat=collision-course"], "o")
+    assert named.sweep == "my.toml" and named.overrides == ("nmpc.threat=collision-course",)
+    assert named.out == Path("o")
+
+
+def test_the_full_plan_adds_the_held_out_geometries_and_the_robustness_campaign():
+    plan = default_plan(quick=False)
+    assert plan.scenarios == ("paper", "mirror", "head-on", "slalom", "heading-off")
+    assert plan.scenarios[1:] == HELD_OUT_GEOMETRIES and plan.sweep == "paper-robustness"
+    assert default_plan(False, "other").sweep == "other"
+
+
+@pytest.mark.parametrize(
+    "fields, message",
+    [
+        ({"scenarios": ()}, "scenarios: expected distinct"),
+        ({"scenarios": ("paper", "paper")}, "scenarios: expected distinct"),
+        ({"scenarios": ("mirror",)}, "rendered_camera: it is judged against paper on jsbsim"),
+        ({"scenarios": ("paper",), "plants": ("pointmass",)}, "rendered_camera"),
+        ({"scenarios": ("paper",), "plants": ("x-plane",)}, "plants: expected some of"),
+        ({"scenarios": ("paper",), "baseline": "nmpc"}, "law, baseline: expected two of"),
+        ({"scenarios": ("paper",), "overrides": ("wind",)}, "overrides: expected KEY=VALUE"),
+    ],
+)
+def test_a_plan_that_cannot_be_judged_is_refused(fields, message):
+    with pytest.raises(ValueError, match=message):
+        ValidationPlan(**fields)
+
+
+def test_a_plan_is_frozen():
+    with pytest.raises(AttributeError):
+        default_plan(True).scenarios = ("mirror",)
+
+
+@pytest.mark.parametrize(
+    "statuses, status",
+    [
+        ((Status.PASSED, Status.PASSED), 0),
+        ((Status.PASSED, Status.FAILED), 1),
+        ((Status.ERROR, Status.FAILED), 1),  # a failure is a finding whatever the errors
+        ((Status.PASSED, Status.ERROR), 3),  # a harness error, never the law's failure
+        ((), 3),  # nothing judged proves nothing
+    ],
+)
+def test_the_exit_status_follows_the_checks(statuses, status):
+    checks = tuple(Check(f"c{i}", s) for i, s in enumerate(statuses))
+    assert exit_status(checks) == status
+
+
+def test_each_run_of_the_law_the_campaign_and_the_reports_are_named_checks(tmp_path):
+    html = tmp_path / "report.html"
+    html.write_text("<html/>")
+    errored = summary(plant="jsbsim", outcome="error", passed=False)
+    flown = (runs("paper", "pointmass"), runs("paper", "jsbsim", errored), runs("paper-rendered", "jsbsim"))
+    pid_failed = {"controller": "pid", "outcome": "collision", "passed": False}
+    checks = run_checks("nmpc", flown, CAMPAIGN, [pid_failed], [(html, None)])
+    assert [(c.name, c.status) for c in checks] == [
+        ("paper/pointmass/nmpc", Status.PASSED),
+        ("paper/jsbsim/nmpc", Status.ERROR),  # counted apart, not as the law's failure
+        ("rendered camera", Status.PASSED),
+        ("campaign tiny", Status.PASSED),  # the baseline's failure is not the law's
+        ("reports written", Status.PASSED),
+    ]
+    assert exit_status(checks) == 3
+    nmpc_failed = {"controller": "nmpc", "outcome": "collision", "passed": False}
+    checks = run_checks("nmpc", flown[:1], CAMPAIGN, [nmpc_failed], [(tmp_path / "missing.html", None)])
+    assert [c.status for c in checks] == [Status.PASSED, Status.FAILED, Status.ERROR]
+    assert checks[1].detail == "1 of 1 runs fail a requirement, 0 errored"
+    assert exit_status(checks) == 1
+
+
+def test_a_result_prints_as_validate_prints_it(tmp_path):
+    plan = default_plan(True, "tiny.toml", out=tmp_path)
+    rendered = summary(
+        perception={"pixel_error_px_median": 0.5, "pixel_error_px_p95": None, "swaps": 0, "merges": 1}
+    )
+    flown = (runs("paper", "pointmass"), runs("paper", "jsbsim"), runs("paper-rendered", "jsbsim", rendered))
+    verdict = Readiness(False, ("VERDICT: NMPC NOT READY: 1 of 4 runs fail a requirement.", "  detail"))
+    reports = (
+        (tmp_path / "report" / "report.html", tmp_path / "report" / "report.pdf"),
+        (tmp_path / "p.html", None),
+    )
+    result = ValidationResult(plan, flown, (("paper", 3.21),), CAMPAIGN, reports, verdict)
+    lines = result_lines(result)
+    assert lines[0].split() == ["scenario", "plant", "ctrl", "outcome", "min", "sep", "[m]", "max", "LOS", "[deg]", "effort", "saturated", "solve", "p99", "[ms]", "overall", "passed"]  # fmt: skip
+    assert lines[1].split() == ["paper", "pointmass", "nmpc", "reached", "12.3", "11.0", "2.00", "12.5%", "3.25", "0.50", "True"]  # fmt: skip
+    assert lines[3] == f"{'':<15} control effort NMPC / PID = 0.5000 (paper, its scenario: 0.5334)"
+    assert lines[10].startswith(
+        "paper on JSBSim, rendered camera against geometric: min separation 12.3 vs 12.3 m"
+    )
+    assert lines[10].endswith("detection error median 0.500 px, p95 - px, 0 identity swaps, 1 merged frames")
+    assert lines[11] == "paper: NMPC on JSBSim deviates from its point-mass trajectory by at most 3.2 m"
+    assert lines[12] == "campaign 'tiny': 4 runs, 1 failed a requirement, 12 s"
+    assert lines[13] == f"  {'wind.speed_mps=10':<40} nmpc  success  50.0 % [10, 90] of 2"  # no plant column
+    assert lines[14] == f"  {'wind.speed_mps=10':<40} pid   no run flew (2 errored)"
+    assert lines[15:18] == [
+        f"outputs in {tmp_path}",
+        f"report: {tmp_path / 'report' / 'report.html'} (and report.pdf)",
+        f"report: {tmp_path / 'p.html'} (no PDF: see above)",
+    ]
+    assert lines[18] == "the PID is the paper's baseline: reported above, not required to pass"
+    assert lines[19:] == list(verdict.lines)  # the verdict is the end of the output
+
+
+def test_batch_prints_the_campaign_with_its_source_its_plants_and_the_values_as_written():
+    lines = campaign_lines(CAMPAIGN, "sweeps/tiny.toml")
+    assert lines[0] == "campaign 'tiny' (sweeps/tiny.toml): 4 runs, 1 failed a requirement, 12 s"
+    assert lines[1] == f"  {'wind.speed_mps=10.0':<40} pointmass nmpc  success  50.0 % [10, 90] of 2"
+    assert short(10.0) == "10" and short(True) == "True" and short("x") == "x"
+
+
+def _summary(outcome: str, passed: bool, **identity) -> dict:
+    requirements = dict.fromkeys(("reached", "no_collision", "visibility", "input_bounds", "solver"), passed)
+    return {"outcome": outcome, "passed": passed, "requirements": requirements, "controller": "nmpc",
+            "reason": f"{outcome} here", "explanation": "", **identity}  # fmt: skip
+
+
+def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requirement():
+    campaign = {"name": "c", "sweep": {"grid": {"wind.speed_mps": [1.0]}, "random": {}}}
+    hung = [_summary("error", False, point=0, plant="pointmass", run_id=f"r{i}", values={"wind.speed_mps": 1.0})
+            for i in range(2)]  # fmt: skip
+    verdict = readiness("nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, hung)
+    assert not verdict.ready and verdict.inconclusive
+    assert verdict.lines[0].startswith("VERDICT: NMPC NOT READY (inconclusive): 2 of 3 runs errored (harness")
+    text = "\n".join(verdict.lines)
+    assert "collision avoidance" not in text and "fails" not in text
+    assert "r0: error here" in text
+    collided = _summary(
+        "collision", False, point=0, plant="pointmass", run_id="c0", values={"wind.speed_mps": 1.0}
+    )
+    verdict = readiness(
+        "nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, [*hung, collided]
+    )
+    assert not verdict.ready and not verdict.inconclusive
+    assert verdict.lines[0] == (
+        "VERDICT: NMPC NOT READY: 1 of 2 runs fail a requirement (and 2 runs errored: harness errors, not the law's)."
+    )
+    assert "1 of 1 runs fail collision avoidance" in verdict.lines[1]
