@@ -35,7 +35,7 @@ class ValidationPlan:
     baseline: str = "pid"  # flown and reported beside it, not required to pass
     rendered_camera: bool = True
     sweep: str | None = None
-    overrides: tuple[str, ...] = ()
+    overrides: tuple[str, ...] = ()  # KEY=VALUE, checked where the scenarios load (ScenarioError)
 
     def __post_init__(self):
         object.__setattr__(self, "out", Path(self.out))
@@ -49,9 +49,6 @@ class ValidationPlan:
             raise ValueError(f"law, baseline: expected two of {', '.join(LAWS)}")
         if self.rendered_camera and ("paper" not in self.scenarios or "jsbsim" not in self.plants):
             raise ValueError("rendered_camera: it is judged against paper on jsbsim, which the plan lacks")
-        bad = [s for s in self.overrides if "=" not in s]
-        if bad:
-            raise ValueError(f"overrides: expected KEY=VALUE, got {bad}")
 
     @property
     def laws(self) -> tuple[str, str]:
@@ -164,7 +161,7 @@ def run_validation(plan: ValidationPlan) -> ValidationResult:
     from harness.verdict.readiness import readiness
 
     scenarios = {name: load_scenario(name, plan.overrides) for name in plan.scenarios}
-    prepared = plan.sweep and prepare_campaign(plan.sweep, plan.overrides, plan.out / "campaign")
+    prepared = prepare_campaign(plan.sweep, plan.overrides, plan.out / "campaign") if plan.sweep else None
     flown = [
         _fly(plan, name, scenario, plant) for name, scenario in scenarios.items() for plant in plan.plants
     ]
@@ -180,7 +177,7 @@ def run_validation(plan: ValidationPlan) -> ValidationResult:
     runs = tuple(ScenarioRuns(name, plant, summaries) for name, plant, summaries, _ in flown)
     reports = [build_report(plan.out / "paper", plan.out / "report" / "paper")]  # both plants and laws
     campaign, campaign_runs = None, []
-    if prepared:
+    if prepared is not None:
         campaign, campaign_runs = fly_campaign(prepared)
         reports.insert(0, build_report(plan.out / "campaign", plan.out / "report"))
     scenario_runs = {f"{r.scenario} on {r.plant}": r.summaries[plan.law].model_dump() for r in runs}

@@ -86,7 +86,6 @@ def test_the_full_plan_adds_the_held_out_geometries_and_the_robustness_campaign(
         ({"scenarios": ("paper",), "plants": ("pointmass",)}, "rendered_camera"),
         ({"scenarios": ("paper",), "plants": ("x-plane",)}, "plants: expected some of"),
         ({"scenarios": ("paper",), "baseline": "nmpc"}, "law, baseline: expected two of"),
-        ({"scenarios": ("paper",), "overrides": ("wind",)}, "overrides: expected KEY=VALUE"),
     ],
 )
 def test_a_plan_that_cannot_be_judged_is_refused(fields, message):

@@ -104,10 +104,10 @@ def fly(request: RunRequest) -> FlownRun:
     this run's files are removed too (a mix of two runs' files is worse than none), as are the
     folders it made; then the error goes on."""
     created = _missing_folders(request)
-    stream = onboard = None
+    stream = onboard = None  # the records open: discarded on an error
     writing = False
     try:
-        stream = TelemetryStream(
+        stream = telemetry = TelemetryStream(
             request.scenario,
             request.tlog_path,
             request.mavlink,
@@ -117,7 +117,7 @@ def fly(request: RunRequest) -> FlownRun:
         pacer = Pacer(request.realtime) if request.realtime else None
 
         def on_tick(state, result, row, scene):
-            stream.on_tick(state, result, row, scene)
+            telemetry.on_tick(state, result, row, scene)
             if pacer is not None:
                 pacer.wait_until(state.time_s)
 
