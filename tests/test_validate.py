@@ -1,10 +1,22 @@
 """`harness validate`: its exit status and its last lines follow the law under
-validation in every run, its campaign included (issue 10)."""
+validation in every run, its campaign included (issue 10).
 
-import subprocess
-import sys
+Each validate that flies costs minutes: each distinct one runs once (a module fixture) and
+several tests read it; what needs no simulation is in test_validation.py. The refusals fly
+nothing and run in this process."""
+
+import contextlib
+import csv
+import io
+import json
+from dataclasses import dataclass
 
 import pytest
+
+from harness import validation
+from harness.cli import main
+from harness.validation import Status, ValidationPlan
+from harness.validation_text import result_lines
 
 SWEEP = """
 name = "{name}"
@@ -14,80 +26,120 @@ controllers = ["nmpc", "pid"]
 [grid]
 "duration_s" = [200.0]
 """
+VARIANT = ("--set", "nmpc.threat=collision-course", "--set", "nmpc.los_reference=terminal")
 
 
-def harness_validate(*args):
-    return subprocess.run(
-        [sys.executable, "-m", "harness", "validate", *args],
-        capture_output=True,
-        text=True,
-        timeout=900,
-        check=False,
-    )
+@dataclass(frozen=True)
+class Validated:
+    code: int
+    lines: list
+    result: validation.ValidationResult
+    out: object
 
 
-def validate(tmp_path, scenario, *extra):
-    sweep = tmp_path / f"{scenario}.toml"
-    sweep.write_text(SWEEP.format(name=f"v-{scenario}", scenario=scenario))
-    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"), *extra)
-    return proc.returncode, proc.stdout.strip().splitlines()
+def validate_once(folder, sweep_text: str, *extra) -> Validated:
+    """`harness validate --quick --sweep FILE --out folder/o EXTRA`, its stdout, its exit
+    status, and the ValidationResult it printed (read on its way to the CLI)."""
+    sweep = folder / "sweep.toml"
+    sweep.write_text(sweep_text)
+    seen = []
+
+    def spy(plan):
+        seen.append(real(plan))
+        return seen[-1]
+
+    real = validation.run_validation
+    stdout = io.StringIO()
+    with pytest.MonkeyPatch.context() as mp, contextlib.redirect_stdout(stdout):
+        mp.setattr(validation, "run_validation", spy)
+        code = main(["validate", "--quick", "--sweep", str(sweep), "--out", str(folder / "o"), *extra])
+    (result,) = seen
+    return Validated(code, stdout.getvalue().strip().splitlines(), result, folder / "o")
 
 
-@pytest.mark.slow
-def test_validate_judges_a_variant_in_every_run_and_names_it(tmp_path):
-    """`--set` makes the law under validation a variant: every scenario run and every campaign
-    run flies it (the campaign's repeat commands say so), and the verdict names it."""
-    import csv
-    import json
-
-    settings = ("--set", "nmpc.threat=collision-course", "--set", "nmpc.los_reference=terminal")
-    code, lines = validate(tmp_path, "paper", *settings)
-    assert code == 0, "\n".join(lines)
-    assert lines[-1].startswith(
-        "VERDICT: NMPC with nmpc.threat=collision-course, nmpc.los_reference=terminal READY"
-    )
-    assert "paper on jsbsim" in lines[-1] and "campaign 'v-paper'" in lines[-1]
-    assert "paper-rendered on jsbsim" in lines[-1]  # the camera in the loop is judged too
-    assert any(line.startswith("paper on JSBSim, rendered camera against geometric") for line in lines)
-    out = tmp_path / "o"
-    flown = json.loads((out / "paper" / "jsbsim-nmpc" / "scenario.json").read_text())["nmpc"]
-    assert (flown["threat"], flown["los_reference"]) == ("collision-course", "terminal")
-    rows = list(csv.DictReader((out / "campaign" / "summary.csv").read_text().splitlines()))
-    assert rows and all(r["nmpc.los_reference"] == "terminal" for r in rows)
-    assert all("--set 'nmpc.threat=\"collision-course\"'" in r["command"] for r in rows)
+@pytest.fixture(scope="module")
+def variant(tmp_path_factory):
+    """The law made a variant by --set, on the paper scenario and a small paper campaign."""
+    folder = tmp_path_factory.mktemp("variant")
+    return validate_once(folder, SWEEP.format(name="v-paper", scenario="paper"), *VARIANT)
 
 
-def test_validate_refuses_a_setting_the_campaign_varies(tmp_path):
-    proc = harness_validate("--set", "wind.speed_mps=1", "--out", str(tmp_path / "o"))
-    assert proc.returncode == 2 and "varies this key" in proc.stderr and not (tmp_path / "o").exists()
-
-
-def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path):
-    proc = harness_validate(
-        "--set", "pointmass.substeps=8", "--out", str(tmp_path / "o")
-    )  # a JSBSim campaign
-    assert proc.returncode == 2 and not (tmp_path / "o").exists()
-    assert (
-        "--set, campaign 'paper-robustness': key 'pointmass.substeps': only the pointmass plant"
-        in proc.stderr
-    )
-
-
-@pytest.mark.slow
-def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(tmp_path):
-    """One validate (each costs minutes): the blind collision in calm air, a failure the harness
-    must report, not hide; and in a 10 m/s headwind at 5 m/s airspeed the point-mass is blown
-    back, a failure of the wind, which the verdict says (the point-mass flies the wind)."""
-    sweep = tmp_path / "blind-headwind.toml"
+@pytest.fixture(scope="module")
+def blind_headwind(tmp_path_factory):
+    """The blind collision in calm air, a failure the harness must report, not hide; and in a
+    10 m/s headwind at 5 m/s airspeed the point-mass is blown back, a failure of the wind. A plan
+    of the paper scenario on the point-mass alone (the campaign is what is judged here): the
+    JSBSim and rendered-camera runs of a --quick validate would triple its time."""
+    folder = tmp_path_factory.mktemp("blind")
+    sweep = folder / "sweep.toml"
     sweep.write_text(
         'name = "blind-headwind"\nscenario = "blind-collision"\nplants = ["pointmass"]\n'
         'controllers = ["nmpc"]\n[grid]\n"wind.speed_mps" = [0.0, 10.0]\n"wind.direction_deg" = [0.0]\n'
     )
-    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
-    lines = proc.stdout.strip().splitlines()
-    assert proc.returncode == 1, "\n".join(lines)
+    plan = ValidationPlan(
+        ("paper",), folder / "o", plants=("pointmass",), rendered_camera=False, sweep=str(sweep)
+    )
+    result = validation.run_validation(plan)
+    return Validated(result.exit_status, result_lines(result), result, plan.out)
+
+
+@pytest.mark.slow
+def test_a_variant_that_holds_is_ready_and_named_in_the_verdict(variant):
+    assert variant.code == 0, "\n".join(variant.lines)
+    assert variant.lines[-1].startswith(
+        "VERDICT: NMPC with nmpc.threat=collision-course, nmpc.los_reference=terminal READY"
+    )
+    assert "paper on jsbsim" in variant.lines[-1] and "campaign 'v-paper'" in variant.lines[-1]
+    assert "paper-rendered on jsbsim" in variant.lines[-1]  # the camera in the loop is judged too
+
+
+@pytest.mark.slow
+def test_every_check_of_a_ready_variant_passed(variant):
+    checks = [(c.name, c.status) for c in variant.result.checks]
+    assert checks == [
+        ("paper/pointmass/nmpc", Status.PASSED),
+        ("paper/jsbsim/nmpc", Status.PASSED),
+        ("rendered camera", Status.PASSED),
+        ("campaign v-paper", Status.PASSED),
+        ("reports written", Status.PASSED),
+    ]
+    assert variant.result.exit_status == variant.code == 0
+
+
+@pytest.mark.slow
+def test_the_rendered_camera_is_compared_with_the_geometric(variant):
+    assert any(
+        line.startswith("paper on JSBSim, rendered camera against geometric") for line in variant.lines
+    )
+    assert (variant.out / "paper-rendered" / "jsbsim-nmpc" / "summary.json").is_file()
+
+
+@pytest.mark.slow
+def test_every_scenario_run_flies_the_variant(variant):
+    for run in ("paper/jsbsim-nmpc", "paper/pointmass-pid", "paper-rendered/jsbsim-nmpc"):
+        flown = json.loads((variant.out / run / "scenario.json").read_text())["nmpc"]
+        assert (flown["threat"], flown["los_reference"]) == ("collision-course", "terminal"), run
+
+
+@pytest.mark.slow
+def test_every_campaign_run_flies_the_variant_and_its_repeat_command_says_so(variant):
+    rows = list(csv.DictReader((variant.out / "campaign" / "summary.csv").read_text().splitlines()))
+    assert rows and all(r["nmpc.los_reference"] == "terminal" for r in rows)
+    assert all("--set 'nmpc.threat=\"collision-course\"'" in r["command"] for r in rows)
+
+
+@pytest.mark.slow
+def test_the_reports_are_written_and_printed(variant):
+    for html, _ in variant.result.reports:
+        assert html.is_file() and any(line.startswith(f"report: {html}") for line in variant.lines)
+
+
+@pytest.mark.slow
+def test_a_campaign_that_fails_is_not_ready_and_each_failure_is_explained(blind_headwind):
+    lines = blind_headwind.lines
+    assert blind_headwind.code == 1, "\n".join(lines)
     verdict = next(i for i, line in enumerate(lines) if line.startswith("VERDICT"))
-    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 2 of 5 runs fail a requirement"), lines[
+    assert lines[verdict].startswith("VERDICT: NMPC NOT READY: 2 of 3 runs fail a requirement"), lines[
         verdict
     ]
     calm, windy = lines[verdict + 1 : verdict + 3]
@@ -101,11 +153,39 @@ def test_validate_judges_the_campaign_it_flew_and_explains_each_failure(tmp_path
     assert verdict >= len(lines) - 4  # the verdict is the end of the output
 
 
+@pytest.mark.slow
+def test_the_failed_campaign_is_the_failed_check(blind_headwind):
+    status = {c.name: c.status for c in blind_headwind.result.checks}
+    assert status == {
+        "paper/pointmass/nmpc": Status.PASSED,
+        "campaign blind-headwind": Status.FAILED,
+        "reports written": Status.PASSED,
+    }
+    assert blind_headwind.result.exit_status == 1
+
+
+def refused(capsys, *argv) -> str:
+    """validate refused with exit 2 before anything ran: its one line of stderr."""
+    assert main(["validate", *argv]) == 2
+    return capsys.readouterr().err
+
+
+def test_validate_refuses_a_setting_the_campaign_varies(tmp_path, capsys):
+    err = refused(capsys, "--set", "wind.speed_mps=1", "--out", str(tmp_path / "o"))
+    assert "varies this key" in err and not (tmp_path / "o").exists()
+
+
+def test_validate_refuses_a_setting_no_plant_of_its_campaign_reads(tmp_path, capsys):
+    err = refused(capsys, "--set", "pointmass.substeps=8", "--out", str(tmp_path / "o"))  # a JSBSim campaign
+    assert not (tmp_path / "o").exists()
+    assert "--set, campaign 'paper-robustness': key 'pointmass.substeps': only the pointmass plant" in err
+
+
 @pytest.mark.parametrize(
     "varied, setting",
     [("uav.position_m.1", "uav.position_m=[-600.0,-40.0,70.0]"), ("uav.position_m", "uav.position_m.1=60.0")],
 )
-def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_path, varied, setting):
+def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_path, capsys, varied, setting):
     """A parent key set after a varied child (or a child over a varied parent) would cancel the
     variation, every run flying the same value: refused like the varied key itself."""
     values = "[-40.0, 60.0]" if varied.endswith(".1") else "[[-600.0, -40.0, 70.0], [-600.0, 60.0, 70.0]]"
@@ -113,59 +193,26 @@ def test_validate_refuses_a_setting_over_a_part_or_a_whole_of_a_varied_key(tmp_p
     sweep.write_text(
         f'name = "pos"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n[grid]\n"{varied}" = {values}\n'
     )
-    proc = harness_validate("--quick", "--sweep", str(sweep), "--set", setting, "--out", str(tmp_path / "o"))
-    assert proc.returncode == 2, proc.stderr
+    err = refused(capsys, "--quick", "--sweep", str(sweep), "--set", setting, "--out", str(tmp_path / "o"))
     key = setting.split("=")[0]
-    assert proc.stderr == f"error: --set {key}: the campaign 'pos' varies {varied}; set it in a sweep file\n"
+    assert err == f"error: --set {key}: the campaign 'pos' varies {varied}; set it in a sweep file\n"
     assert not (tmp_path / "o").exists()
 
 
-def test_validate_checks_every_campaign_run_with_the_settings_before_anything_flies(tmp_path):
+def test_validate_checks_every_campaign_run_with_the_settings_before_anything_flies(tmp_path, capsys):
     """A setting valid for the scenarios but not with a campaign's values (a 0.5 s duration at a
     camera of 1 Hz) is refused up front, naming the run, not found as errored runs at the end."""
     sweep = tmp_path / "short.toml"
     sweep.write_text(SWEEP.format(name="short", scenario="paper").replace("[200.0]", "[200.0, 0.5]"))
-    proc = harness_validate(
-        "--quick", "--sweep", str(sweep), "--set", "camera.rate_hz=1", "--out", str(tmp_path / "o")
+    err = refused(
+        capsys, "--quick", "--sweep", str(sweep), "--set", "camera.rate_hz=1", "--out", str(tmp_path / "o")
     )
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.startswith("error: --set, in run p001-s0000-pointmass-nmpc of campaign 'short': ")
-    assert "expected duration_s of at least one control step" in proc.stderr and proc.stderr.count("\n") == 1
+    assert err.startswith("error: --set, in run p001-s0000-pointmass-nmpc of campaign 'short': ")
+    assert "expected duration_s of at least one control step" in err and err.count("\n") == 1
     assert not (tmp_path / "o").exists()
 
 
-def _summary(outcome: str, passed: bool, **identity) -> dict:
-    requirements = dict.fromkeys(("reached", "no_collision", "visibility", "input_bounds", "solver"), passed)
-    return {"outcome": outcome, "passed": passed, "requirements": requirements, "controller": "nmpc",
-            "reason": f"{outcome} here", "explanation": "", **identity}  # fmt: skip
-
-
-def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requirement():
-    from harness.verdict.readiness import readiness
-
-    campaign = {"name": "c", "sweep": {"grid": {"wind.speed_mps": [1.0]}, "random": {}}}
-    hung = [_summary("error", False, point=0, plant="pointmass", run_id=f"r{i}", values={"wind.speed_mps": 1.0})
-            for i in range(2)]  # fmt: skip
-    verdict = readiness("nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, hung)
-    assert not verdict.ready and verdict.inconclusive
-    assert verdict.lines[0].startswith("VERDICT: NMPC NOT READY (inconclusive): 2 of 3 runs errored (harness")
-    text = "\n".join(verdict.lines)
-    assert "collision avoidance" not in text and "fails" not in text
-    assert "r0: error here" in text
-    collided = _summary(
-        "collision", False, point=0, plant="pointmass", run_id="c0", values={"wind.speed_mps": 1.0}
-    )
-    verdict = readiness(
-        "nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, [*hung, collided]
-    )
-    assert not verdict.ready and not verdict.inconclusive
-    assert verdict.lines[0] == (
-        "VERDICT: NMPC NOT READY: 1 of 2 runs fail a requirement (and 2 runs errored: harness errors, not the law's)."
-    )
-    assert "1 of 1 runs fail collision avoidance" in verdict.lines[1]
-
-
-def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_write(tmp_path):
+def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_write(tmp_path, capsys):
     """validate replaces only its own previous output of the same campaign: a note in
     DIR/campaign, or another campaign there, is refused before anything runs, and kept."""
     sweep = tmp_path / "tiny.toml"
@@ -173,10 +220,12 @@ def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_wr
     notes = tmp_path / "o" / "campaign" / "important-notes.txt"
     notes.parent.mkdir(parents=True)
     notes.write_text("precious\n")
-    proc = harness_validate("--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.count("\n") == 1 and "Traceback" not in proc.stderr
-    assert (
-        f"--out {tmp_path / 'o'}: {notes.parent}: holds files that are not a previous output" in proc.stderr
-    )
+    err = refused(capsys, "--quick", "--sweep", str(sweep), "--out", str(tmp_path / "o"))
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert f"--out {tmp_path / 'o'}: {notes.parent}: holds files that are not a previous output" in err
     assert notes.read_text() == "precious\n" and sorted((tmp_path / "o").iterdir()) == [notes.parent]
+
+
+def test_validate_refuses_a_scenario_setting_before_anything_flies(tmp_path, capsys):
+    err = refused(capsys, "--quick", "--set", "duration_s=-1", "--out", str(tmp_path / "o"))
+    assert err.startswith("error: --set") and err.count("\n") == 1 and not (tmp_path / "o").exists()
