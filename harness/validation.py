@@ -175,7 +175,8 @@ def run_validation(plan: ValidationPlan) -> ValidationResult:
         if {(name, "pointmass"), (name, "jsbsim")} <= traces.keys()
     )
     runs = tuple(ScenarioRuns(name, plant, summaries) for name, plant, summaries, _ in flown)
-    reports = [build_report(plan.out / "paper", plan.out / "report" / "paper")]  # both plants and laws
+    first = plan.scenarios[0]  # the paper scenario in the default plans
+    reports = [build_report(plan.out / first, plan.out / "report" / first)]  # both plants and laws
     campaign, campaign_runs = None, []
     if prepared is not None:
         campaign, campaign_runs = fly_campaign(prepared)
