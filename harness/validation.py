@@ -11,9 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
+from harness.campaign.records import CampaignRecord
 from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK
 from harness.plants.sections import PLANTS
-from harness.verdict.readiness import Readiness, failed_requirement, is_error
+from harness.verdict.readiness import Readiness
+from harness.verdict.summary import RunSummary
 
 DEFAULT_OUT = Path("reports/latest")
 HELD_OUT_GEOMETRIES = ("mirror", "head-on", "slalom", "heading-off")
@@ -90,11 +92,11 @@ def exit_status(checks) -> int:
 
 @dataclass(frozen=True)
 class ScenarioRuns:
-    """One scenario on one plant: each law's run summary (RunSummary), in the plan's order."""
+    """One scenario on one plant: each law's run summary, in the plan's order."""
 
     scenario: str  # as the table names it: "paper", "mirror", "paper-rendered"
     plant: str
-    summaries: dict
+    summaries: dict[str, RunSummary]
 
 
 @dataclass(frozen=True)
@@ -102,7 +104,7 @@ class ValidationResult:
     plan: ValidationPlan
     runs: tuple[ScenarioRuns, ...]
     deviations_m: tuple[tuple[str, float], ...]  # scenario -> the law's JSBSim vs point-mass path
-    campaign: dict | None  # campaign.json
+    campaign: CampaignRecord | None
     reports: tuple[tuple[Path, Path | None], ...]  # (HTML, PDF or None)
     verdict: Readiness
     checks: tuple[Check, ...] = field(default=())
@@ -111,33 +113,33 @@ class ValidationResult:
     def exit_status(self) -> int:
         return exit_status(self.checks)
 
-    def summary(self, scenario: str, plant: str, law: str):
+    def summary(self, scenario: str, plant: str, law: str) -> RunSummary:
         return next(r.summaries[law] for r in self.runs if (r.scenario, r.plant) == (scenario, plant))
 
 
-def _status(summary: dict) -> Status:
-    if is_error(summary):
+def _status(summary: RunSummary) -> Status:
+    if summary.errored:
         return Status.ERROR
-    return Status.FAILED if failed_requirement(summary) else Status.PASSED
+    return Status.FAILED if summary.failed_a_requirement else Status.PASSED
 
 
 def run_checks(
-    law: str, runs, campaign: dict | None, campaign_runs: list[dict], reports
+    law: str, runs, campaign: CampaignRecord | None, campaign_runs: list[RunSummary], reports
 ) -> tuple[Check, ...]:
     """The named checks: each scenario run of the law (the rendered camera's by that name), the
     law's runs of the campaign together, and the reports on disk."""
     checks = []
     for r in runs:
-        s = r.summaries[law].model_dump()
+        s = r.summaries[law]
         name = "rendered camera" if r.scenario == RENDERED else f"{r.scenario}/{r.plant}/{law}"
-        checks.append(Check(name, _status(s), s.get("reason", "")))
+        checks.append(Check(name, _status(s), s.reason))
     if campaign is not None:
-        mine = [s for s in campaign_runs if s.get("controller") == law]
-        failed = sum(failed_requirement(s) for s in mine)
-        errored = sum(is_error(s) for s in mine)
+        mine = [s for s in campaign_runs if s.controller == law]
+        failed = sum(s.failed_a_requirement for s in mine)
+        errored = sum(s.errored for s in mine)
         status = Status.FAILED if failed else Status.ERROR if errored else Status.PASSED
         detail = f"{failed} of {len(mine) - errored} runs fail a requirement, {errored} errored"
-        checks.append(Check(f"campaign {campaign['name']}", status, detail))
+        checks.append(Check(f"campaign {campaign.name}", status, detail))
     missing = [str(html) for html, _ in reports if not Path(html).is_file()]
     checks.append(Check("reports written", Status.ERROR if missing else Status.PASSED, ", ".join(missing)))
     return tuple(checks)
@@ -181,7 +183,7 @@ def run_validation(plan: ValidationPlan) -> ValidationResult:
     if prepared is not None:
         campaign, campaign_runs = fly_campaign(prepared)
         reports.insert(0, build_report(plan.out / "campaign", plan.out / "report"))
-    scenario_runs = {f"{r.scenario} on {r.plant}": r.summaries[plan.law].model_dump() for r in runs}
+    scenario_runs = {f"{r.scenario} on {r.plant}": r.summaries[plan.law] for r in runs}
     verdict = readiness(plan.law, scenario_runs, campaign, campaign_runs, plan.overrides)
     checks = run_checks(plan.law, runs, campaign, campaign_runs, reports)
     return ValidationResult(plan, runs, deviations, campaign, tuple(reports), verdict, checks)

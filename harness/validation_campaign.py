@@ -5,10 +5,15 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from harness.config.scenario import ScenarioError, load_scenario
 from harness.exit_codes import UsageError
 from harness.plants.sections import check_plant_keys, override_keys
+
+if TYPE_CHECKING:
+    from harness.campaign.records import CampaignRecord
+    from harness.verdict.summary import RunSummary
 
 
 @dataclass(frozen=True)
@@ -33,12 +38,12 @@ def prepare_campaign(spec: str, settings: tuple[str, ...], out: Path) -> Prepare
     return PreparedCampaign(with_settings, scenario_spec, out, tuple(previous))
 
 
-def fly_campaign(prepared: PreparedCampaign) -> tuple[dict, list[dict]]:
+def fly_campaign(prepared: PreparedCampaign) -> tuple[CampaignRecord, list[RunSummary]]:
     """The campaign afresh, over its previous output: campaign.json and every run's summary."""
-    from harness.campaign.batch import batch, finished_runs, remove_outputs
+    from harness.campaign.batch import finished_runs, remove_outputs, run_campaign
 
     remove_outputs(list(prepared.previous))
-    campaign = batch(prepared.sweep, prepared.scenario_spec, prepared.out)
+    campaign = run_campaign(prepared.sweep, prepared.scenario_spec, prepared.out)
     return campaign, list(finished_runs(prepared.out).values())
 
 

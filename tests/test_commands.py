@@ -13,14 +13,14 @@ def interrupt(*args, **kwargs):
 
 
 @pytest.mark.parametrize(
-    "module, argv, how",
+    "entry, argv, how",
     [
-        ("harness.campaign.batch", ["batch", "paper-robustness"], "complete the campaign with\n  harness batch paper-robustness"),
-        ("harness.falsify.search", ["falsify", "paper-wind"], "continue the search with\n  harness falsify paper-wind"),
+        ("harness.campaign.batch.run_campaign", ["batch", "paper-robustness"], "complete the campaign with\n  harness batch paper-robustness"),
+        ("harness.falsify.search.run_falsify", ["falsify", "paper-wind"], "continue the search with\n  harness falsify paper-wind"),
     ],
 )  # fmt: skip
-def test_an_interrupt_says_how_to_go_on_and_exits_130(tmp_path, capsys, monkeypatch, module, argv, how):
-    monkeypatch.setattr(f"{module}.{argv[0]}", interrupt)
+def test_an_interrupt_says_how_to_go_on_and_exits_130(tmp_path, capsys, monkeypatch, entry, argv, how):
+    monkeypatch.setattr(entry, interrupt)
     out = tmp_path / "o"
     assert main([*argv, "--out", str(out)]) == 130
     printed = capsys.readouterr()

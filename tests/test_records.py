@@ -58,30 +58,27 @@ def test_falsify_json_reads_back_as_written_and_the_best_is_the_lowest_objective
         read_falsify(tmp_path / "falsify.json")
 
 
-def test_summary_fields_read_requirements_and_outcomes_in_either_shape():
-    """fields.py is the one place that knows RunSummary's shape: requirements as a dict or a
-    model, an outcome as a string or an enum."""
-    from enum import StrEnum
-    from types import SimpleNamespace
-
-    from pydantic import BaseModel
-
+def test_summary_fields_derive_the_tables_values_from_the_model_and_leave_an_errored_runs_empty():
+    """fields.py: what summary.csv and the point statistics derive from a run; a run that never
+    flew has no margin, separation or line of sight, and its csv cells are empty."""
     from harness.campaign import fields
+    from harness.verdict.summary import Robustness, Visibility, error_summary
 
-    class Held(BaseModel):
-        reached: bool
-        visibility: bool
-
-    class Outcome(StrEnum):
-        error = "error"
-        reached = "reached"
-
-    as_dict = SimpleNamespace(requirements={"reached": True}, outcome="reached", passed=True)
-    as_model = SimpleNamespace(
-        requirements=Held(reached=False, visibility=True), outcome=Outcome.error, passed=False
+    errored = error_summary("paper", "pointmass", "nmpc", 0, "hung: cut off", 1.0)
+    flown = errored.model_copy(
+        update={
+            "min_separation_m": {"obstacle-1": 12.0, "obstacle-2": 7.5},
+            "visibility": Visibility(
+                bound_deg=30.0, max_abs_lat_deg=11.0, max_abs_lon_deg=14.5, time_outside_s=0.0
+            ),
+            "robustness": Robustness(
+                no_collision_m=None, visibility_deg=15.5, reached_m=1.0, input_bounds_mps2=0.5, overall=0.5
+            ),
+        }
     )
-    assert fields.requirement(as_dict, "reached") and not fields.requirement(as_dict, "visibility")
-    assert not fields.requirement(as_model, "reached") and fields.requirement(as_model, "visibility")
-    assert (fields.outcome(as_dict), fields.outcome(as_model)) == ("reached", "error")
-    assert fields.errored(as_model) and not fields.failed(as_model)  # it never flew: no evidence
-    assert not fields.errored(as_dict) and not fields.failed(as_dict)
+    assert (fields.min_separation(flown), fields.max_abs_los(flown)) == (7.5, 14.5)
+    assert fields.margin(flown, "visibility_deg") == 15.5 and fields.margin(flown, "no_collision_m") is None
+    assert [fields.margin(errored, "reached_m"), fields.min_separation(errored), fields.max_abs_los(errored)] == [
+        None, None, None
+    ]  # fmt: skip
+    assert (fields.blank(None), fields.blank(0.0)) == ("", 0.0)

@@ -3,7 +3,6 @@ get the same summaries back for the same specs."""
 
 import pytest
 
-from harness.campaign.fields import outcome
 from harness.campaign.rundirs import finished_runs
 from harness.campaign.runtime import LocalExecutor, RunOptions, connect_scheduler, open_executor
 from harness.campaign.sweep import RunSpec, Sweep, expand
@@ -70,7 +69,5 @@ def test_a_run_past_its_timeout_is_a_recorded_failure_not_an_exception(tmp_path)
     )
     options = RunOptions(tmp_path, "rt", traces=False, timeout_s=0.01)
     (summary,) = run_all(LocalExecutor(options, workers=1), [spec]).values()
-    assert (
-        outcome(summary) == "error" and "hung: cut off after the per-run timeout of 0.01 s" in summary.reason
-    )
+    assert summary.errored and "hung: cut off after the per-run timeout of 0.01 s" in summary.reason
     assert finished_runs(tmp_path)[spec.run_id].reason == summary.reason  # recorded on disk too

@@ -1,5 +1,5 @@
-"""The verdict and the reports read summaries as models: with RunSummary's transitional
-dict access refused (it is left for harness/cli.py alone), they still judge and report."""
+"""The verdict and the reports read summaries as models, and only as models: a summary is not
+read by key, and a summary's JSON object is no summary to judge."""
 
 import pytest
 
@@ -10,14 +10,6 @@ from harness.verdict.requirements import REQUIREMENT_NAMES
 from harness.verdict.summary import Requirements, RunSummary, error_summary
 
 pytestmark = pytest.mark.unit
-
-
-@pytest.fixture
-def no_dict_access(monkeypatch):
-    def refuse(self, key):
-        raise AssertionError(f'summary["{key}"]: read the attribute')
-
-    monkeypatch.setattr(RunSummary, "__getitem__", refuse)
 
 
 def _flown(outcome: str, failing: tuple[str, ...] = (), **identity) -> RunSummary:
@@ -48,7 +40,7 @@ CAMPAIGN = CampaignRecord(
 AT = dict(point=0, values={"wind.speed_mps": 1.0})
 
 
-def test_readiness_judges_models(no_dict_access):
+def test_readiness_judges_models():
     hit = _flown("collision", ("no_collision", "reached"), run_id="c0", **AT)
     runs = [hit, _flown("reached", run_id="c1", **AT)]
     verdict = readiness("nmpc", {"paper on pointmass": _flown("reached")}, CAMPAIGN, runs)
@@ -64,19 +56,19 @@ def test_readiness_judges_models(no_dict_access):
     )
 
 
-def test_readiness_reads_the_json_objects_cli_still_passes_as_the_models():
-    hit = _flown("collision", ("no_collision", "reached"), run_id="c0", **AT)
-    typed = readiness("nmpc", {"paper": _flown("reached")}, CAMPAIGN, [hit])
-    dumped = readiness(
-        "nmpc",
-        {"paper": _flown("reached").model_dump()},
-        CAMPAIGN.model_dump(mode="json"),
-        [hit.model_dump(mode="json")],
-    )
-    assert dumped == typed and not typed.ready
+def test_a_summary_is_read_by_attribute_not_by_key():
+    summary = _flown("reached")
+    assert summary.outcome == "reached" and summary.requirements.failed() == []
+    with pytest.raises(TypeError):
+        summary["outcome"]
 
 
-def test_run_report_of_a_model_without_dict_access(no_dict_access, tmp_path):
+def test_readiness_refuses_a_summarys_json_object():
+    with pytest.raises(AttributeError):
+        readiness("nmpc", {"paper": _flown("reached").model_dump(mode="json")}, CAMPAIGN, [])
+
+
+def test_run_report_of_a_model(tmp_path):
     from harness.report.run import run_document
 
     error_summary("paper", "pointmass", "nmpc", 0, "hung: cut off", 1.0).write(tmp_path / "summary.json")

@@ -5,6 +5,8 @@ from pathlib import Path
 
 import pytest
 
+from harness.campaign.records import CampaignRecord, PointRecord
+from harness.campaign.sweep import Sweep
 from harness.tools.campaign_text import campaign_lines, short
 from harness.validation import (
     HELD_OUT_GEOMETRIES,
@@ -19,7 +21,7 @@ from harness.validation import (
 )
 from harness.validation_text import result_lines
 from harness.verdict.readiness import Readiness, readiness
-from harness.verdict.summary import RunSummary
+from harness.verdict.summary import RunSummary, error_summary
 
 pytestmark = pytest.mark.unit
 
@@ -48,18 +50,23 @@ def runs(scenario, plant, nmpc=None):
     return ScenarioRuns(scenario, plant, {"nmpc": nmpc or summary(plant=plant), "pid": summary("pid", plant)})
 
 
-CAMPAIGN = {
-    "name": "tiny",
-    "time_taken_s": 12.4,
-    "runs_finished": 4,
-    "runs_failed": 1,
-    "points": [
-        {"values": {"wind.speed_mps": 10.0}, "plant": "pointmass", "controller": "nmpc", "runs": 2,
-         "success_rate": 0.5, "success_ci95": [0.1, 0.9]},
-        {"values": {"wind.speed_mps": 10.0}, "plant": "pointmass", "controller": "pid", "runs": 2, "errored": 2,
-         "success_rate": 0.0, "success_ci95": [0.0, 0.0]},
-    ],
-}  # fmt: skip
+def point(controller: str, runs: int, errored: int, success_rate: float, ci95) -> PointRecord:
+    return PointRecord(
+        point=0, plant="pointmass", controller=controller, values={"wind.speed_mps": 10.0}, runs=runs,
+        errored=errored, success_rate=success_rate, success_ci95=ci95, outcomes={}, min_separation_m={},
+        max_abs_los_deg={}, control_effort={}, robustness={},
+    )  # fmt: skip
+
+
+CAMPAIGN = CampaignRecord(
+    name="tiny",
+    sweep=Sweep(name="tiny", grid={"wind.speed_mps": [10.0]}),
+    version="0",
+    time_taken_s=12.4,
+    runs_finished=4,
+    runs_failed=1,
+    points=[point("nmpc", 2, 0, 0.5, (0.1, 0.9)), point("pid", 2, 2, 0.0, (0.0, 0.0))],
+)
 
 
 def test_the_quick_plan_flies_the_paper_scenario_and_no_campaign_unless_one_is_named():
@@ -120,7 +127,7 @@ def test_each_run_of_the_law_the_campaign_and_the_reports_are_named_checks(tmp_p
     html.write_text("<html/>")
     errored = summary(plant="jsbsim", outcome="error", passed=False)
     flown = (runs("paper", "pointmass"), runs("paper", "jsbsim", errored), runs("paper-rendered", "jsbsim"))
-    pid_failed = {"controller": "pid", "outcome": "collision", "passed": False}
+    pid_failed = summary("pid", "pointmass", "collision", passed=False)
     checks = run_checks("nmpc", flown, CAMPAIGN, [pid_failed], [(html, None)])
     assert [(c.name, c.status) for c in checks] == [
         ("paper/pointmass/nmpc", Status.PASSED),
@@ -130,7 +137,7 @@ def test_each_run_of_the_law_the_campaign_and_the_reports_are_named_checks(tmp_p
         ("reports written", Status.PASSED),
     ]
     assert exit_status(checks) == 3
-    nmpc_failed = {"controller": "nmpc", "outcome": "collision", "passed": False}
+    nmpc_failed = summary("nmpc", "pointmass", "collision", passed=False)
     checks = run_checks("nmpc", flown[:1], CAMPAIGN, [nmpc_failed], [(tmp_path / "missing.html", None)])
     assert [c.status for c in checks] == [Status.PASSED, Status.FAILED, Status.ERROR]
     assert checks[1].detail == "1 of 1 runs fail a requirement, 0 errored"
@@ -177,28 +184,29 @@ def test_batch_prints_the_campaign_with_its_source_its_plants_and_the_values_as_
     assert short(10.0) == "10" and short(True) == "True" and short("x") == "x"
 
 
-def _summary(outcome: str, passed: bool, **identity) -> dict:
-    requirements = dict.fromkeys(("reached", "no_collision", "visibility", "input_bounds", "solver"), passed)
-    return {"outcome": outcome, "passed": passed, "requirements": requirements, "controller": "nmpc",
-            "reason": f"{outcome} here", "explanation": "", **identity}  # fmt: skip
-
-
 def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requirement():
-    campaign = {"name": "c", "sweep": {"grid": {"wind.speed_mps": [1.0]}, "random": {}}}
-    hung = [_summary("error", False, point=0, plant="pointmass", run_id=f"r{i}", values={"wind.speed_mps": 1.0})
-            for i in range(2)]  # fmt: skip
-    verdict = readiness("nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, hung)
+    campaign = CampaignRecord(
+        name="c",
+        sweep=Sweep(name="c", grid={"wind.speed_mps": [1.0]}),
+        version="0",
+        runs_finished=3,
+        runs_failed=1,
+        points=[],
+    )
+    at = {"point": 0, "values": {"wind.speed_mps": 1.0}}
+    hung = [
+        error_summary("paper", "pointmass", "nmpc", 0, "error here", 1.0).model_copy(update={"run_id": f"r{i}", **at})
+        for i in range(2)
+    ]  # fmt: skip
+    reached = summary(plant="pointmass")
+    verdict = readiness("nmpc", {"paper on pointmass": reached}, campaign, hung)
     assert not verdict.ready and verdict.inconclusive
     assert verdict.lines[0].startswith("VERDICT: NMPC NOT READY (inconclusive): 2 of 3 runs errored (harness")
     text = "\n".join(verdict.lines)
     assert "collision avoidance" not in text and "fails" not in text
     assert "r0: error here" in text
-    collided = _summary(
-        "collision", False, point=0, plant="pointmass", run_id="c0", values={"wind.speed_mps": 1.0}
-    )
-    verdict = readiness(
-        "nmpc", {"paper on pointmass": _summary("reached", True)}, campaign, [*hung, collided]
-    )
+    collided = summary(plant="pointmass", outcome="collision", passed=False, run_id="c0", **at)
+    verdict = readiness("nmpc", {"paper on pointmass": reached}, campaign, [*hung, collided])
     assert not verdict.ready and not verdict.inconclusive
     assert verdict.lines[0] == (
         "VERDICT: NMPC NOT READY: 1 of 2 runs fail a requirement (and 2 runs errored: harness errors, not the law's)."

@@ -455,10 +455,10 @@ def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
     """tests/data/campaign-laws (make_fixtures.py, `harness batch`): the verdict read from the
     run folders counts the failures and the errored runs summary.csv lists for the law, apart,
     and names the failures' grid points; the other law's runs do not count."""
-    import json
     from pathlib import Path
 
     from harness.campaign.batch import finished_runs
+    from harness.campaign.records import read_campaign
     from harness.verdict.readiness import readiness
 
     folder = Path(__file__).parent / "data" / "campaign-laws"
@@ -467,7 +467,7 @@ def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
     errored = [r for r in table if r["outcome"] == "error"]
     failing = [r for r in table if r["passed"] == "False" and r["outcome"] != "error"]
     assert 0 < len(failing) < len(table)  # the fixture holds runs that pass and runs that fail
-    campaign = json.loads((folder / "campaign.json").read_text())
+    campaign = read_campaign(folder / "campaign.json")
     verdict = readiness(law, {}, campaign, list(finished_runs(folder).values()))
     assert not verdict.ready and not verdict.inconclusive
     counted = f"VERDICT: {law.upper()} NOT READY: {len(failing)} of {len(table) - len(errored)} runs fail"

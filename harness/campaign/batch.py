@@ -61,7 +61,6 @@ __all__ = [  # what the command line, the report and scripts import from here
     "PointRecord",
     "SchedulerError",
     "WINDOW_PER_WORKER",
-    "batch",
     "execute_run",
     "finished_runs",
     "point_records",
@@ -106,11 +105,11 @@ def _row(s: RunSummary, keys: list[str]) -> dict:
     row.update({k: s.values.get(k, "") for k in keys})
     row.update(
         {
-            "outcome": fields.outcome(s),
+            "outcome": s.outcome.value,
             "passed": s.passed,
             "reason": s.reason,
             "explanation": s.explanation,
-            **{f"req_{k}": fields.requirement(s, k) for k in REQUIREMENT_NAMES},
+            **{f"req_{k}": s.requirements.holds(k) for k in REQUIREMENT_NAMES},
             **{k: fields.blank(fields.margin(s, k)) for k in MARGIN_NAMES},
             "min_separation_m": fields.blank(fields.min_separation(s)),
             "max_abs_los_deg": fields.blank(fields.max_abs_los(s)),
@@ -161,11 +160,11 @@ def _present(values) -> list[float]:
 
 def _point(key: tuple, members: list[RunSummary], grid_keys: list[str]) -> PointRecord:
     p, plant, controller = key
-    errored = sum(map(fields.errored, members))
+    errored = sum(m.errored for m in members)
     flown = len(members) - errored  # the rates are over the runs that flew
     ok = sum(m.passed for m in members)
     lo, hi = wilson_interval(ok, flown)
-    outcomes = [fields.outcome(m) for m in members]
+    outcomes = [m.outcome.value for m in members]
     return PointRecord(
         point=p,
         plant=plant,
@@ -220,8 +219,8 @@ def rebuild_summaries(
         scenario=resolved_scenario(scenario_spec),
         runs_expected=expected,
         runs_finished=len(runs),
-        runs_failed=sum(map(fields.failed, runs.values())),
-        runs_errored=sum(map(fields.errored, runs.values())),
+        runs_failed=sum(s.failed_a_requirement for s in runs.values()),
+        runs_errored=sum(s.errored for s in runs.values()),
         points=point_records(runs, list(sweep.grid)),
         time_taken_s=elapsed,
     )
@@ -299,7 +298,7 @@ def run_campaign(
     for d in run_dirs(out):
         if (s := read_run(d)) is not None:
             done.add(d.name)
-            failures += fields.failed(s)
+            failures += s.failed_a_requirement
     refuse_unless_resuming(out, len(done), resume, "complete that campaign")
     if resume:
         _check_resume(out, sweep, scenario_spec)
@@ -317,7 +316,7 @@ def run_campaign(
     try:
         with executor:
             for summary in executor.run(expand(sweep, scenario_spec, skip=done)):
-                failures += fields.failed(summary)
+                failures += summary.failed_a_requirement
                 bar.set_postfix(failed=failures, refresh=False)
                 bar.update(1)
     finally:
@@ -326,18 +325,3 @@ def run_campaign(
             out, sweep, started, total, scenario_spec, executor.unwritten, sweep_spec
         )
     return campaign
-
-
-def batch(
-    sweep: Sweep,
-    scenario_spec: str,
-    out: Path,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    resume: bool = False,
-    sweep_spec: str | None = None,
-) -> dict:
-    """run_campaign, its record as campaign.json holds it (what the command line prints from)."""
-    return run_campaign(sweep, scenario_spec, out, workers, scheduler, resume, sweep_spec).model_dump(
-        mode="json"
-    )

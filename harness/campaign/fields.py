@@ -1,31 +1,9 @@
-"""What a campaign reads from a run's summary, by attribute and in one place: when RunSummary's
-shape changes (its requirements a model, its outcome an enum), only this module follows."""
+"""The values a campaign's tables derive from a run's summary (summary.csv, campaign.json's
+point statistics, a search's evaluations), each defined once; None where the run has none."""
 
 from __future__ import annotations
 
-from harness.verdict.readiness import failed_requirement, is_error
 from harness.verdict.summary import RunSummary
-
-
-def outcome(s: RunSummary) -> str:
-    """The outcome's name, whether RunSummary holds it as a string or as an enum."""
-    return getattr(s.outcome, "value", s.outcome)
-
-
-def requirement(s: RunSummary, name: str) -> bool:
-    """Whether requirement `name` held (False where the summary does not say)."""
-    held = s.requirements
-    return bool(held.get(name, False) if isinstance(held, dict) else getattr(held, name, False))
-
-
-def errored(s: RunSummary) -> bool:
-    """A run that never flew (verdict.readiness.is_error: the one definition)."""
-    return is_error({"outcome": outcome(s)})
-
-
-def failed(s: RunSummary) -> bool:
-    """A run that flew and failed a requirement (verdict.readiness.failed_requirement)."""
-    return failed_requirement({"outcome": outcome(s), "passed": s.passed})
 
 
 def margin(s: RunSummary, name: str) -> float | None:

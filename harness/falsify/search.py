@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -61,7 +60,7 @@ from harness.sim.outputs import write_atomic
 from harness.verdict.requirements import MARGIN_NAMES
 from harness.verdict.summary import RunSummary
 
-__all__ = ["Spec", "builtin_specs", "falsify", "load_spec", "run_falsify"]  # the command line's, and scripts'
+__all__ = ["Spec", "builtin_specs", "load_spec", "run_falsify"]  # the command line's, and scripts'
 
 # -- execution -----------------------------------------------------------------------------
 
@@ -92,7 +91,7 @@ def run_seed_of(values: dict, spec_seed: int, search: int, evaluation: int) -> i
 def objective_of(summary: RunSummary, objective: str) -> float | None:
     """The margin minimised, or None where the run has none: a run that errored (it never flew)
     is no counterexample, and its objective is missing, not -inf."""
-    if fields.errored(summary):
+    if summary.errored:
         return None
     value = fields.margin(summary, objective)
     return None if value is None else float(value)
@@ -205,7 +204,7 @@ def evaluation_of(spec: Spec, run: Run, s: RunSummary, method: str) -> Evaluatio
         evaluation=run.sample,
         run_id=run.run_id,
         values={k: run.values[k] for k in spec.keys},
-        outcome=fields.outcome(s),
+        outcome=s.outcome.value,
         passed=s.passed,
         objective=objective_of(s, spec.objective),
         margins={k: fields.margin(s, k) for k in MARGIN_NAMES},
@@ -447,20 +446,3 @@ def run_falsify(
         finally:
             bar.close()
     return write_outputs(out, spec, scenario_spec, results, repeat > 1, complete=True)
-
-
-def falsify(
-    spec: Spec,
-    scenario_spec: str,
-    out: Path,
-    workers: int | None = None,
-    scheduler: str | None = None,
-    resume: bool = False,
-    repeat: int = 1,
-    minimise: bool = False,
-) -> dict:
-    """run_falsify, its record as falsify.json holds it and the time taken (what the command
-    line prints from)."""
-    started = time.time()
-    record = run_falsify(spec, scenario_spec, out, workers, scheduler, resume, repeat, minimise)
-    return {**record.model_dump(mode="json"), "time_taken_s": time.time() - started}

@@ -15,6 +15,7 @@ from harness.sim.outputs import RUN_FILES, write_run
 from harness.sim.video import KEY_FRAMES
 from harness.telemetry.pacing import REALTIME_RANGE, Pacer
 from harness.telemetry.stream import TelemetryStream
+from harness.verdict.summary import RunSummary
 
 
 @dataclass(frozen=True)
@@ -76,7 +77,7 @@ class FlownRun:
     outputs: tuple[Path, ...] = field(default=())
 
     @property
-    def summary(self):
+    def summary(self) -> RunSummary:
         return self.result.summary
 
     @property

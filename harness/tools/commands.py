@@ -5,20 +5,26 @@ status (Finished), raises UsageError on bad input, and Interrupted on Ctrl-C in 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK, UsageError
 from harness.tools.campaign_text import campaign_lines, campaign_status
 from harness.tools.finished import Finished, Interrupted
 
+if TYPE_CHECKING:
+    from harness.falsify.records import FalsifyJson
+
 
 def batch_command(args) -> Finished:
-    from harness.campaign.batch import CampaignError, batch
+    from harness.campaign.batch import CampaignError, run_campaign
     from harness.campaign.sweep import MAX_RUNS, load_sweep
 
     sweep, source, scenario_spec = load_sweep(args.sweep, max_runs=None if args.yes else MAX_RUNS)
     out = args.out or Path("reports/campaigns") / sweep.name
     try:
-        campaign = batch(sweep, scenario_spec, out, args.workers, args.scheduler, args.resume, args.sweep)
+        campaign = run_campaign(
+            sweep, scenario_spec, out, args.workers, args.scheduler, args.resume, args.sweep
+        )
     except (FileExistsError, CampaignError) as exc:
         raise UsageError(str(exc)) from None
     except KeyboardInterrupt:
@@ -32,14 +38,14 @@ def batch_command(args) -> Finished:
 
 
 def falsify_command(args) -> Finished:
-    from harness.falsify.search import falsify, load_spec
+    from harness.falsify.search import load_spec, run_falsify
 
     spec, source, scenario_spec = load_spec(
         args.spec, {"budget": args.budget, "method": args.method, "seed": args.seed}
     )
     out = args.out or Path("reports/falsify") / spec.name
     try:
-        report = falsify(
+        report = run_falsify(
             spec, scenario_spec, out, args.workers, args.scheduler, args.resume, args.repeat, args.minimise
         )
     except FileExistsError as exc:
@@ -52,30 +58,28 @@ def falsify_command(args) -> Finished:
     return falsify_lines(spec, source, out, report)
 
 
-def falsify_lines(spec, source: str, out: Path, report: dict) -> Finished:
+def falsify_lines(spec, source: str, out: Path, report: FalsifyJson) -> Finished:
     """The searches, their repeat statistics, and the counterexample (exit 1) or none (exit 0);
     every run errored is a harness error (exit 3)."""
-    best = report["best"]
+    best = report.best
     lines = [
         f"falsify '{spec.name}' ({source}): {spec.method}, objective {spec.objective}, budget {spec.budget} runs"
     ]
-    for s in report["searches"]:
-        found = f"falsified at run {s['first_falsified_at']}" if s["falsified"] else "not falsified"
-        lines.append(
-            f"  search {s['search']} ({s['method']}, seed {s['seed']}): {found}; best {s['best_robustness']}"
-        )
-    for method, st in (report["repeat"] or {}).items():
+    for s in report.searches:
+        found = f"falsified at run {s.first_falsified_at}" if s.falsified else "not falsified"
+        lines.append(f"  search {s.search} ({s.method}, seed {s.seed}): {found}; best {s.best_robustness}")
+    for method, st in (report.repeat or {}).items():
         runs = (
-            f"runs to the first falsifying case: median {st['median_runs_to_falsify']:g}, "
-            f"mean {st['mean_runs_to_falsify']:.3g}"
-            if st["falsified"]
+            f"runs to the first falsifying case: median {st.median_runs_to_falsify:g}, "
+            f"mean {st.mean_runs_to_falsify:.3g}"
+            if st.falsified
             else "no falsifying case"
         )
         lines.append(
-            f"  {method}: falsified {st['falsified']} of {st['searches']} "
-            f"({100 * st['falsification_rate']:.0f} %), {runs}"
+            f"  {method}: falsified {st.falsified} of {st.searches} "
+            f"({100 * st.falsification_rate:.0f} %), {runs}"
         )
-    errors, runs = report["errors"], sum(s["evaluations"] for s in report["searches"])
+    errors, runs = report.errors, sum(s.evaluations for s in report.searches)
     if errors:
         lines.append(
             f"{errors} runs errored (never flew; not counterexamples): see their summary.json 'reason'"
@@ -85,22 +89,22 @@ def falsify_lines(spec, source: str, out: Path, report: dict) -> Finished:
             f"every run errored: a harness error, not a verdict on {spec.controller}; outputs in {out}"
         )
         return Finished(lines, EXIT_INTERNAL)
-    if report["falsified"]:
-        values = ", ".join(f"{k} = {v}" for k, v in best["values"].items())
+    if report.falsified:
+        values = ", ".join(f"{k} = {v}" for k, v in best.values.items())
         lines.append(
-            f"FALSIFIED: {spec.objective} = {best['robustness']:.4g} at {values} ({best['outcome']}). {best['explanation']}"
+            f"FALSIFIED: {spec.objective} = {best.robustness:.4g} at {values} ({best.outcome}). {best.explanation}"
         )
         lines.append(
             f"repeat it alone: harness run {out / 'falsifying.toml'} --plant {spec.plant} --controller {spec.controller}"
         )
     else:
         lines.append(
-            f"not falsified within {spec.budget} runs; the smallest {spec.objective} was {best['robustness'] if best else None}"
+            f"not falsified within {spec.budget} runs; the smallest {spec.objective} was {best.robustness if best else None}"
         )
     lines.append(
-        f"outputs in {out} (evaluations.csv, falsify.json{', falsifying.toml' if report['falsified'] else ''}, runs/)"
+        f"outputs in {out} (evaluations.csv, falsify.json{', falsifying.toml' if report.falsified else ''}, runs/)"
     )
-    return Finished(lines, EXIT_FAILED if report["falsified"] else EXIT_OK)  # any search's counterexample
+    return Finished(lines, EXIT_FAILED if report.falsified else EXIT_OK)  # any search's counterexample
 
 
 def report_command(args) -> Finished:

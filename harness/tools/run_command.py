@@ -5,12 +5,16 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from harness.config.scenario import load_scenario
 from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK, UsageError
 from harness.plants.sections import check_plant_keys, override_keys
 from harness.tools.arguments import out_folder
 from harness.tools.finished import Finished
+
+if TYPE_CHECKING:
+    from harness.verdict.summary import RunSummary
 
 
 def run_command(args) -> Finished:
@@ -33,7 +37,7 @@ def run_command(args) -> Finished:
         lines.append(f"control effort NMPC / PID = {ratio:.4f}")
     lines.append(f"outputs in {base}")
     lines += [f"{c} FAILED: {r.summary.explanation}" for c, r in results.items() if not r.summary.passed]
-    if any(r.outcome.value == "error" for r in results.values()):
+    if any(r.summary.errored for r in results.values()):
         return Finished(lines, EXIT_INTERNAL)
     return Finished(lines, EXIT_OK if all(r.summary.passed for r in results.values()) else EXIT_FAILED)
 
@@ -99,16 +103,16 @@ def video_path(flag: str | None, out_dir: Path, controller: str | None) -> Path 
     return Path(flag) if controller is None else Path(flag).with_stem(f"{Path(flag).stem}-{controller}")
 
 
-def describe(summary) -> str:
-    seps = ", ".join(f"{k} {v:.1f} m" for k, v in summary["min_separation_m"].items()) or "none"
-    vis = summary["visibility"]
-    failed = [k for k, ok in summary["requirements"].items() if not ok]
+def describe(summary: RunSummary) -> str:
+    """A flown run in one line: how it ended, its closest passes, its effort and its verdict."""
+    seps = ", ".join(f"{k} {v:.1f} m" for k, v in summary.min_separation_m.items()) or "none"
+    vis = summary.visibility
     return (
-        f"{summary['controller']:>4} on {summary['plant']}: {summary['outcome']} "
-        f"at {summary['sim_time_s']:.1f} s | min separation {seps} | "
-        f"max LOS lat {vis['max_abs_lat_deg']:.1f} lon {vis['max_abs_lon_deg']:.1f} deg | "
-        f"effort {summary['control_effort']:.2f} | "
-        f"{'PASS' if summary['passed'] else 'FAIL: ' + ', '.join(failed)}"
+        f"{summary.controller:>4} on {summary.plant}: {summary.outcome} "
+        f"at {summary.sim_time_s:.1f} s | min separation {seps} | "
+        f"max LOS lat {vis.max_abs_lat_deg:.1f} lon {vis.max_abs_lon_deg:.1f} deg | "
+        f"effort {summary.control_effort:.2f} | "
+        f"{'PASS' if summary.passed else 'FAIL: ' + ', '.join(summary.requirements.failed())}"
     )
 
 

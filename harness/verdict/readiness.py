@@ -7,17 +7,11 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
+from harness.campaign.records import CampaignRecord
 from harness.campaign.sweep import Choice, Sweep
 from harness.verdict.requirements import LABELS, REQUIREMENT_NAMES
-from harness.verdict.summary import RunSummary, as_summary, failed_requirement, is_error
-
-# is_error and failed_requirement live with the model; batch.py and falsify/search.py import them here
-__all__ = ["Readiness", "failed_requirement", "is_error", "readiness"]
-
-if TYPE_CHECKING:  # batch.py imports this module
-    from harness.campaign.batch import CampaignRecord
+from harness.verdict.summary import RunSummary
 
 _POINTS_SHOWN = 5
 # the cause first: a run that collides or loses the destination does not reach it either
@@ -34,14 +28,6 @@ class Readiness:
 
 def _failed(summary: RunSummary) -> list[str]:
     return summary.requirements.failed(_CAUSE_FIRST)
-
-
-def _as_campaign(campaign: CampaignRecord | Mapping | None) -> CampaignRecord | None:
-    from harness.campaign.batch import CampaignRecord
-
-    if campaign is None or isinstance(campaign, CampaignRecord):
-        return campaign
-    return CampaignRecord.model_validate(campaign)
 
 
 def _values(values: dict) -> str:
@@ -88,12 +74,9 @@ def readiness(
     ``campaign``: campaign.json (or None); ``campaign_runs``: every run summary of it;
     ``settings``: the --set assignments that make the law a variant (named in the verdict).
     A run that errored is neither a pass nor a failure: with no failure, it makes the verdict
-    inconclusive (NOT READY for want of evidence). The summaries and the campaign may still be
-    given as their JSON objects (cli.py does): they are read as the models here, once."""
-    scenario_runs = {label: as_summary(s) for label, s in scenario_runs.items()}
-    campaign = _as_campaign(campaign)
+    inconclusive (NOT READY for want of evidence)."""
     who = law.upper() + (f" with {', '.join(settings)}" if settings else "")
-    mine = [s for s in map(as_summary, campaign_runs) if s.controller == law]
+    mine = [s for s in campaign_runs if s.controller == law]
     failed_scenarios = {label: s for label, s in scenario_runs.items() if s.failed_a_requirement}
     failed_campaign = [s for s in mine if s.failed_a_requirement]
     errored = [(label, s) for label, s in scenario_runs.items() if s.errored]

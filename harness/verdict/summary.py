@@ -8,7 +8,6 @@ margin cannot disagree."""
 from __future__ import annotations
 
 import json
-from collections.abc import Mapping
 from enum import StrEnum
 from pathlib import Path
 from typing import Any
@@ -125,12 +124,6 @@ class RunSummary(_Model):
     values: dict[str, Any] = Field(default_factory=dict)
     command: str | None = None
 
-    def __getitem__(self, key: str):
-        """TRANSITIONAL, for harness/cli.py alone (another slice: _describe, cmd_run, _effort_ratio
-        still write ``summary["control_effort"]``): the JSON's value. Delete once cli.py reads
-        attributes; harness/verdict and harness/report do not use it."""
-        return self.model_dump(mode="json")[key]
-
     def to_json(self) -> str:
         return json.dumps(self.model_dump(mode="json"), indent=2, allow_nan=False) + "\n"
 
@@ -153,27 +146,6 @@ class RunSummary(_Model):
     def failed_a_requirement(self) -> bool:
         """It flew and failed a requirement: evidence against the law."""
         return not self.passed and not self.errored
-
-
-def is_error(summary: RunSummary | Mapping) -> bool:
-    """RunSummary.errored; a summary's JSON object (batch.py and falsify/search.py still pass
-    those, tests partial ones) is judged by its outcome alone, as before the model."""
-    if isinstance(summary, RunSummary):
-        return summary.errored
-    return summary.get("outcome") == Outcome.ERROR
-
-
-def failed_requirement(summary: RunSummary | Mapping) -> bool:
-    """RunSummary.failed_a_requirement, of the model or of its JSON object (is_error)."""
-    if isinstance(summary, RunSummary):
-        return summary.failed_a_requirement
-    return not summary["passed"] and not is_error(summary)
-
-
-def as_summary(summary: RunSummary | Mapping) -> RunSummary:
-    """The model of a summary given as its JSON object (callers outside verdict/ and report/ that
-    still hold the dump: batch.py, falsify/search.py, cli.py), or the model itself."""
-    return summary if isinstance(summary, RunSummary) else RunSummary.model_validate(summary)
 
 
 def read_summary(path: Path) -> RunSummary:
