@@ -380,11 +380,12 @@ def test_a_summary_written_before_the_typed_model_reads_and_writes_back_byte_ide
 
 @pytest.mark.unit
 def test_the_summarys_outcomes_are_the_loops():
-    """closed_loop.py still defines its own Outcome (another slice): the two must not drift."""
+    """One Outcome (harness/sim/outcome.py), importable where it was: the loop's and the summary's."""
     from harness.sim.closed_loop import Outcome as LoopOutcome
-    from harness.verdict.summary import Outcome
+    from harness.sim.outcome import Outcome
+    from harness.verdict.summary import Outcome as SummaryOutcome
 
-    assert [(o.name, o.value) for o in LoopOutcome] == [(o.name, o.value) for o in Outcome]
+    assert LoopOutcome is Outcome is SummaryOutcome
 
 
 # -- random streams ------------------------------------------------------------------------

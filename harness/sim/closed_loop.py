@@ -17,7 +17,6 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
-from enum import StrEnum
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -31,6 +30,7 @@ from harness.perception import GeometricPerception, Perceived, World
 from harness.perception.camera import camera_point
 from harness.plants.base import EnvelopeExit, Plant, PlantState
 from harness.plants.sections import PLANTS
+from harness.sim.outcome import Outcome
 from harness.sim.trace_schema import (
     columns,
     obstacle_position_columns,
@@ -43,14 +43,6 @@ from harness.verdict.margins import Truth, robustness, segment_distances
 from harness.verdict.summary import RunSummary, summarize
 
 CONTROLLERS = ("nmpc", "pid")
-
-
-class Outcome(StrEnum):
-    REACHED = "reached"
-    COLLISION = "collision"
-    TIMEOUT = "timeout"
-    DIVERGED = "diverged"
-    ERROR = "error"
 
 
 class Perception(Protocol):

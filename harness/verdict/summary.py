@@ -8,7 +8,6 @@ margin cannot disagree."""
 from __future__ import annotations
 
 import json
-from enum import StrEnum
 from pathlib import Path
 from typing import Any
 
@@ -16,18 +15,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from controllers.design_model import GRAVITY_MPS2
+from harness.sim.outcome import Outcome  # importable from here too (explain.py, the report)
 from harness.verdict.requirements import REQUIREMENT_NAMES
-
-
-class Outcome(StrEnum):
-    """How a run ended; the JSON holds the value ("reached", ...). harness/sim/closed_loop.py
-    still defines its own copy (another slice): tests/test_verdict.py keeps the two equal."""
-
-    REACHED = "reached"
-    COLLISION = "collision"
-    TIMEOUT = "timeout"
-    DIVERGED = "diverged"
-    ERROR = "error"
 
 
 class SummaryError(ValueError):
