@@ -51,7 +51,7 @@ def sweep_with_settings(sweep, overrides: tuple[str, ...]):
     """The sweep with each --set KEY=VALUE as a one-value grid key (every run gets it, and its
     repeat command says so); a key the sweep varies, or a part or a whole of one
     (uav.position_m against uav.position_m.1), is refused: applied after, it would cancel it."""
-    from harness.config.scenario import _parse_value
+    from harness.config.scenario import parse_value
 
     grid = dict(sweep.grid)
     for assignment in overrides:
@@ -63,7 +63,7 @@ def sweep_with_settings(sweep, overrides: tuple[str, ...]):
             raise UsageError(
                 f"--set {key}: the campaign '{sweep.name}' varies {what}; set it in a sweep file"
             )
-        grid[key] = [_parse_value(text.strip())]
+        grid[key] = [parse_value(text.strip())]
     return sweep.model_copy(update={"grid": grid})
 
 

@@ -379,7 +379,8 @@ def validate_scenario(data: dict, source: str) -> Scenario:
     return _validate(data, source)
 
 
-def _parse_value(text: str) -> Any:
+def parse_value(text: str) -> Any:
+    """A --set VALUE as TOML reads it (1.0, true, [1, 2], "x"); text that is no TOML value stays text."""
     try:
         return tomllib.loads(f"v = {text}")["v"]
     except tomllib.TOMLDecodeError:
@@ -404,7 +405,7 @@ def _apply_override(data: dict, assignment: str) -> None:
             raise ScenarioError("--set", key, "expected a section or list before the last dot")
         if last:
             try:
-                node[part] = _parse_value(text.strip())
+                node[part] = parse_value(text.strip())
             except RecursionError:
                 raise ScenarioError("--set", key, "malformed value: nested too deeply") from None
         else:
