@@ -177,11 +177,23 @@ def _telemetry_arguments(parser) -> None:
 
 
 def cmd_validate(args) -> int:
+    """Each line printed as soon as it is known: validate flies for minutes."""
     from harness.validation import default_plan, run_validation
-    from harness.validation_text import result_lines
 
-    result = run_validation(default_plan(args.quick, args.sweep, tuple(args.overrides), args.out))
-    return _print(Finished(result_lines(result), result.exit_status))
+    plan = default_plan(args.quick, args.sweep, tuple(args.overrides), args.out)
+    return run_validation(plan, on_line=_say).exit_status
+
+
+def cmd_run(args) -> int:
+    """Each run's line printed as soon as it has flown."""
+    from harness.tools.run_command import run_command
+
+    return run_command(args, on_line=_say).status
+
+
+def _say(line: str) -> None:
+    """A line printed now, not when the buffer fills (stdout piped to a file or `tee`)."""
+    print(line, flush=True)
 
 
 def _print(finished: Finished) -> int:
@@ -193,10 +205,8 @@ def _print(finished: Finished) -> int:
 def _command(args):
     """The workflow of the parsed command (imported only when called: a slow import each)."""
     from harness.tools import commands
-    from harness.tools.run_command import run_command
 
     return {
-        "run": run_command,
         "replay": commands.replay_command,
         "bench": commands.bench_command,
         "batch": commands.batch_command,
@@ -210,6 +220,8 @@ def main(argv=None) -> int:
         args = build_parser().parse_args(argv)
         if args.command == "validate":
             return cmd_validate(args)
+        if args.command == "run":
+            return cmd_run(args)
         return _print(_command(args)(args))
     except (ScenarioError, UsageError, AirframeError, SchedulerError) as exc:
         print(f"error: {exc}", file=sys.stderr)

@@ -5,6 +5,7 @@ builds the plan from its flags and prints the result (validation_text.py)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -153,45 +154,67 @@ def max_deviation_m(a: dict, b: dict) -> float:
     return float(np.max(np.linalg.norm(pa - pb, axis=1))) if n else 0.0
 
 
-def run_validation(plan: ValidationPlan) -> ValidationResult:
+def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None = None) -> ValidationResult:
     """Every scenario and the campaign loaded with the settings, and bad input refused
     (ScenarioError, UsageError), before anything flies; then the scenario runs and their
-    figures, the rendered camera, the reports, the campaign, and the verdict on the law."""
+    figures, the rendered camera, the reports, the campaign, and the verdict on the law.
+    ``on_line``: told each line of result_lines(result) as soon as it is known (validate flies
+    for minutes: the CLI prints them as they come)."""
     from harness.config.scenario import load_scenario
     from harness.report import build_report
     from harness.validation_campaign import fly_campaign, prepare_campaign
+    from harness.validation_text import (
+        HEADER,
+        closing_lines,
+        comparison_lines,
+        run_lines,
+        validate_campaign_lines,
+    )
     from harness.verdict.readiness import readiness
+
+    def tell(lines) -> None:
+        if on_line is not None:
+            for line in lines:
+                on_line(line)
 
     scenarios = {name: load_scenario(name, plan.overrides) for name in plan.scenarios}
     prepared = prepare_campaign(plan.sweep, plan.overrides, plan.out / "campaign") if plan.sweep else None
-    flown = [
-        _fly(plan, name, scenario, plant) for name, scenario in scenarios.items() for plant in plan.plants
-    ]
+    tell([HEADER])
+    runs, traces = [], {}
+
+    def fly_and_tell(name: str, scenario, plant: str) -> None:
+        flown, traces[(name, plant)] = _fly(plan, name, scenario, plant)
+        runs.append(flown)
+        tell(run_lines(plan, flown))
+
+    for name, scenario in scenarios.items():
+        for plant in plan.plants:
+            fly_and_tell(name, scenario, plant)
     if plan.rendered_camera:
-        rendered = load_scenario("paper", (*plan.overrides, RENDERED_SETTING))
-        flown.append(_fly(plan, RENDERED, rendered, "jsbsim"))
-    traces = {(name, plant): t for name, plant, _, t in flown}
+        fly_and_tell(RENDERED, load_scenario("paper", (*plan.overrides, RENDERED_SETTING)), "jsbsim")
     deviations = tuple(
         (name, max_deviation_m(traces[(name, "pointmass")], traces[(name, "jsbsim")]))
         for name in plan.scenarios
         if {(name, "pointmass"), (name, "jsbsim")} <= traces.keys()
     )
-    runs = tuple(ScenarioRuns(name, plant, summaries) for name, plant, summaries, _ in flown)
+    tell(comparison_lines(plan, runs, deviations))
     first = plan.scenarios[0]  # the paper scenario in the default plans
     reports = [build_report(plan.out / first, plan.out / "report" / first)]  # both plants and laws
     campaign, campaign_runs = None, []
     if prepared is not None:
         campaign, campaign_runs = fly_campaign(prepared)
+        tell(validate_campaign_lines(campaign))
         reports.insert(0, build_report(plan.out / "campaign", plan.out / "report"))
     scenario_runs = {f"{r.scenario} on {r.plant}": r.summaries[plan.law] for r in runs}
     verdict = readiness(plan.law, scenario_runs, campaign, campaign_runs, plan.overrides)
+    tell(closing_lines(plan, reports, verdict))
     checks = run_checks(plan.law, runs, campaign, campaign_runs, reports)
-    return ValidationResult(plan, runs, deviations, campaign, tuple(reports), verdict, checks)
+    return ValidationResult(plan, tuple(runs), deviations, campaign, tuple(reports), verdict, checks)
 
 
-def _fly(plan: ValidationPlan, name: str, scenario, plant: str):
-    """Each law on one scenario and plant, with their overlaid figures: (name, plant, law ->
-    summary, the law's trace)."""
+def _fly(plan: ValidationPlan, name: str, scenario, plant: str) -> tuple[ScenarioRuns, dict]:
+    """Each law on one scenario and plant, with their overlaid figures: their summaries, and
+    the law's trace."""
     from harness.report.figures import write_figures
     from harness.sim.session import RunRequest, fly
 
@@ -199,4 +222,5 @@ def _fly(plan: ValidationPlan, name: str, scenario, plant: str):
         law: fly(RunRequest(scenario, plant, law, plan.out / name / f"{plant}-{law}")) for law in plan.laws
     }
     write_figures(scenario, {law: r.trace for law, r in results.items()}, plan.out / name / plant)
-    return name, plant, {law: r.summary for law, r in results.items()}, results[plan.law].trace
+    summaries = {law: r.summary for law, r in results.items()}
+    return ScenarioRuns(name, plant, summaries), results[plan.law].trace

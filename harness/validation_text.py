@@ -5,7 +5,8 @@ campaign, the outputs and reports, and the verdict last."""
 from __future__ import annotations
 
 from harness.tools.campaign_text import campaign_lines, short
-from harness.validation import RENDERED, ValidationResult
+from harness.validation import RENDERED, ScenarioRuns, ValidationPlan, ValidationResult
+from harness.verdict.readiness import Readiness
 
 HEADER = (
     f"{'scenario':<15} {'plant':<9} {'ctrl':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
@@ -15,34 +16,56 @@ PAPER_EFFORT_RATIO = 0.5334  # NMPC / PID control effort in the paper, its scena
 
 
 def result_lines(result: ValidationResult) -> list[str]:
+    """Every line, in the order run_validation tells them as it goes (each part below)."""
     plan = result.plan
     lines = [HEADER]
     for runs in result.runs:
-        lines += [_row(runs.scenario, runs.plant, law, s) for law, s in runs.summaries.items()]
-        lines.append(
-            f"{'':<15} control effort {plan.law.upper()} / {plan.baseline.upper()} = "
-            f"{effort_ratio(runs.summaries[plan.law], runs.summaries[plan.baseline]):.4f} "
-            f"(paper, its scenario: {PAPER_EFFORT_RATIO})"
-        )
+        lines += run_lines(plan, runs)
+    lines += comparison_lines(plan, result.runs, result.deviations_m)
+    if result.campaign is not None:
+        lines += validate_campaign_lines(result.campaign)
+    lines += closing_lines(plan, result.reports, result.verdict)
+    return lines
+
+
+def run_lines(plan: ValidationPlan, runs: ScenarioRuns) -> list[str]:
+    """One scenario on one plant: a row per law, then the law's effort against the baseline's."""
+    lines = [_row(runs.scenario, runs.plant, law, s) for law, s in runs.summaries.items()]
+    lines.append(
+        f"{'':<15} control effort {plan.law.upper()} / {plan.baseline.upper()} = "
+        f"{effort_ratio(runs.summaries[plan.law], runs.summaries[plan.baseline]):.4f} "
+        f"(paper, its scenario: {PAPER_EFFORT_RATIO})"
+    )
+    return lines
+
+
+def comparison_lines(plan: ValidationPlan, runs, deviations_m) -> list[str]:
+    """Once every scenario has flown: the rendered camera against the geometric, and each
+    scenario's JSBSim path against its point-mass one."""
+    lines = []
     if plan.rendered_camera:
-        lines.append(
-            _rendered_line(
-                result.summary("paper", "jsbsim", plan.law), result.summary(RENDERED, "jsbsim", plan.law)
-            )
-        )
+        law_on = {(r.scenario, r.plant): r.summaries[plan.law] for r in runs}
+        lines.append(_rendered_line(law_on[("paper", "jsbsim")], law_on[(RENDERED, "jsbsim")]))
     lines += [
         f"{name}: {plan.law.upper()} on JSBSim deviates from its point-mass trajectory by at most {m:.1f} m"
-        for name, m in result.deviations_m
+        for name, m in deviations_m
     ]
-    if result.campaign is not None:
-        lines += campaign_lines(result.campaign, plant_column=False, show=short)
-    lines.append(f"outputs in {plan.out}")
+    return lines
+
+
+def validate_campaign_lines(campaign) -> list[str]:
+    """The campaign as validate prints it: no plant column, values as short as they read."""
+    return campaign_lines(campaign, plant_column=False, show=short)
+
+
+def closing_lines(plan: ValidationPlan, reports, verdict: Readiness) -> list[str]:
+    """Where the outputs and reports are, that the baseline is not judged, and the verdict last."""
+    lines = [f"outputs in {plan.out}"]
     lines += [
-        f"report: {html}" + (f" (and {pdf.name})" if pdf else " (no PDF: see above)")
-        for html, pdf in result.reports
+        f"report: {html}" + (f" (and {pdf.name})" if pdf else " (no PDF: see above)") for html, pdf in reports
     ]
     lines.append(f"the {plan.baseline.upper()} is the paper's baseline: reported above, not required to pass")
-    lines += result.verdict.lines
+    lines += verdict.lines
     return lines
 
 

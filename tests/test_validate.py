@@ -44,8 +44,8 @@ def validate_once(folder, sweep_text: str, *extra) -> Validated:
     sweep.write_text(sweep_text)
     seen = []
 
-    def spy(plan):
-        seen.append(real(plan))
+    def spy(plan, on_line=None):
+        seen.append(real(plan, on_line))
         return seen[-1]
 
     real = validation.run_validation
@@ -54,7 +54,9 @@ def validate_once(folder, sweep_text: str, *extra) -> Validated:
         mp.setattr(validation, "run_validation", spy)
         code = main(["validate", "--quick", "--sweep", str(sweep), "--out", str(folder / "o"), *extra])
     (result,) = seen
-    return Validated(code, stdout.getvalue().strip().splitlines(), result, folder / "o")
+    printed = stdout.getvalue().strip().splitlines()
+    assert printed == result_lines(result)  # printed as they came: the same lines, in order
+    return Validated(code, printed, result, folder / "o")
 
 
 @pytest.fixture(scope="module")

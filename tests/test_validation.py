@@ -212,3 +212,38 @@ def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requiremen
         "VERDICT: NMPC NOT READY: 1 of 2 runs fail a requirement (and 2 runs errored: harness errors, not the law's)."
     )
     assert "1 of 1 runs fail collision avoidance" in verdict.lines[1]
+
+
+def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_prints(tmp_path, monkeypatch):
+    """run_validation(on_line=...): the table's rows of a scenario are told before the next one
+    flies, the campaign's before its report is built, and all of them are result_lines(result)."""
+    import numpy as np
+
+    import harness.report
+    import harness.validation as validation
+    import harness.validation_campaign as validation_campaign
+
+    told, told_when = [], {}
+    path = {k: np.zeros(3) for k in ("t_s", "x_m", "y_m", "z_m")}
+
+    def fly(plan, name, scenario, plant):
+        told_when[(name, plant)] = len(told)
+        return runs(name, plant), path
+
+    def build_report(source, out):
+        told_when[f"report {source.name}"] = len(told)
+        return out / "report.html", None
+
+    monkeypatch.setattr(validation, "_fly", fly)
+    monkeypatch.setattr(harness.report, "build_report", build_report)
+    monkeypatch.setattr(validation_campaign, "prepare_campaign", lambda sweep, settings, out: "prepared")
+    monkeypatch.setattr(validation_campaign, "fly_campaign", lambda prepared: (CAMPAIGN, []))
+    result = validation.run_validation(default_plan(True, "tiny.toml", out=tmp_path), on_line=told.append)
+    assert told == result_lines(result)
+    assert told_when == {  # the header, then 3 lines of each scenario before the next flies
+        ("paper", "pointmass"): 1,
+        ("paper", "jsbsim"): 4,
+        ("paper-rendered", "jsbsim"): 7,
+        "report paper": 12,  # the rendered line and the deviation told first
+        "report campaign": 15,  # after the campaign's 3 lines
+    }

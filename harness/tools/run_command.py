@@ -4,6 +4,7 @@ would share a path), their figures, and the lines and exit status to print."""
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -17,26 +18,35 @@ if TYPE_CHECKING:
     from harness.verdict.summary import RunSummary
 
 
-def run_command(args) -> Finished:
-    """``args``: the parsed flags of ``harness run``."""
+def run_command(args, on_line: Callable[[str], None] | None = None) -> Finished:
+    """``args``: the parsed flags of ``harness run``; ``on_line``: told each line as soon as it
+    is known (a run's line when it has flown: the CLI prints it then); Finished holds them all."""
     from harness.report.figures import write_figures
     from harness.sim.session import fly
 
     scenario, base, requests = prepare_runs(args)
     results = {}
     lines = []
+
+    def tell(line: str) -> None:
+        lines.append(line)
+        if on_line is not None:
+            on_line(line)
+
     for request in requests:
         results[request.controller] = flown = fly(request)
-        lines.append(describe(flown.summary))
+        tell(describe(flown.summary))
         if not args.no_figures:
             write_figures(scenario, {request.controller: flown.trace}, request.out_dir)
     if len(results) > 1 and not args.no_figures:
         write_figures(scenario, {c: r.trace for c, r in results.items()}, base)
     if len(results) == 2:
         ratio = results["nmpc"].summary.control_effort / max(results["pid"].summary.control_effort, 1e-12)
-        lines.append(f"control effort NMPC / PID = {ratio:.4f}")
-    lines.append(f"outputs in {base}")
-    lines += [f"{c} FAILED: {r.summary.explanation}" for c, r in results.items() if not r.summary.passed]
+        tell(f"control effort NMPC / PID = {ratio:.4f}")
+    tell(f"outputs in {base}")
+    for c, r in results.items():
+        if not r.summary.passed:
+            tell(f"{c} FAILED: {r.summary.explanation}")
     if any(r.summary.errored for r in results.values()):
         return Finished(lines, EXIT_INTERNAL)
     return Finished(lines, EXIT_OK if all(r.summary.passed for r in results.values()) else EXIT_FAILED)
