@@ -1,7 +1,8 @@
 """``harness validate`` as data: a ``ValidationPlan`` says what is flown and judged, and
 ``run_validation`` returns a ``ValidationResult`` naming each check it passed, failed or could
 not judge (a harness error), with the verdict, the reports and the exit status. The CLI only
-builds the plan from its flags and prints the result (validation_text.py)."""
+builds the plan from its flags and prints the result's lines (validation_text.py), each as
+run_validation tells it."""
 
 from __future__ import annotations
 
@@ -113,9 +114,6 @@ class ValidationResult:
     @property
     def exit_status(self) -> int:
         return exit_status(self.checks)
-
-    def summary(self, scenario: str, plant: str, law: str) -> RunSummary:
-        return next(r.summaries[law] for r in self.runs if (r.scenario, r.plant) == (scenario, plant))
 
 
 def _status(summary: RunSummary) -> Status:
