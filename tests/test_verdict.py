@@ -380,11 +380,12 @@ def test_a_summary_written_before_the_typed_model_reads_and_writes_back_byte_ide
 
 @pytest.mark.unit
 def test_the_summarys_outcomes_are_the_loops():
-    """closed_loop.py still defines its own Outcome (another slice): the two must not drift."""
+    """One Outcome (harness/sim/outcome.py), importable where it was: the loop's and the summary's."""
     from harness.sim.closed_loop import Outcome as LoopOutcome
-    from harness.verdict.summary import Outcome
+    from harness.sim.outcome import Outcome
+    from harness.verdict.summary import Outcome as SummaryOutcome
 
-    assert [(o.name, o.value) for o in LoopOutcome] == [(o.name, o.value) for o in Outcome]
+    assert LoopOutcome is Outcome is SummaryOutcome
 
 
 # -- random streams ------------------------------------------------------------------------
@@ -455,10 +456,10 @@ def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
     """tests/data/campaign-laws (make_fixtures.py, `harness batch`): the verdict read from the
     run folders counts the failures and the errored runs summary.csv lists for the law, apart,
     and names the failures' grid points; the other law's runs do not count."""
-    import json
     from pathlib import Path
 
     from harness.campaign.batch import finished_runs
+    from harness.campaign.records import read_campaign
     from harness.verdict.readiness import readiness
 
     folder = Path(__file__).parent / "data" / "campaign-laws"
@@ -467,7 +468,7 @@ def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
     errored = [r for r in table if r["outcome"] == "error"]
     failing = [r for r in table if r["passed"] == "False" and r["outcome"] != "error"]
     assert 0 < len(failing) < len(table)  # the fixture holds runs that pass and runs that fail
-    campaign = json.loads((folder / "campaign.json").read_text())
+    campaign = read_campaign(folder / "campaign.json")
     verdict = readiness(law, {}, campaign, list(finished_runs(folder).values()))
     assert not verdict.ready and not verdict.inconclusive
     counted = f"VERDICT: {law.upper()} NOT READY: {len(failing)} of {len(table) - len(errored)} runs fail"

@@ -4,7 +4,9 @@ would share a path), their figures, and the lines and exit status to print."""
 from __future__ import annotations
 
 import argparse
+from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from harness.config.scenario import load_scenario
 from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK, UsageError
@@ -12,28 +14,40 @@ from harness.plants.sections import check_plant_keys, override_keys
 from harness.tools.arguments import out_folder
 from harness.tools.finished import Finished
 
+if TYPE_CHECKING:
+    from harness.verdict.summary import RunSummary
 
-def run_command(args) -> Finished:
-    """``args``: the parsed flags of ``harness run``."""
+
+def run_command(args, on_line: Callable[[str], None] | None = None) -> Finished:
+    """``args``: the parsed flags of ``harness run``; ``on_line``: told each line as soon as it
+    is known (a run's line when it has flown: the CLI prints it then); Finished holds them all."""
     from harness.report.figures import write_figures
     from harness.sim.session import fly
 
     scenario, base, requests = prepare_runs(args)
     results = {}
     lines = []
+
+    def tell(line: str) -> None:
+        lines.append(line)
+        if on_line is not None:
+            on_line(line)
+
     for request in requests:
         results[request.controller] = flown = fly(request)
-        lines.append(describe(flown.summary))
+        tell(describe(flown.summary))
         if not args.no_figures:
             write_figures(scenario, {request.controller: flown.trace}, request.out_dir)
     if len(results) > 1 and not args.no_figures:
         write_figures(scenario, {c: r.trace for c, r in results.items()}, base)
     if len(results) == 2:
         ratio = results["nmpc"].summary.control_effort / max(results["pid"].summary.control_effort, 1e-12)
-        lines.append(f"control effort NMPC / PID = {ratio:.4f}")
-    lines.append(f"outputs in {base}")
-    lines += [f"{c} FAILED: {r.summary.explanation}" for c, r in results.items() if not r.summary.passed]
-    if any(r.outcome.value == "error" for r in results.values()):
+        tell(f"control effort NMPC / PID = {ratio:.4f}")
+    tell(f"outputs in {base}")
+    for c, r in results.items():
+        if not r.summary.passed:
+            tell(f"{c} FAILED: {r.summary.explanation}")
+    if any(r.summary.errored for r in results.values()):
         return Finished(lines, EXIT_INTERNAL)
     return Finished(lines, EXIT_OK if all(r.summary.passed for r in results.values()) else EXIT_FAILED)
 
@@ -99,16 +113,16 @@ def video_path(flag: str | None, out_dir: Path, controller: str | None) -> Path 
     return Path(flag) if controller is None else Path(flag).with_stem(f"{Path(flag).stem}-{controller}")
 
 
-def describe(summary) -> str:
-    seps = ", ".join(f"{k} {v:.1f} m" for k, v in summary["min_separation_m"].items()) or "none"
-    vis = summary["visibility"]
-    failed = [k for k, ok in summary["requirements"].items() if not ok]
+def describe(summary: RunSummary) -> str:
+    """A flown run in one line: how it ended, its closest passes, its effort and its verdict."""
+    seps = ", ".join(f"{k} {v:.1f} m" for k, v in summary.min_separation_m.items()) or "none"
+    vis = summary.visibility
     return (
-        f"{summary['controller']:>4} on {summary['plant']}: {summary['outcome']} "
-        f"at {summary['sim_time_s']:.1f} s | min separation {seps} | "
-        f"max LOS lat {vis['max_abs_lat_deg']:.1f} lon {vis['max_abs_lon_deg']:.1f} deg | "
-        f"effort {summary['control_effort']:.2f} | "
-        f"{'PASS' if summary['passed'] else 'FAIL: ' + ', '.join(failed)}"
+        f"{summary.controller:>4} on {summary.plant}: {summary.outcome} "
+        f"at {summary.sim_time_s:.1f} s | min separation {seps} | "
+        f"max LOS lat {vis.max_abs_lat_deg:.1f} lon {vis.max_abs_lon_deg:.1f} deg | "
+        f"effort {summary.control_effort:.2f} | "
+        f"{'PASS' if summary.passed else 'FAIL: ' + ', '.join(summary.requirements.failed())}"
     )
 
 
