@@ -11,10 +11,10 @@ from pathlib import Path
 
 from harness.campaign.batch import SchedulerError
 from harness.config.scenario import ScenarioError, builtin_names
-from harness.exit_codes import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, UsageError
 from harness.plants.jsbsim_model import AirframeError
 from harness.sim.closed_loop import PLANTS
 from harness.tools import arguments
+from harness.tools.exit_codes import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, UsageError
 from harness.tools.finished import Finished, Interrupted
 
 
@@ -178,7 +178,7 @@ def _telemetry_arguments(parser) -> None:
 
 def cmd_validate(args) -> int:
     """Each line printed as soon as it is known: validate flies for minutes."""
-    from harness.validation import default_plan, run_validation
+    from harness.validation.plan import default_plan, run_validation
 
     plan = default_plan(args.quick, args.sweep, tuple(args.overrides), args.out)
     return run_validation(plan, on_line=_say).exit_status

@@ -13,10 +13,10 @@ from dataclasses import dataclass
 
 import pytest
 
-from harness import validation
 from harness.cli import main
-from harness.validation import Status, ValidationPlan
-from harness.validation_text import result_lines
+from harness.validation.plan import Status, ValidationPlan
+from harness.validation.plan import plan as validation
+from harness.validation.text import result_lines
 
 SWEEP = """
 name = "{name}"

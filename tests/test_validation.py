@@ -8,7 +8,7 @@ import pytest
 from harness.campaign.records import CampaignRecord, PointRecord
 from harness.campaign.sweep import Sweep
 from harness.tools.campaign_text import campaign_lines, short
-from harness.validation import (
+from harness.validation.plan import (
     HELD_OUT_GEOMETRIES,
     Check,
     ScenarioRuns,
@@ -19,7 +19,7 @@ from harness.validation import (
     exit_status,
     run_checks,
 )
-from harness.validation_text import result_lines
+from harness.validation.text import result_lines
 from harness.verdict.readiness import Readiness, readiness
 from harness.verdict.summary import RunSummary, error_summary
 
@@ -220,8 +220,8 @@ def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_pri
     import numpy as np
 
     import harness.report
-    import harness.validation as validation
-    import harness.validation_campaign as validation_campaign
+    import harness.validation.campaign as validation_campaign
+    import harness.validation.plan as validation
 
     told, told_when = [], {}
     path = {k: np.zeros(3) for k in ("t_s", "x_m", "y_m", "z_m")}

@@ -4,7 +4,7 @@ exit status of a campaign."""
 from __future__ import annotations
 
 from harness.campaign.records import CampaignRecord, PointRecord
-from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK
+from harness.tools.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK
 
 
 def campaign_lines(

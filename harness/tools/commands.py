@@ -7,8 +7,8 @@ from __future__ import annotations
 from pathlib import Path
 from typing import TYPE_CHECKING
 
-from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK, UsageError
 from harness.tools.campaign_text import campaign_lines, campaign_status
+from harness.tools.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK, UsageError
 from harness.tools.finished import Finished, Interrupted
 
 if TYPE_CHECKING:

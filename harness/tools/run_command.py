@@ -9,9 +9,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from harness.config.scenario import load_scenario
-from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK, UsageError
 from harness.plants.sections import check_plant_keys, override_keys
 from harness.tools.arguments import out_folder
+from harness.tools.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK, UsageError
 from harness.tools.finished import Finished
 
 if TYPE_CHECKING:

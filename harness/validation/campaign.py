@@ -8,8 +8,8 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from harness.config.scenario import ScenarioError, load_scenario
-from harness.exit_codes import UsageError
 from harness.plants.sections import check_plant_keys, override_keys
+from harness.tools.exit_codes import UsageError
 
 if TYPE_CHECKING:
     from harness.campaign.records import CampaignRecord

@@ -14,8 +14,8 @@ from pathlib import Path
 import numpy as np
 
 from harness.campaign.records import CampaignRecord
-from harness.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK
 from harness.plants.sections import PLANTS
+from harness.tools.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK
 from harness.verdict.readiness import Readiness
 from harness.verdict.summary import RunSummary
 
@@ -160,8 +160,8 @@ def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None =
     for minutes: the CLI prints them as they come)."""
     from harness.config.scenario import load_scenario
     from harness.report import build_report
-    from harness.validation_campaign import fly_campaign, prepare_campaign
-    from harness.validation_text import (
+    from harness.validation.campaign import fly_campaign, prepare_campaign
+    from harness.validation.text import (
         HEADER,
         closing_lines,
         comparison_lines,

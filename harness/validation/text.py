@@ -5,7 +5,7 @@ campaign, the outputs and reports, and the verdict last."""
 from __future__ import annotations
 
 from harness.tools.campaign_text import campaign_lines, short
-from harness.validation import RENDERED, ScenarioRuns, ValidationPlan, ValidationResult
+from harness.validation.plan import RENDERED, ScenarioRuns, ValidationPlan, ValidationResult
 from harness.verdict.readiness import Readiness
 
 HEADER = (
