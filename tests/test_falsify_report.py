@@ -327,7 +327,9 @@ def test_falsify_report_bad_evaluations(falsified, tmp_path):
     text = (copy / "evaluations.csv").read_text().splitlines()
     text[2] = text[2].replace(",1.2,", ",lots,", 1)
     (copy / "evaluations.csv").write_text("\n".join(text) + "\n")
-    with pytest.raises(ReportInputError, match=r"evaluations.csv: row 2: expected numbers"):
+    with pytest.raises(
+        ReportInputError, match=r"evaluations.csv: row 2: column 'objective': expected a number"
+    ):
         falsify_document(copy)
     proc = harness("report", str(copy))
     assert proc.returncode == 2 and "evaluations.csv" in proc.stderr and "Traceback" not in proc.stderr
@@ -388,7 +390,8 @@ def test_report_refuses_evaluations_cut_inside_their_header(falsified, tmp_path)
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     assert (
         proc.stderr.strip()
-        == f"error: {copy / 'evaluations.csv'}: expected the column(s) evaluation, run_id, passed, objective"
+        == f"error: {copy / 'evaluations.csv'}: expected the column(s) evaluation, run_id, uav.airspeed_mps, "
+        "tracker.enabled, outcome, passed, objective, explanation, seed, command"
     )
 
 

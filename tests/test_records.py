@@ -2,15 +2,23 @@
 is what was written, and a file that is not one is refused (no simulation here)."""
 
 import json
+from pathlib import Path
 
 import pytest
 from pydantic import ValidationError
 
 from harness.campaign.batch import rebuild_summaries
-from harness.campaign.records import CampaignRecord, read_campaign
+from harness.campaign.records import CampaignRecord, Stats, campaign_json, read_campaign
 from harness.campaign.rundirs import record_failure
 from harness.campaign.sweep import Sweep, expand
-from harness.falsify.records import Evaluation, read_falsify
+from harness.falsify.records import (
+    Evaluation,
+    EvaluationsError,
+    evaluations_csv,
+    falsify_json,
+    read_evaluations,
+    read_falsify,
+)
 from harness.falsify.search import SearchResult, write_outputs
 from harness.falsify.spec import Spec
 
@@ -85,3 +93,69 @@ def test_summary_fields_read_requirements_and_outcomes_in_either_shape():
     assert (fields.outcome(as_dict), fields.outcome(as_model)) == ("reached", "error")
     assert fields.errored(as_model) and not fields.failed(as_model)  # it never flew: no evidence
     assert not fields.errored(as_dict) and not fields.failed(as_dict)
+
+
+FIXTURES = Path(__file__).parent / "data"
+
+
+@pytest.mark.parametrize("name", ["campaign-laws", "campaign-wind"])
+def test_committed_campaign_json_reads_and_writes_back_byte_identically(name):
+    """Stats, and None for a statistic no run had ({} on disk), dump as batch.py wrote them."""
+    path = FIXTURES / name / "campaign.json"
+    record = read_campaign(path)
+    assert campaign_json(record) == path.read_text()
+    written = json.loads(path.read_text())["points"]
+    for point, on_disk in zip(record.points, written, strict=True):
+        for key in ("min_separation_m", "max_abs_los_deg", "control_effort"):
+            stats = getattr(point, key)
+            assert (stats is None) == (on_disk[key] == {})
+            assert stats is None or stats.median == on_disk[key]["median"]
+
+
+def test_campaign_laws_has_statistics_no_run_had():
+    """campaign-laws' hang.toml NMPC points errored: their statistics are None, not zeros."""
+    record = read_campaign(FIXTURES / "campaign-laws" / "campaign.json")
+    errored = [p for p in record.points if p.errored == p.runs]
+    assert errored and all(p.control_effort is None and p.robustness["overall"] is None for p in errored)
+    flown = [p for p in record.points if p.errored < p.runs]
+    assert flown and all(isinstance(p.control_effort, Stats) for p in flown)
+
+
+def test_committed_falsify_outputs_read_and_write_back_byte_identically():
+    folder = FIXTURES / "falsify-small"
+    record = read_falsify(folder / "falsify.json")
+    assert falsify_json(record) == (folder / "falsify.json").read_text()
+    rows = read_evaluations(folder / "evaluations.csv", record.spec)
+    assert evaluations_csv(rows) == (folder / "evaluations.csv").read_text()
+    assert len(rows) == sum(s.evaluations for s in record.searches)
+    assert all(r.values["duration_s"] == 8.0 and isinstance(r.values["wind.speed_mps"], float) for r in rows)
+    best = min(rows, key=lambda r: r.objective)
+    assert (best.run_id, best.objective) == (record.best.run_id, record.best.robustness)
+
+
+def test_evaluations_typed_by_the_spec_and_a_blank_objective_is_none(tmp_path):
+    """An errored run's blank objective and margins read as None; a choice's cell as the spec's
+    value (True, not "True"), an integer range's as an int; the text written back is the same."""
+    spec = Spec(plant="pointmass", budget=2, method="random", objective="reached_m",
+                space={"tracker.enabled": {"values": [True, False]},
+                       "uav.airspeed_mps": {"low": 4.0, "high": 7.0, "integer": True}})  # fmt: skip
+    flew = Evaluation(search=0, method="random", evaluation=1, run_id="random-s00-e0001",
+                      values={"tracker.enabled": True, "uav.airspeed_mps": 5}, outcome="reached", passed=True,
+                      objective=1.5, margins={"reached_m": 1.5, "overall": 0.15}, explanation="ok, \"quoted\"",
+                      seed=3, command="harness run paper")  # fmt: skip
+    errored = flew.model_copy(update=dict(evaluation=2, run_id="random-s00-e0002", outcome="error", passed=False,
+                                          objective=None, margins={"reached_m": None, "overall": None},
+                                          values={"tracker.enabled": False, "uav.airspeed_mps": 7}))  # fmt: skip
+    path = tmp_path / "evaluations.csv"
+    path.write_text(evaluations_csv([flew, errored]))
+    assert read_evaluations(path, spec) == [flew, errored]
+    path.write_text("")
+    assert read_evaluations(path, spec) == []  # a search before its first evaluation
+    path.write_text(evaluations_csv([flew]).replace(",5,", ",5.5,"))
+    with pytest.raises(EvaluationsError, match=r"row 1: column 'uav.airspeed_mps': expected a value"):
+        read_evaluations(path, spec)
+    path.write_text("search,method,evalu")
+    with pytest.raises(
+        EvaluationsError, match=r"expected the column\(s\) evaluation, run_id, tracker.enabled"
+    ):
+        read_evaluations(path, spec)

@@ -5,9 +5,9 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, WrapSerializer
 
 from harness.campaign.sweep import Sweep
 
@@ -15,6 +15,30 @@ from harness.campaign.sweep import Sweep
 class _Record(BaseModel):
     # frozen and validated; fields added by later versions are ignored (CONTRACTS: extend freely)
     model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
+
+
+class Stats(_Record):
+    """A number's statistics over a point's runs (batch.py's _stats writes them)."""
+
+    min: float
+    p05: float
+    median: float
+    p95: float
+    max: float
+    mean: float
+
+
+def _none_if_empty(data: Any) -> Any:
+    return None if data == {} else data
+
+
+def _empty_if_none(stats: Stats | None, handler) -> dict:
+    return {} if stats is None else handler(stats)
+
+
+# None where no run of the point has the number (every one errored, or no obstacle): written {}
+# as campaign.json always has, so that the file stays byte-identical
+OptionalStats = Annotated[Stats | None, BeforeValidator(_none_if_empty), WrapSerializer(_empty_if_none)]
 
 
 class PointRecord(_Record):
@@ -29,10 +53,10 @@ class PointRecord(_Record):
     success_rate: float | None = Field(ge=0.0, le=1.0)  # over the runs that flew; None: none did
     success_ci95: tuple[float, float]
     outcomes: dict[str, int]
-    min_separation_m: dict[str, float]
-    max_abs_los_deg: dict[str, float]
-    control_effort: dict[str, float]
-    robustness: dict[str, dict[str, float]]
+    min_separation_m: OptionalStats
+    max_abs_los_deg: OptionalStats
+    control_effort: OptionalStats
+    robustness: dict[str, OptionalStats]  # by margin (MARGIN_NAMES)
 
 
 class CampaignRecord(_Record):
@@ -52,6 +76,15 @@ class CampaignRecord(_Record):
     time_taken_s: float = Field(0.0, ge=0.0)
 
 
+def read_json_object(path: Path) -> Any:
+    """A file's JSON, for a model to validate (in Python mode: its messages say "list" and
+    "dictionary", as the reports' always have); OSError, or ValueError where it is no JSON."""
+    try:
+        return json.loads(Path(path).read_bytes())
+    except RecursionError:
+        raise ValueError(f"{path}: nested too deeply to be read") from None
+
+
 def campaign_json(record: CampaignRecord) -> str:
     """campaign.json's text."""
     return json.dumps(record.model_dump(mode="json"), indent=2) + "\n"
@@ -60,7 +93,7 @@ def campaign_json(record: CampaignRecord) -> str:
 def read_campaign(path: Path) -> CampaignRecord:
     """campaign.json, validated; OSError or ValueError (pydantic's ValidationError among them)
     where it is missing or is not one."""
-    return CampaignRecord.model_validate_json(Path(path).read_bytes())
+    return CampaignRecord.model_validate(read_json_object(path))
 
 
 def read_campaign_or_none(path: Path) -> CampaignRecord | None:

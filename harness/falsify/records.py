@@ -11,7 +11,8 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
-from harness.falsify.spec import Spec
+from harness.campaign.records import read_json_object
+from harness.falsify.spec import Interval, Spec, Values
 from harness.verdict.requirements import MARGIN_NAMES
 
 
@@ -96,7 +97,9 @@ class StatsJson(_Json):
 
 
 class FalsifyJson(_Json):
-    """falsify.json: written at the start of a search (for --resume), after each batch and at its end."""
+    """falsify.json: written at the start of a search (for --resume), after each batch and at its end.
+    ``spec`` is the whole Spec, as every version wrote it (``spec.model_dump``; later versions
+    only added fields with defaults), so it is read as one, not as a lenient copy."""
 
     name: str
     spec: Spec
@@ -123,7 +126,7 @@ def falsify_json(record: FalsifyJson) -> str:
 def read_falsify(path: Path) -> FalsifyJson:
     """falsify.json, validated; OSError (FileNotFoundError where there is none) or ValueError
     (pydantic's ValidationError among them) where it cannot be read or is not one."""
-    return FalsifyJson.model_validate_json(Path(path).read_bytes())
+    return FalsifyJson.model_validate(read_json_object(path))
 
 
 def evaluations_csv(rows: list[Evaluation]) -> str:
@@ -135,3 +138,81 @@ def evaluations_csv(rows: list[Evaluation]) -> str:
         writer.writeheader()
         writer.writerows(table)
     return buf.getvalue()
+
+
+class EvaluationsError(ValueError):
+    """evaluations.csv that cannot be read as evaluations: the message names the file (and row)."""
+
+
+WHERE_COLUMNS = ("search", "method", "evaluation", "run_id")
+RESULT_COLUMNS = ("outcome", "passed", "objective", "explanation", "seed", "command")
+
+
+def _typed_value(cell: str, dimension: Interval | Values) -> Any:
+    """A space key's cell as the value the search flew: csv wrote str() of it, so a choice is the
+    one of the spec's values written the same, a range's value a number (an int if integer)."""
+    if isinstance(dimension, Values):
+        match = [v for v in dimension.values if str(v) == cell]
+        if not match:
+            raise ValueError(cell)
+        return match[0]
+    return int(cell) if dimension.integer else float(cell)
+
+
+def _optional_number(cell: str) -> float | None:
+    return None if cell == "" else float(cell)
+
+
+def _evaluation(cells: dict[str, str], margin_columns: list[str], spec: Spec) -> Evaluation:
+    def column(key: str, parse, expected: str):
+        try:
+            return parse(cells[key])
+        except ValueError:
+            raise EvaluationsError(f"column '{key}': expected {expected}, got {cells[key]!r}") from None
+
+    return Evaluation(
+        search=column("search", int, "an integer"),
+        method=cells["method"],
+        evaluation=column("evaluation", int, "an integer"),
+        run_id=cells["run_id"],
+        values={
+            k: column(k, lambda text, d=d: _typed_value(text, d), "a value of the spec's space")
+            for k, d in spec.space.items()
+        },
+        outcome=cells["outcome"],
+        passed=cells["passed"] == "True",
+        objective=column("objective", _optional_number, "a number or blank"),
+        margins={k: column(k, _optional_number, "a number or blank") for k in margin_columns},
+        explanation=cells["explanation"],
+        seed=column("seed", int, "an integer"),
+        command=cells["command"],
+    )
+
+
+def read_evaluations(path: Path, spec: Spec) -> list[Evaluation]:
+    """evaluations.csv's rows as the Evaluations written (values typed by ``spec``, the search's,
+    as falsify.json holds it; a blank objective or margin is None: the run errored, or has no such
+    margin); an empty file (a search before its first evaluation) is none. EvaluationsError
+    naming the file, and the row, where it is not one."""
+    try:
+        with open(path, newline="") as fh:
+            reader = csv.DictReader(fh)
+            table, header = list(reader), reader.fieldnames or []
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise EvaluationsError(f"{path}: expected a CSV table ({exc})") from None
+    if not table and Path(path).stat().st_size == 0:
+        return []
+    missing = [k for k in (*WHERE_COLUMNS, *spec.space, *RESULT_COLUMNS) if k not in header]
+    if missing:
+        raise EvaluationsError(f"{path}: expected the column(s) {', '.join(dict.fromkeys(missing))}")
+    # the margins: the columns csv_row writes between the objective and the explanation
+    margin_columns = header[header.index("objective") + 1 : header.index("explanation")]
+    rows = []
+    for i, cells in enumerate(table, 1):
+        if None in cells or None in cells.values():
+            raise EvaluationsError(f"{path}: row {i}: expected one field per column of the header")
+        try:
+            rows.append(_evaluation(cells, margin_columns, spec))
+        except ValueError as exc:  # pydantic's ValidationError among them (a negative search)
+            raise EvaluationsError(f"{path}: row {i}: {exc}") from None
+    return rows

@@ -11,7 +11,8 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
 
-from harness.campaign.batch import CampaignRecord, unreadable_runs, wilson_interval
+from harness.campaign.batch import unreadable_runs, wilson_interval
+from harness.campaign.records import CampaignRecord
 from harness.campaign.sweep import toml_value
 from harness.config.scenario import load_scenario
 from harness.report.campaign_data import SummaryRow, campaign_runs, read_campaign
@@ -512,10 +513,10 @@ def campaign_document(folder: Path) -> Document:
                 p.errored,
                 math.nan if p.success_rate is None else p.success_rate,
                 f"{fmt(p.success_ci95[0])} - {fmt(p.success_ci95[1])}",
-                # statistics of the runs that have the number, by statistic ({} where none has)
-                p.min_separation_m.get("median", math.nan),
-                p.max_abs_los_deg.get("max", math.nan),
-                p.control_effort.get("median", math.nan),
+                # statistics of the runs that have the number (None where none has: shown "-")
+                math.nan if p.min_separation_m is None else p.min_separation_m.median,
+                math.nan if p.max_abs_los_deg is None else p.max_abs_los_deg.max,
+                math.nan if p.control_effort is None else p.control_effort.median,
             ]
         )
     sections.append(

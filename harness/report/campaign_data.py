@@ -11,16 +11,11 @@ from pathlib import Path
 
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
-from harness.campaign.batch import (
-    CampaignRecord,
-    PointRecord,
-    finished_runs,
-    point_records,
-    summary_csv_text,
-    sweep_keys,
-)
+from harness.campaign import records
+from harness.campaign.batch import finished_runs, point_records, summary_csv_text, sweep_keys
+from harness.campaign.records import CampaignRecord, PointRecord
 from harness.report import ReportInputError
-from harness.report.run import read_csv_table, read_json
+from harness.report.run import invalid_file, read_csv_table
 from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 from harness.verdict.summary import Outcome, Requirements
 
@@ -108,14 +103,11 @@ def summary_rows(path: Path, table: list[dict[str, str]], keys: list[str]) -> li
 
 
 def read_campaign(path: Path) -> CampaignRecord:
-    """campaign.json as CampaignRecord, or ReportInputError naming the file and the key."""
-    data = read_json(path, ("name", "sweep", "points"))
+    """campaign.json (records.py's reader), or ReportInputError naming the file and the key."""
     try:
-        return CampaignRecord.model_validate(data)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        key = ".".join(str(part) for part in err["loc"])
-        raise ReportInputError(f"{path}: key '{key}': {err['msg'].removeprefix('Value error, ')}") from None
+        return records.read_campaign(path)
+    except (OSError, ValueError) as exc:
+        raise invalid_file(path, exc, required=("name", "sweep", "points")) from None
 
 
 def read_summary(folder: Path, campaign: CampaignRecord) -> list[SummaryRow]:
@@ -145,6 +137,4 @@ def campaign_runs(folder: Path, campaign: CampaignRecord) -> tuple[list[SummaryR
     rebuilt = list(csv.DictReader(io.StringIO(summary_csv_text(on_disk, keys))))
     unwritten = [r for r in rows if r.run_id not in on_disk]
     points = point_records(on_disk, list(campaign.sweep.grid))
-    return summary_rows(Path(folder) / "runs", rebuilt, keys) + unwritten, [
-        PointRecord.model_validate(p) for p in points
-    ]
+    return summary_rows(Path(folder) / "runs", rebuilt, keys) + unwritten, points

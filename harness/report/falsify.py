@@ -7,22 +7,27 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
-from typing import Any, Literal
 
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.cm import ScalarMappable
 from matplotlib.colors import TwoSlopeNorm
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from harness.campaign.sweep import toml_value
 from harness.config.scenario import ScenarioError, load_scenario
+from harness.falsify.records import (
+    Evaluation,
+    EvaluationsError,
+    FalsifyJson,
+    read_evaluations,
+    read_falsify,
+)
+from harness.falsify.spec import Spec, Values
 from harness.report import ReportInputError
 from harness.report.campaign import polar_keys
-from harness.report.campaign_data import parse_cell
 from harness.report.document import Document, Figure, Section, Table, fmt
 from harness.report.figures import los, planes
-from harness.report.run import read_csv_table, read_json, read_summary_json, trace_of
+from harness.report.run import invalid_file, read_summary_json, trace_of
 from harness.verdict.requirements import BY_MARGIN, MARGIN_NAMES
 from harness.verdict.summary import RunSummary
 
@@ -30,131 +35,24 @@ SMALLEST_ROWS = 10
 MARKERS = "os^Dv<>"
 
 
-class _Json(BaseModel):
-    """Part of falsify.json, as `harness falsify` writes it: wrong types are refused when read
-    (strict: "ten" is no count), keys added by later versions ignored."""
-
-    model_config = ConfigDict(strict=True, frozen=True, extra="ignore")
-
-
-class SpaceEntry(_Json):
-    low: float | None = None
-    high: float | None = None
-    integer: bool = False
-    values: list[Any] | None = None
-
-    @model_validator(mode="after")
-    def _range_or_values(self):
-        if (self.low is None or self.high is None) and self.values is None:
-            raise ValueError("expected low and high, or values")
-        return self
-
-
-class SpecJson(_Json):
-    scenario: str = ""
-    plant: str = ""
-    controller: str = ""
-    space: dict[str, SpaceEntry] = Field(default_factory=dict)
-
-
-class BestJson(_Json):
-    robustness: float | None
-    values: dict[str, Any]
-    outcome: str
-    explanation: str = ""
-    run_id: str
-
-
-class SearchJson(_Json):
-    search: int = Field(ge=0)
-    method: str
-    seed: int
-    falsified: bool
-    evaluations: int = Field(ge=0)
-    errors: int = Field(0, ge=0)
-    first_falsified_at: int | None
-    best_robustness: float | None
-
-
-class StatsJson(_Json):
-    searches: int = Field(ge=0)
-    falsified: int = Field(ge=0)
-    falsification_rate: float
-    median_runs_to_falsify: float | None
-    mean_runs_to_falsify: float | None
-
-
-class FalsifyJson(_Json):
-    name: str
-    spec: SpecJson
-    scenario_spec: str | None = None
-    method: str
-    objective: Literal[MARGIN_NAMES]
-    budget: int = Field(gt=0)
-    falsified: bool
-    complete: bool = True  # written by versions before it: finished
-    evaluations: int = Field(ge=0)
-    errors: int = Field(0, ge=0)
-    first_falsified_at: int | None = None
-    best: BestJson | None
-    searches: list[SearchJson]
-    repeat: dict[str, StatsJson] | None = None
-
-
 def read_falsify_json(path: Path) -> FalsifyJson:
-    """falsify.json as its model (with defaults); ReportInputError naming the file and the key."""
+    """falsify.json as its model (records.py's), or ReportInputError naming the file and the key."""
     try:
-        return FalsifyJson.model_validate(read_json(path))
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        key = ".".join(str(p) for p in err["loc"]) or "(top level)"
-        raise ReportInputError(f"{path}: key '{key}': {err['msg'].removeprefix('Value error, ')}") from None
+        return read_falsify(path)
+    except (OSError, ValueError) as exc:
+        raise invalid_file(path, exc) from None
 
 
 def is_falsify(folder: Path) -> bool:
     return (Path(folder) / "falsify.json").is_file()
 
 
-class Evaluation(BaseModel):
-    """One row of evaluations.csv (falsify/search.py writes it): a run of a search."""
-
-    model_config = ConfigDict(frozen=True)
-
-    search: int
-    method: str
-    evaluation: int
-    run_id: str
-    passed: bool
-    objective: float  # NaN: the run errored, it has no margin
-    outcome: str = ""
-    command: str = ""
-    cells: dict[str, str]  # every column as written: the searched keys' values among them
-
-    def value(self, key: str) -> float | str:
-        """A searched key's value: a number, or the text of a choice ("" where the row has none)."""
-        return parse_cell(self.cells.get(key, ""))
-
-
-def read_evaluations(path: Path) -> list[Evaluation]:
-    """evaluations.csv's rows as models, or ReportInputError naming the file."""
-    needed = ("search", "method", "evaluation", "run_id", "passed", "objective")
-    # an empty file: a search before its first evaluation; a header without its columns: cut short
-    table = read_csv_table(path, needed, empty_ok=path.is_file() and path.stat().st_size == 0)
-    rows = []
-    for i, cells in enumerate(table, 1):
-        try:
-            numbers = dict(
-                search=int(cells["search"]),
-                evaluation=int(cells["evaluation"]),
-                objective=float(cells["objective"]) if cells["objective"] else math.nan,  # blank: errored
-            )
-        except ValueError:
-            raise ReportInputError(
-                f"{path}: row {i}: expected numbers in search, evaluation, objective"
-            ) from None
-        fields = {k: cells[k] for k in ("method", "run_id", "outcome", "command") if k in cells}
-        rows.append(Evaluation(**fields, **numbers, passed=cells["passed"] == "True", cells=cells))
-    return rows
+def read_evaluation_rows(path: Path, spec: Spec) -> list[Evaluation]:
+    """evaluations.csv's rows (records.py's reader), or ReportInputError naming the file and row."""
+    try:
+        return read_evaluations(path, spec)
+    except EvaluationsError as exc:
+        raise ReportInputError(str(exc)) from None
 
 
 def _number(value) -> float:
@@ -171,17 +69,22 @@ def _values_text(values: dict) -> str:
     return ", ".join(f"{k} = {fmt(_show(v))}" for k, v in values.items())
 
 
+def _objective(row: Evaluation) -> float:
+    """A run's objective for a figure or a table: NaN where it has none (it errored: not drawn)."""
+    return math.nan if row.objective is None else row.objective
+
+
 def _norm(rows, scale: float) -> TwoSlopeNorm:
     """Diverging at 0: green up to +scale, red down to the smallest finite value found (at most
     -scale), so that every failing run shows red."""
-    low = min((r.objective for r in rows if math.isfinite(r.objective)), default=0.0)
+    low = min((r.objective for r in rows if math.isfinite(_objective(r))), default=0.0)
     return TwoSlopeNorm(0.0, -scale if low >= 0.0 else max(low, -scale), scale)
 
 
 def _coordinates(rows, key) -> tuple[np.ndarray, list[str] | None]:
     """A searched key's values as numbers, or positions with their labels (a choice)."""
-    values = [r.value(key) for r in rows]
-    if all(isinstance(v, float) for v in values):
+    values = [r.values[key] for r in rows]
+    if all(isinstance(v, int | float) and not isinstance(v, bool) for v in values):
         return np.array(values), None
     labels = sorted({str(v) for v in values})
     return np.array([labels.index(str(v)) for v in values], float), labels
@@ -193,14 +96,14 @@ def objective_figure(rows, objective: str, scale: float) -> Figure:
     for search in sorted({(r.method, r.search) for r in rows}):
         mine = sorted((r for r in rows if (r.method, r.search) == search), key=lambda r: r.evaluation)
         x = np.array([r.evaluation for r in mine])
-        y = np.array([r.objective if math.isfinite(r.objective) else np.nan for r in mine])
+        y = np.array([_objective(r) if math.isfinite(_objective(r)) else np.nan for r in mine])
         colour = f"C{methods.index(search[0])}"
         ax.plot(x, y, "o", ms=3, color=colour, alpha=0.6)
         ax.step(x, np.fmin.accumulate(y), where="post", color=colour, lw=1.3, alpha=0.8)
     for i, m in enumerate(methods):
         ax.plot([], [], "o-", ms=3, color=f"C{i}", label=m)
     ax.axhline(0.0, color="k", lw=1)
-    finite = [abs(r.objective) for r in rows if math.isfinite(r.objective)]
+    finite = [abs(r.objective) for r in rows if math.isfinite(_objective(r))]
     symlog = max(finite, default=0.0) > 10 * scale
     if symlog:
         ax.set_yscale("symlog", linthresh=scale)
@@ -209,7 +112,7 @@ def objective_figure(rows, objective: str, scale: float) -> Figure:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    errors = sum(not math.isfinite(r.objective) for r in rows)
+    errors = sum(not math.isfinite(_objective(r)) for r in rows)
     return Figure(
         f"{objective} of each run (points) and its running minimum (line), per search, coloured by method; "
         "below the black line a requirement fails"
@@ -227,7 +130,7 @@ def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id
     nrows = math.ceil(len(pairs) / ncols)
     fig = plt.figure(figsize=(4.4 * ncols + 1.0, 4.0 * nrows + 0.4), layout="constrained")
     norm = _norm(rows, scale)
-    colour = np.clip([r.objective for r in rows], -2 * scale, 2 * scale)  # -inf (an error) shows red
+    colour = np.clip([_objective(r) for r in rows], -2 * scale, 2 * scale)  # NaN (an error): no colour
     methods = list(dict.fromkeys(r.method for r in rows))
     axes = []
     for n, (a, b) in enumerate(pairs, 1):
@@ -243,7 +146,7 @@ def explored_figure(rows, keys: list[str], objective: str, scale: float, best_id
         else:
             (x, x_labels), (y, y_labels) = _coordinates(rows, a), _coordinates(rows, b) if b else (None, None)
             if y is None:
-                y = np.array([r.objective for r in rows])
+                y = np.array([_objective(r) for r in rows])
             for set_ticks, labels in ((ax.set_xticks, x_labels), (ax.set_yticks, y_labels)):
                 if labels:
                     set_ticks(range(len(labels)), labels)
@@ -352,11 +255,11 @@ def _runs_done(folder: Path, report: FalsifyJson) -> int | None:
 def falsify_document(folder: Path) -> Document:
     folder = Path(folder)
     report = read_falsify_json(folder / "falsify.json")
-    rows = read_evaluations(folder / "evaluations.csv")
+    rows = read_evaluation_rows(folder / "evaluations.csv", report.spec)
     spec, objective, best, method = report.spec, report.objective, report.best, report.method
     scale = BY_MARGIN[objective].scale if objective in BY_MARGIN else 1.0
     space = spec.space
-    keys = list(space) or (list(best.values) if best else [])
+    keys = spec.keys
 
     first, n, budget = report.first_falsified_at, report.evaluations, report.budget
     n_searches = sum(x.method == method for x in report.searches)
@@ -421,9 +324,9 @@ def falsify_document(folder: Path) -> Document:
     sections = [Section("Verdict", [*verdict, Table(["quantity", "value"], summary_rows)])]
 
     ranges = {
-        k: f"{fmt(d.low)} to {fmt(d.high)}"
-        if d.values is None
-        else ", ".join(fmt(_show(v)) for v in d.values)
+        k: ", ".join(fmt(_show(v)) for v in d.values)
+        if isinstance(d, Values)
+        else f"{fmt(d.low)} to {fmt(d.high)}"
         for k, d in space.items()
     }
     sections.append(
@@ -457,12 +360,12 @@ def falsify_document(folder: Path) -> Document:
         sections.append(
             Section(f"{objective} against evaluation", [objective_figure(rows, objective, scale), table])
         )
-        smallest = sorted(rows, key=lambda r: (math.isnan(r.objective), r.objective))[:SMALLEST_ROWS]
+        smallest = sorted(rows, key=lambda r: (r.objective is None, _objective(r)))[:SMALLEST_ROWS]
         sections.append(
             Section(
                 "Explored points",
                 [
-                    *([explored_figure(rows, keys, objective, scale, best and best.run_id)] if keys else []),
+                    explored_figure(rows, keys, objective, scale, best and best.run_id),
                     Table(
                         ["run", "method", "evaluation", *keys, "outcome", objective],
                         [
@@ -470,9 +373,9 @@ def falsify_document(folder: Path) -> Document:
                                 r.run_id,
                                 r.method,
                                 r.evaluation,
-                                *(r.value(k) for k in keys),
+                                *(_show(r.values[k]) for k in keys),
                             ]
-                            + [r.outcome, r.objective]
+                            + [r.outcome, _objective(r)]
                             for r in smallest
                         ],
                         f"The {len(smallest)} runs with the smallest {objective}",

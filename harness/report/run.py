@@ -10,6 +10,7 @@ from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
+from pydantic import ValidationError
 
 from harness.config.scenario import ScenarioError, validate_scenario
 from harness.report import ReportInputError
@@ -39,6 +40,23 @@ def read_json(path: Path, keys: tuple[str, ...] = ()) -> dict:
     if missing:
         raise ReportInputError(f"{path}: expected the key(s) {', '.join(missing)}")
     return data
+
+
+def invalid_file(path: Path, exc: Exception, required: tuple[str, ...] = ()) -> ReportInputError:
+    """The error of a file its model's reader refused (OSError, no JSON, or pydantic's
+    ValidationError), naming the file and the key; ``required``: the keys that make it one of its
+    kind, named together when missing."""
+    if not isinstance(exc, ValidationError):
+        return ReportInputError(f"{path}: expected a JSON file ({exc})")
+    errors = exc.errors()
+    missing = [e["loc"][0] for e in errors if e["type"] == "missing" and e["loc"] in [(k,) for k in required]]
+    if missing:
+        return ReportInputError(f"{path}: expected the key(s) {', '.join(missing)}")
+    first = errors[0]
+    if not first["loc"]:
+        return ReportInputError(f"{path}: expected a JSON object ({first['msg']})")
+    key = ".".join(str(part) for part in first["loc"])
+    return ReportInputError(f"{path}: key '{key}': {first['msg'].removeprefix('Value error, ')}")
 
 
 def read_csv_table(path: Path, columns: tuple[str, ...], empty_ok: bool = False) -> list[dict]:
