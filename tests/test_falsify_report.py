@@ -8,6 +8,7 @@ import re
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -17,9 +18,10 @@ from test_report import parse, row_of, table
 
 from harness.report import ReportInputError, build_report
 from harness.report.campaign import campaign_document, cell_edges, polar_keys
-from harness.report.document import Figure, fmt
+from harness.report.document import Figure, fmt, render_html
 from harness.report.falsify import falsify_document
 
+DATA = Path(__file__).parent / "data"  # committed campaign folders (tests/data/make_fixtures.py)
 WIND = ("wind.direction_deg", "wind.speed_mps")
 MAP = "Robustness map: wind.speed_mps against wind.direction_deg"
 
@@ -30,26 +32,13 @@ def harness(*args, timeout=600):
     )
 
 
-def batch(tmp, grid: str) -> object:
-    sweep = tmp / "sweep.toml"
-    sweep.write_text(
-        'name = "wind"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\nsamples = 2\ntimeout_s = 60\n'
-        f'[grid]\n{grid}\n"duration_s" = [5.0]\n'
-    )
-    proc = harness("batch", str(sweep), "--out", str(tmp / "out"), "--workers", "2")
-    assert proc.returncode in (0, 1), proc.stderr
-    return tmp / "out"
-
-
 @pytest.fixture(scope="module")
 def wind_campaign(tmp_path_factory):
-    """A 3 x 4 wind grid, two samples a point, of 5 s runs: summary.csv's `overall` (and `passed`)
-    are rewritten with a different value per run, one of them blank (a run that raised), for the
-    map to show them."""
-    out = batch(
-        tmp_path_factory.mktemp("wind"),
-        '"wind.speed_mps" = [0.0, 1.0, 2.0]\n"wind.direction_deg" = [0.0, 90.0, 180.0, 270.0]',
-    )
+    """tests/data/campaign-wind (a 3 x 4 wind grid, two samples a point, of 5 s runs), copied:
+    summary.csv's `overall` (and `passed`) are rewritten with a different value per run, one of
+    them blank (a run that raised), for the map to show them."""
+    out = tmp_path_factory.mktemp("wind") / "out"
+    shutil.copytree(DATA / "campaign-wind", out)
     with open(out / "summary.csv", newline="") as fh:
         reader = csv.DictReader(fh)
         rows, header = list(reader), reader.fieldnames
@@ -80,7 +69,7 @@ def test_polar_keys_and_cell_edges():
     np.testing.assert_allclose(cell_edges([1, 2]), [0.5, 1.5, 2.5])
 
 
-@pytest.mark.campaign
+@pytest.mark.campaign  # reads a committed campaign; in this tier for its figures' cost (~10 s)
 def test_polar_map_colours_follow_the_margins(wind_campaign):
     """Each cell's value is the smallest `overall` of its runs from summary.csv (-inf for the run
     without one), its colour red below 0 and green above, clipped to [-1, 1]; the second panel is
@@ -118,15 +107,18 @@ def test_polar_map_colours_follow_the_margins(wind_campaign):
     assert (rgba[worst < -0.1][:, 0] > rgba[worst < -0.1][:, 1]).all()  # red over green where it fails
     assert (rgba[worst > 0.1][:, 1] > rgba[worst > 0.1][:, 0]).all()
     assert (rgba[worst <= -1] == rgba[worst <= -1][0]).all()  # clipped: one colour
+    page = render_html(doc)  # the HTML only: the PDF of the same document is test_report.py's
     plt.close("all")
-    page = build_report(out, out / "report")[0].read_text()
     assert MAP in parse(page).sections and "<img>" in parse(page).sections[MAP]
 
 
-@pytest.mark.campaign
+@pytest.mark.campaign  # as above
 def test_no_polar_map_without_a_wind_pair(tmp_path):
-    out = batch(tmp_path, '"wind.speed_mps" = [0.0, 1.0]\n"uav.airspeed_mps" = [5.0, 6.0]')
-    parsed = parse(build_report(out, out / "report")[0].read_text())
+    """tests/data/campaign-laws sweeps the scenario and the airspeed: no wind pair, no map."""
+    out = tmp_path / "out"
+    shutil.copytree(DATA / "campaign-laws", out)
+    parsed = parse(render_html(campaign_document(out)))
+    plt.close("all")
     assert not [t for t in parsed.sections if t.startswith("Robustness map")]
     assert "Success against each swept parameter" in parsed.sections
 

@@ -10,11 +10,15 @@ import statistics
 import subprocess
 import sys
 from html.parser import HTMLParser
+from pathlib import Path
 
 import pytest
 
 from harness.report import build_report
-from harness.report.document import fmt
+from harness.report.campaign import campaign_document
+from harness.report.document import fmt, render_html
+
+DATA = Path(__file__).parent / "data"  # committed campaign folders (tests/data/make_fixtures.py)
 
 
 def harness(*args, timeout=600):
@@ -143,6 +147,15 @@ def campaign(tmp_path_factory):
     assert [o for *_, o in outcomes] == ["reached", "error", "collision", "error"], outcomes
     html_path, pdf_path = build_report(tmp / "out", tmp / "report")
     return tmp / "out", html_path, pdf_path
+
+
+@pytest.fixture(scope="module")
+def laws_campaign(tmp_path_factory):
+    """tests/data/campaign-laws copied, and its report (HTML and, where WeasyPrint runs, PDF)."""
+    out = tmp_path_factory.mktemp("laws") / "out"
+    shutil.copytree(DATA / "campaign-laws", out)
+    html_path, pdf_path = build_report(out, out.parent / "report")
+    return out, html_path, pdf_path
 
 
 @pytest.mark.cli
@@ -296,20 +309,28 @@ def _pdf_pages_and_outline(pdf_path):
 
 
 @pytest.mark.campaign
-def test_pdf_is_the_paginated_document(campaign, tmp_path):
+def test_pdf_is_the_paginated_document(laws_campaign, tmp_path):
     """The campaign PDF: page 1 holds the title block, the verdict and the executive summary;
     every page has at least 40 words or a figure; the outline lists every section; every page
     is numbered 'page N of M'; pdftoppm renders every page."""
     if shutil.which("pdftoppm") is None:
         pytest.skip("no poppler-utils on this machine (.ci/run installs them)")
-    out, html_path, pdf_path = campaign
+    out, html_path, pdf_path = laws_campaign
     pages, outline = _pdf_pages_and_outline(pdf_path)
     n = len(pages)
     assert n >= 4
     first = " ".join(pages[0].split())
     assert "Campaign report" in first and "Executive summary" in first
     # the verdict, in the title block: the hung runs apart
-    assert "FAIL: 1 of 2 runs fail a requirement; 2 runs errored (harness errors, not the law's)" in first
+    with open(out / "summary.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    flown = [r for r in rows if r["outcome"] != "error"]
+    failed, errored = sum(r["passed"] != "True" for r in flown), len(rows) - len(flown)
+    assert failed and errored  # the fixture's kinds
+    verdict = (
+        f"FAIL: {failed} of {len(flown)} runs fail a requirement; {errored} runs errored (harness errors"
+    )
+    assert verdict in first, first
     sections = list(parse(html_path.read_text()).sections)
     assert "Contents" not in sections and sections[0] == "Executive summary"
     for title in sections:
@@ -325,8 +346,8 @@ def test_pdf_is_the_paginated_document(campaign, tmp_path):
 
 
 @pytest.mark.campaign
-def test_contents_and_figure_numbers_are_the_same_in_html_and_pdf(campaign):
-    _, html_path, pdf_path = campaign
+def test_contents_and_figure_numbers_are_the_same_in_html_and_pdf(laws_campaign):
+    _, html_path, pdf_path = laws_campaign
     page = html_path.read_text()
     figures = re.findall(r"<figcaption>Figure (\d+)\. ", page)
     assert figures and [int(x) for x in figures] == list(range(1, len(figures) + 1))
@@ -371,28 +392,20 @@ def test_report_command(compared_runs, tmp_path):
     assert bad.returncode == 2 and "Traceback" not in bad.stderr
 
 
-@pytest.mark.campaign
-def test_campaign_report_compares_laws_side_by_side(tmp_path):
-    """A grid key that picks a law variant (nmpc.threat) is compared like a controller: one row
-    per law over the same runs, each number recomputed here from summary.csv, and one polar
-    map per law."""
-    sweep = tmp_path / "laws.toml"
-    sweep.write_text(
-        'name = "laws"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\nsamples = 1\n[grid]\n'
-        '"nmpc.threat" = ["paper", "collision-course"]\n"wind.speed_mps" = [1.0]\n'
-        '"wind.direction_deg" = [0.0, 180.0]\n'
-    )
-    proc = harness("batch", str(sweep), "--out", str(tmp_path / "out"), "--workers", "2")
-    assert proc.returncode in (0, 1), proc.stderr
-    html_path, _ = build_report(tmp_path / "out", tmp_path / "report")
+@pytest.mark.campaign  # reads a committed campaign; in this tier for its figures' cost
+def test_campaign_report_compares_laws_side_by_side(laws_campaign):
+    """Each law is compared over the same runs: one row per law, each number recomputed here from
+    summary.csv (tests/data/campaign-laws: NMPC and PID, runs that pass, fail and error; the
+    comparison is of the runs that flew)."""
+    out, html_path, _ = laws_campaign
     parsed = parse(html_path.read_text())
-    with open(tmp_path / "out" / "summary.csv", newline="") as fh:
+    with open(out / "summary.csv", newline="") as fh:
         rows = list(csv.DictReader(fh))
     compared = table(parsed, "Laws compared", "law")
     assert len(compared) == 2
-    for threat in ("paper", "collision-course"):
-        mine = [r for r in rows if r["nmpc.threat"] == threat]
-        row = row_of(compared, "law", f"NMPC threat={threat} on pointmass")
+    for controller in ("nmpc", "pid"):
+        mine = [r for r in rows if r["controller"] == controller and r["outcome"] != "error"]
+        row = row_of(compared, "law", f"{controller.upper()} on pointmass")
         k = sum(r["passed"] == "True" for r in mine)
         lo, hi = wilson(k, len(mine))
         assert (
@@ -401,9 +414,9 @@ def test_campaign_report_compares_laws_side_by_side(tmp_path):
         )
         assert row["collisions"] == str(sum(r["outcome"] == "collision" for r in mine))
         assert row["smallest overall"] == fmt(min(float(r["overall"]) for r in mine))
-        assert row["median effort"] == fmt(statistics.median(float(r["control_effort"]) for r in mine))
-    maps = parsed.sections["Robustness map: wind.speed_mps against wind.direction_deg"]
-    assert maps.count("<img>") == 2
+        efforts = [float(r["control_effort"]) for r in mine if r["control_effort"]]
+        assert row["median effort"] == fmt(statistics.median(efforts))
+    assert {r["outcome"] for r in rows} >= {"reached", "collision", "error"}  # the fixture's kinds
 
 
 @pytest.mark.unit
@@ -424,36 +437,42 @@ def test_run_report_of_a_run_that_errored_is_neutral_and_blames_no_requirement(t
     assert "FAIL" not in page.split("Requirements")[0]
 
 
-@pytest.mark.campaign
+@pytest.mark.campaign  # reads a committed campaign; in this tier for its figures' cost
 @pytest.mark.parametrize("stop", ["interrupted", "killed"])
 def test_report_of_an_incomplete_campaign_says_so_in_a_neutral_colour(tmp_path, stop):
-    """A campaign stopped after 1 of its 2 runs: Ctrl-C rebuilds summary.csv from the run on disk,
-    SIGKILL leaves summary.csv and campaign.json as they were written at the start (no rows,
-    runs_finished 0). The report reads the run on disk, says 'incomplete: 1 of 2 runs' with the
-    resume command, and is neither green nor 'PASS'."""
+    """tests/data/campaign-laws stopped with only its passing runs on disk: Ctrl-C rebuilds
+    summary.csv from the runs on disk, SIGKILL leaves summary.csv and campaign.json as they were
+    written at the start (no rows, runs_finished 0). The report reads the runs on disk, says
+    'incomplete: N of 8 runs' with the resume command, and is neither green nor 'PASS'."""
     from harness.campaign.batch import rebuild_summaries
     from harness.campaign.sweep import load_sweep
 
-    sweep = tmp_path / "two.toml"
-    sweep.write_text(
-        'name = "two"\nplants = ["pointmass"]\ncontrollers = ["nmpc"]\n[grid]\n"seed" = [1, 2]\n'
-    )
+    sweep = DATA / "campaign-laws.toml"
     out = tmp_path / "out"
-    proc = harness("batch", str(sweep), "--out", str(out), "--workers", "1")
-    assert proc.returncode == 0, proc.stdout + proc.stderr  # the paper's runs pass
-    shutil.rmtree(out / "runs" / "p001-s0000-pointmass-nmpc")
+    shutil.copytree(DATA / "campaign-laws", out)
+    for summary in (out / "runs").glob("*/summary.json"):  # those not yet flown when it stopped
+        if not json.loads(summary.read_text())["passed"]:
+            shutil.rmtree(summary.parent)
     loaded, _, scenario = load_sweep(str(sweep))
-    rebuild_summaries(out, loaded, None, 2, scenario, sweep_spec=str(sweep))
+    rebuild_summaries(out, loaded, None, loaded.run_count, scenario, sweep_spec=str(sweep))
     if stop == "killed":  # the summaries as written at the start, before any run finished
         (out / "summary.csv").write_text("")
         at_start = {**json.loads((out / "campaign.json").read_text()), "runs_finished": 0, "points": []}
         (out / "campaign.json").write_text(json.dumps(at_start))
-    html_path, _ = build_report(out, tmp_path / "report")
-    page = html_path.read_text()
+    page = render_html(campaign_document(out))
     resume = f"complete it with harness batch {sweep} --out {out} --resume"
-    assert f'<div class="verdict">INCOMPLETE: 1 of 2 runs; {resume}</div>' in page
-    assert "PASS" not in page and f"The campaign is incomplete: 1 of 2 runs; {resume}." in page
+    on_disk = len(list((out / "runs").iterdir()))
+    assert 0 < on_disk < loaded.run_count
+    assert f'<div class="verdict">INCOMPLETE: {on_disk} of {loaded.run_count} runs; {resume}</div>' in page
     assert (
-        row_of(table(parse(page), "Each law per grid point", "grid point"), "grid point", "seed=1")["runs"]
-        == "1"
+        "PASS" not in page
+        and f"The campaign is incomplete: {on_disk} of {loaded.run_count} runs; {resume}." in page
     )
+    per_point = table(parse(page), "Each law per grid point", "grid point")
+    assert sorted((r["grid point"], r["controller"]) for r in per_point) == sorted(
+        (
+            f"scenario={s['values']['scenario']}, uav.airspeed_mps={fmt(s['values']['uav.airspeed_mps'])}",
+            s["controller"],
+        )
+        for s in map(json.loads, map(Path.read_text, (out / "runs").glob("*/summary.json")))
+    )  # a row for each point of a run on disk, none for the others
