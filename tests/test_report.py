@@ -121,9 +121,9 @@ def campaign(tmp_path_factory):
 
     One sample per point: the point-mass plant has no noise, so more samples repeat the
     same run. Ten descent steps per tick fly the same outcomes as a hundred at a third of
-    the cost (about 3 s a run), and the per-run timeout, which is what each hang costs,
-    leaves them four times that on a loaded machine: with 100 steps and 6 s, every run
-    could hang and leave the report nothing but zeros to show."""
+    the cost, and the per-run timeout, which is what each hang costs, leaves them room on a
+    loaded machine: the 5 m/s run flies 118 s of simulated time, and at a 12 s timeout it
+    hung in 2 of 3 runs of this file on two shared cores, leaving the report no passing run."""
     tmp = tmp_path_factory.mktemp("campaign")
     sweep = tmp / "sweep.toml"
     scenario = tmp / "<script>alert(1)</script>.toml"  # a name the report must escape
@@ -132,7 +132,7 @@ def campaign(tmp_path_factory):
     sweep.write_text(
         'name = "escapes"\nscenario = "<script>alert(1)</script>.toml"\n'
         'plants = ["pointmass"]\ncontrollers = ["nmpc"]\n'
-        'samples = 1\ntimeout_s = 12\n[grid]\n"uav.airspeed_mps" = [5.0, 6.0]\n'
+        'samples = 1\ntimeout_s = 30\n[grid]\n"uav.airspeed_mps" = [5.0, 6.0]\n'
         '"nmpc.max_iterations" = [10, 100000000]\n"nmpc.gradient_tol" = [1e-300]\n'
         '"nmpc.solver" = ["gd"]\n'
     )
