@@ -15,7 +15,7 @@ import pytest
 
 from harness.cli import main
 from harness.validation.plan import Status, ValidationPlan
-from harness.validation.plan import plan as validation
+from harness.validation import plan as validation
 from harness.validation.text import result_lines
 
 SWEEP = """
