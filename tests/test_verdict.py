@@ -424,10 +424,21 @@ def test_switching_one_noise_source_leaves_the_others_unchanged():
 
 
 @pytest.mark.unit
-def test_streams_are_children_of_the_run_seed():
-    for i, name in enumerate(STREAMS):
-        child = np.random.SeedSequence(11).spawn(len(STREAMS))[i]
-        assert stream(11, name).random() == np.random.default_rng(child).random()
+def test_a_new_stream_leaves_every_existing_streams_draws_unchanged(monkeypatch):
+    """What the run's seed promises: a source's draws depend on the seed and its own name only,
+    so adding a noise source (appended) keeps every recorded run's other draws; distinct
+    sources and distinct seeds draw differently; JSBSim's seed is a 31-bit integer."""
+    import harness.sim.random_streams as streams
+
+    before = {name: stream(11, name).random(4) for name in STREAMS}
+    monkeypatch.setattr(streams, "STREAMS", (*STREAMS, "a_new_source"))
+    for name in STREAMS:
+        np.testing.assert_array_equal(streams.stream(11, name).random(4), before[name])
+    first = [v[0] for v in before.values()]
+    assert len(set(first)) == len(first)  # no two sources share draws
+    assert all(stream(12, name).random() != before[name][0] for name in STREAMS)
+    seeds = {streams.stream_seed(s, "turbulence") for s in range(50)}
+    assert len(seeds) == 50 and all(0 <= s < 2**31 for s in seeds)
 
 
 @pytest.mark.campaign
