@@ -67,6 +67,10 @@ class EstimationResult:
     ``ci_low``/``ci_high``: exact (Clopper-Pearson) for "mc", approximate for "subset" (log-normal
     with Au & Beck's coefficient of variation) and "cross-entropy" (CLT on the weighted mean).
     ``evaluations``: rows of the limit state evaluated, all phases included (never above the budget).
+    ``effective_sample_size``: mc the trials; subset the Monte Carlo sample size of the same
+    coefficient of variation, (1 - P) / (P delta^2); cross-entropy Kish's (sum w)^2 / sum w^2 over
+    the final sample's failing weights. ``converged``: False when the budget ran out before the
+    last subset level reached the failure domain, or the cross-entropy levels never reached 0.
     ``most_likely``: the failing sample of highest joint density under the marginals (physical
     values), ``most_likely_log_density`` its log-density; None when no sample failed.
     """

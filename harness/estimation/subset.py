@@ -21,7 +21,9 @@ sqrt(sum_i delta_i^2) (uncorrelated levels) and sum_i delta_i (fully correlated 
 report and use the upper bound: measured over 40 seeds on this module's benchmarks the
 uncorrelated value undercovered (a 95 % interval covered 70-90 %, the actual spread of the
 estimates 1.3-1.8 times the reported one). The interval is APPROXIMATE: log P taken as normal
-with variance ln(1 + delta^2).
+with variance ln(1 + delta^2). The estimator is right-skewed at these sample sizes: with
+N = 540 a level and delta ~ 0.9 (measured, beta = 4.5 in 2-D) its median lies ~20-30 % below P
+while its mean is close to P.
 """
 
 from __future__ import annotations
