@@ -14,8 +14,8 @@ from dataclasses import dataclass
 import pytest
 
 from harness.cli import main
-from harness.validation.plan import Status, ValidationPlan
 from harness.validation import plan as validation
+from harness.validation.plan import Status, ValidationPlan
 from harness.validation.text import result_lines
 
 SWEEP = """
