@@ -13,47 +13,39 @@ have no total budget: their evaluations are counted, not capped.
 import argparse
 import math
 import statistics
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import openturns as ot
-from scipy import integrate, stats
+from scipy import stats
 
 from harness.estimation import estimate_probability
 
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from reliability_problems import (
+    CAPACITY,
+    FOUR_BRANCH_P,
+    LOAD,
+    capacity_load_reference,
+    capacity_minus_load,
+    four_branch,
+)
 
-def four_branch(x):
-    x0, x1 = x[:, 0], x[:, 1]
-    offset = 7 / math.sqrt(2)
-    return np.min(
-        [
-            3 + 0.1 * (x0 - x1) ** 2 - (x0 + x1) / math.sqrt(2),
-            3 + 0.1 * (x0 - x1) ** 2 + (x0 + x1) / math.sqrt(2),
-            x0 - x1 + offset,
-            x1 - x0 + offset,
-        ],
-        axis=0,
-    )
-
-
-def capacity_minus_load(x):
-    return x[:, 0] - x[:, 1]
-
-
-CAPACITY, LOAD = stats.lognorm(s=0.1, scale=6.0), stats.weibull_min(c=8.0, scale=3.5)
 BENCHMARKS = {
     "four-branch": (
         four_branch,
         [stats.norm()] * 2,
         [ot.Normal(0, 1), ot.Normal(0, 1)],
-        2.222795066194439887e-3,
+        FOUR_BRANCH_P,
     ),
     "lognormal vs Weibull": (
         capacity_minus_load,
         [CAPACITY, LOAD],
         # OpenTURNS LogNormal(muLog, sigmaLog, gamma); WeibullMin(beta=scale, alpha=shape)
         [ot.LogNormal(math.log(6.0), 0.1), ot.WeibullMin(3.5, 8.0)],
-        integrate.quad(lambda s: LOAD.pdf(s) * CAPACITY.cdf(s), 0, 30, points=[3.5, 6.0], limit=200)[0],
+        capacity_load_reference(),
     ),
 }
 

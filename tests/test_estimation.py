@@ -26,7 +26,19 @@ from functools import cache
 
 import numpy as np
 import pytest
-from scipy import integrate, stats
+from reliability_problems import (
+    BENCHMARKS,
+    CAPACITY,
+    LOAD,
+    STANDARD,
+    capacity_load_reference,
+    capacity_minus_load,
+    four_branch,
+    linear,
+    parabola,
+    parabola_reference,
+)
+from scipy import stats
 
 from harness.estimation import (
     Decision,
@@ -40,63 +52,10 @@ from harness.estimation import (
 
 pytestmark = pytest.mark.unit
 
-STANDARD = stats.norm()
 SEEDS = range(20)
 BUDGET = 3000
 
 
-def linear(dimension: int, beta: float):
-    return lambda x: beta - x.sum(axis=1) / math.sqrt(dimension)
-
-
-def four_branch(x):
-    x0, x1 = x[:, 0], x[:, 1]
-    offset = 7 / math.sqrt(2)
-    return np.min(
-        [
-            3 + 0.1 * (x0 - x1) ** 2 - (x0 + x1) / math.sqrt(2),
-            3 + 0.1 * (x0 - x1) ** 2 + (x0 + x1) / math.sqrt(2),
-            x0 - x1 + offset,
-            x1 - x0 + offset,
-        ],
-        axis=0,
-    )
-
-
-PARABOLA_B, PARABOLA_KAPPA, PARABOLA_E = 5.0, 0.5, 0.1
-
-
-def parabola(x):
-    return PARABOLA_B - x[:, 1] - PARABOLA_KAPPA * (x[:, 0] - PARABOLA_E) ** 2
-
-
-def parabola_reference() -> float:
-    exceed = lambda u: stats.norm.pdf(u) * stats.norm.sf(PARABOLA_B - PARABOLA_KAPPA * (u - PARABOLA_E) ** 2)
-    return integrate.quad(exceed, -12, 12, limit=200, epsabs=1e-14)[0]
-
-
-CAPACITY = stats.lognorm(s=0.1, scale=6.0)
-LOAD = stats.weibull_min(c=8.0, scale=3.5)
-
-
-def capacity_minus_load(x):
-    return x[:, 0] - x[:, 1]
-
-
-def capacity_load_reference() -> float:
-    density = lambda s: LOAD.pdf(s) * CAPACITY.cdf(s)
-    return integrate.quad(density, 0, 30, points=[3.5, 6.0], limit=200, epsabs=1e-14)[0]
-
-
-BENCHMARKS = {
-    "linear 2-D beta=3": (linear(2, 3.0), [STANDARD] * 2, float(stats.norm.sf(3.0))),
-    "linear 2-D beta=4.5": (linear(2, 4.5), [STANDARD] * 2, float(stats.norm.sf(4.5))),
-    "linear 10-D beta=3": (linear(10, 3.0), [STANDARD] * 10, float(stats.norm.sf(3.0))),
-    "linear 10-D beta=4.5": (linear(10, 4.5), [STANDARD] * 10, float(stats.norm.sf(4.5))),
-    "four-branch": (four_branch, [STANDARD] * 2, 2.222795066194439887e-3),
-    "parabola": (parabola, [STANDARD] * 2, parabola_reference()),
-    "lognormal vs Weibull": (capacity_minus_load, [CAPACITY, LOAD], capacity_load_reference()),
-}
 RARE_METHODS = ("subset", "cross-entropy")
 MC_BENCHMARKS = [name for name, (_, _, p) in BENCHMARKS.items() if p >= 1e-3]
 
