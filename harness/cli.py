@@ -9,7 +9,7 @@ import sys
 import traceback
 from pathlib import Path
 
-from harness.campaign.batch import SchedulerError
+from harness.campaign.runtime import SchedulerError
 from harness.config.scenario import ScenarioError, builtin_names
 from harness.plants.jsbsim_model import AirframeError
 from harness.sim.closed_loop import PLANTS

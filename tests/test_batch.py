@@ -14,7 +14,8 @@ from pathlib import Path
 
 import pytest
 
-from harness.campaign.batch import TIMING_COLUMNS, finished_runs, unreadable_runs, wilson_interval
+from harness.campaign.batch import TIMING_COLUMNS, wilson_interval
+from harness.campaign.rundirs import finished_runs, unreadable_runs
 from harness.cli import main
 
 # 95 % Wilson intervals of k successes in 2 runs (scipy.stats.binomtest(k, 2).proportion_ci(method="wilson"),
@@ -497,6 +498,7 @@ def test_resume_with_a_changed_sweep_is_refused(tmp_path, capsys, change):
 @pytest.mark.campaign
 def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypatch):
     import harness.campaign.batch
+    import harness.campaign.runtime
 
     pulled, ahead = [0], []
     expand = harness.campaign.batch.expand
@@ -524,7 +526,7 @@ def test_local_runs_are_scheduled_a_bounded_window_at_a_time(tmp_path, monkeypat
     path = tiny_sweep(tmp_path, samples=12)
     assert main(["batch", str(path), "--out", str(tmp_path / "out"), "--workers", "1"]) == 1
     assert pulled[0] == 12 and len(ahead) == 12
-    assert max(ahead) < harness.campaign.batch.WINDOW_PER_WORKER * 1
+    assert max(ahead) < harness.campaign.runtime.WINDOW_PER_WORKER * 1
 
 
 @pytest.mark.campaign
@@ -549,7 +551,8 @@ def test_runs_that_errored_are_counted_apart_and_exit_3(tmp_path, capsys):
 def test_previous_outputs_of_the_same_campaign_are_listed_and_anything_else_refused(tmp_path):
     """What validate may replace in DIR/campaign: the files a campaign of the same sweep wrote,
     never a file the harness did not write, nor another campaign."""
-    from harness.campaign.batch import CampaignError, previous_outputs, remove_outputs
+    from harness.campaign.batch import CampaignError, previous_outputs
+    from harness.campaign.rundirs import remove_outputs
     from harness.campaign.sweep import load_sweep
 
     path, out = tiny_sweep(tmp_path, samples=2), tmp_path / "out"

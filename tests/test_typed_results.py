@@ -3,7 +3,7 @@ read by key, and a summary's JSON object is no summary to judge."""
 
 import pytest
 
-from harness.campaign.batch import CampaignRecord
+from harness.campaign.records import CampaignRecord
 from harness.campaign.sweep import Sweep
 from harness.verdict.readiness import readiness
 from harness.verdict.requirements import REQUIREMENT_NAMES

@@ -202,7 +202,9 @@ def test_campaign_files_read_as_models_write_back_byte_identical(kinds_campaign)
     read as CampaignRecord and dumped, are the bytes the campaign wrote."""
     import json
 
-    from harness.campaign.batch import CampaignRecord, finished_runs, summary_csv_text, sweep_keys
+    from harness.campaign.batch import summary_csv_text, sweep_keys
+    from harness.campaign.records import CampaignRecord
+    from harness.campaign.rundirs import finished_runs
 
     out, _ = kinds_campaign
     written = (out / "campaign.json").read_bytes()
@@ -469,8 +471,8 @@ def test_readiness_of_the_committed_campaign_counts_what_its_table_says(law):
     and names the failures' grid points; the other law's runs do not count."""
     from pathlib import Path
 
-    from harness.campaign.batch import finished_runs
     from harness.campaign.records import read_campaign
+    from harness.campaign.rundirs import finished_runs
     from harness.verdict.readiness import readiness
 
     folder = Path(__file__).parent / "data" / "campaign-laws"

@@ -27,18 +27,13 @@ from harness.campaign.records import CampaignRecord, PointRecord, campaign_json,
 from harness.campaign.rundirs import (
     RUNS,
     clear_partial_runs,
-    execute_run,
     finished_runs,
     own_run_dir,
     read_run,
-    remove_outputs,
     run_dirs,
-    unreadable_runs,
 )
 from harness.campaign.runtime import (
-    WINDOW_PER_WORKER,
     RunOptions,
-    SchedulerError,
     changed_keys,
     connect_scheduler,
     open_executor,
@@ -51,28 +46,8 @@ from harness.campaign.sweep import Sweep, expand
 from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 from harness.verdict.summary import RunSummary
 
-REQUIREMENT_KEYS = REQUIREMENT_NAMES  # the old spelling, for scripts that import it
 TIMING_COLUMNS = ("solve_median_ms", "wall_time_s")
 CAMPAIGN_FILES = {"campaign.json", "summary.csv", RUNS}
-
-__all__ = [  # what the command line, the report and scripts import from here
-    "CampaignError",
-    "CampaignRecord",
-    "PointRecord",
-    "SchedulerError",
-    "WINDOW_PER_WORKER",
-    "execute_run",
-    "finished_runs",
-    "point_records",
-    "previous_outputs",
-    "rebuild_summaries",
-    "remove_outputs",
-    "run_campaign",
-    "summary_csv_text",
-    "sweep_keys",
-    "unreadable_runs",
-    "wilson_interval",
-]
 
 
 class CampaignError(ValueError):

@@ -11,8 +11,9 @@ import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
 
-from harness.campaign.batch import unreadable_runs, wilson_interval
+from harness.campaign.batch import wilson_interval
 from harness.campaign.records import CampaignRecord
+from harness.campaign.rundirs import unreadable_runs
 from harness.campaign.sweep import toml_value
 from harness.config.scenario import load_scenario
 from harness.report.campaign_data import SummaryRow, campaign_runs, read_campaign

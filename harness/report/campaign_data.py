@@ -12,8 +12,9 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
 from harness.campaign import records
-from harness.campaign.batch import finished_runs, point_records, summary_csv_text, sweep_keys
+from harness.campaign.batch import point_records, summary_csv_text, sweep_keys
 from harness.campaign.records import CampaignRecord, PointRecord
+from harness.campaign.rundirs import finished_runs
 from harness.report import ReportInputError
 from harness.report.run import invalid_file, read_csv_table
 from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES

@@ -40,7 +40,8 @@ def prepare_campaign(spec: str, settings: tuple[str, ...], out: Path) -> Prepare
 
 def fly_campaign(prepared: PreparedCampaign) -> tuple[CampaignRecord, list[RunSummary]]:
     """The campaign afresh, over its previous output: campaign.json and every run's summary."""
-    from harness.campaign.batch import finished_runs, remove_outputs, run_campaign
+    from harness.campaign.batch import run_campaign
+    from harness.campaign.rundirs import finished_runs, remove_outputs
 
     remove_outputs(list(prepared.previous))
     campaign = run_campaign(prepared.sweep, prepared.scenario_spec, prepared.out)
