@@ -116,6 +116,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--minimise", action="store_true", help="go on to the budget: the worst case, not the first"
     )
 
+    from harness.tools.estimate_command import add_parser as add_estimate
+
+    add_estimate(sub, arguments)
+
     rpt = sub.add_parser("report", help="HTML and PDF report of a run or campaign folder")
     rpt.add_argument(
         "dir", type=Path, help="a run folder, a folder of runs (nmpc/, pid/) or a campaign folder"
@@ -205,8 +209,10 @@ def _print(finished: Finished) -> int:
 def _command(args):
     """The workflow of the parsed command (imported only when called: a slow import each)."""
     from harness.tools import commands
+    from harness.tools.estimate_command import estimate_command
 
     return {
+        "estimate": estimate_command,
         "replay": commands.replay_command,
         "bench": commands.bench_command,
         "batch": commands.batch_command,

@@ -254,9 +254,26 @@ def test_the_transform_maps_the_standard_normal_to_each_marginal_even_in_the_tai
     np.testing.assert_allclose(x[:, 2], 2 + 3 * u[:, 2])
 
 
-def test_discrete_marginals_are_refused_with_a_clear_error():
-    with pytest.raises(ValueError, match="discrete"):
-        estimate_probability(linear(2, 3.0), [STANDARD, stats.poisson(3)])
+@pytest.mark.parametrize("method", ("mc", *RARE_METHODS))
+def test_a_discrete_marginal_is_estimated_through_its_steps_in_standard_normal_space(method):
+    """X in {0, 2} with P(2) = 0.2 shifts a normal capacity: P = 0.8 Phi(-3) + 0.2 Phi(-1)."""
+    choice = stats.rv_discrete(values=([0, 2], [0.8, 0.2]))()
+    reference = 0.8 * stats.norm.sf(3.0) + 0.2 * stats.norm.sf(1.0)
+    estimates = [
+        estimate_probability(lambda x: 3.0 - x[:, 0] - x[:, 1], [choice, STANDARD], method, 2000, seed=s)
+        for s in range(7)
+    ]
+    assert abs(np.median([e.probability for e in estimates]) / reference - 1) < 0.3
+    assert sum(e.ci_low <= reference <= e.ci_high for e in estimates) >= 5
+    failing = estimates[0].failures
+    np.testing.assert_allclose(
+        failing.log_density, choice.logpmf(failing.values[:, 0]) + STANDARD.logpdf(failing.values[:, 1])
+    )
+
+
+def test_a_marginal_without_a_distribution_s_methods_or_an_unknown_method_is_refused():
+    with pytest.raises(ValueError, match="not a frozen scipy.stats distribution"):
+        estimate_probability(linear(2, 3.0), [STANDARD, object()])
     with pytest.raises(ValueError, match="unknown method"):
         estimate_probability(linear(2, 3.0), [STANDARD] * 2, method="importance")
 

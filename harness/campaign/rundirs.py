@@ -127,3 +127,23 @@ def remove_outputs(paths: list[Path]) -> None:
             shutil.rmtree(path)
         else:
             path.unlink(missing_ok=True)
+
+
+def check_read_back(out: Path, run: RunSpec, summary: RunSummary, asker: str) -> None:
+    """A run read back on --resume must be the one ``asker`` ("the search", "the estimate") asks
+    for: same values, seed, plant and controller (a folder tampered with, or mixed, is refused
+    rather than trusted)."""
+    import json
+
+    from harness.config.loading import ScenarioError
+
+    asked = json.loads(json.dumps({"values": run.values, "seed": run.seed, "plant": run.plant,
+                                   "controller": run.controller}))  # fmt: skip
+    flown = {k: getattr(summary, k) for k in asked}
+    if flown != asked:
+        differ = ", ".join(k for k in asked if flown[k] != asked[k])
+        raise ScenarioError(
+            str(out / RUNS / run.run_id / "summary.json"),
+            None,
+            f"was flown with another {differ} than {asker} asks on --resume; choose another --out",
+        )

@@ -9,13 +9,14 @@ an anytime-valid sequential test for a target probability.
 """
 
 from .api import METHODS, MonteCarloDriver, estimate_probability, make_driver
-from .driver import EstimationDriver
+from .driver import Batch, EstimationDriver
 from .monte_carlo import clopper_pearson, confidence_sequence, sequential_decision
 from .results import CrossEntropyIteration, Decision, EstimationResult, FailureSamples, SubsetLevel
 from .transform import StandardNormalTransform
 
 __all__ = [
     "METHODS",
+    "Batch",
     "CrossEntropyIteration",
     "Decision",
     "EstimationDriver",

@@ -8,7 +8,7 @@ import numpy as np
 
 from .cross_entropy import cross_entropy
 from .driver import EstimationDriver
-from .monte_carlo import monte_carlo, sequential_decision
+from .monte_carlo import monte_carlo, monte_carlo_fields, sequential_decision
 from .results import Decision, EstimationResult
 from .subset import subset_simulation
 from .transform import StandardNormalTransform
@@ -29,6 +29,12 @@ class MonteCarloDriver(EstimationDriver):
             target,
             self.confidence if confidence is None else confidence,
         )
+
+    def stop(self) -> None:
+        """End the estimate at the runs told so far (the sequential test decided): the Clopper-Pearson
+        interval of these runs is reported beside the decision, as an estimate at a
+        data-dependent n (the decision, not that interval, carries the stated error rate)."""
+        self.finish(monte_carlo_fields(self.failure_count, self.evaluations, self.confidence))
 
 
 def make_driver(

@@ -36,6 +36,7 @@ import math
 import numpy as np
 from scipy import stats
 
+from .driver import Batch
 from .results import CrossEntropyIteration
 
 
@@ -78,7 +79,7 @@ def cross_entropy(
     reached = False
     while used + n + reserve <= budget and not reached:
         u = mean + std * rng.standard_normal((n, dimension))
-        g = yield u
+        g = yield Batch(u, f"iteration {len(iterations)}", np.exp(_log_weights(u, mean, std)))
         used += n
         level = max(float(np.quantile(g, rho)), 0.0)
         reached = level == 0.0
@@ -98,7 +99,7 @@ def cross_entropy(
 
     m = budget - used
     u = mean + std * rng.standard_normal((m, dimension))
-    g = yield u
+    g = yield Batch(u, "final", np.exp(_log_weights(u, mean, std)))
     weighted = np.where(g <= 0, np.exp(_log_weights(u, mean, std)), 0.0)
     probability = float(weighted.mean())
     standard_error = float(weighted.std(ddof=1) / math.sqrt(m))

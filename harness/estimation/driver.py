@@ -1,7 +1,7 @@
 """The batch protocol every estimator follows: ask for a batch of points, be told their margins.
 
-A method is a generator over the standard-normal space: it yields an (n, d) array of points u,
-is sent their (n,) margins, and finally returns the fields of its result. ``EstimationDriver``
+A method is a generator over the standard-normal space: it yields a ``Batch`` of (n, d) points u
+(or the bare array), is sent their (n,) margins, and finally returns the fields of its result. ``EstimationDriver``
 wraps it for a caller that evaluates the limit state elsewhere (a process pool, a Dask cluster)::
 
     driver = make_driver("subset", marginals, budget=3000, seed=0)
@@ -17,13 +17,27 @@ are frozen.
 from __future__ import annotations
 
 from collections.abc import Generator
+from dataclasses import dataclass
 
 import numpy as np
 
 from .results import EstimationResult, FailureSamples
 from .transform import StandardNormalTransform
 
-MethodGenerator = Generator[np.ndarray, np.ndarray, dict]
+
+@dataclass(frozen=True)
+class Batch:
+    """Points a method asks for: ``stage`` names where it is ("level 2", "iteration 1", "final"),
+    ``weights`` the rows' likelihood ratios phi(u) / q(u), q the density they were drawn from
+    (None: 1, drawn from the envelope itself). A subset level's chains sample N(0, I) conditional
+    on F_i, so their ratio is the estimated P(F_i); cross-entropy's, the Gaussian proposal's."""
+
+    u: np.ndarray
+    stage: str = ""
+    weights: np.ndarray | None = None
+
+
+MethodGenerator = Generator[Batch | np.ndarray, np.ndarray, dict]
 
 
 class EstimationDriver:
@@ -49,6 +63,8 @@ class EstimationDriver:
         self._generator = generator
         self._pending_u: np.ndarray | None = None
         self._pending_x: np.ndarray | None = None
+        self.stage = ""
+        self.weights: np.ndarray | None = None  # of the batch waiting for its margins
         self._fields: dict | None = None
         self._failures: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = []
         self._advance(None)
@@ -85,11 +101,21 @@ class EstimationDriver:
             self._fields = stop.value
             self._pending_u = self._pending_x = None
             return
-        u = np.atleast_2d(np.asarray(u, dtype=float))
+        batch = u if isinstance(u, Batch) else Batch(u)
+        u = np.atleast_2d(np.asarray(batch.u, dtype=float))
+        self.stage = batch.stage
+        self.weights = np.ones(len(u)) if batch.weights is None else np.asarray(batch.weights, dtype=float)
         if self.evaluations + len(u) > self.budget:  # a method's own bug, not the user's
             raise AssertionError(f"{self.method} asked beyond the budget of {self.budget}")
         self._pending_u = u
         self._pending_x = self.transform.to_physical(u)
+
+    def finish(self, fields: dict) -> None:
+        """End the estimate now with ``fields`` (a method's stopping rule decided, say): the batch
+        waiting for margins is dropped, unevaluated."""
+        self._generator.close()
+        self._fields = fields
+        self._pending_u = self._pending_x = None
 
     def result(self) -> EstimationResult:
         if not self.done:

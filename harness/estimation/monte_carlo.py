@@ -29,6 +29,7 @@ import math
 import numpy as np
 from scipy import optimize, special, stats
 
+from .driver import Batch
 from .results import Decision
 
 
@@ -93,11 +94,16 @@ def monte_carlo(dimension: int, *, budget: int, confidence: float, rng: np.rando
     failures = trials = 0
     while trials < budget:
         n = min(batch_size, budget - trials)
-        margins = yield rng.standard_normal((n, dimension))
+        margins = yield Batch(rng.standard_normal((n, dimension)), f"batch {trials // batch_size}")
         failures += int(np.count_nonzero(margins <= 0))
         trials += n
-    probability = failures / trials
-    low, high = clopper_pearson(failures, trials, confidence)
+    return monte_carlo_fields(failures, trials, confidence)
+
+
+def monte_carlo_fields(failures: int, trials: int, confidence: float) -> dict:
+    """The result's fields of ``failures`` in ``trials`` iid runs (Clopper-Pearson interval)."""
+    probability = failures / trials if trials else 0.0
+    low, high = clopper_pearson(failures, trials, confidence) if trials else (0.0, 1.0)
     cov = math.sqrt((1 - probability) / (probability * trials)) if failures else math.inf
     return dict(
         probability=probability,

@@ -33,6 +33,7 @@ import math
 import numpy as np
 from scipy import stats
 
+from .driver import Batch
 from .results import SubsetLevel
 
 
@@ -87,7 +88,7 @@ def subset_simulation(
         raise ValueError(f"the budget {budget} is below one level of {n} samples")
 
     u = rng.standard_normal((n, dimension))
-    g = yield u
+    g = yield Batch(u, "level 0")
     used = n
     chains_u = u[None]  # (Ns, Nc, d): level 0 is one "step" of n independent chains
     chains_g = g[None]
@@ -129,7 +130,9 @@ def subset_simulation(
             proposed = np.where(accept_component, candidate, current_u)
             moved = accept_component.any(axis=1)
             if moved.any():
-                proposed_g = yield proposed[moved]
+                level_mass = math.exp(log_probability)  # the chains sample N(0, I) given F_i
+                stage = f"level {len(levels)}"
+                proposed_g = yield Batch(proposed[moved], stage, np.full(int(moved.sum()), level_mass))
                 used += int(moved.sum())
                 inside = proposed_g <= threshold
                 rows = np.flatnonzero(moved)[inside]

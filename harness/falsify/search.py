@@ -29,7 +29,8 @@ from pathlib import Path
 import numpy as np
 
 from harness.campaign import fields
-from harness.campaign.rundirs import RUNS, clear_partial_runs, finished_runs
+from harness.campaign.repeat import repeat_toml
+from harness.campaign.rundirs import check_read_back, clear_partial_runs, finished_runs
 from harness.campaign.runtime import (
     RunOptions,
     changed_keys,
@@ -43,7 +44,6 @@ from harness.campaign.runtime import (
 from harness.campaign.sweep import RunSpec as Run
 from harness.campaign.sweep import toml_value
 from harness.config.loading import ScenarioError
-from harness.config.scenario import load_scenario
 from harness.falsify.optimisers import make_optimiser
 from harness.falsify.records import (
     BestJson,
@@ -178,7 +178,7 @@ def search(
         runs = candidate_runs(spec, scenario_spec, method_name, index, len(result.rows) + 1, xs)
         for r in runs:
             if r.run_id in done:
-                _check_read_back(executor.options.out, r, done[r.run_id])
+                check_read_back(executor.options.out, r, done[r.run_id], "the search")
         flown = {**done, **run_batch(executor, [r for r in runs if r.run_id not in done])}
         ys = []
         for r in runs:
@@ -231,30 +231,14 @@ def _stats(results: list[SearchResult]) -> StatsJson:
 def falsifying_toml(spec: Spec, scenario_spec: str, row: Evaluation) -> str:
     """A scenario file with every key written out (the searched ones at the falsifying values)
     and the run's seed: `harness run` repeats it alone."""
-    overrides = tuple(f"{k}={toml_value(row.values[k])}" for k in spec.keys)
-    scenario = load_scenario(scenario_spec, overrides, row.seed)
-    data = scenario.model_dump(mode="json")
-    data["name"] = f"{spec.name}-falsifying"[:64]
-    lines = [
-        f"# {spec.name}: {row.outcome} at evaluation {row.evaluation} of search {row.search} "
+    header = [
+        f"{spec.name}: {row.outcome} at evaluation {row.evaluation} of search {row.search} "
         f"({row.method}); {spec.objective} = {row.objective:.6g}",
-        f"# repeat: harness run THIS_FILE --plant {spec.plant} --controller {spec.controller}",
-        *(f"# {k} = {toml_value(row.values[k])}" for k in spec.keys),
+        f"repeat: harness run THIS_FILE --plant {spec.plant} --controller {spec.controller}",
+        *(f"{k} = {toml_value(row.values[k])}" for k in spec.keys),
     ]
-    tables, arrays = [], []
-    for key, value in data.items():
-        if isinstance(value, dict):
-            tables.append((key, value))
-        elif isinstance(value, list) and value and isinstance(value[0], dict):
-            arrays.append((key, value))
-        elif value is not None:
-            lines.append(f"{key} = {toml_value(value)}")
-    for key, table in tables:
-        lines += ["", f"[{key}]", *(f"{k} = {toml_value(v)}" for k, v in table.items() if v is not None)]
-    for key, items in arrays:
-        for item in items:
-            lines += ["", f"[[{key}]]", *(f"{k} = {toml_value(v)}" for k, v in item.items() if v is not None)]
-    return "\n".join(lines) + "\n"
+    values = {k: row.values[k] for k in spec.keys}
+    return repeat_toml(scenario_spec, values, row.seed, f"{spec.name}-falsifying", header)
 
 
 def _search_record(r: SearchResult) -> SearchJson:
@@ -371,23 +355,6 @@ def _check_resume(out: Path, spec: Spec, scenario_spec: str, runs: int) -> None:
             str(out),
             None,
             f"--resume with a changed spec ({', '.join(changed)} differ); restore it or choose another --out",
-        )
-
-
-def _check_read_back(out: Path, run: Run, summary: RunSummary) -> None:
-    """A run read back on --resume must be the one the search asks for: same values, seed, plant
-    and controller (a folder tampered with, or mixed, is refused rather than trusted)."""
-    import json
-
-    asked = json.loads(json.dumps({"values": run.values, "seed": run.seed, "plant": run.plant,
-                                   "controller": run.controller}))  # fmt: skip
-    flown = {k: getattr(summary, k) for k in asked}
-    if flown != asked:
-        differ = ", ".join(k for k in asked if flown[k] != asked[k])
-        raise ScenarioError(
-            str(out / RUNS / run.run_id / "summary.json"),
-            None,
-            f"was flown with another {differ} than the search asks on --resume; choose another --out",
         )
 
 
