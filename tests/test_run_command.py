@@ -7,6 +7,7 @@ import pytest
 
 from harness.cli import build_parser
 from harness.sim import session
+from harness.sim.outcome import Outcome
 from harness.tools.run_command import run_command
 from harness.verdict.requirements import REQUIREMENT_NAMES
 from harness.verdict.summary import Inputs, Requirements, RunSummary, Visibility
@@ -78,3 +79,39 @@ def test_each_runs_line_is_told_when_it_has_flown_and_the_lines_told_are_the_lin
         f"outputs in {tmp_path}",
         "pid FAILED: It hit obstacle-1.",
     ]
+
+
+@pytest.mark.parametrize(
+    ("nmpc", "pid", "status"),
+    [("errored", "failed", 1), ("errored", "passed", 3), ("passed", "passed", 0), ("failed", "passed", 1)],
+)
+def test_a_law_that_flew_and_failed_decides_the_status_over_an_errored_run(
+    tmp_path, monkeypatch, nmpc, pid, status
+):
+    """As batch and validate: 1 where a run flew and failed, else 3 where one errored (never flew)."""
+
+    def made(controller, kind):
+        run = flown(controller, 1.0, ("no_collision",) if kind == "failed" else ())
+        if kind == "errored":
+            update = {"outcome": Outcome.ERROR, "passed": False, "requirements": Requirements(
+                **dict.fromkeys(REQUIREMENT_NAMES, False))}  # fmt: skip
+            run.summary = run.summary.model_copy(update=update)
+        return run
+
+    runs = {"nmpc": made("nmpc", nmpc), "pid": made("pid", pid)}
+    monkeypatch.setattr(session, "fly", lambda request: runs[request.controller])
+    args = build_parser().parse_args(
+        [
+            "run",
+            "paper",
+            "--plant",
+            "pointmass",
+            "--controller",
+            "nmpc,pid",
+            "--no-figures",
+            "--out",
+            str(tmp_path),
+        ]
+    )
+    assert runs["nmpc"].summary.errored == (nmpc == "errored")
+    assert run_command(args).status == status

@@ -47,9 +47,12 @@ def run_command(args, on_line: Callable[[str], None] | None = None) -> Finished:
     for c, r in results.items():
         if not r.summary.passed:
             tell(f"{c} FAILED: {r.summary.explanation}")
-    if any(r.summary.errored for r in results.values()):
-        return Finished(lines, EXIT_INTERNAL)
-    return Finished(lines, EXIT_OK if all(r.summary.passed for r in results.values()) else EXIT_FAILED)
+    # as batch and validate: a law that flew and failed is the verdict (1); an errored run
+    # (never flew) is the harness's (3) only where nothing flew and failed
+    summaries = [r.summary for r in results.values()]
+    if any(s.failed_a_requirement for s in summaries):
+        return Finished(lines, EXIT_FAILED)
+    return Finished(lines, EXIT_INTERNAL if any(s.errored for s in summaries) else EXIT_OK)
 
 
 def prepare_runs(args):
