@@ -1,14 +1,16 @@
 """Regenerate the committed campaign and falsification folders of tests/data with the harness
 itself, so that the report and readiness tests read them instead of flying campaigns:
 
-    python tests/data/make_fixtures.py [campaign-laws campaign-wind falsify-small]
+    python tests/data/make_fixtures.py [campaign-laws campaign-wind falsify-small estimate-small]
 
 - campaign-laws/   `harness batch campaign-laws.toml`: 8 runs (NMPC and PID at 5 and 6 m/s, on
                    the paper scenario and on hang.toml, where the NMPC's runs error), traces
                    kept only for the paper scenario's runs that fail (the report draws those);
 - campaign-wind/   `harness batch campaign-wind.toml`: 24 runs of 5 s, no traces;
 - falsify-small/   `harness falsify falsify-small.toml --repeat 2 --minimise`: 12 runs of 8 s,
-                   the trace kept only for the best run (the report draws that one).
+                   the trace kept only for the best run (the report draws that one);
+- estimate-small/  `harness estimate estimate-small.toml`: 40 runs of 140 s (plain Monte Carlo,
+                   PID on the point mass in a light wind, some failing), no traces.
 
 The folders are written from tests/data (relative paths in campaign.json and the commands),
 replacing the previous ones. Exit statuses 0, 1 (some runs fail a requirement) and 3 (some
@@ -59,7 +61,7 @@ def drop_traces_but_the_best(folder: Path) -> None:
 
 
 def main(names: list[str]) -> None:
-    names = names or ["campaign-laws", "campaign-wind", "falsify-small"]
+    names = names or ["campaign-laws", "campaign-wind", "falsify-small", "estimate-small"]
     for name in names:
         shutil.rmtree(HERE / name, ignore_errors=True)
     if "campaign-laws" in names:
@@ -69,6 +71,8 @@ def main(names: list[str]) -> None:
         harness("batch", "campaign-wind.toml", "--out", "campaign-wind", "--workers", "2")
     if "falsify-small" in names:
         falsify()
+    if "estimate-small" in names:
+        harness("estimate", "estimate-small.toml", "--out", "estimate-small", "--workers", "2")
 
 
 def falsify() -> None:
