@@ -490,11 +490,11 @@ def verdict_section(folder: Path, record: EstimateJson, rows: list[dict]) -> tup
     )
     summary = [
         ["P(failure)", _number(record.probability)],
-        [f"interval low ({record.confidence:.0%})", _number(record.ci_low)],
-        [f"interval high ({record.confidence:.0%})", _number(record.ci_high)],
+        [f"lower bound ({record.confidence:.0%})", _number(record.ci_low)],
+        [f"upper bound ({record.confidence:.0%})", _number(record.ci_high)],
         ["confidence", record.confidence],
         ["method", method],
-        ["interval", INTERVAL.get(method, kind)],
+        ["interval kind", INTERVAL.get(method, kind)],
         ["runs spent", n],
         ["budget [runs]", budget],
         ["failures", record.failures],
