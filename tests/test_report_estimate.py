@@ -93,7 +93,7 @@ def test_verdict_numbers_equal_estimate_json(report):
         "Verdict", PROGRESS, SAMPLES, PER_REQUIREMENT, f"The most likely failure: {est['most_likely']['run_id']}"
     ]  # fmt: skip
     verdict = parsed.sections["Verdict"]
-    assert "exact (Clopper-Pearson) interval, mc" in verdict
+    assert "exact Clopper-Pearson interval, mc" in verdict
     assert f"from {est['evaluations']} runs of a budget of 40: {est['failures']} failed." in verdict
     assert "Undecided against the target 0.5" in verdict
     assert (
@@ -352,3 +352,75 @@ def test_harness_report_on_a_malformed_estimate_json_exits_2(harness_cli, tmp_pa
     assert proc.returncode == 2 and "Traceback" not in proc.stderr, proc.stderr
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith(f"error: {folder / 'estimate.json'}: key 'evaluations'")
+
+
+def relabel(tmp_path: Path, change: dict, stage_of, envelope: dict | None = None) -> Path:
+    """A copy of the fixture with estimate.json's fields changed and each run's stage relabelled
+    (``stage_of(index)``), as another method's folder would hold them."""
+    folder = copy_fixture(tmp_path)
+    est = estimate_json(folder)
+    est.update(change)
+    est["envelope"].update(method=est["method"], **(envelope or {}))
+    (folder / "estimate.json").write_text(json.dumps(est))
+    rows = evaluations(folder)
+    for i, r in enumerate(rows):
+        r["stage"] = stage_of(i)
+    write_evaluations(folder, rows)
+    return folder
+
+
+@pytest.mark.unit
+def test_cross_entropy_iterations_and_decision(tmp_path):
+    stages = [{"stage": f"iteration {i}", "level": lv, "effective_sample_size": 9.0, "samples": 15}
+              for i, lv in enumerate((3.0, 0.0))]  # fmt: skip
+    change = dict(method="cross-entropy", stages=stages, probability=0.2, ci_low=0.05, ci_high=0.35,
+                  converged=True, target=0.1, decision="NOT READY")  # fmt: skip
+    folder = relabel(
+        tmp_path, change, lambda i: "iteration 0" if i < 15 else "iteration 1" if i < 30 else "final"
+    )
+    doc = estimate_document(folder)
+    assert doc.passed is False and doc.verdict.startswith("NOT READY: P(failure) = 0.2 [0.05, 0.35]")
+    parsed = parse(render_html(doc))
+    assert "decided by the final interval (approximate)" in parsed.sections["Verdict"]
+    iterations = table(parsed, PROGRESS, "iteration")
+    assert [r["iteration"] for r in iterations] == ["iteration 0", "iteration 1", "final"]
+    assert [r["runs so far"] for r in iterations] == ["15", "30", "40"]
+    assert [r["level gamma_t"] for r in iterations] == ["3", "0", "0"]
+    (figure,) = figures(doc, PROGRESS)
+    np.testing.assert_allclose(figure.figure.axes[0].lines[0].get_xdata(), [15, 30])
+    plt.close("all")
+
+
+@pytest.mark.unit
+def test_incomplete_adaptive_estimate_is_no_verdict(tmp_path):
+    change = dict(method="subset", stages=[], probability=None, ci_low=None, ci_high=None, complete=False)
+    folder = relabel(tmp_path, change, lambda i: "level 0")
+    doc = estimate_document(folder)
+    assert doc.passed is None and doc.verdict.startswith(
+        "Incomplete: 40 of 40 runs; resume with harness estimate"
+    )
+    parsed = parse(render_html(doc))
+    assert "no stages yet" in parsed.sections[PROGRESS]
+    assert row_of(table(parsed, "Verdict", "quantity"), "quantity", "P(failure)")["value"] == "-"
+    plt.close("all")
+
+
+@pytest.mark.unit
+def test_one_key_draws_the_runs_against_it_with_its_density(tmp_path):
+    folder = copy_fixture(tmp_path)
+    est = estimate_json(folder)
+    est["envelope"]["distributions"].pop("wind.direction_deg")
+    est["most_likely"]["values"].pop("wind.direction_deg")
+    (folder / "estimate.json").write_text(json.dumps(est))
+    rows = evaluations(folder)
+    for r in rows:
+        r.pop("wind.direction_deg")
+    write_evaluations(folder, rows)
+    doc = estimate_document(folder)
+    (figure,) = figures(doc, SAMPLES)
+    ax, density = figure.figure.axes
+    assert ax.get_xlabel() == "wind.speed_mps" and density.get_ylabel() == "density of wind.speed_mps"
+    points = {c.get_label(): c.get_offsets() for c in ax.collections if isinstance(c, PathCollection)}
+    failing = sorted((float(r["wind.speed_mps"]), float(r["score"])) for r in rows if r["failed"] == "1")
+    np.testing.assert_allclose(sorted(map(tuple, points["failed"])), failing)
+    plt.close("all")

@@ -45,7 +45,7 @@ from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 FAILURE_ROWS = 10  # the failures by density in the most likely failure's section
 RUNNING_POINTS = 400  # at most this many points of the running Monte Carlo estimate are drawn
 GRID = 160  # density grid points per continuous axis
-EXACT = {"mc": "exact (Clopper-Pearson)"}
+EXACT = {"mc": "exact Clopper-Pearson"}
 INTERVAL = {
     "mc": "exact Clopper-Pearson binomial interval",
     "subset": "approximate: log-normal about the estimate with Au & Beck's coefficient of variation "
@@ -185,17 +185,12 @@ def running_mc(rows: list[dict], confidence: float) -> tuple[np.ndarray, np.ndar
     return at, failed[at - 1] / at if n else np.array([]), bounds[:, 0], bounds[:, 1]
 
 
-def _stage_index(stage: str) -> tuple[str, int]:
-    name, _, k = stage.rpartition(" ")
-    return (name, int(k)) if k.isdigit() else (stage, 10**9)  # "final" after every iteration
-
-
 def runs_by_stage(rows: list[dict]) -> dict[str, int]:
-    """Runs per stage, in the order the method ran them."""
+    """Runs per stage, in the order the method ran them (evaluations.csv's)."""
     counts: dict[str, int] = {}
     for r in rows:
         counts[r["stage"]] = counts.get(r["stage"], 0) + 1
-    return dict(sorted(counts.items(), key=lambda kv: _stage_index(kv[0])))
+    return counts
 
 
 def _u_of(d, marginal, values) -> np.ndarray:
@@ -282,7 +277,7 @@ def adaptive_figure(rows: list[dict], record: EstimateJson) -> Figure:
     stages = [s for s in record.stages if s.stage in spent]
     x = np.array([spent[s.stage] for s in stages], float)
     subset = record.method == "subset"
-    fig, (ax_level, ax_p) = plt.subplots(1, 2, figsize=(9, 3.8))
+    fig, (ax_level, ax_p) = plt.subplots(1, 2, figsize=(9, 3.8), sharex=True)
     ax_level.plot(x, [s.level for s in stages], "o-", color="C1")
     ax_level.axhline(0.0, color="k", lw=1)
     ax_level.set_xlabel("runs spent")
@@ -307,6 +302,7 @@ def adaptive_figure(rows: list[dict], record: EstimateJson) -> Figure:
     if ax_p.has_data():
         ax_p.set_yscale("log")
         ax_p.legend(fontsize=7)
+    ax_p.set_xlim(0, total * 1.05)
     ax_p.set_xlabel("runs spent")
     ax_p.set_ylabel("P(failure)")
     ax_p.set_title("the estimate", fontsize=9)
