@@ -120,9 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_estimate(sub, arguments)
 
-    rpt = sub.add_parser("report", help="HTML and PDF report of a run or campaign folder")
+    rpt = sub.add_parser("report", help="HTML and PDF report of a run, campaign, falsify or estimate folder")
     rpt.add_argument(
-        "dir", type=Path, help="a run folder, a folder of runs (nmpc/, pid/) or a campaign folder"
+        "dir",
+        type=Path,
+        help="a run folder, a folder of runs (nmpc/, pid/), a campaign, falsify or estimate folder",
     )
     rpt.add_argument(
         "--out", type=arguments.out_folder, help="where report.html and report.pdf go (default DIR/report)"

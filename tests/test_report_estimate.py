@@ -18,6 +18,8 @@ from test_report import parse, row_of, table
 
 from harness.estimation import clopper_pearson
 from harness.estimation.envelope import Envelope
+from harness.estimation.records import estimate_json as estimate_json_text
+from harness.estimation.records import read_estimate
 from harness.report import ReportInputError
 from harness.report.document import Figure, fmt, render_html
 from harness.report.estimate import (
@@ -81,6 +83,14 @@ def test_fixture_is_a_small_mc_estimate_with_failures():
     assert not list(FIXTURE.glob("runs/*/trace.csv*"))  # no traces: the folder stays small
     assert len(list(FIXTURE.glob("runs/*/summary.json"))) == len(rows)
     assert (FIXTURE / "most_likely.toml").is_file()
+
+
+@pytest.mark.unit
+def test_fixture_reads_and_writes_back_byte_identically():
+    """The committed estimate.json is in the format harness estimate writes today (else
+    regenerate it: python tests/data/make_fixtures.py estimate-small)."""
+    record = read_estimate(FIXTURE / "estimate.json")
+    assert estimate_json_text(record) == (FIXTURE / "estimate.json").read_text()
 
 
 @pytest.mark.unit
