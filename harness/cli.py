@@ -16,6 +16,9 @@ from harness.sim.closed_loop import PLANTS
 from harness.tools import arguments
 from harness.tools.exit_codes import EXIT_BAD_INPUT, EXIT_INTERNAL, EXIT_INTERRUPTED, UsageError
 from harness.tools.finished import Finished, Interrupted
+from harness.verdict.requirements import MARGIN_NAMES
+
+OBJECTIVES = (*MARGIN_NAMES, "most-likely")  # harness.falsify.spec.OBJECTIVES, without its imports
 
 
 class _Parser(argparse.ArgumentParser):
@@ -99,6 +102,12 @@ def build_parser() -> argparse.ArgumentParser:
     fal.add_argument("--out", type=arguments.out_folder, help="folder (default reports/falsify/NAME)")
     fal.add_argument("--budget", type=arguments.positive_int, help="runs per search (default: the spec's)")
     fal.add_argument("--method", choices=("cmaes", "random"), help="default: the spec's")
+    fal.add_argument(
+        "--objective",
+        choices=OBJECTIVES,
+        help="a margin to minimise, or most-likely: the densest failure under the spec's "
+        "[distributions] (default: the spec's)",
+    )
     fal.add_argument("--workers", type=arguments.workers, help="local worker processes (default: every core)")
     fal.add_argument(
         "--scheduler", type=arguments.scheduler_address, metavar="ADDRESS", help="a Dask cluster"

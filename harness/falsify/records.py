@@ -12,8 +12,8 @@ from typing import Any, Literal
 from pydantic import BaseModel, ConfigDict, Field
 
 from harness.campaign.records import read_json_object
-from harness.falsify.spec import Interval, Spec, Values
-from harness.verdict.requirements import MARGIN_NAMES
+from harness.estimation.envelope import Choice as ChoiceOf
+from harness.falsify.spec import OBJECTIVES, Interval, Spec, Values
 
 
 class _Json(BaseModel):
@@ -40,9 +40,16 @@ class Evaluation(BaseModel):
     explanation: str
     seed: int
     command: str
+    # with [distributions]: the joint log-density of the values (None without)
+    log_density: float | None = None
+    # most-likely: whether the run fails the spec's margin's requirement (None: another objective,
+    # where a counterexample is an objective < 0)
+    failure: bool | None = None
 
     @property
     def falsifying(self) -> bool:
+        if self.failure is not None:  # most-likely: the objective is -log p, of either sign
+            return self.failure and self.objective is not None
         return self.objective is not None and self.objective < 0.0
 
     def csv_row(self) -> dict[str, Any]:
@@ -56,6 +63,8 @@ class Evaluation(BaseModel):
         result = {
             "outcome": self.outcome,
             "passed": self.passed,
+            **({} if self.failure is None else {"failure": self.failure}),
+            **({} if self.log_density is None else {"log_density": self.log_density}),
             "objective": self.objective,
             **{k: "" if v is None else v for k, v in self.margins.items()},
             "explanation": self.explanation,
@@ -70,11 +79,16 @@ class Evaluation(BaseModel):
 
 
 class BestJson(_Json):
-    robustness: float | None
+    """The best run: the objective's smallest value (a margin objective: the smallest margin;
+    most-likely: the densest failure, or the pass nearest to failing where none failed)."""
+
+    robustness: float | None  # its margin (most-likely: the spec's margin's value at that run)
     values: dict[str, Any]
     outcome: str
     explanation: str = ""
     run_id: str
+    log_density: float | None = None  # with [distributions]: its joint log-density
+    failure: bool | None = None  # most-likely: whether it fails (the most likely failure found)
 
 
 class SearchJson(_Json):
@@ -86,6 +100,7 @@ class SearchJson(_Json):
     errors: int = Field(0, ge=0)
     first_falsified_at: int | None
     best_robustness: float | None
+    best_log_density: float | None = None  # with [distributions]: the best run's
 
 
 class StatsJson(_Json):
@@ -106,7 +121,7 @@ class FalsifyJson(_Json):
     scenario_spec: str | None = None
     scenario: dict[str, Any] | None = None  # its content, compared on --resume
     method: str
-    objective: Literal[MARGIN_NAMES]
+    objective: Literal[OBJECTIVES]
     budget: int = Field(gt=0)
     falsified: bool
     complete: bool = True  # written by versions before it: finished
@@ -148,15 +163,21 @@ WHERE_COLUMNS = ("search", "method", "evaluation", "run_id")
 RESULT_COLUMNS = ("outcome", "passed", "objective", "explanation", "seed", "command")
 
 
-def _typed_value(cell: str, dimension: Interval | Values) -> Any:
-    """A space key's cell as the value the search flew: csv wrote str() of it, so a choice is the
-    one of the spec's values written the same, a range's value a number (an int if integer)."""
-    if isinstance(dimension, Values):
+def _typed_value(cell: str, dimension) -> Any:
+    """A key's cell as the value the search flew: csv wrote str() of it, so a choice (a space's
+    or a distribution's) is the one of the spec's values written the same, a range's value a
+    number (an int if integer), a continuous distribution's a float."""
+    if isinstance(dimension, (Values, ChoiceOf)):
         match = [v for v in dimension.values if str(v) == cell]
         if not match:
             raise ValueError(cell)
         return match[0]
-    return int(cell) if dimension.integer else float(cell)
+    return int(cell) if isinstance(dimension, Interval) and dimension.integer else float(cell)
+
+
+def _dimensions(spec: Spec) -> dict[str, Any]:
+    """Each key's range, choice or distribution, in the spec's order."""
+    return {**spec.ranges, **(spec.distributions or {})}
 
 
 def _optional_number(cell: str) -> float | None:
@@ -177,7 +198,7 @@ def _evaluation(cells: dict[str, str], margin_columns: list[str], spec: Spec) ->
         run_id=cells["run_id"],
         values={
             k: column(k, lambda text, d=d: _typed_value(text, d), "a value of the spec's space")
-            for k, d in spec.space.items()
+            for k, d in _dimensions(spec).items()
         },
         outcome=cells["outcome"],
         passed=cells["passed"] == "True",
@@ -186,6 +207,8 @@ def _evaluation(cells: dict[str, str], margin_columns: list[str], spec: Spec) ->
         explanation=cells["explanation"],
         seed=column("seed", int, "an integer"),
         command=cells["command"],
+        log_density=column("log_density", _optional_number, "a number") if "log_density" in cells else None,
+        failure=cells["failure"] == "True" if "failure" in cells else None,
     )
 
 
@@ -202,7 +225,7 @@ def read_evaluations(path: Path, spec: Spec) -> list[Evaluation]:
         raise EvaluationsError(f"{path}: expected a CSV table ({exc})") from None
     if not table and Path(path).stat().st_size == 0:
         return []
-    missing = [k for k in (*WHERE_COLUMNS, *spec.space, *RESULT_COLUMNS) if k not in header]
+    missing = [k for k in (*WHERE_COLUMNS, *spec.keys, *RESULT_COLUMNS) if k not in header]
     if missing:
         raise EvaluationsError(f"{path}: expected the column(s) {', '.join(dict.fromkeys(missing))}")
     # the margins: the columns csv_row writes between the objective and the explanation

@@ -11,6 +11,10 @@ campaign runtime (harness/campaign/runtime.py), as a batch campaign's do.
       -> the objective (a robustness margin, < 0: falsified) told back to the method
       -> stop at the first falsifying case (or go on to the budget: --minimise)
       -> evaluations.csv, falsify.json, falsifying.toml
+    objective most-likely (a spec with [distributions]): the objective is minus the run's
+    log-density where it fails, a penalty above every failure's where it passes
+    (harness/falsify/most_likely.py); always to the budget; the best run is the densest
+    failure, and falsifying.toml repeats it.
     --repeat K: K searches of the method and K of random search, the same budget,
     compared by falsification rate and runs to the first falsifying case.
 
@@ -44,6 +48,7 @@ from harness.campaign.runtime import (
 from harness.campaign.sweep import RunSpec as Run
 from harness.campaign.sweep import toml_value
 from harness.config.loading import ScenarioError
+from harness.falsify.most_likely import objective_of_run
 from harness.falsify.optimisers import make_optimiser
 from harness.falsify.records import (
     BestJson,
@@ -173,6 +178,7 @@ def search(
         method_name, len(spec.searched), seed, spec.population, spec.step_size, workers
     )
     result = SearchResult(index, method_name, seed, [])
+    bound = spec.density_bound() if spec.most_likely else None
     while len(result.rows) < spec.budget:
         xs = optimiser.ask(spec.budget - len(result.rows))
         runs = candidate_runs(spec, scenario_spec, method_name, index, len(result.rows) + 1, xs)
@@ -182,7 +188,7 @@ def search(
         flown = {**done, **run_batch(executor, [r for r in runs if r.run_id not in done])}
         ys = []
         for r in runs:
-            row = evaluation_of(spec, r, flown[r.run_id], method_name)
+            row = evaluation_of(spec, r, flown[r.run_id], method_name, bound)
             result.rows.append(row)
             ys.append(row.objective)
             if on_row is not None:
@@ -191,13 +197,21 @@ def search(
             optimiser.tell(xs, values)
         if on_batch is not None:
             on_batch(result)
-        if not minimise and result.first_falsified_at is not None:
-            break
+        if not minimise and not spec.most_likely and result.first_falsified_at is not None:
+            break  # most-likely: a first failure is not the densest; on to the budget
     return result
 
 
-def evaluation_of(spec: Spec, run: Run, s: RunSummary, method: str) -> Evaluation:
-    """A run as its search records it: where it sits, its values, its result."""
+def evaluation_of(spec: Spec, run: Run, s: RunSummary, method: str, bound: float | None = None) -> Evaluation:
+    """A run as its search records it: where it sits, its values, its result (with
+    [distributions], its log-density; most-likely: whether it fails, and the objective of
+    harness/falsify/most_likely.py, ``bound`` the spec's density_bound, computed if not given)."""
+    log_density = spec.log_density(run.values)
+    failure = None
+    objective = objective_of(s, spec.objective) if not spec.most_likely else None
+    if spec.most_likely:
+        bound = spec.density_bound() if bound is None else bound
+        objective, failure = objective_of_run(spec, s, log_density, bound)
     return Evaluation(
         search=run.point,
         method=method,
@@ -206,11 +220,13 @@ def evaluation_of(spec: Spec, run: Run, s: RunSummary, method: str) -> Evaluatio
         values={k: run.values[k] for k in spec.keys},
         outcome=s.outcome.value,
         passed=s.passed,
-        objective=objective_of(s, spec.objective),
+        objective=objective,
         margins={k: fields.margin(s, k) for k in MARGIN_NAMES},
         explanation=s.explanation,
         seed=run.seed,
         command=run.command,
+        log_density=log_density,
+        failure=failure,
     )
 
 
@@ -228,12 +244,26 @@ def _stats(results: list[SearchResult]) -> StatsJson:
     )
 
 
+def robustness_of(spec: Spec, row: Evaluation) -> float | None:
+    """The margin reported for a run: the objective's (most-likely: the spec's ``margin``)."""
+    return row.margins.get(spec.margin) if spec.most_likely else row.objective
+
+
 def falsifying_toml(spec: Spec, scenario_spec: str, row: Evaluation) -> str:
     """A scenario file with every key written out (the searched ones at the falsifying values)
-    and the run's seed: `harness run` repeats it alone."""
+    and the run's seed: `harness run` repeats it alone. most-likely: the densest failure found,
+    in the same file as any search's counterexample (the folder's kind says what it is; its
+    header says most likely and gives the log-density)."""
+    if spec.most_likely:
+        what = (
+            f"the most likely failure found, log-density {row.log_density:.6g}; "
+            f"{spec.margin} = {robustness_of(spec, row)}"
+        )
+    else:
+        what = f"{spec.objective} = {row.objective:.6g}"
     header = [
         f"{spec.name}: {row.outcome} at evaluation {row.evaluation} of search {row.search} "
-        f"({row.method}); {spec.objective} = {row.objective:.6g}",
+        f"({row.method}); {what}",
         f"repeat: harness run THIS_FILE --plant {spec.plant} --controller {spec.controller}",
         *(f"{k} = {toml_value(row.values[k])}" for k in spec.keys),
     ]
@@ -241,7 +271,7 @@ def falsifying_toml(spec: Spec, scenario_spec: str, row: Evaluation) -> str:
     return repeat_toml(scenario_spec, values, row.seed, f"{spec.name}-falsifying", header)
 
 
-def _search_record(r: SearchResult) -> SearchJson:
+def _search_record(spec: Spec, r: SearchResult) -> SearchJson:
     return SearchJson(
         search=r.search,
         method=r.method,
@@ -250,7 +280,8 @@ def _search_record(r: SearchResult) -> SearchJson:
         evaluations=len(r.rows),
         errors=r.errors,
         first_falsified_at=r.first_falsified_at,
-        best_robustness=r.best.objective if r.best else None,
+        best_robustness=robustness_of(spec, r.best) if r.best else None,
+        best_log_density=r.best.log_density if r.best else None,
     )
 
 
@@ -280,13 +311,15 @@ def falsify_record(
         best=None
         if best is None
         else BestJson(
-            robustness=best.objective,
+            robustness=robustness_of(spec, best),
             values=best.values,
             outcome=best.outcome,
             explanation=best.explanation,
             run_id=best.run_id,
+            log_density=best.log_density,
+            failure=best.failure,
         ),
-        searches=[_search_record(r) for r in results],
+        searches=[_search_record(spec, r) for r in results],
         repeat={m: _stats([r for r in results if r.method == m]) for m in methods} if repeat else None,
     )
 

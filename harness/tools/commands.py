@@ -41,7 +41,13 @@ def falsify_command(args) -> Finished:
     from harness.falsify.search import load_spec, run_falsify
 
     spec, source, scenario_spec = load_spec(
-        args.spec, {"budget": args.budget, "method": args.method, "seed": args.seed}
+        args.spec,
+        {
+            "budget": args.budget,
+            "method": args.method,
+            "seed": args.seed,
+            "objective": getattr(args, "objective", None),
+        },
     )
     out = args.out or Path("reports/falsify") / spec.name
     try:
@@ -65,9 +71,17 @@ def falsify_lines(spec, source: str, out: Path, report: FalsifyJson) -> Finished
     lines = [
         f"falsify '{spec.name}' ({source}): {spec.method}, objective {spec.objective}, budget {spec.budget} runs"
     ]
+    if spec.most_likely:
+        lines.append(
+            f"  the failure ({spec.margin}'s requirement failing) of highest density under "
+            f"[distributions] ({', '.join(spec.distributed)}), searched to the budget"
+        )
     for s in report.searches:
         found = f"falsified at run {s.first_falsified_at}" if s.falsified else "not falsified"
-        lines.append(f"  search {s.search} ({s.method}, seed {s.seed}): {found}; best {s.best_robustness}")
+        density = f", log-density {s.best_log_density:.4g}" if spec.most_likely and s.falsified else ""
+        lines.append(
+            f"  search {s.search} ({s.method}, seed {s.seed}): {found}; best {s.best_robustness}{density}"
+        )
     for method, st in (report.repeat or {}).items():
         runs = (
             f"runs to the first falsifying case: median {st.median_runs_to_falsify:g}, "
@@ -89,7 +103,14 @@ def falsify_lines(spec, source: str, out: Path, report: FalsifyJson) -> Finished
             f"every run errored: a harness error, not a verdict on {spec.controller}; outputs in {out}"
         )
         return Finished(lines, EXIT_INTERNAL)
-    if report.falsified:
+    if report.falsified and spec.most_likely:
+        values = ", ".join(f"{k} = {v}" for k, v in best.values.items())
+        margin = "" if best.robustness is None else f"; {spec.margin} = {best.robustness:.4g}"
+        lines.append(
+            f"MOST LIKELY FAILURE found: log-density {best.log_density:.4g} at {values} "
+            f"({best.outcome}{margin}). {best.explanation}"
+        )
+    elif report.falsified:
         values = ", ".join(f"{k} = {v}" for k, v in best.values.items())
         lines.append(
             f"FALSIFIED: {spec.objective} = {best.robustness:.4g} at {values} ({best.outcome}). {best.explanation}"
@@ -98,8 +119,9 @@ def falsify_lines(spec, source: str, out: Path, report: FalsifyJson) -> Finished
             f"repeat it alone: harness run {out / 'falsifying.toml'} --plant {spec.plant} --controller {spec.controller}"
         )
     else:
+        margin = spec.margin if spec.most_likely else spec.objective
         lines.append(
-            f"not falsified within {spec.budget} runs; the smallest {spec.objective} was {best.robustness if best else None}"
+            f"not falsified within {spec.budget} runs; the smallest {margin} was {best.robustness if best else None}"
         )
     lines.append(
         f"outputs in {out} (evaluations.csv, falsify.json{', falsifying.toml' if report.falsified else ''}, runs/)"
