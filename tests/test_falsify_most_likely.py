@@ -173,6 +173,41 @@ def test_the_log_density_is_the_envelopes_and_scipys():
 
 
 @pytest.mark.unit
+def test_a_space_beside_distributions_and_a_choice():
+    """[space] beside [distributions]: the box's coordinates are the space's searched keys, then
+    the distributed ones (a choice by its probability's slab of u, its density the pmf); a
+    space key adds nothing to the density (it is searched, not drawn)."""
+    from harness.falsify.spec import Spec
+
+    spec = Spec.model_validate(
+        {
+            "plant": "pointmass",
+            "objective": "most-likely",
+            "space": {"duration_s": {"values": [27.0]}, "uav.heading_deg": {"low": -20.0, "high": 20.0}},
+            "distributions": {
+                "wind.speed_mps": {"dist": "lognormal", "median": 1.0, "sigma": 0.5, "high": 4.0},
+                "pointmass.substeps": {"dist": "choice", "values": [2, 4, 8], "p": [0.2, 0.7, 0.1]},
+            },
+        }
+    )
+    assert spec.searched == ["uav.heading_deg", "wind.speed_mps", "pointmass.substeps"]
+    assert spec.keys == ["duration_s", "uav.heading_deg", "wind.speed_mps", "pointmass.substeps"]
+    speed = stats.lognorm(0.5, scale=1.0)
+    for x, substeps, p in (([0.0, 0.5, 0.5], 4, 0.7), ([1.0, 0.6, 0.01], 2, 0.2), ([0.5, 0.1, 0.99], 8, 0.1)):
+        values = spec.values_at(np.array(x))
+        assert values["duration_s"] == 27.0 and values["uav.heading_deg"] == -20.0 + 40.0 * x[0]
+        assert values["pointmass.substeps"] == substeps
+        reference = speed.logpdf(values["wind.speed_mps"]) - speed.logcdf(4.0) + math.log(p)
+        assert spec.log_density(values) == pytest.approx(reference, abs=1e-9)
+    assert spec.density_bound() == pytest.approx(
+        max(-speed.logpdf(spec.values_at(np.array([0.5, e, 0.5]))["wind.speed_mps"]) for e in (0.0, 1.0))
+        + speed.logcdf(4.0)
+        - math.log(0.1),
+        abs=1e-9,
+    )
+
+
+@pytest.mark.unit
 def test_evaluations_with_a_density_read_back_as_written(tmp_path):
     """A most-likely search's evaluations.csv (its failure and log_density columns, its
     distributed keys) reads back as the rows written: --resume and the report rely on it."""

@@ -26,7 +26,9 @@ harness/falsify/most_likely.py for the objective minimised. Without distribution
 
 from __future__ import annotations
 
+import functools
 import itertools
+import json
 import math
 from typing import Annotated, Any, Literal
 
@@ -188,7 +190,8 @@ class Spec(_Model):
                 out[key] = dim.at(float(xi))
         if self.distributions:
             u = self.sigmas * (2.0 * x[len(moved) :] - 1.0)
-            out.update(self.envelope().values_of(self.transform().to_physical(u)[0]))
+            envelope, transform = self._density()
+            out.update(envelope.values_of(transform.to_physical(u)[0]))
         return out
 
     # -- the density (with [distributions]) ------------------------------------------------
@@ -214,7 +217,13 @@ class Spec(_Model):
         return BY_MARGIN[self.margin].name if self.margin in BY_MARGIN else None
 
     def transform(self) -> StandardNormalTransform:
-        return StandardNormalTransform.of(self.envelope().marginals())
+        return self._density()[1]
+
+    def _density(self) -> tuple[Envelope, StandardNormalTransform]:
+        """An envelope of the distributions alone and its transform, built once per set of
+        distributions (an Envelope validates its marginals with scipy: ms, at every run)."""
+        dump = {k: d.model_dump(mode="json") for k, d in self.distributions.items()}
+        return _density_of(json.dumps(dump))  # in the file's order: the columns of u
 
     def marginal_row(self, values: dict[str, Any]) -> np.ndarray:
         """The distributed keys' values as the transform's row (a choice: its value's index)."""
@@ -238,7 +247,7 @@ class Spec(_Model):
         the ends all the same."""
         u = np.linspace(-self.sigmas, self.sigmas, 401)[:, None]
         total = 0.0
-        for d, marginal in zip(self.distributions.values(), self.envelope().marginals()):
+        for d, marginal in zip(self.distributions.values(), self.transform().marginals):
             if isinstance(d, ChoiceOf):
                 total += max(-math.log(p) for p in d.probabilities if p > 0.0)
                 continue
@@ -266,6 +275,12 @@ class Spec(_Model):
             traces=self.traces,
             random=random,
         )
+
+
+@functools.lru_cache(maxsize=16)
+def _density_of(distributions_json: str) -> tuple[Envelope, StandardNormalTransform]:
+    envelope = Envelope.model_validate({"distributions": json.loads(distributions_json)}, strict=False)
+    return envelope, StandardNormalTransform.of(envelope.marginals())
 
 
 # -- loading -------------------------------------------------------------------------------
