@@ -330,6 +330,10 @@ def test_finds_the_most_likely_failure_which_repeats_alone(searched, harness_cli
     # physics: no wind below the headwind threshold (0.93 m/s) can make the UAV late
     assert best["values"]["wind.speed_mps"] > 0.85, best["values"]
     assert "MOST LIKELY FAILURE found: log-density" in stdout and "falsifying.toml" in stdout
+    from harness.report.falsify import falsify_document
+
+    document = falsify_document(folder)  # the report says what was found, not "most-likely < 0"
+    assert document.verdict.startswith(f"MOST LIKELY FAILURE: log-density {best['log_density']:.4g}")
     text = (folder / "falsifying.toml").read_text()
     assert "the most likely failure found, log-density" in text
     again = harness_cli(

@@ -211,6 +211,12 @@ class Spec(_Model):
         )
 
     @property
+    def failure_text(self) -> str:
+        """What counts as a failure, in words (most-likely)."""
+        req = self.failure_requirement
+        return "any requirement" if req is None else f"the {req} requirement"
+
+    @property
     def failure_requirement(self) -> str | None:
         """The requirement whose failure is a failure (most-likely): ``margin``'s; None: any
         requirement (``overall``, whose sign every margined requirement decides)."""

@@ -257,8 +257,10 @@ def falsify_document(folder: Path) -> Document:
     report = read_falsify_json(folder / "falsify.json")
     rows = read_evaluation_rows(folder / "evaluations.csv", report.spec)
     spec, objective, best, method = report.spec, report.objective, report.best, report.method
-    scale = BY_MARGIN[objective].scale if objective in BY_MARGIN else 1.0
-    space = spec.space
+    likely = spec.most_likely  # the objective is -log p: the figures show the margin instead
+    shown = objective if not likely else spec.margin
+    scale = BY_MARGIN[shown].scale if shown in BY_MARGIN else 1.0
+    space = spec.ranges
     keys = spec.keys
 
     first, n, budget = report.first_falsified_at, report.evaluations, report.budget
@@ -303,6 +305,14 @@ def falsify_document(folder: Path) -> Document:
                 f"Falsified, but not by the first {method} search ({n} runs, budget {budget}): one of its "
                 f"{n_searches} searches found a run where a requirement fails. {smallest}"
             ]
+    if likely and best is not None and report.falsified:
+        verdict = [
+            f"Most likely failure found: the {method} search over the density of [distributions], "
+            f"among the runs failing {spec.failure_text}, found the densest at log-density "
+            f"{fmt(best.log_density)}: {_values_text(best.values)} ({best.run_id}, {best.outcome}; "
+            f"{spec.margin} = {fmt(_number(best.robustness))}), after its first failure at evaluation "
+            f"{fmt(_number(first))} of {n} runs (budget {budget}). {best.explanation}".strip()
+        ]
     if errors and best is not None:
         verdict.append(
             f"{errors} run(s) errored (never flew): not counterexamples, and not in the search's minimum."
@@ -310,13 +320,15 @@ def falsify_document(folder: Path) -> Document:
     summary_rows = [
         ["falsified", "yes" if report.falsified else "no"],
         ["method", method],
-        ["objective", objective],
+        ["objective", objective if not likely else f"most-likely (a failure: {spec.failure_text})"],
         ["budget [runs]", budget],
         ["evaluations", n],
         ["first falsified at", _number(first)],
     ]
     if best is not None:
         summary_rows += [["best robustness", _number(best.robustness)], ["best run", best.run_id]]
+        if best.log_density is not None:
+            summary_rows.append(["best log-density", best.log_density])
         summary_rows += [
             ["outcome", best.outcome],
             *([f"best {k}", _show(v)] for k, v in best.values.items()),
@@ -329,15 +341,27 @@ def falsify_document(folder: Path) -> Document:
         else f"{fmt(d.low)} to {fmt(d.high)}"
         for k, d in space.items()
     }
+    for k, d in (spec.distributions or {}).items():  # a distributed key: its law, as written
+        ranges[k] = ", ".join(f"{name} = {_show(v)}" for name, v in d.model_dump().items() if v is not None)
+    minimises = (
+        f"{objective} (< 0: a requirement fails)"
+        if not likely
+        else f"minus the log-density of the runs failing {spec.failure_text} (a passing run "
+        f"ranks behind every failure, by its {spec.margin}), in the distributions' standard-normal "
+        f"space clipped to +-{fmt(spec.sigmas)} sigma,"
+    )
     sections.append(
         Section(
             "What was searched",
             [
                 f"Scenario '{spec.scenario}' on {spec.plant} with "
                 f"{spec.controller}; everything not searched is held at the scenario's value. The "
-                f"{method} search minimises {objective} (< 0: a requirement fails) over {len(space)} "
+                f"{method} search minimises {minimises} over {len(keys)} "
                 f"key(s), at most {budget} runs a search.",
-                Table(["key", "range or values"], [[k, ranges[k]] for k in space]),
+                Table(
+                    ["key", "range or values" if not spec.distributions else "range, values or distribution"],
+                    [[k, ranges[k]] for k in keys],
+                ),
             ],
         )
     )
@@ -355,19 +379,23 @@ def falsify_document(folder: Path) -> Document:
         for x in report.searches
     ]
     header = ["search", "method", "seed", "falsified", "evaluations", "first falsified at"]
-    table = Table([*header, f"smallest {objective}"], searches)
+    table = Table([*header, f"smallest {shown}" if not likely else f"{shown} of its best"], searches)
     if rows:
+        drawn = (
+            rows if not likely else [r.model_copy(update={"objective": r.margins.get(shown)}) for r in rows]
+        )
         sections.append(
-            Section(f"{objective} against evaluation", [objective_figure(rows, objective, scale), table])
+            Section(f"{shown} against evaluation", [objective_figure(drawn, shown, scale), table])
         )
         smallest = sorted(rows, key=lambda r: (r.objective is None, _objective(r)))[:SMALLEST_ROWS]
         sections.append(
             Section(
                 "Explored points",
                 [
-                    explored_figure(rows, keys, objective, scale, best and best.run_id),
+                    explored_figure(drawn, keys, shown, scale, best and best.run_id),
                     Table(
-                        ["run", "method", "evaluation", *keys, "outcome", objective],
+                        ["run", "method", "evaluation", *keys, "outcome", objective]
+                        + (["log-density", shown] if likely else []),
                         [
                             [
                                 r.run_id,
@@ -376,15 +404,17 @@ def falsify_document(folder: Path) -> Document:
                                 *(_show(r.values[k]) for k in keys),
                             ]
                             + [r.outcome, _objective(r)]
+                            + ([_number(r.log_density), _number(r.margins.get(shown))] if likely else [])
                             for r in smallest
                         ],
-                        f"The {len(smallest)} runs with the smallest {objective}",
+                        f"The {len(smallest)} runs with the smallest {objective}"
+                        + (" (the densest failures first)" if likely else ""),
                     ),
                 ],
             )
         )
     else:
-        sections.append(Section(f"{objective} against evaluation", ["evaluations.csv holds no runs.", table]))
+        sections.append(Section(f"{shown} against evaluation", ["evaluations.csv holds no runs.", table]))
     if best is not None:
         sections.append(run_section(folder, report, rows))
 
@@ -421,7 +451,10 @@ def falsify_document(folder: Path) -> Document:
         f"{method} minimising {objective}; {'FALSIFIED' if report.falsified else 'not falsified'}; "
         f"from {folder}"
     )
-    if report.falsified:
+    if report.falsified and likely:
+        line = f"MOST LIKELY FAILURE: log-density {fmt(best.log_density)} ({best.run_id}) within {n} runs"
+        passed = False
+    elif report.falsified:
         line, passed = f"FALSIFIED: {objective} < 0 found within {n} runs", False
     elif done is not None:
         line, passed = f"Incomplete: {done} of {budget} runs; {resume}", None

@@ -73,7 +73,7 @@ def falsify_lines(spec, source: str, out: Path, report: FalsifyJson) -> Finished
     ]
     if spec.most_likely:
         lines.append(
-            f"  the failure ({spec.margin}'s requirement failing) of highest density under "
+            f"  the failure ({spec.failure_text} failing) of highest density under "
             f"[distributions] ({', '.join(spec.distributed)}), searched to the budget"
         )
     for s in report.searches:
