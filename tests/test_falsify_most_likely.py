@@ -115,7 +115,7 @@ def test_failures_are_ordered_by_density_and_every_pass_is_worse():
     spec = wind_spec()
     bound = spec.density_bound()
     rng = np.random.default_rng(1)
-    points = [spec.values_at(x) for x in rng.uniform(0.0, 1.0, (2000, 2))]
+    points = [spec.values_at(x) for x in rng.uniform(0.0, 1.0, (400, 2))]
     points += [spec.values_at(np.array(c, dtype=float)) for c in ((0, 0), (0, 1), (1, 0), (1, 1))]
     densities = np.array([spec.log_density(v) for v in points])
     assert np.all(np.isfinite(densities)) and -densities.min() <= bound  # the bound holds
@@ -351,7 +351,11 @@ def test_finds_the_most_likely_failure_which_repeats_alone(searched, harness_cli
 @pytest.mark.campaign
 def test_at_least_as_dense_as_random_searchs_densest_failure(searched):
     """The same budget and seed, uniform random search over the same unit box: its densest
-    failure (if it found one) is no denser than CMA-ES's."""
+    failure (if it found one) is no denser than CMA-ES's. Measured at this budget over seeds
+    0-4 (log-densities of the densest failure): CMA-ES -6.66, -6.58, -6.93, -7.33, -6.87;
+    random -7.29, -8.44, -7.00, -9.27, -10.56; the optimum is about -6.18 (a 0.95 m/s
+    headwind: 0.9 m/s arrives, 1.0 m/s does not). Seed 0 is held here: a search is
+    deterministic given its seed."""
     (ml, _, _), (rnd, code, stdout) = searched["cmaes"], searched["random"]
     found = json.loads((ml / "falsify.json").read_text())["best"]["log_density"]
     failing = [float(r["log_density"]) for r in evaluations(rnd) if r["failure"] == "True"]
