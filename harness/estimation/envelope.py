@@ -33,7 +33,7 @@ from harness.campaign.sweep import _field, toml_value
 from harness.config.loading import ScenarioError, builtin_names, describe_error, load_model
 from harness.config.scenario import load_scenario
 from harness.plants.sections import check_plant_keys
-from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENTS
+from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 
 from .api import METHODS
 
@@ -150,6 +150,11 @@ class VonMises(_Continuous):
     def natural_support(self) -> tuple[float, float]:
         return (self.mean_deg - 180.0, self.mean_deg + 180.0)  # one turn, centred on the mean
 
+    def marginal(self):
+        """Always on its turn: scipy's vonmises lives on the real line (ppf(0) = -inf, a cdf
+        beyond 1 past the turn), so the turn mean_deg +- 180 is made explicit."""
+        return Truncated(self.base(), *self.support)
+
 
 class Choice(_Model):
     dist: Literal["choice"]
@@ -234,20 +239,13 @@ class Envelope(_Model):
     @classmethod
     def _known_requirements(cls, failure):
         for name in failure:
-            if name != "any" and name not in REQUIREMENTS:
+            if name != "any" and name not in REQUIREMENT_NAMES:
                 raise ValueError(
-                    f"unknown requirement {name!r}: expected 'any' or one of {', '.join(REQUIREMENTS)}"
+                    f"unknown requirement {name!r}: expected 'any' or one of {', '.join(REQUIREMENT_NAMES)}"
                 )
         if "any" in failure and len(failure) > 1:
             raise ValueError("'any' already counts every requirement: give it alone")
         return failure
-
-    @model_validator(mode="after")
-    def _keys_once(self):
-        both = sorted(set(self.fixed) & set(self.distributions))
-        if both:
-            raise ValueError(f"{', '.join(both)} both fixed and distributed: give each key once")
-        return self
 
     @property
     def keys(self) -> list[str]:
@@ -300,6 +298,10 @@ def load_envelope(spec: str, overrides: dict | None = None) -> tuple[Envelope, s
 def check_envelope(envelope: Envelope, scenario_spec: str, source: str) -> None:
     """Every key a scenario key the plant reads; the fixed values, every choice and both ends of
     each support loading as a scenario; no mass outside a key's range."""
+    for key in envelope.distributions:
+        if key in envelope.fixed:
+            message = f"{key} both fixed and distributed: give each key once"
+            raise ScenarioError(source, f"distributions.{key}", message)
     check_plant_keys(envelope.fixed, [envelope.plant], source, "fixed.")
     check_plant_keys(envelope.distributions, [envelope.plant], source, "distributions.")
     fixed = tuple(f"{k}={toml_value(v)}" for k, v in envelope.fixed.items())
