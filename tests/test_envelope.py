@@ -208,10 +208,10 @@ def test_a_bad_flag_names_the_flag(tmp_path, flag, value, words):
 
 
 def test_flags_override_the_file(tmp_path):
-    flags = {"budget": 7, "method": "subset", "target": 0.01, "confidence": 0.9, "seed": 3}
+    flags = {"budget": 40, "method": "subset", "target": 0.01, "confidence": 0.9, "seed": 3}
     envelope, _, _ = load_envelope(str(write(tmp_path, GOOD)), {**flags, "scenario": None})
     assert (envelope.budget, envelope.method, envelope.target, envelope.confidence, envelope.seed) == (
-        7, "subset", 0.01, 0.9, 3
+        40, "subset", 0.01, 0.9, 3
     )  # fmt: skip
 
 
@@ -345,3 +345,19 @@ def test_named_requirements_are_accepted(tmp_path):
     envelope, _, _ = load_envelope(str(write(tmp_path, text)))
     assert envelope.failure == ["no_collision", "reached"]
     assert envelope.counts_as_failure(["reached"]) and not envelope.counts_as_failure(["visibility"])
+
+
+@pytest.mark.parametrize(
+    "method, budget, words",
+    [("subset", 19, "below one level of 20 samples"), ("cross-entropy", 29, "at least 30 runs")],
+)
+def test_a_budget_the_method_cannot_run_on_is_refused_before_anything_flies(tmp_path, method, budget, words):
+    text = GOOD.replace('method = "mc"', f'method = "{method}"').replace("budget = 20", f"budget = {budget}")
+    refused(tmp_path, text, "budget", words)
+
+
+@pytest.mark.parametrize("budget, step", [(30, 10), (140, 46), (149, 100), (150, 100), (600, 100), (1200, 200)])
+def test_cross_entropy_steps_fit_a_small_budget(tmp_path, budget, step):
+    text = GOOD.replace('method = "mc"', 'method = "cross-entropy"').replace("budget = 20", f"budget = {budget}")
+    envelope, _, _ = load_envelope(str(write(tmp_path, text)))
+    assert envelope.driver_options() == {"samples_per_iteration": step}

@@ -255,6 +255,17 @@ class Envelope(_Model):
     def marginals(self) -> list:
         return [d.marginal() for d in self.distributions.values()]
 
+    def driver_options(self) -> dict:
+        """The method's options for this budget: mc's batch; cross-entropy's step, its default
+        (budget // 6, at least 100) where that and the final third fit the budget, else a third
+        of the budget (two steps and the final sample: a small budget, a rough estimate)."""
+        if self.method == "mc":
+            return {"batch_size": min(self.batch, self.budget)}
+        if self.method == "cross-entropy":
+            step = max(100, self.budget // 6)
+            return {"samples_per_iteration": step if step + self.budget // 3 <= self.budget else self.budget // 3}
+        return {}
+
     def values_of(self, row: np.ndarray) -> dict[str, Any]:
         """A run's key values from one row of the marginals' values (a choice's index mapped to
         its value), after the fixed keys."""
@@ -302,6 +313,7 @@ def check_envelope(envelope: Envelope, scenario_spec: str, source: str) -> None:
         if key in envelope.fixed:
             message = f"{key} both fixed and distributed: give each key once"
             raise ScenarioError(source, f"distributions.{key}", message)
+    _check_budget(envelope, source)
     check_plant_keys(envelope.fixed, [envelope.plant], source, "fixed.")
     check_plant_keys(envelope.distributions, [envelope.plant], source, "distributions.")
     fixed = tuple(f"{k}={toml_value(v)}" for k, v in envelope.fixed.items())
@@ -318,6 +330,24 @@ def check_envelope(envelope: Envelope, scenario_spec: str, source: str) -> None:
         lo, hi = d.support
         for x in (lo, hi) if math.isfinite(lo) and math.isfinite(hi) else ():
             _try(scenario_spec, (*fixed, f"{key}={toml_value(float(x))}"), source, label)
+
+
+MIN_CROSS_ENTROPY_BUDGET = 30  # two steps of 10 and a final 10: fewer is no estimate
+
+
+def _check_budget(envelope: Envelope, source: str) -> None:
+    """The method can run on the budget (subset: one level; cross-entropy: two steps and the
+    final sample), refused here rather than failing once the command has started."""
+    from .api import make_driver
+
+    if envelope.method == "cross-entropy" and envelope.budget < MIN_CROSS_ENTROPY_BUDGET:
+        message = f"cross-entropy needs at least {MIN_CROSS_ENTROPY_BUDGET} runs, got {envelope.budget}"
+        raise ScenarioError(source, "budget", message)
+    try:
+        make_driver(envelope.method, envelope.marginals(), budget=envelope.budget,
+                    confidence=envelope.confidence, seed=envelope.seed, **envelope.driver_options())  # fmt: skip
+    except ValueError as exc:
+        raise ScenarioError(source, "budget", f"{envelope.method}: {exc}") from None
 
 
 def _key_range(key: str) -> tuple[float, float, bool, bool] | None:

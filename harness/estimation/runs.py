@@ -109,14 +109,13 @@ def batch_runs(envelope: Envelope, scenario_spec: str, values: np.ndarray, first
 
 
 def driver_of(envelope: Envelope):
-    options = {"batch_size": min(envelope.batch, envelope.budget)} if envelope.method == "mc" else {}
     return make_driver(
         envelope.method,
         envelope.marginals(),
         budget=envelope.budget,
         confidence=envelope.confidence,
         seed=envelope.seed,
-        **options,
+        **envelope.driver_options(),
     )
 
 
@@ -263,13 +262,14 @@ def write_outputs(out: Path, record: EstimateJson, rows: list[EvaluationRow], sc
         target.unlink(missing_ok=True)
         return
     seed = next(r.seed for r in rows if r.run_id == best.run_id)
+    values = {**record.envelope.fixed, **best.values}  # the fixed keys too: the run as it flew
     header = [
         f"{record.name}: the most likely failure seen ({best.outcome}; failed "
         f"{', '.join(best.failed_requirements)}), run {best.run_id}, log-density {best.log_density:.6g}",
         f"repeat: harness run THIS_FILE --plant {record.plant} --controller {record.controller}",
         *(f"{k} = {toml_value(v)}" for k, v in best.values.items()),
     ]
-    write_atomic(target, repeat_toml(scenario_spec, best.values, seed, f"{record.name}-most-likely", header))
+    write_atomic(target, repeat_toml(scenario_spec, values, seed, f"{record.name}-most-likely", header))
 
 
 # -- the command -----------------------------------------------------------------------------
