@@ -361,3 +361,16 @@ def test_cross_entropy_steps_fit_a_small_budget(tmp_path, budget, step):
     text = GOOD.replace('method = "mc"', 'method = "cross-entropy"').replace("budget = 20", f"budget = {budget}")
     envelope, _, _ = load_envelope(str(write(tmp_path, text)))
     assert envelope.driver_options() == {"samples_per_iteration": step}
+
+
+@pytest.mark.parametrize(
+    "spec, key",
+    [
+        ('{dist = "weibull", shape = -2.0, scale = 1.5}', "distributions.wind.speed_mps.shape"),
+        ('{dist = "weibull", shape = 2.0, scale = 1.5, colour = 1}', "distributions.wind.speed_mps.colour"),
+        ('{shape = 2.0, scale = 1.5}', "distributions.wind.speed_mps"),
+    ],
+)
+def test_a_parameter_error_names_the_key_and_parameter_not_the_union_tag(tmp_path, spec, key):
+    err = refused(tmp_path, GOOD.replace(WEIBULL, f'"wind.speed_mps" = {spec}'), key)
+    assert err.key == key

@@ -23,10 +23,19 @@ in u is the limit state of the joint space of u and the run's seed).
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from scipy import stats
 
 from harness.campaign.sweep import _field, toml_value
@@ -185,8 +194,24 @@ class Choice(_Model):
         return stats.rv_discrete(values=(np.arange(len(self.values)), self.probabilities))()
 
 
+DISTRIBUTIONS = {c.model_fields["dist"].annotation.__args__[0]: c
+                 for c in (Uniform, Normal, TruncNormal, LogNormal, Weibull, VonMises, Choice)}  # fmt: skip
+
+
+def _tag(value) -> str | None:
+    """A marginal's union member by its class name: capitalised, so an error's key leaves it out
+    (harness.config.loading.error_key: 'distributions.wind.speed_mps', not '....weibull.shape')."""
+    dist = value.get("dist") if isinstance(value, dict) else getattr(value, "dist", None)
+    return DISTRIBUTIONS[dist].__name__ if isinstance(dist, str) and dist in DISTRIBUTIONS else None
+
+
 Distribution = Annotated[
-    Uniform | Normal | TruncNormal | LogNormal | Weibull | VonMises | Choice, Field(discriminator="dist")
+    Union[tuple(Annotated[c, Tag(c.__name__)] for c in DISTRIBUTIONS.values())],  # noqa: UP007
+    Discriminator(
+        _tag,
+        custom_error_type="distribution",
+        custom_error_message=f"expected dist = one of {', '.join(DISTRIBUTIONS)}",
+    ),
 ]
 
 
