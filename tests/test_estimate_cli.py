@@ -126,7 +126,9 @@ def test_most_likely_repeats_its_failure_alone(base, harness_cli, tmp_path):
     summary = json.loads((again / "summary.json").read_text())
     row = rows[best["run_id"]]
     assert summary["outcome"] == row["outcome"] == best["outcome"]
-    assert sorted(summary["failed_requirements"]) == sorted(best["failed_requirements"])
+    from harness.verdict.summary import read_summary
+
+    assert read_summary(again / "summary.json").failed_requirements == best["failed_requirements"]
     for margin, value in summary["robustness"].items():
         if margin in row:
             expected = None if row[margin] == "" else float(row[margin])
