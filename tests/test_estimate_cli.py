@@ -291,10 +291,13 @@ def test_bad_flags_are_one_line_and_nothing_runs(harness_cli, tmp_path, flags, w
 @pytest.mark.campaign
 @pytest.mark.parametrize("method, budget, stage", [("subset", 40, "level 1"), ("cross-entropy", 30, "iteration 1")])
 def test_the_adaptive_methods_run_end_to_end(harness_cli, tmp_path, method, budget, stage):
-    """A lighter wind (scale 1 m/s) where a failure is rarer than subset's p0 = 0.1 in its first
-    level: subset takes a second level (20 + up to 18 runs); cross-entropy two steps of 10 and a
-    final 10. Each writes its stages; the runs are the rows, within the budget."""
-    path, out = envelope_file(tmp_path, method.replace("-", ""), method, budget, scale=1.0), tmp_path / "o"
+    """A lighter wind (scale 0.8 m/s) and 50 s to arrive (a headwind above about 1.2 m/s fails),
+    where a failure is rarer than subset's p0 = 0.1 (at scale 1 m/s and 42 s, 4 of subset's first
+    20 runs failed: it stopped at level 0): subset takes a second level (20 + up to 18 runs);
+    cross-entropy two steps of 10 and a final 10. Each writes its stages; the runs are the rows,
+    within the budget."""
+    name = method.replace("-", "")
+    path, out = envelope_file(tmp_path, name, method, budget, duration=50.0, scale=0.8), tmp_path / "o"
     proc = harness_cli("estimate", path, "--out", out, "--workers", "2")
     assert proc.returncode == 0, proc.stderr
     report = estimate(out)
