@@ -151,8 +151,9 @@ def test_a_target_far_below_the_rate_stops_early_not_ready(harness_cli, tmp_path
     assert report["probability"] == 1.0 and report["complete"] is True
     assert "NOT READY (the sequential test (a confidence sequence) decided after 4 runs)" in proc.stdout
     # undecided within the budget: exit 1 as well, with no decision
-    out2 = tmp_path / "u"
-    proc = harness_cli("estimate", path, "--out", out2, "--workers", "2", "--target", "0.001", "--budget", "2")
+    # (and without --out: reports/estimate/NAME under the working folder)
+    proc = harness_cli("estimate", path, "--workers", "2", "--target", "0.001", "--budget", "2", cwd=tmp_path)
+    out2 = tmp_path / "reports" / "estimate" / "slow"
     assert proc.returncode == 1, proc.stderr
     report = estimate(out2)
     assert report["decision"] is None and report["stopped_early"] is False and report["evaluations"] == 2
@@ -204,6 +205,11 @@ def test_resume_and_folder_refusals(base, tmp_path, capsys):
     refused([path, "--out", out, "--resume", "--seed", "1"], "--resume with a changed envelope (seed differ)")
     refused([path, "--out", out], f"holds {BUDGET} finished runs; pass --resume")
     assert {p: p.read_bytes() for p in out.rglob("*") if p.is_file()} == snapshot
+    # an unchanged --resume of a complete estimate reads every run back and flies none
+    assert main(["estimate", str(path), "--out", str(out), "--workers", "2", "--resume"]) == 0
+    capsys.readouterr()
+    assert estimate(out) == estimate(base_out) and evaluations(out) == evaluations(base_out)
+    assert all(p.read_bytes() == b for p, b in snapshot.items() if "runs" in p.parts)
     (out / "estimate.json").unlink()
     refused([path, "--out", out, "--resume"], "no readable estimate.json")
     for marker in ("campaign.json", "falsify.json", "summary.json", "verdict.json"):
@@ -289,20 +295,25 @@ def test_bad_flags_are_one_line_and_nothing_runs(harness_cli, tmp_path, flags, w
 
 
 @pytest.mark.campaign
-@pytest.mark.parametrize("method, budget, stage", [("subset", 40, "level 1"), ("cross-entropy", 30, "iteration 1")])
-def test_the_adaptive_methods_run_end_to_end(harness_cli, tmp_path, method, budget, stage):
+@pytest.mark.parametrize(
+    "method, budget, stage, target, decision, status",
+    [("subset", 40, "level 1", "0.05", None, 1), ("cross-entropy", 30, "iteration 1", "0.5", "READY", 0)],
+)
+def test_the_adaptive_methods_run_end_to_end(harness_cli, tmp_path, method, budget, stage, target, decision, status):
     """A lighter wind (scale 0.8 m/s) and 50 s to arrive (a headwind above about 1.2 m/s fails),
     where a failure is rarer than subset's p0 = 0.1 (at scale 1 m/s and 42 s, 4 of subset's first
     20 runs failed: it stopped at level 0): subset takes a second level (20 + up to 18 runs);
     cross-entropy two steps of 10 and a final 10. Each writes its stages; the runs are the rows,
-    within the budget."""
+    within the budget. Against a target, their (approximate) interval decides: subset's
+    [0, P(level 1)] straddles 0.05 (undecided, exit 1), cross-entropy's lies below 0.5 (READY)."""
     name = method.replace("-", "")
     path, out = envelope_file(tmp_path, name, method, budget, duration=50.0, scale=0.8), tmp_path / "o"
-    proc = harness_cli("estimate", path, "--out", out, "--workers", "2")
-    assert proc.returncode == 0, proc.stderr
+    proc = harness_cli("estimate", path, "--out", out, "--workers", "2", "--target", target)
+    assert proc.returncode == status, proc.stderr
     report = estimate(out)
     rows = evaluations(out)
     assert report["method"] == method and report["complete"] is True
+    assert report["decision"] == decision and report["stopped_early"] is False
     assert report["evaluations"] == len(rows) == len(run_folders(out)) <= budget
     assert 0.0 <= report["ci_low"] <= report["probability"] <= report["ci_high"] <= 1.0
     stages = [s["stage"] for s in report["stages"]]
@@ -317,3 +328,35 @@ def test_the_adaptive_methods_run_end_to_end(harness_cli, tmp_path, method, budg
         level1 = [r for r in rows if r["stage"] == "level 1"]
         assert level1 and all(float(r["weight"]) == pytest.approx(0.1) for r in level1)
     assert all(math.isfinite(float(r["log_density"])) for r in rows)
+
+
+@pytest.mark.campaign
+def test_runs_that_errored_are_inconclusive(harness_cli, tmp_path):
+    """Every run cut off by the harness's timeout: no failure counted, no most_likely.toml, exit 3
+    (inconclusive) with a plain line, not a traceback; a READY is never given on errored runs."""
+    path = envelope_file(tmp_path, budget=2, batch=2)
+    path.write_text(path.read_text().replace("[fixed]", "timeout_s = 0.05\n[fixed]"))
+    out = tmp_path / "e"
+    proc = harness_cli("estimate", path, "--out", out, "--workers", "1", "--target", "0.5")
+    assert proc.returncode == 3 and "Traceback" not in proc.stderr, proc.stderr
+    assert "2 runs errored" in proc.stdout
+    report = estimate(out)
+    assert report["errored"] == 2 and report["failures"] == 0 and report["probability"] == 0.0
+    assert report["decision"] is None and report["most_likely"] is None
+    assert not (out / "most_likely.toml").exists()
+    rows = evaluations(out)
+    assert len(rows) == 2 and all(r["outcome"] == "error" and r["failed"] == "0" and r["score"] == "" for r in rows)
+
+
+@pytest.mark.cli
+def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys):
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
+    out = tmp_path / "o"
+    assert main(["estimate", str(envelope_file(tmp_path)), "--out", str(out), "--scheduler", address]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith(f"error: --scheduler {address}: no Dask scheduler answered ("), err
+    assert not out.exists()
