@@ -210,6 +210,13 @@ def test_resume_and_folder_refusals(base, tmp_path, capsys):
     capsys.readouterr()
     assert estimate(out) == estimate(base_out) and evaluations(out) == evaluations(base_out)
     assert all(p.read_bytes() == b for p, b in snapshot.items() if "runs" in p.parts)
+    run = out / "runs" / "e00002" / "summary.json"
+    summary = json.loads(run.read_text())
+    run.write_text(json.dumps({**summary, "values": {**summary["values"], "wind.speed_mps": 2.5}}))
+    refused([path, "--out", out, "--resume"], "e00002/summary.json: was flown with another values")
+    run.write_text(json.dumps(summary))
+    (out / "estimate.json").write_text("{")
+    refused([path, "--out", out, "--resume"], "no readable estimate.json")
     (out / "estimate.json").unlink()
     refused([path, "--out", out, "--resume"], "no readable estimate.json")
     for marker in ("campaign.json", "falsify.json", "summary.json", "verdict.json"):
@@ -360,3 +367,71 @@ def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith(f"error: --scheduler {address}: no Dask scheduler answered ("), err
     assert not out.exists()
+
+
+def summary_with(failed: list[str], overall: float, outcome="reached"):
+    from harness.verdict.requirements import REQUIREMENT_NAMES
+    from harness.verdict.summary import Requirements, Robustness, error_summary
+
+    margins = Robustness(no_collision_m=None, visibility_deg=1.0, reached_m=1.0, input_bounds_mps2=1.0,
+                         overall=overall)  # fmt: skip
+    verdicts = Requirements(**{n: n not in failed for n in REQUIREMENT_NAMES})
+    return error_summary("paper", "pointmass", "nmpc", 0, "", 1.0).model_copy(
+        update={"outcome": outcome, "passed": not failed, "robustness": margins, "requirements": verdicts}
+    )
+
+
+@pytest.mark.unit
+def test_the_limit_state_counts_the_requirement_failures_the_envelope_counts(tmp_path):
+    from harness.estimation.envelope import load_envelope
+    from harness.estimation.runs import ERRORED_SCORE, TOLD_EPSILON, limit_state
+    from harness.verdict.summary import error_summary
+
+    any_, _, _ = load_envelope(str(envelope_file(tmp_path)))
+    collision = any_.model_copy(update={"failure": ["no_collision"]})
+    timeout = summary_with(["reached"], 0.4, "timeout")  # a failure whose score says it passed
+    assert limit_state(any_, timeout) == (-TOLD_EPSILON, True)
+    assert limit_state(collision, timeout) == (0.4, False)  # not counted: not a failure
+    assert limit_state(any_, summary_with([], -0.2)) == (TOLD_EPSILON, False)  # a pass stays > 0
+    assert limit_state(any_, summary_with(["reached"], -0.3)) == (-0.3, True)
+    by_miss = collision.model_copy(update={"score": "no_collision_m"})  # no such margin in these runs
+    assert limit_state(by_miss, summary_with(["no_collision"], 0.5)) == (-TOLD_EPSILON, True)
+    assert limit_state(by_miss, summary_with([], 0.5)) == (1.0, False)
+    assert limit_state(any_, error_summary("paper", "pointmass", "nmpc", 0, "boom", 1.0)) == (ERRORED_SCORE, False)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize(
+    "target, decision, errored, status",
+    [
+        (None, None, 0, 0), (0.1, "READY", 0, 0), (0.1, "NOT READY", 0, 1), (0.1, None, 0, 1),
+        (None, None, 2, 3), (0.1, None, 2, 3), (0.1, "NOT READY", 2, 1),
+    ],
+)  # fmt: skip
+def test_exit_status(target, decision, errored, status):
+    from types import SimpleNamespace
+
+    from harness.estimation.runs import exit_status
+
+    assert exit_status(SimpleNamespace(target=target, decision=decision, errored=errored)) == status
+
+
+@pytest.mark.unit
+def test_no_ready_on_errored_runs_and_the_adaptive_interval_decides(tmp_path):
+    from types import SimpleNamespace
+
+    from harness.estimation.envelope import load_envelope
+    from harness.estimation.results import Decision
+    from harness.estimation.runs import decision_of
+
+    envelope, _, _ = load_envelope(str(envelope_file(tmp_path)))
+    envelope = envelope.model_copy(update={"target": 0.1})
+    result = SimpleNamespace(ci_low=0.01, ci_high=0.05)
+    assert decision_of(envelope, result, Decision.READY, 0) == "READY"
+    assert decision_of(envelope, result, Decision.READY, 1) is None
+    assert decision_of(envelope, result, Decision.NOT_READY, 1) == "NOT READY"
+    assert decision_of(envelope, result, Decision.UNDECIDED, 0) is None
+    assert decision_of(envelope, result, None, 0) == "READY"
+    assert decision_of(envelope, SimpleNamespace(ci_low=0.2, ci_high=0.5), None, 0) == "NOT READY"
+    assert decision_of(envelope, SimpleNamespace(ci_low=0.05, ci_high=0.5), None, 0) is None
+    assert decision_of(envelope.model_copy(update={"target": None}), result, None, 0) is None
