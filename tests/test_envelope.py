@@ -193,7 +193,10 @@ def test_mass_outside_says_how_much_and_suggests_low_high(tmp_path):
 def test_an_open_range_end_is_mass_outside(tmp_path):
     """uav.airspeed_mps > 0 (open): a uniform from 0 would fly a run at exactly 0."""
     text = GOOD.replace(WEIBULL, '"uav.airspeed_mps" = {dist = "uniform", low = 0.0, high = 6.0}')
-    refused(tmp_path, text, "distributions.uav.airspeed_mps", "outside the key's range (0, ")
+    err = refused(tmp_path, text, "distributions.uav.airspeed_mps", "reaches 0, which the key's range (0, ")
+    assert "strictly inside" in err.message and "0 of its mass" not in err.message
+    ok = text.replace("low = 0.0, high = 6.0", "low = 0.5, high = 6.0")
+    load_envelope(str(write(tmp_path, ok, "ok.toml")))
 
 
 @pytest.mark.parametrize(

@@ -413,6 +413,13 @@ def _check_mass_inside(d: _Continuous, key: str, source: str, label: str) -> Non
     if outside == 0.0 and not at_open_end:
         return  # a tail beyond the range that no double can hold
     allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if outside == 0.0:  # no mass outside, but its support reaches an end the key excludes
+        end = lo if lo_open and dlo == lo else hi
+        message = (
+            f"{d.dist}'s support [{dlo:g}, {dhi:g}] reaches {end:g}, which the key's range {allowed} "
+            f"excludes: truncate it with low and high strictly inside the range"
+        )
+        raise ScenarioError(source, label, message)
     raise ScenarioError(
         source,
         label,
