@@ -225,7 +225,12 @@ def test_integers_in_toml_are_accepted_as_floats(tmp_path):
 
 
 def marginal_of(tmp_path, spec: str, key="wind.speed_mps"):
-    text = GOOD.replace(WEIBULL if key == "wind.speed_mps" else '"wind.direction_deg" = {dist = "uniform", low = 0.0, high = 360.0}', "")
+    text = GOOD.replace(
+        WEIBULL
+        if key == "wind.speed_mps"
+        else '"wind.direction_deg" = {dist = "uniform", low = 0.0, high = 360.0}',
+        "",
+    )
     text += f'"{key}" = {spec}\n'
     envelope, _, _ = load_envelope(str(write(tmp_path, text, "m.toml")))
     return envelope.marginals()[envelope.keys.index(key)]
@@ -235,7 +240,7 @@ def test_truncated_weibull_against_the_renormalised_formula(tmp_path):
     k, lam, a, b = 2.0, 1.5, 0.2, 3.0
     m = marginal_of(tmp_path, f'{{dist = "weibull", shape = {k}, scale = {lam}, low = {a}, high = {b}}}')
     assert isinstance(m, Truncated)
-    F = lambda x: 1.0 - np.exp(-((x / lam) ** k))  # noqa: E731
+    F = lambda x: 1.0 - np.exp(-((x / lam) ** k))
     x = np.linspace(a, b, 41)
     expected = (F(x) - F(a)) / (F(b) - F(a))
     np.testing.assert_allclose(m.cdf(x), expected, rtol=1e-12, atol=1e-14)
@@ -272,7 +277,11 @@ def test_vonmises_is_in_degrees_centred_on_its_mean(tmp_path):
 
 
 def test_vonmises_truncated_on_a_half_turn(tmp_path):
-    m = marginal_of(tmp_path, '{dist = "vonmises", mean_deg = 0.0, kappa = 1.0, low = -90.0, high = 90.0}', "wind.direction_deg")
+    m = marginal_of(
+        tmp_path,
+        '{dist = "vonmises", mean_deg = 0.0, kappa = 1.0, low = -90.0, high = 90.0}',
+        "wind.direction_deg",
+    )
     x = np.linspace(-90.0, 90.0, 20001)
     assert np.trapezoid(np.exp(m.logpdf(x)), x) == pytest.approx(1.0, rel=1e-6)
     assert float(m.ppf(0.5)) == pytest.approx(0.0, abs=1e-9)
@@ -282,7 +291,9 @@ def test_lognormal_median_and_sigma(tmp_path):
     m = marginal_of(tmp_path, '{dist = "lognormal", median = 0.5, sigma = 0.5}', "camera.pixel_noise_px")
     assert float(m.median()) == pytest.approx(0.5)
     assert float(m.ppf(stats.norm.cdf(1.0))) == pytest.approx(0.5 * math.exp(0.5))
-    t = marginal_of(tmp_path, '{dist = "lognormal", median = 0.5, sigma = 0.5, high = 5.0}', "camera.pixel_noise_px")
+    t = marginal_of(
+        tmp_path, '{dist = "lognormal", median = 0.5, sigma = 0.5, high = 5.0}', "camera.pixel_noise_px"
+    )
     base = stats.lognorm(0.5, scale=0.5)
     assert float(t.ppf(0.5)) == pytest.approx(float(base.ppf(0.5 * base.cdf(5.0))))
 
@@ -359,9 +370,13 @@ def test_a_budget_the_method_cannot_run_on_is_refused_before_anything_flies(tmp_
     refused(tmp_path, text, "budget", words)
 
 
-@pytest.mark.parametrize("budget, step", [(30, 10), (140, 46), (149, 100), (150, 100), (600, 100), (1200, 200)])
+@pytest.mark.parametrize(
+    "budget, step", [(30, 10), (140, 46), (149, 100), (150, 100), (600, 100), (1200, 200)]
+)
 def test_cross_entropy_steps_fit_a_small_budget(tmp_path, budget, step):
-    text = GOOD.replace('method = "mc"', 'method = "cross-entropy"').replace("budget = 20", f"budget = {budget}")
+    text = GOOD.replace('method = "mc"', 'method = "cross-entropy"').replace(
+        "budget = 20", f"budget = {budget}"
+    )
     envelope, _, _ = load_envelope(str(write(tmp_path, text)))
     assert envelope.driver_options() == {"samples_per_iteration": step}
 
@@ -371,7 +386,7 @@ def test_cross_entropy_steps_fit_a_small_budget(tmp_path, budget, step):
     [
         ('{dist = "weibull", shape = -2.0, scale = 1.5}', "distributions.wind.speed_mps.shape"),
         ('{dist = "weibull", shape = 2.0, scale = 1.5, colour = 1}', "distributions.wind.speed_mps.colour"),
-        ('{shape = 2.0, scale = 1.5}', "distributions.wind.speed_mps"),
+        ("{shape = 2.0, scale = 1.5}", "distributions.wind.speed_mps"),
     ],
 )
 def test_a_parameter_error_names_the_key_and_parameter_not_the_union_tag(tmp_path, spec, key):

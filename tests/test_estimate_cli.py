@@ -47,7 +47,9 @@ BUDGET = 12  # the base estimate: two batches of 6
 
 def envelope_file(tmp_path, name="pm", method="mc", budget=BUDGET, batch=6, duration=42.0, scale=1.5):
     path = tmp_path / f"{name}.toml"
-    text = ENVELOPE.format(name=name, method=method, budget=budget, batch=batch, duration=duration, scale=scale)
+    text = ENVELOPE.format(
+        name=name, method=method, budget=budget, batch=batch, duration=duration, scale=scale
+    )
     path.write_text(text)
     return path
 
@@ -132,7 +134,9 @@ def test_most_likely_repeats_its_failure_alone(base, harness_cli, tmp_path):
     for margin, value in summary["robustness"].items():
         if margin in row:
             expected = None if row[margin] == "" else float(row[margin])
-            assert value == (None if expected is None else pytest.approx(expected, rel=1e-6, abs=1e-9)), margin
+            assert value == (None if expected is None else pytest.approx(expected, rel=1e-6, abs=1e-9)), (
+                margin
+            )
     resolved = json.loads((again / "scenario.json").read_text())
     assert resolved["duration_s"] == 42.0 and resolved["uav"]["position_m"] == [-200.0, 0.0, 100.0]
     assert resolved["wind"]["speed_mps"] == best["values"]["wind.speed_mps"]
@@ -306,7 +310,9 @@ def test_bad_flags_are_one_line_and_nothing_runs(harness_cli, tmp_path, flags, w
     "method, budget, stage, target, decision, status",
     [("subset", 40, "level 1", "0.05", None, 1), ("cross-entropy", 30, "iteration 1", "0.5", "READY", 0)],
 )
-def test_the_adaptive_methods_run_end_to_end(harness_cli, tmp_path, method, budget, stage, target, decision, status):
+def test_the_adaptive_methods_run_end_to_end(
+    harness_cli, tmp_path, method, budget, stage, target, decision, status
+):
     """A lighter wind (scale 0.8 m/s) and 50 s to arrive (a headwind above about 1.2 m/s fails),
     where a failure is rarer than subset's p0 = 0.1 (at scale 1 m/s and 42 s, 4 of subset's first
     20 runs failed: it stopped at level 0): subset takes a second level (20 + up to 18 runs);
@@ -335,6 +341,11 @@ def test_the_adaptive_methods_run_end_to_end(harness_cli, tmp_path, method, budg
         level1 = [r for r in rows if r["stage"] == "level 1"]
         assert level1 and all(float(r["weight"]) == pytest.approx(0.1) for r in level1)
     assert all(math.isfinite(float(r["log_density"])) for r in rows)
+    if report["converged"] is False:  # what is left of the estimate, said for the method
+        said = "final sample's estimate is unbiased" if report["failures"] and method == "cross-entropy" else (
+            "a likely low estimate"
+        )  # fmt: skip
+        assert said in proc.stdout, proc.stdout
 
 
 @pytest.mark.campaign
@@ -352,7 +363,9 @@ def test_runs_that_errored_are_inconclusive(harness_cli, tmp_path):
     assert report["decision"] is None and report["most_likely"] is None
     assert not (out / "most_likely.toml").exists()
     rows = evaluations(out)
-    assert len(rows) == 2 and all(r["outcome"] == "error" and r["failed"] == "0" and r["score"] == "" for r in rows)
+    assert len(rows) == 2 and all(
+        r["outcome"] == "error" and r["failed"] == "0" and r["score"] == "" for r in rows
+    )
 
 
 @pytest.mark.cli
@@ -365,7 +378,9 @@ def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys
     out = tmp_path / "o"
     assert main(["estimate", str(envelope_file(tmp_path)), "--out", str(out), "--scheduler", address]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith(f"error: --scheduler {address}: no Dask scheduler answered ("), err
+    assert len(err) == 1 and err[0].startswith(
+        f"error: --scheduler {address}: no Dask scheduler answered ("
+    ), err
     assert not out.exists()
 
 
@@ -397,7 +412,10 @@ def test_the_limit_state_counts_the_requirement_failures_the_envelope_counts(tmp
     by_miss = collision.model_copy(update={"score": "no_collision_m"})  # no such margin in these runs
     assert limit_state(by_miss, summary_with(["no_collision"], 0.5)) == (-TOLD_EPSILON, True)
     assert limit_state(by_miss, summary_with([], 0.5)) == (1.0, False)
-    assert limit_state(any_, error_summary("paper", "pointmass", "nmpc", 0, "boom", 1.0)) == (ERRORED_SCORE, False)
+    assert limit_state(any_, error_summary("paper", "pointmass", "nmpc", 0, "boom", 1.0)) == (
+        ERRORED_SCORE,
+        False,
+    )
 
 
 @pytest.mark.unit

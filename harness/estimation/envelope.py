@@ -288,7 +288,9 @@ class Envelope(_Model):
             return {"batch_size": min(self.batch, self.budget)}
         if self.method == "cross-entropy":
             step = max(100, self.budget // 6)
-            return {"samples_per_iteration": step if step + self.budget // 3 <= self.budget else self.budget // 3}
+            return {
+                "samples_per_iteration": step if step + self.budget // 3 <= self.budget else self.budget // 3
+            }
         return {}
 
     def values_of(self, row: np.ndarray) -> dict[str, Any]:

@@ -63,6 +63,21 @@ def exit_status_of(record) -> int:
     return exit_status(record)
 
 
+def not_converged(record) -> str:
+    """What an adaptive method that did not converge within the budget leaves of its estimate."""
+    if record.method == "cross-entropy" and record.failures:
+        return (
+            "the proposal's level had not reached the failure domain when the budget ran out: the final "
+            "sample's estimate is unbiased, its approximate interval likely optimistic"
+        )
+    if record.method == "subset" and record.failures:
+        return (
+            "the last subset level did not reach the failure domain within the budget: P(failure | that "
+            "level) from its samples, a likely low estimate"
+        )
+    return "the method did not reach the failure domain within the budget: a likely low estimate"
+
+
 def estimate_lines(record, source: str, out: Path) -> list[str]:
     """What was estimated, the probability and its interval, per requirement, the most likely
     failure with its repeat command, and the decision against the target."""
@@ -76,7 +91,7 @@ def estimate_lines(record, source: str, out: Path) -> list[str]:
         f"{record.failures} failed",
     ]
     if record.converged is False:
-        lines.append("  the method did not reach the failure domain within the budget: a likely low estimate")
+        lines.append(f"  {not_converged(record)}")
     counted = {k: v for k, v in record.by_requirement.items() if v}
     if counted:
         lines.append("  by requirement: " + ", ".join(f"{k} {v:.3g}" for k, v in counted.items()))
