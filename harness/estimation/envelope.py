@@ -23,17 +23,26 @@ in u is the limit state of the joint space of u and the run's seed).
 from __future__ import annotations
 
 import math
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, Union
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Discriminator,
+    Field,
+    Tag,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from scipy import stats
 
 from harness.campaign.sweep import _field, toml_value
 from harness.config.loading import ScenarioError, builtin_names, describe_error, load_model
 from harness.config.scenario import load_scenario
 from harness.plants.sections import check_plant_keys
-from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENTS
+from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 
 from .api import METHODS
 
@@ -150,6 +159,11 @@ class VonMises(_Continuous):
     def natural_support(self) -> tuple[float, float]:
         return (self.mean_deg - 180.0, self.mean_deg + 180.0)  # one turn, centred on the mean
 
+    def marginal(self):
+        """Always on its turn: scipy's vonmises lives on the real line (ppf(0) = -inf, a cdf
+        beyond 1 past the turn), so the turn mean_deg +- 180 is made explicit."""
+        return Truncated(self.base(), *self.support)
+
 
 class Choice(_Model):
     dist: Literal["choice"]
@@ -180,8 +194,24 @@ class Choice(_Model):
         return stats.rv_discrete(values=(np.arange(len(self.values)), self.probabilities))()
 
 
+DISTRIBUTIONS = {c.model_fields["dist"].annotation.__args__[0]: c
+                 for c in (Uniform, Normal, TruncNormal, LogNormal, Weibull, VonMises, Choice)}  # fmt: skip
+
+
+def _tag(value) -> str | None:
+    """A marginal's union member by its class name: capitalised, so an error's key leaves it out
+    (harness.config.loading.error_key: 'distributions.wind.speed_mps', not '....weibull.shape')."""
+    dist = value.get("dist") if isinstance(value, dict) else getattr(value, "dist", None)
+    return DISTRIBUTIONS[dist].__name__ if isinstance(dist, str) and dist in DISTRIBUTIONS else None
+
+
 Distribution = Annotated[
-    Uniform | Normal | TruncNormal | LogNormal | Weibull | VonMises | Choice, Field(discriminator="dist")
+    Union[tuple(Annotated[c, Tag(c.__name__)] for c in DISTRIBUTIONS.values())],  # noqa: UP007
+    Discriminator(
+        _tag,
+        custom_error_type="distribution",
+        custom_error_message=f"expected dist = one of {', '.join(DISTRIBUTIONS)}",
+    ),
 ]
 
 
@@ -234,20 +264,13 @@ class Envelope(_Model):
     @classmethod
     def _known_requirements(cls, failure):
         for name in failure:
-            if name != "any" and name not in REQUIREMENTS:
+            if name != "any" and name not in REQUIREMENT_NAMES:
                 raise ValueError(
-                    f"unknown requirement {name!r}: expected 'any' or one of {', '.join(REQUIREMENTS)}"
+                    f"unknown requirement {name!r}: expected 'any' or one of {', '.join(REQUIREMENT_NAMES)}"
                 )
         if "any" in failure and len(failure) > 1:
             raise ValueError("'any' already counts every requirement: give it alone")
         return failure
-
-    @model_validator(mode="after")
-    def _keys_once(self):
-        both = sorted(set(self.fixed) & set(self.distributions))
-        if both:
-            raise ValueError(f"{', '.join(both)} both fixed and distributed: give each key once")
-        return self
 
     @property
     def keys(self) -> list[str]:
@@ -256,6 +279,19 @@ class Envelope(_Model):
 
     def marginals(self) -> list:
         return [d.marginal() for d in self.distributions.values()]
+
+    def driver_options(self) -> dict:
+        """The method's options for this budget: mc's batch; cross-entropy's step, its default
+        (budget // 6, at least 100) where that and the final third fit the budget, else a third
+        of the budget (two steps and the final sample: a small budget, a rough estimate)."""
+        if self.method == "mc":
+            return {"batch_size": min(self.batch, self.budget)}
+        if self.method == "cross-entropy":
+            step = max(100, self.budget // 6)
+            return {
+                "samples_per_iteration": step if step + self.budget // 3 <= self.budget else self.budget // 3
+            }
+        return {}
 
     def values_of(self, row: np.ndarray) -> dict[str, Any]:
         """A run's key values from one row of the marginals' values (a choice's index mapped to
@@ -300,6 +336,11 @@ def load_envelope(spec: str, overrides: dict | None = None) -> tuple[Envelope, s
 def check_envelope(envelope: Envelope, scenario_spec: str, source: str) -> None:
     """Every key a scenario key the plant reads; the fixed values, every choice and both ends of
     each support loading as a scenario; no mass outside a key's range."""
+    for key in envelope.distributions:
+        if key in envelope.fixed:
+            message = f"{key} both fixed and distributed: give each key once"
+            raise ScenarioError(source, f"distributions.{key}", message)
+    _check_budget(envelope, source)
     check_plant_keys(envelope.fixed, [envelope.plant], source, "fixed.")
     check_plant_keys(envelope.distributions, [envelope.plant], source, "distributions.")
     fixed = tuple(f"{k}={toml_value(v)}" for k, v in envelope.fixed.items())
@@ -316,6 +357,24 @@ def check_envelope(envelope: Envelope, scenario_spec: str, source: str) -> None:
         lo, hi = d.support
         for x in (lo, hi) if math.isfinite(lo) and math.isfinite(hi) else ():
             _try(scenario_spec, (*fixed, f"{key}={toml_value(float(x))}"), source, label)
+
+
+MIN_CROSS_ENTROPY_BUDGET = 30  # two steps of 10 and a final 10: fewer is no estimate
+
+
+def _check_budget(envelope: Envelope, source: str) -> None:
+    """The method can run on the budget (subset: one level; cross-entropy: two steps and the
+    final sample), refused here rather than failing once the command has started."""
+    from .api import make_driver
+
+    if envelope.method == "cross-entropy" and envelope.budget < MIN_CROSS_ENTROPY_BUDGET:
+        message = f"cross-entropy needs at least {MIN_CROSS_ENTROPY_BUDGET} runs, got {envelope.budget}"
+        raise ScenarioError(source, "budget", message)
+    try:
+        make_driver(envelope.method, envelope.marginals(), budget=envelope.budget,
+                    confidence=envelope.confidence, seed=envelope.seed, **envelope.driver_options())  # fmt: skip
+    except ValueError as exc:
+        raise ScenarioError(source, "budget", f"{envelope.method}: {exc}") from None
 
 
 def _key_range(key: str) -> tuple[float, float, bool, bool] | None:
@@ -356,6 +415,13 @@ def _check_mass_inside(d: _Continuous, key: str, source: str, label: str) -> Non
     if outside == 0.0 and not at_open_end:
         return  # a tail beyond the range that no double can hold
     allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+    if outside == 0.0:  # no mass outside, but its support reaches an end the key excludes
+        end = lo if lo_open and dlo == lo else hi
+        message = (
+            f"{d.dist}'s support [{dlo:g}, {dhi:g}] reaches {end:g}, which the key's range {allowed} "
+            f"excludes: truncate it with low and high strictly inside the range"
+        )
+        raise ScenarioError(source, label, message)
     raise ScenarioError(
         source,
         label,
