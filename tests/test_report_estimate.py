@@ -8,6 +8,7 @@ import csv
 import json
 import math
 import shutil
+import tomllib
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -193,9 +194,8 @@ def test_probability_per_requirement_and_most_likely_failure(report):
     repeat = f"harness run {FIXTURE / 'most_likely.toml'} --plant pointmass --controller pid"
     assert f"Repeat it: {repeat}" in text and f"Or with its own command: {best['command']}" in text
     assert f"log-density {fmt(best['log_density'])}" in text and best["explanation"] in text
-    # most_likely.toml is written without the envelope's fixed keys (duration_s = 200, the
-    # scenario's, not 140): the report says so and gives the command that repeats the run
-    assert f"{repeat} --set duration_s=140.0" in text
+    # the file it names repeats the run: the envelope's fixed keys are in it
+    assert tomllib.loads((FIXTURE / "most_likely.toml").read_text())["duration_s"] == 140.0
     values = table(parsed, title, "quantity")
     for key in KEYS:
         assert row_of(values, "quantity", key)["value"] == fmt(best["values"][key])

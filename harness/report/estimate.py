@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import csv
 import math
-import tomllib
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -645,32 +644,6 @@ def requirements_section(record: EstimateJson, rows: list[dict]) -> Section:
     )
 
 
-def _fixed_mismatches(toml_path: Path, fixed: dict) -> dict:
-    """Fixed keys whose value most_likely.toml does not hold ({key: the file's value}): the file
-    would not repeat the run where so. Keys not found in the file (an override it cannot show) pass."""
-    try:
-        data = tomllib.loads(toml_path.read_text())
-    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
-        return {}
-    out = {}
-    for key, want in fixed.items():
-        node = data
-        for part in key.split("."):
-            if not isinstance(node, dict) or part not in node:
-                node = None
-                break
-            node = node[part]
-        if (
-            node is not None
-            and node != want
-            and not (
-                isinstance(node, int | float) and isinstance(want, int | float) and float(node) == float(want)
-            )
-        ):
-            out[key] = node
-    return out
-
-
 def most_likely_section(folder: Path, record: EstimateJson, rows: list[dict]) -> Section:
     best = record.most_likely
     if best is None:
@@ -685,16 +658,6 @@ def most_likely_section(folder: Path, record: EstimateJson, rows: list[dict]) ->
     repeat = f"harness run {toml} --plant {record.plant} --controller {record.controller}"
     if toml.is_file():
         s.blocks.append(f"Repeat it: {repeat}")
-        wrong = _fixed_mismatches(toml, record.envelope.fixed)
-        if wrong:
-            sets = " ".join(
-                f"--set {k}={toml_value(v)}" for k, v in record.envelope.fixed.items() if k in wrong
-            )
-            held = ", ".join(f"{k} = {toml_value(v)}" for k, v in wrong.items())
-            s.blocks.append(
-                f"Note: most_likely.toml holds {held}, not the envelope's fixed value(s): as written it "
-                f"flies a different run. Repeat it with them set: {repeat} {sets}"
-            )
     else:
         s.blocks.append(f"No most_likely.toml in {folder}.")
     s.blocks.append(f"Or with its own command: {best.command}")
