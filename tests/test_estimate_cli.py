@@ -25,7 +25,7 @@ ENVELOPE = """
 name = "{name}"
 scenario = "paper"
 plant = "pointmass"
-controller = "nmpc"
+controller = "pid"
 method = "{method}"
 budget = {budget}
 batch = {batch}
@@ -106,7 +106,7 @@ def test_an_mc_estimate_writes_the_contract(base):
         assert float(r["reached_m"]) == pytest.approx(summary["robustness"]["reached_m"], rel=1e-12)
         assert summary["values"]["duration_s"] == 42.0  # the fixed keys flew
         assert 0.0 <= float(r["wind.speed_mps"]) <= 3.0 and 0.0 <= float(r["wind.direction_deg"]) <= 360.0
-        assert r["command"].startswith("harness run paper --plant pointmass --controller nmpc --seed ")
+        assert r["command"].startswith("harness run paper --plant pointmass --controller pid --seed ")
     assert "P(failure) = " in proc.stdout and "most likely failure: " in proc.stdout
 
 
@@ -122,7 +122,7 @@ def test_most_likely_repeats_its_failure_alone(base, harness_cli, tmp_path):
     failing = [r for r in rows.values() if r["failed"] == "1"]
     assert best["run_id"] == max(failing, key=lambda r: float(r["log_density"]))["run_id"]
     again = tmp_path / "again"
-    proc = harness_cli("run", out / "most_likely.toml", "--plant", "pointmass", "--controller", "nmpc",
+    proc = harness_cli("run", out / "most_likely.toml", "--plant", "pointmass", "--controller", "pid",
                        "--no-figures", "--out", again)  # fmt: skip
     assert proc.returncode == 1, proc.stderr  # a failing run
     summary = json.loads((again / "summary.json").read_text())
