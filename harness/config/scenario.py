@@ -275,6 +275,18 @@ class Requirements(_Section):
     u_gamma_min_mps2: float = Field(9.61, description="Table II's box on u_gamma")
     u_gamma_max_mps2: float = Field(10.1, description="Table II's box on u_gamma")
     u_psi_max_mps2: float = Field(0.2, gt=0.0, description="Table II's box on |u_psi|")
+    max_failure_probability: float = Field(
+        0.05,
+        gt=0.0,
+        lt=1.0,
+        description=(
+            "validate's READY needs the 95 % upper bound on P(failure) over its envelope at or below "
+            "this (per encounter). 0.05: the strictest round bound validate's sequential Monte Carlo "
+            "shows within its ~5 minutes on 2 cores: 93 failure-free runs (~150 s on JSBSim), where "
+            "0.02 takes 236 and 0.01 473 (~12 min). A screening bound for a research law, not a "
+            "certification one (1e-3 and below): show those with `harness estimate` (subset)."
+        ),
+    )
 
     @model_validator(mode="after")
     def _ordered(self):
