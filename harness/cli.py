@@ -141,12 +141,18 @@ def build_parser() -> argparse.ArgumentParser:
     val.add_argument(
         "--quick",
         action="store_true",
-        help="the paper scenario only, and no campaign unless --sweep is given",
+        help="the paper scenario only, and no campaign or envelope unless --sweep or --envelope is given",
     )
     val.add_argument(
         "--sweep",
         metavar="SWEEP",
         help="the campaign to judge (built-in name or file; default paper-robustness)",
+    )
+    val.add_argument(
+        "--envelope",
+        metavar="ENVELOPE",
+        help="the operational envelope whose P(failure) must be shown <= requirements.max_failure_probability "
+        "(built-in name or file; default light-wind)",
     )
     val.add_argument(
         "--set",
@@ -184,7 +190,7 @@ def cmd_validate(args) -> int:
     """Each line printed as soon as it is known: validate flies for minutes."""
     from harness.validation.plan import default_plan, run_validation
 
-    plan = default_plan(args.quick, args.sweep, tuple(args.overrides), args.out)
+    plan = default_plan(args.quick, args.sweep, tuple(args.overrides), args.out, args.envelope)
     return run_validation(plan, on_line=_say).exit_status
 
 

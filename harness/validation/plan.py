@@ -16,7 +16,7 @@ import numpy as np
 from harness.campaign.records import CampaignRecord
 from harness.plants.sections import PLANTS
 from harness.tools.exit_codes import EXIT_FAILED, EXIT_INTERNAL, EXIT_OK
-from harness.verdict.readiness import Readiness
+from harness.verdict.readiness import EnvelopeEvidence, Readiness
 from harness.verdict.summary import RunSummary
 
 DEFAULT_OUT = Path("reports/latest")
@@ -30,7 +30,9 @@ LAWS = ("nmpc", "pid")  # closed_loop.CONTROLLERS, without importing the closed 
 @dataclass(frozen=True)
 class ValidationPlan:
     """Scenarios x plants x (law, baseline); the rendered-camera check; the campaign (a sweep
-    name or file, None for none); the --set settings every run takes; the output folder."""
+    name or file, None for none); the envelope whose P(failure) is bounded (a name or file,
+    None for none) and its budget (None: the fewest failure-free runs that show
+    requirements.max_failure_probability); the --set settings every run takes; the output folder."""
 
     scenarios: tuple[str, ...]
     out: Path = DEFAULT_OUT
@@ -40,6 +42,8 @@ class ValidationPlan:
     rendered_camera: bool = True
     sweep: str | None = None
     overrides: tuple[str, ...] = ()  # KEY=VALUE, checked where the scenarios load (ScenarioError)
+    envelope: str | None = None
+    envelope_budget: int | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "out", Path(self.out))
@@ -53,6 +57,10 @@ class ValidationPlan:
             raise ValueError(f"law, baseline: expected two of {', '.join(LAWS)}")
         if self.rendered_camera and ("paper" not in self.scenarios or "jsbsim" not in self.plants):
             raise ValueError("rendered_camera: it is judged against paper on jsbsim, which the plan lacks")
+        if self.envelope_budget is not None and (self.envelope is None or self.envelope_budget < 1):
+            raise ValueError(
+                f"envelope_budget: expected a positive count with an envelope, got {self.envelope_budget}"
+            )
 
     @property
     def laws(self) -> tuple[str, str]:
@@ -60,14 +68,21 @@ class ValidationPlan:
 
 
 def default_plan(
-    quick: bool, sweep: str | None = None, overrides: tuple[str, ...] = (), out: Path = DEFAULT_OUT
+    quick: bool,
+    sweep: str | None = None,
+    overrides: tuple[str, ...] = (),
+    out: Path = DEFAULT_OUT,
+    envelope: str | None = None,
 ) -> ValidationPlan:
     """The plan of ``harness validate``: the paper scenario and the held-out geometries on both
-    plants, the rendered camera, and the paper-robustness campaign; --quick flies the paper
-    scenario only, and no campaign unless a sweep is named."""
+    plants, the rendered camera, the paper-robustness campaign and the light-wind envelope;
+    --quick flies the paper scenario only, and no campaign or envelope unless one is named."""
+    from harness.validation.envelope import DEFAULT_ENVELOPE
+
     scenarios = ("paper",) if quick else ("paper", *HELD_OUT_GEOMETRIES)
     campaign = sweep or (None if quick else DEFAULT_SWEEP)
-    return ValidationPlan(scenarios, out, sweep=campaign, overrides=tuple(overrides))
+    bounded = envelope or (None if quick else DEFAULT_ENVELOPE)
+    return ValidationPlan(scenarios, out, sweep=campaign, overrides=tuple(overrides), envelope=bounded)
 
 
 class Status(StrEnum):
@@ -78,7 +93,9 @@ class Status(StrEnum):
 
 @dataclass(frozen=True)
 class Check:
-    name: str  # "paper/pointmass/nmpc", "rendered camera", "campaign NAME", "reports written"
+    name: (
+        str  # "paper/pointmass/nmpc", "rendered camera", "campaign NAME", "envelope NAME", "reports written"
+    )
     status: Status
     detail: str = ""
 
@@ -110,6 +127,7 @@ class ValidationResult:
     reports: tuple[tuple[Path, Path | None], ...]  # (HTML, PDF or None)
     verdict: Readiness
     checks: tuple[Check, ...] = field(default=())
+    envelope: EnvelopeEvidence | None = None
 
     @property
     def exit_status(self) -> int:
@@ -123,10 +141,16 @@ def _status(summary: RunSummary) -> Status:
 
 
 def run_checks(
-    law: str, runs, campaign: CampaignRecord | None, campaign_runs: list[RunSummary], reports
+    law: str,
+    runs,
+    campaign: CampaignRecord | None,
+    campaign_runs: list[RunSummary],
+    reports,
+    envelope: EnvelopeEvidence | None = None,
 ) -> tuple[Check, ...]:
     """The named checks: each scenario run of the law (the rendered camera's by that name), the
-    law's runs of the campaign together, and the reports on disk."""
+    law's runs of the campaign together, the envelope (every run held and its bound U at or
+    below the target; errored runs and no failure: not judged), and the reports on disk."""
     checks = []
     for r in runs:
         s = r.summaries[law]
@@ -139,6 +163,12 @@ def run_checks(
         status = Status.FAILED if failed else Status.ERROR if errored else Status.PASSED
         detail = f"{failed} of {len(mine) - errored} runs fail a requirement, {errored} errored"
         checks.append(Check(f"campaign {campaign.name}", status, detail))
+    if envelope is not None:
+        detail = (
+            f"{envelope.failures} of {envelope.runs} runs fail a requirement, {len(envelope.errored)} errored; "
+            f"U = {envelope.bound:.3g} against {envelope.target:g}"
+        )
+        checks.append(Check(f"envelope {envelope.name}", Status(envelope.status), detail))
     missing = [str(html) for html, _ in reports if not Path(html).is_file()]
     checks.append(Check("reports written", Status.ERROR if missing else Status.PASSED, ", ".join(missing)))
     return tuple(checks)
@@ -161,10 +191,13 @@ def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None =
     from harness.config.scenario import load_scenario
     from harness.report import build_report
     from harness.validation.campaign import fly_campaign, prepare_campaign
+    from harness.validation.envelope import fly_envelope, prepare_envelope
     from harness.validation.text import (
         HEADER,
         closing_lines,
         comparison_lines,
+        envelope_header,
+        envelope_result_lines,
         run_lines,
         validate_campaign_lines,
     )
@@ -177,6 +210,11 @@ def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None =
 
     scenarios = {name: load_scenario(name, plan.overrides) for name in plan.scenarios}
     prepared = prepare_campaign(plan.sweep, plan.overrides, plan.out / "campaign") if plan.sweep else None
+    bounded = (
+        prepare_envelope(plan.envelope, plan.law, plan.overrides, plan.out / "envelope", plan.envelope_budget)
+        if plan.envelope
+        else None
+    )
     tell([HEADER])
     runs, traces = [], {}
 
@@ -203,11 +241,21 @@ def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None =
         campaign, campaign_runs = fly_campaign(prepared)
         tell(validate_campaign_lines(campaign))
         reports.insert(0, build_report(plan.out / "campaign", plan.out / "report"))
+    evidence = None
+    if bounded is not None:
+        e = bounded.envelope
+        tell(
+            [envelope_header(e.name, bounded.source, e.controller, e.plant, e.budget, e.target, e.confidence)]
+        )
+        evidence = fly_envelope(bounded)
+        tell(envelope_result_lines(evidence))
     scenario_runs = {f"{r.scenario} on {r.plant}": r.summaries[plan.law] for r in runs}
-    verdict = readiness(plan.law, scenario_runs, campaign, campaign_runs, plan.overrides)
+    verdict = readiness(plan.law, scenario_runs, campaign, campaign_runs, plan.overrides, evidence)
     tell(closing_lines(plan, reports, verdict))
-    checks = run_checks(plan.law, runs, campaign, campaign_runs, reports)
-    return ValidationResult(plan, tuple(runs), deviations, campaign, tuple(reports), verdict, checks)
+    checks = run_checks(plan.law, runs, campaign, campaign_runs, reports, evidence)
+    return ValidationResult(
+        plan, tuple(runs), deviations, campaign, tuple(reports), verdict, checks, evidence
+    )
 
 
 def _fly(plan: ValidationPlan, name: str, scenario, plant: str) -> tuple[ScenarioRuns, dict]:

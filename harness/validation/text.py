@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from harness.tools.campaign_text import campaign_lines, short
 from harness.validation.plan import RENDERED, ScenarioRuns, ValidationPlan, ValidationResult
-from harness.verdict.readiness import Readiness
+from harness.verdict.readiness import EnvelopeEvidence, Readiness
 
 HEADER = (
     f"{'scenario':<15} {'plant':<9} {'ctrl':<5} {'outcome':<9} {'min sep [m]':>11} {'max LOS [deg]':>13} "
@@ -24,6 +24,12 @@ def result_lines(result: ValidationResult) -> list[str]:
     lines += comparison_lines(plan, result.runs, result.deviations_m)
     if result.campaign is not None:
         lines += validate_campaign_lines(result.campaign)
+    e = result.envelope
+    if e is not None:
+        lines.append(
+            envelope_header(e.name, e.source, e.controller, e.plant, e.budget, e.target, e.confidence)
+        )
+        lines += envelope_result_lines(e)
     lines += closing_lines(plan, result.reports, result.verdict)
     return lines
 
@@ -56,6 +62,26 @@ def comparison_lines(plan: ValidationPlan, runs, deviations_m) -> list[str]:
 def validate_campaign_lines(campaign) -> list[str]:
     """The campaign as validate prints it: no plant column, values as short as they read."""
     return campaign_lines(campaign, plant_column=False, show=short)
+
+
+def envelope_header(
+    name: str, source: str, controller: str, plant: str, budget: int, target: float, confidence: float
+) -> str:
+    """Told before the envelope flies (it takes minutes): what, how many runs at most, and why."""
+    return (
+        f"envelope '{name}' ({source}): {controller} on {plant}, mc, at most {budget} runs, the sequential "
+        f"test stopping once P(failure) <= {target:g} (requirements.max_failure_probability) is decided at "
+        f"{100 * confidence:g} %"
+    )
+
+
+def envelope_result_lines(e: EnvelopeEvidence) -> list[str]:
+    """The envelope once flown: its runs, failures and errors, its time, and where it is."""
+    errored = f", {len(e.errored)} errored" if e.errored else ""
+    return [
+        f"envelope '{e.name}': {e.runs + len(e.errored)} runs, {e.failures} failed a requirement{errored}, "
+        f"{e.wall_time_s:.0f} s; outputs in {e.out} (estimate.json, evaluations.csv, envelope.toml)",
+    ]
 
 
 def closing_lines(plan: ValidationPlan, reports, verdict: Readiness) -> list[str]:

@@ -7,6 +7,8 @@ from __future__ import annotations
 from collections import defaultdict
 from collections.abc import Mapping
 from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 from harness.campaign.records import CampaignRecord
 from harness.campaign.sweep import Choice, Sweep
@@ -24,6 +26,56 @@ class Readiness:
     ready: bool
     lines: tuple[str, ...]
     inconclusive: bool = False  # not ready only because runs errored: evidence is missing
+
+
+@dataclass(frozen=True)
+class EnvelopeEvidence:
+    """An envelope's estimate as the verdict judges it (harness.validation.envelope): the runs
+    that flew (``runs``, ``failures``), the errored ones apart, the estimate failures / runs and
+    U, the upper end of the sequential test's anytime-valid confidence sequence."""
+
+    name: str
+    conditions: str  # the distributions in words
+    plant: str
+    method: str
+    confidence: float
+    target: float  # requirements.max_failure_probability
+    budget: int
+    runs: int  # flown: errored runs not counted
+    failures: int
+    errored: tuple[tuple[str, RunSummary], ...]
+    probability: float
+    bound: float  # U
+    most_likely: Any = None  # harness.estimation.records.MostLikely, or None: no failure seen
+    repeat: str | None = None  # the command that flies the most likely failure alone
+    out: Path | None = None
+    wall_time_s: float = 0.0
+    zero_failure_runs: int = 0  # the fewest failure-free runs that show the target
+    resume: str = ""  # the command that continues the estimate
+    decision: str | None = None  # the sequential test's: READY, NOT READY, or None (undecided)
+    source: str = ""  # the envelope's file, or "built-in NAME"
+    controller: str = "nmpc"
+
+    @property
+    def shown(self) -> bool:
+        """The bound meets the target: U <= requirements.max_failure_probability."""
+        return self.runs > 0 and self.bound <= self.target
+
+    @property
+    def line(self) -> str:
+        """The contract's line: P(failure) in envelope 'NAME' <= U (95 %); estimate P from N runs (METHOD)."""
+        return (
+            f"P(failure) in envelope '{self.name}' <= {self.bound:.3g} ({100 * self.confidence:g} %); "
+            f"estimate {self.probability:.3g} from {self.runs} runs ({self.method})"
+        )
+
+    @property
+    def status(self) -> str:
+        """failed: a run failed, or the bound was not shown with every run flown; error: runs
+        errored and none failed (inconclusive); passed: every run held and the bound is shown."""
+        if self.failures or (not self.errored and not self.shown):
+            return "failed"
+        return "error" if self.errored else "passed"
 
 
 def _failed(summary: RunSummary) -> list[str]:
@@ -69,12 +121,16 @@ def readiness(
     campaign: CampaignRecord | None,
     campaign_runs: list[RunSummary],
     settings: tuple[str, ...] = (),
+    envelope: EnvelopeEvidence | None = None,
 ):
     """``scenario_runs``: label ("paper on jsbsim") -> summary of the law's run;
     ``campaign``: campaign.json (or None); ``campaign_runs``: every run summary of it;
-    ``settings``: the --set assignments that make the law a variant (named in the verdict).
-    A run that errored is neither a pass nor a failure: with no failure, it makes the verdict
-    inconclusive (NOT READY for want of evidence)."""
+    ``settings``: the --set assignments that make the law a variant (named in the verdict);
+    ``envelope``: the envelope's estimate (or None), whose P(failure) line follows the
+    VERDICT line. READY needs every run to hold and, with an envelope, its bound U at or below
+    the target. A run that errored is neither a pass nor a failure: with no failure, it makes
+    the verdict inconclusive (NOT READY for want of evidence); the envelope's bound not shown
+    with every run flown (undecided within its budget) is NOT READY, not inconclusive."""
     who = law.upper() + (f" with {', '.join(settings)}" if settings else "")
     mine = [s for s in campaign_runs if s.controller == law]
     failed_scenarios = {label: s for label, s in scenario_runs.items() if s.failed_a_requirement}
@@ -82,38 +138,106 @@ def readiness(
     errored = [(label, s) for label, s in scenario_runs.items() if s.errored]
     errored += [(s.run_id or "", s) for s in mine if s.errored]
     total = len(scenario_runs) + len(mine)
-    if not failed_scenarios and not failed_campaign:
-        return _no_failure(who, scenario_runs, campaign, mine, errored, total)
+    run_errors = len(errored)
+    errored += list(envelope.errored) if envelope is not None else []
+    if not failed_scenarios and not failed_campaign and (envelope is None or envelope.status != "failed"):
+        return _no_failure(who, scenario_runs, campaign, mine, errored, total, envelope)
 
+    reasons = []
+    if failed_scenarios or failed_campaign:
+        reasons.append(
+            f"{len(failed_scenarios) + len(failed_campaign)} of {total - run_errors} runs fail a requirement"
+        )
+    if envelope is not None and envelope.failures:
+        reasons.append(
+            f"{envelope.failures} of {envelope.runs} runs of envelope '{envelope.name}' fail a requirement"
+        )
+    if envelope is not None and not envelope.shown and not (envelope.errored and not envelope.failures):
+        reasons.append(f"P(failure) in envelope '{envelope.name}' is not shown to be <= {envelope.target:g}")
     lines = [
-        f"VERDICT: {who} NOT READY: {len(failed_scenarios) + len(failed_campaign)} of "
-        f"{total - len(errored)} runs fail a requirement"
+        f"VERDICT: {who} NOT READY: {'; '.join(reasons)}"
         + (f" (and {len(errored)} runs errored: harness errors, not the law's)." if errored else ".")
     ]
+    lines += [envelope.line] if envelope is not None else []
     for label, s in failed_scenarios.items():
         reqs = ", ".join(LABELS[k] for k in _failed(s))
         lines.append(f"  {label}: fails {reqs} ({s.outcome}). {s.explanation}".rstrip())
     lines += _campaign_failures(campaign, mine)
+    lines += _envelope_lines(envelope) if envelope is not None else []
     lines += _error_lines(errored)
     return Readiness(False, tuple(lines))
 
 
-def _no_failure(who, scenario_runs, campaign, mine, errored, total) -> Readiness:
-    """READY when every run flew and held; inconclusive when some errored."""
+def _bound_words(e: EnvelopeEvidence) -> str:
+    """Whether, and how, the bound meets the target."""
+    if e.shown:
+        return f"the bound {e.bound:.3g} meets the target {e.target:g} (requirements.max_failure_probability)"
+    test = (
+        f"the sequential test decided P(failure) > {e.target:g} after {e.runs} runs"
+        if e.decision == "NOT READY"
+        else f"the sequential test undecided within its budget of {e.budget} runs"
+    )
+    return (
+        f"the bound was not shown: U = {e.bound:.3g} > {e.target:g} (requirements.max_failure_probability), "
+        f"{test}"
+    )
+
+
+def _envelope_lines(e: EnvelopeEvidence) -> list[str]:
+    """The envelope's runs, its bound against the target, and its most likely failure with
+    the command that flies it alone."""
+    lines = [
+        f"  envelope '{e.name}' ({e.conditions}) on {e.plant}: {e.failures} of {e.runs} runs fail a "
+        f"requirement; {_bound_words(e)}."
+    ]
+    if not e.shown and not e.failures and not e.errored:
+        lines.append(
+            f"  With no failure, {e.zero_failure_runs} runs would show it: raise the budget, or continue "
+            f"with {e.resume}."
+        )
+    best = e.most_likely
+    if best is not None:
+        values = ", ".join(
+            f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in best.values.items()
+        )
+        reqs = ", ".join(LABELS.get(r, r) for r in best.failed_requirements)
+        lines.append(
+            f"  Its most likely failure: {best.run_id} at {values}: fails {reqs} ({best.outcome}). "
+            f"{best.explanation or ''}".rstrip()
+        )
+        lines.append(f"  Repeat it alone: {e.repeat}" if e.repeat else f"  Repeat it: {best.command}")
+    return lines
+
+
+def _no_failure(who, scenario_runs, campaign, mine, errored, total, envelope=None) -> Readiness:
+    """READY when every run flew and held (and the envelope's bound is shown); inconclusive
+    when some errored."""
+    extra = [envelope.line] if envelope is not None else []
     if errored:
+        total += envelope.runs + len(envelope.errored) if envelope is not None else 0
         line = (
             f"VERDICT: {who} NOT READY (inconclusive): {len(errored)} of {total} runs errored "
             f"(harness errors, not the law's), so the evidence is incomplete; every requirement held "
             f"in the other {total - len(errored)} runs. Fix the errors and validate again."
         )
-        return Readiness(False, (line, *_error_lines(errored)), inconclusive=True)
+        if envelope is not None:
+            extra += [
+                f"  envelope '{envelope.name}': {_bound_words(envelope)}; with errored runs it proves nothing."
+            ]
+        return Readiness(False, (line, *extra, *_error_lines(errored)), inconclusive=True)
     tested = f"{len(scenario_runs)} scenario runs ({', '.join(scenario_runs)})"
     if campaign is not None:
         tested += f" and {len(mine)} runs of campaign '{campaign.name}' ({_conditions(campaign.sweep)})" + (
             "; the campaign flew no run of this law" if not mine else ""
         )
+    if envelope is not None:
+        tested += (
+            f" and {envelope.runs} runs of envelope '{envelope.name}' ({envelope.conditions}), where "
+            f"{_bound_words(envelope)}"
+        )
     return Readiness(
-        True, (f"VERDICT: {who} READY within the conditions tested: every requirement held in {tested}.",)
+        True,
+        (f"VERDICT: {who} READY within the conditions tested: every requirement held in {tested}.", *extra),
     )
 
 
