@@ -9,10 +9,12 @@ after 10 runs, exit 1) and one it flies through (READY after the 15 failure-free
 P <= 0.3, exit 0). What needs no simulation (the verdict's words, the budget, the refusals) is
 checked on made-up evidence below them."""
 
+import time
 from pathlib import Path
 
 import pytest
 
+import harness.report
 from harness.cli import main
 from harness.validation import plan as validation
 from harness.validation.envelope import prepare_envelope, upper_bound, zero_failure_runs
@@ -27,22 +29,30 @@ name = "{name}"
 scenario = "{scenario}"
 plant = "pointmass"
 controller = "nmpc"
-failure = ["no_collision"]
 batch = 5
 [fixed]
-"duration_s" = {duration}
+{fixed}
 [distributions]
 "camera.pixel_noise_px" = {{dist = "lognormal", median = 0.2, sigma = 0.3, high = 1.0}}
 """
-# paper, 10 s: the law never meets the obstacles (and times out, which this envelope does not
-# count); blind-collision: it hits the obstacle it cannot see at 39 s, every time
-CALM = dict(name="calm", scenario="paper", duration=10.0)
-BLIND = dict(name="blind", scenario="blind-collision", duration=60.0)
+# calm: the paper scenario from 100 m short of the destination, past the obstacles (it arrives
+# in 18 s); blind: the law hits the obstacle it cannot see at 39 s, every time
+CALM = dict(
+    name="calm", scenario="paper", fixed='"duration_s" = 60.0\n"uav.position_m" = [-100.0, 0.0, 95.0]'
+)
+BLIND = dict(name="blind", scenario="blind-collision", fixed='"duration_s" = 60.0')
+
+
+def stub_report(source: Path, out: Path):
+    """A page in place of the report (its figures and PDF take a minute on a busy machine)."""
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "report.html").write_text(f"<html>{source}</html>")
+    return out / "report.html", None
 
 
 def validate_with(folder: Path, envelope: dict):
-    """run_validation of paper on the point-mass and the envelope, at the target 0.3: the result
-    and the lines it told as it went (the same as it prints)."""
+    """run_validation of paper on the point-mass and the envelope, at the target 0.3, the report
+    a stub: the result and the lines it told as it went (the same as it prints)."""
     spec = folder / f"{envelope['name']}.toml"
     spec.write_text(ENVELOPE.format(**envelope))
     plan = ValidationPlan(
@@ -50,7 +60,11 @@ def validate_with(folder: Path, envelope: dict):
         envelope=str(spec), overrides=TARGET,
     )  # fmt: skip
     told = []
-    result = validation.run_validation(plan, on_line=told.append)
+    start = time.perf_counter()
+    with pytest.MonkeyPatch.context() as mp:  # the reports are test_validate.py's: here a page
+        mp.setattr(harness.report, "build_report", stub_report)
+        result = validation.run_validation(plan, on_line=told.append)
+    print(f"validate of envelope {envelope['name']}: {time.perf_counter() - start:.0f} s", *told, sep="\n")
     assert told == result_lines(result)
     return result, told
 
@@ -85,7 +99,10 @@ def test_an_envelope_that_fails_is_not_ready_with_its_probability_and_most_likel
     text = "\n".join(verdict)
     assert "the sequential test decided P(failure) > 0.3 after 10 runs" in text
     most = next(line for line in verdict if "Its most likely failure" in line)
-    assert "camera.pixel_noise_px = " in most and "fails collision avoidance (collision)" in most
+    assert (
+        "camera.pixel_noise_px = " in most
+        and "fails collision avoidance, reaching the destination (collision)" in most
+    )
     assert "It hit '" in most  # the explanation travels with it
     repeat = (
         f"harness run {result.plan.out / 'envelope' / 'most_likely.toml'} --plant pointmass --controller nmpc"

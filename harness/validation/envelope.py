@@ -213,7 +213,9 @@ def conditions(envelope) -> str:
     """The envelope's distributions in words: 'wind.speed_mps weibull(shape 2, scale 1.1, high 3)'."""
     parts = []
     for key, d in envelope.distributions.items():
-        params = {k: v for k, v in d.model_dump(exclude_none=True).items() if k != "dist"}
+        dumped = d.model_dump(exclude_none=True)
+        params = {k: v for k, v in dumped.items() if k not in ("dist", "low", "high")}
+        params.update({k: dumped[k] for k in ("low", "high") if k in dumped})  # the cut last
         shown = ", ".join(f"{k} {v:g}" if isinstance(v, float) else f"{k} {v}" for k, v in params.items())
         parts.append(f"{key} {d.dist}({shown})")
     return "; ".join(parts)

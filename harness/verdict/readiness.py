@@ -200,7 +200,7 @@ def _envelope_lines(e: EnvelopeEvidence) -> list[str]:
         values = ", ".join(
             f"{k} = {v:.4g}" if isinstance(v, float) else f"{k} = {v}" for k, v in best.values.items()
         )
-        reqs = ", ".join(LABELS.get(r, r) for r in best.failed_requirements)
+        reqs = ", ".join(LABELS[r] for r in sorted(best.failed_requirements, key=_CAUSE_FIRST.index))
         lines.append(
             f"  Its most likely failure: {best.run_id} at {values}: fails {reqs} ({best.outcome}). "
             f"{best.explanation or ''}".rstrip()
