@@ -453,3 +453,34 @@ def test_no_ready_on_errored_runs_and_the_adaptive_interval_decides(tmp_path):
     assert decision_of(envelope, SimpleNamespace(ci_low=0.2, ci_high=0.5), None, 0) == "NOT READY"
     assert decision_of(envelope, SimpleNamespace(ci_low=0.05, ci_high=0.5), None, 0) is None
     assert decision_of(envelope.model_copy(update={"target": None}), result, None, 0) is None
+
+
+@pytest.mark.unit
+def test_monte_carlo_counts_only_the_runs_that_flew_and_reports_the_anytime_interval(tmp_path):
+    """An errored run is no trial: 2 failures in 8 flown runs (and 2 errored) is 0.25, with the
+    Clopper-Pearson interval of 2 in 8 and the confidence sequence of the sequential test."""
+    from harness.estimation.envelope import load_envelope
+    from harness.estimation.monte_carlo import clopper_pearson, confidence_sequence, mixture_prior
+    from harness.estimation.records import EvaluationRow
+    from harness.estimation.runs import estimate_record
+
+    envelope, _, _ = load_envelope(str(envelope_file(tmp_path)))
+    envelope = envelope.model_copy(update={"target": 0.1})
+
+    def row(k, outcome, failed):
+        return EvaluationRow(
+            evaluation=k, run_id=f"e{k:05d}", stage="batch 0", values={}, weight=1.0, log_density=-1.0,
+            score=None, failed=failed, failed_requirements=["reached"] if failed else [], margins={},
+            outcome=outcome, seed=k, command="",
+        )  # fmt: skip
+
+    rows = [row(k, "error", False) for k in (1, 2)] + [
+        row(k, "timeout" if k < 5 else "reached", k < 5) for k in range(3, 11)
+    ]
+    record = estimate_record(envelope, "paper", rows, {}, None, None, False, 0.0)
+    assert (record.evaluations, record.errored, record.failures) == (10, 2, 2)
+    assert record.probability == 0.25 and record.effective_sample_size == 8
+    assert (record.ci_low, record.ci_high) == pytest.approx(clopper_pearson(2, 8, 0.95))
+    anytime = confidence_sequence(2, 8, 0.95, mixture_prior(0.1))
+    assert (record.anytime_ci_low, record.anytime_ci_high) == pytest.approx(anytime)
+    assert record.anytime_ci_high > record.ci_high  # valid at any n, so wider

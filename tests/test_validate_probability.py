@@ -16,8 +16,9 @@ import pytest
 
 import harness.report
 from harness.cli import main
+from harness.estimation.monte_carlo import confidence_sequence, mixture_prior
 from harness.validation import plan as validation
-from harness.validation.envelope import prepare_envelope, upper_bound, zero_failure_runs
+from harness.validation.envelope import prepare_envelope, zero_failure_runs
 from harness.validation.plan import Status, ValidationPlan, default_plan
 from harness.validation.text import result_lines
 from harness.verdict.readiness import EnvelopeEvidence, readiness
@@ -41,6 +42,11 @@ CALM = dict(
     name="calm", scenario="paper", fixed='"duration_s" = 60.0\n"uav.position_m" = [-100.0, 0.0, 95.0]'
 )
 BLIND = dict(name="blind", scenario="blind-collision", fixed='"duration_s" = 60.0')
+
+
+def _upper(failures, runs, target, confidence):
+    """U: the upper end of the sequential test's confidence sequence."""
+    return confidence_sequence(failures, runs, confidence, mixture_prior(target))[1]
 
 
 def stub_report(source: Path, out: Path):
@@ -125,7 +131,7 @@ def test_an_envelope_that_holds_within_the_bound_is_ready(passing):
     e = result.envelope
     # the fewest failure-free runs that show P <= 0.3 are 14: three looks of 5
     assert (e.runs, e.failures, e.errored, e.decision, e.budget) == (15, 0, (), "READY", 15)
-    assert e.bound <= 0.3 and e.bound == pytest.approx(upper_bound(0, 15, 0.3, 0.95))
+    assert e.bound <= 0.3 and e.bound == pytest.approx(_upper(0, 15, 0.3, 0.95))
     verdict = verdict_of(lines)
     assert verdict[0].startswith("VERDICT: NMPC with requirements.max_failure_probability=0.3 READY")
     assert "15 runs of envelope 'calm'" in verdict[0]
@@ -171,7 +177,7 @@ def evidence(failures=0, runs=100, errored=(), decision=None, target=0.05, **ext
     return EnvelopeEvidence(
         name="light-wind", conditions="wind.speed_mps weibull(shape 2, scale 1.1)", plant="jsbsim",
         method="mc", confidence=0.95, target=target, budget=100, runs=flown, failures=failures,
-        errored=tuple(errored), probability=failures / flown, bound=upper_bound(failures, flown, target, 0.95),
+        errored=tuple(errored), probability=failures / flown, bound=_upper(failures, flown, target, 0.95),
         decision=decision, zero_failure_runs=93, resume="harness estimate E --out D --resume", **extra,
     )  # fmt: skip
 
@@ -179,7 +185,7 @@ def evidence(failures=0, runs=100, errored=(), decision=None, target=0.05, **ext
 @pytest.mark.unit
 def test_the_default_bound_is_shown_by_93_failure_free_runs_and_validate_budgets_100():
     assert zero_failure_runs(0.05, 0.95) == 93
-    assert upper_bound(0, 93, 0.05, 0.95) <= 0.05 < upper_bound(0, 92, 0.05, 0.95)
+    assert _upper(0, 93, 0.05, 0.95) <= 0.05 < _upper(0, 92, 0.05, 0.95)
     plan = default_plan(quick=False)
     assert plan.envelope == "light-wind" and default_plan(quick=True).envelope is None
     assert default_plan(True, envelope="my.toml").envelope == "my.toml"

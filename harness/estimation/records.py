@@ -66,6 +66,10 @@ class EstimateJson(_Record):
     controller: str
     failures: int = Field(description="runs that failed a counted requirement")
     errored: int = Field(description="runs that never flew (harness errors, not the law's)")
+    anytime_ci_low: float | None = Field(
+        None, description="mc: the confidence sequence's ends, valid at any n"
+    )
+    anytime_ci_high: float | None = None
     coefficient_of_variation: float | None = None
     converged: bool | None = None
     stopped_early: bool = Field(False, description="mc: the sequential test decided before the budget")

@@ -54,6 +54,7 @@ from harness.verdict.summary import RunSummary
 
 from .api import MonteCarloDriver, make_driver
 from .envelope import Envelope
+from .monte_carlo import confidence_sequence, mixture_prior, monte_carlo_fields, sequential_decision
 from .records import (
     EstimateJson,
     EvaluationRow,
@@ -179,6 +180,19 @@ def most_likely_of(rows: list[EvaluationRow], summaries: dict[str, RunSummary]) 
     )
 
 
+def mc_counts(rows: list[EvaluationRow]) -> tuple[int, int]:
+    """(failures, runs that flew): the trials of Monte Carlo and of its sequential test."""
+    return sum(1 for r in rows if r.failed), sum(1 for r in rows if r.outcome != "error")
+
+
+def anytime_interval(envelope: Envelope, failures: int, flown: int) -> tuple[float, float]:
+    """The confidence sequence the sequential test decides by (its mixture centred for the
+    target, uniform without one): valid at a number of runs that the data chose, which the
+    Clopper-Pearson interval is not."""
+    prior = mixture_prior(envelope.target) if envelope.target is not None else (1.0, 1.0)
+    return confidence_sequence(failures, flown, envelope.confidence, prior) if flown else (0.0, 1.0)
+
+
 def decision_of(
     envelope: Envelope, result: EstimationResult | None, sequential: Decision | None, errored: int
 ):
@@ -211,12 +225,13 @@ def estimate_record(
     shows its running Clopper-Pearson estimate then, the adaptive methods nothing yet)."""
     errored = sum(1 for r in rows if r.outcome == "error")
     failures = sum(1 for r in rows if r.failed)
-    if result is None and envelope.method == "mc" and rows:
-        from .monte_carlo import monte_carlo_fields
-
-        running = monte_carlo_fields(failures, len(rows), envelope.confidence)
-        probability, low, high = running["probability"], running["ci_low"], running["ci_high"]
-        ess, cov = float(len(rows)), running["coefficient_of_variation"]
+    anytime = (None, None)
+    if envelope.method == "mc":  # over the runs that flew: an errored run is no trial
+        flown = len(rows) - errored
+        fields_ = monte_carlo_fields(failures, flown, envelope.confidence)
+        probability, low, high = fields_["probability"], fields_["ci_low"], fields_["ci_high"]
+        ess, cov = float(flown), fields_["coefficient_of_variation"]
+        anytime = anytime_interval(envelope, failures, flown)
     elif result is None:
         probability = low = high = ess = cov = None
     else:
@@ -242,6 +257,8 @@ def estimate_record(
         controller=envelope.controller,
         failures=failures,
         errored=errored,
+        anytime_ci_low=anytime[0],
+        anytime_ci_high=anytime[1],
         coefficient_of_variation=None if cov is None or not math.isfinite(cov) else cov,
         converged=None if result is None else result.converged,
         stopped_early=stopped_early,
@@ -359,7 +376,7 @@ def run_estimate(
                 driver.tell(told)
                 bar.update(len(runs))
                 if isinstance(driver, MonteCarloDriver) and envelope.target is not None:
-                    sequential = driver.decide(envelope.target)
+                    sequential = sequential_decision(*mc_counts(rows), envelope.target, envelope.confidence)
                     if sequential is not Decision.UNDECIDED and not driver.done:
                         driver.stop()
                         stopped_early = True

@@ -90,6 +90,11 @@ def estimate_lines(record, source: str, out: Path) -> list[str]:
         f"[{record.ci_low:.3g}, {record.ci_high:.3g}] ({exact}), from {record.evaluations} runs; "
         f"{record.failures} failed",
     ]
+    if record.anytime_ci_high is not None and (record.target is not None or record.stopped_early):
+        lines.append(
+            f"  anytime-valid {100 * record.confidence:g} % interval [{record.anytime_ci_low:.3g}, "
+            f"{record.anytime_ci_high:.3g}] (the confidence sequence the sequential test decides by)"
+        )
     if record.converged is False:
         lines.append(f"  {not_converged(record)}")
     counted = {k: v for k, v in record.by_requirement.items() if v}

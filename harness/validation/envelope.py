@@ -58,13 +58,6 @@ def zero_failure_runs(target: float, confidence: float) -> int:
     return lo
 
 
-def upper_bound(failures: int, runs: int, target: float, confidence: float) -> float:
-    """U: the upper end of the sequential test's confidence sequence (1 with no run)."""
-    from harness.estimation.monte_carlo import confidence_sequence, mixture_prior
-
-    return confidence_sequence(failures, runs, confidence, mixture_prior(target))[1] if runs else 1.0
-
-
 def prepare_envelope(
     spec: str, law: str, settings: tuple[str, ...], out: Path, budget: int | None = None
 ) -> PreparedEnvelope:
@@ -192,7 +185,7 @@ def evidence_of(record, prepared: PreparedEnvelope, summaries: dict) -> Envelope
         failures=record.failures,
         errored=errored,
         probability=record.failures / flown if flown else 0.0,
-        bound=upper_bound(record.failures, flown, e.target, record.confidence),
+        bound=record.anytime_ci_high,
         most_likely=best,
         repeat=(
             None
