@@ -316,7 +316,7 @@ def check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
                 for value in d.values:
                     _try(spec, {key: value}, source, label)
                 continue
-            _check_support(d, _field(key), source, label)
+            _check_support(d, scenario_field(key), source, label)
             ends = [x for x in d.support if math.isfinite(x)] or [d.mean]
             for x in ends:
                 _try(spec, {key: x}, source, label)
@@ -324,7 +324,7 @@ def check_keys(sweep: Sweep, scenario_spec: str, source: str) -> None:
     check_plant_keys(sweep.random, sweep.plants, source, "random.")
 
 
-def _field(key: str):
+def scenario_field(key: str):
     """The pydantic field of a dotted scenario key (list items by index), or None."""
     model, info = Scenario, None
     for part in key.split("."):
@@ -342,13 +342,8 @@ def _field(key: str):
     return info
 
 
-def _check_support(d: _Dist, info, source: str, label: str) -> None:
-    """A continuous distribution's draws must stay inside the key's ge/gt/le/lt bounds."""
-    if info is None:
-        return
-    if info.annotation in (int, bool):
-        message = f"the key takes {info.annotation.__name__} values, {d.dist} draws fractions: use choice"
-        raise ScenarioError(source, label, message)
+def field_bounds(info) -> tuple[float, float, bool, bool]:
+    """(low, high, low open, high open) of a pydantic field from its ge/gt/le/lt."""
     lo, hi, lo_open, hi_open = -math.inf, math.inf, False, False
     for m in info.metadata:
         if getattr(m, "ge", None) is not None:
@@ -359,6 +354,17 @@ def _check_support(d: _Dist, info, source: str, label: str) -> None:
             hi = m.le
         if getattr(m, "lt", None) is not None:
             hi, hi_open = m.lt, True
+    return lo, hi, lo_open, hi_open
+
+
+def _check_support(d: _Dist, info, source: str, label: str) -> None:
+    """A continuous distribution's draws must stay inside the key's ge/gt/le/lt bounds."""
+    if info is None:
+        return
+    if info.annotation in (int, bool):
+        message = f"the key takes {info.annotation.__name__} values, {d.dist} draws fractions: use choice"
+        raise ScenarioError(source, label, message)
+    lo, hi, lo_open, hi_open = field_bounds(info)
     dlo, dhi = d.support
     if dlo < lo or dhi > hi or (lo_open and dlo == lo) or (hi_open and dhi == hi):
         allowed = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"

@@ -38,7 +38,7 @@ from pydantic import (
 )
 from scipy import stats
 
-from harness.campaign.sweep import _field, toml_value
+from harness.campaign.sweep import field_bounds, scenario_field, toml_value
 from harness.config.loading import ScenarioError, builtin_names, describe_error, load_model
 from harness.config.scenario import load_scenario
 from harness.plants.sections import check_plant_keys
@@ -380,25 +380,13 @@ def _check_budget(envelope: Envelope, source: str) -> None:
 def _key_range(key: str) -> tuple[float, float, bool, bool] | None:
     """The scenario key's (low, high, low open, high open) from its field's bounds, or None
     where the key is not a scalar field of the schema (load_scenario then judges it)."""
-    info = _field(key)
-    if info is None:
-        return None
-    lo, hi, lo_open, hi_open = -math.inf, math.inf, False, False
-    for m in info.metadata:
-        if getattr(m, "ge", None) is not None:
-            lo = m.ge
-        if getattr(m, "gt", None) is not None:
-            lo, lo_open = m.gt, True
-        if getattr(m, "le", None) is not None:
-            hi = m.le
-        if getattr(m, "lt", None) is not None:
-            hi, hi_open = m.lt, True
-    return lo, hi, lo_open, hi_open
+    info = scenario_field(key)
+    return None if info is None else field_bounds(info)
 
 
 def _check_mass_inside(d: _Continuous, key: str, source: str, label: str) -> None:
     """No draw may fall outside the key's range: refused with the mass that would."""
-    info = _field(key)
+    info = scenario_field(key)
     if info is not None and info.annotation in (int, bool):
         message = f"the key takes {info.annotation.__name__} values, {d.dist} draws fractions: use choice"
         raise ScenarioError(source, label, message)

@@ -164,7 +164,7 @@ def stages_of(result: EstimationResult) -> list[StageRecord]:
     return levels + iterations
 
 
-def most_likely_of(rows: list[EvaluationRow], summaries: dict[str, RunSummary]) -> MostLikely | None:
+def most_likely_of(rows: list[EvaluationRow], explanations: dict[str, str]) -> MostLikely | None:
     failing = [r for r in rows if r.failed]
     if not failing:
         return None
@@ -175,7 +175,7 @@ def most_likely_of(rows: list[EvaluationRow], summaries: dict[str, RunSummary]) 
         log_density=best.log_density,
         outcome=best.outcome,
         failed_requirements=best.failed_requirements,
-        explanation=summaries[best.run_id].explanation if best.run_id in summaries else None,
+        explanation=explanations.get(best.run_id),
         command=best.command,
     )
 
@@ -215,7 +215,7 @@ def estimate_record(
     envelope: Envelope,
     scenario_spec: str,
     rows: list[EvaluationRow],
-    summaries: dict[str, RunSummary],
+    explanations: dict[str, str],
     result: EstimationResult | None,
     sequential: Decision | None,
     stopped_early: bool,
@@ -263,7 +263,7 @@ def estimate_record(
         converged=None if result is None else result.converged,
         stopped_early=stopped_early,
         stages=[] if result is None else stages_of(result),
-        most_likely=most_likely_of(rows, summaries),
+        most_likely=most_likely_of(rows, explanations),
         complete=result is not None,
         wall_time_s=wall_time_s,
     )
@@ -343,13 +343,13 @@ def run_estimate(
     executor = open_executor(RunOptions(out, envelope.name, envelope.traces, envelope.timeout_s),
                              min(workers, envelope.budget), client)  # fmt: skip
     rows: list[EvaluationRow] = []
-    summaries: dict[str, RunSummary] = {}
+    explanations: dict[str, str] = {}  # of the failing runs only: memory stays small
     sequential = None
     stopped_early = False
     bar = progress(envelope.budget)
 
     def record(result=None):
-        return estimate_record(envelope, scenario_spec, rows, summaries, result, sequential, stopped_early,
+        return estimate_record(envelope, scenario_spec, rows, explanations, result, sequential, stopped_early,
                                time.perf_counter() - start)  # fmt: skip
 
     with executor:
@@ -371,7 +371,8 @@ def run_estimate(
                     s = flown[r.run_id]
                     g, failed = limit_state(envelope, s)
                     told.append(g)
-                    summaries[r.run_id] = s
+                    if failed:
+                        explanations[r.run_id] = s.explanation
                     rows.append(_row(envelope, r, s, driver.stage, weight, density, g, failed, keys))
                 driver.tell(told)
                 bar.update(len(runs))
