@@ -297,12 +297,19 @@ def test_a_bad_envelope_is_one_line_and_nothing_runs(tmp_path, capsys, case):
         (["--method", "subset", "--budget", "5"], "below one level of 20 samples"),
     ],
 )
-def test_bad_flags_are_one_line_and_nothing_runs(harness_cli, tmp_path, flags, words):
-    """In a subprocess, as a user meets it: exit 2, one line, no traceback."""
-    proc = harness_cli("estimate", envelope_file(tmp_path), "--out", tmp_path / "o", *flags)
-    err = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2 and len(err) == 1 and words in err[0], proc.stderr
+def test_bad_flags_are_one_line_and_nothing_runs(tmp_path, capsys, flags, words):
+    code = main(["estimate", str(envelope_file(tmp_path)), "--out", str(tmp_path / "o"), *flags])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and words in err[0], err
     assert not (tmp_path / "o").exists()
+
+
+@pytest.mark.cli
+def test_a_bad_flag_in_a_subprocess_is_one_line_without_a_traceback(harness_cli, tmp_path):
+    """As a user meets it: exit 2, one line on stderr."""
+    proc = harness_cli("estimate", envelope_file(tmp_path), "--out", tmp_path / "o", "--budget", "0")
+    err = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(err) == 1 and "positive whole number" in err[0], proc.stderr
 
 
 @pytest.mark.campaign
