@@ -9,8 +9,8 @@ with the anytime-valid sequential test against ``requirements.max_failure_probab
          ``harness estimate DIR/envelope/envelope.toml --out DIR/envelope --resume`` continues it
 
 The bound U is the upper end of the confidence sequence the sequential test decides by
-(harness.estimation.monte_carlo): valid at the data-dependent stop, unlike the Clopper-Pearson
-interval of estimate.json, and U <= target exactly when the test decides READY.
+(estimate.json's ``anytime_ci_high``): valid at the data-dependent stop, unlike the
+Clopper-Pearson interval beside it, and U <= target exactly when the test decides READY.
 """
 
 from __future__ import annotations
