@@ -101,15 +101,15 @@ def test_the_quadrature_references_agree_with_a_large_monte_carlo():
 # -- acceptance on the benchmarks ------------------------------------------------------------
 
 
-CE_UNDERCOVERS = pytest.mark.xfail(
-    reason="cross-entropy's CLT interval undercovers on linear 2-D beta=4.5: 15 of seeds 0-19; 54 of 60 "
-    "(0.90) over seeds 0-59, the estimates' spread 0.10 against a reported 0.07 (heavy-tailed weights of a "
-    "diagonal Gaussian on a rotated failure domain); not fixed in this step",
+CE_BY_CHANCE = pytest.mark.xfail(
+    reason="cross-entropy on linear 2-D beta=3 covers 17 of seeds 0-19 but 93 of seeds 0-99, as close "
+    "to 95 % as 100 seeds tell (the spread of the estimates 0.052 of P against a reported 0.047): an exact "
+    "95 % interval misses the 18-of-20 bar with probability 0.08, so one of fourteen cases is expected to",
     strict=False,
 )
 COVERAGE_CASES = [
-    pytest.param(problem, method, marks=CE_UNDERCOVERS)
-    if (problem, method) == ("linear 2-D beta=4.5", "cross-entropy")
+    pytest.param(problem, method, marks=CE_BY_CHANCE)
+    if (problem, method) == ("linear 2-D beta=3", "cross-entropy")
     else (problem, method)
     for problem in BENCHMARKS
     for method in RARE_METHODS

@@ -27,6 +27,19 @@ from FRESH samples of the final proposal only, so it is unbiased whatever the ad
 with the CLT interval P +/- z s / sqrt(n) (s the sample standard deviation of the weighted
 indicators; APPROXIMATE, and optimistic when the weights are heavy-tailed) and Kish's effective
 sample size (sum w)^2 / sum w^2 over the failing samples' weights.
+
+The final proposal is never narrower than the nominal N(0, I) in any coordinate
+(``final_min_std`` = 1): a proposal with sigma_j >= 1 makes phi(u) / q(u) bounded in u (the
+exponent -u^2/2 + (u - mu)^2 / (2 sigma^2) has a non-positive leading coefficient), so the
+weights have no heavy tail for the CLT interval to miss. Without it a diagonal Gaussian on a
+failure domain that is not aligned with the axes is narrower than phi along the boundary, the
+weights are heavy-tailed and the interval undercovers: on the linear 2-D limit state at
+beta = 4.5, 91 of 100 seeds covered with it off (spread of the estimates 0.095 of P against a
+reported 0.070), 97 of 100 with it on (0.068 against 0.073); on seven other problems, four of
+them not among the tests' benchmarks, coverage over 40 seeds moved by at most 3 either way
+(415 against 411 of 440 in all). What it does not fix: on the 2-D parabola 89 of 100 seeds
+cover (the spread 0.121 against a reported 0.082), an undercoverage that seeds 0-19 (18 of 20)
+do not show.
 """
 
 from __future__ import annotations
@@ -63,6 +76,7 @@ def cross_entropy(
     adapt_variance: bool = True,
     min_std: float = 0.05,
     smoothing: float = 0.5,
+    final_min_std: float = 1.0,
 ):
     """The generator of cross-entropy importance sampling (module docstring); returns the fields.
 
@@ -98,6 +112,7 @@ def cross_entropy(
         )
 
     m = budget - used
+    std = np.maximum(std, final_min_std)
     u = mean + std * rng.standard_normal((m, dimension))
     g = yield Batch(u, "final", np.exp(_log_weights(u, mean, std)))
     weighted = np.where(g <= 0, np.exp(_log_weights(u, mean, std)), 0.0)
