@@ -40,7 +40,7 @@ def add_parser(sub, arguments) -> None:
 
 def estimate_command(args) -> Finished:
     from harness.estimation.envelope import load_envelope
-    from harness.estimation.runs import run_estimate
+    from harness.estimation.runs import exit_status, run_estimate
 
     flags = {k: getattr(args, k) for k in ("method", "budget", "target", "confidence", "seed")}
     envelope, source, scenario_spec = load_envelope(args.envelope, flags)
@@ -54,13 +54,7 @@ def estimate_command(args) -> Finished:
             f"interrupted: the finished runs are in {out}; continue the estimate with\n"
             f"  harness estimate {args.envelope} --out {out} --resume (and the same flags)"
         ) from None
-    return Finished(estimate_lines(record, source, out), exit_status_of(record))
-
-
-def exit_status_of(record) -> int:
-    from harness.estimation.runs import exit_status
-
-    return exit_status(record)
+    return Finished(estimate_lines(record, source, out), exit_status(record))
 
 
 def not_converged(record) -> str:
@@ -102,7 +96,8 @@ def estimate_lines(record, source: str, out: Path) -> list[str]:
         lines.append("  by requirement: " + ", ".join(f"{k} {v:.3g}" for k, v in counted.items()))
     if record.errored:
         lines.append(
-            f"{record.errored} runs errored (never flew: harness errors, not the law's; counted as no failure): "
+            f"{record.errored} runs errored (never flew: harness errors, not the law's; "
+            f"{'no trials of mc' if record.method == 'mc' else 'told to the method as no failure'}): "
             "see their summary.json 'reason'"
         )
     best = record.most_likely
