@@ -376,8 +376,12 @@ def test_runs_that_errored_are_inconclusive(harness_cli, tmp_path):
 
 
 @pytest.mark.cli
-def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys):
+def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys, monkeypatch):
     import socket
+
+    from harness.campaign import runtime
+
+    monkeypatch.setattr(runtime, "SCHEDULER_TIMEOUT_S", 1.0)  # the wait, not the refusal, is what costs
 
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
