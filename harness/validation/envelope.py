@@ -184,7 +184,7 @@ def evidence_of(record, prepared: PreparedEnvelope, summaries: dict) -> Envelope
         runs=flown,
         failures=record.failures,
         errored=errored,
-        probability=record.failures / flown if flown else 0.0,
+        probability=record.probability or 0.0,  # mc: failures over the runs that flew
         bound=record.anytime_ci_high,
         most_likely=best,
         repeat=(
