@@ -127,14 +127,40 @@ def evaluations_csv(rows: list[EvaluationRow], keys: list[str]) -> str:
     return buffer.getvalue()
 
 
+EVALUATION_NUMBERS = ("weight", "log_density", "score", *MARGIN_NAMES)
+
+
 def read_evaluations(path: Path, keys: list[str]) -> list[dict[str, Any]]:
-    """evaluations.csv as dicts of floats (values, weight, margins), for the report."""
+    """evaluations.csv as dicts of floats (values, weight, margins), for the report, read in one
+    pass; ValueError naming the file, the row and the column where it is not as written."""
+    required = ["evaluation", "run_id", "stage", *keys, "weight", "log_density", "score", "failed"]
+    required += ["failed_requirements", *MARGIN_NAMES, "outcome", "seed", "command"]
     out = []
     with open(path, newline="") as fh:
-        for row in csv.DictReader(fh):
+        reader = csv.DictReader(fh)
+        header = reader.fieldnames or []
+        missing = [c for c in required if c not in header]
+        if missing:
+            raise ValueError(f"{path}: expected the column(s) {', '.join(missing)}")
+        for n, row in enumerate(reader, 1):
+            if None in row or None in row.values():
+                raise ValueError(f"{path}: row {n}: expected {len(header)} fields")
             parsed: dict[str, Any] = dict(row)
-            for column in ("weight", "log_density", "score", *MARGIN_NAMES):
-                parsed[column] = float(row[column]) if row[column] != "" else None
+            for column in ("evaluation", "seed"):
+                if not row[column].strip().lstrip("-").isdigit():
+                    raise ValueError(
+                        f"{path}: row {n}: column '{column}': expected an integer, got {row[column]!r}"
+                    )
+            for column in EVALUATION_NUMBERS:
+                empty_allowed = column not in ("weight", "log_density")
+                try:
+                    parsed[column] = None if empty_allowed and row[column] == "" else float(row[column])
+                except ValueError:
+                    raise ValueError(
+                        f"{path}: row {n}: column '{column}': expected a number, got {row[column]!r}"
+                    ) from None
+            if row["failed"] not in ("0", "1"):
+                raise ValueError(f"{path}: row {n}: column 'failed': expected 0 or 1, got {row['failed']!r}")
             for key in keys:
                 parsed[key] = _number(row[key])
             parsed["evaluation"] = int(row["evaluation"])

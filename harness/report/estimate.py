@@ -39,7 +39,7 @@ from harness.estimation.records import EstimateJson, read_estimate, read_evaluat
 from harness.report import ReportInputError
 from harness.report.document import Document, Figure, Section, Table, fmt
 from harness.report.run import invalid_file
-from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
+from harness.verdict.requirements import REQUIREMENT_NAMES
 
 FAILURE_ROWS = 10  # the failures by density in the most likely failure's section
 RUNNING_POINTS = 400  # at most this many points of the running Monte Carlo estimate are drawn
@@ -69,40 +69,14 @@ def read_estimate_json(path: Path) -> EstimateJson:
 
 
 def read_evaluation_rows(path: Path, keys: list[str]) -> list[dict]:
-    """evaluations.csv's rows (records.py's reader), each checked first: the columns present, one
-    field per column, numbers where numbers go; else ReportInputError naming the file and row."""
-    required = ["evaluation", "run_id", "stage", *keys, "weight", "log_density", "score", "failed"]
-    required += ["failed_requirements", *MARGIN_NAMES, "outcome", "seed", "command"]
+    """evaluations.csv's rows (records.py's reader, which checks each row), or ReportInputError
+    naming the file and the row."""
     try:
-        with open(path, newline="") as fh:
-            reader = csv.DictReader(fh)
-            header = reader.fieldnames or []
-            missing = [c for c in required if c not in header]
-            if missing:
-                raise ReportInputError(f"{path}: expected the column(s) {', '.join(missing)}")
-            for n, row in enumerate(reader, 1):
-                if None in row or None in row.values():
-                    raise ReportInputError(f"{path}: row {n}: expected {len(header)} fields")
-                for column in ("evaluation", "seed"):
-                    if not row[column].strip().lstrip("-").isdigit():
-                        raise ReportInputError(
-                            f"{path}: row {n}: column '{column}': expected an integer, got {row[column]!r}"
-                        )
-                for column in ("weight", "log_density", "score", *MARGIN_NAMES):
-                    if column in ("weight", "log_density") or row[column] != "":
-                        try:
-                            float(row[column])
-                        except ValueError:
-                            raise ReportInputError(
-                                f"{path}: row {n}: column '{column}': expected a number, got {row[column]!r}"
-                            ) from None
-                if row["failed"] not in ("0", "1"):
-                    raise ReportInputError(
-                        f"{path}: row {n}: column 'failed': expected 0 or 1, got {row['failed']!r}"
-                    )
         return read_evaluations(path, keys)
     except (OSError, UnicodeDecodeError, csv.Error) as exc:
         raise ReportInputError(f"{path}: expected a CSV table ({exc})") from None
+    except ValueError as exc:
+        raise ReportInputError(str(exc)) from None
 
 
 # -- the envelope in words -------------------------------------------------------------------
