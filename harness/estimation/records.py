@@ -40,6 +40,10 @@ class StageRecord(_Record):
     conditional_probability: float | None = None  # subset
     coefficient_of_variation: float | None = None  # subset
     effective_sample_size: float | None = None  # cross-entropy: of the elite weights
+    proposal_mean: dict[str, float] | None = Field(
+        None, description="cross-entropy: the proposal after the update, per key, in standard-normal space"
+    )
+    proposal_std: dict[str, float] | None = None
     samples: int
 
 

@@ -141,7 +141,7 @@ def by_requirement(envelope: Envelope, rows: list[EvaluationRow], probability: f
     }
 
 
-def stages_of(result: EstimationResult) -> list[StageRecord]:
+def stages_of(result: EstimationResult, keys: list[str]) -> list[StageRecord]:
     levels = [
         StageRecord(
             stage=f"level {i}",
@@ -157,8 +157,10 @@ def stages_of(result: EstimationResult) -> list[StageRecord]:
             stage=f"iteration {i}",
             level=it.level,
             effective_sample_size=it.effective_sample_size,
+            proposal_mean=dict(zip(keys, it.mean)),
+            proposal_std=dict(zip(keys, it.std)),
             samples=it.samples,
-        )  # fmt: skip
+        )
         for i, it in enumerate(result.iterations)
     ]
     return levels + iterations
@@ -262,7 +264,7 @@ def estimate_record(
         coefficient_of_variation=None if cov is None or not math.isfinite(cov) else cov,
         converged=None if result is None else result.converged,
         stopped_early=stopped_early,
-        stages=[] if result is None else stages_of(result),
+        stages=[] if result is None else stages_of(result, envelope.keys),
         most_likely=most_likely_of(rows, explanations),
         complete=result is not None,
         wall_time_s=wall_time_s,
