@@ -344,7 +344,7 @@ def test_the_adaptive_methods_run_end_to_end(
         assert stages == ["iteration 0", "iteration 1"] and rows[-1]["stage"] == "final"
         keys = list(report["envelope"]["distributions"])  # the proposal named by the envelope's keys
         assert all(list(s["proposal_mean"]) == keys == list(s["proposal_std"]) for s in report["stages"])
-        assert all(0 < sd for s in report["stages"] for sd in s["proposal_std"].values())
+        assert all(sd > 0 for s in report["stages"] for sd in s["proposal_std"].values())
         assert sum(r["stage"] == "final" for r in rows) == 10
     else:
         assert report["stages"][0]["samples"] == 20 and all(s["samples"] == 20 for s in report["stages"])
