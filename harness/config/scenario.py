@@ -30,6 +30,7 @@ from controllers.nmpc import NmpcConfig
 from controllers.pid import PidConfig
 from harness.config import loading
 from harness.config.loading import ScenarioError, clip, describe_error, error_key, validate
+from harness.navigation.presets import PRESETS
 from harness.sim.autopilot import AutopilotConfig
 
 __all__ = ["ScenarioError", "Scenario", "builtin_names", "describe_error", "error_key", "load_scenario"]
@@ -268,6 +269,54 @@ class Jsbsim(_Section):
     rate_hz: float = Field(120.0, ge=120.0, le=2000.0, description="JSBSim and autopilot rate")
 
 
+NAVIGATION_PRESETS = tuple(PRESETS)
+
+
+class Navigation(_Section):
+    """What the controllers are told about their own state (harness/navigation): the truth, or
+    a navigation filter's estimate from simulated GPS, IMU, attitude reference, barometer and
+    pitot. Noises are 1-sigma; GPS vertical figures are GPS_VERTICAL_SCALE x the horizontal."""
+
+    model: Literal["truth", "filter"] = Field("truth", description="the controllers get the filter's estimate")
+    preset: Literal[NAVIGATION_PRESETS] = Field(  # type: ignore[valid-type]
+        "none", description="fills every key left at its default (harness/navigation/presets.py)"
+    )
+    gps_rate_hz: float = Field(5.0, gt=0.0, description="fixes per second; at most camera.rate_hz")
+    gps_noise_m: float = Field(0.0, ge=0.0, le=100.0, description="white, per fix, horizontal")
+    gps_vel_noise_mps: float = Field(0.0, ge=0.0, le=10.0, description="white velocity noise per fix")
+    gps_bias_m: float = Field(0.0, ge=0.0, le=100.0, description="std of the Gauss-Markov bias, horizontal")
+    gps_bias_tau_s: float = Field(60.0, gt=0.0, le=1e5, description="the bias's time constant")
+    gps_latency_s: float = Field(0.0, ge=0.0, le=2.0, description="age of a fix (whole control steps)")
+    gps_dropout_rate: float = Field(0.0, ge=0.0, le=1.0, description="fraction of the run without fixes")
+    gps_dropout_s: float = Field(5.0, gt=0.0, le=600.0, description="mean length of a dropout window")
+    gyro_noise_dps: float = Field(0.0, ge=0.0, le=10.0, description="white, per control-rate sample")
+    gyro_bias_dps: float = Field(0.0, ge=0.0, le=10.0, description="std of the constant bias, per axis")
+    accel_noise_mps2: float = Field(0.0, ge=0.0, le=10.0, description="white, per control-rate sample")
+    accel_bias_mps2: float = Field(0.0, ge=0.0, le=10.0, description="std of the constant bias, per axis")
+    tilt_noise_deg: float = Field(0.0, ge=0.0, le=30.0, description="attitude reference: roll and pitch")
+    heading_noise_deg: float = Field(0.0, ge=0.0, le=30.0, description="heading reference")
+    attitude_bias_deg: float = Field(
+        0.0, ge=0.0, le=30.0, description="constant error of the attitude reference, in roll, pitch and heading"
+    )
+    airspeed_noise_mps: float = Field(0.0, ge=0.0, le=10.0, description="pitot: white")
+    airspeed_bias_mps: float = Field(0.0, ge=-10.0, le=10.0, description="pitot: constant offset")
+    airspeed_scale: float = Field(1.0, gt=0.5, lt=2.0, description="pitot: scale factor (1: none)")
+    baro_noise_m: float = Field(0.0, ge=0.0, le=100.0, description="white altitude noise")
+    baro_drift_mps: float = Field(0.0, ge=-1.0, le=1.0, description="altitude drift rate")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _apply_preset(cls, data: Any) -> Any:
+        """A preset's value for every key the data leaves out or at its default."""
+        if not isinstance(data, dict) or data.get("preset", "none") not in PRESETS:
+            return data  # an unknown preset is reported by the field
+        filled = dict(data)
+        for key, value in PRESETS[data.get("preset", "none")].items():
+            if key not in data or data[key] == cls.model_fields[key].default:
+                filled[key] = value
+        return filled
+
+
 class Requirements(_Section):
     """The mission's bounds, judged on every run whatever the controller's own limits are."""
 
@@ -312,6 +361,7 @@ class Scenario(_Section):
     jsbsim: Jsbsim = Jsbsim()
     autopilot: AutopilotConfig = AutopilotConfig()
     requirements: Requirements = Requirements()
+    navigation: Navigation = Navigation()
     nmpc: NmpcConfig = NmpcConfig()
     pid: PidConfig = PidConfig()
 
@@ -374,6 +424,16 @@ class Scenario(_Section):
             raise ValueError(
                 f"expected duration_s of at least one control step ({self.control_dt_s:g} s "
                 f"at camera.rate_hz {self.camera.rate_hz:g}); got {self.duration_s:g}"
+            )
+        return self
+
+    @model_validator(mode="after")
+    def _gps_rate(self):
+        """A fix reaches the filter at a control step: no more of them than steps."""
+        if self.navigation.gps_rate_hz > self.camera.rate_hz:
+            raise ValueError(
+                f"navigation.gps_rate_hz = {self.navigation.gps_rate_hz:g}: expected at most the control "
+                f"rate, camera.rate_hz = {self.camera.rate_hz:g}"
             )
         return self
 

@@ -26,6 +26,7 @@ from controllers.nmpc import Nmpc
 from controllers.pid import Pid
 from controllers.types import ControlResult, Scene, VehicleState
 from harness.config.scenario import Scenario
+from harness.navigation.navigator import Navigator, navigation_summary
 from harness.perception import GeometricPerception, Perceived, World
 from harness.perception.camera import camera_point
 from harness.plants.base import EnvelopeExit, Plant, PlantState
@@ -123,8 +124,8 @@ def make_plant(scenario: Scenario, name: str) -> NamedPlant:
 
 
 def vehicle_estimate(state: PlantState) -> VehicleState:
-    """The navigation solution the controllers get (the truth: navigation errors are not
-    modelled), with the camera's attitude relative to the design model's (crab, bank, angle
+    """The navigation solution the controllers get with ``navigation.model = "truth"`` (the
+    filter's is harness/navigation/navigator.py), with the camera's attitude relative to the design model's (crab, bank, angle
     of attack, mount): its third column is the flight-path marker."""
     design_axes = camera_axes(state.gamma_rad, state.psi_rad)
     return VehicleState(
@@ -277,6 +278,7 @@ def run(
     wall_start = time.perf_counter()
     state = plant.reset()
     schema = None  # the trace's columns, fixed at the first row (trace_schema.py)
+    navigator = Navigator(scenario) if scenario.navigation.model == "filter" else None
     # the truth the verdict judges: positions at the plant's own (sub)steps, from the start on
     times, uav = [np.array([state.time_s])], [state.position_ned_m[None, :]]
     try:
@@ -287,12 +289,18 @@ def run(
                 {o.name: obstacle_position(o, state.time_s) for o in scenario.obstacles},
             )
             perceived = perception.perceive(state, world)
-            vehicle = vehicle_estimate(state)
+            if navigator is None:
+                vehicle = vehicle_estimate(state)
+            else:  # the filter's estimate: its first call starts it on the first state
+                vehicle = navigator.reset(state) if not rows else navigator.step(state)
             result = controller.solve(vehicle, perceived.scene, memory)
             memory = result.memory
             row = _row(state, result, perceived, world)
+            if navigator is not None:
+                row.update(navigator.columns)
             if schema is None:
-                schema = columns([o.name for o in scenario.obstacles], state.extras, perceived.columns)
+                extras = (*state.extras, *(navigator.columns if navigator is not None else ()))
+                schema = columns([o.name for o in scenario.obstacles], extras, perceived.columns)
             if len(row) != len(schema):
                 raise RuntimeError(f"trace row columns {sorted(set(row) ^ set(schema))} outside the schema")
             rows.append(row)
@@ -346,6 +354,8 @@ def run(
     summary = summarize(
         scenario, plant_name, controller_name, outcome.value, reason, trace, truth, margins, wall_time
     )
+    if navigator is not None:  # the estimate's errors; margins above stay on the truth
+        summary = summary.model_copy(update={"navigation": navigation_summary(trace)})
     if isinstance(perception, ScoresItself):  # measurement quality, where perception scores itself
         summary = summary.model_copy(update={"perception": perception.summary()})
     if not summary.passed:

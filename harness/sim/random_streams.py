@@ -9,11 +9,19 @@ from __future__ import annotations
 import numpy as np
 
 # append only: a stream's index is its identity
-STREAMS = ("pixel_noise", "range_noise", "frame_drops", "turbulence", "tracker")
+STREAMS = ("pixel_noise", "range_noise", "frame_drops", "turbulence", "tracker", "navigation")
 
 
 def stream(seed: int, name: str) -> np.random.Generator:
     return np.random.default_rng(np.random.SeedSequence(seed, spawn_key=(STREAMS.index(name),)))
+
+
+def navigation_stream(seed: int, sensor: str) -> np.random.Generator:
+    """The generator of one navigation sensor: a child of the "navigation" stream, by name, so
+    that adding a sensor leaves the others' draws (and every other stream) unchanged."""
+    key = int.from_bytes(sensor.encode()[:8].ljust(8, b"\0"), "big") % 2**63
+    ss = np.random.SeedSequence(seed, spawn_key=(STREAMS.index("navigation"), key))
+    return np.random.default_rng(ss)
 
 
 def stream_seed(seed: int, name: str) -> int:

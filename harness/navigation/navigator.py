@@ -1,0 +1,185 @@
+"""The navigation solution in the loop: sensors -> filter -> the controllers' VehicleState, and
+the estimate's errors against the truth (trace columns, summary statistics, NEES).
+
+The camera-relative attitude the controllers get is the estimated one: the real camera's axes
+turned by the filter's attitude error (the camera is fixed to the body, so C_nc_est =
+C_nb_est C_nb_true^T C_nc_true), then referred to the design frame of the estimated velocity.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import numpy as np
+from scipy.stats import chi2
+
+from controllers.design_model import camera_axes
+from controllers.types import VehicleState
+from harness.navigation.ekf import (
+    BA,
+    BG,
+    BGPS,
+    N_ERROR,
+    TH,
+    W,
+    ErrorStateEkf,
+    FilterNoise,
+    Nominal,
+    airspeed,
+    airspeed_jacobian,
+)
+from harness.navigation.rotations import log_so3
+from harness.navigation.sensors import NavigationSensors, Reading, Truth, truth_of
+
+NEES_BAND_3DOF = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))  # two-sided 95 %
+WIND_PRIOR_MPS = 3.0  # the filter's initial wind std: it starts from calm
+WIND_WALK = 0.05  # m/s per sqrt(s): the steady wind and slow gusts
+BIAS_WALK = 0.01  # x the bias's std per sqrt(s): constants over a run, a small walk keeps them adaptable
+
+# trace columns while the filter is on (errors are estimate minus truth, norms >= 0)
+NAV_COLUMNS: dict[str, str] = {
+    "nav_x_m": "the filter's north",
+    "nav_y_m": "east",
+    "nav_z_m": "down",
+    "nav_pos_err_m": "|estimated - true position|",
+    "nav_pos_err_n_m": "estimated - true north",
+    "nav_pos_err_e_m": "estimated - true east",
+    "nav_pos_err_d_m": "estimated - true down",
+    "nav_vel_err_mps": "|estimated - true velocity|",
+    "nav_att_err_deg": "angle of the attitude error",
+    "nav_airspeed_err_mps": "estimated - true airspeed",
+    "nav_pos_std_m": "the filter's own position std (root of its covariance's trace)",
+    "nav_vel_std_mps": "the filter's velocity std",
+    "nav_att_std_deg": "the filter's attitude std",
+    "nav_airspeed_std_mps": "the filter's airspeed std",
+    "nav_pos_nees": "position NEES (3 dof)",
+    "nav_vel_nees": "velocity NEES (3 dof)",
+    "nav_gps_fix": "1 when a GPS fix was fused this step",
+    "nav_gps_out": "1 in a GPS dropout window",
+}
+
+
+class Navigator:
+    """Sensors and filter for one run: ``reset`` on the first true state, ``step`` on each next;
+    both return the controllers' VehicleState. ``columns`` holds the last step's trace columns."""
+
+    def __init__(self, scenario):
+        nav = scenario.navigation
+        self.dt = scenario.control_dt_s
+        self.sensors = NavigationSensors(nav, scenario.seed, self.dt)
+        self.noise = FilterNoise(
+            nav.accel_noise_mps2,
+            math.radians(nav.gyro_noise_dps),
+            BIAS_WALK * nav.accel_bias_mps2,
+            BIAS_WALK * math.radians(nav.gyro_bias_dps),
+            float(self.sensors.gps_bias_std[0]), float(self.sensors.gps_bias_std[2]), nav.gps_bias_tau_s,
+            WIND_WALK,
+        )
+        self.nav = nav
+        self.gps_fixes = 0
+        self.columns: dict = {}
+
+    def _initial(self, truth: Truth, r: Reading) -> ErrorStateEkf:
+        """From the first fix, attitude reference and zero biases; the covariance of those errors
+        (the fix's error is noise plus the bias the filter carries as a state)."""
+        nav, s = self.nav, self.sensors
+        gps = r.gps_pos_m if r.gps_pos_m is not None else truth.position_m  # a dropout at start
+        vel = r.gps_vel_mps if r.gps_vel_mps is not None else truth.velocity_mps
+        x0 = Nominal(np.array(gps), np.array(vel), r.attitude, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(2))
+        P0 = np.zeros((N_ERROR, N_ERROR))
+        n2, b2 = s.gps_pos_std**2, s.gps_bias_std**2
+        P0[0:3, 0:3] = np.diag(n2 + b2)
+        P0[BGPS, BGPS] = np.diag(b2)
+        P0[0:3, BGPS] = P0[BGPS, 0:3] = -np.diag(b2)
+        P0[3:6, 3:6] = np.eye(3) * nav.gps_vel_noise_mps**2
+        P0[TH, TH] = np.diag(s.attitude_std**2)
+        P0[BA, BA] = np.eye(3) * nav.accel_bias_mps2**2
+        P0[BG, BG] = np.eye(3) * math.radians(nav.gyro_bias_dps) ** 2
+        P0[W, W] = np.eye(2) * WIND_PRIOR_MPS**2
+        # the floor: zero noise keeps it positive definite; smallest on the biases, which are then
+        # zero, so that the propagation's own small error is not taken for a bias
+        floor = np.full(N_ERROR, 1e-14)
+        floor[BA.start : BGPS.stop] = 1e-20
+        P0 += np.diag(floor)
+        return ErrorStateEkf(x0, P0, self.noise)
+
+    def reset(self, state) -> VehicleState:
+        truth = truth_of(state)
+        r = self.sensors.reset(truth)
+        self.ekf = self._initial(truth, r)
+        self._past = deque([self.ekf.x.copy()], maxlen=self.sensors.latency_steps + 1)
+        self.gps_fixes = int(r.gps_pos_m is not None)
+        return self._solution(state, truth, r, fused=r.gps_pos_m is not None)
+
+    def step(self, state) -> VehicleState:
+        truth = truth_of(state)
+        r = self.sensors.measure(truth)
+        f, s, nav = self.ekf, self.sensors, self.nav
+        f.predict(r.dtheta_b, r.dv_b, self.dt)
+        self._past.append(f.x.copy())
+        fused = r.gps_pos_m is not None
+        if fused:
+            past = self._past[-1 - r.gps_age_steps]
+            f.update_gps(r.gps_pos_m, r.gps_vel_mps, past, s.gps_pos_std, nav.gps_vel_noise_mps)
+            self.gps_fixes += 1
+        f.update_attitude(r.attitude, s.attitude_std)
+        f.update_baro(r.baro_alt_m, nav.baro_noise_m)
+        f.update_airspeed(r.airspeed_mps, nav.airspeed_noise_mps)
+        self._past[-1] = f.x.copy()
+        return self._solution(state, truth, r, fused)
+
+    def _solution(self, state, truth: Truth, r: Reading, fused: bool) -> VehicleState:
+        x, P = self.ekf.x, self.ekf.P
+        speed = float(np.linalg.norm(x.v))
+        gamma = math.asin(max(-1.0, min(1.0, -x.v[2] / speed))) if speed > 0 else 0.0
+        psi = math.atan2(x.v[1], x.v[0])
+        air = airspeed(x.v, x.w)
+        # the real camera turned by the attitude error, referred to the estimated design frame
+        camera_est = state.camera_axes_ned @ truth.C @ x.C.T
+        design = camera_axes(gamma, psi)
+        dp, dv = x.p - truth.position_m, x.v - truth.velocity_mps
+        att = log_so3(truth.C @ x.C.T)
+        Pp, Pv = P[0:3, 0:3], P[3:6, 3:6]
+        H = airspeed_jacobian(x)
+        self.columns = {
+            "nav_x_m": x.p[0], "nav_y_m": x.p[1], "nav_z_m": x.p[2],
+            "nav_pos_err_m": float(np.linalg.norm(dp)),
+            "nav_pos_err_n_m": dp[0], "nav_pos_err_e_m": dp[1], "nav_pos_err_d_m": dp[2],
+            "nav_vel_err_mps": float(np.linalg.norm(dv)),
+            "nav_att_err_deg": math.degrees(float(np.linalg.norm(att))),
+            "nav_airspeed_err_mps": air - truth.airspeed_mps,
+            "nav_pos_std_m": math.sqrt(np.trace(Pp)),
+            "nav_vel_std_mps": math.sqrt(np.trace(Pv)),
+            "nav_att_std_deg": math.degrees(math.sqrt(np.trace(P[TH, TH]))),
+            "nav_airspeed_std_mps": math.sqrt(float((H @ P @ H.T)[0, 0])),
+            "nav_pos_nees": float(dp @ np.linalg.solve(Pp, dp)),
+            "nav_vel_nees": float(dv @ np.linalg.solve(Pv, dv)),
+            "nav_gps_fix": int(fused),
+            "nav_gps_out": int(r.gps_out),
+        }
+        self.last_reading = r
+        return VehicleState(air, gamma, psi, tuple(x.p.tolist()), speed,
+                            tuple((camera_est @ design.T).ravel().tolist()))
+
+
+def navigation_summary(trace) -> dict:
+    """summary.json's "navigation" (CONTRACTS): error statistics and the filter's consistency:
+    ``nees_in_band`` is the smaller of the position's and the velocity's fraction of steps whose
+    NEES lies inside the two-sided 95 % chi-square band of 3 degrees of freedom."""
+    lo, hi = NEES_BAND_3DOF
+    pos, vel = trace["nav_pos_nees"], trace["nav_vel_nees"]
+    pos_in = float(np.mean((pos >= lo) & (pos <= hi)))
+    vel_in = float(np.mean((vel >= lo) & (vel <= hi)))
+    return {
+        "pos_err_rms_m": float(np.sqrt(np.mean(trace["nav_pos_err_m"] ** 2))),
+        "pos_err_max_m": float(np.max(trace["nav_pos_err_m"])),
+        "vel_err_rms_mps": float(np.sqrt(np.mean(trace["nav_vel_err_mps"] ** 2))),
+        "att_err_rms_deg": float(np.sqrt(np.mean(trace["nav_att_err_deg"] ** 2))),
+        "airspeed_err_rms_mps": float(np.sqrt(np.mean(trace["nav_airspeed_err_mps"] ** 2))),
+        "pos_err_final_m": [float(trace[c][-1]) for c in ("nav_pos_err_n_m", "nav_pos_err_e_m", "nav_pos_err_d_m")],
+        "nees_in_band": min(pos_in, vel_in),
+        "pos_nees_in_band": pos_in,
+        "vel_nees_in_band": vel_in,
+        "nees_band": [lo, hi],
+    }
