@@ -1,6 +1,9 @@
 """The navigation solution in the loop: sensors -> filter -> the controllers' VehicleState, and
 the estimate's errors against the truth (trace columns, summary statistics, NEES).
 
+The destination's depth in the scene is the one the estimated pose gives (``with_navigation_
+depth``); the tracker still turns ranged detections into positions with the true pose.
+
 The camera-relative attitude the controllers get is the estimated one: the real camera's axes
 turned by the filter's attitude error (the camera is fixed to the body, so C_nc_est =
 C_nb_est C_nb_true^T C_nc_true), then referred to the design frame of the estimated velocity.
@@ -10,12 +13,13 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from dataclasses import replace
 
 import numpy as np
 from scipy.stats import chi2
 
 from controllers.design_model import camera_axes
-from controllers.types import VehicleState
+from controllers.types import Scene, VehicleState
 from harness.navigation.ekf import (
     BA,
     BG,
@@ -159,8 +163,21 @@ class Navigator:
             "nav_gps_out": int(r.gps_out),
         }
         self.last_reading = r
+        self.camera_axes_ned, self.position_ned_m = camera_est, x.p
         return VehicleState(air, gamma, psi, tuple(x.p.tolist()), speed,
                             tuple((camera_est @ design.T).ravel().tolist()))
+
+
+def with_navigation_depth(scene: Scene, navigator: Navigator, state, destination_ned) -> Scene:
+    """The scene with the destination's depth as the navigation computes it: the depth from the
+    estimated camera pose to the destination's known position, less the true one, added to the
+    scene's (which may be a delayed frame's)."""
+    d = np.asarray(destination_ned, float)
+    error = (navigator.camera_axes_ned @ (d - navigator.position_ned_m))[2] - (
+        state.camera_axes_ned @ (d - state.position_ned_m)
+    )[2]
+    dest = scene.destination
+    return replace(scene, destination=replace(dest, depth_m=float(dest.depth_m + error)))
 
 
 def navigation_summary(trace) -> dict:

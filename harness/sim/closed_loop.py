@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -26,7 +26,7 @@ from controllers.nmpc import Nmpc
 from controllers.pid import Pid
 from controllers.types import ControlResult, Scene, VehicleState
 from harness.config.scenario import Scenario
-from harness.navigation.navigator import Navigator, navigation_summary
+from harness.navigation.navigator import Navigator, navigation_summary, with_navigation_depth
 from harness.perception import GeometricPerception, Perceived, World
 from harness.perception.camera import camera_point
 from harness.plants.base import EnvelopeExit, Plant, PlantState
@@ -293,6 +293,9 @@ def run(
                 vehicle = vehicle_estimate(state)
             else:  # the filter's estimate: its first call starts it on the first state
                 vehicle = navigator.reset(state) if not rows else navigator.step(state)
+                perceived = replace(
+                    perceived, scene=with_navigation_depth(perceived.scene, navigator, state, dest_pos)
+                )
             result = controller.solve(vehicle, perceived.scene, memory)
             memory = result.memory
             row = _row(state, result, perceived, world)

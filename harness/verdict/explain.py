@@ -56,6 +56,9 @@ def collision(summary, trace, truth, scenario) -> list[str]:
         f"It {verb} '{name}' (radius {obstacle.radius_m:g} m, closest {d_min:.2f} m between centres) "
         f"at t = {t_hit:.1f} s, {_wind(summary, scenario)}."
     ]
+    nav = navigation(trace, scenario, t_hit - 5.0, None, "5 s before")
+    if nav is not None:
+        sentences.append(nav)
     t = trace["t_s"]
     window = (t >= t_hit - _LOOKBACK_S) & (t <= t_hit)
     columns = Trace(trace)
@@ -123,7 +126,8 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
     crab = _at(trace, "crab_deg", _row_at(trace, t_min))
     r_end = float(np.linalg.norm(truth.uav_ned_m[-1] - dest))
     if summary.outcome is not Outcome.TIMEOUT:
-        return [f"It did not reach the destination: closest {d[k]:.1f} m at t = {t_min:.1f} s."]
+        nav = navigation(trace, scenario, t_min, float(d[k]), "at its closest approach")
+        return [f"It did not reach the destination: closest {d[k]:.1f} m at t = {t_min:.1f} s.", *([nav] if nav else [])]
     tail = truth.time_s >= end - 10.0
     closing = -np.polyfit(truth.time_s[tail], np.linalg.norm(truth.uav_ned_m[tail] - dest, axis=1), 1)[0]
     ground = _ground_speed_mps(truth)
@@ -144,6 +148,9 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
         f"It passed {d[k]:.1f} m from the destination (arrival radius {radius:g} m) at t = {t_min:.1f} s "
         f"with a crab angle of {abs(crab):.0f} deg, {_wind(summary, scenario)}."
     ]
+    nav = navigation(trace, scenario, t_min, float(d[k]), "at its closest approach")
+    if nav is not None:
+        sentences.append(nav)
     after = trace["t_s"] > t_min
     worst = np.maximum(np.abs(trace["dest_lat_deg"]), np.abs(trace["dest_lon_deg"]))
     lost = after & (trace["dest_visible"] == 0) if "dest_visible" in trace else after & (worst > 25.0)
@@ -157,6 +164,52 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
         what = "kept it in view but did not come back to it"
     sentences.append(f"It {what}; it was {r_end:.0f} m away when the run ended at {end:g} s.")
     return sentences
+
+
+_NAV_SHARE = 0.3  # a navigation error of this share of the miss (or more) is named as a cause
+_NAV_MARKER_PX = 15.0  # a flight-path marker moved this far by the attitude error is named
+_COMPASS = ("north", "north-east", "east", "south-east", "south", "south-west", "west", "north-west")
+
+
+def _nav_source(scenario) -> str:
+    """The configured error that dominates the position estimate's."""
+    n = scenario.navigation
+    sources = {"the GPS bias": n.gps_bias_m, "the GPS noise": n.gps_noise_m / 3.0}  # noise averages out
+    if n.gps_dropout_rate > 0.0:
+        sources["a GPS dropout"] = n.gps_dropout_rate * 10.0
+    return max(sources, key=sources.get)
+
+
+def _uses_marker(scenario) -> bool:
+    """The law steers by the camera-relative attitude (the flight-path marker), not the image centre."""
+    nmpc = scenario.nmpc
+    return not (nmpc.threat == "paper" and nmpc.los_reference == "image")
+
+
+def navigation(trace, scenario, time_s: float, miss_m: float | None, what: str) -> str | None:
+    """A sentence naming the navigation where its error at ``time_s`` explains the failure: a
+    position error of at least _NAV_SHARE of ``miss_m`` (the miss beyond the requirement's bound),
+    or an attitude error that moved the flight-path marker of a law that steers by it."""
+    if "nav_pos_err_m" not in trace:
+        return None
+    k = _row_at(trace, time_s)
+    n, e, d = (_at(trace, f"nav_pos_err_{c}_m", k) for c in "ned")
+    horizontal = float(np.hypot(n, e))
+    if miss_m is not None and horizontal >= _NAV_SHARE * max(miss_m, 1e-9) and horizontal >= 1.0:
+        direction = _COMPASS[int(round(np.degrees(np.arctan2(e, n)) % 360 / 45.0)) % 8]
+        share = "mostly" if horizontal >= 0.5 * miss_m else "partly"
+        return (
+            f"The navigation solution was {horizontal:.1f} m {direction} of the truth {what}; "
+            f"the miss of {miss_m:.1f} m is {share} {_nav_source(scenario)}."
+        )
+    att = _at(trace, "nav_att_err_deg", k)
+    moved_px = scenario.camera.focal_px * float(np.tan(np.radians(att)))
+    if _uses_marker(scenario) and moved_px >= _NAV_MARKER_PX:
+        return (
+            f"The camera-relative attitude was {att:.1f} deg off {what}, which moved the flight-path "
+            f"marker the law steers by {moved_px:.0f} px."
+        )
+    return None
 
 
 def _first_upper(clause: str) -> str:

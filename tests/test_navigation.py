@@ -1,0 +1,233 @@
+"""Navigation in the loop: sensors, the error-state EKF, the loop's estimate, its consistency."""
+
+import math
+
+import numpy as np
+import pytest
+
+from harness.config.scenario import ScenarioError, load_scenario
+from harness.navigation import ekf
+from harness.navigation.ekf import N_ERROR, Nominal, airspeed, airspeed_jacobian, propagate, transition
+from harness.navigation.rotations import exp_so3, log_so3
+from harness.navigation.sensors import NavigationSensors, Truth
+
+
+def _nominal(rng) -> Nominal:
+    return Nominal(rng.normal(size=3) * 100, rng.normal(size=3) * 5, exp_so3(rng.normal(size=3)),
+                   rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.01, rng.normal(size=3),
+                   rng.normal(size=2))
+
+
+def _error(true: Nominal, est: Nominal) -> np.ndarray:
+    """The error state, true minus estimate (delta theta global: C_true = exp(dth) C_est)."""
+    return np.concatenate([true.p - est.p, true.v - est.v, log_so3(true.C @ est.C.T), true.ba - est.ba,
+                           true.bg - est.bg, true.bgps - est.bgps, true.w - est.w])
+
+
+@pytest.mark.unit
+def test_the_transition_is_the_jacobian_of_the_propagation():
+    """F and G against central differences of the nominal propagation (Groves ch. 14's error model)."""
+    rng = np.random.default_rng(3)
+    x = _nominal(rng)
+    dth, dv, dt, decay = rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.5, 0.05, 0.99
+    F, G = transition(x, dth, dv, dt, decay)
+    base = propagate(x, dth, dv, dt, decay)
+    h = 1e-6
+    for j in range(N_ERROR):
+        dx = np.zeros(N_ERROR)
+        dx[j] = h
+        plus = _error(propagate(x.inject(dx), dth, dv, dt, decay), base)
+        minus = _error(propagate(x.inject(-dx), dth, dv, dt, decay), base)
+        np.testing.assert_allclose((plus - minus) / (2 * h), F[:, j], atol=1e-6, err_msg=f"column {j}")
+    for j in range(6):  # the IMU's noise: delta-velocity (0-2) and delta-angle (3-5), added to dv, dth
+        e = np.zeros(6)
+        e[j] = h
+        plus = _error(base, propagate(x, dth + e[3:], dv + e[:3], dt, decay))
+        minus = _error(base, propagate(x, dth - e[3:], dv - e[:3], dt, decay))
+        np.testing.assert_allclose((plus - minus) / (2 * h), G[:, j], atol=1e-6, err_msg=f"noise {j}")
+
+
+@pytest.mark.unit
+def test_the_airspeed_row_is_the_jacobian_of_the_pitot_model():
+    rng = np.random.default_rng(4)
+    x = _nominal(rng)
+    H = airspeed_jacobian(x)[0]
+    h = 1e-6
+    for j in range(N_ERROR):
+        dx = np.zeros(N_ERROR)
+        dx[j] = h
+        fd = (airspeed(x.inject(dx).v, x.inject(dx).w) - airspeed(x.inject(-dx).v, x.inject(-dx).w)) / (2 * h)
+        assert fd == pytest.approx(H[j], abs=1e-7), j
+
+
+def _sensors(**keys):
+    scenario = load_scenario("paper", tuple(f"navigation.{k}={v}" for k, v in keys.items()))
+    return NavigationSensors(scenario.navigation, 0, scenario.control_dt_s)
+
+
+@pytest.mark.unit
+def test_gps_noise_bias_and_dropouts_have_the_settings_statistics():
+    """The receiver's white noise, its Gauss-Markov bias (stationary std, correlation exp(-dt/tau))
+    and its dropout fraction, over a long stationary record."""
+    s = _sensors(gps_rate_hz=20.0, gps_noise_m=2.0, gps_bias_m=3.0, gps_bias_tau_s=5.0, gps_dropout_rate=0.3,
+                 gps_dropout_s=2.0)
+    truth = Truth(0.0, np.zeros(3), np.zeros(3), np.eye(3), 5.0)
+    s.reset(truth)
+    fixes, biases, out = [], [], []
+    for k in range(1, 40_000):
+        r = s.measure(Truth(k * 0.05, np.zeros(3), np.zeros(3), np.eye(3), 5.0))
+        biases.append(s.bgps.copy())
+        out.append(r.gps_out)
+        if r.gps_pos_m is not None:
+            fixes.append(r.gps_pos_m - s.bgps)
+    fixes, biases = np.array(fixes), np.array(biases)
+    assert np.std(fixes[:, 0]) == pytest.approx(2.0, rel=0.03)
+    assert np.std(fixes[:, 2]) == pytest.approx(3.0, rel=0.03)  # vertical: 1.5 x
+    assert np.std(biases[:, 1]) == pytest.approx(3.0, rel=0.15)
+    lag = 20  # 1 s
+    rho = np.corrcoef(biases[:-lag, 0], biases[lag:, 0])[0, 1]
+    assert rho == pytest.approx(math.exp(-1.0 / 5.0), abs=0.05)
+    assert np.mean(out) == pytest.approx(0.3, abs=0.05)
+    assert len(fixes) == pytest.approx((1 - np.mean(out)) * len(out), rel=0.01)
+
+
+@pytest.mark.unit
+def test_the_imu_gives_the_truths_rotation_and_velocity_change_back():
+    s = _sensors()
+    C0, C1 = exp_so3([0.1, -0.2, 0.3]), exp_so3([0.12, -0.19, 0.33])
+    t0 = Truth(0.0, np.zeros(3), np.array([5.0, 0.0, 0.0]), C0, 5.0)
+    s.reset(t0)
+    r = s.measure(Truth(0.05, np.zeros(3), np.array([5.0, 0.1, -0.05]), C1, 5.0))
+    x = Nominal(np.zeros(3), t0.velocity_mps, C0, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(2))
+    x1 = propagate(x, r.dtheta_b, r.dv_b, 0.05, 1.0)
+    np.testing.assert_allclose(x1.C, C1, atol=1e-12)
+    np.testing.assert_allclose(x1.v, [5.0, 0.1, -0.05], atol=1e-12)
+
+
+@pytest.mark.unit
+def test_truth_is_the_default_and_a_preset_fills_only_defaults():
+    sc = load_scenario("paper")
+    assert sc.navigation.model == "truth" and sc.navigation.gps_noise_m == 0.0
+    sc = load_scenario("paper", ("navigation.preset=ublox-m8-mems", "navigation.gps_noise_m=4.0"))
+    assert sc.navigation.gps_noise_m == 4.0 and sc.navigation.gps_bias_m == 2.0
+    again = load_scenario("paper", ("navigation.preset=ublox-m8-mems", "navigation.gps_noise_m=4.0", "seed=1"))
+    assert again.navigation == sc.navigation  # dumped and validated again: unchanged
+
+
+@pytest.mark.unit
+def test_navigation_has_its_own_stream_and_the_others_do_not_move():
+    from harness.sim.random_streams import STREAMS, navigation_stream, stream
+
+    assert STREAMS[:5] == ("pixel_noise", "range_noise", "frame_drops", "turbulence", "tracker")
+    expected = np.random.default_rng(np.random.SeedSequence(7, spawn_key=(1,))).random()
+    assert stream(7, "range_noise").random() == expected
+    assert navigation_stream(7, "gps").random() != navigation_stream(7, "imu").random()
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize(
+    ("setting", "message"),
+    [
+        ("navigation.gps_noise_m=-1.0", "key 'navigation.gps_noise_m': Input should be greater than or equal to 0"),
+        ("navigation.gps_bias_tau_s=0.0", "key 'navigation.gps_bias_tau_s': Input should be greater than 0"),
+        ("navigation.gps_rate_hz=50.0", "navigation.gps_rate_hz = 50: expected at most the control rate"),
+        ("navigation.gps_dropout_rate=1.5", "key 'navigation.gps_dropout_rate': Input should be less than or equal to 1"),
+        ("navigation.preset=zed-f9p", "key 'navigation.preset'"),
+    ],
+)
+def test_bad_navigation_settings_are_refused_naming_the_key(setting, message):
+    with pytest.raises(ScenarioError, match=None) as info:
+        load_scenario("paper", (setting,))
+    assert message in str(info.value)
+
+
+@pytest.mark.cli
+def test_a_bad_navigation_setting_exits_2_with_one_line(capsys, tmp_path, monkeypatch):
+    from harness.cli import main
+
+    monkeypatch.chdir(tmp_path)
+    argv = ["run", "paper", "--plant", "pointmass", "--no-figures", "--set", "navigation.gps_bias_tau_s=0"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "navigation.gps_bias_tau_s" in err and "Traceback" not in err
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.unit
+def test_navigation_keys_are_sweepable_searchable_and_estimable(tmp_path):
+    """The sweep, falsify and estimate loaders find the section in the schema, with its bounds."""
+    from harness.campaign.sweep import field_bounds, scenario_field
+    from harness.estimation.envelope import load_envelope
+    from harness.falsify.search import load_spec
+
+    assert field_bounds(scenario_field("navigation.gps_noise_m"))[:2] == (0.0, 100.0)
+    spec = tmp_path / "nav.toml"
+    spec.write_text('name = "nav"\nscenario = "paper"\nplant = "pointmass"\nbudget = 4\nmethod = "random"\n'
+                    '[space]\n"navigation.gps_bias_m" = {low = 0.0, high = 10.0}\n'
+                    '"navigation.model" = {values = ["filter"]}\n')
+    loaded, _, _ = load_spec(str(spec))
+    assert "navigation.gps_bias_m" in loaded.space
+    spec.write_text(spec.read_text().replace("low = 0.0, high = 10.0", "low = -1.0, high = 10.0"))
+    with pytest.raises(ScenarioError, match="navigation.gps_bias_m"):
+        load_spec(str(spec))
+    env = tmp_path / "env.toml"
+    env.write_text('name = "nav"\nscenario = "paper"\nplant = "pointmass"\ncontroller = "nmpc"\nmethod = "mc"\nbudget = 10\n'
+                   '[fixed]\n"navigation.model" = "filter"\n[distributions]\n'
+                   '"navigation.gps_noise_m" = {dist = "lognormal", median = 1.0, sigma = 0.5, high = 5.0}\n')
+    envelope, _, _ = load_envelope(str(env))
+    assert "navigation.gps_noise_m" in envelope.distributions
+
+
+@pytest.mark.unit
+def test_explanation_names_a_gps_bias_near_the_destination():
+    """A constructed miss: the estimate 6.2 m east of the truth at the closest approach, 14 m off."""
+    from harness.verdict.explain import navigation
+
+    sc = load_scenario("paper", ("navigation.model=filter", "navigation.gps_bias_m=8.0"))
+    t = np.arange(0.0, 10.0, 0.05)
+    trace = {"t_s": t, "nav_pos_err_m": np.full_like(t, 6.2), "nav_pos_err_n_m": np.zeros_like(t),
+             "nav_pos_err_e_m": np.full_like(t, 6.2), "nav_pos_err_d_m": np.zeros_like(t),
+             "nav_att_err_deg": np.zeros_like(t)}
+    text = navigation(trace, sc, 8.0, 14.0, "at its closest approach")
+    assert text == ("The navigation solution was 6.2 m east of the truth at its closest approach; "
+                    "the miss of 14.0 m is partly the GPS bias.")
+    trace["nav_pos_err_e_m"] = np.full_like(t, 0.3)
+    assert navigation(trace, sc, 8.0, 14.0, "at its closest approach") is None  # the estimate was good
+    trace["nav_att_err_deg"] = np.full_like(t, 2.5)
+    assert navigation(trace, sc, 8.0, 14.0, "x") is None  # the paper's law does not steer by the marker
+    remedy = load_scenario("paper", ("navigation.model=filter", "nmpc.los_reference=terminal"))
+    assert "moved the flight-path marker the law steers by 30 px" in navigation(trace, remedy, 8.0, 14.0, "x")
+    assert navigation({"t_s": t}, remedy, 8.0, 14.0, "x") is None  # truth navigation: never named
+
+
+@pytest.mark.loop
+def test_with_every_noise_zero_the_estimate_is_the_truth():
+    from harness.sim.closed_loop import run
+
+    sc = load_scenario("paper", ("navigation.model=filter", "duration_s=40"))
+    r = run(sc, "pointmass", "nmpc")
+    for column in ("nav_pos_err_m", "nav_vel_err_mps", "nav_att_err_deg", "nav_airspeed_err_mps"):
+        assert np.abs(r.trace[column]).max() < 1e-6, column
+    truth = run(load_scenario("paper", ("duration_s=40",)), "pointmass", "nmpc")
+    assert "nav_pos_err_m" not in truth.trace and truth.summary.navigation is None
+    np.testing.assert_allclose(r.trace["x_m"], truth.trace["x_m"], atol=1e-5)
+
+
+@pytest.mark.loop
+@pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
+def test_the_filter_is_consistent_on_the_paper_run_with_the_preset(plant):
+    """NEES of position and velocity inside the two-sided 95 % chi-square band (3 dof) for at least
+    90 % of the run, and errors the size the filter's own covariance says."""
+    from harness.sim.closed_loop import run
+
+    sc = load_scenario("paper", ("navigation.model=filter", "navigation.preset=ublox-m8-mems"))
+    r = run(sc, plant, "nmpc")
+    nav, t = r.summary.navigation, r.trace
+    assert nav["pos_nees_in_band"] >= 0.9 and nav["vel_nees_in_band"] >= 0.9, nav
+    for err, std in (("nav_pos_err_m", "nav_pos_std_m"), ("nav_vel_err_mps", "nav_vel_std_mps")):
+        ratio = np.sqrt(np.mean(t[err] ** 2) / np.mean(t[std] ** 2))
+        assert 0.4 < ratio < 1.6, (err, ratio)
+    # what the settings imply: the GPS bias (2 m per horizontal axis, 3 m vertical) bounds the position
+    assert np.mean(t["nav_pos_std_m"][100:]) == pytest.approx(math.sqrt(2**2 * 2 + 3**2), rel=0.15)
+    assert 0.0 < nav["att_err_rms_deg"] < 3.0
+    assert abs(np.mean(t["nav_airspeed_err_mps"]) - 0.5) < 0.3  # the pitot's 0.5 m/s offset, partly in the wind
