@@ -13,15 +13,30 @@ from harness.navigation.sensors import NavigationSensors, Truth
 
 
 def _nominal(rng) -> Nominal:
-    return Nominal(rng.normal(size=3) * 100, rng.normal(size=3) * 5, exp_so3(rng.normal(size=3)),
-                   rng.normal(size=3) * 0.05, rng.normal(size=3) * 0.01, rng.normal(size=3),
-                   rng.normal(size=2))
+    return Nominal(
+        rng.normal(size=3) * 100,
+        rng.normal(size=3) * 5,
+        exp_so3(rng.normal(size=3)),
+        rng.normal(size=3) * 0.05,
+        rng.normal(size=3) * 0.01,
+        rng.normal(size=3),
+        rng.normal(size=2),
+    )
 
 
 def _error(true: Nominal, est: Nominal) -> np.ndarray:
     """The error state, true minus estimate (delta theta global: C_true = exp(dth) C_est)."""
-    return np.concatenate([true.p - est.p, true.v - est.v, log_so3(true.C @ est.C.T), true.ba - est.ba,
-                           true.bg - est.bg, true.bgps - est.bgps, true.w - est.w])
+    return np.concatenate(
+        [
+            true.p - est.p,
+            true.v - est.v,
+            log_so3(true.C @ est.C.T),
+            true.ba - est.ba,
+            true.bg - est.bg,
+            true.bgps - est.bgps,
+            true.w - est.w,
+        ]
+    )
 
 
 @pytest.mark.unit
@@ -69,8 +84,14 @@ def _sensors(**keys):
 def test_gps_noise_bias_and_dropouts_have_the_settings_statistics():
     """The receiver's white noise, its Gauss-Markov bias (stationary std, correlation exp(-dt/tau))
     and its dropout fraction, over a long stationary record."""
-    s = _sensors(gps_rate_hz=20.0, gps_noise_m=2.0, gps_bias_m=3.0, gps_bias_tau_s=5.0, gps_dropout_rate=0.3,
-                 gps_dropout_s=2.0)
+    s = _sensors(
+        gps_rate_hz=20.0,
+        gps_noise_m=2.0,
+        gps_bias_m=3.0,
+        gps_bias_tau_s=5.0,
+        gps_dropout_rate=0.3,
+        gps_dropout_s=2.0,
+    )
     truth = Truth(0.0, np.zeros(3), np.zeros(3), np.eye(3), 5.0)
     s.reset(truth)
     fixes, biases, out = [], [], []
@@ -110,7 +131,9 @@ def test_truth_is_the_default_and_a_preset_fills_only_defaults():
     assert sc.navigation.model == "truth" and sc.navigation.gps_noise_m == 0.0
     sc = load_scenario("paper", ("navigation.preset=ublox-m8-mems", "navigation.gps_noise_m=4.0"))
     assert sc.navigation.gps_noise_m == 4.0 and sc.navigation.gps_bias_m == 2.0
-    again = load_scenario("paper", ("navigation.preset=ublox-m8-mems", "navigation.gps_noise_m=4.0", "seed=1"))
+    again = load_scenario(
+        "paper", ("navigation.preset=ublox-m8-mems", "navigation.gps_noise_m=4.0", "seed=1")
+    )
     assert again.navigation == sc.navigation  # dumped and validated again: unchanged
 
 
@@ -128,10 +151,16 @@ def test_navigation_has_its_own_stream_and_the_others_do_not_move():
 @pytest.mark.parametrize(
     ("setting", "message"),
     [
-        ("navigation.gps_noise_m=-1.0", "key 'navigation.gps_noise_m': Input should be greater than or equal to 0"),
+        (
+            "navigation.gps_noise_m=-1.0",
+            "key 'navigation.gps_noise_m': Input should be greater than or equal to 0",
+        ),
         ("navigation.gps_bias_tau_s=0.0", "key 'navigation.gps_bias_tau_s': Input should be greater than 0"),
         ("navigation.gps_rate_hz=50.0", "navigation.gps_rate_hz = 50: expected at most the control rate"),
-        ("navigation.gps_dropout_rate=1.5", "key 'navigation.gps_dropout_rate': Input should be less than or equal to 1"),
+        (
+            "navigation.gps_dropout_rate=1.5",
+            "key 'navigation.gps_dropout_rate': Input should be less than or equal to 1",
+        ),
         ("navigation.preset=zed-f9p", "key 'navigation.preset'"),
     ],
 )
@@ -162,18 +191,22 @@ def test_navigation_keys_are_sweepable_searchable_and_estimable(tmp_path):
 
     assert field_bounds(scenario_field("navigation.gps_noise_m"))[:2] == (0.0, 100.0)
     spec = tmp_path / "nav.toml"
-    spec.write_text('name = "nav"\nscenario = "paper"\nplant = "pointmass"\nbudget = 4\nmethod = "random"\n'
-                    '[space]\n"navigation.gps_bias_m" = {low = 0.0, high = 10.0}\n'
-                    '"navigation.model" = {values = ["filter"]}\n')
+    spec.write_text(
+        'name = "nav"\nscenario = "paper"\nplant = "pointmass"\nbudget = 4\nmethod = "random"\n'
+        '[space]\n"navigation.gps_bias_m" = {low = 0.0, high = 10.0}\n'
+        '"navigation.model" = {values = ["filter"]}\n'
+    )
     loaded, _, _ = load_spec(str(spec))
     assert "navigation.gps_bias_m" in loaded.space
     spec.write_text(spec.read_text().replace("low = 0.0, high = 10.0", "low = -1.0, high = 10.0"))
     with pytest.raises(ScenarioError, match="navigation.gps_bias_m"):
         load_spec(str(spec))
     env = tmp_path / "env.toml"
-    env.write_text('name = "nav"\nscenario = "paper"\nplant = "pointmass"\ncontroller = "nmpc"\nmethod = "mc"\nbudget = 10\n'
-                   '[fixed]\n"navigation.model" = "filter"\n[distributions]\n'
-                   '"navigation.gps_noise_m" = {dist = "lognormal", median = 1.0, sigma = 0.5, high = 5.0}\n')
+    env.write_text(
+        'name = "nav"\nscenario = "paper"\nplant = "pointmass"\ncontroller = "nmpc"\nmethod = "mc"\nbudget = 10\n'
+        '[fixed]\n"navigation.model" = "filter"\n[distributions]\n'
+        '"navigation.gps_noise_m" = {dist = "lognormal", median = 1.0, sigma = 0.5, high = 5.0}\n'
+    )
     envelope, _, _ = load_envelope(str(env))
     assert "navigation.gps_noise_m" in envelope.distributions
 
@@ -185,12 +218,19 @@ def test_explanation_names_a_gps_bias_near_the_destination():
 
     sc = load_scenario("paper", ("navigation.model=filter", "navigation.gps_bias_m=8.0"))
     t = np.arange(0.0, 10.0, 0.05)
-    trace = {"t_s": t, "nav_pos_err_m": np.full_like(t, 6.2), "nav_pos_err_n_m": np.zeros_like(t),
-             "nav_pos_err_e_m": np.full_like(t, 6.2), "nav_pos_err_d_m": np.zeros_like(t),
-             "nav_att_err_deg": np.zeros_like(t)}
+    trace = {
+        "t_s": t,
+        "nav_pos_err_m": np.full_like(t, 6.2),
+        "nav_pos_err_n_m": np.zeros_like(t),
+        "nav_pos_err_e_m": np.full_like(t, 6.2),
+        "nav_pos_err_d_m": np.zeros_like(t),
+        "nav_att_err_deg": np.zeros_like(t),
+    }
     text = navigation(trace, sc, 8.0, 14.0, "at its closest approach")
-    assert text == ("The navigation solution was 6.2 m east of the truth at its closest approach; "
-                    "the miss of 14.0 m is partly the GPS bias.")
+    assert text == (
+        "The navigation solution was 6.2 m east of the truth at its closest approach; "
+        "the miss of 14.0 m is partly the GPS bias."
+    )
     trace["nav_pos_err_e_m"] = np.full_like(t, 0.3)
     assert navigation(trace, sc, 8.0, 14.0, "at its closest approach") is None  # the estimate was good
     trace["nav_att_err_deg"] = np.full_like(t, 2.5)
@@ -227,7 +267,61 @@ def test_the_filter_is_consistent_on_the_paper_run_with_the_preset(plant):
     for err, std in (("nav_pos_err_m", "nav_pos_std_m"), ("nav_vel_err_mps", "nav_vel_std_mps")):
         ratio = np.sqrt(np.mean(t[err] ** 2) / np.mean(t[std] ** 2))
         assert 0.4 < ratio < 1.6, (err, ratio)
-    # what the settings imply: the GPS bias (2 m per horizontal axis, 3 m vertical) bounds the position
-    assert np.mean(t["nav_pos_std_m"][100:]) == pytest.approx(math.sqrt(2**2 * 2 + 3**2), rel=0.15)
+    # what the settings imply: horizontally no worse than one fix (2 m of bias and 0.5 m of noise per
+    # axis), vertically the barometer's 0.2 m averaged over its 20 samples a second
+    horizontal = np.hypot(t["nav_pos_err_n_m"], t["nav_pos_err_e_m"])
+    assert 0.1 < np.sqrt(np.mean(horizontal**2)) < math.sqrt(2 * (2.0**2 + 0.5**2))
+    assert 0.005 < np.sqrt(np.mean(t["nav_pos_err_d_m"] ** 2)) < 0.2
     assert 0.0 < nav["att_err_rms_deg"] < 3.0
-    assert abs(np.mean(t["nav_airspeed_err_mps"]) - 0.5) < 0.3  # the pitot's 0.5 m/s offset, partly in the wind
+    assert (
+        abs(np.mean(t["nav_airspeed_err_mps"]) - 0.5) < 0.3
+    )  # the pitot's 0.5 m/s offset, partly in the wind
+
+
+@pytest.mark.loop
+def test_telemetry_sends_the_receiver_at_its_rate_the_estimate_and_the_truth(tmp_path):
+    """pymavlink reads GPS_RAW_INT at the receiver's 5 Hz (its fixes, NO_FIX in a dropout),
+    GLOBAL_POSITION_INT from the estimate and SIM_STATE from the truth."""
+    import os
+
+    os.environ["MAVLINK20"] = "1"
+    from pymavlink import mavutil
+
+    from harness.sim.session import RunRequest, fly
+    from harness.telemetry.tlog import EPOCH_US
+
+    sets = (
+        "navigation.model=filter",
+        "navigation.preset=ublox-m8-mems",
+        "navigation.gps_rate_hz=4.0",
+        "navigation.gps_dropout_rate=0.2",
+        "navigation.gps_dropout_s=1.0",
+        "duration_s=10",
+    )
+    result = fly(RunRequest(load_scenario("paper", sets), "pointmass", "nmpc", tmp_path / "r"))
+    link = mavutil.mavlink_connection(str(tmp_path / "r" / "telemetry.tlog"))
+    gps, sim, pos = [], [], []
+    while (msg := link.recv_match()) is not None:
+        kind = msg.get_type()
+        if kind == "GPS_RAW_INT":
+            gps.append(msg)
+        elif kind == "SIM_STATE":
+            sim.append(msg)
+        elif kind == "GLOBAL_POSITION_INT":
+            pos.append(msg)
+    times = np.array([m.time_usec for m in gps]) / 1e6
+    assert len(gps) == pytest.approx(40, abs=1) and np.allclose(np.diff(times), 0.25)
+    fix_types = {m.fix_type for m in gps}
+    assert fix_types == {mavutil.mavlink.GPS_FIX_TYPE_3D_FIX, mavutil.mavlink.GPS_FIX_TYPE_NO_FIX}
+    assert len(sim) == pytest.approx(50, abs=1)
+    trace, home = result.result.trace, load_scenario("paper").home
+    from harness.sim.geometry import ned_to_geodetic
+
+    def lat_at(msg, prefix):  # the trace's latitude at the packet's (simulation) time
+        k = int(np.argmin(np.abs(trace["t_s"] - (msg._timestamp - EPOCH_US / 1e6))))
+        ned = np.array([trace[f"{prefix}x_m"][k], trace[f"{prefix}y_m"][k], trace[f"{prefix}z_m"][k]])
+        return ned_to_geodetic(ned, home.lat_deg, home.lon_deg, home.alt_msl_m)[0]
+
+    assert all(abs(m.lat_int / 1e7 - lat_at(m, "")) < 2e-7 for m in sim[1:])  # the truth
+    assert all(abs(m.lat / 1e7 - lat_at(m, "nav_")) < 2e-7 for m in pos[1:])  # the estimate
+    assert max(abs(m.lat / 1e7 - lat_at(m, "")) for m in pos) > 1e-6  # which differ (the GPS bias)

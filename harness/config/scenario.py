@@ -277,7 +277,9 @@ class Navigation(_Section):
     a navigation filter's estimate from simulated GPS, IMU, attitude reference, barometer and
     pitot. Noises are 1-sigma; GPS vertical figures are GPS_VERTICAL_SCALE x the horizontal."""
 
-    model: Literal["truth", "filter"] = Field("truth", description="the controllers get the filter's estimate")
+    model: Literal["truth", "filter"] = Field(
+        "truth", description="the controllers get the filter's estimate"
+    )
     preset: Literal[NAVIGATION_PRESETS] = Field(  # type: ignore[valid-type]
         "none", description="fills every key left at its default (harness/navigation/presets.py)"
     )
@@ -296,7 +298,10 @@ class Navigation(_Section):
     tilt_noise_deg: float = Field(0.0, ge=0.0, le=30.0, description="attitude reference: roll and pitch")
     heading_noise_deg: float = Field(0.0, ge=0.0, le=30.0, description="heading reference")
     attitude_bias_deg: float = Field(
-        0.0, ge=0.0, le=30.0, description="constant error of the attitude reference, in roll, pitch and heading"
+        0.0,
+        ge=0.0,
+        le=30.0,
+        description="constant error of the attitude reference, in roll, pitch and heading",
     )
     airspeed_noise_mps: float = Field(0.0, ge=0.0, le=10.0, description="pitot: white")
     airspeed_bias_mps: float = Field(0.0, ge=-10.0, le=10.0, description="pitot: constant offset")

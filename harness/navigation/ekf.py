@@ -32,11 +32,38 @@ import numpy as np
 from harness.navigation.rotations import exp_so3, log_so3, right_jacobian, skew
 
 GRAVITY_NED_MPS2 = np.array([0.0, 0.0, 9.80665])
-P, V, TH, BA, BG, BGPS, W = (slice(0, 3), slice(3, 6), slice(6, 9), slice(9, 12), slice(12, 15),
-                             slice(15, 18), slice(18, 20))
+P, V, TH, BA, BG, BGPS, W = (
+    slice(0, 3),
+    slice(3, 6),
+    slice(6, 9),
+    slice(9, 12),
+    slice(12, 15),
+    slice(15, 18),
+    slice(18, 20),
+)
 N_ERROR = 20
-ERROR_STATE = ("p_n", "p_e", "p_d", "v_n", "v_e", "v_d", "th_n", "th_e", "th_d", "ba_x", "ba_y",
-               "ba_z", "bg_x", "bg_y", "bg_z", "bgps_n", "bgps_e", "bgps_d", "w_n", "w_e")
+ERROR_STATE = (
+    "p_n",
+    "p_e",
+    "p_d",
+    "v_n",
+    "v_e",
+    "v_d",
+    "th_n",
+    "th_e",
+    "th_d",
+    "ba_x",
+    "ba_y",
+    "ba_z",
+    "bg_x",
+    "bg_y",
+    "bg_z",
+    "bgps_n",
+    "bgps_e",
+    "bgps_d",
+    "w_n",
+    "w_e",
+)
 # every noise std is at least this (SI units), so that zero noise keeps the covariance invertible;
 # the process's floor is the larger, so that with zero noise the measurements (which are then the
 # truth) win over the propagation's own integration error (its trapezoid position)
@@ -64,8 +91,15 @@ class Nominal:
 
     def inject(self, dx: np.ndarray) -> Nominal:
         """The nominal state corrected by an error-state estimate ``dx``."""
-        return Nominal(self.p + dx[P], self.v + dx[V], exp_so3(dx[TH]) @ self.C, self.ba + dx[BA],
-                       self.bg + dx[BG], self.bgps + dx[BGPS], self.w + dx[W])
+        return Nominal(
+            self.p + dx[P],
+            self.v + dx[V],
+            exp_so3(dx[TH]) @ self.C,
+            self.ba + dx[BA],
+            self.bg + dx[BG],
+            self.bgps + dx[BGPS],
+            self.w + dx[W],
+        )
 
 
 def propagate(x: Nominal, dtheta_b, dv_b, dt: float, gps_decay: float) -> Nominal:
@@ -137,7 +171,10 @@ class ErrorStateEkf:
         n = self.noise
         decay = math.exp(-dt / n.gps_tau_s)
         F, G = transition(self.x, dtheta_b, dv_b, dt, decay)
-        Qn = np.diag([max(n.accel_mps2, PROCESS_FLOOR) * dt] * 3 + [max(n.gyro_rps, PROCESS_FLOOR) * dt] * 3) ** 2
+        Qn = (
+            np.diag([max(n.accel_mps2, PROCESS_FLOOR) * dt] * 3 + [max(n.gyro_rps, PROCESS_FLOOR) * dt] * 3)
+            ** 2
+        )
         Q = G @ Qn @ G.T
         q = np.zeros(N_ERROR)
         q[P] = INTEGRATION_WALK**2 * dt

@@ -37,6 +37,7 @@ from harness.navigation.rotations import log_so3
 from harness.navigation.sensors import NavigationSensors, Reading, Truth, truth_of
 
 NEES_BAND_3DOF = (float(chi2.ppf(0.025, 3)), float(chi2.ppf(0.975, 3)))  # two-sided 95 %
+_NO_FIX = (math.nan, math.nan, math.nan)
 WIND_PRIOR_MPS = 3.0  # the filter's initial wind std: it starts from calm
 WIND_WALK = 0.05  # m/s per sqrt(s): the steady wind and slow gusts
 BIAS_WALK = 0.01  # x the bias's std per sqrt(s): constants over a run, a small walk keeps them adaptable
@@ -59,6 +60,16 @@ NAV_COLUMNS: dict[str, str] = {
     "nav_airspeed_std_mps": "the filter's airspeed std",
     "nav_pos_nees": "position NEES (3 dof)",
     "nav_vel_nees": "velocity NEES (3 dof)",
+    "nav_vn_mps": "the filter's velocity, north",
+    "nav_ve_mps": "east",
+    "nav_vd_mps": "down",
+    "nav_phi_deg": "the filter's bank",
+    "nav_theta_deg": "pitch",
+    "nav_yaw_deg": "heading (the nose)",
+    "nav_airspeed_mps": "the filter's airspeed",
+    "nav_gps_x_m": "the receiver's last fix, north (NaN before the first and in a dropout)",
+    "nav_gps_y_m": "east",
+    "nav_gps_z_m": "down",
     "nav_gps_fix": "1 when a GPS fix was fused this step",
     "nav_gps_out": "1 in a GPS dropout window",
 }
@@ -77,12 +88,15 @@ class Navigator:
             math.radians(nav.gyro_noise_dps),
             BIAS_WALK * nav.accel_bias_mps2,
             BIAS_WALK * math.radians(nav.gyro_bias_dps),
-            float(self.sensors.gps_bias_std[0]), float(self.sensors.gps_bias_std[2]), nav.gps_bias_tau_s,
+            float(self.sensors.gps_bias_std[0]),
+            float(self.sensors.gps_bias_std[2]),
+            nav.gps_bias_tau_s,
             WIND_WALK,
         )
         self.nav = nav
         self.gps_fixes = 0
         self.columns: dict = {}
+        self._last_fix = _NO_FIX
 
     def _initial(self, truth: Truth, r: Reading) -> ErrorStateEkf:
         """From the first fix, attitude reference and zero biases; the covariance of those errors
@@ -90,7 +104,9 @@ class Navigator:
         nav, s = self.nav, self.sensors
         gps = r.gps_pos_m if r.gps_pos_m is not None else truth.position_m  # a dropout at start
         vel = r.gps_vel_mps if r.gps_vel_mps is not None else truth.velocity_mps
-        x0 = Nominal(np.array(gps), np.array(vel), r.attitude, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(2))
+        x0 = Nominal(
+            np.array(gps), np.array(vel), r.attitude, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(2)
+        )
         P0 = np.zeros((N_ERROR, N_ERROR))
         n2, b2 = s.gps_pos_std**2, s.gps_bias_std**2
         P0[0:3, 0:3] = np.diag(n2 + b2)
@@ -146,10 +162,19 @@ class Navigator:
         att = log_so3(truth.C @ x.C.T)
         Pp, Pv = P[0:3, 0:3], P[3:6, 3:6]
         H = airspeed_jacobian(x)
+        if r.gps_pos_m is not None:
+            self._last_fix = r.gps_pos_m
+        elif r.gps_out:
+            self._last_fix = _NO_FIX
+        C = x.C
         self.columns = {
-            "nav_x_m": x.p[0], "nav_y_m": x.p[1], "nav_z_m": x.p[2],
+            "nav_x_m": x.p[0],
+            "nav_y_m": x.p[1],
+            "nav_z_m": x.p[2],
             "nav_pos_err_m": float(np.linalg.norm(dp)),
-            "nav_pos_err_n_m": dp[0], "nav_pos_err_e_m": dp[1], "nav_pos_err_d_m": dp[2],
+            "nav_pos_err_n_m": dp[0],
+            "nav_pos_err_e_m": dp[1],
+            "nav_pos_err_d_m": dp[2],
             "nav_vel_err_mps": float(np.linalg.norm(dv)),
             "nav_att_err_deg": math.degrees(float(np.linalg.norm(att))),
             "nav_airspeed_err_mps": air - truth.airspeed_mps,
@@ -159,13 +184,24 @@ class Navigator:
             "nav_airspeed_std_mps": math.sqrt(float((H @ P @ H.T)[0, 0])),
             "nav_pos_nees": float(dp @ np.linalg.solve(Pp, dp)),
             "nav_vel_nees": float(dv @ np.linalg.solve(Pv, dv)),
+            "nav_vn_mps": x.v[0],
+            "nav_ve_mps": x.v[1],
+            "nav_vd_mps": x.v[2],
+            "nav_phi_deg": math.degrees(math.atan2(C[2, 1], C[2, 2])),
+            "nav_theta_deg": math.degrees(-math.asin(max(-1.0, min(1.0, C[2, 0])))),
+            "nav_yaw_deg": math.degrees(math.atan2(C[1, 0], C[0, 0])),
+            "nav_airspeed_mps": air,
+            "nav_gps_x_m": self._last_fix[0],
+            "nav_gps_y_m": self._last_fix[1],
+            "nav_gps_z_m": self._last_fix[2],
             "nav_gps_fix": int(fused),
             "nav_gps_out": int(r.gps_out),
         }
         self.last_reading = r
         self.camera_axes_ned, self.position_ned_m = camera_est, x.p
-        return VehicleState(air, gamma, psi, tuple(x.p.tolist()), speed,
-                            tuple((camera_est @ design.T).ravel().tolist()))
+        return VehicleState(
+            air, gamma, psi, tuple(x.p.tolist()), speed, tuple((camera_est @ design.T).ravel().tolist())
+        )
 
 
 def with_navigation_depth(scene: Scene, navigator: Navigator, state, destination_ned) -> Scene:
@@ -194,7 +230,9 @@ def navigation_summary(trace) -> dict:
         "vel_err_rms_mps": float(np.sqrt(np.mean(trace["nav_vel_err_mps"] ** 2))),
         "att_err_rms_deg": float(np.sqrt(np.mean(trace["nav_att_err_deg"] ** 2))),
         "airspeed_err_rms_mps": float(np.sqrt(np.mean(trace["nav_airspeed_err_mps"] ** 2))),
-        "pos_err_final_m": [float(trace[c][-1]) for c in ("nav_pos_err_n_m", "nav_pos_err_e_m", "nav_pos_err_d_m")],
+        "pos_err_final_m": [
+            float(trace[c][-1]) for c in ("nav_pos_err_n_m", "nav_pos_err_e_m", "nav_pos_err_d_m")
+        ],
         "nees_in_band": min(pos_in, vel_in),
         "pos_nees_in_band": pos_in,
         "vel_nees_in_band": vel_in,

@@ -44,8 +44,13 @@ class Truth:
 
 def truth_of(state) -> Truth:
     C = body_to_ned(state.phi_rad, state.theta_rad, state.heading_rad)
-    return Truth(state.time_s, np.array(state.position_ned_m, float), np.array(state.velocity_ned_mps, float),
-                 C, float(state.airspeed_mps))
+    return Truth(
+        state.time_s,
+        np.array(state.position_ned_m, float),
+        np.array(state.velocity_ned_mps, float),
+        C,
+        float(state.airspeed_mps),
+    )
 
 
 @dataclass(frozen=True)
@@ -67,7 +72,9 @@ class NavigationSensors:
     def __init__(self, nav, seed: int, dt_s: float):
         self.cfg, self.dt = nav, dt_s
         self.latency_steps = int(round(nav.gps_latency_s / dt_s))
-        self._rng = {name: navigation_stream(seed, name) for name in ("gps", "imu", "attitude", "baro", "pitot")}
+        self._rng = {
+            name: navigation_stream(seed, name) for name in ("gps", "imu", "attitude", "baro", "pitot")
+        }
         self._scale_gps = np.array([1.0, 1.0, GPS_VERTICAL_SCALE])
         b = math.radians(nav.attitude_bias_deg)
         self.attitude_bias = np.array([b, b, b])
@@ -95,7 +102,9 @@ class NavigationSensors:
     def _gps_step(self) -> None:
         c, rng = self.cfg, self._rng["gps"]
         decay = math.exp(-self.dt / c.gps_bias_tau_s)
-        self.bgps = decay * self.bgps + math.sqrt(1.0 - decay * decay) * self.gps_bias_std * rng.standard_normal(3)
+        self.bgps = decay * self.bgps + math.sqrt(
+            1.0 - decay * decay
+        ) * self.gps_bias_std * rng.standard_normal(3)
         leave = min(1.0, self.dt / c.gps_dropout_s)
         r = c.gps_dropout_rate
         enter = 1.0 if r >= 1.0 else min(1.0, leave * r / (1.0 - r))
@@ -104,7 +113,11 @@ class NavigationSensors:
     def measure(self, truth: Truth) -> Reading:
         c, prev, dt = self.cfg, self._prev, self.dt
         imu = self._rng["imu"]
-        dtheta = log_so3(prev.C.T @ truth.C) + self.bg * dt + math.radians(c.gyro_noise_dps) * dt * imu.standard_normal(3)
+        dtheta = (
+            log_so3(prev.C.T @ truth.C)
+            + self.bg * dt
+            + math.radians(c.gyro_noise_dps) * dt * imu.standard_normal(3)
+        )
         dv = prev.C.T @ (truth.velocity_mps - prev.velocity_mps - GRAVITY_NED_MPS2 * dt)
         dv = dv + self.ba * dt + c.accel_noise_mps2 * dt * imu.standard_normal(3)
         self._gps_step()
@@ -125,6 +138,16 @@ class NavigationSensors:
             vel = then.velocity_mps + c.gps_vel_noise_mps * noise_v
         n = self.attitude_std * self._rng["attitude"].standard_normal(3)
         attitude = exp_so3(n + self.attitude_bias) @ truth.C
-        baro = -truth.position_m[2] + c.baro_drift_mps * truth.time_s + c.baro_noise_m * self._rng["baro"].standard_normal()
-        pitot = c.airspeed_scale * truth.airspeed_mps + c.airspeed_bias_mps + c.airspeed_noise_mps * self._rng["pitot"].standard_normal()
-        return Reading(dtheta, dv, pos, vel, len(self._history) - 1, attitude, float(baro), float(pitot), self.out)
+        baro = (
+            -truth.position_m[2]
+            + c.baro_drift_mps * truth.time_s
+            + c.baro_noise_m * self._rng["baro"].standard_normal()
+        )
+        pitot = (
+            c.airspeed_scale * truth.airspeed_mps
+            + c.airspeed_bias_mps
+            + c.airspeed_noise_mps * self._rng["pitot"].standard_normal()
+        )
+        return Reading(
+            dtheta, dv, pos, vel, len(self._history) - 1, attitude, float(baro), float(pitot), self.out
+        )

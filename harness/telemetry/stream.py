@@ -11,6 +11,7 @@ import math
 from collections import Counter
 from pathlib import Path
 
+import numpy as np
 from pymavlink.dialects.v20 import common as mav
 
 from harness.config.scenario import Scenario
@@ -74,6 +75,38 @@ def run_parameters(scenario: Scenario) -> list[tuple[str, float]]:
     ]
 
 
+def _sim_state(truth, rates):
+    """SIM_STATE: the truth, as ArduPilot's SITL sends it beside its estimate."""
+    lat, lon, alt, vn, ve, vd, yaw, phi, theta, _ = truth
+    cr, sr, cp, sp, cy, sy = (f(a / 2) for a in (phi, theta, yaw) for f in (math.cos, math.sin))
+    q = (
+        cr * cp * cy + sr * sp * sy,
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+    )
+    return mav.MAVLink_sim_state_message(
+        *q,
+        phi,
+        theta,
+        math.remainder(yaw, 2 * math.pi),
+        0.0,
+        0.0,
+        0.0,
+        *rates,
+        lat,
+        lon,
+        alt,
+        0.0,
+        0.0,
+        vn,
+        ve,
+        vd,
+        _deg_e7(lat),
+        _deg_e7(lon),
+    )
+
+
 def _deg_e7(x: float) -> int:
     return round(x * 1e7)
 
@@ -105,7 +138,12 @@ class TelemetryStream:
         self.link = LiveLink(url, system_id, self._respond, warn) if url else None
         self.params = run_parameters(scenario)
         self.sent = Counter()
-        self._due = dict.fromkeys(PERIOD_S, 0.0)
+        self._period = dict(PERIOD_S)
+        self._navigation = scenario.navigation.model == "filter"
+        if self._navigation:  # the receiver's own rate, and the truth beside the estimate
+            self._period["GPS_RAW_INT"] = 1.0 / scenario.navigation.gps_rate_hz
+            self._period["SIM_STATE"] = 0.2
+        self._due = dict.fromkeys(self._period, 0.0)
         self._next_poll = 0.0
         self._time = 0.0
         self._seen: set[str] = set()
@@ -128,7 +166,7 @@ class TelemetryStream:
         if self._time + 1e-9 < self._due[name]:
             return False
         while self._due[name] <= self._time + 1e-9:
-            self._due[name] += PERIOD_S[name]
+            self._due[name] += self._period[name]
         return True
 
     def statustext(self, text: str, severity=mav.MAV_SEVERITY_INFO) -> None:
@@ -152,6 +190,20 @@ class TelemetryStream:
             row.get("psi_body_deg", math.degrees(state.heading_rad))
         )  # the nose, not the track
         rates = self._rates(state, row)
+        truth = (lat, lon, alt, vn, ve, vd, yaw, state.phi_rad, state.theta_rad, state.airspeed_mps)
+        if self._navigation:  # what the aircraft believes: the filter's estimate
+            lat, lon, alt = ned_to_geodetic(
+                np.array([row["nav_x_m"], row["nav_y_m"], row["nav_z_m"]]), *self._home
+            )
+            vn, ve, vd = row["nav_vn_mps"], row["nav_ve_mps"], row["nav_vd_mps"]
+            yaw = math.radians(row["nav_yaw_deg"])
+            phi, theta, airspeed = (
+                math.radians(row["nav_phi_deg"]),
+                math.radians(row["nav_theta_deg"]),
+                row["nav_airspeed_mps"],
+            )
+        else:
+            phi, theta, airspeed = state.phi_rad, state.theta_rad, state.airspeed_mps
 
         if self._due_now("HEARTBEAT"):
             self._send(
@@ -181,9 +233,7 @@ class TelemetryStream:
             )
         if self._due_now("ATTITUDE"):
             self._send(
-                mav.MAVLink_attitude_message(
-                    boot_ms, state.phi_rad, state.theta_rad, math.remainder(yaw, 2 * math.pi), *rates
-                )
+                mav.MAVLink_attitude_message(boot_ms, phi, theta, math.remainder(yaw, 2 * math.pi), *rates)
             )
         if self._due_now("GLOBAL_POSITION_INT"):
             self._send(
@@ -199,7 +249,11 @@ class TelemetryStream:
                     _cdeg(yaw),
                 )
             )
-        if self._due_now("GPS_RAW_INT"):
+        if self._navigation and self._due_now("GPS_RAW_INT"):
+            self._send(self._receiver(t, row))
+        if self._navigation and self._due_now("SIM_STATE"):
+            self._send(_sim_state(truth, rates))
+        if not self._navigation and self._due_now("GPS_RAW_INT"):
             self._send(
                 mav.MAVLink_gps_raw_int_message(
                     round(t * 1e6),
@@ -215,13 +269,16 @@ class TelemetryStream:
                 )
             )
         if self._due_now("LOCAL_POSITION_NED"):
-            x, y, z = (float(p) for p in state.position_ned_m)
+            here = (
+                (row["nav_x_m"], row["nav_y_m"], row["nav_z_m"]) if self._navigation else state.position_ned_m
+            )
+            x, y, z = (float(p) for p in here)
             self._send(mav.MAVLink_local_position_ned_message(boot_ms, x, y, z, vn, ve, vd))
         if self._due_now("VFR_HUD"):
             throttle = round(100 * row.get("throttle_pos", 0.0))
             self._send(
                 mav.MAVLink_vfr_hud_message(
-                    state.airspeed_mps,
+                    airspeed,
                     math.hypot(vn, ve),
                     round(math.degrees(yaw) % 360) % 360,
                     throttle,
@@ -263,6 +320,33 @@ class TelemetryStream:
             self._next_poll = t + INBOUND_POLL_S
             for reply in self.link.poll():
                 self._send(reply)
+
+    def _receiver(self, t: float, row):
+        """GPS_RAW_INT from the simulated receiver's last fix (no fix: before the first, in a dropout)."""
+        fix = np.array([row["nav_gps_x_m"], row["nav_gps_y_m"], row["nav_gps_z_m"]], float)
+        nav = self.scenario.navigation
+        acc_mm = round(1e3 * math.hypot(nav.gps_noise_m, nav.gps_bias_m))
+        if not np.all(np.isfinite(fix)):
+            return mav.MAVLink_gps_raw_int_message(
+                round(t * 1e6), mav.GPS_FIX_TYPE_NO_FIX, 0, 0, 0, 65535, 65535, 65535, 65535, 0
+            )
+        lat, lon, alt = ned_to_geodetic(fix, *self._home)
+        vn, ve = row["nav_vn_mps"], row["nav_ve_mps"]
+        return mav.MAVLink_gps_raw_int_message(
+            round(t * 1e6),
+            mav.GPS_FIX_TYPE_3D_FIX,
+            _deg_e7(lat),
+            _deg_e7(lon),
+            round(alt * 1e3),
+            100,
+            150,
+            round(math.hypot(vn, ve) * 100),
+            _cdeg(math.atan2(ve, vn)),
+            12,
+            0,
+            acc_mm,
+            round(1.5 * acc_mm),
+        )
 
     def _rates(self, state, row) -> tuple[float, float, float]:
         if "p_deg_s" in row:

@@ -127,7 +127,10 @@ def not_reached(summary, trace, truth, scenario) -> list[str]:
     r_end = float(np.linalg.norm(truth.uav_ned_m[-1] - dest))
     if summary.outcome is not Outcome.TIMEOUT:
         nav = navigation(trace, scenario, t_min, float(d[k]), "at its closest approach")
-        return [f"It did not reach the destination: closest {d[k]:.1f} m at t = {t_min:.1f} s.", *([nav] if nav else [])]
+        return [
+            f"It did not reach the destination: closest {d[k]:.1f} m at t = {t_min:.1f} s.",
+            *([nav] if nav else []),
+        ]
     tail = truth.time_s >= end - 10.0
     closing = -np.polyfit(truth.time_s[tail], np.linalg.norm(truth.uav_ned_m[tail] - dest, axis=1), 1)[0]
     ground = _ground_speed_mps(truth)

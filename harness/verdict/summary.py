@@ -104,7 +104,9 @@ class RunSummary(_Model):
     solver: SolverStats | None = None
     robustness: Robustness | None = None
     perception: dict[str, Any] | None = None  # measurement quality (the rendered camera scores itself)
-    navigation: dict[str, Any] | None = None  # the filter's errors and consistency (navigation.model "filter")
+    navigation: dict[str, Any] | None = (
+        None  # the filter's errors and consistency (navigation.model "filter")
+    )
     requirements: Requirements = Field(default_factory=Requirements)
     passed: bool
     # where the run sits in a campaign, and how to repeat it alone
