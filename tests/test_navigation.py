@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 
 from harness.config.scenario import ScenarioError, load_scenario
-from harness.navigation import ekf
 from harness.navigation.ekf import N_ERROR, Nominal, airspeed, airspeed_jacobian, propagate, transition
 from harness.navigation.rotations import exp_so3, log_so3
 from harness.navigation.sensors import NavigationSensors, Truth

@@ -26,10 +26,10 @@ from harness.navigation.ekf import (
     BGPS,
     N_ERROR,
     TH,
-    W,
     ErrorStateEkf,
     FilterNoise,
     Nominal,
+    W,
     airspeed,
     airspeed_jacobian,
 )
