@@ -133,7 +133,12 @@ def test_truth_is_the_default_and_a_preset_fills_only_defaults():
     again = load_scenario(
         "paper", ("navigation.preset=ublox-m8-mems", "navigation.gps_noise_m=4.0", "seed=1")
     )
-    assert again.navigation == sc.navigation  # dumped and validated again: unchanged
+    assert again.navigation == sc.navigation
+    zero = load_scenario("paper", ("navigation.preset=ublox-m8-mems", "navigation.gps_latency_s=0.0"))
+    assert zero.navigation.gps_latency_s == 0.0 and zero.navigation.gps_noise_m == 0.5  # given, even 0
+    from harness.config.scenario import validate_scenario
+
+    assert validate_scenario(zero.model_dump(mode="json"), "scenario.json") == zero  # a run's record
 
 
 @pytest.mark.unit

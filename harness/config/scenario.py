@@ -281,7 +281,7 @@ class Navigation(_Section):
         "truth", description="the controllers get the filter's estimate"
     )
     preset: Literal[NAVIGATION_PRESETS] = Field(  # type: ignore[valid-type]
-        "none", description="fills every key left at its default (harness/navigation/presets.py)"
+        "none", description="fills every key the file and --set leave out (harness/navigation/presets.py)"
     )
     gps_rate_hz: float = Field(5.0, gt=0.0, description="fixes per second; at most camera.rate_hz")
     gps_noise_m: float = Field(0.0, ge=0.0, le=100.0, description="white, per fix, horizontal")
@@ -312,14 +312,11 @@ class Navigation(_Section):
     @model_validator(mode="before")
     @classmethod
     def _apply_preset(cls, data: Any) -> Any:
-        """A preset's value for every key the data leaves out or at its default."""
+        """A preset's value for every key the data leaves out (load_scenario hands ``--set`` the
+        section as the file wrote it, so a preset fills what neither the file nor --set gave)."""
         if not isinstance(data, dict) or data.get("preset", "none") not in PRESETS:
             return data  # an unknown preset is reported by the field
-        filled = dict(data)
-        for key, value in PRESETS[data.get("preset", "none")].items():
-            if key not in data or data[key] == cls.model_fields[key].default:
-                filled[key] = value
-        return filled
+        return {**PRESETS[data.get("preset", "none")], **data}
 
 
 class Requirements(_Section):
@@ -511,6 +508,9 @@ def load_scenario(spec: str, overrides: tuple[str, ...] = (), seed: int | None =
         return scenario
     merged = scenario.model_dump(mode="python")
     merged = _to_lists(merged)
+    # the navigation section as the file wrote it: a preset set here fills the keys left out
+    written = data.get("navigation") if isinstance(data, dict) else None
+    merged["navigation"] = dict(written) if isinstance(written, dict) else {}
     for assignment in overrides:
         _apply_override(merged, assignment)
     if seed is not None:

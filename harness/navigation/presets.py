@@ -1,7 +1,7 @@
 """Sensor presets for ``[navigation] preset``: typical small-UAV values, each with its source.
 
-A preset supplies every navigation key that the scenario leaves at its schema default; a key
-given a value of its own (different from the default) keeps it. ``"none"`` supplies nothing.
+A preset supplies every navigation key that the scenario file and ``--set`` leave out; a key
+given a value (even the schema's default) keeps it. ``"none"`` supplies nothing.
 
 ``ublox-m8-mems``: a u-blox M8-class GNSS receiver and a MEMS IMU of the kind small autopilots
 carry (InvenSense MPU-6000 / ICM-20602 class), a magnetometer heading, a barometer and an
