@@ -329,3 +329,17 @@ def test_telemetry_sends_the_receiver_at_its_rate_the_estimate_and_the_truth(tmp
     assert all(abs(m.lat_int / 1e7 - lat_at(m, "")) < 2e-7 for m in sim[1:])  # the truth
     assert all(abs(m.lat / 1e7 - lat_at(m, "nav_")) < 2e-7 for m in pos[1:])  # the estimate
     assert max(abs(m.lat / 1e7 - lat_at(m, "")) for m in pos) > 1e-6  # which differ (the GPS bias)
+
+
+@pytest.mark.unit
+def test_the_navigators_columns_are_the_schemas():
+    from harness.navigation.navigator import Navigator
+    from harness.plants.pointmass import PointMassPlant
+    from harness.sim.trace_schema import NAV_COLUMNS
+
+    sc = load_scenario("paper", ("navigation.model=filter", "navigation.preset=ublox-m8-mems"))
+    plant, nav = PointMassPlant(sc), Navigator(sc)
+    nav.reset(plant.reset())
+    first = dict(nav.columns)
+    nav.step(plant.step([9.8, 0.0], sc.control_dt_s))
+    assert list(first) == list(nav.columns) == list(NAV_COLUMNS)

@@ -42,38 +42,6 @@ WIND_PRIOR_MPS = 3.0  # the filter's initial wind std: it starts from calm
 WIND_WALK = 0.05  # m/s per sqrt(s): the steady wind and slow gusts
 BIAS_WALK = 0.01  # x the bias's std per sqrt(s): constants over a run, a small walk keeps them adaptable
 
-# trace columns while the filter is on (errors are estimate minus truth, norms >= 0)
-NAV_COLUMNS: dict[str, str] = {
-    "nav_x_m": "the filter's north",
-    "nav_y_m": "east",
-    "nav_z_m": "down",
-    "nav_pos_err_m": "|estimated - true position|",
-    "nav_pos_err_n_m": "estimated - true north",
-    "nav_pos_err_e_m": "estimated - true east",
-    "nav_pos_err_d_m": "estimated - true down",
-    "nav_vel_err_mps": "|estimated - true velocity|",
-    "nav_att_err_deg": "angle of the attitude error",
-    "nav_airspeed_err_mps": "estimated - true airspeed",
-    "nav_pos_std_m": "the filter's own position std (root of its covariance's trace)",
-    "nav_vel_std_mps": "the filter's velocity std",
-    "nav_att_std_deg": "the filter's attitude std",
-    "nav_airspeed_std_mps": "the filter's airspeed std",
-    "nav_pos_nees": "position NEES (3 dof)",
-    "nav_vel_nees": "velocity NEES (3 dof)",
-    "nav_vn_mps": "the filter's velocity, north",
-    "nav_ve_mps": "east",
-    "nav_vd_mps": "down",
-    "nav_phi_deg": "the filter's bank",
-    "nav_theta_deg": "pitch",
-    "nav_yaw_deg": "heading (the nose)",
-    "nav_airspeed_mps": "the filter's airspeed",
-    "nav_gps_x_m": "the receiver's last fix, north (NaN before the first and in a dropout)",
-    "nav_gps_y_m": "east",
-    "nav_gps_z_m": "down",
-    "nav_gps_fix": "1 when a GPS fix was fused this step",
-    "nav_gps_out": "1 in a GPS dropout window",
-}
-
 
 class Navigator:
     """Sensors and filter for one run: ``reset`` on the first true state, ``step`` on each next;
