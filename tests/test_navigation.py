@@ -87,14 +87,14 @@ def test_gps_noise_bias_and_dropouts_have_the_settings_statistics():
         gps_rate_hz=20.0,
         gps_noise_m=2.0,
         gps_bias_m=3.0,
-        gps_bias_tau_s=5.0,
+        gps_bias_tau_s=2.0,
         gps_dropout_rate=0.3,
-        gps_dropout_s=2.0,
+        gps_dropout_s=1.0,
     )
     truth = Truth(0.0, np.zeros(3), np.zeros(3), np.eye(3), 5.0)
     s.reset(truth)
     fixes, biases, out = [], [], []
-    for k in range(1, 40_000):
+    for k in range(1, 20_000):
         r = s.measure(Truth(k * 0.05, np.zeros(3), np.zeros(3), np.eye(3), 5.0))
         biases.append(s.bgps.copy())
         out.append(r.gps_out)
@@ -106,7 +106,7 @@ def test_gps_noise_bias_and_dropouts_have_the_settings_statistics():
     assert np.std(biases[:, 1]) == pytest.approx(3.0, rel=0.15)
     lag = 20  # 1 s
     rho = np.corrcoef(biases[:-lag, 0], biases[lag:, 0])[0, 1]
-    assert rho == pytest.approx(math.exp(-1.0 / 5.0), abs=0.05)
+    assert rho == pytest.approx(math.exp(-1.0 / 2.0), abs=0.05)
     assert np.mean(out) == pytest.approx(0.3, abs=0.05)
     assert len(fixes) == pytest.approx((1 - np.mean(out)) * len(out), rel=0.01)
 

@@ -16,10 +16,10 @@ the step's start):
     p'     = p + (v + v') dt / 2
     b_gps' = exp(-dt / tau) b_gps
 
-Measurements (each its own update, Joseph form): a GPS fix (position + b_gps, velocity; a
+Measurements (one stacked update a step, Joseph form): a GPS fix (position + b_gps, velocity; a
 delayed fix is compared with the estimate of its own time, and the correction applied now,
 as ArduPilot's and PX4's filters fuse on a delayed horizon), the attitude reference (a
-rotation), the barometer (altitude) and the pitot (|v - w|, a Schmidt update of the wind alone).
+rotation), the barometer (altitude); then the pitot (|v - w|), a Schmidt update of the wind alone.
 """
 
 from __future__ import annotations
@@ -186,47 +186,48 @@ class ErrorStateEkf:
         self.x = propagate(self.x, dtheta_b, dv_b, dt, decay)
         self.P = F @ self.P @ F.T + Q + np.diag(q)
 
-    def _update(self, residual: np.ndarray, H: np.ndarray, R: np.ndarray, only=None) -> float:
+    def _update(self, residual: np.ndarray, H: np.ndarray, R_diag: np.ndarray, only=None) -> None:
         """One measurement update (Joseph form, valid for any gain); ``only``: the error states it
-        may correct (a Schmidt update: the others are considered, not corrected). Its NIS."""
-        S = H @ self.P @ H.T + R
+        may correct (a Schmidt update: the others are considered, not corrected)."""
         PHt = self.P @ H.T
+        S = H @ PHt + np.diag(R_diag)
         K = np.linalg.solve(S, PHt.T).T
         if only is not None:
             keep = np.zeros(N_ERROR, bool)
             keep[only] = True
             K[~keep] = 0.0
-        dx = K @ residual
         A = np.eye(N_ERROR) - K @ H
-        self.P = A @ self.P @ A.T + K @ R @ K.T
-        self.P = 0.5 * (self.P + self.P.T)
-        self.x = self.x.inject(dx)
-        return float(residual @ np.linalg.solve(S, residual))
+        P = A @ self.P @ A.T + (K * R_diag) @ K.T
+        self.P = 0.5 * (P + P.T)
+        self.x = self.x.inject(K @ residual)
 
-    def update_gps(self, pos_m, vel_mps, past: Nominal, std_pos, std_vel: float) -> None:
+    def update(self, blocks) -> None:
+        """One update with the measurements that arrived this step, stacked: ``blocks`` of
+        (residual, H, R's diagonal) from the ``*_block`` methods, each evaluated at the same state."""
+        self._update(*(np.concatenate(parts) for parts in zip(*blocks)))
+
+    def gps_block(self, pos_m, vel_mps, past: Nominal, std_pos, std_vel: float):
         """A fix measured when the filter's state was ``past`` (latency)."""
         H = np.zeros((6, N_ERROR))
         H[0:3, P] = np.eye(3)
         H[0:3, BGPS] = np.eye(3)
         H[3:6, V] = np.eye(3)
         r = np.concatenate([np.asarray(pos_m) - (past.p + self.x.bgps), np.asarray(vel_mps) - past.v])
-        R = np.diag([max(s, FLOOR) ** 2 for s in (*std_pos, std_vel, std_vel, std_vel)])
-        self._update(r, H, R)
+        return r, H, np.maximum([*std_pos, std_vel, std_vel, std_vel], FLOOR) ** 2
 
-    def update_attitude(self, C_meas: np.ndarray, std_rad) -> None:
+    def attitude_block(self, C_meas: np.ndarray, std_rad):
         H = np.zeros((3, N_ERROR))
         H[:, TH] = np.eye(3)
-        r = log_so3(C_meas @ self.x.C.T)
-        self._update(r, H, np.diag([max(s, FLOOR) ** 2 for s in std_rad]))
+        return log_so3(C_meas @ self.x.C.T), H, np.maximum(std_rad, FLOOR) ** 2
 
-    def update_baro(self, altitude_m: float, std_m: float) -> None:
+    def baro_block(self, altitude_m: float, std_m: float):
         H = np.zeros((1, N_ERROR))
         H[0, 2] = -1.0
-        self._update(np.array([altitude_m + self.x.p[2]]), H, np.array([[max(std_m, FLOOR) ** 2]]))
+        return np.array([altitude_m + self.x.p[2]]), H, np.array([max(std_m, FLOOR) ** 2])
 
     def update_airspeed(self, airspeed_mps: float, std_mps: float) -> None:
         H = airspeed_jacobian(self.x)
         r = np.array([airspeed_mps - airspeed(self.x.v, self.x.w)])
         # the pitot corrects the wind only: at 5 m/s its errors are large against the signal, and
         # |v - w| is far from linear in a wind that is still unknown across the track
-        self._update(r, H, np.array([[max(std_mps, FLOOR) ** 2]]), only=W)
+        self._update(r, H, np.array([max(std_mps, FLOOR) ** 2]), only=W)

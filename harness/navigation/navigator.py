@@ -107,12 +107,12 @@ class Navigator:
         f.predict(r.dtheta_b, r.dv_b, self.dt)
         self._past.append(f.x.copy())
         fused = r.gps_pos_m is not None
+        blocks = [f.attitude_block(r.attitude, s.attitude_std), f.baro_block(r.baro_alt_m, nav.baro_noise_m)]
         if fused:
             past = self._past[-1 - r.gps_age_steps]
-            f.update_gps(r.gps_pos_m, r.gps_vel_mps, past, s.gps_pos_std, nav.gps_vel_noise_mps)
+            blocks.append(f.gps_block(r.gps_pos_m, r.gps_vel_mps, past, s.gps_pos_std, nav.gps_vel_noise_mps))
             self.gps_fixes += 1
-        f.update_attitude(r.attitude, s.attitude_std)
-        f.update_baro(r.baro_alt_m, nav.baro_noise_m)
+        f.update(blocks)
         f.update_airspeed(r.airspeed_mps, nav.airspeed_noise_mps)
         self._past[-1] = f.x.copy()
         return self._solution(state, truth, r, fused)
