@@ -431,8 +431,9 @@ class Scenario(_Section):
 
     @model_validator(mode="after")
     def _gps_rate(self):
-        """A fix reaches the filter at a control step: no more of them than steps."""
-        if self.navigation.gps_rate_hz > self.camera.rate_hz:
+        """A fix reaches the filter at a control step: no more of them than steps (with the filter
+        on: the truth reads no sensor)."""
+        if self.navigation.model == "filter" and self.navigation.gps_rate_hz > self.camera.rate_hz:
             raise ValueError(
                 f"navigation.gps_rate_hz = {self.navigation.gps_rate_hz:g}: expected at most the control "
                 f"rate, camera.rate_hz = {self.camera.rate_hz:g}"

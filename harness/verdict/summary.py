@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_serializer
 
 from controllers.design_model import GRAVITY_MPS2
 from harness.sim.outcome import Outcome  # importable from here too (explain.py, the report)
@@ -104,9 +104,7 @@ class RunSummary(_Model):
     solver: SolverStats | None = None
     robustness: Robustness | None = None
     perception: dict[str, Any] | None = None  # measurement quality (the rendered camera scores itself)
-    navigation: dict[str, Any] | None = (
-        None  # the filter's errors and consistency (navigation.model "filter")
-    )
+    navigation: dict[str, Any] | None = None  # the filter's errors and NEES (navigation.model "filter")
     requirements: Requirements = Field(default_factory=Requirements)
     passed: bool
     # where the run sits in a campaign, and how to repeat it alone
@@ -115,6 +113,14 @@ class RunSummary(_Model):
     sample: int | None = None
     values: dict[str, Any] = Field(default_factory=dict)
     command: str | None = None
+
+    @model_serializer(mode="wrap")
+    def _navigation_only_when_on(self, handler):
+        """No "navigation" key with the truth: summaries written before it stay byte-identical."""
+        data = handler(self)
+        if data.get("navigation", 0) is None:
+            data.pop("navigation")
+        return data
 
     def to_json(self) -> str:
         return json.dumps(self.model_dump(mode="json"), indent=2, allow_nan=False) + "\n"
