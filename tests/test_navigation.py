@@ -160,7 +160,10 @@ def test_navigation_has_its_own_stream_and_the_others_do_not_move():
             "key 'navigation.gps_noise_m': Input should be greater than or equal to 0",
         ),
         ("navigation.gps_bias_tau_s=0.0", "key 'navigation.gps_bias_tau_s': Input should be greater than 0"),
-        ("navigation.model=filter navigation.gps_rate_hz=50.0", "gps_rate_hz = 50: expected at most the control rate"),
+        (
+            "navigation.model=filter navigation.gps_rate_hz=50.0",
+            "gps_rate_hz = 50: expected at most the control rate",
+        ),
         (
             "navigation.gps_dropout_rate=1.5",
             "key 'navigation.gps_dropout_rate': Input should be less than or equal to 1",
