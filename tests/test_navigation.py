@@ -243,7 +243,9 @@ def test_explanation_names_a_gps_bias_near_the_destination():
     trace["nav_att_err_deg"] = np.full_like(t, 2.5)
     assert navigation(trace, sc, 8.0, 14.0, "x") is None  # the paper's law does not steer by the marker
     remedy = load_scenario("paper", ("navigation.model=filter", "nmpc.los_reference=terminal"))
-    assert "moved the flight-path marker the law steers by 30 px" in navigation(trace, remedy, 8.0, 14.0, "x")
+    assert "moved the flight-path marker the law steers by up to 30 px" in navigation(
+        trace, remedy, 8.0, 14.0, "x"
+    )
     assert navigation({"t_s": t}, remedy, 8.0, 14.0, "x") is None  # truth navigation: never named
 
 
@@ -346,3 +348,36 @@ def test_the_navigators_columns_are_the_schemas():
     first = dict(nav.columns)
     nav.step(plant.step([9.8, 0.0], sc.control_dt_s))
     assert list(first) == list(nav.columns) == list(NAV_COLUMNS)
+
+
+@pytest.mark.unit
+def test_the_controllers_get_the_estimate_its_attitude_and_its_depth():
+    """The VehicleState's camera-relative attitude is turned by the filter's attitude error (the
+    flight-path marker moves by it), and the destination's depth is the estimated pose's."""
+    from controllers.design_model import camera_axes
+    from controllers.types import ImageObject, Scene
+    from harness.navigation.navigator import Navigator, with_navigation_depth
+    from harness.plants.pointmass import PointMassPlant
+
+    sc = load_scenario("paper", ("navigation.model=filter", "navigation.attitude_bias_deg=2.0"))
+    plant, nav = PointMassPlant(sc), Navigator(sc)
+    nav.reset(plant.reset())
+    for _ in range(20):
+        state = plant.step([9.80665, 0.0], sc.control_dt_s)
+        told = nav.step(state)
+    truth_marker = (state.camera_axes_ned @ camera_axes(state.gamma_rad, state.psi_rad).T)[:, 2]
+    marker = np.degrees(np.arccos(np.clip(np.dot(told.flight_path_direction, truth_marker), -1, 1)))
+    att = nav.columns["nav_att_err_deg"]
+    assert att == pytest.approx(2.0 * math.sqrt(3), rel=0.05)  # the bias: 2 deg about each axis
+    # flying north, the error about north (a roll about the velocity) leaves the marker where it is;
+    # the marker moves by the error about east and down: sqrt(2^2 + 2^2) deg
+    assert marker == pytest.approx(2.0 * math.sqrt(2), rel=0.05)
+    assert told.position_ned_m == pytest.approx(
+        (nav.columns["nav_x_m"], nav.columns["nav_y_m"], nav.columns["nav_z_m"])
+    )
+    dest = np.asarray(sc.destination.position_m)
+    true_depth = (state.camera_axes_ned @ (dest - state.position_ned_m))[2]
+    scene = Scene(ImageObject("destination", 1.0, 2.0, float(true_depth)))
+    seen = with_navigation_depth(scene, nav, state, dest).destination
+    assert seen.depth_m == pytest.approx((nav.camera_axes_ned @ (dest - nav.position_ned_m))[2], abs=1e-9)
+    assert abs(seen.depth_m - true_depth) > 1e-3 and (seen.u_px, seen.v_px) == (1.0, 2.0)

@@ -210,7 +210,7 @@ def navigation(trace, scenario, time_s: float, miss_m: float | None, what: str) 
     if _uses_marker(scenario) and moved_px >= _NAV_MARKER_PX:
         return (
             f"The camera-relative attitude was {att:.1f} deg off {what}, which moved the flight-path "
-            f"marker the law steers by {moved_px:.0f} px."
+            f"marker the law steers by up to {moved_px:.0f} px."
         )
     return None
 
