@@ -70,10 +70,14 @@ class Navigator:
         """From the first fix, attitude reference and zero biases; the covariance of those errors
         (the fix's error is noise plus the bias the filter carries as a state)."""
         nav, s = self.nav, self.sensors
-        gps = r.gps_pos_m if r.gps_pos_m is not None else truth.position_m  # a dropout at start
-        vel = r.gps_vel_mps if r.gps_vel_mps is not None else truth.velocity_mps
         x0 = Nominal(
-            np.array(gps), np.array(vel), r.attitude, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(2)
+            np.array(r.gps_pos_m),
+            np.array(r.gps_vel_mps),
+            r.attitude,
+            np.zeros(3),
+            np.zeros(3),
+            np.zeros(3),
+            np.zeros(2),
         )
         P0 = np.zeros((N_ERROR, N_ERROR))
         n2, b2 = s.gps_pos_std**2, s.gps_bias_std**2

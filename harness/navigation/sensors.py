@@ -97,7 +97,10 @@ class NavigationSensors:
         self._history = deque([truth], maxlen=self.latency_steps + 1)
         self._fixes = 0
         self._prev = truth
-        return self._read(truth, None, None, fix=True)
+        out, self.out = self.out, False  # the aircraft starts with a fix (taken before launch)
+        reading = self._read(truth, None, None, fix=True)
+        self.out = out
+        return reading
 
     def _gps_step(self) -> None:
         c, rng = self.cfg, self._rng["gps"]
