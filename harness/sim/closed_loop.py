@@ -1,6 +1,7 @@
 """One closed-loop run at the camera rate:
 
     plant state -> perception (camera + range sensor -> tracker -> scene) -> controller -> u -> plant
+               -> navigation (the truth, or sensors -> filter: harness/navigation) -> controller
     every tick -> trace row (trace_schema.py) + truth -> verdict (margins, summary, explanation)
 
 Plant, perception and controller are objects behind small protocols (``Plant``
@@ -125,8 +126,9 @@ def make_plant(scenario: Scenario, name: str) -> NamedPlant:
 
 def vehicle_estimate(state: PlantState) -> VehicleState:
     """The navigation solution the controllers get with ``navigation.model = "truth"`` (the
-    filter's is harness/navigation/navigator.py), with the camera's attitude relative to the design model's (crab, bank, angle
-    of attack, mount): its third column is the flight-path marker."""
+    filter's is harness/navigation/navigator.py), with the camera's attitude relative to the
+    design model's (crab, bank, angle of attack, mount): its third column is the flight-path
+    marker."""
     design_axes = camera_axes(state.gamma_rad, state.psi_rad)
     return VehicleState(
         state.airspeed_mps,
