@@ -368,10 +368,10 @@ def test_the_controllers_get_the_estimate_its_attitude_and_its_depth():
     truth_marker = (state.camera_axes_ned @ camera_axes(state.gamma_rad, state.psi_rad).T)[:, 2]
     marker = np.degrees(np.arccos(np.clip(np.dot(told.flight_path_direction, truth_marker), -1, 1)))
     att = nav.columns["nav_att_err_deg"]
-    assert att == pytest.approx(2.0 * math.sqrt(3), rel=0.05)  # the bias: 2 deg about each axis
+    assert att == pytest.approx(2.0, rel=0.05)  # the bias: 2 deg about (1, 1, 1) / sqrt(3)
     # flying north, the error about north (a roll about the velocity) leaves the marker where it is;
-    # the marker moves by the error about east and down: sqrt(2^2 + 2^2) deg
-    assert marker == pytest.approx(2.0 * math.sqrt(2), rel=0.05)
+    # the marker moves by the error about east and down: 2 sqrt(2 / 3) deg
+    assert marker == pytest.approx(2.0 * math.sqrt(2.0 / 3.0), rel=0.05)
     assert told.position_ned_m == pytest.approx(
         (nav.columns["nav_x_m"], nav.columns["nav_y_m"], nav.columns["nav_z_m"])
     )

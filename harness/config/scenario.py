@@ -301,7 +301,7 @@ class Navigation(_Section):
         0.0,
         ge=0.0,
         le=30.0,
-        description="constant error of the attitude reference, in roll, pitch and heading",
+        description="constant error angle of the attitude reference, about (1, 1, 1) / sqrt(3) of NED",
     )
     airspeed_noise_mps: float = Field(0.0, ge=0.0, le=10.0, description="pitot: white")
     airspeed_bias_mps: float = Field(0.0, ge=-10.0, le=10.0, description="pitot: constant offset")

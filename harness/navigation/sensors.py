@@ -10,8 +10,9 @@ stream (random_streams.navigation_stream): switching one on leaves the others' d
   true velocity less gravity, in the body axes at the step's start), plus a constant bias and
   white noise (std per sample, of the rate and of the specific force).
 - Attitude reference (accelerometer tilt and magnetometer heading): the true attitude turned by
-  white noise (tilt about north and east, heading about down) and a constant bias of
-  ``attitude_bias_deg`` about each of the three axes.
+  white noise (tilt about north and east, heading about down) and a constant bias: a rotation
+  of ``attitude_bias_deg`` about the axis (1, 1, 1) / sqrt(3) (equal parts about north, east and
+  down).
 - Barometer: altitude plus white noise and a linear drift. Pitot: scale x airspeed + bias + noise.
 """
 
@@ -76,8 +77,8 @@ class NavigationSensors:
             name: navigation_stream(seed, name) for name in ("gps", "imu", "attitude", "baro", "pitot")
         }
         self._scale_gps = np.array([1.0, 1.0, GPS_VERTICAL_SCALE])
-        b = math.radians(nav.attitude_bias_deg)
-        self.attitude_bias = np.array([b, b, b])
+        # a rotation of attitude_bias_deg about the axis (1, 1, 1) / sqrt(3) of north, east, down
+        self.attitude_bias = np.full(3, math.radians(nav.attitude_bias_deg) / math.sqrt(3.0))
         self.attitude_std = np.radians([nav.tilt_noise_deg, nav.tilt_noise_deg, nav.heading_noise_deg])
 
     @property
