@@ -353,10 +353,12 @@ def test_the_navigators_columns_are_the_schemas():
 @pytest.mark.unit
 def test_the_controllers_get_the_estimate_its_attitude_and_its_depth():
     """The VehicleState's camera-relative attitude is turned by the filter's attitude error (the
-    flight-path marker moves by it), and the destination's depth is the estimated pose's."""
+    flight-path marker moves by it); perception measures from the true pose but places what it
+    measured with the believed one: the destination's depth and an obstacle's tracked position
+    are the estimated pose's."""
     from controllers.design_model import camera_axes
-    from controllers.types import ImageObject, Scene
-    from harness.navigation.navigator import Navigator, with_navigation_depth
+    from harness.navigation.navigator import Navigator, believed_pose
+    from harness.perception import GeometricPerception, World
     from harness.plants.pointmass import PointMassPlant
 
     sc = load_scenario("paper", ("navigation.model=filter", "navigation.attitude_bias_deg=2.0"))
@@ -377,7 +379,15 @@ def test_the_controllers_get_the_estimate_its_attitude_and_its_depth():
     )
     dest = np.asarray(sc.destination.position_m)
     true_depth = (state.camera_axes_ned @ (dest - state.position_ned_m))[2]
-    scene = Scene(ImageObject("destination", 1.0, 2.0, float(true_depth)))
-    seen = with_navigation_depth(scene, nav, state, dest).destination
+    ahead = state.position_ned_m + 80.0 * state.camera_axes_ned[2]  # an obstacle on the optical axis
+    world = World(state.time_s, dest, {"o1": tuple(ahead)})
+    perception = GeometricPerception(sc)
+    truth_scene = GeometricPerception(sc).perceive(state, world).scene
+    scene = perception.perceive(state, world, believed_pose(state, nav)).scene
+    seen = scene.destination
     assert seen.depth_m == pytest.approx((nav.camera_axes_ned @ (dest - nav.position_ned_m))[2], abs=1e-9)
-    assert abs(seen.depth_m - true_depth) > 1e-3 and (seen.u_px, seen.v_px) == (1.0, 2.0)
+    assert abs(seen.depth_m - true_depth) > 1e-3
+    assert (seen.u_px, seen.v_px) == (truth_scene.destination.u_px, truth_scene.destination.v_px)  # measured
+    tracked = perception.tracks["o1"].position_ned_m  # back-projected with the believed pose
+    assert tracked == pytest.approx(nav.position_ned_m + 80.0 * nav.camera_axes_ned[2], abs=1e-6)
+    assert np.linalg.norm(tracked - ahead) > 0.1

@@ -19,7 +19,7 @@ import numpy as np
 from scipy.stats import chi2
 
 from controllers.design_model import camera_axes
-from controllers.types import Scene, VehicleState
+from controllers.types import VehicleState
 from harness.navigation.ekf import (
     BA,
     BG,
@@ -176,16 +176,11 @@ class Navigator:
         )
 
 
-def with_navigation_depth(scene: Scene, navigator: Navigator, state, destination_ned) -> Scene:
-    """The scene with the destination's depth as the navigation computes it: the depth from the
-    estimated camera pose to the destination's known position, less the true one, added to the
-    scene's (which may be a delayed frame's)."""
-    d = np.asarray(destination_ned, float)
-    error = (navigator.camera_axes_ned @ (d - navigator.position_ned_m))[2] - (
-        state.camera_axes_ned @ (d - state.position_ned_m)
-    )[2]
-    dest = scene.destination
-    return replace(scene, destination=replace(dest, depth_m=float(dest.depth_m + error)))
+def believed_pose(state, navigator: Navigator):
+    """The plant state with the position and camera axes the navigation believes: what
+    perception back-projects its measurements with (the tracker's world positions, the
+    destination's depth from its known position), while it measures from the true pose."""
+    return replace(state, position_ned_m=navigator.position_ned_m, camera_axes_ned=navigator.camera_axes_ned)
 
 
 def navigation_summary(trace) -> dict:

@@ -144,7 +144,10 @@ class GeometricPerception:
         )
         self.tracks: dict[str, Track] = {}
 
-    def perceive(self, state: PlantState, world: World) -> Perceived:
+    def perceive(self, state: PlantState, world: World, believed: PlantState | None = None) -> Perceived:
+        """One tick: measured from the true pose; back-projected, tracked and re-projected with
+        ``believed`` (the navigation's pose; default the truth)."""
+        believed = state if believed is None else believed
         cam, axes, pos = self.camera, state.camera_axes_ned, state.position_ned_m
         dest_det = cam.observe(
             "destination", axes, pos, world.destination_ned_m, self.pixel_rng, self.range_rng
@@ -155,9 +158,9 @@ class GeometricPerception:
             if det is not None:
                 detections[name] = det
         self.tracks = update_tracks(
-            self.tracks, world.time_s, measured_positions(state, cam, detections), self.scenario.tracker
+            self.tracks, world.time_s, measured_positions(believed, cam, detections), self.scenario.tracker
         )
-        scene = build_scene(state, cam, world.destination_ned_m, dest_det, detections, self.tracks)
+        scene = build_scene(believed, cam, world.destination_ned_m, dest_det, detections, self.tracks)
         columns = image_point_columns(
             state,
             cam.focal_px,

@@ -142,8 +142,11 @@ class RenderedPerception:
             out.append(TruthObject(ob.name, ob.kind, ob.centre_cam_m, ob.radius_m, c, h))
         return tuple(out)
 
-    def capture(self, state: PlantState, world: World) -> _Capture:
-        """Render, detect and range one frame at ``world.time_s``."""
+    def capture(self, state: PlantState, world: World, believed: PlantState | None = None) -> _Capture:
+        """Render, detect and range one frame at ``world.time_s`` from the true pose; the frame
+        keeps the pose the navigation believes (``believed``, default the truth), which the
+        tracker back-projects with."""
+        believed = state if believed is None else believed
         axes = state.camera_axes_ned
         rates = camera_rates_rps(
             self._previous[1] if self._previous else None,
@@ -156,22 +159,29 @@ class RenderedPerception:
         found = detect_frame(image, self.optics, self.scenario.camera.min_blob_area_px, self.effects)
         self.blobs_dropped += found.dropped
         blobs = found.blobs
-        frame = Frame(world.time_s, image, axes, state.position_ned_m.copy())
+        frame = Frame(world.time_s, image, believed.camera_axes_ned, believed.position_ned_m.copy())
         return _Capture(frame, blobs, self._range_returns(objects), self._truth(objects))
 
     # -- the tick ------------------------------------------------------------------------------
-    def perceive(self, state: PlantState, world: World) -> Perceived:
+    def perceive(self, state: PlantState, world: World, believed: PlantState | None = None) -> Perceived:
+        """One tick: the frame is rendered from the true pose; the tracks and the destination
+        are placed with ``believed`` (the navigation's pose; default the truth)."""
+        believed = state if believed is None else believed
         cam, t = self.scenario.camera, world.time_s
-        now = self.capture(state, world)
+        now = self.capture(state, world, believed)
         score = self.scorer.add_frame(now.truth, now.blobs, self._tracks_in_image(now.frame))
         if not (cam.drop_rate > 0.0 and self.drop_rng.random() < cam.drop_rate):
             self.queue.append(now)
         while self.queue and self.queue[0].frame.capture_time_s + cam.latency_s <= t + 1e-9:
             self._deliver(self.queue.popleft())
         scene = Scene(
-            self._destination(state, world),
+            self._destination(believed, world),
             scene_obstacles(
-                self.tracker.tracks, t, state.camera_axes_ned, state.position_ned_m, self.optics.focal_px
+                self.tracker.tracks,
+                t,
+                believed.camera_axes_ned,
+                believed.position_ned_m,
+                self.optics.focal_px,
             ),
         )
         detected = {

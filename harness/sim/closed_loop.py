@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
@@ -27,7 +27,7 @@ from controllers.nmpc import Nmpc
 from controllers.pid import Pid
 from controllers.types import ControlResult, Scene, VehicleState
 from harness.config.scenario import Scenario
-from harness.navigation.navigator import Navigator, navigation_summary, with_navigation_depth
+from harness.navigation.navigator import Navigator, believed_pose, navigation_summary
 from harness.perception import GeometricPerception, Perceived, World
 from harness.perception.camera import camera_point
 from harness.plants.base import EnvelopeExit, Plant, PlantState
@@ -290,14 +290,13 @@ def run(
                 dest_pos,
                 {o.name: obstacle_position(o, state.time_s) for o in scenario.obstacles},
             )
-            perceived = perception.perceive(state, world)
             if navigator is None:
                 vehicle = vehicle_estimate(state)
-            else:  # the filter's estimate: its first call starts it on the first state
+                perceived = perception.perceive(state, world)
+            else:  # the filter's estimate (its first call starts it on the first state), and
+                # perception placing what it measured with the pose the filter believes
                 vehicle = navigator.reset(state) if not rows else navigator.step(state)
-                perceived = replace(
-                    perceived, scene=with_navigation_depth(perceived.scene, navigator, state, dest_pos)
-                )
+                perceived = perception.perceive(state, world, believed_pose(state, navigator))
             result = controller.solve(vehicle, perceived.scene, memory)
             memory = result.memory
             row = _row(state, result, perceived, world)
