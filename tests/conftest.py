@@ -52,6 +52,8 @@ def _unit_stays_unit(request, monkeypatch):
     import harness.sim.closed_loop
 
     monkeypatch.setattr(harness.sim.closed_loop, "vehicle_estimate", refuse("flew the closed loop"))
+    # the loop with the navigation filter on builds its Navigator instead of calling vehicle_estimate
+    monkeypatch.setattr(harness.sim.closed_loop, "Navigator", refuse("flew the closed loop"))
     monkeypatch.setattr(harness.cli, "build_parser", refuse("started the harness CLI"))
     popen_init = subprocess.Popen.__init__
 
