@@ -263,6 +263,22 @@ def test_with_every_noise_zero_the_estimate_is_the_truth():
 
 
 @pytest.mark.loop
+def test_on_jsbsim_with_every_noise_zero_the_estimate_is_the_truth_to_the_plants_own_consistency():
+    """With fixes every control step, within 1e-6 as on the point-mass. At 5 Hz the estimate
+    integrates the velocity between fixes, and JSBSim's own position and velocity disagree by
+    about 1e-5 m a step (its integrator, not the filter): measured 1.4e-4 m, bounded at 1e-3."""
+    from harness.sim.closed_loop import run
+
+    for rate_hz, bound in ((20.0, 1e-6), (5.0, 1e-3)):
+        sc = load_scenario(
+            "paper", ("navigation.model=filter", "duration_s=20", f"navigation.gps_rate_hz={rate_hz}")
+        )
+        trace = run(sc, "jsbsim", "nmpc").trace
+        assert np.abs(trace["nav_pos_err_m"]).max() < bound, rate_hz
+        assert np.abs(trace["nav_vel_err_mps"]).max() < bound, rate_hz
+
+
+@pytest.mark.loop
 @pytest.mark.parametrize("plant", ["pointmass", "jsbsim"])
 def test_the_filter_is_consistent_on_the_paper_run_with_the_preset(plant):
     """NEES of position and velocity inside the two-sided 95 % chi-square band (3 dof) for at least
