@@ -94,6 +94,17 @@ def build_parser() -> argparse.ArgumentParser:
     )
     bat.add_argument("--resume", action="store_true", help="complete an interrupted campaign in --out")
     bat.add_argument(
+        "--samples", type=arguments.positive_int, metavar="N", help="Monte Carlo draws per grid point"
+    )
+    bat.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="hold a scenario key the sweep does not vary at one value in every run (repeatable)",
+    )
+    bat.add_argument(
         "--yes", action="store_true", help="run a campaign larger than the limit of 100,000 runs"
     )
 

@@ -48,7 +48,12 @@ from harness.config.scenario import Scenario, load_scenario, resolve_path
 from harness.plants.sections import check_plant_keys
 
 MAX_RUNS = 100_000  # `harness batch` refuses a larger campaign unless --yes
-NOT_OVERRIDES = ("seed", "scenario")  # grid keys that are not scenario keys (module docstring)
+NOT_OVERRIDES = ("seed", "scenario")
+# (key, value, keys that value makes irrelevant): grid points differing only in these fly once
+IRRELEVANT_WHEN = (
+    ("wind.speed_mps", 0.0, ("wind.direction_deg",)),
+    ("wind.turbulence", "none", ("wind.turbulence_severity",)),
+)  # grid keys that are not scenario keys (module docstring)
 
 
 class _Dist(BaseModel):
@@ -138,12 +143,41 @@ class Sweep(BaseModel):
         return grid
 
     def grid_points(self) -> Iterator[dict[str, Any]]:
-        return (dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values()))
+        """The full factorial, each physical condition once: of points that differ only in keys
+        their other values make irrelevant (the direction of no wind), the first is flown."""
+        points = (dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values()))
+        if not any(key in self.grid for key, _, _ in IRRELEVANT_WHEN):
+            yield from points  # nothing to merge: no set that grows with the grid
+            return
+        seen = set()
+        for point in points:
+            condition = same_condition(point)
+            if condition not in seen:
+                seen.add(condition)
+                yield point
+
+    @property
+    def point_count(self) -> int:
+        if not any(key in self.grid for key, _, _ in IRRELEVANT_WHEN):
+            return math.prod(len(values) for values in self.grid.values())  # arithmetic: lazy
+        return sum(1 for _ in self.grid_points())
 
     @property
     def run_count(self) -> int:
-        points = math.prod(len(values) for values in self.grid.values())
-        return points * self.samples * len(self.plants) * len(self.controllers)
+        return self.point_count * self.samples * len(self.plants) * len(self.controllers)
+
+
+def same_condition(point: dict[str, Any]) -> tuple:
+    """The point as the physical condition it flies: the keys made irrelevant by another's
+    value dropped (plants/base.py's wind_ned_mps is zero for zero speed whatever the direction;
+    the JSBSim plant reads the severity only with turbulence on)."""
+    dropped = {
+        k
+        for key, value, irrelevant in IRRELEVANT_WHEN
+        if key in point and point[key] == value
+        for k in irrelevant
+    }
+    return tuple((k, toml_value(v)) for k, v in point.items() if k not in dropped)
 
 
 def _seed(campaign_seed: int, point: int, sample: int, stream: int) -> np.random.SeedSequence:

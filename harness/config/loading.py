@@ -4,11 +4,12 @@ file, the key and what was expected."""
 
 from __future__ import annotations
 
+import difflib
 import re
 import tomllib
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, get_args
 
 from pydantic import ValidationError
 
@@ -107,13 +108,55 @@ def describe_error(err: dict) -> str:
     return msg
 
 
+def known_keys(model, loc: tuple) -> list[str]:
+    """The keys the section at ``loc`` (a pydantic error's location, the unknown key last)
+    takes: the fields of the model reached through its nested models (list indices and union
+    members passed over); [] where the path leaves the models."""
+    node = model
+    for part in loc[:-1]:
+        if isinstance(part, int) or str(part)[:1].isupper() or PYDANTIC_WRAPPER.fullmatch(str(part)):
+            continue
+        fields = getattr(node, "model_fields", None)
+        if not fields or part not in fields:
+            return []
+        node = _model_in(fields[part].annotation)
+        if node is None:
+            return []
+    return sorted(getattr(node, "model_fields", {}))
+
+
+def _model_in(annotation):
+    """The pydantic model an annotation holds (itself, or inside tuple[...], X | None, ...)."""
+    if isinstance(annotation, type) and hasattr(annotation, "model_fields"):
+        return annotation
+    for arg in get_args(annotation):
+        if (found := _model_in(arg)) is not None:
+            return found
+    return None
+
+
+def suggestion(model, loc: tuple) -> str:
+    """'; did you mean 'wind.speed_mps'?' for an unknown key close to known ones (difflib), or ''."""
+    keys = known_keys(model, loc)
+    close = difflib.get_close_matches(str(loc[-1]), keys, n=3, cutoff=0.6)
+    if not close:
+        return f"; expected one of {', '.join(keys)}" if 0 < len(keys) <= 12 else ""
+    prefix = error_key(loc[:-1])
+    named = [f"'{prefix}.{k}'" if prefix else f"'{k}'" for k in close]
+    return f"; did you mean {' or '.join(named)}?"
+
+
 def validate(model, data: dict, source: str):
-    """`model` validated from `data`; its first error as a ScenarioError naming the key."""
+    """`model` validated from `data`; its first error as a ScenarioError naming the key (an
+    unknown key with the closest known ones)."""
     try:
         return model.model_validate(data)
     except ValidationError as exc:
         err = exc.errors()[0]
-        raise ScenarioError(source, error_key(err["loc"]), describe_error(err)) from None
+        message = describe_error(err)
+        if err["type"] == "extra_forbidden" and err["loc"]:
+            message += suggestion(model, err["loc"])
+        raise ScenarioError(source, error_key(err["loc"]), message) from None
 
 
 def load_model(spec: str, package: str, folder: str, kind: str, model):

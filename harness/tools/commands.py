@@ -4,6 +4,7 @@ status (Finished), raises UsageError on bad input, and Interrupted on Ctrl-C in 
 
 from __future__ import annotations
 
+import shlex
 from pathlib import Path
 from typing import TYPE_CHECKING
 
@@ -18,9 +19,18 @@ if TYPE_CHECKING:
 def batch_command(args) -> Finished:
     from harness.campaign.batch import CampaignError, run_campaign
     from harness.campaign.sweep import MAX_RUNS, load_sweep
+    from harness.config.scenario import ScenarioError
 
-    sweep, source, scenario_spec = load_sweep(args.sweep, max_runs=None if args.yes else MAX_RUNS)
+    sweep, source, scenario_spec = load_sweep(args.sweep)
+    sweep = adjusted_sweep(
+        sweep, scenario_spec, getattr(args, "samples", None), getattr(args, "overrides", ())
+    )
+    if not args.yes and sweep.run_count > MAX_RUNS:
+        message = f"{sweep.run_count:,} runs, more than the limit of {MAX_RUNS:,}; pass --yes to run them"
+        raise ScenarioError(source, None, message)
     out = args.out or Path("reports/campaigns") / sweep.name
+    flags = f" --samples {args.samples}" if getattr(args, "samples", None) else ""
+    flags += "".join(f" --set {shlex.quote(o)}" for o in getattr(args, "overrides", ()))
     try:
         campaign = run_campaign(
             sweep, scenario_spec, out, args.workers, args.scheduler, args.resume, args.sweep
@@ -30,11 +40,27 @@ def batch_command(args) -> Finished:
     except KeyboardInterrupt:
         raise Interrupted(
             f"interrupted: the finished runs are in {out}; complete the campaign with\n"
-            f"  harness batch {args.sweep} --out {out} --resume"
+            f"  harness batch {args.sweep} --out {out} --resume{flags}"
         ) from None
     lines = campaign_lines(campaign, source)
     lines.append(f"outputs in {out} (summary.csv, campaign.json, runs/)")
     return Finished(lines, campaign_status(campaign))
+
+
+def adjusted_sweep(sweep, scenario_spec: str, samples: int | None, overrides=()):
+    """A built-in (or any) sweep shrunk or adjusted from the command line: ``--samples N``
+    replaces its samples, each ``--set KEY=VALUE`` holds a key it does not vary at one value in
+    every run (its repeat command says so); every run is checked before anything flies."""
+    from harness.plants.sections import check_plant_keys, override_keys
+    from harness.validation.campaign import check_campaign_runs, sweep_with_settings
+
+    if samples is not None:
+        sweep = sweep.model_copy(update={"samples": samples})
+    if overrides:
+        sweep = sweep_with_settings(sweep, tuple(overrides))
+        check_plant_keys(override_keys(tuple(overrides)), sweep.plants, f"--set, campaign '{sweep.name}'")
+        check_campaign_runs(sweep, scenario_spec)
+    return sweep
 
 
 def falsify_command(args) -> Finished:
