@@ -1,7 +1,8 @@
-"""Reports: a run (or runs side by side), a campaign, a falsification or an estimate, as one
-self-contained HTML file and a PDF with the same content.
+"""Reports: a run (or runs side by side), a campaign, a falsification, an estimate or validate's
+dossier, as one self-contained HTML file and a PDF with the same content.
 
-    run dir / campaign dir / falsify dir / estimate dir -> run.py | campaign.py | falsify.py | estimate.py
+    run / campaign / falsify / estimate / validate dir (kinds.py)
+    -> run.py | campaign.py | falsify.py | estimate.py | validation.py
     -> Document (sections of paragraphs, tables, figures) -> document.py -> report.html + report.pdf
 """
 
@@ -13,19 +14,27 @@ class ReportInputError(ValueError):
 
 
 def build_report(source: Path, out_dir: Path) -> tuple[Path, Path]:
-    """Report on a run folder, a folder of runs (nmpc/, pid/), a falsification, an estimate or a
-    campaign folder."""
-    from harness.report.campaign import campaign_document, is_campaign
+    """Report on validate's folder (the validation report), a falsification, an estimate, a
+    campaign, a run folder or a folder of runs (nmpc/, pid/); any other folder raises
+    ReportInputError naming the kinds expected and the nearest candidates."""
+    from harness.report.campaign import campaign_document
     from harness.report.document import write
-    from harness.report.estimate import estimate_document, is_estimate
-    from harness.report.falsify import falsify_document, is_falsify
+    from harness.report.estimate import estimate_document
+    from harness.report.falsify import falsify_document
+    from harness.report.kinds import kind_of, not_a_report_folder
     from harness.report.run import run_document
+    from harness.report.validation import STEM, validation_document
 
     source = Path(source)
-    if is_falsify(source):
-        doc = falsify_document(source)
-    elif is_estimate(source):
-        doc = estimate_document(source)
-    else:
-        doc = campaign_document(source) if is_campaign(source) else run_document(source)
-    return write(doc, Path(out_dir))
+    kind = kind_of(source)
+    if kind is None:
+        raise ReportInputError(not_a_report_folder(source))
+    if kind == "validate":
+        return write(validation_document(source, Path(out_dir)), Path(out_dir), STEM)
+    documents = {
+        "falsify": falsify_document,
+        "estimate": estimate_document,
+        "campaign": campaign_document,
+        "run": run_document,
+    }
+    return write(documents[kind](source), Path(out_dir))

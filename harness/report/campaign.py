@@ -17,7 +17,7 @@ from harness.campaign.rundirs import unreadable_runs
 from harness.campaign.sweep import toml_value
 from harness.config.scenario import load_scenario
 from harness.report.campaign_data import SummaryRow, campaign_runs, read_campaign
-from harness.report.document import Document, Figure, Section, Table, fmt
+from harness.report.document import Document, Figure, Section, Table, fmt, setting
 from harness.report.figures import los, planes
 from harness.report.run import read_summary_json, trace_of
 from harness.verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
@@ -62,7 +62,7 @@ def executive_summary(rows: list[SummaryRow], grid_keys: list[str]) -> list[str]
             bad_points = {p: float(np.mean(v)) for p, v in by_point.items() if np.mean(v) < 1.0}
             if grid_keys and len(by_point) >= 4 and len(bad_points) <= 3:
                 where = "; ".join(
-                    ", ".join(f"{k} = {fmt(v)}" for k, v in zip(grid_keys, p))
+                    ", ".join(f"{k} = {setting(v)}" for k, v in zip(grid_keys, p))
                     + f" ({100 * rate:.0f} % hold there)"
                     for p, rate in sorted(bad_points.items())
                 )
@@ -91,11 +91,11 @@ def executive_summary(rows: list[SummaryRow], grid_keys: list[str]) -> list[str]
                     elif numeric and all(b < min(good) for b in bad):
                         where = f"below {key} = {fmt(min(good))}"
                     else:
-                        where = f"at {key} = " + ", ".join(fmt(v) for v in bad)
+                        where = f"at {key} = " + ", ".join(setting(v) for v in bad)
                     worst = min(bad, key=lambda v: rates[v])
                     sentences.append(
                         f"{who}: {LABELS[req]} fails {where}; it holds in "
-                        f"{100 * rates[worst]:.0f} % of the runs at {key} = {fmt(worst)}."
+                        f"{100 * rates[worst]:.0f} % of the runs at {key} = {setting(worst)}."
                     )
                     located = True
             if not located:
@@ -154,8 +154,8 @@ def heatmaps(rows, keys) -> Figure:
                 if m:
                     grid[i, j] = np.mean([r.passed for r in m])
         im = ax.imshow(grid, vmin=0, vmax=1, cmap="RdYlGn", origin="lower", aspect="auto")
-        ax.set_xticks(range(len(a_vals)), [fmt(v) for v in a_vals], fontsize=7)
-        ax.set_yticks(range(len(b_vals)), [fmt(v) for v in b_vals], fontsize=7)
+        ax.set_xticks(range(len(a_vals)), [setting(v) for v in a_vals], fontsize=7)
+        ax.set_yticks(range(len(b_vals)), [setting(v) for v in b_vals], fontsize=7)
         ax.set_xlabel(keys[0], fontsize=8)
         ax.set_ylabel(keys[1], fontsize=8)
         ax.set_title(f"{law} on {plant}", fontsize=9)
@@ -460,7 +460,7 @@ def campaign_document(folder: Path) -> Document:
             f"{len(unreadable)} run folder(s) hold no readable summary.json and are left out (complete them "
             f"with harness batch ... --resume): " + ", ".join(d.name for d in unreadable[:20])
         )
-    swept = [[k, ", ".join(fmt(v) for v in vs)] for k, vs in sweep.grid.items()]
+    swept = [[k, ", ".join(setting(v) for v in vs)] for k, vs in sweep.grid.items()]
     swept += [[k, _distribution(d)] for k, d in sweep.random.items()]
     held = (
         f"Everything else is held at the scenario '{sweep.scenario}': plants {', '.join(sweep.plants)}, "
@@ -504,7 +504,7 @@ def campaign_document(folder: Path) -> Document:
 
     table = []
     for p in points:
-        values = ", ".join(f"{k}={fmt(v)}" for k, v in p.values.items()) or "nominal"
+        values = ", ".join(f"{k}={setting(v)}" for k, v in p.values.items()) or "nominal"
         table.append(
             [
                 values,

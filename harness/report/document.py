@@ -37,6 +37,14 @@ def fmt(value) -> str:
     return str(value)
 
 
+def setting(value) -> str:
+    """A setting's value (a scenario key, a grid value): true and false as TOML writes them, not
+    as a requirement's pass or FAIL; anything else as fmt."""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    return fmt(value)
+
+
 @dataclass
 class Table:
     header: list[str]
@@ -51,9 +59,28 @@ class Figure:
 
 
 @dataclass
+class Bullets:
+    items: list[str]
+
+
+@dataclass
+class Links:
+    """Links to other files (relative to the report's folder) or pages: (text, href)."""
+
+    items: list[tuple[str, str]]
+
+
+@dataclass
+class Code:
+    """A command to copy, one a line."""
+
+    lines: list[str]
+
+
+@dataclass
 class Section:
     title: str
-    blocks: list = field(default_factory=list)  # str (a paragraph) | Table | Figure
+    blocks: list = field(default_factory=list)  # str (a paragraph) | Table | Figure | Bullets | Links | Code
 
 
 @dataclass
@@ -67,6 +94,7 @@ class Document:
     sections: list[Section]
     verdict: str = ""
     passed: bool | None = None
+    front: int = 1  # the sections page 1 carries, before the table of contents
 
 
 _CSS = """
@@ -85,6 +113,8 @@ th { background: #f2f2f2; } td.pass { background: #e6f4e6; } td.fail { backgroun
 figure { margin: 1em 0; } figure img { width: 100%; height: auto; border: 1px solid #eee; }
 figcaption, .caption { color: #555; font-size: 0.9em; }
 code { background: #f5f5f5; padding: 0.1em 0.3em; }
+pre { background: #f5f5f5; padding: 0.4em 0.6em; white-space: pre-wrap; overflow-wrap: anywhere; font-size: 0.85em; }
+pre code { padding: 0; }
 .subject { display: none; }
 
 @page { size: A4; margin: 20mm 15mm 18mm 15mm;
@@ -131,6 +161,15 @@ def _section_html(s: Section, anchor: str, numbers: dict[int, int]) -> str:
             body = "".join("<tr>" + "".join(_cell(v) for v in row) + "</tr>" for row in b.rows)
             cap = f'<p class="caption">{e(b.caption)}</p>' if b.caption else ""
             parts.append(f"{cap}<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+        elif isinstance(b, Bullets):
+            parts.append("<ul>" + "".join(f"<li>{e(item)}</li>" for item in b.items) + "</ul>")
+        elif isinstance(b, Links):
+            items = "".join(
+                f'<li><a href="{e(href, quote=True)}">{e(text)}</a></li>' for text, href in b.items
+            )
+            parts.append(f'<ul class="links">{items}</ul>')
+        elif isinstance(b, Code):
+            parts.append("<pre><code>" + e("\n".join(b.lines)) + "</code></pre>")
         elif isinstance(b, Figure):
             n = numbers[id(b)]
             width_in = b.figure.get_size_inches()[0]
@@ -153,7 +192,10 @@ def render_html(doc: Document) -> str:
     if doc.verdict:
         cls = "" if doc.passed is None else " pass" if doc.passed else " fail"
         verdict = f'<div class="verdict{cls}">{e(doc.verdict)}</div>'
-    toc = "".join(f'<li><a href="#{a}">{e(s.title)}</a></li>' for a, s in zip(anchors[1:], doc.sections[1:]))
+    front = max(1, doc.front)
+    toc = "".join(
+        f'<li><a href="#{a}">{e(s.title)}</a></li>' for a, s in zip(anchors[front:], doc.sections[front:])
+    )
     parts = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -163,11 +205,10 @@ def render_html(doc: Document) -> str:
         f"<header><h1>{e(doc.title)}</h1>",
         f'<p class="subtitle">{e(doc.subtitle)}</p>{verdict}</header>',
     ]
-    if doc.sections:
-        parts.append(_section_html(doc.sections[0], anchors[0], numbers))
+    parts += [_section_html(s, a, numbers) for a, s in zip(anchors[:front], doc.sections[:front])]
     if toc:
         parts.append(f'<nav class="toc"><div class="toc-title">Contents</div><ol>{toc}</ol></nav>')
-    parts += [_section_html(s, a, numbers) for a, s in zip(anchors[1:], doc.sections[1:])]
+    parts += [_section_html(s, a, numbers) for a, s in zip(anchors[front:], doc.sections[front:])]
     parts.append("</body></html>")
     return "\n".join(parts)
 
@@ -193,10 +234,10 @@ def render_pdf(page: str) -> bytes:
     return HTML(string=page).write_pdf()
 
 
-def write(doc: Document, out_dir: Path) -> tuple[Path, Path | None]:
-    """report.html and report.pdf; without a PDF engine the HTML alone (pdf path None)."""
+def write(doc: Document, out_dir: Path, stem: str = "report") -> tuple[Path, Path | None]:
+    """STEM.html and STEM.pdf (report.*); without a PDF engine the HTML alone (pdf path None)."""
     out_dir.mkdir(parents=True, exist_ok=True)
-    html_path, pdf_path = out_dir / "report.html", out_dir / "report.pdf"
+    html_path, pdf_path = out_dir / f"{stem}.html", out_dir / f"{stem}.pdf"
     try:
         page = render_html(doc)
         write_atomic(html_path, page)

@@ -14,7 +14,7 @@ from pydantic import ValidationError
 
 from harness.config.scenario import ScenarioError, validate_scenario
 from harness.report import ReportInputError
-from harness.report.document import Document, Figure, Section, Table
+from harness.report.document import Document, Figure, Section, Table, setting
 from harness.report.figures import paper_figures
 from harness.sim.outputs import read_trace
 from harness.sim.trace_schema import Trace, separation_column
@@ -143,6 +143,38 @@ def _flatten(node, prefix="") -> list[tuple[str, str]]:
     if isinstance(node, list) and node and isinstance(node[0], dict):
         return [kv for i, v in enumerate(node) for kv in _flatten(v, f"{prefix}{i}.")]
     return [(prefix[:-1], json.dumps(node) if isinstance(node, list) else node)]
+
+
+def parameter_tables(scenario) -> list[Table]:
+    """The scenario's keys in two tables: those that differ from the built-in defaults first,
+    then every key grouped by its section (one row a section: its keys and values), true and
+    false as settings, not as verdicts."""
+    from harness.config.scenario import Scenario
+
+    defaults = dict(_flatten(Scenario().model_dump(mode="json")))
+    keys = _flatten(scenario.model_dump(mode="json"))
+    changed = [
+        [k, setting(v), setting(defaults[k]) if k in defaults else "-"]
+        for k, v in keys
+        if defaults.get(k) != v or k not in defaults
+    ]
+    groups: dict[str, list[str]] = {}
+    for k, v in keys:
+        section, _, rest = k.partition(".")
+        groups.setdefault(section if rest else "(top level)", []).append(f"{rest or k} = {setting(v)}")
+    return [
+        Table(
+            ["key", "value", "built-in default"],
+            changed,
+            "Keys that differ from the built-in defaults (the paper scenario's)"
+            + ("" if changed else ": none"),
+        ),
+        Table(
+            ["section", "keys"],
+            [[g, "; ".join(items)] for g, items in groups.items()],
+            "Every key, by section",
+        ),
+    ]
 
 
 def _part(group, field: str):
@@ -309,12 +341,7 @@ def run_document(folder: Path) -> Document:
         if strip is not None:
             sections.append(Section(f"Onboard camera at the key events ({label.upper()})", [strip]))
     if scenario is not None:
-        sections.append(
-            Section(
-                "Scenario parameters",
-                [Table(["key", "value"], [[k, v] for k, v in _flatten(scenario.model_dump(mode="json"))])],
-            )
-        )
+        sections.append(Section("Scenario parameters", parameter_tables(scenario)))
     plants = sorted({s.plant for s in summaries.values()})
     title = f"Run report: scenario '{s0.scenario}' on {', '.join(plants)}"
     subtitle = f"{', '.join(c.upper() for c in summaries)}; seed {s0.seed}; from {folder}"

@@ -7,7 +7,7 @@ run_validation tells it."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from pathlib import Path
 
@@ -182,7 +182,9 @@ def max_deviation_m(a: dict, b: dict) -> float:
     return float(np.max(np.linalg.norm(pa - pb, axis=1))) if n else 0.0
 
 
-def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None = None) -> ValidationResult:
+def run_validation(
+    plan: ValidationPlan, on_line: Callable[[str], None] | None = None, progress=None
+) -> ValidationResult:
     """Every scenario and the campaign loaded with the settings, and bad input refused
     (ScenarioError, UsageError), before anything flies; then the scenario runs and their
     figures, the rendered camera, the reports, the campaign, and the verdict on the law.
@@ -208,26 +210,38 @@ def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None =
             for line in lines:
                 on_line(line)
 
+    from harness.validation.dossier import check_own_folder
+
     scenarios = {name: load_scenario(name, plan.overrides) for name in plan.scenarios}
+    check_own_folder(plan.out, plan.scenarios)
     prepared = prepare_campaign(plan.sweep, plan.overrides, plan.out / "campaign") if plan.sweep else None
     bounded = (
         prepare_envelope(plan.envelope, plan.law, plan.overrides, plan.out / "envelope", plan.envelope_budget)
         if plan.envelope
         else None
     )
+    flown_scenarios = dict(scenarios)
+    if plan.rendered_camera:
+        flown_scenarios[RENDERED] = load_scenario("paper", (*plan.overrides, RENDERED_SETTING))
+    from harness.validation.progress import Progress
+
+    bar = progress or Progress(len(plan.laws) * (len(scenarios) * len(plan.plants) + plan.rendered_camera))
     tell([HEADER])
     runs, traces = [], {}
 
     def fly_and_tell(name: str, scenario, plant: str) -> None:
-        flown, traces[(name, plant)] = _fly(plan, name, scenario, plant)
+        flown, traces[(name, plant)] = _fly(plan, name, scenario, plant, bar)
         runs.append(flown)
         tell(run_lines(plan, flown))
 
-    for name, scenario in scenarios.items():
-        for plant in plan.plants:
-            fly_and_tell(name, scenario, plant)
-    if plan.rendered_camera:
-        fly_and_tell(RENDERED, load_scenario("paper", (*plan.overrides, RENDERED_SETTING)), "jsbsim")
+    try:
+        for name, scenario in scenarios.items():
+            for plant in plan.plants:
+                fly_and_tell(name, scenario, plant)
+        if plan.rendered_camera:
+            fly_and_tell(RENDERED, flown_scenarios[RENDERED], "jsbsim")
+    finally:
+        bar.close()
     deviations = tuple(
         (name, max_deviation_m(traces[(name, "pointmass")], traces[(name, "jsbsim")]))
         for name in plan.scenarios
@@ -235,11 +249,14 @@ def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None =
     )
     tell(comparison_lines(plan, runs, deviations))
     first = plan.scenarios[0]  # the paper scenario in the default plans
-    reports = [build_report(plan.out / first, plan.out / "report" / first)]  # both plants and laws
+    bar.note(f"validate: building the run report of {first} (both plants and laws)")
+    reports = [build_report(plan.out / first, plan.out / "report" / first)]
     campaign, campaign_runs = None, []
     if prepared is not None:
+        bar.note(f"validate: flying campaign '{prepared.sweep.name}' ({prepared.sweep.run_count} runs)")
         campaign, campaign_runs = fly_campaign(prepared)
         tell(validate_campaign_lines(campaign))
+        bar.note("validate: building the campaign report")
         reports.insert(0, build_report(plan.out / "campaign", plan.out / "report"))
     evidence = None
     if bounded is not None:
@@ -251,22 +268,39 @@ def run_validation(plan: ValidationPlan, on_line: Callable[[str], None] | None =
         tell(envelope_result_lines(evidence))
     scenario_runs = {f"{r.scenario} on {r.plant}": r.summaries[plan.law] for r in runs}
     verdict = readiness(plan.law, scenario_runs, campaign, campaign_runs, plan.overrides, evidence)
-    tell(closing_lines(plan, reports, verdict))
     checks = run_checks(plan.law, runs, campaign, campaign_runs, reports, evidence)
-    return ValidationResult(
+    result = ValidationResult(
         plan, tuple(runs), deviations, campaign, tuple(reports), verdict, checks, evidence
     )
+    bar.note("validate: writing verdict.json and the validation report")
+    dossier = write_dossier(result, flown_scenarios, campaign_runs)
+    result = replace(result, reports=(dossier, *result.reports))
+    tell(closing_lines(plan, result.reports, verdict))
+    return result
 
 
-def _fly(plan: ValidationPlan, name: str, scenario, plant: str) -> tuple[ScenarioRuns, dict]:
+def write_dossier(result: ValidationResult, scenarios, campaign_runs) -> tuple[Path, Path | None]:
+    """DIR/verdict.json, then the validation report built from it (as ``harness report DIR``)."""
+    from harness.report.document import write
+    from harness.report.validation import STEM, validation_document
+    from harness.validation.dossier import verdict_record, write_verdict
+
+    out = result.plan.out
+    write_verdict(verdict_record(result, scenarios, campaign_runs), out)
+    return write(validation_document(out), out / "report", STEM)
+
+
+def _fly(plan: ValidationPlan, name: str, scenario, plant: str, bar) -> tuple[ScenarioRuns, dict]:
     """Each law on one scenario and plant, with their overlaid figures: their summaries, and
     the law's trace."""
     from harness.report.figures import write_figures
     from harness.sim.session import RunRequest, fly
 
-    results = {
-        law: fly(RunRequest(scenario, plant, law, plan.out / name / f"{plant}-{law}")) for law in plan.laws
-    }
+    results = {}
+    for law in plan.laws:
+        bar.starting(f"{name} on {plant}, {law}")
+        results[law] = fly(RunRequest(scenario, plant, law, plan.out / name / f"{plant}-{law}"))
+        bar.finished()
     write_figures(scenario, {law: r.trace for law, r in results.items()}, plan.out / name / plant)
     summaries = {law: r.summary for law, r in results.items()}
     return ScenarioRuns(name, plant, summaries), results[plan.law].trace

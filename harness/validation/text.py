@@ -37,10 +37,10 @@ def result_lines(result: ValidationResult) -> list[str]:
 def run_lines(plan: ValidationPlan, runs: ScenarioRuns) -> list[str]:
     """One scenario on one plant: a row per law, then the law's effort against the baseline's."""
     lines = [_row(runs.scenario, runs.plant, law, s) for law, s in runs.summaries.items()]
+    paper = f" (paper, its scenario: {PAPER_EFFORT_RATIO})" if runs.scenario == "paper" else ""
     lines.append(
         f"{'':<15} control effort {plan.law.upper()} / {plan.baseline.upper()} = "
-        f"{effort_ratio(runs.summaries[plan.law], runs.summaries[plan.baseline]):.4f} "
-        f"(paper, its scenario: {PAPER_EFFORT_RATIO})"
+        f"{effort_ratio(runs.summaries[plan.law], runs.summaries[plan.baseline]):.4f}{paper}"
     )
     return lines
 

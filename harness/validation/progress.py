@@ -1,0 +1,52 @@
+"""validate's progress on stderr, from its first run: the tqdm bar of ``batch`` and ``falsify``
+on a terminal (or with HARNESS_PROGRESS=1), else one line a run as it starts; and a line for
+each report as it is built (a silent half-minute is a bug)."""
+
+from __future__ import annotations
+
+import os
+import sys
+import time
+
+
+class Progress:
+    def __init__(self, total: int, stream=None, bar: bool | None = None):
+        self.total, self.done = total, 0
+        self.stream = stream or sys.stderr
+        if bar is None:
+            bar = self.stream.isatty() or os.environ.get("HARNESS_PROGRESS") == "1"
+        self.bar = None
+        if bar:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=total, unit="run", dynamic_ncols=True, file=self.stream, desc="validate")
+        self.started = time.monotonic()
+
+    def starting(self, what: str) -> None:
+        """A run is about to fly: its line (no bar) or the bar's description."""
+        if self.bar is not None:
+            self.bar.set_description_str(what, refresh=True)
+        else:
+            elapsed = time.monotonic() - self.started
+            print(
+                f"validate: run {self.done + 1} of {self.total}: {what} ({elapsed:.0f} s so far)",
+                file=self.stream,
+                flush=True,
+            )
+
+    def finished(self) -> None:
+        self.done += 1
+        if self.bar is not None:
+            self.bar.update(1)
+
+    def note(self, line: str) -> None:
+        """A step that is not a scenario run (a report being built, the campaign starting)."""
+        if self.bar is not None:
+            self.bar.write(line, file=self.stream)
+        else:
+            print(line, file=self.stream, flush=True)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
