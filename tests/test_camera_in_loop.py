@@ -111,11 +111,33 @@ def test_video_is_written_and_reads_back(tmp_path):
     frames = sum(1 for _ in reader)
     assert meta["size"] == (640, 480) and meta["fps"] >= 20 and frames == 100
     assert (out / "frames" / "end.png").is_file()
+    # key frames per obstacle, at the times the trace gives: its first detection, and its closest
+    # approach among the frames that see it
+    import json
+
+    import numpy as np
+
+    from harness.sim.outputs import read_trace
+
+    times, trace = json.loads((out / "frames" / "key-frames.json").read_text()), read_trace(out / "trace.csv")
+    for name in ("static", "moving"):
+        seen = np.isfinite(trace[f"img_{name}_det_u_px"])
+        if not seen.any():
+            assert f"first-detection-{name}" not in times
+            continue
+        t = trace["t_s"][seen]
+        assert times[f"first-detection-{name}"] == pytest.approx(t[0], abs=0.051)
+        assert times[f"closest-approach-{name}"] == pytest.approx(
+            t[np.argmin(trace[f"sep_{name}_m"][seen])], abs=0.051
+        )
+        assert (out / "frames" / f"closest-approach-{name}.png").is_file()
     from harness.report import build_report
 
     html_path, _ = build_report(out, tmp_path / "report")
     html = html_path.read_text()
-    assert "Onboard camera at the key events" in html and "detected minus true image point" in html
+    assert "Onboard camera at the key events" in html
+    assert "detected minus true image point" not in html  # geometric, no noise: identically zero
+    assert '<video controls preload="metadata" src="../run/camera.mp4">' in html  # embedded, and linked
 
 
 @pytest.mark.cli

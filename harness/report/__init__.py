@@ -35,6 +35,6 @@ def build_report(source: Path, out_dir: Path) -> tuple[Path, Path]:
         "falsify": falsify_document,
         "estimate": estimate_document,
         "campaign": campaign_document,
-        "run": run_document,
+        "run": lambda folder: run_document(folder, Path(out_dir)),
     }
     return write(documents[kind](source), Path(out_dir))

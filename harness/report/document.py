@@ -71,6 +71,15 @@ class Links:
 
 
 @dataclass
+class Video:
+    """A video beside the report (href relative to its folder): played in the HTML page, a link
+    in the PDF (which cannot play it)."""
+
+    href: str
+    caption: str
+
+
+@dataclass
 class Code:
     """A command to copy, one a line."""
 
@@ -110,7 +119,7 @@ nav.toc ol { padding-left: 1.6em; } nav.toc a { color: #1a4f8b; text-decoration:
 table { border-collapse: collapse; margin: 0.8em 0; font-size: 0.9em; }
 th, td { border: 1px solid #ccc; padding: 0.25em 0.6em; text-align: left; vertical-align: top; }
 th { background: #f2f2f2; } td.pass { background: #e6f4e6; } td.fail { background: #fbe3e3; font-weight: bold; }
-figure { margin: 1em 0; } figure img { width: 100%; height: auto; border: 1px solid #eee; }
+figure { margin: 1em 0; } figure video { width: 100%; max-width: 640px; } figure img { width: 100%; height: auto; border: 1px solid #eee; }
 figcaption, .caption { color: #555; font-size: 0.9em; }
 code { background: #f5f5f5; padding: 0.1em 0.3em; }
 pre { background: #f5f5f5; padding: 0.4em 0.6em; white-space: pre-wrap; overflow-wrap: anywhere; font-size: 0.85em; }
@@ -132,7 +141,7 @@ pre code { padding: 0; }
   nav.toc a::after { content: leader(".") target-counter(attr(href url), page); }
   table { width: 100%; font-size: 7.5pt; } thead { display: table-header-group; }
   th, td { padding: 0.15em 0.35em; overflow-wrap: break-word; } tr { break-inside: avoid; }
-  figure { break-inside: avoid; } figure img { border: none; }
+  figure { break-inside: avoid; } figure img { border: none; } figure video { display: none; }
   section > h2 + figure, section > h2 + p { break-before: avoid; }
 }
 """.replace("VERSION", __version__)
@@ -168,6 +177,12 @@ def _section_html(s: Section, anchor: str, numbers: dict[int, int]) -> str:
                 f'<li><a href="{e(href, quote=True)}">{e(text)}</a></li>' for text, href in b.items
             )
             parts.append(f'<ul class="links">{items}</ul>')
+        elif isinstance(b, Video):
+            href = e(b.href, quote=True)
+            parts.append(
+                f'<figure class="video"><video controls preload="metadata" src="{href}"></video>'
+                f'<figcaption>{e(b.caption)} (<a href="{href}">{e(b.href)}</a>)</figcaption></figure>'
+            )
         elif isinstance(b, Code):
             parts.append("<pre><code>" + e("\n".join(b.lines)) + "</code></pre>")
         elif isinstance(b, Figure):

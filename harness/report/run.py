@@ -6,6 +6,7 @@ from __future__ import annotations
 import csv
 import gzip
 import json
+import os
 from pathlib import Path
 
 import matplotlib.pyplot as plt
@@ -14,7 +15,7 @@ from pydantic import ValidationError
 
 from harness.config.scenario import ScenarioError, validate_scenario
 from harness.report import ReportInputError
-from harness.report.document import Document, Figure, Section, Table, setting
+from harness.report.document import Document, Figure, Section, Table, Video, setting
 from harness.report.figures import paper_figures
 from harness.sim.outputs import read_trace
 from harness.sim.trace_schema import Trace, separation_column
@@ -234,27 +235,45 @@ def _blank(value):
     return "" if value is None else value
 
 
-def key_frame_strip(folder: Path) -> Figure | None:
-    """The onboard video's key frames (harness run --video), side by side."""
-    from harness.sim.video import KEY_FRAMES
+def key_frames(folder: Path) -> list[tuple[str, Path, float | None]]:
+    """The video's key frames written in ``folder`` (DIR/frames): (name, png, time or None), in
+    time order where key-frames.json gives it, else in the older fixed order."""
+    from harness.sim.video import KEY_FRAMES, KEY_FRAMES_FILE
 
-    frames = [(name, folder / f"{name}.png") for name in KEY_FRAMES if (folder / f"{name}.png").is_file()]
+    times = {}
+    if (folder / KEY_FRAMES_FILE).is_file():
+        try:
+            times = {str(k): float(v) for k, v in json.loads((folder / KEY_FRAMES_FILE).read_text()).items()}
+        except (OSError, ValueError, TypeError, AttributeError):
+            times = {}
+    names = sorted(times, key=lambda n: (times[n], n)) if times else list(KEY_FRAMES)
+    return [(n, folder / f"{n}.png", times.get(n)) for n in names if (folder / f"{n}.png").is_file()]
+
+
+def key_frame_strip(folder: Path) -> Figure | None:
+    """The onboard video's key frames (harness run --video), three a row, each with its time."""
+    frames = key_frames(folder)
     if not frames:
         return None
-    fig, axes = plt.subplots(1, len(frames), figsize=(4.0 * len(frames), 3.3), squeeze=False)
-    for ax, (name, path) in zip(axes[0], frames):
-        ax.imshow(plt.imread(path))
-        ax.set_title(name.replace("-", " "), fontsize=9)
+    cols = min(3, len(frames))
+    rows = -(-len(frames) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(4.0 * cols, 3.3 * rows), squeeze=False)
+    for ax in axes.flat:
         ax.axis("off")
+    for ax, (name, path, t) in zip(axes.flat, frames):
+        ax.imshow(plt.imread(path))
+        ax.set_title(name.replace("-", " ", 2) + ("" if t is None else f" (t = {t:.1f} s)"), fontsize=9)
     fig.tight_layout()
     return Figure(
-        "the camera's view with its overlays at the first detection, the start of avoidance, the closest approach and the end",
+        "the camera's view with its overlays (legend in the frame) at each obstacle's first detection and "
+        "closest approach while in view, at the start of avoidance and at the end",
         fig,
     )
 
 
 def detection_error_figure(traces: dict[str, dict]) -> Figure | None:
-    """Detection error (detected minus true image point) against range and time, per object."""
+    """Detection error (detected minus true image point) against range and time, per object;
+    None where every error is zero (a geometric camera without pixel noise)."""
     fig, (a, b) = plt.subplots(1, 2, figsize=(9, 3.2))
     drawn = False
     for label, columns in traces.items():
@@ -268,8 +287,8 @@ def detection_error_figure(traces: dict[str, dict]) -> Figure | None:
             rng = tr["dest_range_m"] if name == "destination" else tr.separation(name)
             a.plot(rng[ok], err[ok], ".", ms=2, label=f"{label.upper()} {name}")
             b.plot(tr["t_s"][ok], err[ok], ".", ms=2)
-            drawn = True
-    if not drawn:
+            drawn = drawn or bool(np.any(err[ok] > 0.0))
+    if not drawn:  # no detection, or none in error (the geometric camera without noise): nothing to show
         plt.close(fig)
         return None
     a.set_xlabel("range [m]")
@@ -300,7 +319,7 @@ def solver_histogram(traces: dict[str, dict]) -> Figure:
     return Figure("controller time per control step", fig)
 
 
-def run_document(folder: Path) -> Document:
+def run_document(folder: Path, out_dir: Path | None = None) -> Document:
     runs = find_runs(folder)
     summaries = {label: read_summary_json(d / "summary.json") for label, d in runs.items()}
     first = next(iter(runs.values()))
@@ -336,10 +355,17 @@ def run_document(folder: Path) -> Document:
         if errors is not None:
             figures.blocks.append(errors)
     sections.append(figures)
+    base = Path(out_dir) if out_dir is not None else folder / "report"
     for label, d in runs.items():
+        blocks = []
+        if (d / "camera.mp4").is_file():
+            href = os.path.relpath((d / "camera.mp4").resolve(), base.resolve())
+            blocks.append(Video(href, f"the onboard camera of {label.upper()}, with its overlays"))
         strip = key_frame_strip(d / "frames")
         if strip is not None:
-            sections.append(Section(f"Onboard camera at the key events ({label.upper()})", [strip]))
+            blocks.append(strip)
+        if blocks:
+            sections.append(Section(f"Onboard camera at the key events ({label.upper()})", blocks))
     if scenario is not None:
         sections.append(Section("Scenario parameters", parameter_tables(scenario)))
     plants = sorted({s.plant for s in summaries.values()})

@@ -12,7 +12,7 @@ from pathlib import Path
 from harness.config.scenario import Scenario
 from harness.sim.closed_loop import CONTROLLERS, PLANTS, RunResult, run
 from harness.sim.outputs import RUN_FILES, write_run
-from harness.sim.video import KEY_FRAMES
+from harness.sim.video import KEY_FRAMES_FILE, key_frame_names
 from harness.telemetry.pacing import REALTIME_RANGE, Pacer
 from harness.telemetry.stream import TelemetryStream
 from harness.verdict.summary import RunSummary
@@ -64,7 +64,8 @@ class RunRequest:
         files = [self.out_dir / name for name in RUN_FILES]
         files.append(self.tlog_path)
         if self.video is not None:
-            files += [self.video, *(self.frames_dir / f"{name}.png" for name in KEY_FRAMES)]
+            frames = [self.frames_dir / f"{name}.png" for name in key_frame_names(self.scenario)]
+            files += [self.video, *frames, self.frames_dir / KEY_FRAMES_FILE]
         return tuple(files)
 
 

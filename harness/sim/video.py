@@ -4,8 +4,12 @@
         -> overlays (valid area, saturation box, gate, detections, track ids, the
            destination's LOS, the NMPC's predicted image paths, time, events)
         -> MP4 (H.264 through imageio-ffmpeg, at the camera's rate)
-        -> key frames (first detection, avoidance start, closest approach, the end)
-           as PNG in the run's folder (DIR/frames), for the run report's strip
+        -> key frames as PNG in the run's folder (DIR/frames), for the run report's strip:
+           per obstacle its first detection and its closest approach while in view, the start
+           of avoidance, the end; their times in DIR/frames/key-frames.json
+
+Coloured overlays are drawn 2 px wide: H.264's 4:2:0 chroma (what browsers play) halves the
+colour's resolution, and a 1 px line loses its colour at the edges. A legend names them.
 
 Written to a temporary name and renamed at the end: a run that fails to start
 or is interrupted leaves no half-written video.
@@ -13,8 +17,10 @@ or is interrupted leaves no half-written video.
 
 from __future__ import annotations
 
+import json
 import math
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -25,7 +31,27 @@ from harness.perception.camera import camera_point
 from harness.perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
 from harness.sim.outputs import can_create_in
 
-KEY_FRAMES = ("first-detection", "avoidance-start", "closest-approach", "end")
+KEY_FRAMES = ("first-detection", "avoidance-start", "closest-approach", "end")  # the kinds
+KEY_FRAMES_FILE = "key-frames.json"
+_LINE_PX = 2  # coloured overlays: wide enough to keep their colour through 4:2:0 chroma
+
+
+def _safe(name: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]", "_", name)
+
+
+def key_frame_names(scenario) -> tuple[str, ...]:
+    """Every key frame a run's video may write: per obstacle (first detection, closest approach
+    while in view), the start of avoidance, and the end."""
+    names = [o.name for o in scenario.obstacles] if scenario is not None else []
+    return (
+        *(f"first-detection-{_safe(n)}" for n in names),
+        "avoidance-start",
+        *(f"closest-approach-{_safe(n)}" for n in names),
+        "end",
+    )
+
+
 _GREEN, _YELLOW, _ORANGE, _CYAN, _RED, _WHITE = (
     (60, 200, 60),
     (0, 220, 255),
@@ -78,6 +104,31 @@ def _px(optics: Optics, u: float, v: float) -> tuple[int, int]:
     return int(round(cx + u)), int(round(cy + v))
 
 
+def legend_entries(scenario) -> list[tuple[str, tuple[int, int, int]]]:
+    """The overlays by colour, as the frame's legend names them."""
+    return [
+        (f"valid area +-{scenario.requirements.visibility_deg:g} deg", _GREEN),
+        (f"LOS saturation +-{scenario.nmpc.los_sat_deg:g} deg", _YELLOW),
+        (f"threat gate {scenario.nmpc.los_threshold_deg:g} deg", _ORANGE),
+        ("destination; its predicted path", _CYAN),
+        ("obstacle detected; its predicted path", _RED),
+    ]
+
+
+def _legend(img: np.ndarray, entries) -> None:
+    """A swatch and a label a line, top left, on a dark box so that it reads on any scene."""
+    h, w = img.shape[:2]
+    if h < 120 or w < 240:  # a frame too small for it: the report's caption names the colours
+        return
+    line_px, width_px = 14, 250
+    box = img[4 : 8 + line_px * len(entries), 4 : 4 + width_px]
+    box[:] = (box * 0.35).astype(img.dtype)
+    for k, (label, colour) in enumerate(entries):
+        y = 4 + line_px * (k + 1)
+        cv2.line(img, (10, y - 4), (28, y - 4), colour, _LINE_PX)
+        cv2.putText(img, label, (34, y), cv2.FONT_HERSHEY_SIMPLEX, 0.38, _WHITE, 1, cv2.LINE_AA)
+
+
 class OnboardVideo:
     """``add(state, result, perceived)`` every tick (the closed loop's ``on_frame``), then
     ``close()`` to finish the file (and the key frames in ``frames_dir``), or ``discard()`` to
@@ -107,8 +158,10 @@ class OnboardVideo:
         self._writer.send(None)
         self.frames = 0
         self.key_frames: dict[str, np.ndarray] = {}
-        self._closest = math.inf
-        self._detected = self._avoiding = False
+        self.key_times: dict[str, float] = {}
+        self._closest: dict[str, float] = {}  # per obstacle, over the frames it is in view
+        self._detected: set[str] = set()
+        self._avoiding = False
 
     # -- one tick ----------------------------------------------------------------------------
     def _grey(self, state, perceived) -> np.ndarray:
@@ -141,8 +194,8 @@ class OnboardVideo:
         centre = _px(o, 0.0, 0.0)
         for deg, colour in ((sc.requirements.visibility_deg, _GREEN), (sc.nmpc.los_sat_deg, _YELLOW)):
             h = f * math.tan(math.radians(deg))
-            cv2.rectangle(img, _px(o, -h, -h), _px(o, h, h), colour, 1)
-        cv2.circle(img, centre, int(f * math.tan(math.radians(sc.nmpc.los_threshold_deg))), _ORANGE, 1)
+            cv2.rectangle(img, _px(o, -h, -h), _px(o, h, h), colour, _LINE_PX)
+        cv2.circle(img, centre, int(f * math.tan(math.radians(sc.nmpc.los_threshold_deg))), _ORANGE, _LINE_PX)
         overlay = perceived.overlay or {}
         for blob in overlay.get("blobs", ()):
             x, y, w, h = blob.bbox_px
@@ -151,13 +204,13 @@ class OnboardVideo:
         if S is not None:  # the NMPC's predicted image path of each object over its horizon
             for j in range((S.shape[1] - 2) // 3):
                 path = np.array([_px(o, uv[0], uv[1]) for uv in S[:, 2 + 3 * j : 4 + 3 * j]], np.int32)
-                cv2.polylines(img, [path], False, _CYAN if j == 0 else _RED, 1)
+                cv2.polylines(img, [path], False, _CYAN if j == 0 else _RED, _LINE_PX)
         for ob in perceived.scene.obstacles:
             p = _px(o, ob.u_px, ob.v_px)
-            cv2.drawMarker(img, p, _RED, cv2.MARKER_TILTED_CROSS, 10, 1)
+            cv2.drawMarker(img, p, _RED, cv2.MARKER_TILTED_CROSS, 10, _LINE_PX)
             cv2.putText(img, ob.name, (p[0] + 6, p[1] - 6), cv2.FONT_HERSHEY_SIMPLEX, 0.4, _RED, 1)
         dest = perceived.scene.destination
-        cv2.drawMarker(img, _px(o, dest.u_px, dest.v_px), _CYAN, cv2.MARKER_CROSS, 14, 1)
+        cv2.drawMarker(img, _px(o, dest.u_px, dest.v_px), _CYAN, cv2.MARKER_CROSS, 14, _LINE_PX)
         lat, lon = (math.degrees(math.atan(x / f)) for x in (dest.u_px, dest.v_px))
         events = []
         if result.threat > 0.0:
@@ -166,26 +219,30 @@ class OnboardVideo:
             events.append("DESTINATION NOT DETECTED")
         text = f"t = {state.time_s:6.2f} s   LOS lat {lat:+5.1f} lon {lon:+5.1f} deg   {'  '.join(events)}"
         cv2.putText(img, text, (8, o.height_px - 10), cv2.FONT_HERSHEY_SIMPLEX, 0.45, _WHITE, 1, cv2.LINE_AA)
+        _legend(img, legend_entries(sc))
         return img
 
     def add(self, state, result, perceived) -> None:
         img = self._annotate(self._grey(state, perceived), state, result, perceived)
         self._writer.send(cv2.cvtColor(self._pad(img), cv2.COLOR_BGR2YUV_I420))
         self.frames += 1
-        if not self._detected and perceived.scene.obstacles:
-            self._detected = True
-            self.key_frames["first-detection"] = img
+        t = float(state.time_s)
+        in_view = {ob.name for ob in perceived.scene.obstacles}
+        for name in sorted(in_view - self._detected):
+            self._detected.add(name)
+            self._keep(f"first-detection-{_safe(name)}", img, t)
         if not self._avoiding and result.threat > 0.0:
             self._avoiding = True
-            self.key_frames["avoidance-start"] = img
-        sep = min(
-            (float(np.linalg.norm(np.asarray(p) - state.position_ned_m)) for p in self._obstacles_now(state)),
-            default=math.inf,
-        )
-        if sep < self._closest:
-            self._closest = sep
-            self.key_frames["closest-approach"] = img
-        self._last = img
+            self._keep("avoidance-start", img, t)
+        for o, p in zip(self.scenario.obstacles, self._obstacles_now(state)):
+            sep = float(np.linalg.norm(np.asarray(p) - state.position_ned_m))
+            if o.name in in_view and sep < self._closest.get(o.name, math.inf):
+                self._closest[o.name] = sep
+                self._keep(f"closest-approach-{_safe(o.name)}", img, t)
+        self._last, self._last_t = img, t
+
+    def _keep(self, name: str, img: np.ndarray, t_s: float) -> None:
+        self.key_frames[name], self.key_times[name] = img, t_s
 
     def _pad(self, img: np.ndarray) -> np.ndarray:
         (width, height), (h, w) = self._size, img.shape[:2]
@@ -205,12 +262,15 @@ class OnboardVideo:
         os.chmod(self._tmp, 0o644)  # mkstemp's 0600 is for the temporary name only
         os.replace(self._tmp, self.path)
         if self.frames:
-            self.key_frames["end"] = self._last
+            self._keep("end", self._last, self._last_t)
         folder = self.frames_dir
         folder.mkdir(parents=True, exist_ok=True)
-        for name in KEY_FRAMES:
+        written = {}
+        for name in key_frame_names(self.scenario):
             if name in self.key_frames:
                 cv2.imwrite(str(folder / f"{name}.png"), self.key_frames[name])
+                written[name] = round(self.key_times[name], 3)
+        (folder / KEY_FRAMES_FILE).write_text(json.dumps(written, indent=1) + "\n")
 
     def discard(self) -> None:
         try:

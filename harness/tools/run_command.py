@@ -44,6 +44,9 @@ def run_command(args, on_line: Callable[[str], None] | None = None) -> Finished:
         ratio = results["nmpc"].summary.control_effort / max(results["pid"].summary.control_effort, 1e-12)
         tell(f"control effort NMPC / PID = {ratio:.4f}")
     tell(f"outputs in {base}")
+    for r in results.values():
+        if r.request.video is not None and Path(r.request.video).is_file():
+            tell(f"video: {r.request.video} (key frames in {r.request.frames_dir})")
     for c, r in results.items():
         if not r.summary.passed:
             tell(f"{c} FAILED: {r.summary.explanation}")
@@ -133,8 +136,9 @@ def refuse_colliding_outputs(args, base: Path, requests) -> None:
     """Two outputs of one command on one path: the later would silently replace the earlier."""
     from harness.report.figures import FIGURES
     from harness.sim.outputs import RUN_FILES
-    from harness.sim.video import KEY_FRAMES
+    from harness.sim.video import key_frame_names
 
+    scenario = requests[0].scenario if requests else None
     claimed: dict[Path, str] = {}
 
     def claim(path: Path, what: str) -> None:
@@ -153,5 +157,5 @@ def refuse_colliding_outputs(args, base: Path, requests) -> None:
         if r.video is not None:
             claim(r.video, "--video" if args.video else "the run's camera.mp4")
             claim(r.frames_dir, "the video's frames folder")
-            for name in KEY_FRAMES:
+            for name in key_frame_names(scenario):
                 claim(r.frames_dir / f"{name}.png", f"the video's key frame {name}.png")
