@@ -295,7 +295,7 @@ def distributions(rows) -> Figure:
         los_ = [r.max_abs_los_deg for r in mine if r.max_abs_los_deg is not None]
         a.hist(sep, bins=30, alpha=0.5, label=f"{law} ({plant})")
         b.hist(los_, bins=30, alpha=0.5, label=f"{law} ({plant})")
-    a.set_xlabel("closest approach to any obstacle [m]")
+    a.set_xlabel("closest approach to any obstacle, centre to centre [m]")
     b.set_xlabel("largest destination LOS [deg]")
     for ax in (a, b):
         ax.set_ylabel("runs")
@@ -533,7 +533,7 @@ def campaign_document(folder: Path) -> Document:
                         "errored",
                         "success rate (of the runs that flew)",
                         "95 % interval",
-                        "median closest approach [m]",
+                        "median closest approach, centre to centre [m]",
                         "largest LOS [deg]",
                         "median effort",
                     ],
@@ -559,8 +559,9 @@ def campaign_document(folder: Path) -> Document:
         sections.append(_errored_section(errored))
 
     scenario_cache = {}
-    for rank, r in enumerate(sorted(rows, key=lambda r: (r.passed, r.margin("overall")))[:WORST_RUNS], 1):
+    for rank, r in enumerate(worst_runs(rows, WORST_RUNS), 1):
         run_dir = folder / "runs" / r.run_id
+        first = first_failed_margin(r)
         s = Section(
             f"Worst run {rank}: {r.run_id}",
             [
@@ -569,8 +570,18 @@ def campaign_document(folder: Path) -> Document:
                 Table(
                     ["quantity", "value"],
                     [
-                        ["overall margin", _blank(r.margins["overall"])],
-                        ["closest approach [m]", _blank(r.min_separation_m)],
+                        *(
+                            [
+                                [
+                                    f"margin of the requirement that failed first ({first})",
+                                    _blank(r.margins[first]),
+                                ]
+                            ]
+                            if first
+                            else []
+                        ),
+                        ["overall margin (the smallest margin, scaled)", _blank(r.margins["overall"])],
+                        ["closest approach, centre to centre [m]", _blank(r.min_separation_m)],
                         ["largest LOS [deg]", _blank(r.max_abs_los_deg)],
                         ["control effort", _blank(r.control_effort)],
                         ["seed", _blank(r.seed)],
@@ -599,6 +610,62 @@ def campaign_document(folder: Path) -> Document:
     )
     line, passed = _verdict(n_failed, len(rows), len(errored), incomplete)
     return Document(title, subtitle, sections, line, passed)
+
+
+# the cause first: a run that collides or loses the destination does not reach it either
+CAUSE_FIRST = ("no_collision", "visibility", "input_bounds", "solver", "reached")
+
+
+def first_failed_margin(row) -> str | None:
+    """The margin of the requirement a failed run failed first in cause order (a collision's,
+    not the distance still to go that ``overall`` may be set by), or None."""
+    for req in CAUSE_FIRST:
+        if not row.requirements.holds(req):
+            margin = next((m for m, r in BY_MARGIN.items() if r.name == req), None)
+            if margin is not None and margin in row.margins:
+                return margin
+    return None
+
+
+def _cell(row) -> tuple[str, str]:
+    """A run's grid point and plant (run ids are pPPP-sSSSS-PLANT-LAW)."""
+    return row.run_id.split("-")[0], row.plant
+
+
+def _draw(row) -> tuple[str, str]:
+    """A run's grid point and sample: NMPC and PID fly the same draws."""
+    parts = row.run_id.split("-")
+    return parts[0], parts[1] if len(parts) > 1 else ""
+
+
+def _cause(row) -> tuple:
+    return (str(row.outcome), tuple(row.requirements.failed()))
+
+
+def worst_runs(rows, n: int) -> list:
+    """Up to ``n`` runs, worst first by (failed, overall margin), spread over distinct failures:
+    first runs each of a new cause (outcome and requirements failed) in a new grid cell, then of a
+    new draw (grid point and sample: NMPC and PID share them), then the worst left."""
+    ordered = sorted(rows, key=lambda r: (r.passed, r.margin("overall")))
+    failing = [r for r in ordered if not r.passed]
+    chosen, causes, cells, draws = [], set(), set(), set()
+    tests = (
+        lambda r: _cause(r) not in causes and _cell(r) not in cells,
+        lambda r: _draw(r) not in draws and _cell(r) not in cells,
+        lambda r: _draw(r) not in draws,
+        lambda r: True,
+    )
+    for k, test in enumerate(tests):
+        for r in ordered if k == len(tests) - 1 else failing:  # spread the failures, then the rest
+            if len(chosen) >= n:
+                return chosen
+            if r in chosen or not test(r):
+                continue
+            chosen.append(r)
+            causes.add(_cause(r))
+            cells.add(_cell(r))
+            draws.add(_draw(r))
+    return chosen
 
 
 def _incomplete(campaign: CampaignRecord, folder: Path, finished: int) -> str | None:

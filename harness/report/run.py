@@ -202,7 +202,7 @@ def key_numbers(summaries: dict[str, RunSummary]) -> Table:
     add("final distance to the destination [m]", lambda s: _blank(s.final_distance_m))
     for obstacle in summaries[labels[0]].min_separation_m:
         add(
-            f"closest approach to '{obstacle}' [m]",
+            f"closest approach to '{obstacle}', centre to centre [m]",
             lambda s, o=obstacle: s.min_separation_m.get(o, float("nan")),
         )
     add("largest lateral LOS [deg]", lambda s: _part(s.visibility, "max_abs_lat_deg"))
@@ -227,8 +227,15 @@ def key_numbers(summaries: dict[str, RunSummary]) -> Table:
     add("solver failures", lambda s: _part(s.solver, "failures"))
     add("realtime factor", lambda s: _blank(s.realtime_factor))
     for key in MARGIN_NAMES:  # >= 0 exactly where the requirement holds
-        add(f"margin {key}", lambda s, k=key: _part(s.robustness, k))
+        add(f"margin {key}{MARGIN_WORDS.get(key, '')}", lambda s, k=key: _part(s.robustness, k))
     return Table(["quantity"] + labels, rows)
+
+
+MARGIN_WORDS = {  # what each margin measures, beside the closest approach (centre to centre)
+    "no_collision_m": " (least distance to an obstacle's surface)",
+    "reached_m": " (arrival radius less the closest approach to the destination)",
+    "overall": " (the smallest margin, each scaled: set by whichever is least)",
+}
 
 
 def _blank(value):
