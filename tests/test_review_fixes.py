@@ -137,3 +137,56 @@ def test_batch_samples_and_set_shrink_and_adjust_a_builtin_sweep():
         adjusted_sweep(sweep, spec, None, ("wind.speed_mps=2",))
     with pytest.raises(ScenarioError, match="did you mean 'wind.speed_mps'"):
         adjusted_sweep(sweep, spec, None, ("wind.speed=2",))
+
+
+def _head_on_trace(stop_x_m: float):
+    """The UAV flying north at 10 m/s along y = 0 towards an obstacle moving east across its path,
+    crossing y = 0 at x = 15 m when t = 1.5 s."""
+    import numpy as np
+
+    t = np.arange(0.0, stop_x_m / 10.0 + 1e-9, 0.05)
+    x = 10.0 * t
+    ox, oy = np.full_like(t, 15.0), 4.0 * (t - 1.5)
+    return {
+        "t_s": t, "x_m": x, "y_m": np.zeros_like(t), "z_m": np.zeros_like(t),
+        "obs_o_x_m": ox, "obs_o_y_m": oy, "obs_o_z_m": np.zeros_like(t),
+        "sep_o_m": np.hypot(ox - x, oy),
+    }  # fmt: skip
+
+
+def test_a_collision_is_marked_where_the_uav_met_the_surface():
+    import numpy as np
+
+    from harness.report.figures import impact_point
+
+    tr = _head_on_trace(9.5)  # the run ends on the contact, between its last row and the next
+    sep = tr["sep_o_m"]
+    radius = float(sep[-1] - 0.5 * (sep[-2] - sep[-1]))  # the contact half a row past the last
+    hit = impact_point(tr, "o", radius)
+    assert hit is not None and hit[0] == pytest.approx(tr["x_m"][-1] + 0.25, abs=1e-9)
+    assert impact_point(tr, "o", radius - 1.0) is None  # a row's closing short: no contact
+    far = _head_on_trace(30.0)  # flew past: the closest approach is not its last row
+    assert impact_point(far, "o", 1.0) is None and np.argmin(far["sep_o_m"]) < len(far["t_s"]) - 1
+
+
+def test_fig8_draws_the_obstacle_where_it_was_at_the_closest_approach():
+    import numpy as np
+    from matplotlib.patches import Circle
+
+    from harness.report.figures import planes
+
+    tr = _head_on_trace(30.0)
+    scenario = load_scenario(
+        "paper", ('obstacles=[{name = "o", position_m = [15.0, -6.0, 0.0], velocity_mps = [0.0, 4.0, 0.0]}]',)
+    )
+    k = int(np.argmin(tr["sep_o_m"]))
+    fig = planes(scenario, {"nmpc": tr})
+    xy = fig.axes[0]
+    centres = [
+        tuple(np.round(p.center, 6))
+        for p in xy.patches
+        if isinstance(p, Circle) and p.get_linestyle() == "--"
+    ]
+    assert (round(15.0, 6), round(float(tr["obs_o_y_m"][k]), 6)) in centres
+    assert any("t = " in t.get_text() for t in xy.texts)  # its label says when
+    assert fig.axes[0].get_shared_x_axes().joined(fig.axes[0], fig.axes[1])  # one x axis

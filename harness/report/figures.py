@@ -21,6 +21,7 @@ from harness.sim.trace_schema import Trace
 FIGURES = ("fig7b_trajectory_3d.png", "fig8_planes.png", "fig9_los.png", "fig10_inputs.png")
 _STYLE = {"nmpc": dict(lw=2.4, color="tab:blue"), "pid": dict(lw=1.0, color="tab:red")}
 _OBSTACLE_MARK_S = 10.0  # the moving obstacles are drawn every this many seconds
+_CONTACT_M = 1e-3  # a separation within this of the radius is the contact (the run ends on it)
 
 
 def _save(fig, path: Path) -> None:
@@ -67,33 +68,114 @@ def trajectory_3d(scenario: Scenario, runs: dict[str, dict]):
     return fig
 
 
+def impact_point(trace: dict, name: str, radius_m: float) -> np.ndarray | None:
+    """Where the UAV hit obstacle ``name``, or None: a run ends on the contact, found between its
+    last recorded row and the next, so a collision is a closest approach at the last row within
+    one row's closing of the surface; the point is the last row's position carried on by the
+    fraction of a row the gap takes to close."""
+    sep = Trace(trace).separation(name)
+    if len(sep) < 2 or int(np.argmin(sep)) != len(sep) - 1:
+        return None
+    gap, closing = sep[-1] - radius_m, sep[-2] - sep[-1]
+    if gap > closing * (1.0 + 1e-6) + _CONTACT_M or closing <= 0.0:
+        return None
+    pos = np.array([trace[k][-1] for k in ("x_m", "y_m", "z_m")])
+    step = pos - np.array([trace[k][-2] for k in ("x_m", "y_m", "z_m")])
+    return pos + step * max(0.0, gap) / closing
+
+
 def planes(scenario: Scenario, runs: dict[str, dict]):
-    fig, (ax_xy, ax_xz) = plt.subplots(2, 1, figsize=(9, 8))
+    """Fig. 8: the two planes on one x axis (shared limits), each obstacle drawn where it was at
+    each run's closest approach to it (an impact marked where the UAV entered it), the moving
+    ones also every _OBSTACLE_MARK_S seconds, with an arrow along their motion."""
+    fig, (ax_xy, ax_xz) = plt.subplots(2, 1, figsize=(9, 8), sharex=True)
+    first_dots = True
     for label, tr in runs.items():
         ax_xy.plot(tr["x_m"], tr["y_m"], label=label.upper(), **_style(label))
         ax_xz.plot(tr["x_m"], tr["z_m"], label=label.upper(), **_style(label))
         idx = _marks(tr)
-        ax_xy.plot(tr["x_m"][idx], tr["y_m"][idx], "o", ms=3, color=_style(label).get("color"))
+        dots = f"UAV every {_OBSTACLE_MARK_S:g} s" if first_dots else None
+        ax_xy.plot(tr["x_m"][idx], tr["y_m"][idx], "o", ms=3, color=_style(label).get("color"), label=dots)
+        first_dots = False
     first = next(iter(runs.values()))
+    radius = {o.name: o.radius_m for o in scenario.obstacles}
+    impact_labelled = closest_labelled = False
     for o in scenario.obstacles:
         track = _obstacle_track(first, o.name)
         moving = np.any(np.asarray(o.velocity_mps) != 0.0)
-        for k in _marks(first) if moving else [0]:
+        for k in _marks(first) if moving else []:
             k = min(k, len(track) - 1)
-            ax_xy.add_patch(Circle(track[k, :2], o.radius_m, fill=False, color="gray"))
-            ax_xz.add_patch(Circle(track[k, [0, 2]], o.radius_m, fill=False, color="gray"))
-        ax_xy.annotate(o.name, track[0, :2], color="gray")
+            ax_xy.add_patch(Circle(track[k, :2], o.radius_m, fill=False, color="lightgray"))
+        if moving:
+            ax_xy.plot(track[:, 0], track[:, 1], ls=":", lw=0.8, color="gray")
+        for label, tr in runs.items():
+            k = int(np.argmin(Trace(tr).separation(o.name)))
+            at = _obstacle_track(tr, o.name)[k]
+            colour = _style(label).get("color", "gray")
+            ax_xy.add_patch(Circle(at[:2], o.radius_m, fill=False, color=colour, lw=1.2, ls="--"))
+            ax_xz.add_patch(Circle(at[[0, 2]], o.radius_m, fill=False, color=colour, lw=1.2, ls="--"))
+            hit = impact_point(tr, o.name, radius[o.name])
+            if hit is not None:
+                ax_xy.plot(
+                    hit[0], hit[1], "X", ms=11, color="black", label=None if impact_labelled else "impact"
+                )
+                ax_xz.plot(hit[0], hit[2], "X", ms=11, color="black")
+                impact_labelled = True
+            elif not closest_labelled:
+                ax_xy.plot([], [], ls="--", color="gray", label="obstacle at the closest approach")
+                closest_labelled = True
+            if moving:
+                v = np.asarray(o.velocity_mps[:2], float)
+                step = 3.0 * o.radius_m * v / max(np.linalg.norm(v), 1e-9)
+                ax_xy.annotate("", at[:2] + step, at[:2], arrowprops=dict(arrowstyle="->", color=colour))
+            ax_xy.annotate(
+                f"{o.name} (t = {tr['t_s'][k]:.0f} s)", at[:2], xytext=(6, 6), textcoords="offset points",
+                color="dimgray", fontsize=8,
+            )  # fmt: skip
     for ax, j in ((ax_xy, 1), (ax_xz, 2)):
         d = scenario.destination.position_m
         ax.plot(d[0], d[j], "*", ms=14, color="green")
-        ax.set_xlabel("x north [m]")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
+    ax_xz.set_xlabel("x north [m]")
     ax_xy.set_ylabel("y east [m]")
     ax_xz.set_ylabel("z down [m]")
     ax_xz.invert_yaxis()
-    ax_xy.set_title(f"Fig. 8: x-y and x-z planes (circles: obstacles every {_OBSTACLE_MARK_S:g} s)")
-    ax_xy.legend()
+    ax_xy.set_title(
+        "Fig. 8: x-y and x-z planes (dashed: each obstacle at each run's closest approach; "
+        f"grey: moving ones every {_OBSTACLE_MARK_S:g} s)",
+        fontsize=9,
+    )
+    ax_xy.legend(fontsize=8)
+    fig.tight_layout()
+    return fig
+
+
+def off_axis(scenario: Scenario, runs: dict[str, dict]):
+    """Each obstacle's off-axis angle (from the camera's axis) against the threat gate the NMPC
+    avoids within (eq. (25)-(26): nmpc.los_threshold_deg), over time; None for a trace without it."""
+    gate = scenario.nmpc.los_threshold_deg
+    fig, ax = plt.subplots(figsize=(9, 3.4))
+    drawn = False
+    styles = ("-", "--", ":", "-.")
+    for label, tr in runs.items():
+        for n, o in enumerate(scenario.obstacles):
+            angle = Trace(tr).off_axis(o.name)
+            if angle is None:
+                continue
+            style = dict(_style(label), ls=styles[n % len(styles)])
+            ax.plot(tr["t_s"], angle, label=f"{label.upper()} {o.name}", **style)
+            drawn = True
+    if not drawn:
+        plt.close(fig)
+        return None
+    ax.axhline(gate, color="orange", lw=1.2, label=f"threat gate {gate:g} deg")
+    ax.set_ylim(0, min(180.0, 4 * gate))
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("obstacle off-axis angle [deg]")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, loc="upper right", ncol=2)
+    ax.set_title("Obstacles' off-axis angle against the threat gate (below it: a threat the NMPC avoids)")
     fig.tight_layout()
     return fig
 
@@ -201,6 +283,9 @@ def paper_figures(scenario: Scenario, runs: dict[str, dict]) -> list[tuple[str, 
         ("Fig. 9: destination line of sight, valid area and saturation", los(scenario, runs)),
         ("Fig. 10: inputs and their ranges", inputs(scenario, runs)),
     ]
+    angles = off_axis(scenario, runs)
+    if angles is not None:
+        out.append(("each obstacle's off-axis angle against the NMPC's threat gate", angles))
     if all("u_gamma_ach" in tr for tr in runs.values()):
         out.append(("Autopilot: commanded against achieved", autopilot(scenario, runs)))
     return out
