@@ -10,6 +10,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
+from matplotlib.ticker import MaxNLocator
 
 from harness.campaign.batch import wilson_interval
 from harness.campaign.records import CampaignRecord
@@ -18,12 +19,13 @@ from harness.campaign.sweep import toml_value
 from harness.config.scenario import load_scenario
 from harness.report.campaign_data import SummaryRow, campaign_runs, read_campaign
 from harness.report.document import Document, Figure, Section, Table, fmt, setting
-from harness.report.figures import los, planes
+from harness.report.figures import inputs, los, off_axis, planes
 from harness.report.run import read_summary_json, trace_of
 from harness.verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
 from harness.verdict.summary import Outcome
 
 WORST_RUNS = 5
+MARKERS, LINES = ("o", "s", "^", "D", "v"), ("-", "--", ":", "-.")
 FAILED_ROWS = 100
 
 
@@ -108,7 +110,8 @@ def executive_summary(rows: list[SummaryRow], grid_keys: list[str]) -> list[str]
 
 def success_figure(rows, key) -> Figure:
     fig, ax = plt.subplots(figsize=(8, 3.4))
-    for plant, law in sorted({(r.plant, r.law) for r in rows}):
+    combos = sorted({(r.plant, r.law) for r in rows})
+    for n, (plant, law) in enumerate(combos):
         groups = _groups([r for r in rows if r.plant == plant and r.law == law], key)
         values = sorted({v for (_, _, v) in groups}, key=lambda v: (isinstance(v, str), v))
         x = np.arange(len(values)) if any(isinstance(v, str) for v in values) else np.asarray(values, float)
@@ -120,8 +123,14 @@ def success_figure(rows, key) -> Figure:
             rate.append(k / len(members))
             lo.append(a)
             hi.append(b)
-        (line,) = ax.plot(x, rate, "o-", label=f"{law} ({plant})")
-        ax.fill_between(x, lo, hi, alpha=0.15, color=line.get_color())
+        # distinct markers, and the laws side by side by a small offset: equal rates do not hide one
+        span = (np.ptp(x) if len(x) > 1 else 1.0) or 1.0
+        shift = 0.012 * span * (n - (len(combos) - 1) / 2)
+        (line,) = ax.plot(
+            x + shift, rate, MARKERS[n % len(MARKERS)], ls=LINES[n % len(LINES)], ms=6, mfc="none", mew=1.5,
+            label=f"{law} ({plant})",
+        )  # fmt: skip
+        ax.fill_between(x, lo, hi, alpha=0.12, color=line.get_color())
         if any(isinstance(v, str) for v in values):
             ax.set_xticks(x, [str(v) for v in values])
     ax.set_ylim(-0.05, 1.05)
@@ -306,8 +315,12 @@ def distributions(rows) -> Figure:
 
 def margin_figure(rows) -> Figure:
     keys = [k for k in MARGIN_NAMES if any(r.margin(k) > -math.inf for r in rows)]
-    fig, axes = plt.subplots(1, len(keys), figsize=(2.3 * len(keys), 2.9), squeeze=False)
-    for ax, key in zip(axes[0], keys):
+    cols = min(3, len(keys))  # three a row: legible ticks on an A4 page
+    nrows = -(-len(keys) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(9, 2.8 * nrows), squeeze=False)
+    for ax in axes.flat[len(keys) :]:
+        ax.axis("off")
+    for ax, key in zip(axes.flat, keys):
         floor = -3.0 * (BY_MARGIN[key].scale if key in BY_MARGIN else 1.0)  # far failures pile up here
         clipped = 0
         for plant, law in sorted({(r.plant, r.law) for r in rows}):
@@ -317,10 +330,12 @@ def margin_figure(rows) -> Figure:
             if values.size:
                 ax.hist(np.maximum(values, floor), bins=20, alpha=0.5, label=f"{law} ({plant})")
         ax.axvline(0.0, color="k", lw=1)
-        ax.set_xlabel(key + (f"\n({clipped} below {fmt(floor)} shown at it)" if clipped else ""), fontsize=8)
-        ax.tick_params(labelsize=7)
-    axes[0][0].set_ylabel("runs")
-    axes[0][0].legend(fontsize=6)
+        ax.set_xlabel(key + (f"\n({clipped} below {fmt(floor)} shown at it)" if clipped else ""), fontsize=9)
+        ax.tick_params(labelsize=9)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+    for row in axes:
+        row[0].set_ylabel("runs")
+    axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     return Figure("robustness margins over the campaign: left of the black line a requirement fails", fig)
 
@@ -600,7 +615,11 @@ def campaign_document(folder: Path) -> Document:
                 scenario_cache[spec, overrides] = load_scenario(spec, overrides)
             sc = scenario_cache[spec, overrides]
             s.blocks.append(Figure("x-y and x-z planes", planes(sc, {r.controller: trace})))
+            angles = off_axis(sc, {r.controller: trace})
+            if angles is not None:  # what a threat explanation rests on
+                s.blocks.append(Figure("each obstacle's off-axis angle against the threat gate", angles))
             s.blocks.append(Figure("destination line of sight", los(sc, {r.controller: trace})))
+            s.blocks.append(Figure("inputs and their ranges", inputs(sc, {r.controller: trace})))
         sections.append(s)
     title = f"Campaign report: '{campaign.name}'"
     n_failed = sum(not r.passed for r in rows)
@@ -609,7 +628,22 @@ def campaign_document(folder: Path) -> Document:
         f"{campaign.time_taken_s:.0f} s; harness {campaign.version}; from {folder}"
     )
     line, passed = _verdict(n_failed, len(rows), len(errored), incomplete)
+    line += by_law(rows)
     return Document(title, subtitle, sections, line, passed)
+
+
+def by_law(rows) -> str:
+    """'; by law: NMPC 4 of 48, PID 4 of 48' where more than one law flew: the campaign's count is
+    over every law, validate's verdict over the law under validation alone."""
+    laws = sorted({r.controller for r in rows})
+    if len(laws) < 2:
+        return ""
+    parts = [
+        f"{law.upper()} {sum(not r.passed for r in rows if r.controller == law)} of "
+        f"{sum(r.controller == law for r in rows)}"
+        for law in laws
+    ]
+    return "; by law: " + ", ".join(parts)
 
 
 # the cause first: a run that collides or loses the destination does not reach it either

@@ -50,11 +50,17 @@ def trajectory_3d(scenario: Scenario, runs: dict[str, dict]):
     for label, tr in runs.items():
         ax.plot(tr["x_m"], tr["y_m"], tr["z_m"], label=label.upper(), **_style(label))
     first = next(iter(runs.values()))
-    for o in scenario.obstacles:
+    u, v = np.meshgrid(np.linspace(0, 2 * np.pi, 16), np.linspace(0, np.pi, 9))
+    for n, o in enumerate(scenario.obstacles):
         track = _obstacle_track(first, o.name)
-        ax.plot(*track.T, ls=":", color="gray")
-        ax.scatter(*track[0], marker="o", color="gray", s=30)
-        ax.text(*track[0], f" {o.name}", color="gray")
+        ax.plot(*track.T, ls=":", color="gray", label="obstacle paths" if n == 0 else None)
+        k = int(np.argmin(Trace(first).separation(o.name)))  # where the first run passed it closest
+        c, r = track[k], o.radius_m
+        ax.plot_wireframe(
+            c[0] + r * np.cos(u) * np.sin(v), c[1] + r * np.sin(u) * np.sin(v), c[2] + r * np.cos(v),
+            color="dimgray", lw=0.6, label="obstacles to scale, at the closest approach" if n == 0 else None,
+        )  # fmt: skip
+        ax.text(*c, f" {o.name}", color="dimgray")
     d = scenario.destination.position_m
     ax.scatter(*d, marker="*", s=160, color="green", label="destination")
     ax.scatter(*scenario.uav.position_m, marker="^", s=60, color="black", label="start")
@@ -62,8 +68,16 @@ def trajectory_3d(scenario: Scenario, runs: dict[str, dict]):
     ax.set_ylabel("y east [m]")
     ax.set_zlabel("z down [m]")
     ax.invert_zaxis()
-    ax.set_title(f"Fig. 7b: trajectories, scenario '{scenario.name}'")
-    ax.legend(loc="upper left")
+    # north and east to one scale; down exaggerated so that the climb shows (the spheres, in
+    # metres, stretch with it), and the title says by how much
+    spans = [np.ptp(getattr(ax, f"get_{a}lim")()) for a in "xyz"]
+    flat = max(spans[0], spans[1])
+    shown = max(spans[2], 0.25 * flat)
+    ax.set_box_aspect((spans[0], spans[1], shown))
+    stretch = shown / max(spans[2], 1e-9)
+    scale = "axes to one scale" if stretch < 1.05 else f"vertical exaggerated {stretch:.0f}x"
+    ax.set_title(f"Fig. 7b: trajectories, scenario '{scenario.name}' ({scale})")
+    ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
     return fig
 
