@@ -2,6 +2,7 @@
 exit status they give, and the printed lines of a result (harness/validation*.py)."""
 
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 
@@ -226,7 +227,7 @@ def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_pri
     told, told_when = [], {}
     path = {k: np.zeros(3) for k in ("t_s", "x_m", "y_m", "z_m")}
 
-    def fly(plan, name, scenario, plant):
+    def fly(plan, name, scenario, plant, bar):
         told_when[(name, plant)] = len(told)
         return runs(name, plant), path
 
@@ -236,10 +237,14 @@ def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_pri
 
     monkeypatch.setattr(validation, "_fly", fly)
     monkeypatch.setattr(harness.report, "build_report", build_report)
-    monkeypatch.setattr(validation_campaign, "prepare_campaign", lambda sweep, settings, out: "prepared")
+    prepared = SimpleNamespace(sweep=CAMPAIGN.sweep)
+    monkeypatch.setattr(validation_campaign, "prepare_campaign", lambda sweep, settings, out: prepared)
     monkeypatch.setattr(validation_campaign, "fly_campaign", lambda prepared: (CAMPAIGN, []))
+    dossier = (tmp_path / "report" / "validation.html", None)
+    monkeypatch.setattr(validation, "write_dossier", lambda result, scenarios, runs: dossier)
     result = validation.run_validation(default_plan(True, "tiny.toml", out=tmp_path), on_line=told.append)
     assert told == result_lines(result)
+    assert result.reports[0] == dossier and f"report: {dossier[0]} (no PDF: see above)" in told
     assert told_when == {  # the header, then 3 lines of each scenario before the next flies
         ("paper", "pointmass"): 1,
         ("paper", "jsbsim"): 4,

@@ -44,9 +44,9 @@ def run_command(args, on_line: Callable[[str], None] | None = None) -> Finished:
         ratio = results["nmpc"].summary.control_effort / max(results["pid"].summary.control_effort, 1e-12)
         tell(f"control effort NMPC / PID = {ratio:.4f}")
     tell(f"outputs in {base}")
-    for r in results.values():
-        if r.request.video is not None and Path(r.request.video).is_file():
-            tell(f"video: {r.request.video} (key frames in {r.request.frames_dir})")
+    for request in requests:
+        if request.video is not None and Path(request.video).is_file():
+            tell(f"video: {request.video} (key frames in {request.frames_dir})")
     for c, r in results.items():
         if not r.summary.passed:
             tell(f"{c} FAILED: {r.summary.explanation}")
