@@ -245,3 +245,24 @@ def test_validate_refuses_an_out_whose_campaign_folder_holds_files_it_did_not_wr
 def test_validate_refuses_a_scenario_setting_before_anything_flies(tmp_path, capsys):
     err = refused(capsys, "--quick", "--set", "duration_s=-1", "--out", str(tmp_path / "o"))
     assert err.startswith("error: --set") and err.count("\n") == 1 and not (tmp_path / "o").exists()
+
+
+@pytest.mark.campaign
+@pytest.mark.slow
+def test_verdict_json_and_the_validation_report_hold_the_verdict_as_printed(blind_headwind):
+    """The dossier after a real validate: verdict.json's verdict is the printed line, its counts
+    the verdict's, and the validation report's title block carries the line (issue 23)."""
+    import html
+    import re
+
+    out = blind_headwind.out
+    record = json.loads((out / "verdict.json").read_text())
+    printed = next(line for line in blind_headwind.lines if line.startswith("VERDICT:"))
+    assert record["verdict"] == printed and record["law"] == "nmpc" and record["ready"] is False
+    failed, judged = map(int, re.search(r"(\d+) of (\d+) runs fail", printed).groups())
+    assert (record["counts"]["nmpc"]["failed"], record["counts"]["nmpc"]["judged"]) == (failed, judged)
+    page = (out / "report" / "validation.html").read_text()
+    header = page[page.index("<header>") : page.index("</header>")]
+    assert html.escape(printed) in header
+    assert (out / "report" / "validation.pdf").is_file()
+    assert f"report: {out / 'report' / 'validation.html'} (and validation.pdf)" in blind_headwind.lines

@@ -169,9 +169,9 @@ def scenario_table(record: dict) -> Table:
         ],
         rows,
         "Each scenario on each plant, both laws. Closest approach: the least distance between the UAV's and "
-        "the obstacle's centres; no-collision margin: that distance less the obstacle's radius and the "
-        "required clearance (>= 0 where the requirement holds). 'paper-rendered' is the paper scenario on "
-        "JSBSim with the rendered camera in the loop.",
+        "an obstacle's centres; no-collision margin: the least distance to an obstacle's surface (the "
+        "centre distance less its radius; >= 0 where the requirement holds). 'paper-rendered' is the paper "
+        "scenario on JSBSim with the rendered camera in the loop.",
     )
 
 
@@ -243,8 +243,11 @@ def validation_document(folder: Path, out_dir: Path | None = None) -> Document:
         counts_table(record),
         checks_table(record),
     ]
-    if len(verdict_lines) > 1:
-        front.insert(0, Bullets([line.strip() for line in verdict_lines[1:]]))
+    if len(verdict_lines) > 1:  # the verdict's own words after the numbers it rests on
+        front += [
+            "The verdict, as printed after its first line:",
+            Bullets([line.strip() for line in verdict_lines[1:]]),
+        ]
     sections = [
         Section("Verdict", front),
         Section("What this verdict does not cover", [Bullets(record["not_covered"])]),
