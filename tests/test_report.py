@@ -217,7 +217,9 @@ def test_campaign_report_numbers_names_failures_and_escapes(campaign):
         assert (row["runs"], row["errored"]) == (str(len(members)), str(len(members) - n))
         assert row["success rate (of the runs that flew)"] == (fmt(k / n) if n else "-"), (label, row)
         assert row["95 % interval"] == f"{fmt(lo)} - {fmt(hi)}", (label, row)
-        assert row["median closest approach [m]"] == (fmt(statistics.median(seps)) if seps else "-")
+        assert row["median closest approach, centre to centre [m]"] == (
+            fmt(statistics.median(seps)) if seps else "-"
+        )
         assert row["largest LOS [deg]"] == (fmt(max(los)) if los else "-")
     assert {r["success rate (of the runs that flew)"] for r in per_point} == {fmt(1.0), fmt(0.0), "-"}
 

@@ -628,7 +628,7 @@ def campaign_document(folder: Path) -> Document:
         f"{campaign.time_taken_s:.0f} s; harness {campaign.version}; from {folder}"
     )
     line, passed = _verdict(n_failed, len(rows), len(errored), incomplete)
-    line += by_law(rows)
+    line += by_law(rows) if n_failed else ""  # the count a reader compares with validate's verdict
     return Document(title, subtitle, sections, line, passed)
 
 

@@ -141,10 +141,14 @@ pre code { padding: 0; }
   nav.toc a::after { content: leader(".") target-counter(attr(href url), page); }
   table { width: 100%; font-size: 7.5pt; } thead { display: table-header-group; }
   th, td { padding: 0.15em 0.35em; overflow-wrap: break-word; } tr { break-inside: avoid; }
+  table.keep { break-inside: avoid; }
   figure { break-inside: avoid; } figure img { border: none; } figure video { display: none; }
   section > h2 + figure, section > h2 + p { break-before: avoid; }
 }
 """.replace("VERSION", __version__)
+
+
+KEEP_ROWS = 8  # tables of at most this many rows stay on one page
 
 
 def _cell(value) -> str:
@@ -169,7 +173,8 @@ def _section_html(s: Section, anchor: str, numbers: dict[int, int]) -> str:
             head = "".join(f"<th>{e(str(h))}</th>" for h in b.header)
             body = "".join("<tr>" + "".join(_cell(v) for v in row) + "</tr>" for row in b.rows)
             cap = f'<p class="caption">{e(b.caption)}</p>' if b.caption else ""
-            parts.append(f"{cap}<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+            keep = ' class="keep"' if len(b.rows) <= KEEP_ROWS else ""  # a short table is not split
+            parts.append(f"{cap}<table{keep}><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
         elif isinstance(b, Bullets):
             parts.append("<ul>" + "".join(f"<li>{e(item)}</li>" for item in b.items) + "</ul>")
         elif isinstance(b, Links):
