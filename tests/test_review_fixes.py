@@ -190,3 +190,20 @@ def test_fig8_draws_the_obstacle_where_it_was_at_the_closest_approach():
     assert (round(15.0, 6), round(float(tr["obs_o_y_m"][k]), 6)) in centres
     assert any("t = " in t.get_text() for t in xy.texts)  # its label says when
     assert fig.axes[0].get_shared_x_axes().joined(fig.axes[0], fig.axes[1])  # one x axis
+
+
+def test_a_campaign_folder_numbered_before_the_merge_is_still_its_own(tmp_path):
+    """tests/data/campaign-wind flew zero wind from four directions (points p000-p011): a fresh
+    campaign of that sweep, now 9 points, still knows those run folders as its own to replace."""
+    import shutil
+    from pathlib import Path
+
+    from harness.campaign.batch import previous_outputs
+    from harness.campaign.records import read_campaign
+
+    folder = tmp_path / "campaign"
+    shutil.copytree(Path(__file__).parent / "data" / "campaign-wind", folder)
+    record = read_campaign(folder / "campaign.json")
+    assert len(list(record.sweep.grid_points())) < len(list(record.sweep.grid_points(merge=False))) == 12
+    replaced = previous_outputs(folder, record.sweep, record.scenario_spec or record.sweep.scenario)
+    assert {p.name for p in replaced} >= {d.name for d in (folder / "runs").iterdir()}

@@ -242,7 +242,8 @@ def previous_outputs(folder: Path, sweep: Sweep, scenario_spec: str) -> list[Pat
             f"{folder}: holds files that are not a previous output of campaign '{sweep.name}'; "
             "move them or choose another --out"
         )
-    ids = {spec.run_id for spec in expand(sweep, scenario_spec)}
+    # its runs as numbered now, and as before the same physical condition was flown once
+    ids = {spec.run_id for merge in (True, False) for spec in expand(sweep, scenario_spec, merge=merge)}
     runs = sorted((folder / RUNS).iterdir()) if (folder / RUNS).is_dir() else []
     foreign = [p for p in folder.iterdir() if p.name not in CAMPAIGN_FILES]
     foreign += [d for d in runs if not own_run_dir(d, ids)]

@@ -142,11 +142,12 @@ class Sweep(BaseModel):
                 raise ValueError(f"grid key '{key}' has no values")
         return grid
 
-    def grid_points(self) -> Iterator[dict[str, Any]]:
+    def grid_points(self, merge: bool = True) -> Iterator[dict[str, Any]]:
         """The full factorial, each physical condition once: of points that differ only in keys
-        their other values make irrelevant (the direction of no wind), the first is flown."""
+        their other values make irrelevant (the direction of no wind), the first is flown
+        (``merge=False``: every point, as campaigns before this merge numbered them)."""
         points = (dict(zip(self.grid, combo)) for combo in itertools.product(*self.grid.values()))
-        if not any(key in self.grid for key, _, _ in IRRELEVANT_WHEN):
+        if not merge or not any(key in self.grid for key, _, _ in IRRELEVANT_WHEN):
             yield from points  # nothing to merge: no set that grows with the grid
             return
         seen = set()
@@ -277,9 +278,12 @@ class RunSpec:
         )
 
 
-def expand(sweep: Sweep, scenario_spec: str, skip: Container[str] = ()) -> Iterator[RunSpec]:
-    """The sweep's runs, one at a time; ids in `skip` are left out (and their draws not made)."""
-    for p, point in enumerate(sweep.grid_points()):
+def expand(
+    sweep: Sweep, scenario_spec: str, skip: Container[str] = (), merge: bool = True
+) -> Iterator[RunSpec]:
+    """The sweep's runs, one at a time; ids in `skip` are left out (and their draws not made);
+    ``merge=False``: over every grid point, the same physical condition more than once."""
+    for p, point in enumerate(sweep.grid_points(merge)):
         for s in range(sweep.samples):
             runs = [
                 (f"p{p:03d}-s{s:04d}-{plant}-{controller}", plant, controller)
