@@ -10,6 +10,7 @@ from pathlib import Path
 import matplotlib.pyplot as plt
 import numpy as np
 from matplotlib.colors import Normalize, TwoSlopeNorm
+from matplotlib.ticker import MaxNLocator
 
 from harness.campaign.batch import wilson_interval
 from harness.campaign.records import CampaignRecord
@@ -17,13 +18,14 @@ from harness.campaign.rundirs import unreadable_runs
 from harness.campaign.sweep import toml_value
 from harness.config.scenario import load_scenario
 from harness.report.campaign_data import SummaryRow, campaign_runs, read_campaign
-from harness.report.document import Document, Figure, Section, Table, fmt
-from harness.report.figures import los, planes
+from harness.report.document import Document, Figure, Section, Table, fmt, setting
+from harness.report.figures import inputs, los, off_axis, planes
 from harness.report.run import read_summary_json, trace_of
 from harness.verdict.requirements import BY_MARGIN, LABELS, MARGIN_NAMES, REQUIREMENT_NAMES
 from harness.verdict.summary import Outcome
 
 WORST_RUNS = 5
+MARKERS, LINES = ("o", "s", "^", "D", "v"), ("-", "--", ":", "-.")
 FAILED_ROWS = 100
 
 
@@ -62,7 +64,7 @@ def executive_summary(rows: list[SummaryRow], grid_keys: list[str]) -> list[str]
             bad_points = {p: float(np.mean(v)) for p, v in by_point.items() if np.mean(v) < 1.0}
             if grid_keys and len(by_point) >= 4 and len(bad_points) <= 3:
                 where = "; ".join(
-                    ", ".join(f"{k} = {fmt(v)}" for k, v in zip(grid_keys, p))
+                    ", ".join(f"{k} = {setting(v)}" for k, v in zip(grid_keys, p))
                     + f" ({100 * rate:.0f} % hold there)"
                     for p, rate in sorted(bad_points.items())
                 )
@@ -91,11 +93,11 @@ def executive_summary(rows: list[SummaryRow], grid_keys: list[str]) -> list[str]
                     elif numeric and all(b < min(good) for b in bad):
                         where = f"below {key} = {fmt(min(good))}"
                     else:
-                        where = f"at {key} = " + ", ".join(fmt(v) for v in bad)
+                        where = f"at {key} = " + ", ".join(setting(v) for v in bad)
                     worst = min(bad, key=lambda v: rates[v])
                     sentences.append(
                         f"{who}: {LABELS[req]} fails {where}; it holds in "
-                        f"{100 * rates[worst]:.0f} % of the runs at {key} = {fmt(worst)}."
+                        f"{100 * rates[worst]:.0f} % of the runs at {key} = {setting(worst)}."
                     )
                     located = True
             if not located:
@@ -108,7 +110,8 @@ def executive_summary(rows: list[SummaryRow], grid_keys: list[str]) -> list[str]
 
 def success_figure(rows, key) -> Figure:
     fig, ax = plt.subplots(figsize=(8, 3.4))
-    for plant, law in sorted({(r.plant, r.law) for r in rows}):
+    combos = sorted({(r.plant, r.law) for r in rows})
+    for n, (plant, law) in enumerate(combos):
         groups = _groups([r for r in rows if r.plant == plant and r.law == law], key)
         values = sorted({v for (_, _, v) in groups}, key=lambda v: (isinstance(v, str), v))
         x = np.arange(len(values)) if any(isinstance(v, str) for v in values) else np.asarray(values, float)
@@ -120,8 +123,14 @@ def success_figure(rows, key) -> Figure:
             rate.append(k / len(members))
             lo.append(a)
             hi.append(b)
-        (line,) = ax.plot(x, rate, "o-", label=f"{law} ({plant})")
-        ax.fill_between(x, lo, hi, alpha=0.15, color=line.get_color())
+        # distinct markers, and the laws side by side by a small offset: equal rates do not hide one
+        span = (np.ptp(x) if len(x) > 1 else 1.0) or 1.0
+        shift = 0.012 * span * (n - (len(combos) - 1) / 2)
+        (line,) = ax.plot(
+            x + shift, rate, MARKERS[n % len(MARKERS)], ls=LINES[n % len(LINES)], ms=6, mfc="none", mew=1.5,
+            label=f"{law} ({plant})",
+        )  # fmt: skip
+        ax.fill_between(x, lo, hi, alpha=0.12, color=line.get_color())
         if any(isinstance(v, str) for v in values):
             ax.set_xticks(x, [str(v) for v in values])
     ax.set_ylim(-0.05, 1.05)
@@ -154,8 +163,8 @@ def heatmaps(rows, keys) -> Figure:
                 if m:
                     grid[i, j] = np.mean([r.passed for r in m])
         im = ax.imshow(grid, vmin=0, vmax=1, cmap="RdYlGn", origin="lower", aspect="auto")
-        ax.set_xticks(range(len(a_vals)), [fmt(v) for v in a_vals], fontsize=7)
-        ax.set_yticks(range(len(b_vals)), [fmt(v) for v in b_vals], fontsize=7)
+        ax.set_xticks(range(len(a_vals)), [setting(v) for v in a_vals], fontsize=7)
+        ax.set_yticks(range(len(b_vals)), [setting(v) for v in b_vals], fontsize=7)
         ax.set_xlabel(keys[0], fontsize=8)
         ax.set_ylabel(keys[1], fontsize=8)
         ax.set_title(f"{law} on {plant}", fontsize=9)
@@ -295,7 +304,7 @@ def distributions(rows) -> Figure:
         los_ = [r.max_abs_los_deg for r in mine if r.max_abs_los_deg is not None]
         a.hist(sep, bins=30, alpha=0.5, label=f"{law} ({plant})")
         b.hist(los_, bins=30, alpha=0.5, label=f"{law} ({plant})")
-    a.set_xlabel("closest approach to any obstacle [m]")
+    a.set_xlabel("closest approach to any obstacle, centre to centre [m]")
     b.set_xlabel("largest destination LOS [deg]")
     for ax in (a, b):
         ax.set_ylabel("runs")
@@ -306,8 +315,12 @@ def distributions(rows) -> Figure:
 
 def margin_figure(rows) -> Figure:
     keys = [k for k in MARGIN_NAMES if any(r.margin(k) > -math.inf for r in rows)]
-    fig, axes = plt.subplots(1, len(keys), figsize=(2.3 * len(keys), 2.9), squeeze=False)
-    for ax, key in zip(axes[0], keys):
+    cols = min(3, len(keys))  # three a row: legible ticks on an A4 page
+    nrows = -(-len(keys) // cols)
+    fig, axes = plt.subplots(nrows, cols, figsize=(9, 2.8 * nrows), squeeze=False)
+    for ax in axes.flat[len(keys) :]:
+        ax.axis("off")
+    for ax, key in zip(axes.flat, keys):
         floor = -3.0 * (BY_MARGIN[key].scale if key in BY_MARGIN else 1.0)  # far failures pile up here
         clipped = 0
         for plant, law in sorted({(r.plant, r.law) for r in rows}):
@@ -317,10 +330,12 @@ def margin_figure(rows) -> Figure:
             if values.size:
                 ax.hist(np.maximum(values, floor), bins=20, alpha=0.5, label=f"{law} ({plant})")
         ax.axvline(0.0, color="k", lw=1)
-        ax.set_xlabel(key + (f"\n({clipped} below {fmt(floor)} shown at it)" if clipped else ""), fontsize=8)
-        ax.tick_params(labelsize=7)
-    axes[0][0].set_ylabel("runs")
-    axes[0][0].legend(fontsize=6)
+        ax.set_xlabel(key + (f"\n({clipped} below {fmt(floor)} shown at it)" if clipped else ""), fontsize=9)
+        ax.tick_params(labelsize=9)
+        ax.xaxis.set_major_locator(MaxNLocator(4))
+    for row in axes:
+        row[0].set_ylabel("runs")
+    axes[0][0].legend(fontsize=8)
     fig.tight_layout()
     return Figure("robustness margins over the campaign: left of the black line a requirement fails", fig)
 
@@ -460,7 +475,7 @@ def campaign_document(folder: Path) -> Document:
             f"{len(unreadable)} run folder(s) hold no readable summary.json and are left out (complete them "
             f"with harness batch ... --resume): " + ", ".join(d.name for d in unreadable[:20])
         )
-    swept = [[k, ", ".join(fmt(v) for v in vs)] for k, vs in sweep.grid.items()]
+    swept = [[k, ", ".join(setting(v) for v in vs)] for k, vs in sweep.grid.items()]
     swept += [[k, _distribution(d)] for k, d in sweep.random.items()]
     held = (
         f"Everything else is held at the scenario '{sweep.scenario}': plants {', '.join(sweep.plants)}, "
@@ -504,7 +519,7 @@ def campaign_document(folder: Path) -> Document:
 
     table = []
     for p in points:
-        values = ", ".join(f"{k}={fmt(v)}" for k, v in p.values.items()) or "nominal"
+        values = ", ".join(f"{k}={setting(v)}" for k, v in p.values.items()) or "nominal"
         table.append(
             [
                 values,
@@ -533,7 +548,7 @@ def campaign_document(folder: Path) -> Document:
                         "errored",
                         "success rate (of the runs that flew)",
                         "95 % interval",
-                        "median closest approach [m]",
+                        "median closest approach, centre to centre [m]",
                         "largest LOS [deg]",
                         "median effort",
                     ],
@@ -559,8 +574,9 @@ def campaign_document(folder: Path) -> Document:
         sections.append(_errored_section(errored))
 
     scenario_cache = {}
-    for rank, r in enumerate(sorted(rows, key=lambda r: (r.passed, r.margin("overall")))[:WORST_RUNS], 1):
+    for rank, r in enumerate(worst_runs(rows, WORST_RUNS), 1):
         run_dir = folder / "runs" / r.run_id
+        first = first_failed_margin(r)
         s = Section(
             f"Worst run {rank}: {r.run_id}",
             [
@@ -569,8 +585,18 @@ def campaign_document(folder: Path) -> Document:
                 Table(
                     ["quantity", "value"],
                     [
-                        ["overall margin", _blank(r.margins["overall"])],
-                        ["closest approach [m]", _blank(r.min_separation_m)],
+                        *(
+                            [
+                                [
+                                    f"margin of the requirement that failed first ({first})",
+                                    _blank(r.margins[first]),
+                                ]
+                            ]
+                            if first
+                            else []
+                        ),
+                        ["overall margin (the smallest margin, scaled)", _blank(r.margins["overall"])],
+                        ["closest approach, centre to centre [m]", _blank(r.min_separation_m)],
                         ["largest LOS [deg]", _blank(r.max_abs_los_deg)],
                         ["control effort", _blank(r.control_effort)],
                         ["seed", _blank(r.seed)],
@@ -589,7 +615,11 @@ def campaign_document(folder: Path) -> Document:
                 scenario_cache[spec, overrides] = load_scenario(spec, overrides)
             sc = scenario_cache[spec, overrides]
             s.blocks.append(Figure("x-y and x-z planes", planes(sc, {r.controller: trace})))
+            angles = off_axis(sc, {r.controller: trace})
+            if angles is not None:  # what a threat explanation rests on
+                s.blocks.append(Figure("each obstacle's off-axis angle against the threat gate", angles))
             s.blocks.append(Figure("destination line of sight", los(sc, {r.controller: trace})))
+            s.blocks.append(Figure("inputs and their ranges", inputs(sc, {r.controller: trace})))
         sections.append(s)
     title = f"Campaign report: '{campaign.name}'"
     n_failed = sum(not r.passed for r in rows)
@@ -598,7 +628,78 @@ def campaign_document(folder: Path) -> Document:
         f"{campaign.time_taken_s:.0f} s; harness {campaign.version}; from {folder}"
     )
     line, passed = _verdict(n_failed, len(rows), len(errored), incomplete)
+    line += by_law(rows) if n_failed else ""  # the count a reader compares with validate's verdict
     return Document(title, subtitle, sections, line, passed)
+
+
+def by_law(rows) -> str:
+    """'; by law: NMPC 4 of 48, PID 4 of 48' where more than one law flew: the campaign's count is
+    over every law, validate's verdict over the law under validation alone."""
+    laws = sorted({r.controller for r in rows})
+    if len(laws) < 2:
+        return ""
+    parts = [
+        f"{law.upper()} {sum(not r.passed for r in rows if r.controller == law)} of "
+        f"{sum(r.controller == law for r in rows)}"
+        for law in laws
+    ]
+    return "; by law: " + ", ".join(parts)
+
+
+# the cause first: a run that collides or loses the destination does not reach it either
+CAUSE_FIRST = ("no_collision", "visibility", "input_bounds", "solver", "reached")
+
+
+def first_failed_margin(row) -> str | None:
+    """The margin of the requirement a failed run failed first in cause order (a collision's,
+    not the distance still to go that ``overall`` may be set by), or None."""
+    for req in CAUSE_FIRST:
+        if not row.requirements.holds(req):
+            margin = next((m for m, r in BY_MARGIN.items() if r.name == req), None)
+            if margin is not None and margin in row.margins:
+                return margin
+    return None
+
+
+def _cell(row) -> tuple[str, str]:
+    """A run's grid point and plant (run ids are pPPP-sSSSS-PLANT-LAW)."""
+    return row.run_id.split("-")[0], row.plant
+
+
+def _draw(row) -> tuple[str, str]:
+    """A run's grid point and sample: NMPC and PID fly the same draws."""
+    parts = row.run_id.split("-")
+    return parts[0], parts[1] if len(parts) > 1 else ""
+
+
+def _cause(row) -> tuple:
+    return (str(row.outcome), tuple(row.requirements.failed()))
+
+
+def worst_runs(rows, n: int) -> list:
+    """Up to ``n`` runs, worst first by (failed, overall margin), spread over distinct failures:
+    first runs each of a new cause (outcome and requirements failed) in a new grid cell, then of a
+    new draw (grid point and sample: NMPC and PID share them), then the worst left."""
+    ordered = sorted(rows, key=lambda r: (r.passed, r.margin("overall")))
+    failing = [r for r in ordered if not r.passed]
+    chosen, causes, cells, draws = [], set(), set(), set()
+    tests = (
+        lambda r: _cause(r) not in causes and _cell(r) not in cells,
+        lambda r: _draw(r) not in draws and _cell(r) not in cells,
+        lambda r: _draw(r) not in draws,
+        lambda r: True,
+    )
+    for k, test in enumerate(tests):
+        for r in ordered if k == len(tests) - 1 else failing:  # spread the failures, then the rest
+            if len(chosen) >= n:
+                return chosen
+            if r in chosen or not test(r):
+                continue
+            chosen.append(r)
+            causes.add(_cause(r))
+            cells.add(_cell(r))
+            draws.add(_draw(r))
+    return chosen
 
 
 def _incomplete(campaign: CampaignRecord, folder: Path, finished: int) -> str | None:
