@@ -266,3 +266,30 @@ def test_verdict_json_and_the_validation_report_hold_the_verdict_as_printed(blin
     assert html.escape(printed) in header
     assert (out / "report" / "validation.pdf").is_file()
     assert f"report: {out / 'report' / 'validation.html'} (and validation.pdf)" in blind_headwind.lines
+
+
+@pytest.mark.campaign
+def test_the_scenario_runs_fly_in_parallel_and_give_what_one_process_gives(tmp_path, monkeypatch):
+    """Two scenarios on the point-mass, both laws, with no campaign or envelope: the runs fly on
+    two processes and come back in the plan's order, the summaries (timing aside) and the
+    verdict the same as on one core."""
+    import harness.validation.plan as validation
+
+    plan = lambda out: validation.ValidationPlan(
+        ("paper", "head-on"), out, plants=("pointmass",), rendered_camera=False
+    )
+
+    def judged(result):
+        keep = lambda s: s.model_dump(exclude={"wall_time_s", "realtime_factor", "solver"})
+        return [(r.scenario, r.plant, {k: keep(v) for k, v in r.summaries.items()}) for r in result.runs]
+
+    monkeypatch.setattr(validation.os, "cpu_count", lambda: 2)
+    parallel = validation.run_validation(plan(tmp_path / "p"))
+    monkeypatch.setattr(validation.os, "cpu_count", lambda: 1)
+    serial = validation.run_validation(plan(tmp_path / "s"))
+    assert [(r.scenario, r.plant) for r in parallel.runs] == [
+        ("paper", "pointmass"),
+        ("head-on", "pointmass"),
+    ]
+    assert judged(parallel) == judged(serial)
+    assert parallel.verdict.lines == serial.verdict.lines and parallel.exit_status == serial.exit_status

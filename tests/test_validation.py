@@ -216,8 +216,10 @@ def test_runs_that_errored_make_the_verdict_inconclusive_and_blame_no_requiremen
 
 
 def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_prints(tmp_path, monkeypatch):
-    """run_validation(on_line=...): the table's rows of a scenario are told before the next one
-    flies, the campaign's before its report is built, and all of them are result_lines(result)."""
+    """run_validation(on_line=...) on one core: the table's rows of a scenario are told before
+    the next one flies, the campaign's before its report is built, and all of them are
+    result_lines(result). (On more cores the scenarios fly in parallel and each is told as soon
+    as it and those before it have finished.)"""
     import numpy as np
 
     import harness.report
@@ -227,7 +229,7 @@ def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_pri
     told, told_when = [], {}
     path = {k: np.zeros(3) for k in ("t_s", "x_m", "y_m", "z_m")}
 
-    def fly(plan, name, scenario, plant, bar):
+    def fly(plan, name, scenario, plant):
         told_when[(name, plant)] = len(told)
         return runs(name, plant), path
 
@@ -236,6 +238,7 @@ def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_pri
         return out / "report.html", None
 
     monkeypatch.setattr(validation, "_fly", fly)
+    monkeypatch.setattr(validation.os, "cpu_count", lambda: 1)
     monkeypatch.setattr(harness.report, "build_report", build_report)
     prepared = SimpleNamespace(sweep=CAMPAIGN.sweep)
     monkeypatch.setattr(validation_campaign, "prepare_campaign", lambda sweep, settings, out: prepared)
@@ -252,3 +255,4 @@ def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_pri
         "report paper": 12,  # the rendered line and the deviation told first
         "report campaign": 15,  # after the campaign's 3 lines
     }
+

@@ -6,7 +6,10 @@ run_validation tells it."""
 
 from __future__ import annotations
 
+import multiprocessing
+import os
 from collections.abc import Callable
+from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field, replace
 from enum import StrEnum
 from pathlib import Path
@@ -227,19 +230,15 @@ def run_validation(
 
     bar = progress or Progress(len(plan.laws) * (len(scenarios) * len(plan.plants) + plan.rendered_camera))
     tell([HEADER])
+    jobs = [(name, scenario, plant) for name, scenario in scenarios.items() for plant in plan.plants]
+    if plan.rendered_camera:
+        jobs.append((RENDERED, flown_scenarios[RENDERED], "jsbsim"))
     runs, traces = [], {}
-
-    def fly_and_tell(name: str, scenario, plant: str) -> None:
-        flown, traces[(name, plant)] = _fly(plan, name, scenario, plant, bar)
-        runs.append(flown)
-        tell(run_lines(plan, flown))
-
     try:
-        for name, scenario in scenarios.items():
-            for plant in plan.plants:
-                fly_and_tell(name, scenario, plant)
-        if plan.rendered_camera:
-            fly_and_tell(RENDERED, flown_scenarios[RENDERED], "jsbsim")
+        for (name, _, plant), (flown, trace) in zip(jobs, _fly_all(plan, jobs, bar)):
+            runs.append(flown)
+            traces[(name, plant)] = trace
+            tell(run_lines(plan, flown))
     finally:
         bar.close()
     deviations = tuple(
@@ -290,17 +289,52 @@ def write_dossier(result: ValidationResult, scenarios, campaign_runs) -> tuple[P
     return write(validation_document(out), out / "report", STEM)
 
 
-def _fly(plan: ValidationPlan, name: str, scenario, plant: str, bar) -> tuple[ScenarioRuns, dict]:
+def _fly_all(plan: ValidationPlan, jobs, bar):
+    """Each job (scenario name, scenario, plant) flown by both laws with its figures, on as many
+    processes as there are cores (the rendered camera, the longest, first), yielded in the
+    jobs' order as soon as it and every job before it have finished."""
+    workers = min(len(jobs), os.cpu_count() or 1)
+    label = lambda job: f"{job[0]} on {job[2]}, {' and '.join(plan.laws)}"
+    if workers <= 1:
+        for job in jobs:
+            bar.starting(label(job), runs=len(plan.laws))
+            yield _fly(plan, *job)
+            bar.finished(len(plan.laws))
+        return
+    # longest first, so that the last to finish is a short one
+    order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] != RENDERED)
+    done: dict[int, tuple] = {}
+    told = 0
+    with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+        inflight: dict = {}
+        try:
+            while order or inflight:
+                while order and len(inflight) < workers:
+                    i = order.pop(0)
+                    bar.starting(label(jobs[i]), runs=len(plan.laws))
+                    inflight[pool.submit(_fly, plan, *jobs[i])] = i
+                finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
+                for future in finished:
+                    done[inflight.pop(future)] = future.result()
+                    bar.finished(len(plan.laws))
+                while told in done:
+                    yield done.pop(told)
+                    told += 1
+        except BaseException:
+            for future in inflight:
+                future.cancel()
+            raise
+
+
+def _fly(plan: ValidationPlan, name: str, scenario, plant: str) -> tuple[ScenarioRuns, dict]:
     """Each law on one scenario and plant, with their overlaid figures: their summaries, and
-    the law's trace."""
+    the law's trace (in a worker process: what it returns is pickled back)."""
     from harness.report.figures import write_figures
     from harness.sim.session import RunRequest, fly
 
-    results = {}
-    for law in plan.laws:
-        bar.starting(f"{name} on {plant}, {law}")
-        results[law] = fly(RunRequest(scenario, plant, law, plan.out / name / f"{plant}-{law}"))
-        bar.finished()
+    results = {
+        law: fly(RunRequest(scenario, plant, law, plan.out / name / f"{plant}-{law}")) for law in plan.laws
+    }
     write_figures(scenario, {law: r.trace for law, r in results.items()}, plan.out / name / plant)
     summaries = {law: r.summary for law, r in results.items()}
     return ScenarioRuns(name, plant, summaries), results[plan.law].trace

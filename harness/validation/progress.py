@@ -11,7 +11,7 @@ import time
 
 class Progress:
     def __init__(self, total: int, stream=None, bar: bool | None = None):
-        self.total, self.done = total, 0
+        self.total, self.done, self.begun = total, 0, 0
         self.stream = stream or sys.stderr
         if bar is None:
             bar = self.stream.isatty() or os.environ.get("HARNESS_PROGRESS") == "1"
@@ -22,22 +22,25 @@ class Progress:
             self.bar = tqdm(total=total, unit="run", dynamic_ncols=True, file=self.stream, desc="validate")
         self.started = time.monotonic()
 
-    def starting(self, what: str) -> None:
-        """A run is about to fly: its line (no bar) or the bar's description."""
+    def starting(self, what: str, runs: int = 1) -> None:
+        """``runs`` runs are about to fly (validate flies a scenario's laws together, several
+        scenarios at once): their line (no bar) or the bar's description."""
+        first, self.begun = self.begun + 1, self.begun + runs
         if self.bar is not None:
             self.bar.set_description_str(what, refresh=True)
         else:
             elapsed = time.monotonic() - self.started
+            which = f"run {first}" if runs == 1 else f"runs {first}-{self.begun}"
             print(
-                f"validate: run {self.done + 1} of {self.total}: {what} ({elapsed:.0f} s so far)",
+                f"validate: {which} of {self.total}: {what} ({elapsed:.0f} s so far)",
                 file=self.stream,
                 flush=True,
             )
 
-    def finished(self) -> None:
-        self.done += 1
+    def finished(self, runs: int = 1) -> None:
+        self.done += runs
         if self.bar is not None:
-            self.bar.update(1)
+            self.bar.update(runs)
 
     def note(self, line: str) -> None:
         """A step that is not a scenario run (a report being built, the campaign starting)."""
