@@ -101,7 +101,7 @@ def build_parser() -> argparse.ArgumentParser:
     fal.add_argument("spec", help="built-in spec name or a falsification spec TOML file")
     fal.add_argument("--out", type=arguments.out_folder, help="folder (default reports/falsify/NAME)")
     fal.add_argument("--budget", type=arguments.positive_int, help="runs per search (default: the spec's)")
-    fal.add_argument("--method", choices=("cmaes", "random"), help="default: the spec's")
+    fal.add_argument("--method", choices=("portfolio", "cmaes", "random"), help="default: the spec's")
     fal.add_argument(
         "--objective",
         choices=OBJECTIVES,

@@ -1,11 +1,14 @@
 """The registered optimisers on analytic landscapes, with no simulation: CMA-ES finds a known
-minimum and a small failure region far more often than random search does, and random search's
-hit rate is what uniform sampling gives, 1 - (1 - v)^n."""
+minimum and a small failure region far more often than random search does, random search's
+hit rate is what uniform sampling gives, 1 - (1 - v)^n, and the portfolio (the default) is never
+worse than uniform random search and far better where the failure set has a slope to follow
+(tests/falsification_landscapes.py)."""
 
 import math
 
 import numpy as np
 import pytest
+from falsification_landscapes import LANDSCAPES, first_falsification, uniform_rate
 
 from harness.falsify.optimisers import OPTIMISERS, make_optimiser
 from harness.falsify.spec import METHODS
@@ -42,7 +45,7 @@ def test_the_registry_holds_the_methods_a_spec_names_and_each_asks_inside_the_bo
     for name in OPTIMISERS:
         points = make_optimiser(name, 3, 0, None, 0.3, 2).ask(3)
         assert 1 <= len(points) <= 3 and all(p.shape == (3,) and ((p >= 0) & (p <= 1)).all() for p in points)
-    with pytest.raises(KeyError, match="expected one of cmaes, random"):
+    with pytest.raises(KeyError, match="expected one of portfolio, cmaes, random"):
         make_optimiser("nelder-mead", 3, 0, None, 0.3, 2)
 
 
@@ -82,3 +85,61 @@ def test_random_search_hits_a_failure_box_as_often_as_uniform_sampling_does():
     hits = sum(search("random", box(2, 0.05), 2, runs, s)[0] < 0.0 for s in range(searches))
     p = 1.0 - (1.0 - v) ** runs
     assert abs(hits - searches * p) <= 4.0 * math.sqrt(searches * p * (1.0 - p)), (hits, searches * p)
+
+
+# -- the portfolio against uniform random search ----------------------------------------------
+
+# Seeds per landscape: where the portfolio only covers (a plateau, no slope), its edge over
+# uniform draws is a few points, so 1,000 seeds (a standard error of 1.5 points) judge the
+# 3-point tolerance; elsewhere 200 (3.5 points) judge a 20-point lead.
+PLATEAUS = ("small disc", "4-D box")
+
+
+def portfolio_rate(landscape: str) -> float:
+    seeds = range(1000 if landscape in PLATEAUS else 200)
+    return sum(first_falsification("portfolio", landscape, s) is not None for s in seeds) / len(seeds)
+
+
+@pytest.fixture(scope="module")
+def leads() -> dict[str, float]:
+    """The portfolio's rate minus uniform random search's exact one, at 40 runs, per landscape."""
+    return {name: portfolio_rate(name) - uniform_rate(name) for name in LANDSCAPES}
+
+
+def test_the_portfolio_is_never_worse_than_uniform_random_search_by_more_than_3_points(leads):
+    """Measured (rate - uniform): slab +0.42, disc +0.06, discs +0.30, cone +0.32, hidden band
+    +0.27, 4-D box +0.02."""
+    assert all(lead >= -0.03 for lead in leads.values()), leads
+
+
+def test_the_portfolio_leads_by_20_points_where_the_failure_set_has_a_slope(leads):
+    """The slab, the discs, the cone and the band hidden under a second margin's plateau (the
+    search follows the collision margin that overall does not show): at least three lead."""
+    assert sum(lead >= 0.20 for lead in leads.values()) >= 3, leads
+    assert leads["hidden band"] >= 0.20, leads
+
+
+def test_a_plateau_is_covered_not_searched_and_a_slope_is_followed_on_its_own_margin():
+    """No slope over the points told (a plateau, not yet falsified): the portfolio stays
+    quasi-random to the end of the budget; on the hidden band a local search follows
+    no_collision_m, which overall hides."""
+    from harness.falsify.optimisers import PortfolioSearch
+
+    def phases(landscape: str, seed: int, stop_at_failure: bool = True):
+        f, dim = LANDSCAPES[landscape]
+        optimiser, used = PortfolioSearch(dim, seed, budget=40, workers=2), 0
+        while used < 40:
+            xs = optimiser.ask(40 - used)
+            objectives = [{k: float(v) for k, v in f(np.asarray(x)).items()} for x in xs]
+            used += len(xs)
+            optimiser.tell(xs, [o["overall"] for o in objectives], objectives)
+            if stop_at_failure and min(o["overall"] for o in objectives) < 0:
+                return None  # falsified: the search ends here
+        return optimiser.phases
+
+    unfalsified = [p for p in (phases("small disc", s) for s in range(20)) if p is not None]
+    assert len(unfalsified) >= 5 and all([p.kind for p in ps] == ["design"] for ps in unfalsified)
+    followed = [
+        {p.objective for p in phases("hidden band", s, False) if p.kind == "cmaes"} for s in range(20)
+    ]
+    assert sum("no_collision_m" in f for f in followed) >= 15, followed

@@ -91,6 +91,16 @@ class BestJson(_Json):
     failure: bool | None = None  # most-likely: whether it fails (the most likely failure found)
 
 
+class PhaseJson(_Json):
+    """A stretch of a portfolio search: covering (``design``) or a local search (``cmaes``) on
+    one objective, from evaluation ``first`` on."""
+
+    phase: Literal["design", "cmaes"]
+    first: int = Field(ge=1)
+    objective: str | None = None
+    population: int | None = None
+
+
 class SearchJson(_Json):
     search: int = Field(ge=0)
     method: str
@@ -101,6 +111,7 @@ class SearchJson(_Json):
     first_falsified_at: int | None
     best_robustness: float | None
     best_log_density: float | None = None  # with [distributions]: the best run's
+    phases: list[PhaseJson] | None = None  # portfolio: which objective each stretch followed
 
 
 class StatsJson(_Json):

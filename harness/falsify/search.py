@@ -5,10 +5,12 @@ campaign runtime (harness/campaign/runtime.py), as a batch campaign's do.
 
     spec (space of scenario keys, objective margin, budget, method)
       -> a search: candidates in the unit box, asked in batches from the optimiser
-         (CMA-ES through `cma`, or uniform random search), mapped to key values
+         (the portfolio: a quasi-random design, then CMA-ES through `cma` on each
+         requirement's margin in turn; CMA-ES alone; uniform random search), mapped to key values
       -> each candidate a normal run folder (DIR/runs/<run_id>, its seed and repeat
          command), evaluated in parallel on local processes or a Dask cluster
-      -> the objective (a robustness margin, < 0: falsified) told back to the method
+      -> the objective (a robustness margin, < 0: falsified) told back to the method, with
+         each requirement's normalised margin (objectives_of) for the portfolio to follow
       -> stop at the first falsifying case (or go on to the budget: --minimise)
       -> evaluations.csv, falsify.json, falsifying.toml
     objective most-likely (a spec with [distributions]): the objective is minus the run's
@@ -54,6 +56,7 @@ from harness.falsify.records import (
     BestJson,
     Evaluation,
     FalsifyJson,
+    PhaseJson,
     SearchJson,
     StatsJson,
     evaluations_csv,
@@ -62,7 +65,7 @@ from harness.falsify.records import (
 )
 from harness.falsify.spec import Spec, builtin_specs, load_spec
 from harness.sim.outputs import write_atomic
-from harness.verdict.requirements import MARGIN_NAMES
+from harness.verdict.requirements import BY_MARGIN, MARGIN_NAMES
 from harness.verdict.summary import RunSummary
 
 __all__ = ["Spec", "builtin_specs", "load_spec", "run_falsify"]  # the command line's, and scripts'
@@ -102,6 +105,21 @@ def objective_of(summary: RunSummary, objective: str) -> float | None:
     return None if value is None else float(value)
 
 
+def objectives_of(spec: Spec, row: Evaluation) -> dict[str, float | None]:
+    """What a portfolio follows at a run: with ``objective = "overall"``, each requirement's
+    margin over its scale (the terms of overall, each < 0 exactly where its requirement fails;
+    input_bounds_mps2 only where negative, as overall counts it) and overall itself; with
+    another objective (or most-likely), that objective alone."""
+    if spec.most_likely or spec.objective != "overall":
+        return {spec.objective: row.objective}
+    scaled = {}
+    for name, requirement in BY_MARGIN.items():
+        value = row.margins.get(name)
+        keep = value is not None and (name != "input_bounds_mps2" or value < 0.0)
+        scaled[name] = value / requirement.scale if keep else None
+    return {**scaled, "overall": row.objective}
+
+
 def scored(rows: list[Evaluation]) -> list[Evaluation]:
     """The evaluations with an objective: the runs that flew."""
     return [r for r in rows if r.objective is not None]
@@ -124,6 +142,7 @@ class SearchResult:
     method: str
     seed: int
     rows: list[Evaluation]
+    phases: list[PhaseJson] | None = None  # the portfolio's
 
     @property
     def first_falsified_at(self) -> int | None:
@@ -175,7 +194,7 @@ def search(
     ``on_row(evaluation)`` after each run, ``on_batch(result so far)`` after each batch."""
     seed = spec.seed + index
     optimiser = make_optimiser(
-        method_name, len(spec.searched), seed, spec.population, spec.step_size, workers
+        method_name, len(spec.searched), seed, spec.population, spec.step_size, workers, spec.budget
     )
     result = SearchResult(index, method_name, seed, [])
     bound = spec.density_bound() if spec.most_likely else None
@@ -186,20 +205,31 @@ def search(
             if r.run_id in done:
                 check_read_back(executor.options.out, r, done[r.run_id], "the search")
         flown = {**done, **run_batch(executor, [r for r in runs if r.run_id not in done])}
-        ys = []
+        ys, objectives = [], []
         for r in runs:
             row = evaluation_of(spec, r, flown[r.run_id], method_name, bound)
             result.rows.append(row)
             ys.append(row.objective)
+            objectives.append(objectives_of(spec, row))
             if on_row is not None:
                 on_row(row)
         if (values := told(ys)) is not None:
-            optimiser.tell(xs, values)
+            optimiser.tell(xs, values, objectives)
+        result.phases = phases_of(optimiser)
         if on_batch is not None:
             on_batch(result)
         if not minimise and not spec.most_likely and result.first_falsified_at is not None:
             break  # most-likely: a first failure is not the densest; on to the budget
     return result
+
+
+def phases_of(optimiser) -> list[PhaseJson] | None:
+    phases = getattr(optimiser, "phases", None)
+    if phases is None:
+        return None
+    return [
+        PhaseJson(phase=p.kind, first=p.first, objective=p.objective, population=p.population) for p in phases
+    ]
 
 
 def evaluation_of(spec: Spec, run: Run, s: RunSummary, method: str, bound: float | None = None) -> Evaluation:
@@ -282,6 +312,7 @@ def _search_record(spec: Spec, r: SearchResult) -> SearchJson:
         first_falsified_at=r.first_falsified_at,
         best_robustness=robustness_of(spec, r.best) if r.best else None,
         best_log_density=r.best.log_density if r.best else None,
+        phases=r.phases,
     )
 
 

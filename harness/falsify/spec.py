@@ -52,7 +52,7 @@ from harness.estimation.envelope import Distribution, Envelope, check_envelope
 from harness.estimation.transform import StandardNormalTransform
 from harness.verdict.requirements import BY_MARGIN, MARGIN_NAMES
 
-METHODS = ("cmaes", "random")
+METHODS = ("portfolio", "cmaes", "random")
 MOST_LIKELY = "most-likely"
 OBJECTIVES = (*MARGIN_NAMES, MOST_LIKELY)
 
@@ -126,15 +126,22 @@ class Spec(_Model):
     plant: Literal["pointmass", "jsbsim"] = "jsbsim"
     controller: Literal["nmpc", "pid"] = "nmpc"
     budget: int = Field(60, gt=0, le=100000, description="runs per search")
-    method: Literal[METHODS] = "cmaes"  # the optimisers registered (optimisers.OPTIMISERS)
+    method: Literal[METHODS] = "portfolio"  # the optimisers registered (optimisers.OPTIMISERS)
     objective: Literal[OBJECTIVES] = "overall"
     # most-likely: a run is a failure where it fails the requirement this margin decides
     # (overall: any requirement), and the margin pulls a passing run toward one
     margin: Literal[MARGIN_NAMES] = "overall"
     seed: int = Field(0, ge=0)
-    population: int | None = Field(None, ge=2, le=1000, description="CMA-ES; default 4 + 3 ln(dim)")
+    population: int | None = Field(
+        None, ge=2, le=1000, description="CMA-ES (the portfolio's first local search); default 4 + 3 ln(dim)"
+    )
     # 0.3 of the unit box: the first generation spreads over most of the space
-    step_size: float = Field(0.3, gt=0.0, le=1.0, description="CMA-ES's initial sigma, of the unit box")
+    step_size: float = Field(
+        0.3,
+        gt=0.0,
+        le=1.0,
+        description="CMA-ES's initial sigma, of the unit box (the portfolio's local searches: at most this)",
+    )
     timeout_s: float = Field(300.0, gt=0.0, description="wall-clock limit of one run")
     traces: bool = True
     sigmas: float = Field(4.0, gt=0.0, le=8.0, description="the distributions' search: u in +-sigmas")
