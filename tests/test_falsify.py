@@ -126,7 +126,9 @@ def test_minimise_goes_to_the_budget_and_repeat_compares_methods(tmp_path):
 
 @pytest.mark.campaign
 def test_sigkill_then_resume_evaluates_no_run_twice(harness_cli, tmp_path):
-    spec, out = spec_file(tmp_path, budget=10), tmp_path / "k"
+    """The default method, whose state (a design, then local searches) is rebuilt from the
+    margins read back: the resumed search is the uninterrupted one."""
+    spec, out = spec_file(tmp_path, budget=10, method="portfolio"), tmp_path / "k"
     cmd = [
         sys.executable,
         "-m",
@@ -141,11 +143,11 @@ def test_sigkill_then_resume_evaluates_no_run_twice(harness_cli, tmp_path):
     ]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     deadline = time.monotonic() + 300
-    while time.monotonic() < deadline and len(list((out / "runs").glob("random-*"))) < 3:
+    while time.monotonic() < deadline and len(list((out / "runs").glob("portfolio-*"))) < 3:
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("random-*")}
+    before = {d.name: (d / "summary.json").stat().st_mtime_ns for d in (out / "runs").glob("portfolio-*")}
     assert json.loads((out / "falsify.json").read_text())["complete"] is False  # the report says so
     assert 3 <= len(before) < 10
     resumed = harness_cli("falsify", str(spec), "--out", str(out), "--minimise", "--workers", "2", "--resume")
@@ -159,6 +161,9 @@ def test_sigkill_then_resume_evaluates_no_run_twice(harness_cli, tmp_path):
         harness_cli("falsify", str(spec), "--out", str(fresh), "--minimise", "--workers", "2").returncode == 1
     )
     assert evaluations(out) == evaluations(fresh)  # the same search, interrupted or not
+    phases = json.loads((out / "falsify.json").read_text())["searches"][0]["phases"]
+    assert phases[0] == {"phase": "design", "first": 1, "objective": None, "population": None}
+    assert phases == json.loads((fresh / "falsify.json").read_text())["searches"][0]["phases"]
 
 
 @pytest.mark.campaign
