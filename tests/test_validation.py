@@ -255,4 +255,3 @@ def test_validate_tells_each_line_as_soon_as_it_is_known_and_in_the_order_it_pri
         "report paper": 12,  # the rendered line and the deviation told first
         "report campaign": 15,  # after the campaign's 3 lines
     }
-
