@@ -74,6 +74,8 @@ def test_the_default_campaign_flies_zero_wind_once():
         ("wind.speed=2", "'wind.speed_mps'"),
         ("durationn_s=20", "'duration_s'"),
         ("obstacles.0.radius=3", "'obstacles.0.radius_m'"),
+        ("wnd.speed_mps=2", "'wind'"),  # an unknown section, too
+        ("navigaton.model=filter", "'navigation'"),
     ],
 )
 def test_an_unknown_key_suggests_the_closest_known_ones(assignment, suggested):

@@ -485,7 +485,8 @@ def _apply_override(data: dict, assignment: str) -> None:
                 raise ScenarioError("--set", key, "malformed value: nested too deeply") from None
         else:
             if isinstance(node, dict) and part not in node:
-                raise ScenarioError("--set", key, f"unknown key '{part}'")
+                hint = loading.suggestion(Scenario, tuple(parts[: depth + 1]))
+                raise ScenarioError("--set", key, f"unknown key '{part}'{hint}")
             node = node[part]
 
 
