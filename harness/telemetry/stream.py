@@ -111,6 +111,25 @@ def _deg_e7(x: float) -> int:
     return round(x * 1e7)
 
 
+def _gps_raw_int(t, lat, lon, alt, vn, ve, epv_cm: int, h_acc_mm: int = 0, v_acc_mm: int = 0):
+    """A 3-D fix with 12 satellites, HDOP 1.0, the given VDOP and (a receiver's) accuracies."""
+    return mav.MAVLink_gps_raw_int_message(
+        round(t * 1e6),
+        mav.GPS_FIX_TYPE_3D_FIX,
+        _deg_e7(lat),
+        _deg_e7(lon),
+        round(alt * 1e3),
+        100,
+        epv_cm,
+        round(math.hypot(vn, ve) * 100),
+        _cdeg(math.atan2(ve, vn)),
+        12,
+        0,
+        h_acc_mm,
+        v_acc_mm,
+    )
+
+
 def _cdeg(rad: float) -> int:
     return round(math.degrees(rad) % 360.0 * 100) % 36000
 
@@ -254,20 +273,7 @@ class TelemetryStream:
         if self._navigation and self._due_now("SIM_STATE"):
             self._send(_sim_state(truth, rates))
         if not self._navigation and self._due_now("GPS_RAW_INT"):
-            self._send(
-                mav.MAVLink_gps_raw_int_message(
-                    round(t * 1e6),
-                    mav.GPS_FIX_TYPE_3D_FIX,
-                    _deg_e7(lat),
-                    _deg_e7(lon),
-                    round(alt * 1e3),
-                    100,
-                    100,
-                    round(math.hypot(vn, ve) * 100),
-                    _cdeg(math.atan2(ve, vn)),
-                    12,
-                )
-            )
+            self._send(_gps_raw_int(t, lat, lon, alt, vn, ve, 100))
         if self._due_now("LOCAL_POSITION_NED"):
             here = (
                 (row["nav_x_m"], row["nav_y_m"], row["nav_z_m"]) if self._navigation else state.position_ned_m
@@ -332,21 +338,7 @@ class TelemetryStream:
             )
         lat, lon, alt = ned_to_geodetic(fix, *self._home)
         vn, ve = row["nav_vn_mps"], row["nav_ve_mps"]
-        return mav.MAVLink_gps_raw_int_message(
-            round(t * 1e6),
-            mav.GPS_FIX_TYPE_3D_FIX,
-            _deg_e7(lat),
-            _deg_e7(lon),
-            round(alt * 1e3),
-            100,
-            150,
-            round(math.hypot(vn, ve) * 100),
-            _cdeg(math.atan2(ve, vn)),
-            12,
-            0,
-            acc_mm,
-            round(1.5 * acc_mm),
-        )
+        return _gps_raw_int(t, lat, lon, alt, vn, ve, 150, acc_mm, round(1.5 * acc_mm))
 
     def _rates(self, state, row) -> tuple[float, float, float]:
         if "p_deg_s" in row:
