@@ -164,7 +164,8 @@ class PortfolioSearch:
             self._local_best, self._stalled = best, 0
         else:
             self._local_best, self._stalled = min(best, self._local_best), self._stalled + 1
-        if self._stalled >= self.patience or self._es.sigma < self.min_step or self._es.stop():
+        converged = self._es.sigma < min(self.min_step, 0.1 * self._step0)
+        if self._stalled >= self.patience or converged or self._es.stop():
             self._stop_local()
 
     # -- the phases --------------------------------------------------------------------------
@@ -203,7 +204,10 @@ class PortfolioSearch:
         fresh = [i for i in order if all(np.max(np.abs(self.points[i] - s)) > far for s in self.starts)]
         start = self.points[(fresh or order)[0]]
         self.starts.append(start)
-        population = self.population * 2 ** self._searches_of(name)
+        # IPOP doubles the population, but never past the runs left (a generation cma draws
+        # whole: an uncapped doubling is memory without end)
+        left = max(self.budget - len(self.points), self.population)
+        population = min(self.population * 2 ** self._searches_of(name), left)
         x0 = np.concatenate([start, [0.5] * (2 - self.dim)]) if self.dim < 2 else start
         options = {
             "bounds": [0.0, 1.0],
@@ -211,7 +215,8 @@ class PortfolioSearch:
             "verbose": -9,
             "popsize": population,
         }
-        self._es = cma.CMAEvolutionStrategy(x0, self._local_step(), options)  # cma needs 2 dimensions: pad
+        self._step0 = self._local_step()
+        self._es = cma.CMAEvolutionStrategy(x0, self._step0, options)  # cma needs 2 dimensions: pad
         self._local_best, self._stalled = float(np.min(ys)), 0
         self.phases.append(Phase("cmaes", len(self.points) + 1, name, population))
 
