@@ -62,6 +62,25 @@ def test_the_severity_of_no_turbulence_is_flown_once():
     assert [tuple(p.values()) for p in sweep.grid_points()] == [("none", 2), ("milspec", 2), ("milspec", 5)]
 
 
+@pytest.mark.parametrize(
+    "grid",
+    [
+        {"wind.speed_mps": [0.0, 1.0], "wind.direction_deg": [0.0, 90.0], "duration_s": [50.0, 50.0, 60.0]},
+        {
+            "wind.turbulence": ["none", "milspec"],
+            "wind.turbulence_severity": [2, 5],
+            "wind.speed_mps": [0.0, 0.0],
+        },
+        {"wind.direction_deg": [0.0, 90.0, 180.0], "wind.speed_mps": [2.0, 0.0], "seed": [1, 2]},
+    ],
+)
+def test_the_point_count_is_the_number_of_points_flown(grid):
+    """Counted by blocks (a 1e8-point grid is refused by its count in no time), equal to walking
+    the grid point by point, duplicates and both rules included."""
+    sweep = Sweep(grid=grid)
+    assert sweep.point_count == sum(1 for _ in sweep.grid_points())
+
+
 def test_the_default_campaign_flies_zero_wind_once():
     sweep, _, _ = load_sweep("paper-robustness")
     zero = [p for p in sweep.grid_points() if p["wind.speed_mps"] == 0.0]

@@ -159,9 +159,27 @@ class Sweep(BaseModel):
 
     @property
     def point_count(self) -> int:
+        """How many points grid_points yields, without walking the grid (a grid of 1e8 points is
+        refused by its count, and counting it point by point would hold every condition seen).
+        The distinct conditions are a product over blocks, a rule's key with the keys it makes
+        irrelevant and every other key alone, so each block is counted over its own values."""
         if not any(key in self.grid for key, _, _ in IRRELEVANT_WHEN):
-            return math.prod(len(values) for values in self.grid.values())  # arithmetic: lazy
-        return sum(1 for _ in self.grid_points())
+            return math.prod(len(values) for values in self.grid.values())
+        blocks: list[set[str]] = []
+        for key, _, irrelevant in IRRELEVANT_WHEN:
+            if key in self.grid:
+                block = {key, *(k for k in irrelevant if k in self.grid)}
+                for other in [b for b in blocks if b & block]:  # rules sharing a key count together
+                    blocks.remove(other)
+                    block |= other
+                blocks.append(block)
+        count = 1
+        for block in blocks:
+            keys = [k for k in self.grid if k in block]
+            combos = itertools.product(*(self.grid[k] for k in keys))
+            count *= len({same_condition(dict(zip(keys, combo))) for combo in combos})
+        alone = [k for k in self.grid if not any(k in b for b in blocks)]
+        return count * math.prod(len({toml_value(v) for v in self.grid[k]}) for k in alone)
 
     @property
     def run_count(self) -> int:
