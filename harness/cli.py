@@ -19,6 +19,7 @@ from harness.tools.finished import Finished, Interrupted
 from harness.verdict.requirements import MARGIN_NAMES
 
 OBJECTIVES = (*MARGIN_NAMES, "most-likely")  # harness.falsify.spec.OBJECTIVES, without its imports
+FALSIFY_METHODS = ("portfolio", "cmaes", "random")  # harness.falsify.spec.METHODS, likewise
 
 
 class _Parser(argparse.ArgumentParser):
@@ -112,7 +113,7 @@ def build_parser() -> argparse.ArgumentParser:
     fal.add_argument("spec", help="built-in spec name or a falsification spec TOML file")
     fal.add_argument("--out", type=arguments.out_folder, help="folder (default reports/falsify/NAME)")
     fal.add_argument("--budget", type=arguments.positive_int, help="runs per search (default: the spec's)")
-    fal.add_argument("--method", choices=("portfolio", "cmaes", "random"), help="default: the spec's")
+    fal.add_argument("--method", choices=FALSIFY_METHODS, help="default: the spec's")
     fal.add_argument(
         "--objective",
         choices=OBJECTIVES,

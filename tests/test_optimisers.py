@@ -42,6 +42,9 @@ def box(dim: int, half_width: float):
 
 def test_the_registry_holds_the_methods_a_spec_names_and_each_asks_inside_the_box():
     assert set(OPTIMISERS) == set(METHODS)
+    import harness.cli
+
+    assert harness.cli.FALSIFY_METHODS == METHODS  # the command line's choices, kept without the import
     for name in OPTIMISERS:
         points = make_optimiser(name, 3, 0, None, 0.3, 2).ask(3)
         assert 1 <= len(points) <= 3 and all(p.shape == (3,) and ((p >= 0) & (p <= 1)).all() for p in points)

@@ -325,13 +325,19 @@ def builtin_sweeps() -> list[str]:
     return builtin_names("harness.campaign", "sweeps")
 
 
+def check_run_limit(sweep: Sweep, source: str, max_runs: int) -> None:
+    """More runs than ``max_runs`` refused, naming the source (``harness batch``: pass --yes)."""
+    if sweep.run_count > max_runs:
+        message = f"{sweep.run_count:,} runs, more than the limit of {max_runs:,}; pass --yes to run them"
+        raise ScenarioError(source, None, message)
+
+
 def load_sweep(spec: str, max_runs: int | None = None) -> tuple[Sweep, str, str]:
     """(sweep, its source label, the scenario spec its runs load) from a built-in name or a path.
     A scenario path is taken relative to the sweep file; more runs than `max_runs` are refused."""
     sweep, source, base = load_model(spec, "harness.campaign", "sweeps", "sweep", Sweep)
-    if max_runs is not None and sweep.run_count > max_runs:
-        message = f"{sweep.run_count:,} runs, more than the limit of {max_runs:,}; pass --yes to run them"
-        raise ScenarioError(source, None, message)
+    if max_runs is not None:
+        check_run_limit(sweep, source, max_runs)
     scenario_spec = scenario_of(sweep.scenario, base, source)
     if "scenario" in sweep.grid:  # the geometry as a dimension: each value resolved like `scenario`
         resolved = [

@@ -15,8 +15,6 @@ from typing import Protocol
 import numpy as np
 from scipy.stats import qmc
 
-Objectives = dict[str, float | None]  # a point's margins by name, each normalised; None: not measured
-
 
 class Optimiser(Protocol):
     def ask(self, n: int) -> list[np.ndarray]: ...
@@ -97,8 +95,9 @@ class PortfolioSearch:
     3. a search ends where it stalls: over ``patience`` generations its best came no nearer
        failure than by ``min_gain`` of the way left (a search converging on a positive minimum,
        a decoy, slows to nothing; one converging on a failure keeps a steady rate), or sigma
-       fell below ``min_step``. The next one on the same objective doubles the population (IPOP) and
-       starts from the best point not within 10 ``min_step`` of an earlier start.
+       fell below ``min_step`` and a tenth of its start. The next one on the same objective
+       doubles the population (IPOP, never past the runs left) and starts from the best point
+       not within 10 ``min_step`` of an earlier start.
 
     Where no objective varied over the points told (a plateau: no slope to follow), it goes on
     covering with the design's sequence instead of concentrating."""

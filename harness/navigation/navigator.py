@@ -1,8 +1,9 @@
 """The navigation solution in the loop: sensors -> filter -> the controllers' VehicleState, and
 the estimate's errors against the truth (trace columns, summary statistics, NEES).
 
-The destination's depth in the scene is the one the estimated pose gives (``with_navigation_
-depth``); the tracker still turns ranged detections into positions with the true pose.
+Perception measures from the true pose and places what it measured with the believed one
+(``believed_pose``): the tracker's world positions, the re-projected tracks and the
+destination's depth.
 
 The camera-relative attitude the controllers get is the estimated one: the real camera's axes
 turned by the filter's attitude error (the camera is fixed to the body, so C_nc_est =
@@ -62,7 +63,6 @@ class Navigator:
             WIND_WALK,
         )
         self.nav = nav
-        self.gps_fixes = 0
         self.columns: dict = {}
         self._last_fix = _NO_FIX
 
@@ -101,7 +101,6 @@ class Navigator:
         r = self.sensors.reset(truth)
         self.ekf = self._initial(truth, r)
         self._past = deque([self.ekf.x.copy()], maxlen=self.sensors.latency_steps + 1)
-        self.gps_fixes = int(r.gps_pos_m is not None)
         return self._solution(state, truth, r, fused=r.gps_pos_m is not None)
 
     def step(self, state) -> VehicleState:
@@ -115,7 +114,6 @@ class Navigator:
         if fused:
             past = self._past[-1 - r.gps_age_steps]
             blocks.append(f.gps_block(r.gps_pos_m, r.gps_vel_mps, past, s.gps_pos_std, nav.gps_vel_noise_mps))
-            self.gps_fixes += 1
         f.update(blocks)
         f.update_airspeed(r.airspeed_mps, nav.airspeed_noise_mps)
         self._past[-1] = f.x.copy()
@@ -169,7 +167,6 @@ class Navigator:
             "nav_gps_fix": int(fused),
             "nav_gps_out": int(r.gps_out),
         }
-        self.last_reading = r
         self.camera_axes_ned, self.position_ned_m = camera_est, x.p
         return VehicleState(
             air, gamma, psi, tuple(x.p.tolist()), speed, tuple((camera_est @ design.T).ravel().tolist())

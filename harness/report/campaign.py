@@ -29,10 +29,6 @@ MARKERS, LINES = ("o", "s", "^", "D", "v"), ("-", "--", ":", "-.")
 FAILED_ROWS = 100
 
 
-def is_campaign(folder: Path) -> bool:
-    return (Path(folder) / "campaign.json").is_file()
-
-
 def _groups(rows, key):
     out = defaultdict(list)
     for r in rows:

@@ -43,10 +43,6 @@ def read_falsify_json(path: Path) -> FalsifyJson:
         raise invalid_file(path, exc) from None
 
 
-def is_falsify(folder: Path) -> bool:
-    return (Path(folder) / "falsify.json").is_file()
-
-
 def read_evaluation_rows(path: Path, spec: Spec) -> list[Evaluation]:
     """evaluations.csv's rows (records.py's reader), or ReportInputError naming the file and row."""
     try:

@@ -18,7 +18,10 @@ def stream(seed: int, name: str) -> np.random.Generator:
 
 def navigation_stream(seed: int, sensor: str) -> np.random.Generator:
     """The generator of one navigation sensor: a child of the "navigation" stream, by name, so
-    that adding a sensor leaves the others' draws (and every other stream) unchanged."""
+    that adding a sensor leaves the others' draws (and every other stream) unchanged. The name
+    is the key's bytes, so at most 8 ASCII characters (longer ones could share a key)."""
+    if len(sensor.encode()) > 8:
+        raise ValueError(f"navigation stream name {sensor!r}: expected at most 8 bytes")
     key = int.from_bytes(sensor.encode()[:8].ljust(8, b"\0"), "big") % 2**63
     ss = np.random.SeedSequence(seed, spawn_key=(STREAMS.index("navigation"), key))
     return np.random.default_rng(ss)

@@ -268,12 +268,12 @@ class TelemetryStream:
                     _cdeg(yaw),
                 )
             )
-        if self._navigation and self._due_now("GPS_RAW_INT"):
-            self._send(self._receiver(t, row))
+        if self._due_now("GPS_RAW_INT"):  # the simulated receiver's, or (truth) the position itself
+            self._send(
+                self._receiver(t, row) if self._navigation else _gps_raw_int(t, lat, lon, alt, vn, ve, 100)
+            )
         if self._navigation and self._due_now("SIM_STATE"):
             self._send(_sim_state(truth, rates))
-        if not self._navigation and self._due_now("GPS_RAW_INT"):
-            self._send(_gps_raw_int(t, lat, lon, alt, vn, ve, 100))
         if self._due_now("LOCAL_POSITION_NED"):
             here = (
                 (row["nav_x_m"], row["nav_y_m"], row["nav_z_m"]) if self._navigation else state.position_ned_m

@@ -19,15 +19,15 @@ if TYPE_CHECKING:
 def batch_command(args) -> Finished:
     from harness.campaign.batch import CampaignError, run_campaign
     from harness.campaign.sweep import MAX_RUNS, load_sweep
-    from harness.config.scenario import ScenarioError
 
     sweep, source, scenario_spec = load_sweep(args.sweep)
     sweep = adjusted_sweep(
-        sweep, scenario_spec, getattr(args, "samples", None), getattr(args, "overrides", ())
+        sweep,
+        scenario_spec,
+        getattr(args, "samples", None),
+        getattr(args, "overrides", ()),
+        None if args.yes else (source, MAX_RUNS),
     )
-    if not args.yes and sweep.run_count > MAX_RUNS:
-        message = f"{sweep.run_count:,} runs, more than the limit of {MAX_RUNS:,}; pass --yes to run them"
-        raise ScenarioError(source, None, message)
     out = args.out or Path("reports/campaigns") / sweep.name
     flags = f" --samples {args.samples}" if getattr(args, "samples", None) else ""
     flags += "".join(f" --set {shlex.quote(o)}" for o in getattr(args, "overrides", ()))
@@ -47,15 +47,19 @@ def batch_command(args) -> Finished:
     return Finished(lines, campaign_status(campaign))
 
 
-def adjusted_sweep(sweep, scenario_spec: str, samples: int | None, overrides=()):
+def adjusted_sweep(sweep, scenario_spec: str, samples: int | None, overrides=(), limit=None):
     """A built-in (or any) sweep shrunk or adjusted from the command line: ``--samples N``
     replaces its samples, each ``--set KEY=VALUE`` holds a key it does not vary at one value in
-    every run (its repeat command says so); every run is checked before anything flies."""
+    every run (its repeat command says so); every run is checked before anything flies.
+    ``limit``: (source, max runs), checked on the campaign that would fly before its runs are."""
+    from harness.campaign.sweep import check_run_limit
     from harness.plants.sections import check_plant_keys, override_keys
     from harness.validation.campaign import check_campaign_runs, sweep_with_settings
 
     if samples is not None:
         sweep = sweep.model_copy(update={"samples": samples})
+    if limit is not None:
+        check_run_limit(sweep, *limit)
     if overrides:
         sweep = sweep_with_settings(sweep, tuple(overrides))
         check_plant_keys(override_keys(tuple(overrides)), sweep.plants, f"--set, campaign '{sweep.name}'")

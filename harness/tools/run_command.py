@@ -138,7 +138,6 @@ def refuse_colliding_outputs(args, base: Path, requests) -> None:
     from harness.sim.outputs import RUN_FILES
     from harness.sim.video import key_frame_names
 
-    scenario = requests[0].scenario if requests else None
     claimed: dict[Path, str] = {}
 
     def claim(path: Path, what: str) -> None:
@@ -157,5 +156,5 @@ def refuse_colliding_outputs(args, base: Path, requests) -> None:
         if r.video is not None:
             claim(r.video, "--video" if args.video else "the run's camera.mp4")
             claim(r.frames_dir, "the video's frames folder")
-            for name in key_frame_names(scenario):
+            for name in key_frame_names(r.scenario):
                 claim(r.frames_dir / f"{name}.png", f"the video's key frame {name}.png")

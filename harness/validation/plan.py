@@ -196,7 +196,9 @@ def run_validation(
     from harness.config.scenario import load_scenario
     from harness.report import build_report
     from harness.validation.campaign import fly_campaign, prepare_campaign
+    from harness.validation.dossier import check_own_folder
     from harness.validation.envelope import fly_envelope, prepare_envelope
+    from harness.validation.progress import Progress
     from harness.validation.text import (
         HEADER,
         closing_lines,
@@ -213,8 +215,6 @@ def run_validation(
             for line in lines:
                 on_line(line)
 
-    from harness.validation.dossier import check_own_folder
-
     scenarios = {name: load_scenario(name, plan.overrides) for name in plan.scenarios}
     check_own_folder(plan.out, plan.scenarios)
     prepared = prepare_campaign(plan.sweep, plan.overrides, plan.out / "campaign") if plan.sweep else None
@@ -226,13 +226,11 @@ def run_validation(
     flown_scenarios = dict(scenarios)
     if plan.rendered_camera:
         flown_scenarios[RENDERED] = load_scenario("paper", (*plan.overrides, RENDERED_SETTING))
-    from harness.validation.progress import Progress
-
-    bar = progress or Progress(len(plan.laws) * (len(scenarios) * len(plan.plants) + plan.rendered_camera))
-    tell([HEADER])
     jobs = [(name, scenario, plant) for name, scenario in scenarios.items() for plant in plan.plants]
     if plan.rendered_camera:
         jobs.append((RENDERED, flown_scenarios[RENDERED], "jsbsim"))
+    bar = progress or Progress(len(plan.laws) * len(jobs))
+    tell([HEADER])
     runs, traces = [], {}
     try:
         for (name, _, plant), (flown, trace) in zip(jobs, _fly_all(plan, jobs, bar)):
@@ -305,25 +303,22 @@ def _fly_all(plan: ValidationPlan, jobs, bar):
     order = sorted(range(len(jobs)), key=lambda i: jobs[i][0] != RENDERED)
     done: dict[int, tuple] = {}
     told = 0
+    # no more submitted than there are workers: on an error, leaving the pool waits for the runs
+    # in flight only
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         inflight: dict = {}
-        try:
-            while order or inflight:
-                while order and len(inflight) < workers:
-                    i = order.pop(0)
-                    bar.starting(label(jobs[i]), runs=len(plan.laws))
-                    inflight[pool.submit(_fly, plan, *jobs[i])] = i
-                finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
-                for future in finished:
-                    done[inflight.pop(future)] = future.result()
-                    bar.finished(len(plan.laws))
-                while told in done:
-                    yield done.pop(told)
-                    told += 1
-        except BaseException:
-            for future in inflight:
-                future.cancel()
-            raise
+        while order or inflight:
+            while order and len(inflight) < workers:
+                i = order.pop(0)
+                bar.starting(label(jobs[i]), runs=len(plan.laws))
+                inflight[pool.submit(_fly, plan, *jobs[i])] = i
+            finished, _ = wait(inflight, return_when=FIRST_COMPLETED)
+            for future in finished:
+                done[inflight.pop(future)] = future.result()
+                bar.finished(len(plan.laws))
+            while told in done:
+                yield done.pop(told)
+                told += 1
 
 
 def _fly(plan: ValidationPlan, name: str, scenario, plant: str) -> tuple[ScenarioRuns, dict]:
