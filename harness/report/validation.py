@@ -18,10 +18,6 @@ STEM = "validation"
 FAILURES_SHOWN = 20
 
 
-def is_validation(folder: Path) -> bool:
-    return (Path(folder) / VERDICT_FILE).is_file()
-
-
 def _n(x, digits: str = ".1f") -> str:
     return "-" if x is None else format(x, digits)
 

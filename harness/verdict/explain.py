@@ -191,7 +191,7 @@ def _uses_marker(scenario) -> bool:
 
 def navigation(trace, scenario, time_s: float, miss_m: float | None, what: str) -> str | None:
     """A sentence naming the navigation where its error at ``time_s`` explains the failure: a
-    position error of at least _NAV_SHARE of ``miss_m`` (the miss beyond the requirement's bound),
+    position error of at least _NAV_SHARE of ``miss_m`` (the closest distance to the destination),
     or an attitude error that moved the flight-path marker of a law that steers by it."""
     if "nav_pos_err_m" not in trace:
         return None
