@@ -57,6 +57,11 @@ class Figure:
     caption: str
     figure: object  # a matplotlib Figure
 
+    def __post_init__(self):
+        # out of pyplot's registry at once: a report of many figures holds each only as long as
+        # its Document (it still draws and saves, closed)
+        plt.close(self.figure)
+
 
 @dataclass
 class Bullets:
@@ -258,17 +263,11 @@ def write(doc: Document, out_dir: Path, stem: str = "report") -> tuple[Path, Pat
     """STEM.html and STEM.pdf (report.*); without a PDF engine the HTML alone (pdf path None)."""
     out_dir.mkdir(parents=True, exist_ok=True)
     html_path, pdf_path = out_dir / f"{stem}.html", out_dir / f"{stem}.pdf"
+    page = render_html(doc)
+    write_atomic(html_path, page)
     try:
-        page = render_html(doc)
-        write_atomic(html_path, page)
-        try:
-            write_atomic(pdf_path, render_pdf(page))
-        except PdfEngineMissing as exc:
-            print(f"report: {exc}", file=sys.stderr)
-            return html_path, None
-    finally:
-        for s in doc.sections:
-            for b in s.blocks:
-                if isinstance(b, Figure):
-                    plt.close(b.figure)
+        write_atomic(pdf_path, render_pdf(page))
+    except PdfEngineMissing as exc:
+        print(f"report: {exc}", file=sys.stderr)
+        return html_path, None
     return html_path, pdf_path
