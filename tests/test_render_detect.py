@@ -18,6 +18,7 @@ from harness.perception.render import (
     render_ideal,
     undistort_points,
 )
+from harness.perception.scene import SceneSpec
 from harness.perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
 
 pytestmark = pytest.mark.unit
@@ -109,7 +110,10 @@ def test_partly_outside_is_flagged_and_wholly_outside_or_behind_is_skipped():
 
 
 def test_class_levels_separate():
-    image = frame([sphere(OBSTACLE, 0, 0, 20)])  # a disc of 179 px radius
+    behind_the_camera = SceneSpec(sun_elevation_deg=45.0, sun_azimuth_deg=180.0)
+    image = render_ideal(
+        OPTICS, LEVEL_NORTH, [sphere(OBSTACLE, 0, 0, 20)], behind_the_camera
+    )  # 179 px radius
     inside = image[int(CY) - 170 : int(CY) + 170, int(CX)]  # its middle column, lit from above
     assert inside.min() >= OBSTACLE_AMBIENT_DN and inside.max() <= OBSTACLE_LIT_DN
     assert inside[:20].mean() - inside[-20:].mean() > 10  # shaded

@@ -118,6 +118,12 @@ class Obstacle(_Section):
     position_m: Position3
     velocity_mps: Velocity3 = (0.0, 0.0, 0.0)
     radius_m: float = Field(5.0, gt=0.0)
+    albedo: float = Field(
+        0.2,
+        ge=0.0,
+        le=1.0,
+        description="rendered: the share of light it reflects (0.05 a dark bird, 0.8 bright)",
+    )
     encounter: Encounter | None = Field(
         None, description="instead of position_m and velocity_mps: placed by its closest approach"
     )
@@ -216,6 +222,33 @@ def distortion_peak(k1: float, k2: float) -> float:
         return math.inf
     r = math.sqrt(min(positive))
     return r * (1.0 + k1 * r * r + k2 * r**4)
+
+
+class SceneConfig(_Section):
+    """The world the rendered camera sees behind the obstacles (harness/perception/scene.py)."""
+
+    terrain: Literal["flat", "fields", "hills", "coast"] = Field(
+        "flat", description="rendered: the ground's texture (hills are shaded relief on flat ground)"
+    )
+    cloud_cover: float = Field(0.0, ge=0.0, le=1.0, description="rendered: share of the sky's layer covered")
+    sun_elevation_deg: float = Field(45.0, description="rendered: above the horizon, (0, 90]")
+    sun_azimuth_deg: float = Field(0.0, ge=0.0, le=360.0, description="rendered: from north, clockwise")
+    haze: float = Field(
+        0.0, ge=0.0, le=1.0, description="rendered: 1 is a 300 m visibility, 0.1 3 km, 0 none"
+    )
+    ground_alt_msl_m: float = Field(
+        0.0, ge=-POSITION_LIMIT_M, le=POSITION_LIMIT_M, description="rendered: the ground plane's altitude"
+    )
+
+    @field_validator("sun_elevation_deg")
+    @classmethod
+    def _sun_up(cls, elevation: float) -> float:
+        if not 0.0 < elevation <= 90.0:
+            raise ValueError(
+                "a sun at or below the horizon is not supported (the scene has no night or twilight "
+                "sky); expected 0 < sun_elevation_deg <= 90"
+            )
+        return elevation
 
 
 class Sensors(_Section):
@@ -355,6 +388,7 @@ class Scenario(_Section):
     destination: Destination = Destination()
     obstacles: tuple[Obstacle, ...] = PAPER_OBSTACLES
     camera: Camera = Camera()
+    scene: SceneConfig = SceneConfig()
     sensors: Sensors = Sensors()
     tracker: Tracker = Tracker()
     pointmass: PointMass = PointMass()
@@ -439,6 +473,23 @@ class Scenario(_Section):
                 f"rate, camera.rate_hz = {self.camera.rate_hz:g}"
             )
         return self
+
+    @model_validator(mode="after")
+    def _above_the_ground(self):
+        """The rendered scene's ground plane lies below the UAV's start (a camera under it would see
+        sky everywhere)."""
+        if self.camera.model == "rendered" and self.uav.position_m[2] >= self.ground_down_m:
+            raise ValueError(
+                f"scene.ground_alt_msl_m = {self.scene.ground_alt_msl_m:g}: the UAV starts at "
+                f"{self.home.alt_msl_m - self.uav.position_m[2]:g} m MSL, at or below the ground; "
+                "expected the ground below the UAV"
+            )
+        return self
+
+    @property
+    def ground_down_m(self) -> float:
+        """The rendered scene's ground plane as an NED depth (z down from home)."""
+        return self.home.alt_msl_m - self.scene.ground_alt_msl_m
 
     @property
     def control_dt_s(self) -> float:

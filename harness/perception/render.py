@@ -26,15 +26,25 @@ import numpy as np
 from numba import njit
 from scipy.special import ndtri
 
+from harness.perception.scene import (
+    E_SKY_DN,
+    E_SUN_DN,
+    HAZE_VISIBILITY_M,
+    SKY_HORIZON_DN,
+    SceneSpec,
+    paint_background,
+    scene_textures,
+)
 from harness.perception.types import BEACON, Effects, Optics, RenderObject
 
 # Grey levels (DN) of the scene's classes; the detector's thresholds lie halfway between them.
 SKY_DN = 150.0
 GROUND_DN = 110.0
-OBSTACLE_AMBIENT_DN = 15.0  # an obstacle's side facing away from the sun
+OBSTACLE_AMBIENT_DN = 15.0  # an obstacle's side facing away from the sun, at the default albedo
 OBSTACLE_LIT_DN = 45.0  # ... and the point facing the sun (Lambert in between)
 BEACON_DN = 255.0  # emissive, unshaded
-SUN_DIRECTION_NED = np.array([0.3, 0.2, -1.0]) / math.sqrt(1.13)  # towards the sun: high, from the north
+BACKGROUND_SCALE = 2  # a textured background is computed at 1 / this resolution
+PLAIN_SCENE = SceneSpec()  # flat ground, no clouds, no haze, the sun 45 deg high in the north
 _BBOX_MARGIN_PX = 2  # the anti-aliased edge reaches 0.5 px (/ cos(beta)) beyond the ellipse
 _NEWTON_ITERATIONS = 8
 _NOISE_LEVELS = 65536
@@ -65,7 +75,29 @@ def _paint_background(img, a0, a1, a2, f, cx, cy, sky, ground):
 
 
 @njit(cache=True)
-def _paint_sphere(img, c0, c1, c2, radius, level, shaded, l0, l1, l2, f, cx, cy, col0, col1, row0, row1):
+def _paint_sphere(
+    img,
+    c0,
+    c1,
+    c2,
+    radius,
+    level,
+    shaded,
+    ambient,
+    lit_dn,
+    l0,
+    l1,
+    l2,
+    keep,
+    haze_dn,
+    f,
+    cx,
+    cy,
+    col0,
+    col1,
+    row0,
+    row1,
+):
     """Blend one sphere (centre (c0, c1, c2), camera frame) over the pixels [row0:row1, col0:col1].
 
     A ray hits the sphere when its angle psi to the centre direction is below alpha = asin(R / d).
@@ -75,7 +107,8 @@ def _paint_sphere(img, c0, c1, c2, radius, level, shaded, l0, l1, l2, f, cx, cy,
     as beta does), which place its centroid along the radial direction. Tangentially a pixel spans
     cos(beta) / f; the error only softens the side edges, symmetrically, and moves no centroid.
     Obstacles are Lambert-shaded (light (l0, l1, l2) in the camera frame) at the ray's hit point,
-    or at its closest approach for the edge rays that miss."""
+    or at its closest approach for the edge rays that miss, from ``ambient`` in shade to ``lit_dn``
+    facing the light; the haze keeps ``keep`` of the radiance and adds the rest of ``haze_dn``."""
     d2 = c0 * c0 + c1 * c1 + c2 * c2
     alpha = math.asin(radius / math.sqrt(d2))
     # q >= 1, so the anti-aliased band lies within alpha -+ 0.5 / f: cheap tests on cos(psi) first
@@ -105,7 +138,8 @@ def _paint_sphere(img, c0, c1, c2, radius, level, shaded, l0, l1, l2, f, cx, cy,
                 n0, n1, n2 = t * ux - c0, t * uy - c1, t * uz - c2
                 norm = radius if miss2 <= radius * radius else math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
                 lit = (n0 * l0 + n1 * l1 + n2 * l2) / norm
-                value = OBSTACLE_AMBIENT_DN + (OBSTACLE_LIT_DN - OBSTACLE_AMBIENT_DN) * max(lit, 0.0)
+                value = ambient + (lit_dn - ambient) * max(lit, 0.0)
+            value = min(keep * value + (1.0 - keep) * haze_dn, 255.0)
             old = float(img[row, col])
             img[row, col] = np.uint8(old + cover * (value - old) + 0.5)
 
@@ -133,25 +167,67 @@ def _sphere_box(optics: Optics, c: np.ndarray, radius: float) -> tuple[int, int,
     return (col0, col1, row0, row1) if col0 < col1 and row0 < row1 else None
 
 
-def render_ideal(optics: Optics, camera_axes_ned: np.ndarray, objects: Sequence[RenderObject]) -> np.ndarray:
-    """The undistorted pinhole image (k1, k2 ignored), without sensor effects."""
+def render_ideal(
+    optics: Optics,
+    camera_axes_ned: np.ndarray,
+    objects: Sequence[RenderObject],
+    scene: SceneSpec | None = None,
+    camera_position_ned_m: np.ndarray | None = None,
+) -> np.ndarray:
+    """The undistorted pinhole image (k1, k2 ignored), without sensor effects. ``scene``: the
+    world behind the obstacles and its light (scene.py; default the plain scene, whose background
+    is the two grey levels SKY_DN and GROUND_DN); a scene that is not plain needs the camera's
+    position, as its ground and clouds are placed in the world."""
+    scene = scene or PLAIN_SCENE
     a = np.asarray(camera_axes_ned, float)
     cx, cy = optics.principal_point_px
     f = float(optics.focal_px)
-    img = np.empty((optics.height_px, optics.width_px), np.uint8)
-    _paint_background(img, a[0, 2], a[1, 2], a[2, 2], f, cx, cy, SKY_DN, GROUND_DN)
-    light = a @ SUN_DIRECTION_NED
+    sun = scene.sun_direction_ned
+    if scene.plain:
+        img = np.empty((optics.height_px, optics.width_px), np.uint8)
+        _paint_background(img, a[0, 2], a[1, 2], a[2, 2], f, cx, cy, SKY_DN, GROUND_DN)
+    else:
+        if camera_position_ned_m is None:
+            raise ValueError("render: a scene with terrain, clouds or haze needs the camera's position")
+        img = _textured_background(optics, a, np.asarray(camera_position_ned_m, float), scene)
+    visibility = HAZE_VISIBILITY_M / scene.haze if scene.haze > 0 else 0.0
+    light = a @ sun
     for obj in sorted(objects, key=lambda o: -float(np.linalg.norm(o.centre_cam_m))):
         c = np.asarray(obj.centre_cam_m, float)
         box = _sphere_box(optics, c, obj.radius_m)
         if box is None:
             continue
         beacon = obj.kind == BEACON
+        keep = math.exp(-float(np.linalg.norm(c)) / visibility) if visibility else 1.0
+        ambient, lit = obj.albedo * E_SKY_DN, obj.albedo * (E_SKY_DN + E_SUN_DN)
         _paint_sphere(
             img, c[0], c[1], c[2], float(obj.radius_m), BEACON_DN if beacon else 0.0, not beacon,
-            light[0], light[1], light[2], f, cx, cy, *box,
+            ambient, lit, light[0], light[1], light[2], keep, SKY_HORIZON_DN, f, cx, cy, *box,
         )  # fmt: skip
     return img
+
+
+def _textured_background(
+    optics: Optics, axes: np.ndarray, position: np.ndarray, scene: SceneSpec
+) -> np.ndarray:
+    tex = scene_textures(scene)
+    sun = scene.sun_direction_ned
+    irradiance = E_SKY_DN + E_SUN_DN * max(-float(sun[2]), 0.0)  # on the level ground
+    visibility = HAZE_VISIBILITY_M / scene.haze if scene.haze > 0 else 0.0
+    # the background at half resolution, then interpolated: a quarter of the per-pixel work, and
+    # its texture is smooth at that scale (the obstacles are drawn at full resolution over it)
+    k = BACKGROUND_SCALE
+    cx, cy = ((c + 0.5) / k - 0.5 for c in optics.principal_point_px)
+    h, w = -(-optics.height_px // k), -(-optics.width_px // k)
+    radiance = np.empty((h, w), np.float32)
+    paint_background(
+        radiance, axes, position[0], position[1], position[2], float(optics.focal_px) / k, cx, cy,
+        sun[0], sun[1], sun[2], irradiance, tex.ground_mips, tex.clouds, scene.ground_down_m, visibility, 1.0,
+    )  # fmt: skip
+    full = cv2.resize(radiance, (w * k, h * k), interpolation=cv2.INTER_LINEAR)[
+        : optics.height_px, : optics.width_px
+    ]
+    return np.clip(full + 0.5, 0, 255).astype(np.uint8)
 
 
 def render(
@@ -161,17 +237,24 @@ def render(
     objects: Sequence[RenderObject],
     body_rates_rps: tuple[float, float, float] = (0.0, 0.0, 0.0),
     rng: np.random.Generator | None = None,
+    scene: SceneSpec | None = None,
+    camera_position_ned_m: np.ndarray | None = None,
 ) -> np.ndarray:
-    """One (height, width) uint8 frame. ``camera_axes_ned``: rows are the camera's right, down,
+    """One (height, width) uint8 frame of ``scene`` (``render_ideal``). ``camera_axes_ned``: rows are the camera's right, down,
     forward axes in NED. ``body_rates_rps``: the camera's angular velocity in the CAMERA frame
     (x right, y down, z forward; rotate the body rates by the mount first), for the motion blur.
     ``rng`` draws the pixel noise (required when ``effects.noise_dn > 0``): the same seed gives
     byte-identical frames. Each effect is applied only when it differs from its default."""
     if optics.k1 or optics.k2:
         canvas, map1, map2 = _distortion_maps(optics)
-        img = cv2.remap(render_ideal(canvas, camera_axes_ned, objects), map1, map2, cv2.INTER_LINEAR)
+        img = cv2.remap(
+            render_ideal(canvas, camera_axes_ned, objects, scene, camera_position_ned_m),
+            map1,
+            map2,
+            cv2.INTER_LINEAR,
+        )
     else:
-        img = render_ideal(optics, camera_axes_ned, objects)
+        img = render_ideal(optics, camera_axes_ned, objects, scene, camera_position_ned_m)
     if effects.exposure_s > 0:
         # a fixed direction p in the camera frame moves as -omega x p: near the axis the image
         # moves by f (-omega_y, omega_x) per second; the roll rate's rotation blur is neglected

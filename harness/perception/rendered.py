@@ -33,6 +33,7 @@ from harness.perception.camera import camera_point
 from harness.perception.detect import detect_frame
 from harness.perception.geometric import Perceived, World, image_point_columns
 from harness.perception.render import analytic_centroid_px, render
+from harness.perception.scene import scene_spec
 from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Frame, Optics, RenderObject
 from harness.plants.base import PlantState
 from harness.sim.random_streams import stream
@@ -88,6 +89,7 @@ class RenderedPerception:
         self._names = {"destination", *(o.name for o in scenario.obstacles)}
         self.optics = Optics(cam.focal_px, cam.width_px, cam.height_px, cam.k1, cam.k2)
         self.effects = Effects(cam.noise_dn, cam.exposure_s, cam.defocus_px, cam.exposure_gain, cam.gamma)
+        self.scene = scene_spec(scenario)
         self.reset()
 
     def reset(self) -> None:
@@ -106,7 +108,9 @@ class RenderedPerception:
     def _objects(self, state: PlantState, world: World) -> list[RenderObject]:
         axes, pos = state.camera_axes_ned, state.position_ned_m
         objects = [
-            RenderObject(OBSTACLE, o.name, camera_point(axes, pos, world.obstacles_ned_m[o.name]), o.radius_m)
+            RenderObject(
+                OBSTACLE, o.name, camera_point(axes, pos, world.obstacles_ned_m[o.name]), o.radius_m, o.albedo
+            )
             for o in self.scenario.obstacles
         ]
         beacon = camera_point(axes, pos, world.destination_ned_m)
@@ -155,7 +159,9 @@ class RenderedPerception:
         )
         self._previous = (world.time_s, axes)
         objects = self._objects(state, world)
-        image = render(self.optics, self.effects, axes, objects, rates, self.image_rng)
+        image = render(
+            self.optics, self.effects, axes, objects, rates, self.image_rng, self.scene, state.position_ned_m
+        )
         found = detect_frame(image, self.optics, self.scenario.camera.min_blob_area_px, self.effects)
         self.blobs_dropped += found.dropped
         blobs = found.blobs

@@ -53,6 +53,7 @@ class RenderObject:
     name: str
     centre_cam_m: np.ndarray  # (3,) camera frame
     radius_m: float
+    albedo: float = 0.2  # an obstacle's; a beacon is emissive
 
 
 @dataclass(frozen=True)

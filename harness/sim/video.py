@@ -168,12 +168,17 @@ class OnboardVideo:
         if perceived.frame is not None:
             return perceived.frame.image
         from harness.perception.render import render
+        from harness.perception.scene import scene_spec
         from harness.sim.closed_loop import obstacle_position
 
         sc, axes, pos = self.scenario, state.camera_axes_ned, state.position_ned_m
         objects = [
             RenderObject(
-                OBSTACLE, o.name, camera_point(axes, pos, obstacle_position(o, state.time_s)), o.radius_m
+                OBSTACLE,
+                o.name,
+                camera_point(axes, pos, obstacle_position(o, state.time_s)),
+                o.radius_m,
+                o.albedo,
             )
             for o in sc.obstacles
         ]
@@ -185,7 +190,7 @@ class OnboardVideo:
                 sc.camera.beacon_radius_m,
             )
         )
-        return render(self.optics, Effects(), axes, objects)
+        return render(self.optics, Effects(), axes, objects, scene=scene_spec(sc), camera_position_ned_m=pos)
 
     def _annotate(self, image: np.ndarray, state, result, perceived) -> np.ndarray:
         o, sc = self.optics, self.scenario
