@@ -45,6 +45,33 @@ def test_geometries_pass_on_both_plants_with_the_rendered_camera(flown_run, name
     assert s.passed, s.explanation
 
 
+@pytest.mark.loop
+@pytest.mark.slow
+def test_in_the_plain_scene_the_loop_sees_what_the_class_detector_sees(flown_run):
+    """The paper's first 60 s with the rendered camera (the static obstacle, then the moving one
+    in view): the detected image points of each object agree with the class detector's to a
+    tenth of a pixel in median wherever both detect it, and the run ends the same way."""
+    sets = ('camera.model="rendered"', "duration_s=60.0")
+    classes = flown_run("paper", "pointmass", "nmpc", *sets)
+    contrast = flown_run("paper", "pointmass", "nmpc", *sets, 'camera.detector="contrast"')
+    assert contrast.summary.outcome == classes.summary.outcome
+    compared = 0
+    for name in ("static", "moving", "destination"):
+        a, b = (
+            np.column_stack([r.trace[f"img_{name}_det_{c}_px"] for c in "uv"]) for r in (classes, contrast)
+        )
+        seen, both = np.isfinite(a).all(axis=1), np.isfinite(a).all(axis=1) & np.isfinite(b).all(axis=1)
+        if seen.any():
+            compared += 1
+            assert both.sum() > 0.9 * seen.sum(), name
+            assert np.median(np.hypot(*(a[both] - b[both]).T)) < 0.1, name
+    assert compared >= 2
+    for key in ("no_collision_m", "visibility_deg"):
+        assert getattr(contrast.summary.robustness, key) == pytest.approx(
+            getattr(classes.summary.robustness, key), abs=0.5
+        ), key
+
+
 def _frames(scenario, ticks):
     from harness.plants.pointmass import PointMassPlant
 

@@ -190,6 +190,13 @@ class Camera(_Section):
     gamma: float = Field(1.0, ge=0.3, le=3.0, description="rendered: output gamma")
     beacon_radius_m: float = Field(2.0, gt=0.0, le=50.0, description="rendered: the destination's beacon")
     min_blob_area_px: float = Field(2.0, ge=0.0, description="rendered: smaller blobs are ignored")
+    detector: Literal["classes", "contrast"] = Field(
+        "classes",
+        description=(
+            "rendered: 'classes' knows the plain scene's grey levels; 'contrast' finds blobs against "
+            "the frame's own background, of either polarity, the beacon by its saturation"
+        ),
+    )
 
     @model_validator(mode="after")
     def _distortion_invertible(self):

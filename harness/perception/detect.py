@@ -158,7 +158,12 @@ def _moments(patch, background, level, component, inner, outer, u, v, area):
     return m
 
 
-def _blob(kind: Kind, image, mask, contour, optics: Optics, grid, min_area_px: float) -> Blob | None:
+def _blob(
+    kind: Kind, image, mask, contour, optics: Optics, grid, min_area_px: float, dark: bool | None = None
+) -> Blob | None:
+    """The blob of one contour of ``mask``: its sub-pixel moments over the edge band. ``dark``: the
+    object is darker than its background (default: obstacles are, the beacon is not)."""
+    dark = kind == OBSTACLE if dark is None else dark
     col, row, w, h = cv2.boundingRect(contour)
     c0, r0 = max(col - 2, 0), max(row - 2, 0)
     c1, r1 = min(col + w + 2, optics.width_px), min(row + h + 2, optics.height_px)
@@ -169,7 +174,7 @@ def _blob(kind: Kind, image, mask, contour, optics: Optics, grid, min_area_px: f
     # background B: the brightest grey level in the pixel's 5 x 5 neighbourhood, the object's
     # level O: the darkest in its 3 x 3 one (for a beacon the other way round)
     patch = image[r0:r1, c0:c1]
-    darkest, brightest = (cv2.erode, cv2.dilate) if kind == OBSTACLE else (cv2.dilate, cv2.erode)
+    darkest, brightest = (cv2.erode, cv2.dilate) if dark else (cv2.dilate, cv2.erode)
     background, level = brightest(patch, _KERNEL_5), darkest(patch, _KERNEL_3)
     inner, outer = cv2.erode(component, _KERNEL_3), cv2.dilate(component, _KERNEL_3)
     m = _moments(patch, background, level, component, inner, outer, u, v, area_px)

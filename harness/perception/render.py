@@ -42,7 +42,8 @@ SKY_DN = 150.0
 GROUND_DN = 110.0
 OBSTACLE_AMBIENT_DN = 15.0  # an obstacle's side facing away from the sun, at the default albedo
 OBSTACLE_LIT_DN = 45.0  # ... and the point facing the sun (Lambert in between)
-BEACON_DN = 255.0  # emissive, unshaded
+BEACON_DN = 255.0  # emissive, unshaded: as drawn in the plain scene (the white level) ...
+BEACON_RADIANCE_DN = 1000.0  # ... a light, so that through haze it still saturates
 BACKGROUND_SCALE = 2  # a textured background is computed at 1 / this resolution
 PLAIN_SCENE = SceneSpec()  # flat ground, no clouds, no haze, the sun 45 deg high in the north
 _BBOX_MARGIN_PX = 2  # the anti-aliased edge reaches 0.5 px (/ cos(beta)) beyond the ellipse
@@ -201,7 +202,7 @@ def render_ideal(
         keep = math.exp(-float(np.linalg.norm(c)) / visibility) if visibility else 1.0
         ambient, lit = obj.albedo * E_SKY_DN, obj.albedo * (E_SKY_DN + E_SUN_DN)
         _paint_sphere(
-            img, c[0], c[1], c[2], float(obj.radius_m), BEACON_DN if beacon else 0.0, not beacon,
+            img, c[0], c[1], c[2], float(obj.radius_m), BEACON_RADIANCE_DN if beacon else 0.0, not beacon,
             ambient, lit, light[0], light[1], light[2], keep, SKY_HORIZON_DN, f, cx, cy, *box,
         )  # fmt: skip
     return img

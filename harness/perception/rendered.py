@@ -30,6 +30,7 @@ from harness.perception.associate import (
     scene_obstacles,
 )
 from harness.perception.camera import camera_point
+from harness.perception.contrast import detect_by_contrast
 from harness.perception.detect import detect_frame
 from harness.perception.geometric import Perceived, World, image_point_columns
 from harness.perception.render import analytic_centroid_px, render
@@ -90,6 +91,7 @@ class RenderedPerception:
         self.optics = Optics(cam.focal_px, cam.width_px, cam.height_px, cam.k1, cam.k2)
         self.effects = Effects(cam.noise_dn, cam.exposure_s, cam.defocus_px, cam.exposure_gain, cam.gamma)
         self.scene = scene_spec(scenario)
+        self._destination_ned_m = np.asarray(scenario.destination.position_m, float)
         self.reset()
 
     def reset(self) -> None:
@@ -162,7 +164,14 @@ class RenderedPerception:
         image = render(
             self.optics, self.effects, axes, objects, rates, self.image_rng, self.scene, state.position_ned_m
         )
-        found = detect_frame(image, self.optics, self.scenario.camera.min_blob_area_px, self.effects)
+        cam = self.scenario.camera
+        if cam.detector == "contrast":
+            sun_cam = (
+                believed.camera_axes_ned @ self.scene.sun_direction_ned
+            )  # the sun where navigation puts it
+            found = detect_by_contrast(image, self.optics, cam.min_blob_area_px, self.effects, sun_cam)
+        else:
+            found = detect_frame(image, self.optics, cam.min_blob_area_px, self.effects)
         self.blobs_dropped += found.dropped
         blobs = found.blobs
         frame = Frame(world.time_s, image, believed.camera_axes_ned, believed.position_ned_m.copy())
@@ -220,11 +229,21 @@ class RenderedPerception:
             self.scenario.tracker,
         )
         beacons = [b for b in c.blobs if b.kind == BEACON]
-        if beacons:  # the brightest blob nearest the last known direction would do; one beacon is drawn
-            b = max(beacons, key=lambda b: b.area_px)
-            ray = np.array([b.u_centre_px, b.v_centre_px, self.optics.focal_px])
+        if beacons:
+            ray = self._beacon_ray(beacons, f)
             self.destination_ray_ned = f.camera_axes_ned.T @ (ray / np.linalg.norm(ray))
         self.last_capture = c
+
+    def _beacon_ray(self, beacons: list[Blob], f: Frame) -> np.ndarray:
+        """The camera-frame ray of the destination's beacon: the one blob, or of several (a
+        detector that can be fooled finds glare and cloud edges too) the nearest to the direction
+        where the navigation expects the waypoint."""
+        rays = [np.array([b.u_centre_px, b.v_centre_px, self.optics.focal_px]) for b in beacons]
+        if len(rays) == 1:
+            return rays[0]
+        expected = camera_point(f.camera_axes_ned, f.camera_position_ned_m, self._destination_ned_m)
+        expected = expected / np.linalg.norm(expected)
+        return max(rays, key=lambda r: float(r @ expected) / float(np.linalg.norm(r)))
 
     def _destination(self, state: PlantState, world: World) -> ImageObject:
         p_way = camera_point(state.camera_axes_ned, state.position_ned_m, world.destination_ned_m)

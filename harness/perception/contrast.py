@@ -1,0 +1,233 @@
+"""The detector that does not know the scene (``camera.detector = "contrast"``): blobs from image
+evidence alone, of either polarity, however many there are.
+
+    uint8 frame -> its noise, estimated from the frame (MAD of a 3 x 3 high-pass) -> denoised
+                   where that noise would reach the least contrast
+    -> contrast by morphology: the black top-hat (closing - frame: what is darker than its
+       surroundings and smaller than the structuring element) and the white top-hat (frame -
+       opening), at two scales: a 34 px square at half resolution and a 164 px one at a quarter.
+       A closing or an opening leaves a straight edge where it is (the horizon, a shore, a
+       field's border), so only compact features respond; the larger scale keeps a near obstacle
+    -> each scale's contrast in units of its threshold, max(MIN_CONTRAST_DN, NOISE_K x noise,
+       CLUTTER_K x the median contrast round it): where there is clutter the bar is higher
+    -> candidates where either scale passes 1, dark and bright apart (cv2.findContours)
+    -> a size and shape test: at most MAX_SIZE_FRACTION of the frame across, the equivalent
+       ellipse no longer than MAX_ASPECT, round enough (4 pi A / P^2); a component that fails (an
+       obstacle merged with dark terrain, say) is split at higher contrast, its round core kept
+    -> each blob's own mask at full resolution, halfway between its extreme level and its
+       surroundings' (the class detector's threshold, found per blob), then sub-pixel moments
+       (detect._blob)
+    -> the beacon: a saturated blob (at the camera's white level: the destination carries a
+       light, the cue a real beacon gives), not in the sun's glare; obstacles: every other blob
+
+It knows neither the grey levels of the classes nor how many obstacles there are: texture,
+cloud edges and glare that pass the tests are false detections, and they go to the tracker,
+which births a track only from a blob with a range return. The sun's direction (where the
+navigation puts it: time, place and attitude) is the one thing about the world it is told.
+"""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+from harness.perception.detect import MAX_BLOBS_PER_CLASS, Detections, _blob, _largest
+from harness.perception.render import tone_dn, undistorted_pixel_grid
+from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Optics
+
+FINE_SQUARE_PX, COARSE_SQUARE_PX = 17, 41  # at half and at a quarter resolution: 34 and 164 px
+CLUTTER_CELLS = 21  # the clutter's median: over 21 x 21 cells of 4 x 4 pixels at each scale
+MIN_CONTRAST_DN = 12.0  # the least difference from the surroundings a detection needs
+# The top-hat measures from the window's extreme, which white noise puts about 3 sigma out: a
+# threshold of 7 sigma leaves 4 sigma beyond it. Clutter's bar: 3 x its median contrast.
+NOISE_K, CLUTTER_K = 7.0, 3.0
+MAX_SIZE_FRACTION = 0.5  # of the frame's width, the ellipse's long axis
+MAX_ASPECT = 2.5
+MIN_ROUNDNESS = 0.55  # 4 pi area / perimeter^2: a disc 1, a square 0.79, a 4:1 strip 0.5
+ROUNDNESS_FROM_PX = 40.0  # smaller blobs are all staircase: their outline says nothing
+SATURATION_MARGIN_DN = 3.0
+SPLIT_LEVELS = (1.6, 2.5, 4.0)  # contrast, in thresholds, at which a failed component is split
+MAX_SPLITS_PER_LEVEL = 12
+SUN_GLARE_RAD = math.radians(8.0)  # blobs this near the sun's direction are glare
+_MAX_DENOISE_SIGMA_PX = 5.0
+_DEFAULT_EFFECTS = Effects()
+_KERNEL_3, _KERNEL_5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
+
+
+def frame_noise_dn(image: np.ndarray) -> float:
+    """The white-noise standard deviation the frame shows: 1.4826 x the median absolute 3 x 3
+    high-pass (sqrt(8/9) sigma for white noise) of every other row and column, in grey levels;
+    texture only raises it, so it errs toward blurring more. Rounding the 3 x 3 mean to a grey
+    level adds a quarter level at most."""
+    sub = np.ascontiguousarray(image[::2, ::2])
+    high = cv2.absdiff(sub, cv2.blur(sub, (3, 3), borderType=cv2.BORDER_REPLICATE))
+    counts = np.bincount(high.ravel(), minlength=256)
+    median = int(np.searchsorted(np.cumsum(counts), high.size / 2))
+    return 1.4826 * median / math.sqrt(8.0 / 9.0)
+
+
+class Contrast:
+    """The frame's contrast per polarity in units of its threshold (module docstring), full size
+    (float32): 1 detects, SPLIT_LEVELS split."""
+
+    def __init__(self, image: np.ndarray, floor_dn: float):
+        h, w = image.shape
+        half = cv2.resize(image, ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
+        quarter = cv2.resize(half, ((w + 3) // 4, (h + 3) // 4), interpolation=cv2.INTER_AREA)
+        self.units = {}
+        for dark, op in ((True, cv2.MORPH_BLACKHAT), (False, cv2.MORPH_TOPHAT)):
+            per_scale = []
+            # the clutter's window is five times the element: an obstacle the element keeps
+            # fills too little of it to set the median (1/8 and 1/16 of full resolution)
+            for img, square, cells in ((half, FINE_SQUARE_PX, 4), (quarter, COARSE_SQUARE_PX, 4)):
+                se = cv2.getStructuringElement(cv2.MORPH_RECT, (square, square))
+                response = _top_hat(img, op, se, square)
+                h_c, w_c = -(-img.shape[0] // cells), -(-img.shape[1] // cells)
+                coarse = cv2.resize(response, (w_c, h_c), interpolation=cv2.INTER_AREA)
+                clutter = cv2.resize(cv2.medianBlur(coarse, CLUTTER_CELLS), img.shape[::-1])
+                bar = np.maximum(CLUTTER_K * clutter.astype(np.float32), floor_dn)
+                units = response.astype(np.float32) / bar
+                per_scale.append(cv2.resize(units, half.shape[::-1], interpolation=cv2.INTER_LINEAR))
+            self.units[dark] = cv2.resize(np.maximum(*per_scale), (w, h), interpolation=cv2.INTER_LINEAR)
+
+    def beyond(self, dark: bool, s: float = 1.0) -> np.ndarray:
+        """The pixels (1) whose contrast passes ``s`` thresholds."""
+        return (self.units[dark] > s).view(np.uint8)
+
+
+def _top_hat(img: np.ndarray, op: int, se: np.ndarray, square: int) -> np.ndarray:
+    """The top-hat of ``img`` with the frame padded by the median of its edge rows and columns: an
+    obstacle cut by the frame's edge meets background beyond it, so a closing fills it as if it
+    were whole (without padding, or mirrored, the element cannot reach past it)."""
+    pad = square // 2 + 1
+    edge = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
+    padded = cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=int(np.median(edge)))
+    return cv2.morphologyEx(padded, op, se)[pad:-pad, pad:-pad]
+
+
+def _shape_ok(contour, width_px: int) -> bool:
+    m = cv2.moments(contour)
+    area = m["m00"]
+    if area <= 0.0:  # a contour without area: a line of pixels, or one or two of them
+        _, _, w, h = cv2.boundingRect(contour)
+        return max(w, h) <= MAX_ASPECT * min(w, h)
+    mu20, mu02, mu11 = m["mu20"] / area, m["mu02"] / area, m["mu11"] / area
+    spread = math.sqrt(max((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
+    major, minor = (mu20 + mu02) / 2 + spread, max((mu20 + mu02) / 2 - spread, 1e-9)
+    if 4.0 * math.sqrt(major) > MAX_SIZE_FRACTION * width_px or math.sqrt(major / minor) > MAX_ASPECT:
+        return False
+    if area < ROUNDNESS_FROM_PX:
+        return True
+    return 4.0 * math.pi * area / cv2.arcLength(contour, True) ** 2 >= MIN_ROUNDNESS
+
+
+def _round_parts(contours, mask: np.ndarray, contrast: Contrast, dark: bool, width_px: int) -> list:
+    """The components that pass the shape test. Those that fail are thresholded again at a higher
+    contrast, level by level of SPLIT_LEVELS, and their round parts kept: the strong core of a
+    merge is the object. One mask per level holds every failed component's stronger part."""
+    parts = []
+    for level in (*SPLIT_LEVELS, None):
+        failed = []
+        for contour in contours:
+            (parts if _shape_ok(contour, width_px) else failed).append(contour)
+        # a merge worth splitting is larger than the smallest round test; the largest few only
+        failed = sorted((c for c in failed if cv2.contourArea(c) >= ROUNDNESS_FROM_PX), key=cv2.contourArea)
+        if level is None or not failed:
+            break
+        stronger = np.zeros_like(mask)
+        beyond = contrast.beyond(dark, level)
+        for contour in failed[-MAX_SPLITS_PER_LEVEL:]:
+            col, row, w, h = cv2.boundingRect(contour)
+            rows, cols = slice(row, row + h), slice(col, col + w)
+            patch = np.zeros((h, w), np.uint8)
+            cv2.drawContours(patch, [contour], -1, 1, cv2.FILLED, offset=(-col, -row))
+            stronger[rows, cols] |= patch & mask[rows, cols] & beyond[rows, cols]
+        mask = stronger
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return parts
+
+
+def _own_mask(image: np.ndarray, contour, dark: bool) -> tuple[np.ndarray, tuple[int, int]]:
+    """The blob's pixels at full resolution: within its component grown by 2 px, those past the
+    level halfway between its extreme (the darkest for a dark blob) and its surroundings' median
+    (the ring just outside the grown component). (mask of the padded box, its (col, row))."""
+    h_img, w_img = image.shape
+    col, row, w, h = cv2.boundingRect(contour)
+    c0, r0 = max(col - 4, 0), max(row - 4, 0)
+    c1, r1 = min(col + w + 4, w_img), min(row + h + 4, h_img)
+    component = np.zeros((r1 - r0, c1 - c0), np.uint8)
+    cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
+    grown = cv2.dilate(component, _KERNEL_5)
+    ring = cv2.dilate(grown, _KERNEL_3) & (1 - grown)
+    patch = image[r0:r1, c0:c1]
+    if not ring.any() or not component.any():
+        return component, (c0, r0)
+    surround = float(np.median(patch[ring == 1]))
+    inside = patch[component == 1]
+    extreme = float(inside.min() if dark else inside.max())
+    halfway = (surround + extreme) / 2
+    own = (patch < halfway) if dark else (patch > halfway)
+    return (own & (grown == 1)).view(np.uint8), (c0, r0)
+
+
+def _near_sun(optics: Optics, blob: Blob, sun_cam: np.ndarray | None) -> bool:
+    if sun_cam is None or sun_cam[2] <= 0.0:
+        return False
+    ray = np.array([blob.u_px, blob.v_px, optics.focal_px])
+    cos = float(ray @ sun_cam) / (float(np.linalg.norm(ray)) * float(np.linalg.norm(sun_cam)))
+    return cos > math.cos(SUN_GLARE_RAD)
+
+
+def detect_by_contrast(
+    image: np.ndarray,
+    optics: Optics,
+    min_area_px: float = 2.0,
+    effects: Effects = _DEFAULT_EFFECTS,
+    sun_cam: np.ndarray | None = None,
+) -> Detections:
+    """The blobs of ``image`` (uint8) by their contrast against their own surroundings (module
+    docstring), obstacles first. ``sun_cam``: the direction to the sun in the camera frame, where
+    the navigation knows it (None: a saturated sun is a beacon like any light)."""
+    grid = undistorted_pixel_grid(optics)
+    noise = frame_noise_dn(image)
+    # saturation before any denoising (a blur would take a small light's peak below white); noise
+    # on a saturated area leaves about half its pixels at white: closed, it is one blob again
+    white = float(tone_dn(255.0, effects)) - SATURATION_MARGIN_DN
+    saturated = cv2.morphologyEx((image >= white).view(np.uint8), cv2.MORPH_CLOSE, _KERNEL_3)
+    if NOISE_K * noise > MIN_CONTRAST_DN:
+        sigma = min(
+            max(NOISE_K * noise / (2 * math.sqrt(math.pi) * MIN_CONTRAST_DN), 1.0), _MAX_DENOISE_SIGMA_PX
+        )
+        image = cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+        noise /= 2 * math.sqrt(math.pi) * sigma
+    contrast = Contrast(image, max(MIN_CONTRAST_DN, NOISE_K * noise))
+    bright = contrast.beyond(False)
+    found: dict[str, list] = {OBSTACLE: [], BEACON: []}
+    dropped = 0
+    full = np.zeros_like(saturated)
+    for kind, dark, mask in (
+        (OBSTACLE, True, contrast.beyond(True)),
+        (OBSTACLE, False, bright),
+        (BEACON, False, saturated),
+    ):
+        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        kept = _largest(contours, MAX_BLOBS_PER_CLASS)
+        dropped += len(contours) - len(kept)
+        for contour in _round_parts(kept, mask, contrast, dark, optics.width_px):
+            own, (c0, r0) = _own_mask(image, contour, dark)
+            rows, cols = slice(r0, r0 + own.shape[0]), slice(c0, c0 + own.shape[1])
+            if kind == OBSTACLE and not dark and saturated[rows, cols].any():
+                continue  # a light's rim or glow, bright without saturating: the beacon's
+            pieces, _ = cv2.findContours(own, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(c0, r0))
+            if not pieces:
+                continue
+            full[rows, cols] = own
+            blob = _blob(
+                kind, image, full, max(pieces, key=cv2.contourArea), optics, grid, min_area_px, dark=dark
+            )
+            full[rows, cols] = 0
+            if blob is not None and not _near_sun(optics, blob, sun_cam):
+                found[kind].append(blob)
+    return Detections((*found[OBSTACLE], *found[BEACON]), dropped)
