@@ -273,3 +273,25 @@ def test_scorer_split_and_empty_summary():
     halves = [blob_at(-30.0, 0.0, 20.0), blob_at(30.0, 0.0, 20.0)]
     score = scorer.add_frame([a], halves)
     assert (score.splits, score.false_detections, score.merges, score.misses) == (1, 0, 0, ())
+
+
+def test_scorer_counts_clutters_tracks_and_times_the_first_confirmed_track():
+    """A confirmed track that sits on no obstacle for most of its frames in view is a false track;
+    the delay from an obstacle's first frame in view to the first confirmed track on it is timed;
+    a track outside the frame counts neither way."""
+    scorer = Scorer(OPTICS)
+    a = truth_of("A", np.array([0.0, 0.0, 100.0]), 2.0)
+    for k in range(10):
+        t = 1.0 + 0.1 * k
+        tracks = {"T9": (-200.0, 120.0)}  # on clutter: nothing within the gate
+        if k >= 3:
+            tracks["T1"] = (1.0, 0.0)  # on A, confirmed from the fourth frame
+        if k >= 8:
+            tracks["T5"] = (900.0, 0.0)  # outside the frame
+        scorer.add_frame([a], [blob_at(0.0, 0.0, 6.0)], tracks, t)
+    s = scorer.summary()
+    assert s["false_tracks_confirmed"] == 1
+    assert s["seen_to_confirmed_s"] == {"A": pytest.approx(0.3)}
+    assert s["false_detections_per_frame"] == 0.0
+    json.dumps(s, allow_nan=False)
+    assert Scorer(OPTICS).summary()["false_detections_per_frame"] is None

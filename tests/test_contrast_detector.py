@@ -172,3 +172,10 @@ def test_it_needs_no_exposure_settings_but_the_white_level(effects):
     blobs = detect_by_contrast(image, OPTICS, effects=effects).blobs
     for obj in objects:
         assert_found(blobs, obj, obj.kind, tol_px=0.5)
+
+
+def test_the_bench_times_a_scene_frame_through_the_whole_pipeline():
+    from harness.tools.bench import SCENE_BENCH, frame_pipeline_ms
+
+    median, p99 = frame_pipeline_ms(frames=5, settings=SCENE_BENCH)
+    assert 0 < median <= p99 < 10_000

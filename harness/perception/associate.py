@@ -344,6 +344,10 @@ class Scorer:
         self.missed: Counter = Counter()
         self._labels: dict[str, deque] = {}
         self._majority: dict[str, str] = {}
+        self._on_obstacle: Counter = Counter()  # per confirmed track: frames near an obstacle ...
+        self._off_obstacle: Counter = Counter()  # ... and frames near none (clutter's track)
+        self._first_seen_s: dict[str, float] = {}  # per obstacle: its first frame in view
+        self._confirmed_after_s: dict[str, float] = {}  # ... to the first confirmed track on it
 
     def _distorted(self, u_px: float, v_px: float) -> tuple[float, float]:
         """(col, row) of an undistorted image point in the rendered image (radial k1, k2)."""
@@ -375,10 +379,16 @@ class Scorer:
         truth: Sequence[TruthObject],
         blobs: Sequence[Blob],
         tracks: Mapping[str, tuple[float, float]] | None = None,
+        time_s: float | None = None,
     ) -> FrameScore:
         """Score one frame. ``tracks``: each confirmed track's image point at the frame's capture
-        time (e.g. from ``scene_obstacles`` at that time and pose)."""
+        time (e.g. from ``scene_obstacles`` at that time and pose); ``time_s``: that time, for the
+        delay from an obstacle's first frame in view to its first confirmed track."""
         in_view = [t for t in truth if t.centroid_px is not None]
+        if time_s is not None:
+            for t in in_view:
+                if t.kind == OBSTACLE and not t.occluded:
+                    self._first_seen_s.setdefault(t.name, time_s)
         candidates = {t.name: [j for j, b in enumerate(blobs) if self._is_candidate(t, b)] for t in in_view}
         matched: dict[str, int | None] = {}
         for t in in_view:
@@ -410,7 +420,7 @@ class Scorer:
             len([j for j in range(len(blobs)) if j not in candidate_blobs]),
             len([j for j, n in owners.items() if n >= 2]),
             splits,
-            self._swaps(in_view, tracks or {}),
+            self._swaps(in_view, tracks or {}, time_s),
         )
         self.frames += 1
         self.detections += len(blobs)
@@ -421,15 +431,23 @@ class Scorer:
         return score
 
     def _swaps(
-        self, in_view: Sequence[TruthObject], tracks: Mapping[str, tuple[float, float]]
+        self, in_view: Sequence[TruthObject], tracks: Mapping[str, tuple[float, float]], time_s: float | None
     ) -> tuple[str, ...]:
+        """The tracks whose majority obstacle changed this frame; on the way, each in-frame track
+        is counted on an obstacle or on none, and an obstacle's first confirmed track timed."""
         obstacles = [t for t in in_view if t.kind == OBSTACLE]
+        half_w, half_h = self.optics.width_px / 2, self.optics.height_px / 2
         swapped = []
         for track_id, (u, v) in tracks.items():
             dist = {t.name: math.hypot(t.centroid_px[0] - u, t.centroid_px[1] - v) for t in obstacles}
             nearest = min(dist, key=dist.get) if dist else None
             if nearest is None or dist[nearest] > self.track_gate_px:
+                if abs(u) <= half_w and abs(v) <= half_h:
+                    self._off_obstacle[track_id] += 1
                 continue
+            self._on_obstacle[track_id] += 1
+            if time_s is not None and nearest in self._first_seen_s:
+                self._confirmed_after_s.setdefault(nearest, time_s - self._first_seen_s[nearest])
             labels = self._labels.setdefault(track_id, deque(maxlen=self.swap_window))
             labels.append(nearest)
             counts = Counter(labels)
@@ -466,4 +484,10 @@ class Scorer:
                 n for (kind, _), n in self.opportunities.items() if kind == BEACON
             ),
             "destination_pixel_error_px_median": _percentile(beacon_errors, 50),
+            "false_detections_per_frame": self.false_detections / self.frames if self.frames else None,
+            # a confirmed track that spent most of its frames in view near no obstacle: clutter's
+            "false_tracks_confirmed": sum(
+                n > self._on_obstacle[track] for track, n in self._off_obstacle.items()
+            ),
+            "seen_to_confirmed_s": dict(sorted(self._confirmed_after_s.items())),
         }

@@ -53,7 +53,7 @@ MAX_SPLITS_PER_LEVEL = 12
 SUN_GLARE_RAD = math.radians(8.0)  # blobs this near the sun's direction are glare
 _MAX_DENOISE_SIGMA_PX = 5.0
 _DEFAULT_EFFECTS = Effects()
-_KERNEL_3, _KERNEL_5 = np.ones((3, 3), np.uint8), np.ones((5, 5), np.uint8)
+_KERNEL_3, _KERNEL_7 = np.ones((3, 3), np.uint8), np.ones((7, 7), np.uint8)
 
 
 def frame_noise_dn(image: np.ndarray) -> float:
@@ -69,8 +69,9 @@ def frame_noise_dn(image: np.ndarray) -> float:
 
 
 class Contrast:
-    """The frame's contrast per polarity in units of its threshold (module docstring), full size
-    (float32): 1 detects, SPLIT_LEVELS split."""
+    """The frame's contrast per polarity in units of its threshold (module docstring), at half
+    resolution (float32): 1 detects, SPLIT_LEVELS split. Half resolution finds the candidates;
+    each blob's own pixels are then taken at full resolution (``_own_mask``)."""
 
     def __init__(self, image: np.ndarray, floor_dn: float):
         h, w = image.shape
@@ -90,7 +91,7 @@ class Contrast:
                 bar = np.maximum(CLUTTER_K * clutter.astype(np.float32), floor_dn)
                 units = response.astype(np.float32) / bar
                 per_scale.append(cv2.resize(units, half.shape[::-1], interpolation=cv2.INTER_LINEAR))
-            self.units[dark] = cv2.resize(np.maximum(*per_scale), (w, h), interpolation=cv2.INTER_LINEAR)
+            self.units[dark] = np.maximum(*per_scale)
 
     def beyond(self, dark: bool, s: float = 1.0) -> np.ndarray:
         """The pixels (1) whose contrast passes ``s`` thresholds."""
@@ -107,7 +108,9 @@ def _top_hat(img: np.ndarray, op: int, se: np.ndarray, square: int) -> np.ndarra
     return cv2.morphologyEx(padded, op, se)[pad:-pad, pad:-pad]
 
 
-def _shape_ok(contour, width_px: int) -> bool:
+def _shape_ok(contour, width_px: int, scale: int = 1) -> bool:
+    """The size and shape test of a component of an image ``scale`` times smaller than the frame
+    (``width_px`` the frame's)."""
     m = cv2.moments(contour)
     area = m["m00"]
     if area <= 0.0:  # a contour without area: a line of pixels, or one or two of them
@@ -116,14 +119,16 @@ def _shape_ok(contour, width_px: int) -> bool:
     mu20, mu02, mu11 = m["mu20"] / area, m["mu02"] / area, m["mu11"] / area
     spread = math.sqrt(max((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
     major, minor = (mu20 + mu02) / 2 + spread, max((mu20 + mu02) / 2 - spread, 1e-9)
-    if 4.0 * math.sqrt(major) > MAX_SIZE_FRACTION * width_px or math.sqrt(major / minor) > MAX_ASPECT:
+    if 4.0 * math.sqrt(major) * scale > MAX_SIZE_FRACTION * width_px or math.sqrt(major / minor) > MAX_ASPECT:
         return False
-    if area < ROUNDNESS_FROM_PX:
+    if area * scale * scale < ROUNDNESS_FROM_PX:
         return True
     return 4.0 * math.pi * area / cv2.arcLength(contour, True) ** 2 >= MIN_ROUNDNESS
 
 
-def _round_parts(contours, mask: np.ndarray, contrast: Contrast, dark: bool, width_px: int) -> list:
+def _round_parts(
+    contours, mask: np.ndarray, contrast: Contrast | None, dark: bool, width_px: int, scale: int
+) -> list:
     """The components that pass the shape test. Those that fail are thresholded again at a higher
     contrast, level by level of SPLIT_LEVELS, and their round parts kept: the strong core of a
     merge is the object. One mask per level holds every failed component's stronger part."""
@@ -131,10 +136,11 @@ def _round_parts(contours, mask: np.ndarray, contrast: Contrast, dark: bool, wid
     for level in (*SPLIT_LEVELS, None):
         failed = []
         for contour in contours:
-            (parts if _shape_ok(contour, width_px) else failed).append(contour)
+            (parts if _shape_ok(contour, width_px, scale) else failed).append(contour)
         # a merge worth splitting is larger than the smallest round test; the largest few only
-        failed = sorted((c for c in failed if cv2.contourArea(c) >= ROUNDNESS_FROM_PX), key=cv2.contourArea)
-        if level is None or not failed:
+        big = ROUNDNESS_FROM_PX / scale**2
+        failed = sorted((c for c in failed if cv2.contourArea(c) >= big), key=cv2.contourArea)
+        if level is None or contrast is None or not failed:
             break
         stronger = np.zeros_like(mask)
         beyond = contrast.beyond(dark, level)
@@ -150,16 +156,17 @@ def _round_parts(contours, mask: np.ndarray, contrast: Contrast, dark: bool, wid
 
 
 def _own_mask(image: np.ndarray, contour, dark: bool) -> tuple[np.ndarray, tuple[int, int]]:
-    """The blob's pixels at full resolution: within its component grown by 2 px, those past the
+    """The blob's pixels at full resolution: within its component grown by 3 px, those past the
     level halfway between its extreme (the darkest for a dark blob) and its surroundings' median
-    (the ring just outside the grown component). (mask of the padded box, its (col, row))."""
+    (the ring just outside the grown component). (mask of the padded box, its (col, row)). The
+    contour may come from the half-resolution candidates, scaled: the growth covers the rounding."""
     h_img, w_img = image.shape
     col, row, w, h = cv2.boundingRect(contour)
-    c0, r0 = max(col - 4, 0), max(row - 4, 0)
-    c1, r1 = min(col + w + 4, w_img), min(row + h + 4, h_img)
+    c0, r0 = max(col - 5, 0), max(row - 5, 0)
+    c1, r1 = min(col + w + 5, w_img), min(row + h + 5, h_img)
     component = np.zeros((r1 - r0, c1 - c0), np.uint8)
     cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
-    grown = cv2.dilate(component, _KERNEL_5)
+    grown = cv2.dilate(component, _KERNEL_7)
     ring = cv2.dilate(grown, _KERNEL_3) & (1 - grown)
     patch = image[r0:r1, c0:c1]
     if not ring.any() or not component.any():
@@ -207,16 +214,18 @@ def detect_by_contrast(
     found: dict[str, list] = {OBSTACLE: [], BEACON: []}
     dropped = 0
     full = np.zeros_like(saturated)
-    for kind, dark, mask in (
-        (OBSTACLE, True, contrast.beyond(True)),
-        (OBSTACLE, False, bright),
-        (BEACON, False, saturated),
+    for kind, dark, mask, scale in (
+        (OBSTACLE, True, contrast.beyond(True), 2),
+        (OBSTACLE, False, bright, 2),
+        (BEACON, False, saturated, 1),
     ):
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         kept = _largest(contours, MAX_BLOBS_PER_CLASS)
         dropped += len(contours) - len(kept)
-        for contour in _round_parts(kept, mask, contrast, dark, optics.width_px):
-            own, (c0, r0) = _own_mask(image, contour, dark)
+        for contour in _round_parts(
+            kept, mask, contrast if scale == 2 else None, dark, optics.width_px, scale
+        ):
+            own, (c0, r0) = _own_mask(image, contour * scale, dark)
             rows, cols = slice(r0, r0 + own.shape[0]), slice(c0, c0 + own.shape[1])
             if kind == OBSTACLE and not dark and saturated[rows, cols].any():
                 continue  # a light's rim or glow, bright without saturating: the beacon's

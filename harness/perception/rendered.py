@@ -184,7 +184,9 @@ class RenderedPerception:
         believed = state if believed is None else believed
         cam, t = self.scenario.camera, world.time_s
         now = self.capture(state, world, believed)
-        score = self.scorer.add_frame(now.truth, now.blobs, self._tracks_in_image(now.frame))
+        score = self.scorer.add_frame(
+            now.truth, now.blobs, self._tracks_in_image(now.frame), now.frame.capture_time_s
+        )
         if not (cam.drop_rate > 0.0 and self.drop_rng.random() < cam.drop_rate):
             self.queue.append(now)
         while self.queue and self.queue[0].frame.capture_time_s + cam.latency_s <= t + 1e-9:

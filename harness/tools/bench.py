@@ -188,14 +188,26 @@ def closed_loop_rtf(plant: str, repeats: int = 3, camera: str = "geometric") -> 
     return max(run(scenario, plant, "nmpc").summary.realtime_factor for _ in range(repeats))
 
 
-def frame_pipeline_ms(frames: int = 400) -> dict:
+SCENE_BENCH = (
+    'camera.detector="contrast"',
+    'scene.terrain="fields"',
+    "scene.cloud_cover=0.5",
+    "scene.sun_elevation_deg=30.0",
+    "scene.sun_azimuth_deg=150.0",
+)
+
+
+def frame_pipeline_ms(frames: int = 400, settings: tuple[str, ...] = ()) -> tuple[float, float]:
     """Render + detect + associate one 640 x 480 frame of the paper scenario (two obstacles and
-    the beacon in view, as at t = 30 s of a straight flight), one core: median and p99 in ms."""
+    the beacon in view, as at t = 30 s of a straight flight), one core: (median, p99) in ms.
+    ``settings``: more --set assignments (SCENE_BENCH: fields, clouds, the contrast detector)."""
     from harness.perception import World
     from harness.perception.rendered import RenderedPerception
     from harness.plants.pointmass import PointMassPlant
 
-    scenario = load_scenario("paper", ('camera.model="rendered"', "uav.position_m=[-560.0, -35.0, 75.0]"))
+    scenario = load_scenario(
+        "paper", ('camera.model="rendered"', "uav.position_m=[-560.0, -35.0, 75.0]", *settings)
+    )
     plant, perception = PointMassPlant(scenario), RenderedPerception(scenario)
     state, dest = plant.reset(), np.asarray(scenario.destination.position_m, float)
     obstacles = {o.name: tuple(o.position_m) for o in scenario.obstacles}
@@ -208,9 +220,16 @@ def frame_pipeline_ms(frames: int = 400) -> dict:
             times.append(time.perf_counter() - t0)
         state = plant.step((9.81, 0.0), scenario.control_dt_s)
     ms = np.asarray(times) * 1e3
+    return float(np.median(ms)), float(np.percentile(ms, 99))
+
+
+def perception_ms() -> dict:
+    plain, scene = frame_pipeline_ms(), frame_pipeline_ms(settings=SCENE_BENCH)
     return {
-        "rendered_frame_ms_median": float(np.median(ms)),
-        "rendered_frame_ms_p99": float(np.percentile(ms, 99)),
+        "rendered_frame_ms_median": plain[0],
+        "rendered_frame_ms_p99": plain[1],
+        "scene_frame_ms_median": scene[0],
+        "scene_frame_ms_p99": scene[1],
     }
 
 
@@ -225,7 +244,7 @@ def bench(with_ipopt: bool = True) -> dict:
             "jsbsim_rtf": closed_loop_rtf("jsbsim"),
             "jsbsim_rendered_rtf": closed_loop_rtf("jsbsim", camera="rendered"),
         },
-        "perception": frame_pipeline_ms(),
+        "perception": perception_ms(),
         "bank": {
             "instances": len(bank),
             "with_obstacle": sum("obstacle" in i.active for i in bank),
@@ -269,6 +288,7 @@ def table(result: dict) -> str:
     pe = result["perception"]
     lines.append(
         f"rendered camera, one frame (render + detect + associate): median {pe['rendered_frame_ms_median']:.2f} ms, "
-        f"p99 {pe['rendered_frame_ms_p99']:.2f} ms"
+        f"p99 {pe['rendered_frame_ms_p99']:.2f} ms; over fields and clouds with the contrast detector: "
+        f"median {pe['scene_frame_ms_median']:.2f} ms, p99 {pe['scene_frame_ms_p99']:.2f} ms"
     )
     return "\n".join(lines)
