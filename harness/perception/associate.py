@@ -420,7 +420,7 @@ class Scorer:
             len([j for j in range(len(blobs)) if j not in candidate_blobs]),
             len([j for j, n in owners.items() if n >= 2]),
             splits,
-            self._swaps(in_view, tracks or {}, time_s),
+            self._follow_tracks(in_view, tracks or {}, time_s),
         )
         self.frames += 1
         self.detections += len(blobs)
@@ -430,7 +430,7 @@ class Scorer:
         self.swaps += len(score.swaps)
         return score
 
-    def _swaps(
+    def _follow_tracks(
         self, in_view: Sequence[TruthObject], tracks: Mapping[str, tuple[float, float]], time_s: float | None
     ) -> tuple[str, ...]:
         """The tracks whose majority obstacle changed this frame; on the way, each in-frame track

@@ -38,7 +38,7 @@ from harness.perception.render import tone_dn, undistorted_pixel_grid
 from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Optics
 
 FINE_SQUARE_PX, COARSE_SQUARE_PX = 17, 41  # at half and at a quarter resolution: 34 and 164 px
-CLUTTER_CELLS = 21  # the clutter's median: over 21 x 21 cells of 4 x 4 pixels at each scale
+CLUTTER_CELLS, CLUTTER_CELL_PX = 21, 4  # the clutter's median: over 21 x 21 cells of 4 x 4 px
 MIN_CONTRAST_DN = 12.0  # the least difference from the surroundings a detection needs
 # The top-hat measures from the window's extreme, which white noise puts about 3 sigma out: a
 # threshold of 7 sigma leaves 4 sigma beyond it. Clutter's bar: 3 x its median contrast.
@@ -54,6 +54,7 @@ SUN_GLARE_RAD = math.radians(8.0)  # blobs this near the sun's direction are gla
 _MAX_DENOISE_SIGMA_PX = 5.0
 _DEFAULT_EFFECTS = Effects()
 _KERNEL_3, _KERNEL_7 = np.ones((3, 3), np.uint8), np.ones((7, 7), np.uint8)
+_FINE_SQUARE, _COARSE_SQUARE = (np.ones((k, k), np.uint8) for k in (FINE_SQUARE_PX, COARSE_SQUARE_PX))
 
 
 def frame_noise_dn(image: np.ndarray) -> float:
@@ -77,35 +78,33 @@ class Contrast:
         h, w = image.shape
         half = cv2.resize(image, ((w + 1) // 2, (h + 1) // 2), interpolation=cv2.INTER_AREA)
         quarter = cv2.resize(half, ((w + 3) // 4, (h + 3) // 4), interpolation=cv2.INTER_AREA)
-        self.units = {}
-        for dark, op in ((True, cv2.MORPH_BLACKHAT), (False, cv2.MORPH_TOPHAT)):
-            per_scale = []
-            # the clutter's window is five times the element: an obstacle the element keeps
-            # fills too little of it to set the median (1/8 and 1/16 of full resolution)
-            for img, square, cells in ((half, FINE_SQUARE_PX, 4), (quarter, COARSE_SQUARE_PX, 4)):
-                se = cv2.getStructuringElement(cv2.MORPH_RECT, (square, square))
-                response = _top_hat(img, op, se, square)
-                h_c, w_c = -(-img.shape[0] // cells), -(-img.shape[1] // cells)
+        per_scale: dict[bool, list[np.ndarray]] = {True: [], False: []}
+        for img, se in ((half, _FINE_SQUARE), (quarter, _COARSE_SQUARE)):
+            padded, pad = _padded(img, se.shape[0])
+            for dark, op in ((True, cv2.MORPH_BLACKHAT), (False, cv2.MORPH_TOPHAT)):
+                response = cv2.morphologyEx(padded, op, se)[pad:-pad, pad:-pad]
+                # the clutter's window is five times the element: an obstacle the element keeps
+                # fills too little of it to set the median (cells of 4 x 4 at each scale)
+                h_c, w_c = -(-img.shape[0] // CLUTTER_CELL_PX), -(-img.shape[1] // CLUTTER_CELL_PX)
                 coarse = cv2.resize(response, (w_c, h_c), interpolation=cv2.INTER_AREA)
                 clutter = cv2.resize(cv2.medianBlur(coarse, CLUTTER_CELLS), img.shape[::-1])
                 bar = np.maximum(CLUTTER_K * clutter.astype(np.float32), floor_dn)
                 units = response.astype(np.float32) / bar
-                per_scale.append(cv2.resize(units, half.shape[::-1], interpolation=cv2.INTER_LINEAR))
-            self.units[dark] = np.maximum(*per_scale)
+                per_scale[dark].append(cv2.resize(units, half.shape[::-1], interpolation=cv2.INTER_LINEAR))
+        self.units = {dark: np.maximum(*maps) for dark, maps in per_scale.items()}
 
     def beyond(self, dark: bool, s: float = 1.0) -> np.ndarray:
         """The pixels (1) whose contrast passes ``s`` thresholds."""
         return (self.units[dark] > s).view(np.uint8)
 
 
-def _top_hat(img: np.ndarray, op: int, se: np.ndarray, square: int) -> np.ndarray:
-    """The top-hat of ``img`` with the frame padded by the median of its edge rows and columns: an
-    obstacle cut by the frame's edge meets background beyond it, so a closing fills it as if it
-    were whole (without padding, or mirrored, the element cannot reach past it)."""
+def _padded(img: np.ndarray, square: int) -> tuple[np.ndarray, int]:
+    """``img`` padded by the median of its edge rows and columns, and the pad: an obstacle cut by
+    the frame's edge meets background beyond it, so a closing fills it as if it were whole
+    (without padding, or mirrored, the element cannot reach past it)."""
     pad = square // 2 + 1
     edge = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
-    padded = cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=int(np.median(edge)))
-    return cv2.morphologyEx(padded, op, se)[pad:-pad, pad:-pad]
+    return cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=int(np.median(edge))), pad
 
 
 def _shape_ok(contour, width_px: int, scale: int = 1) -> bool:

@@ -29,7 +29,6 @@ from scipy.special import ndtri
 from harness.perception.scene import (
     E_SKY_DN,
     E_SUN_DN,
-    HAZE_VISIBILITY_M,
     SKY_HORIZON_DN,
     SceneSpec,
     paint_background,
@@ -191,7 +190,7 @@ def render_ideal(
         if camera_position_ned_m is None:
             raise ValueError("render: a scene with terrain, clouds or haze needs the camera's position")
         img = _textured_background(optics, a, np.asarray(camera_position_ned_m, float), scene)
-    visibility = HAZE_VISIBILITY_M / scene.haze if scene.haze > 0 else 0.0
+    visibility = scene.visibility_m
     light = a @ sun
     for obj in sorted(objects, key=lambda o: -float(np.linalg.norm(o.centre_cam_m))):
         c = np.asarray(obj.centre_cam_m, float)
@@ -214,7 +213,7 @@ def _textured_background(
     tex = scene_textures(scene)
     sun = scene.sun_direction_ned
     irradiance = E_SKY_DN + E_SUN_DN * max(-float(sun[2]), 0.0)  # on the level ground
-    visibility = HAZE_VISIBILITY_M / scene.haze if scene.haze > 0 else 0.0
+    visibility = scene.visibility_m
     # the background at half resolution, then interpolated: a quarter of the per-pixel work, and
     # its texture is smooth at that scale (the obstacles are drawn at full resolution over it)
     k = BACKGROUND_SCALE
@@ -223,7 +222,7 @@ def _textured_background(
     radiance = np.empty((h, w), np.float32)
     paint_background(
         radiance, axes, position[0], position[1], position[2], float(optics.focal_px) / k, cx, cy,
-        sun[0], sun[1], sun[2], irradiance, tex.ground_mips, tex.clouds, scene.ground_down_m, visibility, 1.0,
+        sun[0], sun[1], sun[2], irradiance, tex.ground_mips, tex.clouds, scene.ground_down_m, visibility,
     )  # fmt: skip
     full = cv2.resize(radiance, (w * k, h * k), interpolation=cv2.INTER_LINEAR)[
         : optics.height_px, : optics.width_px

@@ -64,6 +64,11 @@ class SceneSpec:
         return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), -math.sin(el)])
 
     @property
+    def visibility_m(self) -> float:
+        """How far the haze lets one see (contrast falls as exp(-d / it)); 0: no haze."""
+        return HAZE_VISIBILITY_M / self.haze if self.haze > 0 else 0.0
+
+    @property
     def plain(self) -> bool:
         return self.terrain == "flat" and self.cloud_cover == 0.0 and self.haze == 0.0
 
@@ -226,7 +231,6 @@ def paint_background(
     clouds,
     ground_down_m,
     visibility_m,
-    gain,
 ):
     """Fill ``img`` (float32, DN before the camera's tone curve) with ground and sky for the
     camera at (cam_n, cam_e, cam_d) NED with ``axes`` (rows: right, down, forward in NED)."""
@@ -262,4 +266,4 @@ def paint_background(
                 value = sky_radiance(
                     d0, d1, min(d2, 0.0), s0, s1, s2, clouds, cam_n, cam_e, cloud_above, visibility_m
                 )
-            img[row, col] = value * gain
+            img[row, col] = value
