@@ -141,6 +141,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     add_estimate(sub, arguments)
 
+    from harness.tools.perception_command import add_parser as add_perception
+
+    add_perception(sub, arguments)
+
     rpt = sub.add_parser("report", help="HTML and PDF report of a run, campaign, falsify or estimate folder")
     rpt.add_argument(
         "dir",
@@ -239,8 +243,10 @@ def _command(args):
     """The workflow of the parsed command (imported only when called: a slow import each)."""
     from harness.tools import commands
     from harness.tools.estimate_command import estimate_command
+    from harness.tools.perception_command import perception_command
 
     return {
+        "perception": perception_command,
         "estimate": estimate_command,
         "replay": commands.replay_command,
         "bench": commands.bench_command,

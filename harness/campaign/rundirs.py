@@ -14,11 +14,14 @@ from harness.campaign.sweep import RunSpec
 from harness.verdict.summary import RunSummary, SummaryError, error_summary, read_summary
 
 RUNS = "runs"
-RUN_FILES = {"summary.json", "trace.csv.gz"}  # what write_run_dir puts in a run folder
+# what write_run_dir puts in a run folder (detections: a camera that keeps them, the rendered one)
+RUN_FILES = {"summary.json", "trace.csv.gz", "detections.csv.gz"}
 PARTIAL = ".tmp-"  # the prefix of a run folder being written
 
 
-def write_run_dir(out: Path, spec: RunSpec, summary: RunSummary, trace_csv: str | None) -> None:
+def write_run_dir(
+    out: Path, spec: RunSpec, summary: RunSummary, trace_csv: str | None, detections_csv: str | None = None
+) -> None:
     """Write a finished run under a temporary name, then rename: whole or absent."""
     final = out / RUNS / spec.run_id
     tmp = out / RUNS / f"{PARTIAL}{spec.run_id}-{os.getpid()}"
@@ -30,6 +33,9 @@ def write_run_dir(out: Path, spec: RunSpec, summary: RunSummary, trace_csv: str 
             # level 1: a paper run's trace in 0.03 s and 1.06 MB; level 9 took 0.22 s for 0.96 MB
             with gzip.open(tmp / "trace.csv.gz", "wt", compresslevel=1) as fh:
                 fh.write(trace_csv)
+        if detections_csv is not None:
+            with gzip.open(tmp / "detections.csv.gz", "wt", compresslevel=1) as fh:
+                fh.write(detections_csv)
         shutil.rmtree(final, ignore_errors=True)  # a duplicate from a run killed late, or unreadable
         os.replace(tmp, final)
     except BaseException:
@@ -74,12 +80,11 @@ def execute_run(spec: RunSpec, out: str, keep_trace: bool, timeout_s: float | No
         result = run(scenario, spec.plant, spec.controller, deadline_s=timeout_s)
         summary = identify(result.summary, spec)
         trace = trace_csv(result.trace) if keep_trace and result.trace else None
+        detections = trace_csv(result.detections) if result.detections is not None else None
     except Exception as exc:  # the campaign records it and goes on
-        summary, trace = (
-            failed_summary(spec, f"{type(exc).__name__}: {exc}", time.perf_counter() - start),
-            None,
-        )
-    write_run_dir(Path(out), spec, summary, trace)
+        summary = failed_summary(spec, f"{type(exc).__name__}: {exc}", time.perf_counter() - start)
+        trace = detections = None
+    write_run_dir(Path(out), spec, summary, trace, detections)
     return summary
 
 

@@ -177,8 +177,15 @@ class Camera(_Section):
     drop_rate: float = Field(
         0.0, ge=0.0, lt=1.0, description="chance a frame is lost (the last one is reused)"
     )
-    model: Literal["geometric", "rendered"] = Field(
-        "geometric", description="project centres, or render frames and detect features in them"
+    model: Literal["geometric", "rendered", "error-model"] = Field(
+        "geometric",
+        description=(
+            "project centres; render frames and detect features in them; or replay a perception "
+            "error model fitted from rendered runs (camera.error_model)"
+        ),
+    )
+    error_model: str | None = Field(
+        None, description="error-model: the model file `harness perception fit` wrote"
     )
     # the rendered camera (camera.model = "rendered")
     noise_dn: float = Field(0.0, ge=0.0, le=100.0, description="rendered: white noise std, grey levels")
@@ -485,11 +492,35 @@ class Scenario(_Section):
     def _above_the_ground(self):
         """The rendered scene's ground plane lies below the UAV's start (a camera under it would see
         sky everywhere)."""
-        if self.camera.model == "rendered" and self.uav.position_m[2] >= self.ground_down_m:
+        if self.camera.model != "geometric" and self.uav.position_m[2] >= self.ground_down_m:
             raise ValueError(
                 f"scene.ground_alt_msl_m = {self.scene.ground_alt_msl_m:g}: the UAV starts at "
                 f"{self.home.alt_msl_m - self.uav.position_m[2]:g} m MSL, at or below the ground; "
                 "expected the ground below the UAV"
+            )
+        return self
+
+    @model_validator(mode="after")
+    def _within_the_error_model(self):
+        """An error model holds where it was fitted: its file must exist and the scenario's scene,
+        detector and camera lie within the conditions of its rendered runs."""
+        if self.camera.model != "error-model":
+            return self
+        if not self.camera.error_model:
+            raise ValueError(
+                'camera.model = "error-model" needs camera.error_model: the file `harness perception '
+                "fit CAMPAIGN_DIR` wrote"
+            )
+        from harness.perception.error_model import ErrorModelError, load_error_model
+
+        try:
+            outside = load_error_model(self.camera.error_model).outside(self)
+        except ErrorModelError as exc:
+            raise ValueError(f"camera.error_model = {self.camera.error_model!r}: {exc}") from None
+        if outside:
+            raise ValueError(
+                f"camera.error_model = {self.camera.error_model!r} was fitted in other conditions: "
+                f"{'; '.join(outside)}; expected settings the model's rendered runs had (fit it on them)"
             )
         return self
 

@@ -51,6 +51,8 @@ _MIN_DEPTH_M = 1.0  # a track closer than this in front of the camera is not ima
 _PIXEL_NOISE_PX2 = 1.0
 _TENTATIVE_MAX_MISSES = 2
 RANGE_BANDS_M = ((0.0, 50.0), (50.0, 100.0), (100.0, 200.0), (200.0, 300.0), (300.0, math.inf))
+# |contrast| against the background, grey levels: the plain scene's obstacles stand 65-135 DN off it
+CONTRAST_BANDS_DN = ((0.0, 10.0), (10.0, 20.0), (20.0, 40.0), (40.0, 80.0), (80.0, math.inf))
 
 
 def _assign(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
@@ -90,7 +92,8 @@ def pair_ranges(
     index = [i for i, b in enumerate(blobs) if b.kind == OBSTACLE]
     if not index or not returns:
         return out
-    rays = np.array([_centre_ray(blobs[i], optics_focal_px) for i in index])
+    rays = np.array([(blobs[i].u_centre_px, blobs[i].v_centre_px, optics_focal_px) for i in index])
+    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
     bearings = np.array([r.bearing_cam / np.linalg.norm(r.bearing_cam) for r in returns])
     angle_deg = np.degrees(np.arccos(np.clip(rays @ bearings.T, -1.0, 1.0)))  # unit vectors
     for i, j in _assign(angle_deg, gate_deg):
@@ -180,15 +183,17 @@ class ImageTracker:
         detections = [(b, r) for b, r in blobs_with_ranges if b.kind == OBSTACLE]
         predicted = [_predicted(t, frame_time_s, config) for t in self.tracks]
         cost = np.full((len(predicted), len(detections)), np.inf)
+        centres = np.array([(b.u_centre_px, b.v_centre_px) for b, _ in detections]).reshape(-1, 2)
+        noise = _PIXEL_NOISE_PX2 + np.array([b.area_px for b, _ in detections]) / 10.0
         for i, track in enumerate(predicted):
             projection = _projection(track, axes, origin, focal_px)
             if projection is None:
                 continue
             uv, S_track = projection
-            for j, (blob, _) in enumerate(detections):
-                nu = np.array([blob.u_centre_px, blob.v_centre_px]) - uv
-                S = S_track + (_PIXEL_NOISE_PX2 + blob.area_px / 10.0) * np.eye(2)
-                cost[i, j] = nu @ np.linalg.solve(S, nu)
+            # nu' S^-1 nu for every blob at once, S = S_track + noise I (2 x 2: Cramer's rule)
+            nu0, nu1 = centres[:, 0] - uv[0], centres[:, 1] - uv[1]
+            a, b, d = S_track[0, 0] + noise, S_track[0, 1], S_track[1, 1] + noise
+            cost[i] = (d * nu0 * nu0 - 2.0 * b * nu0 * nu1 + a * nu1 * nu1) / (a * d - b * b)
         assigned = dict(_assign(cost, config.gate_chi2))
 
         tracks = []
@@ -291,10 +296,16 @@ class TruthObject:
     radius_m: float
     centroid_px: tuple[float, float] | None
     occluded: bool = False
+    contrast_dn: float = math.nan  # an obstacle's grey level less the background's behind it
 
     @property
     def range_m(self) -> float:
         return float(np.linalg.norm(self.centre_cam_m))
+
+    def radius_px(self, focal_px: float) -> float:
+        """The image radius of the sphere's disc near the axis (inf with the camera inside it)."""
+        d, r = self.range_m, self.radius_m
+        return focal_px * r / math.sqrt(d * d - r * r) if d > r else math.inf
 
 
 @dataclass(frozen=True)
@@ -306,17 +317,38 @@ class FrameScore:
     matched: dict[str, int | None]
     errors_px: dict[str, float]
     misses: tuple[str, ...]
-    false_detections: int
+    false_blobs: tuple[int, ...]  # the blobs that are no truth's candidate
     merges: int
     splits: int
     swaps: tuple[str, ...]  # ids of the tracks whose majority truth changed in this frame
 
+    @property
+    def false_detections(self) -> int:
+        return len(self.false_blobs)
 
-def _band(range_m: float) -> str:
-    for lo, hi in RANGE_BANDS_M:
-        if range_m < hi:
+
+@dataclass(frozen=True)
+class _BlobArrays:
+    """A frame's blobs as arrays: a frame of clutter holds a hundred of them."""
+
+    kinds: np.ndarray
+    uv: np.ndarray  # (n, 2) area centroids
+    bbox: np.ndarray  # (n, 4) col, row, width, height
+
+    @classmethod
+    def of(cls, blobs: Sequence[Blob]) -> _BlobArrays:
+        return cls(
+            np.array([b.kind for b in blobs], dtype=object),
+            np.array([(b.u_px, b.v_px) for b in blobs], float).reshape(-1, 2),
+            np.array([b.bbox_px for b in blobs], float).reshape(-1, 4),
+        )
+
+
+def _band(value: float, bands=RANGE_BANDS_M) -> str:
+    for lo, hi in bands:
+        if value < hi:
             return f"{lo:g}-{hi:g}" if math.isfinite(hi) else f"{lo:g}+"
-    raise AssertionError(range_m)
+    raise AssertionError(value)
 
 
 def _percentile(values: list[float], q: float) -> float | None:
@@ -342,6 +374,8 @@ class Scorer:
         self.errors_px: dict[Kind, list[float]] = {OBSTACLE: [], BEACON: []}
         self.opportunities: Counter = Counter()  # (kind, band)
         self.missed: Counter = Counter()
+        self.opportunities_by_contrast: Counter = Counter()  # (kind, |contrast| band)
+        self.missed_by_contrast: Counter = Counter()
         self._labels: dict[str, deque] = {}
         self._majority: dict[str, str] = {}
         self._on_obstacle: Counter = Counter()  # per confirmed track: frames near an obstacle ...
@@ -357,22 +391,17 @@ class Scorer:
         cx, cy = o.principal_point_px
         return cx + u_px * s, cy + v_px * s
 
-    def _is_candidate(self, truth: TruthObject, blob: Blob) -> bool:
-        if blob.kind != truth.kind:
-            return False
+    def _candidates(self, truth: TruthObject, blobs: _BlobArrays) -> list[int]:
+        """The blobs that are ``truth``'s candidates (the class docstring), in index order."""
         u, v = truth.centroid_px
-        d = truth.range_m
-        radius_px = (
-            self.optics.focal_px * truth.radius_m / math.sqrt(d**2 - truth.radius_m**2)
-            if d > truth.radius_m
-            else math.inf
+        near = np.hypot(blobs.uv[:, 0] - u, blobs.uv[:, 1] - v) <= max(
+            self.match_px, truth.radius_px(self.optics.focal_px)
         )
-        if math.hypot(blob.u_px - u, blob.v_px - v) <= max(self.match_px, radius_px):
-            return True
         col, row = self._distorted(u, v)
-        c0, r0, w, h = blob.bbox_px
+        c0, r0, w, h = blobs.bbox.T
         m = self.match_px + 0.5  # pixel i covers [i - 0.5, i + 0.5]
-        return c0 - m <= col <= c0 + w - 1 + m and r0 - m <= row <= r0 + h - 1 + m
+        inside = (c0 - m <= col) & (col <= c0 + w - 1 + m) & (r0 - m <= row) & (row <= r0 + h - 1 + m)
+        return np.flatnonzero((blobs.kinds == truth.kind) & (near | inside)).tolist()
 
     def add_frame(
         self,
@@ -389,7 +418,8 @@ class Scorer:
             for t in in_view:
                 if t.kind == OBSTACLE and not t.occluded:
                     self._first_seen_s.setdefault(t.name, time_s)
-        candidates = {t.name: [j for j, b in enumerate(blobs) if self._is_candidate(t, b)] for t in in_view}
+        arrays = _BlobArrays.of(blobs)
+        candidates = {t.name: self._candidates(t, arrays) for t in in_view}
         matched: dict[str, int | None] = {}
         for t in in_view:
             u, v = t.centroid_px
@@ -401,9 +431,14 @@ class Scorer:
         for t in visible:
             j = matched[t.name]
             self.opportunities[t.kind, _band(t.range_m)] += 1
+            contrast = None if math.isnan(t.contrast_dn) else _band(abs(t.contrast_dn), CONTRAST_BANDS_DN)
+            if contrast is not None:
+                self.opportunities_by_contrast[t.kind, contrast] += 1
             if j is None:
                 misses.append(t.name)
                 self.missed[t.kind, _band(t.range_m)] += 1
+                if contrast is not None:
+                    self.missed_by_contrast[t.kind, contrast] += 1
                 continue
             if owners[j] == 1 and not blobs[j].touches_edge:
                 errors[t.name] = math.hypot(
@@ -417,7 +452,7 @@ class Scorer:
             matched,
             errors,
             tuple(misses),
-            len([j for j in range(len(blobs)) if j not in candidate_blobs]),
+            tuple(j for j in range(len(blobs)) if j not in candidate_blobs),
             len([j for j, n in owners.items() if n >= 2]),
             splits,
             self._follow_tracks(in_view, tracks or {}, time_s),
@@ -466,6 +501,14 @@ class Scorer:
             b: (self.missed[OBSTACLE, b] / n if (n := self.opportunities[OBSTACLE, b]) else None)
             for b in bands
         }
+        by_contrast = {
+            b: (
+                self.missed_by_contrast[OBSTACLE, b] / n
+                if (n := self.opportunities_by_contrast[OBSTACLE, b])
+                else None
+            )
+            for b in (_band(lo, CONTRAST_BANDS_DN) for lo, _ in CONTRAST_BANDS_DN)
+        }
         obstacle_errors, beacon_errors = self.errors_px[OBSTACLE], self.errors_px[BEACON]
         return {
             "pixel_error_px_median": _percentile(obstacle_errors, 50),
@@ -479,6 +522,8 @@ class Scorer:
             "swaps": self.swaps,
             "miss_rate_by_range_m": rate,
             "opportunities_by_range_m": {b: self.opportunities[OBSTACLE, b] for b in bands},
+            # the obstacle's contrast against what lies behind it (TruthObject.contrast_dn)
+            "miss_rate_by_contrast_dn": by_contrast,
             "destination_misses": sum(n for (kind, _), n in self.missed.items() if kind == BEACON),
             "destination_frames_in_view": sum(
                 n for (kind, _), n in self.opportunities.items() if kind == BEACON

@@ -230,6 +230,44 @@ def _textured_background(
     return np.clip(full + 0.5, 0, 255).astype(np.uint8)
 
 
+def background_dn(
+    optics: Optics, scene: SceneSpec, camera_axes_ned: np.ndarray, camera_position_ned_m, ray_cam
+) -> float:
+    """The background's grey level (before the camera's tone curve) along one camera-frame ray
+    (z > 0), as ``render_ideal`` paints it: the background kernel run on one pixel placed on the
+    ray, at the background's own resolution (so the same mip level of the ground)."""
+    a = np.asarray(camera_axes_ned, float)
+    x, y, z = (float(c) for c in ray_cam)
+    if scene.plain:
+        return GROUND_DN if float(a[:, 2] @ (x, y, z)) > 0.0 else SKY_DN
+    tex, sun = scene_textures(scene), scene.sun_direction_ned
+    f = float(optics.focal_px) / BACKGROUND_SCALE
+    pixel = np.empty((1, 1), np.float32)
+    position = np.asarray(camera_position_ned_m, float)
+    paint_background(
+        pixel, a, position[0], position[1], position[2], f, -f * x / z, -f * y / z, sun[0], sun[1], sun[2],
+        E_SKY_DN + E_SUN_DN * max(-float(sun[2]), 0.0), tex.ground_mips, tex.clouds, scene.ground_down_m,
+        scene.visibility_m,
+    )  # fmt: skip
+    return float(np.clip(pixel[0, 0] + 0.5, 0, 255))
+
+
+def sphere_dn(obj: RenderObject, camera_axes_ned: np.ndarray, scene: SceneSpec) -> float:
+    """An obstacle's mean grey level over its disc (before the tone curve), as ``render_ideal``
+    shades it: Lambert's sphere seen from afar at phase angle g from the sun averages
+    (2 / 3 pi) (sin g + (pi - g) cos g) of its sunlit radiance over the disc, then the haze (within
+    about 2 % at 7 deg wide, where the camera no longer sees the band along the limb)."""
+    c = np.asarray(obj.centre_cam_m, float)
+    d = float(np.linalg.norm(c))
+    light = np.asarray(camera_axes_ned, float) @ scene.sun_direction_ned
+    g = math.acos(max(-1.0, min(1.0, float(-c @ light) / d)))
+    mean_lit = 2.0 / (3.0 * math.pi) * (math.sin(g) + (math.pi - g) * math.cos(g))
+    value = obj.albedo * (E_SKY_DN + E_SUN_DN * mean_lit)
+    visibility = scene.visibility_m
+    keep = math.exp(-d / visibility) if visibility else 1.0
+    return min(keep * value + (1.0 - keep) * SKY_HORIZON_DN, 255.0)
+
+
 def render(
     optics: Optics,
     effects: Effects,

@@ -32,6 +32,7 @@ from harness.perception.associate import (
 from harness.perception.camera import camera_point
 from harness.perception.contrast import detect_by_contrast
 from harness.perception.detect import detect_frame
+from harness.perception.evidence import DetectionLog, contrast_dn
 from harness.perception.geometric import Perceived, World, image_point_columns
 from harness.perception.render import analytic_centroid_px, render
 from harness.perception.scene import scene_spec
@@ -105,6 +106,7 @@ class RenderedPerception:
         self._previous: tuple[float, np.ndarray] | None = None
         self.last_capture: _Capture | None = None
         self.blobs_dropped = 0  # components beyond the detector's per-frame cap, never measured
+        self.log = DetectionLog(self.optics.focal_px)
 
     # -- sensing -------------------------------------------------------------------------------
     def _objects(self, state: PlantState, world: World) -> list[RenderObject]:
@@ -134,19 +136,40 @@ class RenderedPerception:
             out.append(RangeReturn(p / d, max(0.0, d + sen.range_bias_m + noise)))
         return tuple(out)
 
-    def _truth(self, objects: list[RenderObject]) -> tuple[TruthObject, ...]:
+    def _truth(self, objects: list[RenderObject], state: PlantState) -> tuple[TruthObject, ...]:
         """Each object's analytic image centre (None when behind the camera or outside the
-        frame) and whether a nearer one hides it."""
+        frame), whether a nearer one hides it, and an obstacle's contrast where it is in view."""
         hidden = occluded(objects)
         half_w, half_h = self.optics.width_px / 2, self.optics.height_px / 2
         out = []
         for ob, h in zip(objects, hidden):
-            c = None
+            c, contrast = None, math.nan
             if ob.centre_cam_m[2] > ob.radius_m:
                 u, v = analytic_centroid_px(self.optics, ob.centre_cam_m, ob.radius_m)
                 c = (u, v) if abs(u) <= half_w and abs(v) <= half_h else None
-            out.append(TruthObject(ob.name, ob.kind, ob.centre_cam_m, ob.radius_m, c, h))
+            if c is not None and not h:
+                contrast = contrast_dn(
+                    self.optics, self.effects, self.scene, state.camera_axes_ned, state.position_ned_m, ob
+                )
+            out.append(TruthObject(ob.name, ob.kind, ob.centre_cam_m, ob.radius_m, c, h, contrast))
         return tuple(out)
+
+    def _detect(
+        self, state: PlantState, believed: PlantState, objects: list[RenderObject], rates, truth
+    ) -> tuple[np.ndarray | None, tuple[Blob, ...]]:
+        """The frame rendered from the true pose and the detector's blobs in it."""
+        image = render(
+            self.optics, self.effects, state.camera_axes_ned, objects, rates, self.image_rng, self.scene,
+            state.position_ned_m,
+        )  # fmt: skip
+        cam = self.scenario.camera
+        if cam.detector == "contrast":
+            sun_cam = believed.camera_axes_ned @ self.scene.sun_direction_ned  # where navigation puts it
+            found = detect_by_contrast(image, self.optics, cam.min_blob_area_px, self.effects, sun_cam)
+        else:
+            found = detect_frame(image, self.optics, cam.min_blob_area_px, self.effects)
+        self.blobs_dropped += found.dropped
+        return image, found.blobs
 
     def capture(self, state: PlantState, world: World, believed: PlantState | None = None) -> _Capture:
         """Render, detect and range one frame at ``world.time_s`` from the true pose; the frame
@@ -161,21 +184,10 @@ class RenderedPerception:
         )
         self._previous = (world.time_s, axes)
         objects = self._objects(state, world)
-        image = render(
-            self.optics, self.effects, axes, objects, rates, self.image_rng, self.scene, state.position_ned_m
-        )
-        cam = self.scenario.camera
-        if cam.detector == "contrast":
-            sun_cam = (
-                believed.camera_axes_ned @ self.scene.sun_direction_ned
-            )  # the sun where navigation puts it
-            found = detect_by_contrast(image, self.optics, cam.min_blob_area_px, self.effects, sun_cam)
-        else:
-            found = detect_frame(image, self.optics, cam.min_blob_area_px, self.effects)
-        self.blobs_dropped += found.dropped
-        blobs = found.blobs
+        truth = self._truth(objects, state)
+        image, blobs = self._detect(state, believed, objects, rates, truth)
         frame = Frame(world.time_s, image, believed.camera_axes_ned, believed.position_ned_m.copy())
-        return _Capture(frame, blobs, self._range_returns(objects), self._truth(objects))
+        return _Capture(frame, blobs, self._range_returns(objects), truth)
 
     # -- the tick ------------------------------------------------------------------------------
     def perceive(self, state: PlantState, world: World, believed: PlantState | None = None) -> Perceived:
@@ -187,6 +199,7 @@ class RenderedPerception:
         score = self.scorer.add_frame(
             now.truth, now.blobs, self._tracks_in_image(now.frame), now.frame.capture_time_s
         )
+        self.log.add(now.frame.capture_time_s, now.truth, now.blobs, score)
         if not (cam.drop_rate > 0.0 and self.drop_rng.random() < cam.drop_rate):
             self.queue.append(now)
         while self.queue and self.queue[0].frame.capture_time_s + cam.latency_s <= t + 1e-9:
@@ -271,3 +284,7 @@ class RenderedPerception:
 
     def summary(self) -> dict:
         return {**self.scorer.summary(), "blobs_dropped": self.blobs_dropped}
+
+    def detections(self) -> dict[str, np.ndarray]:
+        """The run's detections table (evidence.py): what an error model is fitted from."""
+        return self.log.table()

@@ -61,7 +61,7 @@ class Frame:
     """One rendered image and when and where it was taken."""
 
     capture_time_s: float
-    image: np.ndarray  # (height, width) uint8 grey levels
+    image: np.ndarray | None  # (height, width) uint8 grey levels; None: a camera that draws none
     camera_axes_ned: np.ndarray  # rows: right, down, forward in NED, at capture
     camera_position_ned_m: np.ndarray
 

@@ -80,6 +80,13 @@ class ScoresItself(Protocol):
     def summary(self) -> dict: ...
 
 
+@runtime_checkable
+class RecordsDetections(Protocol):
+    """A perception that keeps the evidence of each frame (a run's detections table)."""
+
+    def detections(self) -> dict[str, np.ndarray]: ...
+
+
 @dataclass(frozen=True)
 class RunResult:
     scenario: Scenario
@@ -92,6 +99,7 @@ class RunResult:
     final_state: PlantState
     truth: Truth
     perception: str = "geometric"  # the perception's name
+    detections: dict[str, np.ndarray] | None = None  # RecordsDetections' table, if it keeps one
 
 
 def make_controller(scenario: Scenario, name: str) -> Controller:
@@ -104,11 +112,16 @@ def make_controller(scenario: Scenario, name: str) -> Controller:
 
 
 def make_perception(scenario: Scenario) -> Perception:
-    """The scenario's camera model: "geometric" (centres projected) or "rendered" (frames)."""
+    """The scenario's camera model: "geometric" (centres projected), "rendered" (frames) or
+    "error-model" (the rendered pipeline with a fitted model in place of frames and detector)."""
     if scenario.camera.model == "rendered":
         from harness.perception.rendered import RenderedPerception
 
         return RenderedPerception(scenario)
+    if scenario.camera.model == "error-model":
+        from harness.perception.error_model import ErrorModelPerception
+
+        return ErrorModelPerception(scenario)
     return GeometricPerception(scenario)
 
 
@@ -364,6 +377,8 @@ def run(
         summary = summary.model_copy(update={"perception": perception.summary()})
     if not summary.passed:
         summary = summary.model_copy(update={"explanation": explain(summary, trace, truth, scenario)})
+    detections = perception.detections() if isinstance(perception, RecordsDetections) else None
     return RunResult(
-        scenario, plant_name, controller_name, outcome, reason, trace, summary, state, truth, perception_name
-    )
+        scenario, plant_name, controller_name, outcome, reason, trace, summary, state, truth, perception_name,
+        detections,
+    )  # fmt: skip

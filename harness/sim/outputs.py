@@ -56,12 +56,15 @@ def trace_csv(trace: dict[str, np.ndarray]) -> str:
 
 
 RUN_FILES = ("summary.json", "trace.csv", "scenario.json")  # what write_run writes in a run folder
+DETECTIONS_FILE = "detections.csv"  # ... and, from a camera that keeps them (the rendered one), this
 
 
 def write_run(result, out_dir: Path) -> None:
     out_dir = Path(out_dir)
     write_atomic(out_dir / "scenario.json", result.scenario.model_dump_json(indent=2) + "\n")
     write_atomic(out_dir / "trace.csv", trace_csv(result.trace))
+    if result.detections is not None:
+        write_atomic(out_dir / DETECTIONS_FILE, trace_csv(result.detections))
     result.summary.write(out_dir / "summary.json")
 
 

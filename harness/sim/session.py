@@ -11,7 +11,7 @@ from pathlib import Path
 
 from harness.config.scenario import Scenario
 from harness.sim.closed_loop import CONTROLLERS, PLANTS, RunResult, run
-from harness.sim.outputs import RUN_FILES, write_run
+from harness.sim.outputs import DETECTIONS_FILE, RUN_FILES, write_run
 from harness.sim.video import KEY_FRAMES_FILE, key_frame_names
 from harness.telemetry.pacing import REALTIME_RANGE, Pacer
 from harness.telemetry.stream import TelemetryStream
@@ -62,6 +62,8 @@ class RunRequest:
     def outputs(self) -> tuple[Path, ...]:
         """Every file the run writes (the video's key frames only where the camera found them)."""
         files = [self.out_dir / name for name in RUN_FILES]
+        if self.scenario.camera.model != "geometric":
+            files.append(self.out_dir / DETECTIONS_FILE)
         files.append(self.tlog_path)
         if self.video is not None:
             frames = [self.frames_dir / f"{name}.png" for name in key_frame_names(self.scenario)]
