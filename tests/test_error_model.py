@@ -93,6 +93,27 @@ def test_the_scorer_reports_misses_by_contrast():
     assert rates["0-10"] == 1.0 and rates["80+"] == 1.0 and rates["20-40"] is None
 
 
+@pytest.mark.unit
+def test_the_detections_table_holds_each_object_in_view_and_each_false_detection():
+    """A frame with one object detected (its centroid 0.5 px right), one missed, one occluded and
+    one clutter blob: three rows, the occluded object none."""
+    from harness.perception.types import Blob
+
+    a = TruthObject("A", OBSTACLE, np.array([0.0, 0.0, 100.0]), 2.0, (0.0, 0.0), False, -50.0)
+    b = TruthObject("B", OBSTACLE, np.array([40.0, 0.0, 100.0]), 2.0, (160.0, 0.0), False, -9.0)
+    hidden = TruthObject("C", OBSTACLE, np.array([0.0, 0.0, 200.0]), 1.0, (0.0, 0.0), True, -50.0)
+    blobs = [Blob(OBSTACLE, 0.5, 0.0, 0.5, 0.0, 50.0, (155, 115, 10, 10), False),
+             Blob(OBSTACLE, -100.0, 90.0, -100.0, 90.0, 7.0, (57, 207, 4, 4), False)]  # fmt: skip
+    log = DetectionLog(OPTICS.focal_px)
+    log.add(0.25, [a, b, hidden], blobs, Scorer(OPTICS).add_frame([a, b, hidden], blobs))
+    t = log.table()
+    assert t["object"].tolist() == ["A", "B", ""] and t["detected"].tolist() == [1, 0, 1]
+    assert t["error_u_px"][0] == pytest.approx(0.5) and math.isnan(t["error_u_px"][1])
+    assert t["radius_px"][0] == pytest.approx(400 * 2 / math.sqrt(100**2 - 4))
+    assert t["contrast_dn"].tolist()[:2] == [-50.0, -9.0] and t["u_px"][2] == -100.0
+    assert set(t) == set(DETECTION_COLUMNS) and log.frames == 1
+
+
 # ---------------------------------------------------------------- the fit
 
 
@@ -115,7 +136,8 @@ def synthetic_evidence(rng, frames=4000, law=(1.0, 2.5, 1.2, -0.3, 2.0, 0.0, -1.
             log.append((f, 0.05 * f, "", OBSTACLE, *(math.nan,) * 4, 1, math.nan, math.nan, 10.0, 20.0, 5.0))
     cols = list(zip(*log))
     table = {
-        k: np.array(c, dtype=str if k in ("object", "kind") else float) for k, c in zip(DETECTION_COLUMNS, cols)
+        k: np.array(c, dtype=str if k in ("object", "kind") else float)
+        for k, c in zip(DETECTION_COLUMNS, cols)
     }
     return table, frames
 
@@ -145,7 +167,11 @@ def test_previous_detection_is_the_same_objects_row_one_frame_before():
 
 
 def replayed(model, frames, rng, contrast=-60.0, radius_px=6.0):
-    truth = [TruthObject("A", OBSTACLE, np.array([0.0, 0.0, 100.0]), 100.0 * radius_px / 400.0, (0.0, 0.0), False, contrast)]
+    truth = [
+        TruthObject(
+            "A", OBSTACLE, np.array([0.0, 0.0, 100.0]), 100.0 * radius_px / 400.0, (0.0, 0.0), False, contrast
+        )
+    ]
     before, hits, false, errors = set(), 0, 0, []
     for _ in range(frames):
         blobs, before = draw_blobs(model, truth, OPTICS, rng, before)
@@ -169,7 +195,9 @@ def test_a_fitted_model_replays_the_evidences_statistics():
     # the replayed detection rate at one condition against the generating law's Markov chain:
     # p1 = P(hit | hit before), p0 = P(hit | miss before): stationary p0 / (1 - p1 + p0)
     w = np.asarray((1.0, 2.5, 1.2, -0.3, 2.0, 0.0, -1.0, 0.0))
-    p0, p1 = (1 / (1 + math.exp(-float(detection_features([b], [6.0], [-60.0], [0.0])[0] @ w))) for b in (0, 1))
+    p0, p1 = (
+        1 / (1 + math.exp(-float(detection_features([b], [6.0], [-60.0], [0.0])[0] @ w))) for b in (0, 1)
+    )
     assert hit_rate == pytest.approx(p0 / (1 - p1 + p0), abs=0.05)
     # the centroid errors are the measured ones, resampled: their spread is the evidence's
     assert np.std(errors) == pytest.approx(0.4, rel=0.15)
@@ -209,7 +237,9 @@ def test_a_sweeps_declared_ranges_widen_the_models_conditions():
 def model_file(tmp_path_factory):
     rng = np.random.default_rng(5)
     table, frames = synthetic_evidence(rng, frames=300)
-    scenario = load_scenario("paper", ('camera.model="rendered"', 'scene.terrain="fields"', "scene.cloud_cover=0.5"))
+    scenario = load_scenario(
+        "paper", ('camera.model="rendered"', 'scene.terrain="fields"', "scene.cloud_cover=0.5")
+    )
     path = tmp_path_factory.mktemp("model") / "model.json"
     fit_error_model([(table, frames)], [scenario], "synthetic", {"scene.cloud_cover": (0.3, 0.6)}).save(path)
     return path
@@ -234,7 +264,9 @@ def test_a_model_file_round_trips(model_file):
          "scene.cloud_cover = 0.9 (the model saw 0.3 to 0.6)"),
     ],
 )  # fmt: skip
-def test_an_error_model_outside_its_conditions_or_missing_is_bad_input(model_file, tmp_path, settings, message):
+def test_an_error_model_outside_its_conditions_or_missing_is_bad_input(
+    model_file, tmp_path, settings, message
+):
     bad = tmp_path / "bad.json"
     bad.write_text('{"format": "something else"}')
     paths = dict(model=model_file, missing=tmp_path / "none.json", bad=bad)
@@ -301,7 +333,9 @@ def test_fit_fly_and_compare_from_the_command_line(tmp_path, capsys):
         '[random]\n"scene.cloud_cover" = {dist = "uniform", low = 0.3, high = 0.6}\n'
     )
     rendered, flown = tmp_path / "rendered", tmp_path / "model"
-    assert main(["batch", str(sweep), "--out", str(rendered), "--workers", "1", "--set", 'camera.model="rendered"']) in (0, 1)
+    assert main(
+        ["batch", str(sweep), "--out", str(rendered), "--workers", "1", "--set", 'camera.model="rendered"']
+    ) in (0, 1)
     assert main(["perception", "fit", str(rendered)]) == 0
     out = capsys.readouterr().out
     model = rendered / "perception-model.json"

@@ -208,9 +208,7 @@ def fit_logistic(x: np.ndarray, detected: np.ndarray) -> np.ndarray:
 def previous_detected(table: Mapping[str, np.ndarray]) -> np.ndarray:
     """For each object row: 1 when the same object was detected in the frame before."""
     seen = {
-        (int(f), o)
-        for f, o, d in zip(table["frame"], table["object"], table["detected"])
-        if o and d > 0.5
+        (int(f), o) for f, o, d in zip(table["frame"], table["object"], table["detected"]) if o and d > 0.5
     }
     return np.array([float((int(f) - 1, o) in seen) for f, o in zip(table["frame"], table["object"])])
 
@@ -248,12 +246,17 @@ def fit_error_model(
             rows = objects & (table["kind"] == kind)
             x_rows[kind].append(
                 detection_features(
-                    prev[rows], table["radius_px"][rows], table["contrast_dn"][rows], table["off_axis_deg"][rows]
+                    prev[rows],
+                    table["radius_px"][rows],
+                    table["contrast_dn"][rows],
+                    table["off_axis_deg"][rows],
                 )
             )
             y_rows[kind].append(table["detected"][rows])
             measured = rows & np.isfinite(table["error_u_px"])
-            for r, du, dv in zip(table["radius_px"][measured], table["error_u_px"][measured], table["error_v_px"][measured]):
+            for r, du, dv in zip(
+                table["radius_px"][measured], table["error_u_px"][measured], table["error_v_px"][measured]
+            ):
                 errors[kind][_band(r)].append([float(du), float(dv)])
             false = ~objects & (table["kind"] == kind)
             counts = np.bincount(table["frame"][false].astype(int), minlength=frames)[:frames]
@@ -288,7 +291,9 @@ def fit_error_model(
 # ---------------------------------------------------------------- the replay
 
 
-def _blob(kind: str, u: float, v: float, u_centre: float, v_centre: float, area: float, optics: Optics) -> Blob:
+def _blob(
+    kind: str, u: float, v: float, u_centre: float, v_centre: float, area: float, optics: Optics
+) -> Blob:
     """A drawn detection: its bbox a square of the blob's area about its point (undistorted)."""
     half = max(math.sqrt(max(area, 1.0) / math.pi), 0.5)
     cx, cy = optics.principal_point_px
@@ -315,7 +320,9 @@ def _centroid_error(model: ErrorModel, kind: str, radius_px: float, rng) -> tupl
 
 def false_blob_samples(model: ErrorModel, optics: Optics) -> dict[str, list[Blob]]:
     """The model's false detections as blobs, built once for a run's draws."""
-    return {kind: [_blob(kind, u, v, u, v, a, optics) for u, v, a in model.false_blobs[kind]] for kind in KINDS}
+    return {
+        kind: [_blob(kind, u, v, u, v, a, optics) for u, v, a in model.false_blobs[kind]] for kind in KINDS
+    }
 
 
 def draw_blobs(
@@ -335,14 +342,18 @@ def draw_blobs(
         if t.centroid_px is None or t.occluded:
             continue
         r = t.radius_px(f)
-        x = detection_features([float(t.name in detected_before)], [r], [t.contrast_dn], [off_axis_deg(t.centre_cam_m)])
+        x = detection_features(
+            [float(t.name in detected_before)], [r], [t.contrast_dn], [off_axis_deg(t.centre_cam_m)]
+        )
         if rng.random() >= float(model.detection_probability(t.kind, x)[0]):
             continue
         detected.add(t.name)
         du, dv = _centroid_error(model, t.kind, r, rng)
         u, v = t.centroid_px
         c = t.centre_cam_m
-        blobs.append(_blob(t.kind, u + du, v + dv, f * c[0] / c[2] + du, f * c[1] / c[2] + dv, math.pi * r * r, optics))
+        blobs.append(
+            _blob(t.kind, u + du, v + dv, f * c[0] / c[2] + du, f * c[1] / c[2] + dv, math.pi * r * r, optics)
+        )
     for kind in KINDS:
         law, samples = model.false_count_law[kind], false_blobs[kind]
         n = int(rng.choice(len(law), p=law)) if samples else 0

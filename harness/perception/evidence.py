@@ -29,7 +29,12 @@ DETECTION_COLUMNS = (
 
 
 def contrast_dn(
-    optics: Optics, effects: Effects, scene: SceneSpec, camera_axes_ned, camera_position_ned_m, obj: RenderObject
+    optics: Optics,
+    effects: Effects,
+    scene: SceneSpec,
+    camera_axes_ned,
+    camera_position_ned_m,
+    obj: RenderObject,
 ) -> float:
     """An obstacle's contrast in the frame: its mean grey level over its disc less the
     background's along its centre's ray, both through the camera's tone curve (NaN for a beacon,
@@ -77,7 +82,19 @@ class DetectionLog:
         for j in score.false_blobs:
             b = blobs[j]
             self.rows.append(
-                (frame, time_s, "", b.kind, *(math.nan,) * 4, 1, math.nan, math.nan, b.u_px, b.v_px, b.area_px)
+                (
+                    frame,
+                    time_s,
+                    "",
+                    b.kind,
+                    *(math.nan,) * 4,
+                    1,
+                    math.nan,
+                    math.nan,
+                    b.u_px,
+                    b.v_px,
+                    b.area_px,
+                )
             )
 
     def table(self) -> dict[str, np.ndarray]:

@@ -9,7 +9,16 @@ from __future__ import annotations
 import numpy as np
 
 # append only: a stream's index is its identity
-STREAMS = ("pixel_noise", "range_noise", "frame_drops", "turbulence", "tracker", "navigation", "scene", "perception_errors")
+STREAMS = (
+    "pixel_noise",
+    "range_noise",
+    "frame_drops",
+    "turbulence",
+    "tracker",
+    "navigation",
+    "scene",
+    "perception_errors",
+)
 
 
 def stream(seed: int, name: str) -> np.random.Generator:

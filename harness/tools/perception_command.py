@@ -19,7 +19,9 @@ ALPHA = 0.05
 
 
 def add_parser(sub, arguments) -> None:
-    per = sub.add_parser("perception", help="perception error models: fit one, check it against rendered runs")
+    per = sub.add_parser(
+        "perception", help="perception error models: fit one, check it against rendered runs"
+    )
     verbs = per.add_subparsers(dest="verb", required=True, parser_class=type(per))
     fit = verbs.add_parser("fit", help="fit an error model from a campaign flown with the rendered camera")
     fit.add_argument("campaign", type=Path, help="a campaign folder (harness batch) of rendered runs")
@@ -29,7 +31,9 @@ def add_parser(sub, arguments) -> None:
     )
     cmp_.add_argument("rendered", type=Path, help="a campaign flown with camera.model = rendered")
     cmp_.add_argument("model", type=Path, help="the same campaign flown with camera.model = error-model")
-    cmp_.add_argument("--out", type=Path, help="the comparison's JSON (default MODEL/perception-compare.json)")
+    cmp_.add_argument(
+        "--out", type=Path, help="the comparison's JSON (default MODEL/perception-compare.json)"
+    )
 
 
 def perception_command(args) -> Finished:
@@ -44,9 +48,9 @@ def campaign_detections(folder: Path) -> tuple[list, list, object]:
     a detections table (the rendered camera's runs), and the campaign's sweep."""
     from harness.campaign.records import read_campaign_or_none
     from harness.campaign.rundirs import finished_runs
+    from harness.campaign.sweep import toml_value
     from harness.config.scenario import load_scenario
     from harness.sim.outputs import read_trace
-    from harness.campaign.sweep import toml_value
 
     campaign = read_campaign_or_none(folder / "campaign.json")
     if campaign is None:
@@ -84,7 +88,9 @@ def fit_command(args) -> Finished:
     for kind, (n, hits) in model.detection_counts.items():
         false = sum(i * p for i, p in enumerate(model.false_count_law[kind]))
         lines.append(
-            f"  {kind}: detected in {hits} of {n} frames in view ({hits / n:.1%})" if n else f"  {kind}: never in view"
+            f"  {kind}: detected in {hits} of {n} frames in view ({hits / n:.1%})"
+            if n
+            else f"  {kind}: never in view"
         )
         lines[-1] += f"; {false:.2f} false detections a frame"
     lines.append("  holds where it was fitted: " + conditions_line(model.conditions))
@@ -95,7 +101,9 @@ def fit_command(args) -> Finished:
 def conditions_line(conditions: dict) -> str:
     parts = []
     for key, values in conditions.items():
-        if key.startswith(("scene.cloud", "scene.sun", "scene.haze", "camera.noise", "camera.exposure", "obstacles")):
+        if key.startswith(
+            ("scene.cloud", "scene.sun", "scene.haze", "camera.noise", "camera.exposure", "obstacles")
+        ):
             lo, hi = values
             parts.append(f"{key} {lo:g}" if lo == hi else f"{key} {lo:g}-{hi:g}")
         else:
@@ -181,15 +189,17 @@ def compare_command(args) -> Finished:
     lines = [f"error model ({args.model}) against rendered runs ({args.rendered}):"]
     for t in result["tests"]:
         if t["test"] == "Fisher exact":
-            lines.append(f"  passed: rendered {t['rendered']}, model {t['model']}; Fisher p = {t['p_value']:.3f}")
+            lines.append(
+                f"  passed: rendered {t['rendered']}, model {t['model']}; Fisher p = {t['p_value']:.3f}"
+            )
         else:
             lines.append(
                 f"  {t['quantity']}: median rendered {t['rendered_median']:+.2f}, model {t['model_median']:+.2f}; "
                 f"KS D = {t['statistic']:.2f}, p = {t['p_value']:.3f} ({t['n_rendered']} vs {t['n_model']} runs)"
             )
     for key, v in result["perception"].items():
-        fmt = lambda x: "-" if x is None else f"{x:.3g}"  # noqa: E731
-        lines.append(f"  {key} (median a run): rendered {fmt(v['rendered'])}, model {fmt(v['model'])}")
+        rendered, model = ("-" if x is None else f"{x:.3g}" for x in (v["rendered"], v["model"]))
+        lines.append(f"  {key} (median a run): rendered {rendered}, model {model}")
     if result["speedup"]:
         lines.append(f"  wall time: rendered {result['wall_time_s']['rendered']:.0f} s, model "
                      f"{result['wall_time_s']['model']:.0f} s ({result['speedup']:.1f}x)")  # fmt: skip
