@@ -177,5 +177,5 @@ def test_it_needs_no_exposure_settings_but_the_white_level(effects):
 def test_the_bench_times_a_scene_frame_through_the_whole_pipeline():
     from harness.tools.bench import SCENE_BENCH, frame_pipeline_ms
 
-    median, p99 = frame_pipeline_ms(frames=5, settings=SCENE_BENCH)
-    assert 0 < median <= p99 < 10_000
+    median, p99, perception = frame_pipeline_ms(frames=5, settings=SCENE_BENCH)
+    assert 0 < median <= p99 < 10_000 and perception.log.frames == 25

@@ -157,7 +157,8 @@ class RenderedPerception:
     def _detect(
         self, state: PlantState, believed: PlantState, objects: list[RenderObject], rates, truth
     ) -> tuple[np.ndarray | None, tuple[Blob, ...]]:
-        """The frame rendered from the true pose and the detector's blobs in it."""
+        """The frame rendered from the true pose and the detector's blobs in it (``truth``, the
+        frame's TruthObjects, is for a camera that draws its blobs from them: error_model.py)."""
         image = render(
             self.optics, self.effects, state.camera_axes_ned, objects, rates, self.image_rng, self.scene,
             state.position_ned_m,

@@ -165,8 +165,8 @@ class OnboardVideo:
 
     # -- one tick ----------------------------------------------------------------------------
     def _grey(self, state, perceived) -> np.ndarray:
-        if perceived.frame is not None:
-            return perceived.frame.image
+        if perceived.frame is not None and perceived.frame.image is not None:
+            return perceived.frame.image  # the rendered camera's own (the error model draws none)
         from harness.perception.render import render
         from harness.perception.scene import scene_spec
         from harness.sim.closed_loop import obstacle_position

@@ -197,18 +197,19 @@ SCENE_BENCH = (
 )
 
 
-def frame_pipeline_ms(frames: int = 400, settings: tuple[str, ...] = ()) -> tuple[float, float]:
+def frame_pipeline_ms(frames: int = 400, settings: tuple[str, ...] = ()) -> tuple[float, float, object]:
     """Render + detect + associate one 640 x 480 frame of the paper scenario (two obstacles and
-    the beacon in view, as at t = 30 s of a straight flight), one core: (median, p99) in ms.
-    ``settings``: more --set assignments (SCENE_BENCH: fields, clouds, the contrast detector)."""
+    the beacon in view, as at t = 30 s of a straight flight), one core: (median, p99) in ms and
+    the perception. ``settings``: more --set assignments (SCENE_BENCH: fields, clouds, the
+    contrast detector; camera.model = "error-model" and its file: the model's draws instead)."""
     from harness.perception import World
-    from harness.perception.rendered import RenderedPerception
     from harness.plants.pointmass import PointMassPlant
+    from harness.sim.closed_loop import make_perception
 
     scenario = load_scenario(
         "paper", ('camera.model="rendered"', "uav.position_m=[-560.0, -35.0, 75.0]", *settings)
     )
-    plant, perception = PointMassPlant(scenario), RenderedPerception(scenario)
+    plant, perception = PointMassPlant(scenario), make_perception(scenario)
     state, dest = plant.reset(), np.asarray(scenario.destination.position_m, float)
     obstacles = {o.name: tuple(o.position_m) for o in scenario.obstacles}
     times = []
@@ -220,16 +221,34 @@ def frame_pipeline_ms(frames: int = 400, settings: tuple[str, ...] = ()) -> tupl
             times.append(time.perf_counter() - t0)
         state = plant.step((9.81, 0.0), scenario.control_dt_s)
     ms = np.asarray(times) * 1e3
-    return float(np.median(ms)), float(np.percentile(ms, 99))
+    return float(np.median(ms)), float(np.percentile(ms, 99)), perception
 
 
 def perception_ms() -> dict:
+    """The plain and the textured scene's frames, and the error model fitted on the textured
+    scene's own frames replayed in the same frames' place."""
+    import tempfile
+    from pathlib import Path
+
+    from harness.perception.error_model import fit_error_model
+
     plain, scene = frame_pipeline_ms(), frame_pipeline_ms(settings=SCENE_BENCH)
+    rendered = scene[2]
+    model = fit_error_model([(rendered.detections(), rendered.log.frames)], [rendered.scenario])
+    with tempfile.TemporaryDirectory() as folder:
+        path = Path(folder) / "model.json"
+        model.save(path)
+        replay = frame_pipeline_ms(
+            settings=(*SCENE_BENCH, 'camera.model="error-model"', f'camera.error_model="{path}"')
+        )
     return {
         "rendered_frame_ms_median": plain[0],
         "rendered_frame_ms_p99": plain[1],
         "scene_frame_ms_median": scene[0],
         "scene_frame_ms_p99": scene[1],
+        "error_model_frame_ms_median": replay[0],
+        "error_model_frame_ms_p99": replay[1],
+        "error_model_speedup": scene[0] / replay[0],
     }
 
 
@@ -289,6 +308,8 @@ def table(result: dict) -> str:
     lines.append(
         f"rendered camera, one frame (render + detect + associate): median {pe['rendered_frame_ms_median']:.2f} ms, "
         f"p99 {pe['rendered_frame_ms_p99']:.2f} ms; over fields and clouds with the contrast detector: "
-        f"median {pe['scene_frame_ms_median']:.2f} ms, p99 {pe['scene_frame_ms_p99']:.2f} ms"
+        f"median {pe['scene_frame_ms_median']:.2f} ms, p99 {pe['scene_frame_ms_p99']:.2f} ms; "
+        f"the error model fitted on those frames in their place: median {pe['error_model_frame_ms_median']:.2f} ms "
+        f"({pe['error_model_speedup']:.1f}x faster)"
     )
     return "\n".join(lines)
