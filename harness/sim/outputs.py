@@ -38,12 +38,13 @@ def write_atomic(path: Path, data: str | bytes) -> None:
         raise
 
 
-def trace_csv(trace: dict[str, np.ndarray]) -> str:
-    """The trace as CSV text, floats to 15 significant digits; formatted column by column
+def trace_csv(trace: dict[str, np.ndarray], digits: int = 15) -> str:
+    """The trace as CSV text, floats to ``digits`` significant digits; formatted column by column
     (a campaign writes one per run: cell by cell it cost 0.2 s for a paper run)."""
     keys = list(trace)
+    fmt = f"{{:.{digits}g}}".format
     columns = [
-        [f"{v:.15g}" for v in trace[k].tolist()]
+        [fmt(v) for v in trace[k].tolist()]
         if trace[k].dtype.kind == "f"
         else map(str, trace[k].tolist())
         for k in keys
@@ -57,6 +58,7 @@ def trace_csv(trace: dict[str, np.ndarray]) -> str:
 
 RUN_FILES = ("summary.json", "trace.csv", "scenario.json")  # what write_run writes in a run folder
 DETECTIONS_FILE = "detections.csv"  # ... and, from a camera that keeps them (the rendered one), this
+DETECTION_DIGITS = 7  # a detections table's floats: 1e-7 of a pixel or a metre; half the bytes
 
 
 def write_run(result, out_dir: Path) -> None:
@@ -64,7 +66,7 @@ def write_run(result, out_dir: Path) -> None:
     write_atomic(out_dir / "scenario.json", result.scenario.model_dump_json(indent=2) + "\n")
     write_atomic(out_dir / "trace.csv", trace_csv(result.trace))
     if result.detections is not None:
-        write_atomic(out_dir / DETECTIONS_FILE, trace_csv(result.detections))
+        write_atomic(out_dir / DETECTIONS_FILE, trace_csv(result.detections, DETECTION_DIGITS))
     result.summary.write(out_dir / "summary.json")
 
 
