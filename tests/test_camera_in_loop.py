@@ -114,24 +114,18 @@ def test_latency_reaches_the_tracker_late():
 
 
 @pytest.mark.cli
-def test_video_is_written_and_reads_back(tmp_path):
+@pytest.mark.parametrize("camera", ["geometric", "rendered"])
+def test_video_is_written_and_reads_back(tmp_path, camera):
+    """Key frames by the obstacles' true names on both cameras (the rendered one's tracks are
+    anonymous: the video reads what perception detected from its trace columns)."""
     import imageio_ffmpeg
 
     out = tmp_path / "run"
+    settings = ["--set", f'camera.model="{camera}"']
     code = main(
-        [
-            "run",
-            "paper",
-            "--plant",
-            "pointmass",
-            "--set",
-            "duration_s=5",
-            "--no-figures",
-            "--out",
-            str(out),
-            "--video",
-        ]
-    )
+        ["run", "paper", "--plant", "pointmass", "--set", "duration_s=5", *settings, "--no-figures",
+         "--out", str(out), "--video"]
+    )  # fmt: skip
     assert code == 1  # 5 s do not reach the destination: a timeout
     reader = imageio_ffmpeg.read_frames(str(out / "camera.mp4"))
     meta = next(reader)
@@ -147,6 +141,7 @@ def test_video_is_written_and_reads_back(tmp_path):
     from harness.sim.outputs import read_trace
 
     times, trace = json.loads((out / "frames" / "key-frames.json").read_text()), read_trace(out / "trace.csv")
+    assert trace["img_static_det_u_px"][np.isfinite(trace["img_static_det_u_px"])].size > 50
     for name in ("static", "moving"):
         seen = np.isfinite(trace[f"img_{name}_det_u_px"])
         if not seen.any():
@@ -163,7 +158,8 @@ def test_video_is_written_and_reads_back(tmp_path):
     html_path, _ = build_report(out, tmp_path / "report")
     html = html_path.read_text()
     assert "Onboard camera at the key events" in html
-    assert "detected minus true image point" not in html  # geometric, no noise: identically zero
+    if camera == "geometric":  # no noise: identically zero
+        assert "detected minus true image point" not in html
     assert '<video controls preload="metadata" src="../run/camera.mp4">' in html  # embedded, and linked
 
 

@@ -80,9 +80,7 @@ def execute_run(spec: RunSpec, out: str, keep_trace: bool, timeout_s: float | No
         result = run(scenario, spec.plant, spec.controller, deadline_s=timeout_s)
         summary = identify(result.summary, spec)
         trace = trace_csv(result.trace) if keep_trace and result.trace else None
-        detections = (
-            trace_csv(result.detections, DETECTION_DIGITS) if result.detections is not None else None
-        )
+        detections = trace_csv(result.detections, DETECTION_DIGITS) if result.detections is not None else None
     except Exception as exc:  # the campaign records it and goes on
         summary = failed_summary(spec, f"{type(exc).__name__}: {exc}", time.perf_counter() - start)
         trace = detections = None

@@ -44,9 +44,7 @@ def trace_csv(trace: dict[str, np.ndarray], digits: int = 15) -> str:
     keys = list(trace)
     fmt = f"{{:.{digits}g}}".format
     columns = [
-        [fmt(v) for v in trace[k].tolist()]
-        if trace[k].dtype.kind == "f"
-        else map(str, trace[k].tolist())
+        [fmt(v) for v in trace[k].tolist()] if trace[k].dtype.kind == "f" else map(str, trace[k].tolist())
         for k in keys
     ]
     buf = io.StringIO()

@@ -30,6 +30,7 @@ import numpy as np
 from harness.perception.camera import camera_point
 from harness.perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
 from harness.sim.outputs import can_create_in
+from harness.sim.trace_schema import image_columns
 
 KEY_FRAMES = ("first-detection", "avoidance-start", "closest-approach", "end")  # the kinds
 KEY_FRAMES_FILE = "key-frames.json"
@@ -232,7 +233,7 @@ class OnboardVideo:
         self._writer.send(cv2.cvtColor(self._pad(img), cv2.COLOR_BGR2YUV_I420))
         self.frames += 1
         t = float(state.time_s)
-        in_view = {ob.name for ob in perceived.scene.obstacles}
+        in_view = self._detected_now(perceived)
         for name in sorted(in_view - self._detected):
             self._detected.add(name)
             self._keep(f"first-detection-{_safe(name)}", img, t)
@@ -245,6 +246,16 @@ class OnboardVideo:
                 self._closest[o.name] = sep
                 self._keep(f"closest-approach-{_safe(o.name)}", img, t)
         self._last, self._last_t = img, t
+
+    def _detected_now(self, perceived) -> set[str]:
+        """The obstacles perception detected in this tick's frame, by their true names: its trace
+        columns' detected image points (the rendered camera's scene holds track ids, "T1", ...)."""
+        out = set()
+        for o in self.scenario.obstacles:
+            u = perceived.columns.get(image_columns(o.name, "det")[0])
+            if u is not None and math.isfinite(u):
+                out.add(o.name)
+        return out
 
     def _keep(self, name: str, img: np.ndarray, t_s: float) -> None:
         self.key_frames[name], self.key_times[name] = img, t_s
