@@ -118,8 +118,8 @@ def test_the_detections_table_holds_each_object_in_view_and_each_false_detection
 
 
 def synthetic_evidence(rng, frames=4000, law=(1.0, 2.5, 1.2, -0.3, 2.0, 0.0, -1.0, 0.0), noise_px=0.4):
-    """A detections table drawn from a known Markov detection law, centroid noise and false
-    detections (Poisson, mean 2), and the frames in it."""
+    """A detections table drawn from a known Markov detection law, centroid noise (``noise_px``,
+    or a function of the contrast) and false detections (Poisson, mean 2), and the frames in it."""
     log = []
     before = False
     w = np.asarray(law)
@@ -129,7 +129,8 @@ def synthetic_evidence(rng, frames=4000, law=(1.0, 2.5, 1.2, -0.3, 2.0, 0.0, -1.
         off = rng.uniform(0.0, 25.0)
         p = 1.0 / (1.0 + math.exp(-float(detection_features([before], [r], [contrast], [off])[0] @ w)))
         hit = rng.random() < p
-        du, dv = (rng.normal(0, noise_px), rng.normal(0, noise_px)) if hit else (math.nan, math.nan)
+        sigma = noise_px(contrast) if callable(noise_px) else noise_px
+        du, dv = (rng.normal(0, sigma), rng.normal(0, sigma)) if hit else (math.nan, math.nan)
         log.append((f, 0.05 * f, "A", OBSTACLE, 100.0, r, off, contrast, int(hit), du, dv, 0.0, 0.0, 3.0))
         before = hit
         for _ in range(rng.poisson(2.0)):
@@ -202,6 +203,33 @@ def test_a_fitted_model_replays_the_evidences_statistics():
     # the centroid errors are the measured ones, resampled: their spread is the evidence's
     assert np.std(errors) == pytest.approx(0.4, rel=0.15)
     assert set(model.conditions) >= {"scene.terrain", "camera.detector", "obstacles.albedo"}
+
+
+@pytest.mark.unit
+def test_centroid_errors_are_drawn_for_the_objects_contrast():
+    """Evidence whose faint obstacles' centroids scatter ten times more: so do the replay's."""
+    rng = np.random.default_rng(8)
+    table, frames = synthetic_evidence(rng, noise_px=lambda c: 2.0 if abs(c) < 40 else 0.2)
+    model = fit_error_model([(table, frames)], [load_scenario("paper")])
+    faint = replayed(model, 1500, np.random.default_rng(9), contrast=-15.0)[2]
+    strong = replayed(model, 1500, np.random.default_rng(9), contrast=-100.0)[2]
+    assert np.std(faint) == pytest.approx(2.0, rel=0.15) and np.std(strong) == pytest.approx(0.2, rel=0.15)
+
+
+@pytest.mark.unit
+def test_a_false_detection_is_not_drawn_on_an_object():
+    """Evidence whose clutter lay where the replayed object now is: those draws are dropped (the
+    scorer would count them as the object's detection, which the detection law holds already)."""
+    rng = np.random.default_rng(6)
+    table, frames = synthetic_evidence(rng, frames=300)
+    model = fit_error_model([(table, frames)], [load_scenario("paper")])
+    at_clutter = TruthObject("B", OBSTACLE, np.array([10.0, 20.0, 400.0]), 8.0, (10.0, 20.0), False, -60.0)
+    away = TruthObject("B", OBSTACLE, np.array([-100.0, 20.0, 400.0]), 8.0, (-100.0, 20.0), False, -60.0)
+    drawn_on = [len([b for b in draw_blobs(model, [at_clutter], OPTICS, rng, set())[0] if b.u_px == 10.0])
+                for _ in range(200)]  # fmt: skip
+    drawn_off = [len([b for b in draw_blobs(model, [away], OPTICS, rng, set())[0] if b.u_px == 10.0])
+                 for _ in range(200)]  # fmt: skip
+    assert sum(drawn_on) == 0 and np.mean(drawn_off) == pytest.approx(2.0, abs=0.3)
 
 
 @pytest.mark.unit

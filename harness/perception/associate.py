@@ -391,8 +391,11 @@ class Scorer:
         cx, cy = o.principal_point_px
         return cx + u_px * s, cy + v_px * s
 
-    def _candidates(self, truth: TruthObject, blobs: _BlobArrays) -> list[int]:
-        """The blobs that are ``truth``'s candidates (the class docstring), in index order."""
+    def candidates(self, truth: TruthObject, blobs: Sequence[Blob] | _BlobArrays) -> list[int]:
+        """The blobs that are ``truth``'s candidates (the class docstring), in index order; a blob
+        that is no in-view object's candidate is a false detection."""
+        if not isinstance(blobs, _BlobArrays):
+            blobs = _BlobArrays.of(blobs)
         u, v = truth.centroid_px
         near = np.hypot(blobs.uv[:, 0] - u, blobs.uv[:, 1] - v) <= max(
             self.match_px, truth.radius_px(self.optics.focal_px)
@@ -419,7 +422,7 @@ class Scorer:
                 if t.kind == OBSTACLE and not t.occluded:
                     self._first_seen_s.setdefault(t.name, time_s)
         arrays = _BlobArrays.of(blobs)
-        candidates = {t.name: self._candidates(t, arrays) for t in in_view}
+        candidates = {t.name: self.candidates(t, arrays) for t in in_view}
         matched: dict[str, int | None] = {}
         for t in in_view:
             u, v = t.centroid_px

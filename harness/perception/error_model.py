@@ -5,7 +5,7 @@ safety validation, after Piazzoni et al.).
     fit (``fit_error_model``), per kind of object (obstacle, beacon):
         detection   P(detected | detected in the previous frame, image radius, |contrast|,
                     off-axis angle): a logistic regression on DETECTION_FEATURES
-        centroid    the measured centroid errors (u, v) by image-radius band, kept as samples
+        centroid    the measured centroid errors (u, v) by image radius and |contrast|, as samples
         false       the number of false detections in a frame (its empirical law) and where
                     they lie (u, v, area), kept as samples
         conditions  the scene, detector and camera of the runs: the model holds only there
@@ -27,6 +27,9 @@ Decisions where the literature leaves a choice:
 - Latency is not a parameter: the frame queue and the tracker are the rendered camera's own,
   so the time from the first pixel to a confirmed track follows from the detection law.
 - No merges: two objects' discs that overlap are drawn as two blobs (an occluded one as none).
+- A drawn false detection that falls on an object is not drawn: the scorer would take it for the
+  object's blob, and the evidence counted such coincidences as detections already (a clutter blob
+  on an obstacle is its detection there), so drawing them again detects twice.
 """
 
 from __future__ import annotations
@@ -41,19 +44,20 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from harness.perception.associate import TruthObject
+from harness.perception.associate import Scorer, TruthObject
 from harness.perception.evidence import off_axis_deg
 from harness.perception.rendered import RenderedPerception
 from harness.perception.types import BEACON, OBSTACLE, Blob, Optics
 from harness.sim.random_streams import stream
 
 FORMAT = "ibvs-harness perception error model"
-VERSION = 1
+VERSION = 2  # 2: centroid errors by image radius and contrast
 DETECTION_FEATURES = (
     "1", "detected before", "log r", "log r ^ 2", "|c| / 100", "(|c| / 100) ^ 2", "off-axis / 30 deg",
     "log r x |c| / 100",
 )  # fmt: skip
 RADIUS_BANDS_PX = (0.0, 1.5, 3.0, 6.0, 12.0, 24.0, 48.0, math.inf)
+CONTRAST_BANDS_DN = (0.0, 20.0, 40.0, 80.0, math.inf)  # |contrast|; a beacon's (none) counts as 0
 SAMPLES_KEPT = 2000  # per band (centroid errors) and per kind (false detections)
 RIDGE = 1e-2  # the logistic regression's L2 weight (the intercept free): keeps separable data finite
 # the conditions a model is fitted in and replayed in: exact keys, and keys within the fit's range
@@ -73,7 +77,7 @@ class ErrorModelError(ValueError):
 class ErrorModel:
     detection: dict[str, list[float]]  # kind -> coefficients on DETECTION_FEATURES
     detection_counts: dict[str, list[int]]  # kind -> [opportunities, detected]
-    centroid_errors_px: dict[str, list[list[list[float]]]]  # kind -> band -> [[du, dv], ...]
+    centroid_errors_px: dict[str, list[list[list[float]]]]  # kind -> cell (_cell) -> [[du, dv], ...]
     false_count_law: dict[str, list[float]]  # kind -> P(n false detections in a frame), n = 0, 1, ...
     false_blobs: dict[str, list[list[float]]]  # kind -> [[u, v, area], ...]
     conditions: dict[str, list]  # key -> the values seen (EXACT_KEYS) or [min, max] (RANGED_KEYS)
@@ -213,8 +217,22 @@ def previous_detected(table: Mapping[str, np.ndarray]) -> np.ndarray:
     return np.array([float((int(f) - 1, o) in seen) for f, o in zip(table["frame"], table["object"])])
 
 
-def _band(radius_px: float) -> int:
-    return int(np.searchsorted(RADIUS_BANDS_PX, radius_px, side="right")) - 1
+def _bands(radius_px: float, contrast_dn: float) -> tuple[int, int]:
+    """The (image-radius, |contrast|) band of an object."""
+    c = 0.0 if math.isnan(contrast_dn) else abs(contrast_dn)
+    return (
+        int(np.searchsorted(RADIUS_BANDS_PX, radius_px, side="right")) - 1,
+        int(np.searchsorted(CONTRAST_BANDS_DN, c, side="right")) - 1,
+    )
+
+
+N_CONTRAST = len(CONTRAST_BANDS_DN) - 1
+N_CELLS = (len(RADIUS_BANDS_PX) - 1) * N_CONTRAST
+
+
+def _cell(radius_px: float, contrast_dn: float) -> int:
+    rb, cb = _bands(radius_px, contrast_dn)
+    return rb * N_CONTRAST + cb
 
 
 def _kept(rows: list, rng: np.random.Generator) -> list:
@@ -234,7 +252,7 @@ def fit_error_model(
     rng = stream(0, "perception_errors")  # which samples are kept: the same fit every time
     x_rows: dict[str, list] = {k: [] for k in KINDS}
     y_rows: dict[str, list] = {k: [] for k in KINDS}
-    errors: dict[str, list[list]] = {k: [[] for _ in RADIUS_BANDS_PX[:-1]] for k in KINDS}
+    errors: dict[str, list[list]] = {k: [[] for _ in range(N_CELLS)] for k in KINDS}
     false_counts: dict[str, list[int]] = {k: [] for k in KINDS}
     false_blobs: dict[str, list] = {k: [] for k in KINDS}
     frames_total = 0
@@ -254,10 +272,11 @@ def fit_error_model(
             )
             y_rows[kind].append(table["detected"][rows])
             measured = rows & np.isfinite(table["error_u_px"])
-            for r, du, dv in zip(
-                table["radius_px"][measured], table["error_u_px"][measured], table["error_v_px"][measured]
-            ):
-                errors[kind][_band(r)].append([float(du), float(dv)])
+            for r, c, du, dv in zip(
+                table["radius_px"][measured], table["contrast_dn"][measured],
+                table["error_u_px"][measured], table["error_v_px"][measured],
+            ):  # fmt: skip
+                errors[kind][_cell(r, c)].append([float(du), float(dv)])
             false = ~objects & (table["kind"] == kind)
             counts = np.bincount(table["frame"][false].astype(int), minlength=frames)[:frames]
             false_counts[kind].extend(counts.tolist())
@@ -306,15 +325,23 @@ def _blob(
     return Blob(kind, u, v, u_centre, v_centre, area, bbox, edge)
 
 
-def _centroid_error(model: ErrorModel, kind: str, radius_px: float, rng) -> tuple[float, float]:
-    bands = model.centroid_errors_px[kind]
-    b = _band(radius_px)
-    filled = [i for i, samples in enumerate(bands) if samples]
+def _centroid_error(
+    model: ErrorModel, kind: str, radius_px: float, contrast_dn: float, rng
+) -> tuple[float, float]:
+    """A measured error of the object's (radius, contrast) cell, or of the nearest cell that holds
+    any (by band steps, radius first)."""
+    cells = model.centroid_errors_px[kind]
+    filled = [i for i, samples in enumerate(cells) if samples]
     if not filled:
         return 0.0, 0.0
-    if not bands[b]:
-        b = min(filled, key=lambda i: abs(i - b))
-    du, dv = bands[b][int(rng.integers(len(bands[b])))]
+    cell = _cell(radius_px, contrast_dn)
+    if not cells[cell]:
+        rb, cb = divmod(cell, N_CONTRAST)
+        cell = min(
+            filled,
+            key=lambda i: (abs(i // N_CONTRAST - rb) + abs(i % N_CONTRAST - cb), abs(i // N_CONTRAST - rb)),
+        )
+    du, dv = cells[cell][int(rng.integers(len(cells[cell])))]
     return du, dv
 
 
@@ -348,17 +375,22 @@ def draw_blobs(
         if rng.random() >= float(model.detection_probability(t.kind, x)[0]):
             continue
         detected.add(t.name)
-        du, dv = _centroid_error(model, t.kind, r, rng)
+        du, dv = _centroid_error(model, t.kind, r, t.contrast_dn, rng)
         u, v = t.centroid_px
         c = t.centre_cam_m
         blobs.append(
             _blob(t.kind, u + du, v + dv, f * c[0] / c[2] + du, f * c[1] / c[2] + dv, math.pi * r * r, optics)
         )
+    false = []
     for kind in KINDS:
         law, samples = model.false_count_law[kind], false_blobs[kind]
         n = int(rng.choice(len(law), p=law)) if samples else 0
-        blobs += [samples[i] for i in rng.integers(len(samples), size=n)] if n else []
-    return tuple(blobs), detected
+        false += [samples[i] for i in rng.integers(len(samples), size=n)] if n else []
+    # a drawn false detection on an object would be scored as the object's: the evidence counted
+    # such coincidences as detections already (in the detection law), so they are not drawn twice
+    scorer = Scorer(optics)
+    on_objects = {j for t in truth if t.centroid_px is not None for j in scorer.candidates(t, false)}
+    return (*blobs, *(b for j, b in enumerate(false) if j not in on_objects)), detected
 
 
 class ErrorModelPerception(RenderedPerception):
