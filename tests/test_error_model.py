@@ -344,6 +344,11 @@ def test_compare_tells_a_shifted_campaign_from_a_like_one():
     ks = [t for t in shifted["tests"] if t["quantity"] == "no_collision_m"][0]
     assert ks["p_value"] < 0.01 and ks["model_median"] > ks["rendered_median"]
     assert like["speedup"] == pytest.approx(1.0)
+    assert like["run_for_run"]["shared"] == 40  # the same ids: r0 ... r39
+    rendered, model = summaries(rng, 3), summaries(rng, 3)
+    model["r1"].passed = not rendered["r1"].passed
+    model["r0"].passed, model["r2"].passed = rendered["r0"].passed, rendered["r2"].passed
+    assert compare_campaigns(rendered, model)["run_for_run"] == {"shared": 3, "passed_differently": ["r1"]}
 
 
 # ---------------------------------------------------------------- end to end

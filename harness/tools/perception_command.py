@@ -158,6 +158,9 @@ def compare_campaigns(rendered: dict, model: dict) -> dict:
             model=f"{ok_b}/{len(model)}",
         )
     )  # fmt: skip
+    # the same sweep on both cameras shares run ids (and seeds, and draws): outcomes run for run
+    shared = sorted(set(rendered) & set(model))
+    differ = [k for k in shared if rendered[k].passed != model[k].passed]
     wall_a = sum(s.wall_time_s for s in rendered.values())
     wall_b = sum(s.wall_time_s for s in model.values())
     return dict(
@@ -168,6 +171,7 @@ def compare_campaigns(rendered: dict, model: dict) -> dict:
             key: dict(rendered=_perception_median(rendered, key), model=_perception_median(model, key))
             for key in PERCEPTION_KEYS
         },
+        run_for_run=dict(shared=len(shared), passed_differently=differ),
         wall_time_s=dict(rendered=wall_a, model=wall_b),
         speedup=wall_a / wall_b if wall_b > 0 else None,
     )
@@ -186,7 +190,7 @@ def compare_command(args) -> Finished:
     result = compare_campaigns(runs["rendered"], runs["model"])
     out = args.out or args.model / "perception-compare.json"
     write_atomic(out, json.dumps(result, indent=2) + "\n")
-    lines = [f"error model ({args.model}) against rendered runs ({args.rendered}):"]
+    lines = [f"the runs of {args.model} against the rendered runs of {args.rendered}:"]
     for t in result["tests"]:
         if t["test"] == "Fisher exact":
             lines.append(
@@ -197,6 +201,13 @@ def compare_command(args) -> Finished:
                 f"  {t['quantity']}: median rendered {t['rendered_median']:+.2f}, model {t['model_median']:+.2f}; "
                 f"KS D = {t['statistic']:.2f}, p = {t['p_value']:.3f} ({t['n_rendered']} vs {t['n_model']} runs)"
             )
+    r4r = result["run_for_run"]
+    if r4r["shared"]:
+        differ = r4r["passed_differently"]
+        lines.append(
+            f"  run for run: {r4r['shared'] - len(differ)} of {r4r['shared']} shared runs pass or fail alike"
+            + (f" (not {', '.join(differ)})" if differ else "")
+        )
     for key, v in result["perception"].items():
         rendered, model = ("-" if x is None else f"{x:.3g}" for x in (v["rendered"], v["model"]))
         lines.append(f"  {key} (median a run): rendered {rendered}, model {model}")
