@@ -19,6 +19,7 @@ from harness.perception.error_model import (
     declared_support,
     detection_features,
     draw_blobs,
+    false_blob_samples,
     fit_error_model,
     fit_logistic,
     load_error_model,
@@ -174,8 +175,9 @@ def replayed(model, frames, rng, contrast=-60.0, radius_px=6.0):
         )
     ]
     before, hits, false, errors = set(), 0, 0, []
+    samples = false_blob_samples(model, OPTICS)  # built once a run, as the replay does
     for _ in range(frames):
-        blobs, before = draw_blobs(model, truth, OPTICS, rng, before)
+        blobs, before = draw_blobs(model, truth, OPTICS, rng, before, samples)
         hits += "A" in before
         false += len(blobs) - ("A" in before)
         errors += [b.u_px for b in blobs[:1]] if "A" in before else []
@@ -225,9 +227,10 @@ def test_a_false_detection_is_not_drawn_on_an_object():
     model = fit_error_model([(table, frames)], [load_scenario("paper")])
     at_clutter = TruthObject("B", OBSTACLE, np.array([10.0, 20.0, 400.0]), 8.0, (10.0, 20.0), False, -60.0)
     away = TruthObject("B", OBSTACLE, np.array([-100.0, 20.0, 400.0]), 8.0, (-100.0, 20.0), False, -60.0)
-    drawn_on = [len([b for b in draw_blobs(model, [at_clutter], OPTICS, rng, set())[0] if b.u_px == 10.0])
+    samples = false_blob_samples(model, OPTICS)
+    drawn_on = [len([b for b in draw_blobs(model, [at_clutter], OPTICS, rng, set(), samples)[0] if b.u_px == 10.0])
                 for _ in range(200)]  # fmt: skip
-    drawn_off = [len([b for b in draw_blobs(model, [away], OPTICS, rng, set())[0] if b.u_px == 10.0])
+    drawn_off = [len([b for b in draw_blobs(model, [away], OPTICS, rng, set(), samples)[0] if b.u_px == 10.0])
                  for _ in range(200)]  # fmt: skip
     assert sum(drawn_on) == 0 and np.mean(drawn_off) == pytest.approx(2.0, abs=0.3)
 
@@ -239,7 +242,7 @@ def test_no_evidence_of_a_kind_means_it_is_never_detected_and_never_invented():
     model = fit_error_model([(table, frames)], [load_scenario("paper")])
     beacon = TruthObject("destination", BEACON, np.array([0.0, 0.0, 200.0]), 2.0, (0.0, 0.0))
     for _ in range(50):
-        blobs, seen = draw_blobs(model, [beacon], OPTICS, rng, set())
+        blobs, seen = draw_blobs(model, [beacon], OPTICS, rng, set())  # the samples built each time
         assert "destination" not in seen and all(b.kind == OBSTACLE for b in blobs)
     assert set(KINDS) == set(model.detection)
 
@@ -381,3 +384,6 @@ def test_fit_fly_and_compare_from_the_command_line(tmp_path, capsys):
     per = result["perception"]["false_detections_per_frame"]
     assert per["model"] == pytest.approx(per["rendered"], rel=0.2)
     assert main(["perception", "fit", str(tmp_path)]) == 2  # no campaign there
+    assert main(["perception", "fit", str(rendered), "--out", str(tmp_path / "new" / "m.json")]) == 0
+    assert (tmp_path / "new" / "m.json").is_file()
+    assert main(["perception", "fit", str(rendered), "--out", str(tmp_path)]) == 2  # a folder

@@ -36,6 +36,16 @@ def add_parser(sub, arguments) -> None:
     )
 
 
+def _writable(path: Path) -> None:
+    """An output file's folder made; a folder in the way, or one that cannot be made, is bad input."""
+    if path.is_dir():
+        raise UsageError(f"--out {path}: a folder; expected a file name")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise UsageError(f"--out {path}: cannot make its folder ({exc.strerror})") from None
+
+
 def perception_command(args) -> Finished:
     return fit_command(args) if args.verb == "fit" else compare_command(args)
 
@@ -83,6 +93,7 @@ def fit_command(args) -> Finished:
     runs, scenarios, sweep = campaign_detections(folder)
     model = fit_error_model(runs, scenarios, str(folder), declared_support(sweep))
     out = args.out or folder / MODEL_FILE
+    _writable(out)
     model.save(out)
     lines = [f"perception error model from {model.runs} rendered runs ({model.frames} frames) -> {out}"]
     for kind, (n, hits) in model.detection_counts.items():
@@ -189,6 +200,7 @@ def compare_command(args) -> Finished:
             raise UsageError(f"{folder}: no finished run with margins; expected a campaign folder")
     result = compare_campaigns(runs["rendered"], runs["model"])
     out = args.out or args.model / "perception-compare.json"
+    _writable(out)
     write_atomic(out, json.dumps(result, indent=2) + "\n")
     lines = [f"the runs of {args.model} against the rendered runs of {args.rendered}:"]
     for t in result["tests"]:
