@@ -110,11 +110,11 @@ def fit_command(args) -> Finished:
 
 
 def conditions_line(conditions: dict) -> str:
+    from harness.perception.error_model import RANGED_KEYS
+
     parts = []
     for key, values in conditions.items():
-        if key.startswith(
-            ("scene.cloud", "scene.sun", "scene.haze", "camera.noise", "camera.exposure", "obstacles")
-        ):
+        if key in RANGED_KEYS:
             lo, hi = values
             parts.append(f"{key} {lo:g}" if lo == hi else f"{key} {lo:g}-{hi:g}")
         else:
