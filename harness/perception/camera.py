@@ -21,6 +21,11 @@ class Detection:
     range_m: float | None
 
 
+def off_axis_deg(p_cam) -> float:
+    """The angle of a camera-frame point from the optical axis (past 90 deg behind the camera)."""
+    return math.degrees(math.atan2(math.hypot(float(p_cam[0]), float(p_cam[1])), float(p_cam[2])))
+
+
 def camera_point(camera_axes_ned: np.ndarray, camera_pos_ned, point_ned) -> np.ndarray:
     """The point in camera coordinates (x right, y down, z forward)."""
     return camera_axes_ned @ (np.asarray(point_ned, float) - np.asarray(camera_pos_ned, float))

@@ -45,7 +45,7 @@ import numpy as np
 from scipy.optimize import minimize
 
 from harness.perception.associate import Scorer, TruthObject
-from harness.perception.evidence import off_axis_deg
+from harness.perception.camera import off_axis_deg
 from harness.perception.rendered import RenderedPerception
 from harness.perception.types import BEACON, OBSTACLE, Blob, Optics
 from harness.sim.random_streams import stream
@@ -57,7 +57,7 @@ DETECTION_FEATURES = (
     "log r x |c| / 100",
 )  # fmt: skip
 RADIUS_BANDS_PX = (0.0, 1.5, 3.0, 6.0, 12.0, 24.0, 48.0, math.inf)
-CONTRAST_BANDS_DN = (0.0, 20.0, 40.0, 80.0, math.inf)  # |contrast|; a beacon's (none) counts as 0
+CENTROID_CONTRAST_BANDS_DN = (0.0, 20.0, 40.0, 80.0, math.inf)  # |contrast|; a beacon's (none) counts as 0
 SAMPLES_KEPT = 2000  # per band (centroid errors) and per kind (false detections)
 RIDGE = 1e-2  # the logistic regression's L2 weight (the intercept free): keeps separable data finite
 # the conditions a model is fitted in and replayed in: exact keys, and keys within the fit's range
@@ -222,11 +222,11 @@ def _bands(radius_px: float, contrast_dn: float) -> tuple[int, int]:
     c = 0.0 if math.isnan(contrast_dn) else abs(contrast_dn)
     return (
         int(np.searchsorted(RADIUS_BANDS_PX, radius_px, side="right")) - 1,
-        int(np.searchsorted(CONTRAST_BANDS_DN, c, side="right")) - 1,
+        int(np.searchsorted(CENTROID_CONTRAST_BANDS_DN, c, side="right")) - 1,
     )
 
 
-N_CONTRAST = len(CONTRAST_BANDS_DN) - 1
+N_CONTRAST = len(CENTROID_CONTRAST_BANDS_DN) - 1
 N_CELLS = (len(RADIUS_BANDS_PX) - 1) * N_CONTRAST
 
 
@@ -359,9 +359,11 @@ def draw_blobs(
     rng: np.random.Generator,
     detected_before: set[str],
     false_blobs: Mapping[str, list[Blob]] | None = None,
+    scorer: Scorer | None = None,
 ) -> tuple[tuple[Blob, ...], set[str]]:
     """One frame's blobs drawn from the model, and the objects detected in it (``false_blobs``:
-    ``false_blob_samples`` of the model, if already built)."""
+    ``false_blob_samples`` of the model, if already built; ``scorer``: the run's, whose candidate
+    test decides what lies on an object)."""
     false_blobs = false_blob_samples(model, optics) if false_blobs is None else false_blobs
     blobs, detected = [], set()
     f = optics.focal_px
@@ -388,7 +390,7 @@ def draw_blobs(
         false += [samples[i] for i in rng.integers(len(samples), size=n)] if n else []
     # a drawn false detection on an object would be scored as the object's: the evidence counted
     # such coincidences as detections already (in the detection law), so they are not drawn twice
-    scorer = Scorer(optics)
+    scorer = scorer or Scorer(optics)
     on_objects = {j for t in truth if t.centroid_px is not None for j in scorer.candidates(t, false)}
     return (*blobs, *(b for j, b in enumerate(false) if j not in on_objects)), detected
 
@@ -409,6 +411,7 @@ class ErrorModelPerception(RenderedPerception):
 
     def _detect(self, state, believed, objects, rates, truth):
         blobs, self._detected_before = draw_blobs(
-            self.model, truth, self.optics, self.error_rng, self._detected_before, self._false_blobs
-        )
+            self.model, truth, self.optics, self.error_rng, self._detected_before, self._false_blobs,
+            self.scorer,
+        )  # fmt: skip
         return None, blobs

@@ -18,6 +18,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from harness.perception.associate import FrameScore, TruthObject
+from harness.perception.camera import off_axis_deg
 from harness.perception.render import background_dn, sphere_dn, tone_dn
 from harness.perception.scene import SceneSpec
 from harness.perception.types import OBSTACLE, Blob, Effects, Optics, RenderObject
@@ -43,11 +44,6 @@ def contrast_dn(
         return math.nan
     background = background_dn(optics, scene, camera_axes_ned, camera_position_ned_m, obj.centre_cam_m)
     return float(tone_dn(sphere_dn(obj, camera_axes_ned, scene), effects) - tone_dn(background, effects))
-
-
-def off_axis_deg(centre_cam_m) -> float:
-    x, y, z = (float(c) for c in centre_cam_m)
-    return math.degrees(math.atan2(math.hypot(x, y), z))
 
 
 class DetectionLog:

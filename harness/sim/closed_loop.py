@@ -29,7 +29,7 @@ from controllers.types import ControlResult, Scene, VehicleState
 from harness.config.scenario import Scenario
 from harness.navigation.navigator import Navigator, believed_pose, navigation_summary
 from harness.perception import GeometricPerception, Perceived, World
-from harness.perception.camera import camera_point
+from harness.perception.camera import camera_point, off_axis_deg
 from harness.plants.base import EnvelopeExit, Plant, PlantState
 from harness.plants.sections import PLANTS
 from harness.sim.outcome import Outcome
@@ -207,10 +207,6 @@ def _los_deg(p_cam) -> tuple[float, float]:
     return math.degrees(math.atan2(p_cam[0], p_cam[2])), math.degrees(math.atan2(p_cam[1], p_cam[2]))
 
 
-def _off_axis_deg(p_cam) -> float:
-    return math.degrees(math.atan2(math.hypot(p_cam[0], p_cam[1]), p_cam[2]))
-
-
 def _wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
@@ -251,7 +247,7 @@ def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: 
     for name, pos in world.obstacles_ned_m.items():
         row[separation_column(name)] = math.dist(pos, state.position_ned_m)
         row.update(zip(obstacle_position_columns(name), pos))
-        row[off_axis_column(name)] = _off_axis_deg(
+        row[off_axis_column(name)] = off_axis_deg(
             camera_point(state.camera_axes_ned, state.position_ned_m, pos)
         )
         row[tracked_column(name)] = int(name in tracked)
