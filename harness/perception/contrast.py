@@ -33,7 +33,21 @@ import math
 import cv2
 import numpy as np
 
-from harness.perception.detect import MAX_BLOBS_PER_CLASS, Detections, _blob, _largest
+from harness.perception.candidates import (
+    AREA,
+    COL,
+    HEIGHT,
+    M00,
+    MU02,
+    MU11,
+    MU20,
+    PERIMETER,
+    ROW,
+    WIDTH,
+    contour_stats,
+    measure_candidates,
+)
+from harness.perception.detect import MAX_BLOBS_PER_CLASS, Detections, _largest, blob_from_moments
 from harness.perception.render import tone_dn, undistorted_pixel_grid
 from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Optics
 
@@ -107,22 +121,24 @@ def _padded(img: np.ndarray, square: int) -> tuple[np.ndarray, int]:
     return cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=int(np.median(edge))), pad
 
 
-def _shape_ok(contour, width_px: int, scale: int = 1) -> bool:
-    """The size and shape test of a component of an image ``scale`` times smaller than the frame
-    (``width_px`` the frame's)."""
-    m = cv2.moments(contour)
-    area = m["m00"]
-    if area <= 0.0:  # a contour without area: a line of pixels, or one or two of them
-        _, _, w, h = cv2.boundingRect(contour)
-        return max(w, h) <= MAX_ASPECT * min(w, h)
-    mu20, mu02, mu11 = m["mu20"] / area, m["mu02"] / area, m["mu11"] / area
-    spread = math.sqrt(max((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
-    major, minor = (mu20 + mu02) / 2 + spread, max((mu20 + mu02) / 2 - spread, 1e-9)
-    if 4.0 * math.sqrt(major) * scale > MAX_SIZE_FRACTION * width_px or math.sqrt(major / minor) > MAX_ASPECT:
-        return False
-    if area * scale * scale < ROUNDNESS_FROM_PX:
-        return True
-    return 4.0 * math.pi * area / cv2.arcLength(contour, True) ** 2 >= MIN_ROUNDNESS
+def _shapes_ok(stats: np.ndarray, width_px: int, scale: int = 1) -> np.ndarray:
+    """The size and shape test of components of an image ``scale`` times smaller than the frame
+    (``width_px`` the frame's), from their outlines' ``contour_stats``: one bool each."""
+    area = stats[:, M00]
+    flat = area <= 0.0  # a contour without area: a line of pixels, or one or two of them
+    w, h = stats[:, WIDTH], stats[:, HEIGHT]
+    line_ok = np.maximum(w, h) <= MAX_ASPECT * np.minimum(w, h)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu20, mu02, mu11 = (stats[:, c] / area for c in (MU20, MU02, MU11))
+        spread = np.sqrt(np.maximum((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
+        major, minor = (mu20 + mu02) / 2 + spread, np.maximum((mu20 + mu02) / 2 - spread, 1e-9)
+        fits = (4.0 * np.sqrt(major) * scale <= MAX_SIZE_FRACTION * width_px) & (
+            np.sqrt(major / minor) <= MAX_ASPECT
+        )
+        round_ok = (area * scale * scale < ROUNDNESS_FROM_PX) | (
+            4.0 * math.pi * area / stats[:, PERIMETER] ** 2 >= MIN_ROUNDNESS
+        )
+    return np.where(flat, line_ok, fits & round_ok)
 
 
 def _round_parts(
@@ -133,56 +149,54 @@ def _round_parts(
     merge is the object. One mask per level holds every failed component's stronger part."""
     parts = []
     for level in (*SPLIT_LEVELS, None):
-        failed = []
-        for contour in contours:
-            (parts if _shape_ok(contour, width_px, scale) else failed).append(contour)
+        stats = contour_stats(contours)
+        ok = _shapes_ok(stats, width_px, scale)
+        parts += [contours[i] for i in np.flatnonzero(ok)]
         # a merge worth splitting is larger than the smallest round test; the largest few only
-        big = ROUNDNESS_FROM_PX / scale**2
-        failed = sorted((c for c in failed if cv2.contourArea(c) >= big), key=cv2.contourArea)
-        if level is None or contrast is None or not failed:
+        area = stats[:, AREA]
+        failed = np.flatnonzero(~ok & (area >= ROUNDNESS_FROM_PX / scale**2))
+        if level is None or contrast is None or not failed.size:
             break
         stronger = np.zeros_like(mask)
         beyond = contrast.beyond(dark, level)
-        for contour in failed[-MAX_SPLITS_PER_LEVEL:]:
-            col, row, w, h = cv2.boundingRect(contour)
+        largest = failed[np.argsort(area[failed], kind="stable")][-MAX_SPLITS_PER_LEVEL:]
+        for i, (col, row, w, h) in zip(
+            largest, stats[largest][:, [COL, ROW, WIDTH, HEIGHT]].astype(int).tolist()
+        ):
             rows, cols = slice(row, row + h), slice(col, col + w)
             patch = np.zeros((h, w), np.uint8)
-            cv2.drawContours(patch, [contour], -1, 1, cv2.FILLED, offset=(-col, -row))
+            cv2.drawContours(patch, [contours[i]], -1, 1, cv2.FILLED, offset=(-col, -row))
             stronger[rows, cols] |= patch & mask[rows, cols] & beyond[rows, cols]
         mask = stronger
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     return parts
 
 
-def _own_mask(image: np.ndarray, contour, dark: bool) -> tuple[np.ndarray, tuple[int, int]]:
-    """The blob's pixels at full resolution: within its component grown by 3 px, those past the
-    level halfway between its extreme (the darkest for a dark blob) and its surroundings' median
-    (the ring just outside the grown component). (mask of the padded box, its (col, row)). The
-    contour may come from the half-resolution candidates, scaled: the growth covers the rounding."""
-    h_img, w_img = image.shape
-    col, row, w, h = cv2.boundingRect(contour)
-    c0, r0 = max(col - 5, 0), max(row - 5, 0)
-    c1, r1 = min(col + w + 5, w_img), min(row + h + 5, h_img)
-    component = np.zeros((r1 - r0, c1 - c0), np.uint8)
-    cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
-    grown = cv2.dilate(component, _KERNEL_7)
-    ring = cv2.dilate(grown, _KERNEL_3) & (1 - grown)
-    patch = image[r0:r1, c0:c1]
-    if not ring.any() or not component.any():
-        return component, (c0, r0)
-    surround = float(np.median(patch[ring == 1]))
-    inside = patch[component == 1]
-    extreme = float(inside.min() if dark else inside.max())
-    halfway = (surround + extreme) / 2
-    own = (patch < halfway) if dark else (patch > halfway)
-    return (own & (grown == 1)).view(np.uint8), (c0, r0)
+def _measured(kind, dark, parts, scale, image, saturated, optics, grid, min_area_px) -> list[Blob]:
+    """The blobs of one polarity's candidates (``parts``, contours on an image ``scale`` times
+    smaller): each drawn filled, at full resolution, into a label image, then all measured in one
+    compiled call (candidates.py)."""
+    if not parts:
+        return []
+    outlines = [c * scale for c in parts]
+    labels = np.zeros(image.shape, np.uint16)
+    for k, outline in enumerate(outlines):
+        cv2.drawContours(labels, [outline], -1, k + 1, cv2.FILLED)
+    boxes = contour_stats(outlines)[:, [COL, ROW, WIDTH, HEIGHT]].astype(np.int64)
+    reject = kind == OBSTACLE and not dark  # a light's rim or glow, bright but not white
+    status, bboxes, moments = measure_candidates(image, saturated, labels, boxes, dark, reject, *grid)
+    blobs = (
+        blob_from_moments(kind, moments[k], bboxes[k].tolist(), optics, min_area_px)
+        for k in np.flatnonzero(status == 1)
+    )
+    return [b for b in blobs if b is not None]
 
 
 def _near_sun(optics: Optics, blob: Blob, sun_cam: np.ndarray | None) -> bool:
     if sun_cam is None or sun_cam[2] <= 0.0:
         return False
-    ray = np.array([blob.u_px, blob.v_px, optics.focal_px])
-    cos = float(ray @ sun_cam) / (float(np.linalg.norm(ray)) * float(np.linalg.norm(sun_cam)))
+    ray = (blob.u_px, blob.v_px, optics.focal_px)
+    cos = math.fsum(r * s for r, s in zip(ray, sun_cam)) / (math.hypot(*ray) * math.hypot(*sun_cam))
     return cos > math.cos(SUN_GLARE_RAD)
 
 
@@ -212,7 +226,6 @@ def detect_by_contrast(
     bright = contrast.beyond(False)
     found: dict[str, list] = {OBSTACLE: [], BEACON: []}
     dropped = 0
-    full = np.zeros_like(saturated)
     for kind, dark, mask, scale in (
         (OBSTACLE, True, contrast.beyond(True), 2),
         (OBSTACLE, False, bright, 2),
@@ -221,21 +234,8 @@ def detect_by_contrast(
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
         kept = _largest(contours, MAX_BLOBS_PER_CLASS)
         dropped += len(contours) - len(kept)
-        for contour in _round_parts(
-            kept, mask, contrast if scale == 2 else None, dark, optics.width_px, scale
-        ):
-            own, (c0, r0) = _own_mask(image, contour * scale, dark)
-            rows, cols = slice(r0, r0 + own.shape[0]), slice(c0, c0 + own.shape[1])
-            if kind == OBSTACLE and not dark and saturated[rows, cols].any():
-                continue  # a light's rim or glow, bright without saturating: the beacon's
-            pieces, _ = cv2.findContours(own, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(c0, r0))
-            if not pieces:
-                continue
-            full[rows, cols] = own
-            blob = _blob(
-                kind, image, full, max(pieces, key=cv2.contourArea), optics, grid, min_area_px, dark=dark
-            )
-            full[rows, cols] = 0
-            if blob is not None and not _near_sun(optics, blob, sun_cam):
+        parts = _round_parts(kept, mask, contrast if scale == 2 else None, dark, optics.width_px, scale)
+        for blob in _measured(kind, dark, parts, scale, image, saturated, optics, grid, min_area_px):
+            if not _near_sun(optics, blob, sun_cam):
                 found[kind].append(blob)
     return Detections((*found[OBSTACLE], *found[BEACON]), dropped)

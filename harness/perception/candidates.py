@@ -1,0 +1,283 @@
+"""The contrast detector's compiled steps (contrast.py): the outlines' shape statistics, and
+each candidate's own pixels and moments, all candidates of a frame in one call.
+
+Each reproduces what the OpenCV and numpy calls it replaces return, to the bit (cv2.moments,
+cv2.contourArea, cv2.arcLength and cv2.boundingRect of an integer contour; the dilations with
+OpenCV's default border; np.median): only the per-call overhead of some hundred blobs a
+frame is gone. ``tests/test_contrast_detector.py`` checks them against those calls.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from harness.perception.detect import _NOT_FILTERED, _blob_moments
+
+FLT_EPSILON, DBL_EPSILON = 1.1920928955078125e-07, 2.220446049250313e-16
+# the columns of outline_stats
+M00, MU20, MU02, MU11, AREA, PERIMETER, COL, ROW, WIDTH, HEIGHT = range(10)
+
+
+@njit(cache=True)
+def outline_stats(points, starts):
+    """Per contour k, the points ``points[starts[k]:starts[k + 1]]`` (x, y; int32): OpenCV's
+    moments m00, mu20, mu02, mu11 (Green's theorem over the polygon, zero below FLT_EPSILON of
+    area, the central moments through 1 / m00 as OpenCV takes them), contourArea, the closed
+    arcLength (float32 segment lengths summed in double) and boundingRect: a (contours, 10)
+    array, columns M00 ... HEIGHT."""
+    n = starts.size - 1
+    out = np.zeros((n, 10))
+    for k in range(n):
+        s, e = starts[k], starts[k + 1]
+        xp, yp = float(points[e - 1, 0]), float(points[e - 1, 1])
+        a00 = a10 = a01 = a20 = a11 = a02 = perimeter = 0.0
+        x0 = x1 = points[s, 0]
+        y0 = y1 = points[s, 1]
+        for i in range(s, e):
+            x, y = float(points[i, 0]), float(points[i, 1])
+            dxy = xp * y - x * yp
+            xs, ys = xp + x, yp + y
+            a00 += dxy
+            a10 += dxy * xs
+            a01 += dxy * ys
+            a20 += dxy * (xp * xs + x * x)
+            a11 += dxy * (xp * (ys + yp) + x * (ys + y))
+            a02 += dxy * (yp * ys + y * y)
+            dx, dy = np.float32(x - xp), np.float32(y - yp)
+            perimeter += np.sqrt(np.float32(dx * dx + dy * dy))
+            xp, yp = x, y
+            x0, x1 = min(x0, points[i, 0]), max(x1, points[i, 0])
+            y0, y1 = min(y0, points[i, 1]), max(y1, points[i, 1])
+        out[k, COL], out[k, ROW], out[k, WIDTH], out[k, HEIGHT] = x0, y0, x1 - x0 + 1, y1 - y0 + 1
+        out[k, PERIMETER] = perimeter if e - s > 1 else 0.0
+        out[k, AREA] = abs(a00 * 0.5)
+        if abs(a00) > FLT_EPSILON:
+            sign = 1.0 if a00 > 0 else -1.0
+            m00, m10, m01 = a00 * (sign * 0.5), a10 * (sign / 6.0), a01 * (sign / 6.0)
+            m20, m11, m02 = a20 * (sign / 12.0), a11 * (sign / 24.0), a02 * (sign / 12.0)
+            inv = 1.0 / m00 if abs(m00) > DBL_EPSILON else 0.0
+            cx, cy = m10 * inv, m01 * inv
+            out[k, M00], out[k, MU20], out[k, MU02], out[k, MU11] = (
+                m00,
+                m20 - m10 * cx,
+                m02 - m01 * cy,
+                m11 - m10 * cy,
+            )
+    return out
+
+
+def contour_stats(contours) -> np.ndarray:
+    """``outline_stats`` of a list of OpenCV contours, in one call."""
+    if not len(contours):
+        return np.zeros((0, 10))
+    points = np.concatenate(contours).reshape(-1, 2)
+    starts = np.zeros(len(contours) + 1, np.int64)
+    np.cumsum(np.fromiter(map(len, contours), np.int64, len(contours)), out=starts[1:])
+    return outline_stats(points, starts)
+
+
+@njit(cache=True)
+def dilated(mask, half):
+    """``mask`` dilated by a (2 half + 1)^2 square, the square clipped to the mask (separable)."""
+    h, w = mask.shape
+    rows = np.zeros_like(mask)
+    for i in range(h):
+        for j in range(w):
+            if mask[i, j]:
+                rows[i, max(j - half, 0) : min(j + half + 1, w)] = 1
+    out = np.zeros_like(mask)
+    for i in range(h):
+        for j in range(w):
+            if rows[i, j]:
+                out[max(i - half, 0) : min(i + half + 1, h), j] = 1
+    return out
+
+
+@njit(cache=True)
+def own_pixels(patch, component, dark):
+    """A candidate's own pixels at full resolution, on its padded box: the component grown by a 7 x 7 square, the
+    ring a 3 x 3 square beyond that, the ring's median grey level (numpy's: the mean of the two
+    middle values when there is an even number), the component's extreme, halfway between. The
+    component itself where it or its ring is empty."""
+    grown = dilated(component, 3)
+    ring = dilated(grown, 1)
+    counts = np.zeros(256, np.int64)
+    extreme, inside = (255 if dark else 0), 0
+    h, w = patch.shape
+    for i in range(h):
+        for j in range(w):
+            if grown[i, j]:
+                ring[i, j] = 0
+            elif ring[i, j]:
+                counts[patch[i, j]] += 1
+            if component[i, j]:
+                inside += 1
+                p = patch[i, j]
+                if (p < extreme) if dark else (p > extreme):
+                    extreme = p
+    n = counts.sum()
+    if n == 0 or inside == 0:
+        return component
+    below, lower = 0, -1
+    for level in range(256):  # the values ranked (n - 1) // 2 and n // 2 from the bottom
+        below += counts[level]
+        if lower < 0 and below > (n - 1) // 2:
+            lower = level
+        if below > n // 2:
+            surround = (lower + level) / 2.0
+            break
+    halfway = (surround + float(extreme)) / 2.0
+    own = np.zeros_like(component)
+    for i in range(h):
+        for j in range(w):
+            if grown[i, j] and ((patch[i, j] < halfway) if dark else (patch[i, j] > halfway)):
+                own[i, j] = 1
+    return own
+
+
+# chain codes 0 ... 7: east, north-east, north, ... south-east (rows grow downward), twice over
+# so that a search may run past 7
+_DROW = np.array([0, -1, -1, -1, 0, 1, 1, 1] * 2)
+_DCOL = np.array([1, 1, 0, -1, -1, -1, 0, 1] * 2)
+
+
+@njit(cache=True)
+def _lit(mask, r, c):
+    h, w = mask.shape
+    return 0 <= r < h and 0 <= c < w and mask[r, c] != 0
+
+
+@njit(cache=True)
+def outer_outline_area(mask, r0, c0):
+    """cv2.contourArea of the outer border of the 8-connected piece whose first pixel in raster
+    order is (r0, c0), the border traced as findContours traces it (Suzuki and Abe's border
+    following: from the west neighbour, clockwise for the second point, then counterclockwise
+    from the pixel last left; outside the mask is background)."""
+    s = 4
+    while True:
+        s = (s - 1) & 7
+        if s == 4 or _lit(mask, r0 + _DROW[s], c0 + _DCOL[s]):
+            break
+    if s == 4:  # a lone pixel
+        return 0.0
+    r1, c1 = r0 + _DROW[s], c0 + _DCOL[s]
+    r3, c3, pr, pc = r0, c0, r0, c0
+    a00 = 0.0
+    while True:
+        while True:
+            s += 1
+            r4, c4 = r3 + _DROW[s], c3 + _DCOL[s]
+            if _lit(mask, r4, c4):
+                break
+        s &= 7
+        a00 += float(pc) * r3 - float(pr) * c3  # shoelace, x = column, y = row
+        pr, pc = r3, c3
+        if r4 == r0 and c4 == c0 and r3 == r1 and c3 == c1:
+            break
+        r3, c3 = r4, c4
+        s = (s + 4) & 7
+    a00 += float(pc) * r0 - float(pr) * c0
+    return abs(a00 * 0.5)
+
+
+@njit(cache=True)
+def largest_piece(mask):
+    """The blob findContours and ``max(outlines, key=cv2.contourArea)`` pick from ``mask``: of its
+    8-connected pieces, the one whose outer outline has the largest area (a tie goes to the
+    piece that starts last in raster order, as findContours lists them last first), with the
+    mask's pixels in that piece's holes. (blob mask, (col, row, width, height) of the piece),
+    width 0 where ``mask`` is empty."""
+    h, w = mask.shape
+    label = np.zeros((h, w), np.int32)
+    stack = np.empty((h * w, 2), np.int64)
+    pieces = np.zeros((h * w // 2 + 1, 6), np.int64)  # start row, start col, col, row, width, height
+    n = 0
+    for i in range(h):
+        for j in range(w):
+            if not mask[i, j] or label[i, j]:
+                continue
+            n += 1
+            label[i, j], stack[0, 0], stack[0, 1], top = n, i, j, 1
+            r0, r1, c0, c1 = i, i, j, j
+            while top:
+                top -= 1
+                a, b = stack[top, 0], stack[top, 1]
+                r0, r1, c0, c1 = min(r0, a), max(r1, a), min(c0, b), max(c1, b)
+                for s in range(8):
+                    x, y = a + _DROW[s], b + _DCOL[s]
+                    if 0 <= x < h and 0 <= y < w and mask[x, y] and not label[x, y]:
+                        label[x, y] = n
+                        stack[top, 0], stack[top, 1] = x, y
+                        top += 1
+            pieces[n - 1] = (i, j, c0, r0, c1 - c0 + 1, r1 - r0 + 1)
+    if n == 0:
+        return mask, (0, 0, 0, 0)
+    if n == 1:
+        return mask, (pieces[0, 2], pieces[0, 3], pieces[0, 4], pieces[0, 5])
+    best, best_area = 0, -1.0
+    for k in range(n):
+        area = outer_outline_area(mask, pieces[k, 0], pieces[k, 1])
+        if area >= best_area:
+            best, best_area = k + 1, area
+    col, row, bw, bh = pieces[best - 1, 2], pieces[best - 1, 3], pieces[best - 1, 4], pieces[best - 1, 5]
+    # the piece filled: what background cannot reach from beyond its box, stepping 4-connected
+    # (an 8-connected piece walls off its holes)
+    outside = np.zeros((bh + 2, bw + 2), np.bool_)
+    top = 0
+    for a in range(bh + 2):
+        for b in range(bw + 2):
+            if a == 0 or b == 0 or a == bh + 1 or b == bw + 1:
+                outside[a, b] = True
+                stack[top, 0], stack[top, 1] = a, b
+                top += 1
+    while top:
+        top -= 1
+        a, b = stack[top, 0], stack[top, 1]
+        for s in range(0, 8, 2):
+            x, y = a + _DROW[s], b + _DCOL[s]
+            if 0 < x <= bh and 0 < y <= bw and not outside[x, y] and label[row + x - 1, col + y - 1] != best:
+                outside[x, y] = True
+                stack[top, 0], stack[top, 1] = x, y
+                top += 1
+    blob = np.zeros_like(mask)
+    for a in range(bh):
+        for b in range(bw):
+            if not outside[a + 1, b + 1] and mask[row + a, col + b]:
+                blob[row + a, col + b] = 1
+    return blob, (col, row, bw, bh)
+
+
+@njit(cache=True)
+def measure_candidates(image, saturated, labels, boxes, dark, reject_saturated, u, v, area):
+    """Every candidate of one polarity measured: candidate k's filled outline is ``labels == k +
+    1`` (uint16, drawn one by one: they are disjoint), its bbox ``boxes[k]`` (col, row, width,
+    height). Within the bbox grown by 5 px, its own pixels (``own_pixels``), their largest piece
+    (``largest_piece``), and that piece's moments (detect._blob_moments over its bbox grown by
+    2 px). Returns (status, bboxes, moments): status[k] 1 measured, 0 where nothing is left, -1
+    where ``reject_saturated`` and the box holds a saturated pixel."""
+    n = boxes.shape[0]
+    img_h, img_w = image.shape
+    status = np.zeros(n, np.int64)
+    out_boxes = np.zeros((n, 4), np.int64)
+    moments = np.zeros((n, 6))
+    for k in range(n):
+        r0, c0 = max(boxes[k, 1] - 5, 0), max(boxes[k, 0] - 5, 0)
+        r1, c1 = min(boxes[k, 1] + boxes[k, 3] + 5, img_h), min(boxes[k, 0] + boxes[k, 2] + 5, img_w)
+        component = (labels[r0:r1, c0:c1] == k + 1).view(np.uint8)
+        own = own_pixels(image[r0:r1, c0:c1], component, dark)
+        if reject_saturated and saturated[r0:r1, c0:c1].any():
+            status[k] = -1
+            continue
+        blob, (col, row, width, height) = largest_piece(own)
+        if width == 0:
+            continue
+        col, row = col + c0, row + r0
+        b_r0, b_c0 = max(row - 2, 0), max(col - 2, 0)
+        b_r1, b_c1 = min(row + height + 2, img_h), min(col + width + 2, img_w)
+        moments[k] = _blob_moments(
+            image, b_r0, b_r1, b_c0, b_c1, blob, r0, c0, dark, u, v, area, _NOT_FILTERED
+        )
+        status[k] = 1
+        out_boxes[k, 0], out_boxes[k, 1], out_boxes[k, 2], out_boxes[k, 3] = col, row, width, height
+    return status, out_boxes, moments

@@ -1,0 +1,164 @@
+"""The detectors' compiled steps against the OpenCV and numpy calls they stand for: to the bit,
+since they replace those calls inside a closed loop whose outcomes must not move."""
+
+import cv2
+import numpy as np
+import pytest
+
+from harness.perception.candidates import (
+    AREA,
+    M00,
+    MU02,
+    MU11,
+    MU20,
+    PERIMETER,
+    contour_stats,
+    largest_piece,
+    own_pixels,
+)
+from harness.perception.detect import _NOT_FILTERED, _blob_moments
+
+pytestmark = pytest.mark.unit
+
+KERNEL_3, KERNEL_5, KERNEL_7 = (np.ones((k, k), np.uint8) for k in (3, 5, 7))
+
+
+def textured_frame(seed: int, shape=(120, 160)) -> np.ndarray:
+    """Smoothed noise: blobs of every size and shape, with holes, spurs and one-pixel lines."""
+    rng = np.random.default_rng(seed)
+    noise = rng.normal(128.0, 60.0, shape).astype(np.float32)
+    smooth = cv2.GaussianBlur(noise, (0, 0), rng.uniform(0.7, 3.0))
+    return np.clip(128 + (smooth - 128) * 4.0, 0, 255).astype(np.uint8)
+
+
+def contours_of(mask):
+    found, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    return list(found)
+
+
+@pytest.mark.parametrize("seed", range(6))
+@pytest.mark.parametrize("scale", [1, 2])
+def test_outline_stats_are_opencvs_to_the_bit(seed, scale):
+    image = textured_frame(seed)
+    outlines = [c * scale for t in (70, 128, 190) for c in contours_of((image < t).view(np.uint8))]
+    assert len(outlines) > 20
+    stats = contour_stats(outlines)
+    for c, row in zip(outlines, stats):
+        m = cv2.moments(c)
+        expected = (m["m00"], m["mu20"], m["mu02"], m["mu11"], cv2.contourArea(c), cv2.arcLength(c, True))
+        assert tuple(row[[M00, MU20, MU02, MU11, AREA, PERIMETER]]) == expected
+        assert tuple(int(x) for x in row[-4:]) == cv2.boundingRect(c)
+    assert contour_stats([]).shape == (0, 10)
+
+
+def own_pixels_reference(patch, component, dark):
+    """The candidate's own pixels as numpy and OpenCV take them (the steps own_pixels fuses)."""
+    grown = cv2.dilate(component, KERNEL_7)
+    ring = cv2.dilate(grown, KERNEL_3) & (1 - grown)
+    if not ring.any() or not component.any():
+        return component
+    surround = float(np.median(patch[ring == 1]))
+    inside = patch[component == 1]
+    extreme = float(inside.min() if dark else inside.max())
+    halfway = (surround + extreme) / 2
+    own = (patch < halfway) if dark else (patch > halfway)
+    return (own & (grown == 1)).view(np.uint8)
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_own_pixels_are_the_dilations_median_and_threshold(seed):
+    image = textured_frame(seed)
+    checked = 0
+    for dark, mask in ((True, image < 90), (False, image > 170)):
+        for c in contours_of(mask.view(np.uint8)):
+            col, row, w, h = cv2.boundingRect(c)
+            c0, r0 = max(col - 5, 0), max(row - 5, 0)
+            c1, r1 = min(col + w + 5, image.shape[1]), min(row + h + 5, image.shape[0])
+            component = np.zeros((r1 - r0, c1 - c0), np.uint8)
+            cv2.drawContours(component, [c], -1, 1, cv2.FILLED, offset=(-c0, -r0))
+            patch = image[r0:r1, c0:c1]
+            np.testing.assert_array_equal(
+                own_pixels(patch, component, dark), own_pixels_reference(patch, component, dark)
+            )
+            checked += 1
+    assert checked > 20
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_largest_piece_is_the_one_opencv_picks(seed):
+    """The piece of largest outline area (findContours, then max by contourArea, ties to the
+    first listed), with the mask's pixels inside its holes (drawContours filled, and the mask)."""
+    image = textured_frame(seed, (60, 70))
+    several = 0
+    for t in range(40, 240, 8):
+        mask = (image < t).view(np.uint8)
+        outlines = contours_of(mask)
+        blob, bbox = largest_piece(mask)
+        if not outlines:
+            assert bbox[2] == 0
+            continue
+        several += len(outlines) > 1
+        best = max(outlines, key=cv2.contourArea)
+        filled = np.zeros_like(mask)
+        cv2.drawContours(filled, [best], -1, 1, cv2.FILLED)
+        assert tuple(bbox) == cv2.boundingRect(best)
+        np.testing.assert_array_equal(blob, filled & mask)
+    assert several > 10
+
+
+def test_largest_piece_breaks_ties_as_findcontours_lists_them():
+    """Two equal squares: findContours lists the one starting last in raster order first."""
+    mask = np.zeros((12, 12), np.uint8)
+    mask[1:4, 6:9] = 1
+    mask[7:10, 2:5] = 1
+    blob, bbox = largest_piece(mask)
+    best = max(contours_of(mask), key=cv2.contourArea)
+    assert tuple(bbox) == cv2.boundingRect(best) == (2, 7, 3, 3)
+    assert blob[1:4, 6:9].sum() == 0 and blob[7:10, 2:5].all()
+
+
+def moments_reference(patch, component, dark, u, v, area):
+    """The blob's weighted moments from OpenCV's filters, pixel by pixel in Python."""
+    darkest, brightest = (cv2.erode, cv2.dilate) if dark else (cv2.dilate, cv2.erode)
+    background, level = brightest(patch, KERNEL_5), darkest(patch, KERNEL_3)
+    inner, outer = cv2.erode(component, KERNEL_3), cv2.dilate(component, KERNEL_3)
+    m = np.zeros(6)
+    for i, j in zip(*np.nonzero(outer)):
+        share = 1.0
+        if not inner[i, j]:
+            contrast = float(level[i, j]) - float(background[i, j])
+            share = float(component[i, j])
+            if abs(contrast) > 1.0:
+                share = min(max((float(patch[i, j]) - float(background[i, j])) / contrast, 0.0), 1.0)
+        w = share * area[i, j]
+        m += w * np.array([1.0, u[i, j], v[i, j], u[i, j] ** 2, u[i, j] * v[i, j], v[i, j] ** 2])
+    return m
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_blob_moments_both_ways_match_the_filters(seed):
+    """Pixel by pixel (small boxes) and from OpenCV's filters (large ones): the same numbers."""
+    image = textured_frame(seed, (60, 80))
+    h, w = image.shape
+    v, u = (a.astype(float) - c for a, c in zip(np.mgrid[0:h, 0:w], (h / 2, w / 2)))
+    area = 1.0 + 0.01 * np.random.default_rng(seed).random((h, w))
+    for dark, mask in ((True, image < 100), (False, image > 160)):
+        for c in contours_of(mask.view(np.uint8))[:12]:
+            col, row, cw, ch = cv2.boundingRect(c)
+            c0, r0, c1, r1 = max(col - 2, 0), max(row - 2, 0), min(col + cw + 2, w), min(row + ch + 2, h)
+            component = np.zeros((r1 - r0, c1 - c0), np.uint8)
+            cv2.drawContours(component, [c], -1, 1, cv2.FILLED, offset=(-c0, -r0))
+            component &= mask[r0:r1, c0:c1]
+            patch = image[r0:r1, c0:c1]
+            args = (u[r0:r1, c0:c1], v[r0:r1, c0:c1], area[r0:r1, c0:c1])
+            expected = moments_reference(patch, component, dark, *args)
+            darkest, brightest = (cv2.erode, cv2.dilate) if dark else (cv2.dilate, cv2.erode)
+            filtered = (
+                cv2.dilate(component, KERNEL_3),
+                cv2.erode(component, KERNEL_3),
+                brightest(patch, KERNEL_5),
+                darkest(patch, KERNEL_3),
+            )
+            for way in (_NOT_FILTERED, filtered):
+                got = _blob_moments(image, r0, r1, c0, c1, component, r0, c0, dark, u, v, area, way)
+                np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-9)
