@@ -278,12 +278,17 @@ def terminal_cost(s, p, terms, ds):
 def rollout(s0, U, vel, p):
     """Predicted states s_0 .. s_N under the input sequence U (N x 2), eq. (21)."""
     N = U.shape[0]
-    S = np.empty((N + 1, s0.shape[0]))
-    f = np.empty(s0.shape[0])
-    S[0] = s0
+    n = s0.shape[0]
+    S = np.empty((N + 1, n))
+    f = np.empty(n)
+    # element by element: an array assigned to a slice compiles numba's shape-mismatch message
+    # (seconds of a first run's compile time, for an error that cannot happen here)
+    for i in range(n):
+        S[0, i] = s0[i]
     for k in range(N):
         state_dynamics_into(S[k], U[k], vel, p.airspeed, p.g, p.focal, p.depth_floor, f)
-        S[k + 1] = S[k] + p.dt * f
+        for i in range(n):
+            S[k + 1, i] = S[k, i] + p.dt * f[i]
     return S
 
 

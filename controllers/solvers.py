@@ -130,7 +130,9 @@ def shift_inverse_hessian(H):
     input sequence is: the last stage gets the mean of the diagonal, uncoupled."""
     n = H.shape[0]
     out = np.zeros_like(H)
-    out[: n - 2, : n - 2] = H[2:, 2:]
+    for i in range(n - 2):  # element by element: see ocp.rollout
+        for j in range(n - 2):
+            out[i, j] = H[i + 2, j + 2]
     fill = np.trace(H) / n
     out[n - 2, n - 2] = out[n - 1, n - 1] = fill
     return out

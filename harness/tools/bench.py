@@ -188,6 +188,24 @@ def closed_loop_rtf(plant: str, repeats: int = 3, camera: str = "geometric") -> 
     return max(run(scenario, plant, "nmpc").summary.realtime_factor for _ in range(repeats))
 
 
+def closed_loop() -> dict:
+    """The paper run's real-time factors, and in the same process the limits of their compiled
+    cores (loop_limit.py), with each loop's share of its limit."""
+    from harness.tools.loop_limit import loop_limit
+
+    out = {
+        "pointmass_rtf": closed_loop_rtf("pointmass"),
+        "jsbsim_rtf": closed_loop_rtf("jsbsim"),
+        "jsbsim_rendered_rtf": closed_loop_rtf("jsbsim", camera="rendered"),
+    }
+    for plant in ("pointmass", "jsbsim"):
+        limit = loop_limit(plant)
+        out[f"{plant}_limit_rtf"] = limit.limit_rtf
+        out[f"{plant}_share_of_limit"] = out[f"{plant}_rtf"] / limit.limit_rtf
+        out[f"{plant}_limit_solve_s"], out[f"{plant}_limit_plant_s"] = limit.solve_s, limit.plant_core_s
+    return out
+
+
 SCENE_BENCH = (
     'camera.detector="contrast"',
     'scene.terrain="fields"',
@@ -258,11 +276,7 @@ def bench(with_ipopt: bool = True) -> dict:
     stats, reference = run_solvers(bank, with_ipopt)
     result = {
         "solvers": summarize_solvers(stats, reference),
-        "closed_loop": {
-            "pointmass_rtf": closed_loop_rtf("pointmass"),
-            "jsbsim_rtf": closed_loop_rtf("jsbsim"),
-            "jsbsim_rendered_rtf": closed_loop_rtf("jsbsim", camera="rendered"),
-        },
+        "closed_loop": closed_loop(),
         "perception": perception_ms(),
         "bank": {
             "instances": len(bank),
@@ -303,6 +317,11 @@ def table(result: dict) -> str:
     lines.append(
         f"closed loop, paper scenario, one core: point-mass {cl['pointmass_rtf']:.0f}x real time, "
         f"JSBSim {cl['jsbsim_rtf']:.0f}x, JSBSim with the rendered camera {cl['jsbsim_rendered_rtf']:.0f}x"
+    )
+    lines.append(
+        f"the compiled cores alone (BFGS on the run's own solves + the plant's own steps): point-mass "
+        f"{cl['pointmass_limit_rtf']:.0f}x (the loop reaches {cl['pointmass_share_of_limit']:.2f} of it), "
+        f"JSBSim {cl['jsbsim_limit_rtf']:.0f}x ({cl['jsbsim_share_of_limit']:.2f})"
     )
     pe = result["perception"]
     lines.append(
