@@ -144,8 +144,8 @@ class Nmpc:
     def __init__(self, config: NmpcConfig, airspeed_mps: float, focal_px: float):
         self.config = config
         self.params = config.ocp_params(airspeed_mps, focal_px)
-        self._lo = np.array([config.u_gamma_min_mps2, -config.u_psi_max_mps2])
-        self._hi = np.array([config.u_gamma_max_mps2, config.u_psi_max_mps2])
+        self._lower = (float(config.u_gamma_min_mps2), -float(config.u_psi_max_mps2))
+        self._upper = (float(config.u_gamma_max_mps2), float(config.u_psi_max_mps2))
 
     def warm_up(self) -> None:
         """Load the compiled solver, cold (no memory) and warm-started (memory, and with BFGS
@@ -171,7 +171,8 @@ class Nmpc:
             U0[:, 0] = self.config.gravity_mps2 * math.cos(vehicle.gamma_rad)
             U0[:, 1] = 0.0
             return U0, None
-        U0 = np.vstack([memory.inputs[1:], memory.inputs[-1:]])
+        U0 = np.empty_like(memory.inputs)
+        U0[:-1], U0[-1] = memory.inputs[1:], memory.inputs[-1]
         H0 = None if memory.inverse_hessian is None else shift_inverse_hessian(memory.inverse_hessian)
         return U0, H0
 
@@ -221,7 +222,9 @@ class Nmpc:
             U, H = self.warm_start(vehicle, None)
             status = NONFINITE
         u_requested = U[0].copy()
-        u = np.array([min(max(u_requested[i], self._lo[i]), self._hi[i]) for i in range(2)])  # last guard
+        u = np.array(
+            [min(max(r, lo), hi) for r, lo, hi in zip(u_requested.tolist(), self._lower, self._upper)]
+        )
         solve_time = time.perf_counter() - t_start
         terms, S = report(s0, U, vel, p)
         los = np.arctan(S[:, VEHICLE_SIZE : VEHICLE_SIZE + 2] / p.focal)  # eq. (20)

@@ -9,6 +9,7 @@ and ``Trace`` (for reading one), so that a renamed column cannot leave a reader 
 from __future__ import annotations
 
 from collections.abc import Iterable, Iterator, Mapping
+from functools import cache
 from typing import Literal
 
 import numpy as np
@@ -103,24 +104,29 @@ PERCEPTION_COLUMNS: dict[str, str] = {
 }
 
 
+@cache  # names are built every tick: once per object is enough
 def separation_column(name: str) -> str:
     """The distance between the UAV's and obstacle ``name``'s centres (truth)."""
     return _SEPARATION.format(name=name)
 
 
+@cache
 def obstacle_position_columns(name: str) -> tuple[str, str, str]:
     """Obstacle ``name``'s north, east, down (truth)."""
     return tuple(c.format(name=name) for c in _POSITION)
 
 
+@cache
 def off_axis_column(name: str) -> str:
     return _OFF_AXIS.format(name=name)
 
 
+@cache
 def tracked_column(name: str) -> str:
     return _TRACKED.format(name=name)
 
 
+@cache
 def image_columns(name: str, point: ImagePoint) -> tuple[str, str]:
     """(u, v) of object ``name``'s true or detected image point ("destination" or an obstacle)."""
     return tuple(c.format(name=name) for c in _IMAGE[point])
