@@ -102,9 +102,9 @@ def test_the_quadrature_references_agree_with_a_large_monte_carlo():
 
 
 CE_BY_CHANCE = pytest.mark.xfail(
-    reason="cross-entropy on linear 2-D beta=3 covers 17 of seeds 0-19 but 93 of seeds 0-99, as close "
-    "to 95 % as 100 seeds tell (the spread of the estimates 0.052 of P against a reported 0.047): an exact "
-    "95 % interval misses the 18-of-20 bar with probability 0.08, so one of fourteen cases is expected to",
+    reason="cross-entropy on linear 2-D beta=3 covers 17 of seeds 0-19 but 950 of seeds 0-999 "
+    "(benchmarks/ce_coverage.py): an exact 95 % interval misses the 18-of-20 bar with probability 0.08, "
+    "so one of fourteen cases is expected to",
     strict=False,
 )
 COVERAGE_CASES = [
