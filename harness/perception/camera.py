@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from harness.config.scenario import Scenario
 
@@ -28,7 +29,19 @@ def off_axis_deg(p_cam) -> float:
 
 def camera_point(camera_axes_ned: np.ndarray, camera_pos_ned, point_ned) -> np.ndarray:
     """The point in camera coordinates (x right, y down, z forward)."""
-    return camera_axes_ned @ (np.asarray(point_ned, float) - np.asarray(camera_pos_ned, float))
+    return _camera_point(
+        np.asarray(camera_axes_ned, float), np.asarray(camera_pos_ned, float), np.asarray(point_ned, float)
+    )
+
+
+@njit(cache=True)
+def _camera_point(axes, position, point):
+    # written out: called a dozen times a tick, where numpy's matrix product costs its overhead
+    d0, d1, d2 = point[0] - position[0], point[1] - position[1], point[2] - position[2]
+    out = np.empty(3)
+    for i in range(3):
+        out[i] = axes[i, 0] * d0 + axes[i, 1] * d1 + axes[i, 2] * d2
+    return out
 
 
 @dataclass(frozen=True)

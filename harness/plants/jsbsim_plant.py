@@ -37,6 +37,7 @@ from harness.sim.geometry import (
     body_to_ned,
     camera_axes_from_frd,
     camera_mount,
+    geodetic_point_to_ned,
     geodetic_to_ned,
     ned_to_geodetic,
 )
@@ -218,7 +219,8 @@ class JsbsimPlant:
 
     def _now(self) -> tuple[float, float, float, float]:
         """(time, lat, lon, altitude in ft) as JSBSim has them: converted once a tick (``_path``)."""
-        return tuple(read() for read in self._where)
+        time_s, lat, lon, alt_ft = self._where
+        return time_s(), lat(), lon(), alt_ft()
 
     def _path(self, samples) -> tuple[np.ndarray, np.ndarray]:
         """(times, NED positions) of ``_now`` samples."""
@@ -252,7 +254,7 @@ class JsbsimPlant:
         """The state now; the achieved accelerations from the velocity ``interval_s`` ago (zero
         without one); ``path``: the ``_now`` samples of the last step."""
         f, sc = self.fdm, self.scenario
-        pos = geodetic_to_ned(
+        pos = geodetic_point_to_ned(
             f["position/lat-geod-deg"],
             f["position/long-gc-deg"],
             f["position/h-sl-ft"] * FT,

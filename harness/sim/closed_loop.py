@@ -283,7 +283,7 @@ def run(
     if isinstance(controller, WarmsUp):  # compiled code loads here, outside the timed solves
         controller.warm_up()
 
-    rows: list[dict] = []
+    rows: list[tuple] = []  # one tuple of values a tick, in the first row's column order
     memory = controller.initial_memory()
     outcome, reason = Outcome.TIMEOUT, f"destination not reached within {scenario.duration_s:g} s"
     wall_start = time.perf_counter()
@@ -314,9 +314,12 @@ def run(
             if schema is None:
                 extras = (*state.extras, *(navigator.columns if navigator is not None else ()))
                 schema = columns([o.name for o in scenario.obstacles], extras, perceived.columns)
+                order = tuple(row)
             if len(row) != len(schema):
                 raise RuntimeError(f"trace row columns {sorted(set(row) ^ set(schema))} outside the schema")
-            rows.append(row)
+            if tuple(row) != order:
+                raise RuntimeError("a trace row's columns came in another order than the first row's")
+            rows.append(tuple(row.values()))  # the columns in ``order``, every tick
             if on_tick is not None:
                 on_tick(state, result, row, perceived.scene)
             if on_frame is not None:
@@ -360,9 +363,10 @@ def run(
 
     times = np.concatenate(times)
     truth = Truth(times, np.concatenate(uav), {o.name: obstacle_path(o, times) for o in scenario.obstacles})
-    trace = {key: np.array([r[key] for r in rows]) for key in schema} if rows else {}
     if not rows:
         raise ValueError(f"duration_s = {scenario.duration_s:g} s holds no control step of {dt:g} s")
+    by_name = dict(zip(order, map(np.array, zip(*rows))))
+    trace = {key: by_name[key] for key in schema}
     margins = robustness(truth, trace, scenario, outcome is Outcome.REACHED)
     summary = summarize(
         scenario, plant_name, controller_name, outcome.value, reason, trace, truth, margins, wall_time

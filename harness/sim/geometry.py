@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 
@@ -10,6 +11,7 @@ WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
 
 
+@lru_cache(maxsize=16)
 def _radii(lat0_deg: float) -> tuple[float, float]:
     """Meridian and prime-vertical radii of curvature at the home latitude (WGS-84)."""
     s = math.sin(math.radians(lat0_deg))
@@ -38,6 +40,21 @@ def geodetic_to_ned(
             np.radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
             alt0_m - alt_msl_m,
         ]
+    )
+
+
+def geodetic_point_to_ned(
+    lat_deg: float, lon_deg: float, alt_msl_m: float, lat0_deg: float, lon0_deg: float, alt0_m: float
+) -> np.ndarray:
+    """``geodetic_to_ned`` of one point, in scalars (the same operations, without numpy's
+    per-call overhead: the plant calls it every tick)."""
+    m_radius, n_radius = _radii(lat0_deg)
+    return np.array(
+        (
+            math.radians(lat_deg - lat0_deg) * m_radius,
+            math.radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
+            alt0_m - alt_msl_m,
+        )
     )
 
 
