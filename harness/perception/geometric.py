@@ -149,33 +149,29 @@ class GeometricPerception:
         ``believed`` (the navigation's pose; default the truth)."""
         believed = state if believed is None else believed
         cam, axes, pos = self.camera, state.camera_axes_ned, state.position_ned_m
-        dest_det = cam.observe(
-            "destination", axes, pos, world.destination_ned_m, self.pixel_rng, self.range_rng
-        )
+        # each object's camera-frame point from the true pose, once: measured, and traced
+        truth_cam = {"destination": camera_point(axes, pos, world.destination_ned_m)}
+        truth_cam.update((name, camera_point(axes, pos, p)) for name, p in world.obstacles_ned_m.items())
+        dest_det = cam.observe_at("destination", truth_cam["destination"], self.pixel_rng, self.range_rng)
         detections = {}
-        for name, p in world.obstacles_ned_m.items():
-            det = cam.observe(name, axes, pos, p, self.pixel_rng, self.range_rng)
+        for name in world.obstacles_ned_m:
+            det = cam.observe_at(name, truth_cam[name], self.pixel_rng, self.range_rng)
             if det is not None:
                 detections[name] = det
         self.tracks = update_tracks(
             self.tracks, world.time_s, measured_positions(believed, cam, detections), self.scenario.tracker
         )
         scene = build_scene(believed, cam, world.destination_ned_m, dest_det, detections, self.tracks)
-        columns = image_point_columns(
-            state,
-            cam.focal_px,
-            {"destination": world.destination_ned_m, **world.obstacles_ned_m},
-            {"destination": dest_det, **detections},
-        )
+        columns = image_point_columns(cam.focal_px, truth_cam, {"destination": dest_det, **detections})
         return Perceived(self.frames.deliver(scene), dest_det is not None, columns)
 
 
-def image_point_columns(state: PlantState, focal_px: float, truth_ned: dict, detected: dict) -> dict:
-    """Trace columns: each object's true image point (its centre projected; NaN behind the
-    camera) and the detected one (NaN when not detected), in pixels from the principal point."""
+def image_point_columns(focal_px: float, truth_cam: dict, detected: dict) -> dict:
+    """Trace columns: each object's true image point (its centre projected, from its
+    camera-frame point in ``truth_cam``; NaN behind the camera) and the detected one (NaN when
+    not detected), in pixels from the principal point."""
     out = {}
-    for name, pos in truth_ned.items():
-        p = camera_point(state.camera_axes_ned, state.position_ned_m, pos)
+    for name, p in truth_cam.items():
         u, v = (focal_px * p[0] / p[2], focal_px * p[1] / p[2]) if p[2] > 0 else (np.nan, np.nan)
         det = detected.get(name)
         out.update(zip(image_columns(name, "true"), (u, v)))

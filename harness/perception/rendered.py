@@ -218,12 +218,10 @@ class RenderedPerception:
         detected = {
             name: now.blobs[j] for name, j in score.matched.items() if j is not None and name in self._names
         }
-        columns = image_point_columns(
-            state,
-            self.optics.focal_px,
-            {"destination": world.destination_ned_m, **world.obstacles_ned_m},
-            detected,
-        )
+        truth_ned = {"destination": world.destination_ned_m, **world.obstacles_ned_m}
+        axes, pos = state.camera_axes_ned, state.position_ned_m
+        truth_cam = {name: camera_point(axes, pos, p) for name, p in truth_ned.items()}
+        columns = image_point_columns(self.optics.focal_px, truth_cam, detected)
         dest_seen = "destination" in detected
         return Perceived(
             scene, dest_seen, columns, now.frame, {"blobs": now.blobs, "tracks": scene.obstacles}
