@@ -107,5 +107,6 @@ class CameraSensor:
 
     def detection_to_camera(self, det: Detection) -> np.ndarray:
         """Back-project a ranged detection to a camera-frame point."""
-        ray = np.array([det.u_px, det.v_px, self.focal_px])
-        return det.range_m * ray / np.linalg.norm(ray)
+        u, v, f = det.u_px, det.v_px, self.focal_px
+        scale = det.range_m / math.sqrt(u * u + v * v + f * f)
+        return np.array((scale * u, scale * v, scale * f))

@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from harness.config.scenario import Tracker as TrackerConfig
 
@@ -37,24 +38,33 @@ def cv_initial_covariance(noise_var: float) -> np.ndarray:
     return np.diag([noise_var, _INITIAL_SPEED_STD_MPS**2])
 
 
+@njit(cache=True)
 def cv_predict(position, velocity, covariance, dt: float, accel_noise_mps2: float):
-    """The constant-velocity model over ``dt``: (position, velocity, covariance). Shared with
+    """The constant-velocity model over ``dt``: (position, velocity, covariance), the covariance
+    F P F' + Q with F = [[1, dt], [0, 1]] and Q the white-acceleration noise, written out (a
+    tick's few 2 x 2 products cost more in numpy's overhead than in arithmetic). Shared with
     harness.perception.associate, whose tracks are the same filter under anonymous ids."""
-    F = np.array([[1.0, dt], [0.0, 1.0]])
     q = accel_noise_mps2**2
-    Q = q * np.array([[dt**4 / 4, dt**3 / 2], [dt**3 / 2, dt**2]])
-    return position + velocity * dt, velocity, F @ covariance @ F.T + Q
+    p00, p01, p10, p11 = covariance[0, 0], covariance[0, 1], covariance[1, 0], covariance[1, 1]
+    out = np.empty((2, 2))
+    out[0, 0] = (p00 + dt * p10) + dt * (p01 + dt * p11) + q * dt**4 / 4
+    out[0, 1] = p01 + dt * p11 + q * dt**3 / 2
+    out[1, 0] = p10 + dt * p11 + q * dt**3 / 2
+    out[1, 1] = p11 + q * dt**2
+    return position + velocity * dt, velocity, out
 
 
+@njit(cache=True)
 def cv_update(position, velocity, covariance, z, noise_var: float):
     """The Kalman update on a measured position ``z`` of isotropic variance ``noise_var``."""
-    gain = covariance[:, 0] / (covariance[0, 0] + noise_var)
+    s = covariance[0, 0] + noise_var
+    k0, k1 = covariance[0, 0] / s, covariance[1, 0] / s
     innovation = z - position
-    return (
-        position + gain[0] * innovation,
-        velocity + gain[1] * innovation,
-        covariance - np.outer(gain, covariance[0, :]),
-    )
+    out = np.empty((2, 2))
+    for j in range(2):
+        out[0, j] = covariance[0, j] - k0 * covariance[0, j]
+        out[1, j] = covariance[1, j] - k1 * covariance[0, j]
+    return position + k0 * innovation, velocity + k1 * innovation, out
 
 
 def _predict(track: Track, time_s: float, config: TrackerConfig):
