@@ -295,9 +295,14 @@ def rollout(s0, U, vel, p):
 @njit(cache=True)
 def cost_terms(s0, U, vel, p):
     """The cost J by named term (TERM_NAMES), without the gradient."""
-    S = rollout(s0, U, vel, p)
+    return _terms_along(rollout(s0, U, vel, p), U, vel, p)
+
+
+@njit(cache=True)
+def _terms_along(S, U, vel, p):
+    """The cost's terms along the predicted states S under the inputs U."""
     terms = np.zeros(N_TERMS)
-    scratch_s = np.zeros(s0.shape[0])
+    scratch_s = np.zeros(S.shape[1])
     scratch_u = np.zeros(2)
     for k in range(U.shape[0]):
         stage_cost(S[k], U[k], vel, p, terms, scratch_s, scratch_u)
@@ -307,8 +312,9 @@ def cost_terms(s0, U, vel, p):
 
 @njit(cache=True)
 def report(s0, U, vel, p):
-    """(cost terms, predicted states) of a solution: one call for the result object."""
-    return cost_terms(s0, U, vel, p), rollout(s0, U, vel, p)
+    """(cost terms, predicted states) of a solution: one call, one rollout, for the result object."""
+    S = rollout(s0, U, vel, p)
+    return _terms_along(S, U, vel, p), S
 
 
 @njit(cache=True)
