@@ -218,7 +218,7 @@ class Nmpc:
         cfg, p = self.config, self.params_for(vehicle, scene)
         s0, vel = initial_state(vehicle, scene, cfg.depth_floor_m)
         U, _, iterations, gnorm, status, H = self.optimize(s0, *self.warm_start(vehicle, memory), vel, p)
-        if status == NONFINITE or not np.all(np.isfinite(U)):
+        if status == NONFINITE or not math.isfinite(float(U.sum())):  # a NaN or inf anywhere
             U, H = self.warm_start(vehicle, None)
             status = NONFINITE
         u_requested = U[0].copy()
@@ -226,8 +226,7 @@ class Nmpc:
             [min(max(r, lo), hi) for r, lo, hi in zip(u_requested.tolist(), self._lower, self._upper)]
         )
         solve_time = time.perf_counter() - t_start
-        terms, S = report(s0, U, vel, p)
-        los = np.arctan(S[:, VEHICLE_SIZE : VEHICLE_SIZE + 2] / p.focal)  # eq. (20)
+        terms, S, los = report(s0, U, vel, p)
         return ControlResult(
             u=u,
             u_requested=u_requested,

@@ -312,9 +312,14 @@ def _terms_along(S, U, vel, p):
 
 @njit(cache=True)
 def report(s0, U, vel, p):
-    """(cost terms, predicted states) of a solution: one call, one rollout, for the result object."""
+    """(cost terms, predicted states, their destination LOS angles, eq. 20) of a solution: one
+    call, one rollout, for the result object."""
     S = rollout(s0, U, vel, p)
-    return _terms_along(S, U, vel, p), S
+    los = np.empty((S.shape[0], 2))
+    for k in range(S.shape[0]):
+        los[k, 0] = math.atan(S[k, VEHICLE_SIZE] / p.focal)
+        los[k, 1] = math.atan(S[k, VEHICLE_SIZE + 1] / p.focal)
+    return _terms_along(S, U, vel, p), S, los
 
 
 @njit(cache=True)
