@@ -85,7 +85,9 @@ class CameraSensor:
     ) -> Detection | None:
         """The detection of one object, or None when it is outside the image. Pixel and
         range noise come from their own generators (harness.sim.random_streams)."""
-        return self.observe_at(name, camera_point(camera_axes_ned, camera_pos_ned, point_ned), pixel_rng, range_rng)
+        return self.observe_at(
+            name, camera_point(camera_axes_ned, camera_pos_ned, point_ned), pixel_rng, range_rng
+        )
 
     def observe_at(self, name, p_cam, pixel_rng, range_rng) -> Detection | None:
         """``observe`` of an object at the camera-frame point ``p_cam``."""

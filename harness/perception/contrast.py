@@ -16,7 +16,7 @@ evidence alone, of either polarity, however many there are.
        obstacle merged with dark terrain, say) is split at higher contrast, its round core kept
     -> each blob's own mask at full resolution, halfway between its extreme level and its
        surroundings' (the class detector's threshold, found per blob), then sub-pixel moments
-       (detect._blob)
+       (detect._blob_moments), all candidates of a frame in one compiled call (candidates.py)
     -> the beacon: a saturated blob (at the camera's white level: the destination carries a
        light, the cue a real beacon gives), not in the sun's glare; obstacles: every other blob
 
@@ -67,7 +67,7 @@ MAX_SPLITS_PER_LEVEL = 12
 SUN_GLARE_RAD = math.radians(8.0)  # blobs this near the sun's direction are glare
 _MAX_DENOISE_SIGMA_PX = 5.0
 _DEFAULT_EFFECTS = Effects()
-_KERNEL_3, _KERNEL_7 = np.ones((3, 3), np.uint8), np.ones((7, 7), np.uint8)
+_KERNEL_3 = np.ones((3, 3), np.uint8)
 _FINE_SQUARE, _COARSE_SQUARE = (np.ones((k, k), np.uint8) for k in (FINE_SQUARE_PX, COARSE_SQUARE_PX))
 
 
@@ -86,7 +86,7 @@ def frame_noise_dn(image: np.ndarray) -> float:
 class Contrast:
     """The frame's contrast per polarity in units of its threshold (module docstring), at half
     resolution (float32): 1 detects, SPLIT_LEVELS split. Half resolution finds the candidates;
-    each blob's own pixels are then taken at full resolution (``_own_mask``)."""
+    each blob's own pixels are then taken at full resolution (candidates.own_pixels)."""
 
     def __init__(self, image: np.ndarray, floor_dn: float):
         h, w = image.shape
