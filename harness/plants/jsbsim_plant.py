@@ -61,6 +61,33 @@ _PATH_SENSORS = (
     "position/long-gc-deg",
     "position/h-sl-ft",
 )
+# what the state, the velocity and the envelope check read every tick: bound as nodes, since a
+# read by name walks the property tree, which costs microseconds once the loop's other work has
+# pushed it out of the cache (measured: the state took 78 us a tick by name)
+_STATE_PROPERTIES = (
+    "velocities/v-north-fps",
+    "velocities/v-east-fps",
+    "velocities/v-down-fps",
+    "aero/alpha-rad",
+    "aero/beta-rad",
+    "position/h-agl-ft",
+    "position/lat-geod-deg",
+    "position/long-gc-deg",
+    "position/h-sl-ft",
+    "attitude/phi-rad",
+    "attitude/theta-rad",
+    "attitude/psi-rad",
+    "fcs/elevator-pos-rad",
+    "fcs/aileron-pos-rad",
+    "fcs/rudder-pos-rad",
+    "fcs/throttle-pos-norm",
+    "propulsion/thrust-n",
+    "velocities/p-rad_sec",
+    "velocities/q-rad_sec",
+    "velocities/r-rad_sec",
+    "simulation/sim-time-sec",
+    "velocities/vt-fps",
+)
 _SURFACE_COMMANDS = (
     "fcs/elevator-cmd-norm",
     "fcs/aileron-cmd-norm",
@@ -192,6 +219,7 @@ class JsbsimPlant:
         self._sensors = tuple(pm.get_node(name).get_double_value for name in _AUTOPILOT_SENSORS)
         self._where = tuple(pm.get_node(name).get_double_value for name in _PATH_SENSORS)
         self._commands = tuple(pm.get_node(name).set_double_value for name in _SURFACE_COMMANDS)
+        self._read = {name: pm.get_node(name).get_double_value for name in _STATE_PROPERTIES}
 
     def step(self, u, dt: float) -> PlantState:
         f, gains, law = self.fdm, self.autopilot.gains, autopilot_law
@@ -229,18 +257,20 @@ class JsbsimPlant:
         return times, geodetic_to_ned(lat, lon, alt_ft * FT, home.lat_deg, home.lon_deg, home.alt_msl_m).T
 
     def _velocity_ned(self) -> np.ndarray:
-        f = self.fdm
+        r = self._read
         return (
-            np.array([f["velocities/v-north-fps"], f["velocities/v-east-fps"], f["velocities/v-down-fps"]])
+            np.array(
+                [r["velocities/v-north-fps"](), r["velocities/v-east-fps"](), r["velocities/v-down-fps"]()]
+            )
             * FT
         )
 
     def _check_envelope(self, st: PlantState) -> None:
-        a, f = self.scenario.aircraft, self.fdm
-        alpha = math.degrees(f["aero/alpha-rad"])
+        a, r = self.scenario.aircraft, self._read
+        alpha = math.degrees(r["aero/alpha-rad"]())
         if not st.finite:
             raise EnvelopeExit(f"the JSBSim state became non-finite at t = {st.time_s:.2f} s")
-        if f["position/h-agl-ft"] * FT <= 0.0:
+        if r["position/h-agl-ft"]() * FT <= 0.0:
             raise EnvelopeExit(f"hit the ground at t = {st.time_s:.2f} s")
         if alpha > a.stall_alpha_deg or st.airspeed_mps < a.min_airspeed_mps:
             raise EnvelopeExit(
@@ -253,11 +283,11 @@ class JsbsimPlant:
     def state(self, previous_velocity_ned=None, interval_s: float = 1.0, path=None) -> PlantState:
         """The state now; the achieved accelerations from the velocity ``interval_s`` ago (zero
         without one); ``path``: the ``_now`` samples of the last step."""
-        f, sc = self.fdm, self.scenario
+        r, sc = self._read, self.scenario
         pos = geodetic_point_to_ned(
-            f["position/lat-geod-deg"],
-            f["position/long-gc-deg"],
-            f["position/h-sl-ft"] * FT,
+            r["position/lat-geod-deg"](),
+            r["position/long-gc-deg"](),
+            r["position/h-sl-ft"]() * FT,
             sc.home.lat_deg,
             sc.home.lon_deg,
             sc.home.alt_msl_m,
@@ -266,7 +296,7 @@ class JsbsimPlant:
         accel_ned = (
             np.zeros(3) if previous_velocity_ned is None else (vel - previous_velocity_ned) / interval_s
         )
-        phi, theta, psi = f["attitude/phi-rad"], f["attitude/theta-rad"], f["attitude/psi-rad"]
+        phi, theta, psi = r["attitude/phi-rad"](), r["attitude/theta-rad"](), r["attitude/psi-rad"]()
         ground_speed = float(np.linalg.norm(vel))
         gamma = math.asin(max(-1.0, min(1.0, -vel[2] / ground_speed))) if ground_speed > 0 else 0.0
         track = math.atan2(vel[1], vel[0])
@@ -282,31 +312,31 @@ class JsbsimPlant:
         extras = {
             "u_gamma_ach": float(accel_ned @ n_gamma + GRAVITY_MPS2 * math.cos(gamma)),
             "u_psi_ach": float(accel_ned @ n_psi),
-            "alpha_deg": math.degrees(f["aero/alpha-rad"]),
-            "beta_deg": math.degrees(f["aero/beta-rad"]),
+            "alpha_deg": math.degrees(r["aero/alpha-rad"]()),
+            "beta_deg": math.degrees(r["aero/beta-rad"]()),
             "bank_cmd_deg": math.degrees(s.bank_cmd_rad) if s else 0.0,
             "elevator_cmd": s.elevator_norm if s else self.trim.elevator_norm,
             "aileron_cmd": s.aileron_norm if s else 0.0,
             "rudder_cmd": s.rudder_norm if s else 0.0,
             "throttle_cmd": s.throttle_norm if s else self.trim.throttle_norm,
-            "elevator_deg": math.degrees(f["fcs/elevator-pos-rad"]),
-            "aileron_deg": math.degrees(f["fcs/aileron-pos-rad"]),
-            "rudder_deg": math.degrees(f["fcs/rudder-pos-rad"]),
-            "throttle_pos": f["fcs/throttle-pos-norm"],
-            "thrust_n": f["propulsion/thrust-n"],
-            "lat_deg": f["position/lat-geod-deg"],
-            "lon_deg": f["position/long-gc-deg"],
-            "alt_msl_m": f["position/h-sl-ft"] * FT,
-            "p_deg_s": math.degrees(f["velocities/p-rad_sec"]),
-            "q_deg_s": math.degrees(f["velocities/q-rad_sec"]),
-            "r_deg_s": math.degrees(f["velocities/r-rad_sec"]),
+            "elevator_deg": math.degrees(r["fcs/elevator-pos-rad"]()),
+            "aileron_deg": math.degrees(r["fcs/aileron-pos-rad"]()),
+            "rudder_deg": math.degrees(r["fcs/rudder-pos-rad"]()),
+            "throttle_pos": r["fcs/throttle-pos-norm"](),
+            "thrust_n": r["propulsion/thrust-n"](),
+            "lat_deg": r["position/lat-geod-deg"](),
+            "lon_deg": r["position/long-gc-deg"](),
+            "alt_msl_m": r["position/h-sl-ft"]() * FT,
+            "p_deg_s": math.degrees(r["velocities/p-rad_sec"]()),
+            "q_deg_s": math.degrees(r["velocities/q-rad_sec"]()),
+            "r_deg_s": math.degrees(r["velocities/r-rad_sec"]()),
             "psi_body_deg": math.degrees(psi),
         }
         return PlantState(
-            time_s=f["simulation/sim-time-sec"],
+            time_s=r["simulation/sim-time-sec"](),
             position_ned_m=pos,
             velocity_ned_mps=vel,
-            airspeed_mps=f["velocities/vt-fps"] * FT,
+            airspeed_mps=r["velocities/vt-fps"]() * FT,
             gamma_rad=gamma,
             psi_rad=track,
             phi_rad=phi,
@@ -319,7 +349,7 @@ class JsbsimPlant:
         )
 
     def close(self) -> None:
-        self.fdm = self._sensors = self._commands = self._where = None  # the nodes belong to this FDM
+        self.fdm = self._sensors = self._commands = self._where = self._read = None  # this FDM's nodes
         if self._tmp is not None:
             self._tmp.cleanup()
             self._tmp = None
