@@ -293,25 +293,27 @@ class JsbsimPlant:
             sc.home.alt_msl_m,
         )
         vel = self._velocity = self._velocity_ned()
-        accel_ned = (
-            np.zeros(3) if previous_velocity_ned is None else (vel - previous_velocity_ned) / interval_s
+        vn, ve, vd = vel.tolist()  # on floats from here: numpy's per-call cost outweighs 3-vectors
+        an, ae, ad = (
+            (0.0, 0.0, 0.0)
+            if previous_velocity_ned is None
+            else ((v - p) / interval_s for v, p in zip((vn, ve, vd), previous_velocity_ned.tolist()))
         )
         phi, theta, psi = r["attitude/phi-rad"](), r["attitude/theta-rad"](), r["attitude/psi-rad"]()
-        ground_speed = float(np.linalg.norm(vel))
-        gamma = math.asin(max(-1.0, min(1.0, -vel[2] / ground_speed))) if ground_speed > 0 else 0.0
-        track = math.atan2(vel[1], vel[0])
+        ground_speed = math.sqrt(vn * vn + ve * ve + vd * vd)
+        gamma = math.asin(max(-1.0, min(1.0, -vd / ground_speed))) if ground_speed > 0 else 0.0
+        track = math.atan2(ve, vn)
         cam_phi = 0.0 if sc.camera.stabilised_roll else phi
         camera = camera_axes_from_frd(body_to_ned(cam_phi, theta, psi), self._mount)
         # achieved accelerations of the point-mass model: V gamma' + g cos(gamma), V cos(gamma) psi'
-        n_gamma = np.array(
-            [-math.sin(gamma) * math.cos(track), -math.sin(gamma) * math.sin(track), -math.cos(gamma)]
-        )
-        n_psi = np.array([-math.sin(track), math.cos(track), 0.0])
+        sg, cg, st, ct = math.sin(gamma), math.cos(gamma), math.sin(track), math.cos(track)
+        a_gamma = -sg * ct * an - sg * st * ae - cg * ad  # along the flight path's normal
+        a_psi = -st * an + ct * ae
         s = self._surfaces
         path_time_s, path_ned_m = self._path(path) if path else (None, None)
         extras = {
-            "u_gamma_ach": float(accel_ned @ n_gamma + GRAVITY_MPS2 * math.cos(gamma)),
-            "u_psi_ach": float(accel_ned @ n_psi),
+            "u_gamma_ach": a_gamma + GRAVITY_MPS2 * cg,
+            "u_psi_ach": a_psi,
             "alpha_deg": math.degrees(r["aero/alpha-rad"]()),
             "beta_deg": math.degrees(r["aero/beta-rad"]()),
             "bank_cmd_deg": math.degrees(s.bank_cmd_rad) if s else 0.0,
