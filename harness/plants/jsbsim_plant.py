@@ -37,8 +37,8 @@ from harness.sim.geometry import (
     body_to_ned,
     camera_axes_from_frd,
     camera_mount,
+    geodetic_path_to_ned,
     geodetic_point_to_ned,
-    geodetic_to_ned,
     ned_to_geodetic,
 )
 from harness.sim.random_streams import stream_seed
@@ -253,8 +253,7 @@ class JsbsimPlant:
     def _path(self, samples) -> tuple[np.ndarray, np.ndarray]:
         """(times, NED positions) of ``_now`` samples."""
         home = self.scenario.home
-        times, lat, lon, alt_ft = np.array(samples).T
-        return times, geodetic_to_ned(lat, lon, alt_ft * FT, home.lat_deg, home.lon_deg, home.alt_msl_m).T
+        return geodetic_path_to_ned(samples, home.lat_deg, home.lon_deg, home.alt_msl_m, FT)
 
     def _velocity_ned(self) -> np.ndarray:
         r = self._read

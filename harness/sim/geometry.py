@@ -6,6 +6,7 @@ import math
 from functools import lru_cache
 
 import numpy as np
+from numba import njit
 
 WGS84_A_M = 6378137.0
 WGS84_E2 = 6.69437999014e-3
@@ -41,6 +42,33 @@ def geodetic_to_ned(
             alt0_m - alt_msl_m,
         ]
     )
+
+
+def geodetic_path_to_ned(samples, lat0_deg: float, lon0_deg: float, alt0_m: float, alt_scale: float = 1.0):
+    """(times, (n, 3) NED positions) of ``samples``, rows (time, lat_deg, lon_deg, altitude):
+    ``geodetic_to_ned`` of each, the altitude times ``alt_scale`` first, the same operations in
+    the same order (the plant's path, every tick: one compiled pass instead of numpy's dozen
+    calls)."""
+    m_radius, n_radius = _radii(lat0_deg)
+    cos_lat0 = math.cos(math.radians(lat0_deg))
+    return _path_to_ned(
+        np.asarray(samples, float), lat0_deg, lon0_deg, alt0_m, alt_scale, m_radius, n_radius, cos_lat0
+    )
+
+
+_DEG_TO_RAD = math.pi / 180.0  # numpy's radians() multiplies by the same double
+
+
+@njit(cache=True)
+def _path_to_ned(samples, lat0_deg, lon0_deg, alt0_m, alt_scale, m_radius, n_radius, cos_lat0):
+    n = samples.shape[0]
+    times, ned = np.empty(n), np.empty((n, 3))
+    for i in range(n):
+        times[i] = samples[i, 0]
+        ned[i, 0] = (samples[i, 1] - lat0_deg) * _DEG_TO_RAD * m_radius
+        ned[i, 1] = (samples[i, 2] - lon0_deg) * _DEG_TO_RAD * n_radius * cos_lat0
+        ned[i, 2] = alt0_m - samples[i, 3] * alt_scale
+    return times, ned
 
 
 def geodetic_point_to_ned(
