@@ -110,18 +110,19 @@ class NmpcConfig(BaseModel):
         )
 
 
+# initial_state lays the OCP's state out as design_model does: (gamma, psi), then (U, V, Z) per object
+assert (VEHICLE_SIZE, OBJECT_SIZE) == (2, 3)
+
+
 def initial_state(vehicle: VehicleState, scene: Scene, depth_floor_m: float):
     """NMPC state s0 and object velocities from the scene; obstacles behind the depth floor drop out."""
     objects = [scene.destination] + [o for o in scene.obstacles if o.depth_m > depth_floor_m]
-    s0 = np.empty(VEHICLE_SIZE + OBJECT_SIZE * len(objects))
-    s0[0], s0[1] = vehicle.gamma_rad, vehicle.psi_rad
-    vel = np.zeros((len(objects), 3))
-    for j, obj in enumerate(objects):
-        i = VEHICLE_SIZE + OBJECT_SIZE * j
-        s0[i : i + 3] = obj.u_px, obj.v_px, obj.depth_m
-        vel[j] = obj.velocity_ned_mps
-    vel[0] = 0.0  # the destination is static
-    return s0, vel
+    state = [vehicle.gamma_rad, vehicle.psi_rad]
+    for obj in objects:
+        state += (obj.u_px, obj.v_px, obj.depth_m)
+    # the destination is static
+    vel = np.array([(0.0, 0.0, 0.0)] + [tuple(obj.velocity_ned_mps) for obj in objects[1:]], float)
+    return np.array(state, float), vel
 
 
 _NO_HESSIAN = np.zeros((0, 0))
