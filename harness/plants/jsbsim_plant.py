@@ -61,9 +61,8 @@ _PATH_SENSORS = (
     "position/long-gc-deg",
     "position/h-sl-ft",
 )
-# what the state, the velocity and the envelope check read every tick: bound as nodes, since a
-# read by name walks the property tree, which costs microseconds once the loop's other work has
-# pushed it out of the cache (measured: the state took 78 us a tick by name)
+# what the state, the velocity and the envelope check read every tick, bound as nodes: a node
+# skips the property tree's path lookup (0.06 us a read against 0.10 us by name, measured alone)
 _STATE_PROPERTIES = (
     "velocities/v-north-fps",
     "velocities/v-east-fps",
