@@ -11,12 +11,14 @@ from harness.perception.candidates import (
     MU02,
     MU11,
     MU20,
+    NOT_FILTERED,
     PERIMETER,
+    blob_moments,
     contour_stats,
     largest_piece,
     own_pixels,
 )
-from harness.perception.detect import _NOT_FILTERED, _blob_moments
+from harness.perception.detect import filtered_levels
 
 pytestmark = pytest.mark.unit
 
@@ -152,13 +154,6 @@ def test_blob_moments_both_ways_match_the_filters(seed):
             patch = image[r0:r1, c0:c1]
             args = (u[r0:r1, c0:c1], v[r0:r1, c0:c1], area[r0:r1, c0:c1])
             expected = moments_reference(patch, component, dark, *args)
-            darkest, brightest = (cv2.erode, cv2.dilate) if dark else (cv2.dilate, cv2.erode)
-            filtered = (
-                cv2.dilate(component, KERNEL_3),
-                cv2.erode(component, KERNEL_3),
-                brightest(patch, KERNEL_5),
-                darkest(patch, KERNEL_3),
-            )
-            for way in (_NOT_FILTERED, filtered):
-                got = _blob_moments(image, r0, r1, c0, c1, component, r0, c0, dark, u, v, area, way)
+            for way in (NOT_FILTERED, filtered_levels(patch, component, dark)):
+                got = blob_moments(image, r0, r1, c0, c1, component, r0, c0, dark, u, v, area, way)
                 np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-9)

@@ -1,11 +1,11 @@
-"""The plant's geodetic conversions: the per-tick fast paths give what the array form gives, to
-the bit (the path the verdict judges must not depend on which one ran), and invert
-ned_to_geodetic."""
+"""The plant's geodetic conversions: the per-tick fast paths (one point in scalars, a path
+compiled) give what the array form gives, to the bit (the path the verdict judges must not
+depend on which one ran), and invert ned_to_geodetic."""
 
 import numpy as np
 import pytest
 
-from harness.sim.geometry import geodetic_path_to_ned, geodetic_point_to_ned, geodetic_to_ned, ned_to_geodetic
+from harness.sim.geometry import geodetic_path_to_ned, geodetic_to_ned, ned_to_geodetic
 
 pytestmark = pytest.mark.unit
 FT = 0.3048
@@ -27,7 +27,7 @@ def test_the_fast_paths_equal_the_array_form_to_the_bit(seed):
         t, ned = geodetic_path_to_ned(samples, lat0, lon0, alt0, FT)
         np.testing.assert_array_equal(t, times)
         np.testing.assert_array_equal(ned, reference)
-        point = geodetic_point_to_ned(lat[0], lon[0], alt_ft[0] * FT, lat0, lon0, alt0)
+        point = geodetic_to_ned(float(lat[0]), float(lon[0]), float(alt_ft[0] * FT), lat0, lon0, alt0)
         np.testing.assert_array_equal(point, reference[0])
 
 

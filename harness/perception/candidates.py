@@ -1,10 +1,11 @@
-"""The contrast detector's compiled steps (contrast.py): the outlines' shape statistics, and
-each candidate's own pixels and moments, all candidates of a frame in one call.
+"""The detectors' compiled steps: a blob's sub-pixel moments (both detectors), the outlines'
+shape statistics, and for the contrast detector (contrast.py) each candidate's own pixels,
+largest piece and moments, all candidates of a frame in one call.
 
 Each reproduces what the OpenCV and numpy calls it replaces return, to the bit (cv2.moments,
-cv2.contourArea, cv2.arcLength and cv2.boundingRect of an integer contour; the dilations with
-OpenCV's default border; np.median): only the per-call overhead of some hundred blobs a
-frame is gone. ``tests/test_contrast_detector.py`` checks them against those calls.
+cv2.contourArea, cv2.arcLength and cv2.boundingRect of an integer contour; the dilations and
+erosions with OpenCV's default border; np.median): only the per-call overhead of some hundred
+blobs a frame is gone. ``tests/test_detector_kernels.py`` checks them against those calls.
 """
 
 from __future__ import annotations
@@ -12,11 +13,86 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from harness.perception.detect import _NOT_FILTERED, _blob_moments
-
 FLT_EPSILON, DBL_EPSILON = 1.1920928955078125e-07, 2.220446049250313e-16
 # the columns of outline_stats
 M00, MU20, MU02, MU11, AREA, PERIMETER, COL, ROW, WIDTH, HEIGHT = range(10)
+
+
+NOT_FILTERED = (np.zeros((0, 0), np.uint8),) * 4  # blob_moments takes its levels pixel by pixel
+
+
+@njit(cache=True)
+def blob_moments(image, r0, r1, c0, c1, mask, mask_row, mask_col, dark, u, v, area, filtered):
+    """Weighted moments (sum w, w u, w v, w u^2, w u v, w v^2) of one blob over the box
+    [r0, r1) x [c0, c1) of the frame ``image``; ``u``, ``v``, ``area``: the undistorted pixel grid.
+
+    The blob's mask is ``mask``, whose pixel (0, 0) is the frame's (mask_row, mask_col). A
+    pixel's weight is its undistorted area times its share of the blob: 1 where its 3 x 3
+    neighbourhood (within the box) is all blob, 0 where none of it is, and in the edge band
+    between (one pixel either side of the boundary) its fractional coverage (I - B) / (O - B)
+    from the local background B (the brightest level in its 5 x 5 neighbourhood, for a dark
+    blob) and object level O (the darkest in its 3 x 3 one; for a bright blob the other way
+    round), all windows clipped to the box (OpenCV's default border for erode and dilate).
+    ``filtered``: (outer, inner, B, O) over the box, filtered beforehand (detect.filtered_levels),
+    or NOT_FILTERED: then each is taken here, pixel by pixel (cheaper for a small box)."""
+    outer_f, inner_f, back_f, obj_f = filtered
+    lazy = outer_f.shape[0] == 0
+    h, w = r1 - r0, c1 - c0
+    if lazy:  # the mask dilated (any) and eroded (all) by 3 x 3, row-wise first
+        row_any, row_all = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
+        for i in range(h):
+            for j in range(w):
+                b0, b1 = max(j - 1, 0), min(j + 2, w)
+                n = 0
+                for b in range(b0, b1):
+                    n += mask[r0 + i - mask_row, c0 + b - mask_col] != 0
+                row_any[i, j], row_all[i, j] = n > 0, n == b1 - b0
+    m = np.zeros(6)
+    for i in range(h):
+        a0, a1 = max(i - 1, 0), min(i + 2, h)
+        for j in range(w):
+            if lazy:
+                outer, inner = False, True
+                for a in range(a0, a1):
+                    outer = outer or row_any[a, j]
+                    inner = inner and row_all[a, j]
+            else:
+                outer, inner = outer_f[i, j] != 0, inner_f[i, j] != 0
+            if not outer:
+                continue
+            y, x = r0 + i, c0 + j
+            share = 1.0
+            if not inner:
+                if lazy:
+                    back = float(_window_extreme(image, y, x, 2, dark, r0, r1, c0, c1))
+                    obj = float(_window_extreme(image, y, x, 1, not dark, r0, r1, c0, c1))
+                else:
+                    back, obj = float(back_f[i, j]), float(obj_f[i, j])
+                contrast = obj - back
+                share = float(mask[y - mask_row, x - mask_col])  # a flat neighbourhood: the mask decides
+                if abs(contrast) > 1.0:
+                    share = min(max((float(image[y, x]) - back) / contrast, 0.0), 1.0)
+            wgt = share * area[y, x]
+            m[0] += wgt
+            m[1] += wgt * u[y, x]
+            m[2] += wgt * v[y, x]
+            m[3] += wgt * u[y, x] * u[y, x]
+            m[4] += wgt * u[y, x] * v[y, x]
+            m[5] += wgt * v[y, x] * v[y, x]
+    return m
+
+
+@njit(cache=True)
+def _window_extreme(image, i, j, half, brightest, r0, r1, c0, c1):
+    """The brightest (or darkest) grey level of ``image`` within (2 half + 1)^2 of (i, j), the
+    window clipped to the box [r0, r1) x [c0, c1)."""
+    best = 0 if brightest else 255
+    for a in range(max(i - half, r0), min(i + half + 1, r1)):
+        for b in range(max(j - half, c0), min(j + half + 1, c1)):
+            p = image[a, b]
+            if (p > best) if brightest else (p < best):
+                best = p
+    return best
 
 
 @njit(cache=True)
@@ -253,7 +329,7 @@ def measure_candidates(image, saturated, labels, boxes, dark, reject_saturated, 
     """Every candidate of one polarity measured: candidate k's filled outline is ``labels == k +
     1`` (uint16, drawn one by one: they are disjoint), its bbox ``boxes[k]`` (col, row, width,
     height). Within the bbox grown by 5 px, its own pixels (``own_pixels``), their largest piece
-    (``largest_piece``), and that piece's moments (detect._blob_moments over its bbox grown by
+    (``largest_piece``), and that piece's moments (``blob_moments`` over its bbox grown by
     2 px). Returns (status, bboxes, moments): status[k] 1 measured, 0 where nothing is left, -1
     where ``reject_saturated`` and the box holds a saturated pixel."""
     n = boxes.shape[0]
@@ -264,20 +340,18 @@ def measure_candidates(image, saturated, labels, boxes, dark, reject_saturated, 
     for k in range(n):
         r0, c0 = max(boxes[k, 1] - 5, 0), max(boxes[k, 0] - 5, 0)
         r1, c1 = min(boxes[k, 1] + boxes[k, 3] + 5, img_h), min(boxes[k, 0] + boxes[k, 2] + 5, img_w)
-        component = (labels[r0:r1, c0:c1] == k + 1).view(np.uint8)
-        own = own_pixels(image[r0:r1, c0:c1], component, dark)
         if reject_saturated and saturated[r0:r1, c0:c1].any():
             status[k] = -1
             continue
+        component = (labels[r0:r1, c0:c1] == k + 1).view(np.uint8)
+        own = own_pixels(image[r0:r1, c0:c1], component, dark)
         blob, (col, row, width, height) = largest_piece(own)
         if width == 0:
             continue
         col, row = col + c0, row + r0
         b_r0, b_c0 = max(row - 2, 0), max(col - 2, 0)
         b_r1, b_c1 = min(row + height + 2, img_h), min(col + width + 2, img_w)
-        moments[k] = _blob_moments(
-            image, b_r0, b_r1, b_c0, b_c1, blob, r0, c0, dark, u, v, area, _NOT_FILTERED
-        )
+        moments[k] = blob_moments(image, b_r0, b_r1, b_c0, b_c1, blob, r0, c0, dark, u, v, area, NOT_FILTERED)
         status[k] = 1
         out_boxes[k, 0], out_boxes[k, 1], out_boxes[k, 2], out_boxes[k, 3] = col, row, width, height
     return status, out_boxes, moments

@@ -16,7 +16,7 @@ evidence alone, of either polarity, however many there are.
        obstacle merged with dark terrain, say) is split at higher contrast, its round core kept
     -> each blob's own mask at full resolution, halfway between its extreme level and its
        surroundings' (the class detector's threshold, found per blob), then sub-pixel moments
-       (detect._blob_moments), all candidates of a frame in one compiled call (candidates.py)
+       (candidates.blob_moments), all candidates of a frame in one compiled call (candidates.py)
     -> the beacon: a saturated blob (at the camera's white level: the destination carries a
        light, the cue a real beacon gives), not in the sun's glare; obstacles: every other blob
 

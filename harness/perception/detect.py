@@ -23,8 +23,8 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
-from numba import njit
 
+from harness.perception.candidates import AREA, NOT_FILTERED, blob_moments, contour_stats
 from harness.perception.render import (
     BEACON_DN,
     GROUND_DN,
@@ -45,9 +45,8 @@ MAX_BLOBS_PER_CLASS = 64
 _NOISE_MARGIN_FRACTION = 0.25
 _MAX_DENOISE_SIGMA_PX = 5.0  # wider kernels would merge obstacles with each other
 # A blob's box up to this many pixels has its edge band's levels taken pixel by pixel, in the
-# compiled moments; a larger one has them filtered over the whole box first. Same values.
+# compiled moments; a larger one has them filtered over the whole box first (filtered_levels).
 _LAZY_LEVELS_MAX_PX = 1600
-_NOT_FILTERED = (np.zeros((0, 0), np.uint8),) * 4
 
 
 @dataclass(frozen=True)
@@ -127,130 +126,48 @@ def _largest(contours, limit: int) -> list:
     they are, where there are no more than ``limit``)."""
     if len(contours) <= limit:
         return list(contours)
-    from harness.perception.candidates import AREA, contour_stats
-
     lengths = np.fromiter(map(len, contours), float, len(contours))
     areas = contour_stats(contours)[:, AREA] + lengths  # + boundary: 1-px blobs count
     keep = np.sort(np.argsort(-areas, kind="stable")[:limit])
     return [contours[i] for i in keep]
 
 
-@njit(cache=True)
-def _blob_moments(image, r0, r1, c0, c1, mask, mask_row, mask_col, dark, u, v, area, filtered):
-    """Weighted moments (sum w, w u, w v, w u^2, w u v, w v^2) of one blob over the box
-    [r0, r1) x [c0, c1) of the frame ``image``; ``u``, ``v``, ``area``: the undistorted pixel grid.
-
-    The blob's mask is ``mask``, whose pixel (0, 0) is the frame's (mask_row, mask_col). A
-    pixel's weight is its undistorted area times its share of the blob: 1 where its 3 x 3
-    neighbourhood (within the box) is all blob, 0 where none of it is, and in the edge band
-    between (one pixel either side of the boundary) its fractional coverage (I - B) / (O - B)
-    from the local background B (the brightest level in its 5 x 5 neighbourhood, for a dark
-    blob) and object level O (the darkest in its 3 x 3 one; for a bright blob the other way
-    round), all windows clipped to the box (OpenCV's default border for erode and dilate).
-    ``filtered``: (outer, inner, B, O) over the box, filtered beforehand, or empty arrays: then
-    each is taken here, pixel by pixel (cheaper for a small box)."""
-    outer_f, inner_f, back_f, obj_f = filtered
-    lazy = outer_f.shape[0] == 0
-    h, w = r1 - r0, c1 - c0
-    if lazy:  # the mask dilated (any) and eroded (all) by 3 x 3, row-wise first
-        row_any, row_all = np.zeros((h, w), np.bool_), np.zeros((h, w), np.bool_)
-        for i in range(h):
-            for j in range(w):
-                b0, b1 = max(j - 1, 0), min(j + 2, w)
-                n = 0
-                for b in range(b0, b1):
-                    n += mask[r0 + i - mask_row, c0 + b - mask_col] != 0
-                row_any[i, j], row_all[i, j] = n > 0, n == b1 - b0
-    m = np.zeros(6)
-    for i in range(h):
-        a0, a1 = max(i - 1, 0), min(i + 2, h)
-        for j in range(w):
-            if lazy:
-                outer, inner = False, True
-                for a in range(a0, a1):
-                    outer = outer or row_any[a, j]
-                    inner = inner and row_all[a, j]
-            else:
-                outer, inner = outer_f[i, j] != 0, inner_f[i, j] != 0
-            if not outer:
-                continue
-            y, x = r0 + i, c0 + j
-            share = 1.0
-            if not inner:
-                if lazy:
-                    back = float(_window_extreme(image, y, x, 2, dark, r0, r1, c0, c1))
-                    obj = float(_window_extreme(image, y, x, 1, not dark, r0, r1, c0, c1))
-                else:
-                    back, obj = float(back_f[i, j]), float(obj_f[i, j])
-                contrast = obj - back
-                share = float(mask[y - mask_row, x - mask_col])  # a flat neighbourhood: the mask decides
-                if abs(contrast) > 1.0:
-                    share = min(max((float(image[y, x]) - back) / contrast, 0.0), 1.0)
-            wgt = share * area[y, x]
-            m[0] += wgt
-            m[1] += wgt * u[y, x]
-            m[2] += wgt * v[y, x]
-            m[3] += wgt * u[y, x] * u[y, x]
-            m[4] += wgt * u[y, x] * v[y, x]
-            m[5] += wgt * v[y, x] * v[y, x]
-    return m
-
-
-@njit(cache=True)
-def _window_extreme(image, i, j, half, brightest, r0, r1, c0, c1):
-    """The brightest (or darkest) grey level of ``image`` within (2 half + 1)^2 of (i, j), the
-    window clipped to the box [r0, r1) x [c0, c1)."""
-    best = 0 if brightest else 255
-    for a in range(max(i - half, r0), min(i + half + 1, r1)):
-        for b in range(max(j - half, c0), min(j + half + 1, c1)):
-            p = image[a, b]
-            if (p > best) if brightest else (p < best):
-                best = p
-    return best
-
-
 def _blob(
     kind: Kind, image, mask, contour, optics: Optics, grid, min_area_px: float, dark: bool | None = None
 ) -> Blob | None:
-    """The blob of one contour of ``mask``: its sub-pixel moments over the edge band. ``dark``: the
-    object is darker than its background (default: obstacles are, the beacon is not)."""
+    """The blob of one contour of ``mask``: its sub-pixel moments over the edge band
+    (candidates.blob_moments, over the contour's box grown by 2 px), then the off-axis
+    correction. ``dark``: the object is darker than its background (default: obstacles are,
+    the beacon is not)."""
+    dark = kind == OBSTACLE if dark is None else dark
     col, row, w, h = cv2.boundingRect(contour)
     c0, r0 = max(col - 2, 0), max(row - 2, 0)
     c1, r1 = min(col + w + 2, optics.width_px), min(row + h + 2, optics.height_px)
     component = np.zeros((r1 - r0, c1 - c0), np.uint8)
     cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
     component &= mask[r0:r1, c0:c1]
-    return _blob_in_box(kind, image, component, (r0, c0), (col, row, w, h), optics, grid, min_area_px, dark)
+    # OpenCV's vectorised filters beat the per-pixel windows on a large box; same values
+    big = component.size > _LAZY_LEVELS_MAX_PX
+    filtered = filtered_levels(image[r0:r1, c0:c1], component, dark) if big else NOT_FILTERED
+    m = blob_moments(image, r0, r1, c0, c1, component, r0, c0, dark, *grid, filtered)
+    return blob_from_moments(kind, m, (col, row, w, h), optics, min_area_px)
 
 
-def _blob_in_box(
-    kind: Kind, image, mask, mask_origin, bbox, optics: Optics, grid, min_area_px: float, dark: bool | None
-) -> Blob | None:
-    """The blob whose pixels are ``mask`` (its (row, col) in the frame: ``mask_origin``) within
-    ``bbox`` (col, row, width, height): the moments over the box grown by 2 px (``_blob_moments``),
-    then the off-axis correction (module docstring)."""
-    dark = kind == OBSTACLE if dark is None else dark
-    col, row, w, h = bbox
-    c0, r0 = max(col - 2, 0), max(row - 2, 0)
-    c1, r1 = min(col + w + 2, optics.width_px), min(row + h + 2, optics.height_px)
-    if (r1 - r0) * (c1 - c0) > _LAZY_LEVELS_MAX_PX:  # OpenCV's vectorised filters are faster
-        patch = image[r0:r1, c0:c1]
-        component = mask[r0 - mask_origin[0] : r1 - mask_origin[0], c0 - mask_origin[1] : c1 - mask_origin[1]]
-        darkest, brightest = (cv2.erode, cv2.dilate) if dark else (cv2.dilate, cv2.erode)
-        filtered = (
-            cv2.dilate(component, _KERNEL_3),
-            cv2.erode(component, _KERNEL_3),
-            brightest(patch, _KERNEL_5),
-            darkest(patch, _KERNEL_3),
-        )
-    else:
-        filtered = _NOT_FILTERED
-    m = _blob_moments(image, r0, r1, c0, c1, mask, *mask_origin, dark, *grid, filtered)
-    return blob_from_moments(kind, m, bbox, optics, min_area_px)
+def filtered_levels(patch, component, dark: bool) -> tuple[np.ndarray, ...]:
+    """``blob_moments``' (outer, inner, B, O) over a box by OpenCV's filters: the component
+    dilated and eroded by 3 x 3, the background B (the brightest level in 5 x 5 for a dark
+    blob) and the object's level O (the darkest in 3 x 3; for a bright blob the other way)."""
+    darkest, brightest = (cv2.erode, cv2.dilate) if dark else (cv2.dilate, cv2.erode)
+    return (
+        cv2.dilate(component, _KERNEL_3),
+        cv2.erode(component, _KERNEL_3),
+        brightest(patch, _KERNEL_5),
+        darkest(patch, _KERNEL_3),
+    )
 
 
 def blob_from_moments(kind: Kind, m, bbox, optics: Optics, min_area_px: float) -> Blob | None:
-    """The Blob of moments ``m`` (``_blob_moments``) and bbox (col, row, width, height): its
+    """The Blob of moments ``m`` (``candidates.blob_moments``) and bbox (col, row, width, height): its
     centroid, the off-axis correction of its centre (module docstring); None below
     ``min_area_px``."""
     col, row, w, h = bbox

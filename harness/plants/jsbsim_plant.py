@@ -38,7 +38,7 @@ from harness.sim.geometry import (
     camera_axes_from_frd,
     camera_mount,
     geodetic_path_to_ned,
-    geodetic_point_to_ned,
+    geodetic_to_ned,
     ned_to_geodetic,
 )
 from harness.sim.random_streams import stream_seed
@@ -282,7 +282,7 @@ class JsbsimPlant:
         """The state now; the achieved accelerations from the velocity ``interval_s`` ago (zero
         without one); ``path``: the ``_now`` samples of the last step."""
         r, sc = self._read, self.scenario
-        pos = geodetic_point_to_ned(
+        pos = geodetic_to_ned(
             r["position/lat-geod-deg"](),
             r["position/long-gc-deg"](),
             r["position/h-sl-ft"]() * FT,

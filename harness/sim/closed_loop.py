@@ -314,11 +314,15 @@ def run(
             if schema is None:
                 extras = (*state.extras, *(navigator.columns if navigator is not None else ()))
                 schema = columns([o.name for o in scenario.obstacles], extras, perceived.columns)
+                if len(row) != len(schema) or set(row) != set(schema):
+                    raise RuntimeError(
+                        f"trace row columns {sorted(set(row) ^ set(schema))} outside the schema"
+                    )
                 order = tuple(row)
-            if len(row) != len(schema):
-                raise RuntimeError(f"trace row columns {sorted(set(row) ^ set(schema))} outside the schema")
-            if tuple(row) != order:
-                raise RuntimeError("a trace row's columns came in another order than the first row's")
+            if tuple(row) != order:  # the first row was checked against the schema: this is enough
+                raise RuntimeError(
+                    f"trace row columns {sorted(set(row) ^ set(order))} differ from the first row's"
+                )
             rows.append(tuple(row.values()))  # the columns in ``order``, every tick
             if on_tick is not None:
                 on_tick(state, result, row, perceived.scene)

@@ -33,12 +33,15 @@ def ned_to_geodetic(ned_m, lat0_deg: float, lon0_deg: float, alt0_m: float):
 def geodetic_to_ned(
     lat_deg: float, lon_deg: float, alt_msl_m: float, lat0_deg: float, lon0_deg: float, alt0_m: float
 ) -> np.ndarray:
-    """Inverse of ``ned_to_geodetic``; also of arrays of points ((3, n) out)."""
+    """Inverse of ``ned_to_geodetic``; also of arrays of points ((3, n) out). One point is
+    converted in scalars (the same operations, without numpy's per-call cost: the JSBSim plant
+    converts its position every tick)."""
     m_radius, n_radius = _radii(lat0_deg)
+    radians = math.radians if np.ndim(lat_deg) == 0 else np.radians
     return np.array(
         [
-            np.radians(lat_deg - lat0_deg) * m_radius,
-            np.radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
+            radians(lat_deg - lat0_deg) * m_radius,
+            radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
             alt0_m - alt_msl_m,
         ]
     )
@@ -69,21 +72,6 @@ def _path_to_ned(samples, lat0_deg, lon0_deg, alt0_m, alt_scale, m_radius, n_rad
         ned[i, 1] = (samples[i, 2] - lon0_deg) * _DEG_TO_RAD * n_radius * cos_lat0
         ned[i, 2] = alt0_m - samples[i, 3] * alt_scale
     return times, ned
-
-
-def geodetic_point_to_ned(
-    lat_deg: float, lon_deg: float, alt_msl_m: float, lat0_deg: float, lon0_deg: float, alt0_m: float
-) -> np.ndarray:
-    """``geodetic_to_ned`` of one point, in scalars (the same operations, without numpy's
-    per-call overhead: the plant calls it every tick)."""
-    m_radius, n_radius = _radii(lat0_deg)
-    return np.array(
-        (
-            math.radians(lat_deg - lat0_deg) * m_radius,
-            math.radians(lon_deg - lon0_deg) * n_radius * math.cos(math.radians(lat0_deg)),
-            alt0_m - alt_msl_m,
-        )
-    )
 
 
 def closest_approach(a0, a1, b0, b1) -> float:
