@@ -1,7 +1,7 @@
 """The paper's design model: point-mass UAV (eq. 1), pinhole camera (eq. 2, 6),
 UAV-to-image dynamics (eq. 8) with the depth dynamics, LOS (eq. 20).
 
-Frames (DESIGN.md): world NED; camera z along the optical axis, x right,
+Frames (docs/design/conventions.md): world NED; camera z along the optical axis, x right,
 y down. In the design model the optical axis is the velocity vector with no
 roll (eq. 7), so the camera axes in NED are
 

@@ -18,7 +18,7 @@ from .types import ControlResult, ImageObject, Scene, VehicleState
 
 
 class NmpcConfig(BaseModel):
-    """The scenario's ``[nmpc]`` section. Defaults: Table II; weights: our tuning (README)."""
+    """The scenario's ``[nmpc]`` section. Defaults: Table II; weights: our tuning (docs/design/paper.md)."""
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
@@ -62,7 +62,7 @@ class NmpcConfig(BaseModel):
         30.0, gt=0.0, description="T: how far ahead closest approaches count"
     )
     collision_course_ramp_s: float = Field(2.0, gt=0.0, description="tau: the look-ahead window's soft edges")
-    gravity_mps2: float = GRAVITY_MPS2
+    gravity_mps2: float = Field(GRAVITY_MPS2, description="g of eq. (1), m/s^2")
     speed_offset_mps: float = Field(0.0, ge=-4.0, le=10.0, description="model mismatch: V assumed + this")
     speed: Literal["measured", "design"] = Field(
         "measured", description="eq. (1)'s V: the navigation's speed at each solve, or the design airspeed"
@@ -70,10 +70,12 @@ class NmpcConfig(BaseModel):
     solver: Literal["bfgs", "gd"] = Field(
         "bfgs", description="quasi-Newton (BFGS) on the paper's cost, or the paper's gradient descent"
     )
-    max_iterations: int = Field(100, ge=1)
+    max_iterations: int = Field(100, ge=1, description="solver iterations per solve, at most")
     gradient_tol: float = Field(1e-8, gt=0.0, description="stop at |dJ/dU| below this")
-    initial_step: float = Field(1.0, gt=0.0)
-    armijo_c: float = Field(1e-4, gt=0.0, lt=1.0)
+    initial_step: float = Field(1.0, gt=0.0, description="gd: the line search's first step")
+    armijo_c: float = Field(
+        1e-4, gt=0.0, lt=1.0, description="the line search's sufficient-decrease constant"
+    )
 
     def ocp_params(self, airspeed_mps: float, focal_px: float) -> OcpParams:
         return OcpParams(

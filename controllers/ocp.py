@@ -11,7 +11,7 @@ s_{k+1} = s_k + dt f(s_k, u_k) (eq. 21). The gradient comes from the costate
 recursion (eq. 33, 34, 36): lam_N = dphi/ds_N, lam_k = dH_k/ds_k,
 dJ/du_k = dH_k/du_k.
 
-Choices where the paper is silent (documented in the README):
+Choices where the paper is silent (docs/design/paper.md):
 - G^u is applied per input to Table II's asymmetric box:
   1/2 max(0, u - u_max)^2 + 1/2 max(0, u_min - u)^2.
 - G^los is applied to l_lat and l_lon separately.
@@ -22,7 +22,7 @@ Choices where the paper is silent (documented in the README):
   the threat by logistic ramps of width ``gate_width_rad`` / ``gate_width_m``
   centred on l_th and z_th, so the gradient feels the gate's edge.
 
-Variants beyond the paper (off by default; README, "Beyond the paper's law"):
+Variants beyond the paper (off by default; docs/design/law-variants.md):
 - ``threat = 1`` ("collision-course") adds mu_cc sum_j J^cc_j, a threat from each
   obstacle's predicted closest approach on straight lines (``_collision_course_threat``).
 - ``los_ref_lat`` / ``los_ref_lon`` (rad) move the tracking and terminal terms' reference

@@ -5,4 +5,9 @@ scenario (TOML) -> plant (point-mass truth) -> sensors (camera, range)
 every tick -> trace -> metrics -> summary.json, trace.csv, figures
 """
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("ibvs-harness")  # one version, pyproject.toml's
+except PackageNotFoundError:  # run from a source tree that was never installed
+    __version__ = "0+unknown"

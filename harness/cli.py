@@ -1,4 +1,4 @@
-"""Command line (CONTRACTS.md): parses the flags, calls the workflow of the command, prints
+"""Command line (docs/reference/cli.md, generated from this parser): parses the flags, calls the workflow of the command, prints
 what it returns. Exit status: 0 every requirement met, 1 a requirement failed, 2 bad input
 (one message, no traceback), 3 internal error."""
 
@@ -33,7 +33,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     run = sub.add_parser("run", help="one closed-loop run (or one per controller, overlaid)")
     run.add_argument("scenario", help=f"built-in name ({', '.join(builtin_names())}) or TOML path")
-    run.add_argument("--plant", choices=PLANTS, default="jsbsim")
+    run.add_argument("--plant", choices=PLANTS, default="jsbsim", help="the aircraft model flown")
     run.add_argument(
         "--controller",
         type=arguments.controllers,
@@ -43,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument(
         "--out", type=arguments.out_folder, help="output folder (default reports/runs/SCENARIO-PLANT)"
     )
-    run.add_argument("--seed", type=int)
+    run.add_argument("--seed", type=int, help="the run's seed (default: the scenario's `seed`)")
     run.add_argument(
         "--set",
         dest="overrides",
@@ -160,11 +160,13 @@ def build_parser() -> argparse.ArgumentParser:
     ben.add_argument("--no-ipopt", action="store_true", help="skip CasADi + IPOPT even if installed")
 
     rep = sub.add_parser("replay", help="stream a recorded telemetry.tlog again")
-    rep.add_argument("tlog", type=Path)
+    rep.add_argument("tlog", type=Path, help="a telemetry.tlog written by harness run")
     _telemetry_arguments(rep)
 
     val = sub.add_parser("validate", help="the main job: paper scenario and held-out geometries")
-    val.add_argument("--out", type=arguments.out_folder, default=Path("reports/latest"))
+    val.add_argument(
+        "--out", type=arguments.out_folder, default=Path("reports/latest"), help="the dossier's folder"
+    )
     val.add_argument(
         "--quick",
         action="store_true",

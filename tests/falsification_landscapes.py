@@ -1,6 +1,6 @@
 """Analytic falsification landscapes over the unit box, each with a known failure set: a point
 falsifies where any of its objectives (normalised margins, ``overall`` their minimum) is below 0.
-Shared by the optimiser tests and the README's table (``python tests/falsification_landscapes.py``).
+Shared by the optimiser tests and the study that makes the docs' table (``python studies/falsify-landscapes/run.py``).
 
 - thin slab: an oblique slab 0.016 wide, its margin the signed distance (a slope everywhere);
 - small disc: a disc of radius 0.06 on a plateau (margin +1 outside, -1 inside: no slope, so only

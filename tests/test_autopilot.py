@@ -1,4 +1,4 @@
-"""Autopilot specifications, measured on the JSBSim airframe (README: autopilot).
+"""Autopilot specifications, measured on the JSBSim airframe (docs/design/jsbsim.md, "Autopilot").
 
 - bank: a step is followed with a time constant below 0.5 s;
 - flight-path rate: the commanded gamma-dot of eq. (1) is flown within 10 %;
@@ -77,7 +77,7 @@ def test_achieved_accelerations_follow_commands():
 
 
 def test_decoupling_gains_come_from_the_linear_model():
-    """README: the rudder and aileron cross-feeds cancel N_da, N_p, N_r and L_r of the
+    """docs/design/jsbsim.md: the rudder and aileron cross-feeds cancel N_da, N_p, N_r and L_r of the
     airframe's linear model at 5 m/s; the bank gain gives a 0.3 s roll time constant."""
     from harness.plants.jsbsim_model import AIRCRAFT_DIR, Perturbation, linearize, trim
     from harness.sim.autopilot import AutopilotConfig

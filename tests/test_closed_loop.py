@@ -62,7 +62,7 @@ def test_paper_pid_completes_without_collision_and_saturates(paper_runs):
 
 @pytest.mark.loop
 def test_nmpc_uses_a_fifth_less_effort_than_pid(paper_runs):
-    """The README's effort ratio, 0.80 (3.40 / 4.25). Measured: moving the start by 2 m (y -38,
+    """The documented effort ratio (docs/results/pointmass.md), 0.80 (3.40 / 4.25). Measured: moving the start by 2 m (y -38,
     -42; x -598 with z 72) moves it by at most 0.003 (0.798-0.799); sensor noise (0.5 px, 0.5 m,
     seeds 1-5) by 0.03 (0.769-0.773): 0.01 admits the first, not a shift the size of the second."""
     ratio = paper_runs["nmpc"].summary.control_effort / paper_runs["pid"].summary.control_effort

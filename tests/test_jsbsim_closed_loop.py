@@ -7,21 +7,7 @@ import pytest
 
 from harness.config.scenario import load_scenario
 from harness.sim.closed_loop import run
-
-JSBSIM_COLUMNS = (
-    "u_gamma_ach",
-    "u_psi_ach",
-    "elevator_cmd",
-    "aileron_cmd",
-    "rudder_cmd",
-    "throttle_cmd",
-    "elevator_deg",
-    "aileron_deg",
-    "rudder_deg",
-    "alpha_deg",
-    "beta_deg",
-    "phi_deg",
-)
+from harness.sim.trace_schema import JSBSIM_COLUMNS, PERCEPTION_COLUMNS, columns
 
 
 def assert_passes(summary):
@@ -65,7 +51,11 @@ def test_airspeed_held_within_0_3_mps_rms_in_calm_air(paper_jsbsim):
 def test_trace_has_autopilot_columns_and_achieved_accelerations(paper_jsbsim):
     tr = paper_jsbsim.trace
     for key in JSBSIM_COLUMNS:
-        assert key in tr and np.all(np.isfinite(tr[key]))
+        assert key in tr and np.all(np.isfinite(tr[key])), key
+    # every column is documented (docs/reference/trace-columns.md is generated from the schema)
+    names = ("static", "moving")
+    imaged = [c.format(name=name) for name in ("destination", *names) for c in PERCEPTION_COLUMNS]
+    assert list(tr) == list(columns(names, tuple(JSBSIM_COLUMNS), imaged))
     # achieved over a tick against what was commanded for it
     err = tr["u_psi_ach"][1:] - tr["u_psi_cmd"][:-1]
     assert np.sqrt(np.mean(err**2)) < 0.05

@@ -1,4 +1,4 @@
-"""The rendered camera and the detector against the geometry of a sphere's image (DESIGN.md)."""
+"""The rendered camera and the detector against the geometry of a sphere's image (docs/design/conventions.md)."""
 
 import math
 

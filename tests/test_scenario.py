@@ -1,4 +1,4 @@
-"""Scenario files: defaults are the paper's (CONTRACTS.md), bad input exits 2
+"""Scenario files: defaults are the paper's (docs/reference/scenario-keys.md), bad input exits 2
 with one message that names the file and the key."""
 
 import pytest

@@ -131,7 +131,7 @@ def test_receiver_sees_heartbeat_first_and_every_listed_message(received):
     run, data, trace, _ = received
     assert run.returncode == 1, run.stderr  # 30 s is a timeout: the run itself is reported
     assert data["first_type"] == "HEARTBEAT"
-    # the README's rates, on simulation time: one message more or fewer at the ends
+    # the documented rates (docs/design/conventions.md), on simulation time: one message more or fewer at the ends
     for kind, hz in (("HEARTBEAT", 1), ("ATTITUDE", 15), ("GLOBAL_POSITION_INT", 5), ("VFR_HUD", 4)):
         assert data["counts"][kind] == pytest.approx(trace["t_s"][-1] * hz, abs=1.5), kind
     assert data["heartbeat"] == {

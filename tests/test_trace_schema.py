@@ -34,7 +34,7 @@ def test_the_accessors_names_are_the_schemas_columns():
         for c in (separation_column(n), *obstacle_position_columns(n), off_axis_column(n), tracked_column(n))
     ]
     assert laid_out == (*BASE_COLUMNS, *_perception_columns(), *per_obstacle, "alpha_deg")
-    assert separation_column("o1") == "sep_o1_m"  # CONTRACTS.md's names, unchanged
+    assert separation_column("o1") == "sep_o1_m"  # the documented names, unchanged
     assert obstacle_position_columns("o1") == ("obs_o1_x_m", "obs_o1_y_m", "obs_o1_z_m")
     assert image_columns("destination", "det") == ("img_destination_det_u_px", "img_destination_det_v_px")
 

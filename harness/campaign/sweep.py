@@ -1,4 +1,4 @@
-"""Sweep files (CONTRACTS.md): a grid (full factorial over dotted scenario keys)
+"""Sweep files (docs/guide/batch.md): a grid (full factorial over dotted scenario keys)
 times Monte Carlo samples times plants times controllers, expanded into runs
 whose ids and seeds follow from the campaign alone.
 

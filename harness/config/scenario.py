@@ -1,4 +1,4 @@
-"""Scenario files (CONTRACTS.md): TOML, every key defaulted to the paper's
+"""Scenario files (docs/concepts/scenarios.md; every key in docs/reference/scenario-keys.md): TOML, every key defaulted to the paper's
 scenario, unknown keys rejected, frozen once loaded.
 
 A file gives only what it changes. ``[[obstacles]]`` in a file replaces the
@@ -41,27 +41,40 @@ class _Section(BaseModel):
 
 
 class Home(_Section):
+    """Where the local NED frame's origin is on the Earth (telemetry's and JSBSim's geodetic positions)."""
+
     lat_deg: float = Field(
         37.4599,
         ge=-85.0,
         le=85.0,
         description="away from the poles, where the local tangent plane's east axis degenerates",
     )
-    lon_deg: float = Field(126.9519, ge=-180.0, le=180.0)
-    alt_msl_m: float = Field(300.0, ge=-POSITION_LIMIT_M, le=POSITION_LIMIT_M)
+    lon_deg: float = Field(126.9519, ge=-180.0, le=180.0, description="east of Greenwich")
+    alt_msl_m: float = Field(
+        300.0,
+        ge=-POSITION_LIMIT_M,
+        le=POSITION_LIMIT_M,
+        description="the NED origin's altitude above mean sea level",
+    )
 
 
 class Uav(_Section):
-    position_m: Position3 = (-600.0, -40.0, 70.0)
-    airspeed_mps: float = Field(5.0, gt=0.0, le=SPEED_LIMIT_MPS)
-    heading_deg: float = Field(0.0, ge=-360.0, le=360.0)
-    flight_path_deg: float = Field(0.0, gt=-90.0, lt=90.0)
+    """The UAV's initial state (NED, from home)."""
+
+    position_m: Position3 = Field((-600.0, -40.0, 70.0), description="NED; z down, so 70 is 70 m above home")
+    airspeed_mps: float = Field(5.0, gt=0.0, le=SPEED_LIMIT_MPS, description="V, held by the autopilot")
+    heading_deg: float = Field(0.0, ge=-360.0, le=360.0, description="psi, from north clockwise")
+    flight_path_deg: float = Field(0.0, gt=-90.0, lt=90.0, description="gamma, up")
 
 
 class Destination(_Section):
-    position_m: Position3 = (0.0, 0.0, 100.0)
-    arrival_radius_m: float = Field(10.0, gt=0.0)
-    terminal_range_m: float = Field(50.0, ge=0.0)
+    """The point to reach (NED, from home)."""
+
+    position_m: Position3 = Field((0.0, 0.0, 100.0), description="NED; z down")
+    arrival_radius_m: float = Field(10.0, gt=0.0, description="reached: within this distance")
+    terminal_range_m: float = Field(
+        50.0, ge=0.0, description="visibility and inputs are judged only farther than this from it"
+    )
 
 
 class Encounter(_Section):
@@ -114,10 +127,12 @@ def _check_placement(index: int, position_m) -> None:
 
 
 class Obstacle(_Section):
-    name: str
-    position_m: Position3
-    velocity_mps: Velocity3 = (0.0, 0.0, 0.0)
-    radius_m: float = Field(5.0, gt=0.0)
+    """A sphere, static or on a straight course (``[[obstacles]]``, a list)."""
+
+    name: str = Field(description="letters, digits, '_' or '-'; unique in the scenario")
+    position_m: Position3 = Field(description="NED at t = 0")
+    velocity_mps: Velocity3 = Field((0.0, 0.0, 0.0), description="NED, constant")
+    radius_m: float = Field(5.0, gt=0.0, description="a collision: the UAV within this of its centre")
     albedo: float = Field(
         0.2,
         ge=0.0,
@@ -160,10 +175,12 @@ MIN_FRAME_PX = 8
 
 
 class Camera(_Section):
-    focal_px: float = Field(695.0, gt=0.0)
-    width_px: int = Field(640, ge=MIN_FRAME_PX)
-    height_px: int = Field(480, ge=MIN_FRAME_PX)
-    rate_hz: float = Field(20.0, gt=0.0, le=1000.0)
+    """The forward camera (pinhole, eq. 2-3) and its errors; its rate is the control rate."""
+
+    focal_px: float = Field(695.0, gt=0.0, description="f, Table II")
+    width_px: int = Field(640, ge=MIN_FRAME_PX, description="image width")
+    height_px: int = Field(480, ge=MIN_FRAME_PX, description="image height")
+    rate_hz: float = Field(20.0, gt=0.0, le=1000.0, description="frames per second, also the control rate")
     pixel_noise_px: float = Field(0.0, ge=0.0, description="std of white image noise")
     boresight: Literal["trim", "body"] = Field(
         "trim", description="JSBSim: optical axis along the trimmed velocity, or along the body x axis"
@@ -266,12 +283,16 @@ class SceneConfig(_Section):
 
 
 class Sensors(_Section):
+    """The range sensor that gives each seen obstacle's depth."""
+
     range_max_m: float = Field(300.0, gt=0.0, description="range sensor's reach")
     range_noise_m: float = Field(0.0, ge=0.0, description="std of white range noise")
     range_bias_m: float = Field(0.0, ge=-50.0, le=50.0, description="constant range error")
 
 
 class Tracker(_Section):
+    """The constant-velocity tracker that estimates each obstacle's motion from its image and range."""
+
     enabled: bool = Field(True, description="off: obstacles are assumed static")
     accel_noise_mps2: float = Field(0.5, gt=0.0, description="process noise of the CV model")
     position_noise_m: float = Field(1.0, gt=0.0, description="assumed measurement std")
@@ -282,6 +303,8 @@ class Tracker(_Section):
 
 
 class PointMass(_Section):
+    """The point-mass plant (eq. 1) and its integration."""
+
     substeps: int = Field(
         4, ge=1, le=100, description="RK4 steps per control tick (at least: none is longer than 0.05 s)"
     )
@@ -291,28 +314,36 @@ class Aircraft(_Section):
     """The JSBSim airframe and its perturbations (1 and 0 are nominal)."""
 
     model: str = Field("sparrow", description="folder under aircraft/")
-    mass_scale: float = Field(1.0, gt=0.2, lt=5.0)
-    inertia_scale: float = Field(1.0, gt=0.2, lt=5.0)
+    mass_scale: float = Field(1.0, gt=0.2, lt=5.0, description="mass x this")
+    inertia_scale: float = Field(1.0, gt=0.2, lt=5.0, description="every moment of inertia x this")
     cg_shift_m: Vec3 = Field((0.0, 0.0, 0.0), description="body x forward, y right, z down")
-    lift_slope_scale: float = Field(1.0, gt=0.2, lt=5.0)
-    pitch_stiffness_scale: float = Field(1.0, gt=-2.0, lt=5.0)
-    pitch_damping_scale: float = Field(1.0, ge=0.0, lt=5.0)
+    lift_slope_scale: float = Field(1.0, gt=0.2, lt=5.0, description="C_L_alpha x this")
+    pitch_stiffness_scale: float = Field(
+        1.0, gt=-2.0, lt=5.0, description="C_m_alpha x this (below 0: unstable)"
+    )
+    pitch_damping_scale: float = Field(1.0, ge=0.0, lt=5.0, description="C_m_q x this")
     control_scale: float = Field(1.0, gt=0.0, lt=5.0, description="all surfaces' effectiveness")
-    servo_rate_scale: float = Field(1.0, gt=0.0, lt=10.0)
-    servo_lag_scale: float = Field(1.0, gt=0.0, lt=20.0)
+    servo_rate_scale: float = Field(1.0, gt=0.0, lt=10.0, description="the servos' rate limits x this")
+    servo_lag_scale: float = Field(1.0, gt=0.0, lt=20.0, description="the servos' time constants x this")
     stall_alpha_deg: float = Field(14.0, gt=0.0, lt=45.0, description="envelope: beyond is a stall")
     max_bank_deg: float = Field(70.0, gt=0.0, lt=180.0, description="envelope: beyond is an upset")
     min_airspeed_mps: float = Field(3.0, ge=0.0, description="envelope: below is a stall")
 
 
 class Wind(_Section):
-    speed_mps: float = Field(0.0, ge=0.0, le=30.0)
+    """A steady wind and, on JSBSim, turbulence."""
+
+    speed_mps: float = Field(0.0, ge=0.0, le=30.0, description="steady, horizontal")
     direction_deg: float = Field(0.0, ge=-360.0, le=360.0, description="where it blows from")
-    turbulence: Literal["none", "milspec", "tustin"] = "none"
+    turbulence: Literal["none", "milspec", "tustin"] = Field(
+        "none", description="JSBSim: its Dryden turbulence (MIL-F-8785C), in either form"
+    )
     turbulence_severity: int = Field(3, ge=1, le=7, description="MIL-F-8785C probability of exceedance")
 
 
 class Jsbsim(_Section):
+    """The JSBSim plant's integration."""
+
     rate_hz: float = Field(120.0, ge=120.0, le=2000.0, description="JSBSim and autopilot rate")
 
 
@@ -394,9 +425,13 @@ class Requirements(_Section):
 
 
 class Scenario(_Section):
+    """A scenario file: every key defaults to the paper's scenario (Section IV)."""
+
     name: str = Field("paper", description="also the default output folder's name")
     duration_s: float = Field(200.0, gt=0.0, le=36000.0, description="at least one control step")
-    seed: int = Field(0, ge=0)
+    seed: int = Field(
+        0, ge=0, description="the run's random streams (noise, drops, turbulence) derive from it"
+    )
     home: Home = Home()
     uav: Uav = Uav()
     destination: Destination = Destination()

@@ -70,7 +70,7 @@ class Frame:
 class Blob:
     """One detection, without identity. Points are undistorted, in pixels from the principal
     point. ``u_px, v_px``: the blob's area centroid; ``u_centre_px, v_centre_px``: the image of
-    the sphere's centre direction, corrected for the off-axis ellipse (DESIGN.md)."""
+    the sphere's centre direction, corrected for the off-axis ellipse (docs/design/conventions.md)."""
 
     kind: Kind
     u_px: float

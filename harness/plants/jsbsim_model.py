@@ -2,7 +2,7 @@
 and the linear model. With jsbsim_plant.py, the only code that speaks feet, knots and slugs.
 
 Why our own trim: JSBSim's ``do_simple_trim`` does not converge on a 0.5 kg
-airframe at 5 m/s (DESIGN.md). We solve for angle of attack, elevator and
+airframe at 5 m/s (docs/design/conventions.md, "JSBSim"). We solve for angle of attack, elevator and
 throttle with scipy's least squares on the accelerations that ``run_ic()``
 computes with integration suspended. Each evaluation uses a fresh FGFDMExec,
 because JSBSim's actuators take their input only on their first run; in a new

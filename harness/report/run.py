@@ -22,7 +22,7 @@ from harness.sim.trace_schema import Trace, separation_column
 from harness.verdict.requirements import MARGIN_NAMES, REQUIREMENT_NAMES
 from harness.verdict.summary import RunSummary, SummaryError, read_summary
 
-# CONTRACTS.md, trace.csv: the columns a report needs, numbers in every row (and sep_<obstacle>_m)
+# trace.csv (docs/reference/trace-columns.md): the columns a report needs, numbers in every row (and sep_<obstacle>_m)
 TRACE_COLUMNS = [
     *("t_s", "x_m", "y_m", "z_m", "airspeed_mps", "gamma_deg", "psi_deg", "phi_deg", "theta_deg"),
     *("u_gamma_cmd", "u_psi_cmd", "dest_lat_deg", "dest_lon_deg", "dest_visible", "solve_ms"),

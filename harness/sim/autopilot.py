@@ -16,8 +16,8 @@ throttle: PI on the airspeed error plus the thrust that climbing at gamma_r
 needs (the energy-rate feed-forward of TECS).
 
 Every integrator is clamped, every output is limited to [-1, 1] ([0, 1] for
-throttle) around the trim values it starts from. Gains are derived in the
-README from the airframe's linear model; ``gain_scale`` scales all of them
+throttle) around the trim values it starts from. Gains are derived in
+docs/design/jsbsim.md from the airframe's linear model; ``gain_scale`` scales all of them
 (a model-mismatch dimension).
 """
 
@@ -40,7 +40,7 @@ class AutopilotConfig(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False, strict=True)
 
-    bank_limit_deg: float = Field(30.0, gt=0.0, lt=80.0)
+    bank_limit_deg: float = Field(30.0, gt=0.0, lt=80.0, description="largest bank commanded")
     k_bank: float = Field(4.0, ge=0.0, description="aileron per rad of bank error")
     ki_bank: float = Field(0.3, ge=0.0, description="aileron per rad s")
     k_roll_rate: float = Field(0.0, ge=0.0, description="aileron per rad/s of roll rate")
@@ -56,11 +56,15 @@ class AutopilotConfig(BaseModel):
     )
     ki_sideslip: float = Field(1.0, ge=0.0, description="rudder per rad s of sideslip")
     k_gamma: float = Field(1.5, ge=0.0, description="pitch-rate command per rad of flight-path error, 1/s")
-    gamma_window_deg: float = Field(5.0, gt=0.0)
+    gamma_window_deg: float = Field(
+        5.0, gt=0.0, description="flight-path error beyond which the pitch-rate command saturates"
+    )
     speed_protection: bool = Field(
         True, description="hold the flight-path reference inside what the power can sustain"
     )
-    speed_protection_margin_deg: float = Field(0.5, ge=0.0)
+    speed_protection_margin_deg: float = Field(
+        0.5, ge=0.0, description="speed protection: kept this far inside the sustainable climb angle"
+    )
     k_pitch_rate: float = Field(0.5, ge=0.0, description="elevator per rad/s of pitch-rate error")
     ki_pitch_rate: float = Field(2.0, ge=0.0, description="elevator per rad of integrated pitch-rate error")
     k_airspeed: float = Field(0.15, ge=0.0, description="throttle per m/s of airspeed error")

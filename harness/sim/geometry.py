@@ -1,4 +1,4 @@
-"""Frames and geometry shared by plants, sensors and metrics (DESIGN.md conventions)."""
+"""Frames and geometry shared by plants, sensors and metrics (docs/design/conventions.md)."""
 
 from __future__ import annotations
 

@@ -1,4 +1,5 @@
-"""The trace's columns (trace.csv, one row per control step; CONTRACTS.md "trace.csv").
+"""The trace's columns (trace.csv, one row per control step; docs/reference/trace-columns.md
+is generated from this module).
 Every row of a run has the same columns: these, one group per obstacle, then the
 plant's own (``PlantState.extras``, e.g. the JSBSim surfaces), then the navigation filter's
 (NAV_COLUMNS) when it is on.
@@ -74,6 +75,31 @@ NAV_COLUMNS: dict[str, str] = {
     "nav_gps_z_m": "down",
     "nav_gps_fix": "1 when a GPS fix was fused this step",
     "nav_gps_out": "1 in a GPS dropout window",
+}
+
+# the JSBSim plant's own (PlantState.extras, harness/plants/jsbsim_plant.py), after the obstacles'
+JSBSIM_COLUMNS: dict[str, str] = {
+    "u_gamma_ach": "achieved u_gamma: V gamma' + g cos(gamma) from the airframe's acceleration, m/s^2",
+    "u_psi_ach": "achieved u_psi: V cos(gamma) psi', m/s^2",
+    "alpha_deg": "angle of attack",
+    "beta_deg": "sideslip",
+    "bank_cmd_deg": "the autopilot's bank command",
+    "elevator_cmd": "elevator command, normalised to [-1, 1]",
+    "aileron_cmd": "aileron command, normalised",
+    "rudder_cmd": "rudder command, normalised",
+    "throttle_cmd": "throttle command, [0, 1]",
+    "elevator_deg": "elevator position, after the servo",
+    "aileron_deg": "aileron position",
+    "rudder_deg": "rudder position",
+    "throttle_pos": "throttle position, [0, 1]",
+    "thrust_n": "propeller thrust",
+    "lat_deg": "geodetic latitude",
+    "lon_deg": "longitude",
+    "alt_msl_m": "altitude above mean sea level",
+    "p_deg_s": "roll rate, body axes",
+    "q_deg_s": "pitch rate",
+    "r_deg_s": "yaw rate",
+    "psi_body_deg": "body heading (JSBSim's psi)",
 }
 
 _SEPARATION = "sep_{name}_m"

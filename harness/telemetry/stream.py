@@ -1,6 +1,6 @@
 """One run as a MAVLink 2 fixed-wing vehicle: what is sent, when, and why.
 
-Rates are those ground stations are used to (DESIGN.md), scheduled on
+Rates are those ground stations are used to (docs/design/conventions.md, "Telemetry rates"), scheduled on
 simulation time, so a run sends the same packets however fast it goes.
 Every packet goes to the tlog; with a live link, to the peer too.
 """

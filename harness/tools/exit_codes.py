@@ -1,4 +1,4 @@
-"""Exit statuses of every command (CONTRACTS.md), and the error that makes one of bad input;
+"""Exit statuses of every command (docs/reference/cli.md), and the error that makes one of bad input;
 in a module of their own so the workflows outside the CLI speak the CLI's statuses."""
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT, EXIT_INTERNAL = 0, 1, 2, 3

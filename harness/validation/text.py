@@ -1,4 +1,4 @@
-"""A ``ValidationResult`` as the lines ``harness validate`` prints (the README quotes them):
+"""A ``ValidationResult`` as the lines ``harness validate`` prints (docs/guide/validate.md quotes them):
 the runs' table, the rendered camera against the geometric, each plant's deviation, the
 campaign, the outputs and reports, and the verdict last."""
 

@@ -1,5 +1,4 @@
-"""Signed robustness margins in physical units (DESIGN.md, "Robustness and
-falsification"), each >= 0 exactly where its requirement holds. Pure functions
+"""Signed robustness margins in physical units (docs/concepts/verdicts.md, "Margins"), each >= 0 exactly where its requirement holds. Pure functions
 of the truth: positions at the plant's own (sub)steps (point-mass: RK4 steps of
 at most 0.05 s; JSBSim: its 120 Hz or faster steps), the motion between two
 samples taken as linear. A chord of h seconds departs from the true path by at

@@ -30,7 +30,7 @@ BY_MARGIN = {r.margin: r for r in REQUIREMENTS if r.margin}
 
 def overall(margins: dict[str, float | None]) -> float:
     """The smallest margin, each divided by its scale (dimensionless; >= 0 exactly when
-    every margined requirement holds). Two choices, stated in the README:
+    every margined requirement holds). Two choices, stated in docs/concepts/verdicts.md:
 
     - an input on the box's edge is the law using its full authority, which it clips to
       itself: a non-negative ``input_bounds_mps2`` does not lower ``overall``, a negative

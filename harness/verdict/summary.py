@@ -1,5 +1,6 @@
 """RunSummary: summary.json as a validated model, built, written and read here only
-(CONTRACTS.md "summary.json"; DESIGN.md errata 9 and 10).
+(docs/reference/output-files.md, generated from this model; errata 9 and 10 of
+docs/design/conventions.md).
 
 The metrics describe what the controller issued and what the truth did; the
 requirements are read from the margins (margins.py), so a requirement and its
@@ -75,7 +76,7 @@ class SolverStats(_Model):
 
 
 class Robustness(_Model):
-    """Signed margins, >= 0 exactly where the requirement holds (README, "Margins")."""
+    """Signed margins, >= 0 exactly where the requirement holds (docs/concepts/verdicts.md, "Margins")."""
 
     no_collision_m: float | None  # None: the scenario has no obstacles
     visibility_deg: float
