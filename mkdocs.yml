@@ -82,4 +82,4 @@ nav:
       - Trace columns: reference/trace-columns.md
       - Python API: reference/api.md
   - Contributing: contributing.md
-  - History: history.md
+  - Changelog: changelog.md
