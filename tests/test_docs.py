@@ -64,7 +64,7 @@ def test_the_cli_reference_lists_every_flag_of_every_command():
 def test_the_output_file_reference_has_every_field_of_each_model():
     page = reference.json_files_page()
     for file_name, model in reference.json_files():
-        assert f"`{file_name}`: {model.__name__}" in page
+        assert f"## `{file_name}`: {model.__name__} {{#{file_name.split('.')[0]}}}" in page
         for field in model.model_json_schema(mode="serialization")["properties"]:
             assert f"| `{field}` |" in page, (file_name, field)
 

@@ -237,11 +237,17 @@ def cli_page() -> str:
 # -- the JSON files --------------------------------------------------------------------------
 
 
-def _schema_type(prop: dict) -> str:
+def _anchor(prefix: str, name: str) -> str:
+    """A definition's id on the page: the file's name first, as two files share definitions."""
+    return f"{prefix}-{name.lower()}"
+
+
+def _schema_type(prop: dict, prefix: str) -> str:
     if "$ref" in prop:
-        return f"[{prop['$ref'].rsplit('/', 1)[1]}](#{prop['$ref'].rsplit('/', 1)[1].lower()})"
+        name = prop["$ref"].rsplit("/", 1)[1]
+        return f"[{name}](#{_anchor(prefix, name)})"
     if "anyOf" in prop:
-        return " or ".join(_schema_type(p) for p in prop["anyOf"])
+        return " or ".join(_schema_type(p, prefix) for p in prop["anyOf"])
     if "enum" in prop:
         return "one of " + ", ".join(f"`{v}`" for v in prop["enum"])
     if "const" in prop:
@@ -251,24 +257,24 @@ def _schema_type(prop: dict) -> str:
         items = prop.get("items") or prop.get("prefixItems")
         if isinstance(items, list):
             return f"array of {len(items)}"
-        return f"array of {_schema_type(items)}" if items else "array"
+        return f"array of {_schema_type(items, prefix)}" if items else "array"
     if kind == "object" and "additionalProperties" in prop and isinstance(prop["additionalProperties"], dict):
-        return f"object of {_schema_type(prop['additionalProperties'])}"
+        return f"object of {_schema_type(prop['additionalProperties'], prefix)}"
     return kind
 
 
-def _schema_table(name: str, schema: dict, level: str) -> list[str]:
-    lines = [f"{level} {name}", ""]
+def _schema_table(title: str, schema: dict, level: str, prefix: str, anchor: str) -> list[str]:
+    lines = [f"{level} {title} {{#{anchor}}}", ""]
     if schema.get("description"):
         lines += [" ".join(schema["description"].split()), ""]
     props = schema.get("properties", {})
     if not props:
-        return [*lines, f"Type: {_schema_type(schema)}.", ""]
+        return [*lines, f"Type: {_schema_type(schema, prefix)}.", ""]
     required = set(schema.get("required", []))
     lines += ["| field | type | required | description |", "|---|---|---|---|"]
     for field, prop in props.items():
         lines.append(
-            f"| `{field}` | {_cell(_schema_type(prop))} | {'yes' if field in required else ''} "
+            f"| `{field}` | {_cell(_schema_type(prop, prefix))} | {'yes' if field in required else ''} "
             f"| {_cell(prop.get('description', ''))} |"
         )
     return [*lines, ""]
@@ -276,9 +282,10 @@ def _schema_table(name: str, schema: dict, level: str) -> list[str]:
 
 def json_file_section(file_name: str, model: type[BaseModel]) -> str:
     schema = model.model_json_schema(mode="serialization")
-    lines = _schema_table(f"`{file_name}`: {model.__name__}", schema, "##")
+    prefix = file_name.split(".")[0]
+    lines = _schema_table(f"`{file_name}`: {model.__name__}", schema, "##", prefix, prefix)
     for name, definition in schema.get("$defs", {}).items():
-        lines += _schema_table(name, definition, "###")
+        lines += _schema_table(name, definition, "###", prefix, _anchor(prefix, name))
     return "\n".join(lines)
 
 

@@ -32,11 +32,13 @@ class Requirements(_Model):
     """One verdict per requirement (REQUIREMENT_NAMES, in that order: the JSON's key order).
     A run that never flew holds none."""
 
-    reached: bool = False
-    no_collision: bool = False
-    visibility: bool = False
-    input_bounds: bool = False
-    solver: bool = False
+    reached: bool = Field(False, description="it came within the destination's arrival radius")
+    no_collision: bool = Field(False, description="it never came within an obstacle's radius")
+    visibility: bool = Field(
+        False, description="the destination's LOS stayed within the valid area while judged"
+    )
+    input_bounds: bool = Field(False, description="every issued input lay within [requirements]' box")
+    solver: bool = Field(False, description="no solve returned a non-finite input")
 
     def holds(self, name: str) -> bool:
         return getattr(self, name)
@@ -50,70 +52,90 @@ assert tuple(Requirements.model_fields) == REQUIREMENT_NAMES
 
 
 class Visibility(_Model):
-    bound_deg: float
-    max_abs_lat_deg: float
-    max_abs_lon_deg: float
-    time_outside_s: float
+    """The destination's true LOS over the judged time (farther than terminal_range_m)."""
+
+    bound_deg: float = Field(description="the valid area, +-, requirements.visibility_deg")
+    max_abs_lat_deg: float = Field(description="largest |lateral LOS|")
+    max_abs_lon_deg: float = Field(description="largest |longitudinal LOS|")
+    time_outside_s: float = Field(description="time with either LOS outside the valid area")
 
 
 class Inputs(_Model):
-    u_gamma_min: float
-    u_gamma_max: float
-    u_psi_max_abs: float
-    within_bounds: bool
-    clipped_steps: int
-    saturated_fraction: float
+    """The inputs the controller issued, m/s^2."""
+
+    u_gamma_min: float = Field(description="smallest u_gamma")
+    u_gamma_max: float = Field(description="largest u_gamma")
+    u_psi_max_abs: float = Field(description="largest |u_psi|")
+    within_bounds: bool = Field(description="all within [requirements]' box")
+    clipped_steps: int = Field(description="control steps where the controller clipped its own input")
+    saturated_fraction: float = Field(description="share of control steps with an input on the box's edge")
 
 
 class SolverStats(_Model):
-    calls: int
-    median_ms: float
-    p99_ms: float
-    max_ms: float
-    failures: int
-    not_converged: int
-    mean_iterations: float
+    """The controller's solves, one a control step; times are wall clock."""
+
+    calls: int = Field(description="solves")
+    median_ms: float = Field(description="median solve time")
+    p99_ms: float = Field(description="99th percentile of the solve time")
+    max_ms: float = Field(description="longest solve")
+    failures: int = Field(description="solves that returned a non-finite input (the solver requirement)")
+    not_converged: int = Field(description="solves stopped at max_iterations")
+    mean_iterations: float = Field(description="solver iterations per solve")
 
 
 class Robustness(_Model):
     """Signed margins, >= 0 exactly where the requirement holds (docs/concepts/verdicts.md, "Margins")."""
 
-    no_collision_m: float | None  # None: the scenario has no obstacles
-    visibility_deg: float
-    reached_m: float
-    input_bounds_mps2: float
-    overall: float
-    no_collision_by_obstacle_m: dict[str, float] = Field(default_factory=dict)
+    no_collision_m: float | None = Field(
+        description="smallest distance to an obstacle's surface; null without obstacles"
+    )
+    visibility_deg: float = Field(description="smallest distance of the LOS to the valid area's edge")
+    reached_m: float = Field(description="arrival radius minus the closest approach to the destination")
+    input_bounds_mps2: float = Field(description="smallest distance of an issued input to the box's edge")
+    overall: float = Field(description="the smallest margin over its scale, dimensionless")
+    no_collision_by_obstacle_m: dict[str, float] = Field(
+        default_factory=dict, description="no_collision_m per obstacle, by name"
+    )
 
 
 class RunSummary(_Model):
-    scenario: str
-    plant: str
-    controller: str
-    seed: int
-    outcome: Outcome
-    reason: str
-    explanation: str = ""  # what happened, in words; empty for a run that passed
-    sim_time_s: float | None = None
-    wall_time_s: float
-    realtime_factor: float | None = None
-    final_distance_m: float | None = None
-    min_separation_m: dict[str, float] = Field(default_factory=dict)
+    """One run's result: summary.json."""
+
+    scenario: str = Field(description="the scenario's name")
+    plant: str = Field(description="pointmass or jsbsim")
+    controller: str = Field(description="nmpc or pid")
+    seed: int = Field(description="the run's seed; the same seed gives the same run")
+    outcome: Outcome = Field(description="how the run ended")
+    reason: str = Field(description="why it ended, in a few words")
+    explanation: str = Field("", description="what happened, in words; empty for a run that passed")
+    sim_time_s: float | None = Field(None, description="simulated time flown")
+    wall_time_s: float = Field(description="wall-clock time of the run (the first compilation excluded)")
+    realtime_factor: float | None = Field(None, description="sim_time_s / wall_time_s")
+    final_distance_m: float | None = Field(None, description="distance to the destination at the end")
+    min_separation_m: dict[str, float] = Field(
+        default_factory=dict, description="closest distance between centres, per obstacle"
+    )
     visibility: Visibility | None = None
     inputs: Inputs | None = None
-    control_effort: float | None = None
+    control_effort: float | None = Field(
+        None, description="integral of |u_gamma - g cos(gamma)| + |u_psi| (erratum 9), m/s"
+    )
     solver: SolverStats | None = None
     robustness: Robustness | None = None
-    perception: dict[str, Any] | None = None  # measurement quality (the rendered camera scores itself)
-    navigation: dict[str, Any] | None = None  # the filter's errors and NEES (navigation.model "filter")
+    perception: dict[str, Any] | None = Field(
+        None, description="measurement quality, where the perception scores itself (the rendered camera)"
+    )
+    navigation: dict[str, Any] | None = Field(
+        None, description='the filter\'s errors and NEES (navigation.model = "filter"); absent otherwise'
+    )
     requirements: Requirements = Field(default_factory=Requirements)
-    passed: bool
+    passed: bool = Field(description="every requirement held")
     # where the run sits in a campaign, and how to repeat it alone
-    run_id: str | None = None
-    point: int | None = None
-    sample: int | None = None
-    values: dict[str, Any] = Field(default_factory=dict)
-    command: str | None = None
+    run_id: str | None = Field(None, description="a campaign's run id")
+    point: int | None = Field(None, description="a campaign's grid point")
+    sample: int | None = Field(None, description="the sample at that point")
+    values: dict[str, Any] = Field(default_factory=dict, description="the campaign's keys as flown")
+    command: str | None = Field(None, description="the command that repeats the run alone")
 
     @model_serializer(mode="wrap")
     def _navigation_only_when_on(self, handler):
