@@ -78,6 +78,7 @@ nav:
   - Reference:
       - Scenario keys: reference/scenario-keys.md
       - Command line: reference/cli.md
+      - Input files: reference/input-files.md
       - Output files: reference/output-files.md
       - Trace columns: reference/trace-columns.md
       - Python API: reference/api.md

@@ -70,6 +70,14 @@ def test_the_output_file_reference_has_every_field_of_each_model():
 
 
 @pytest.mark.unit
+def test_the_input_file_reference_has_every_key_of_each_file():
+    page = reference.input_files_page()
+    for _, model in reference.input_files():
+        for field in model.model_json_schema()["properties"]:
+            assert f"| `{field}` |" in page, (model.__name__, field)
+
+
+@pytest.mark.unit
 def test_the_trace_reference_documents_the_trace_columns():
     from harness.sim.trace_schema import BASE_COLUMNS, JSBSIM_COLUMNS, NAV_COLUMNS
 
@@ -116,7 +124,7 @@ def tracked_files() -> list[Path]:
 
 @pytest.mark.unit
 def test_no_file_refers_to_a_document_outside_the_repository():
-    outside = re.compile(r"DESIGN\.md|CONTRACTS\.md|\.\./shared")
+    outside = re.compile(r"DESIGN\.md|CONTRACTS|\.\./shared")
     offenders = []
     for path in tracked_files():
         if path.suffix in {".png", ".npz", ".gz", ".pdf", ".svg", ".mp4"} or path == Path(__file__):

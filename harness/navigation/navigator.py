@@ -181,7 +181,7 @@ def believed_pose(state, navigator: Navigator):
 
 
 def navigation_summary(trace) -> dict:
-    """summary.json's "navigation" (CONTRACTS): error statistics and the filter's consistency:
+    """summary.json's "navigation" (docs/guide/navigation.md): error statistics and the filter's consistency:
     ``nees_in_band`` is the smaller of the position's and the velocity's fraction of steps whose
     NEES lies inside the two-sided 95 % chi-square band of 3 degrees of freedom."""
     lo, hi = NEES_BAND_3DOF

@@ -3,8 +3,8 @@ describe, so that they cannot drift from it:
 
 - the scenario keys, from the pydantic schema (name, type, default, bounds, description);
 - the command line, from the argparse parser;
-- ``summary.json``, ``campaign.json``, ``falsify.json`` and ``estimate.json``, from their
-  models' JSON schemas;
+- ``summary.json``, ``campaign.json``, ``falsify.json`` and ``estimate.json``, and the sweep,
+  spec and envelope files, from their models' JSON schemas;
 - the trace columns, from ``harness.sim.trace_schema``.
 
 ``docs/gen_reference.py`` writes ``PAGES`` into the site at build time (mkdocs-gen-files);
@@ -282,7 +282,7 @@ def _schema_table(title: str, schema: dict, level: str, prefix: str, anchor: str
 
 def json_file_section(file_name: str, model: type[BaseModel]) -> str:
     schema = model.model_json_schema(mode="serialization")
-    prefix = file_name.split(".")[0]
+    prefix = file_name.split(".")[0].replace(" ", "-")
     lines = _schema_table(f"`{file_name}`: {model.__name__}", schema, "##", prefix, prefix)
     for name, definition in schema.get("$defs", {}).items():
         lines += _schema_table(name, definition, "###", prefix, _anchor(prefix, name))
@@ -314,6 +314,31 @@ def json_files_page() -> str:
         "",
     ]
     return "\n".join(lines) + "\n" + "\n".join(json_file_section(f, m) for f, m in json_files())
+
+
+def input_files() -> list[tuple[str, type[BaseModel]]]:
+    from harness.campaign.sweep import Sweep
+    from harness.estimation.envelope import Envelope
+    from harness.falsify.spec import Spec
+
+    return [("sweep file", Sweep), ("falsification spec", Spec), ("envelope", Envelope)]
+
+
+def input_files_page() -> str:
+    lines = [
+        "# Input files",
+        "",
+        "Generated from the JSON schemas of the models that check each TOML file: a sweep",
+        "(`harness batch`), a falsification spec (`harness falsify`) and an envelope",
+        "(`harness estimate`, `harness validate --envelope`). A key outside these is refused with",
+        "exit 2, naming the file and the key; the guides show each file with examples",
+        "([batch](../guide/batch.md), [falsify](../guide/falsify.md),",
+        "[estimate](../guide/estimate.md)). Keys that address the scenario (a sweep's `grid` and",
+        "`random`, a spec's `space`, an envelope's `fixed` and `distributions`) take any",
+        "[scenario key](scenario-keys.md).",
+        "",
+    ]
+    return "\n".join(lines) + "\n" + "\n".join(json_file_section(f, m) for f, m in input_files())
 
 
 # -- the trace -------------------------------------------------------------------------------
@@ -361,6 +386,7 @@ def trace_columns_page() -> str:
 PAGES: dict[str, Callable[[], str]] = {
     "reference/scenario-keys.md": scenario_keys_page,
     "reference/cli.md": cli_page,
+    "reference/input-files.md": input_files_page,
     "reference/output-files.md": json_files_page,
     "reference/trace-columns.md": trace_columns_page,
 }

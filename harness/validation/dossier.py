@@ -189,7 +189,7 @@ def _rel(path, out: Path) -> str:
 
 
 def verdict_record(result: ValidationResult, scenarios: Mapping[str, Any], campaign_runs=()) -> dict:
-    """verdict.json's content (CONTRACTS: law, settings, ready, verdict, checks, not_covered),
+    """verdict.json's content (law, settings, ready, verdict, checks, not_covered; docs/guide/validate.md),
     with what a reviewer needs besides: the counts per law, the scenario table, the deviations,
     the failures with their repeat commands, and the reports (paths relative to the folder)."""
     plan, v = result.plan, result.verdict

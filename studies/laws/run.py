@@ -1,0 +1,124 @@
+"""The paper's law against its variants (`nmpc.threat` x `nmpc.los_reference`, six laws) on the
+built-in sweeps `laws-wind` (the paper scenario on JSBSim over a 6 x 16 wind grid, 576 runs) and
+`laws` (the paper scenario and the four held-out geometries over 4 x 8 winds, 960 runs), 400 s
+each: the tables of docs/design/law-variants.md. Flies each with `harness batch` (resumable:
+finished runs are kept; about 20 and 30 minutes on two idle cores) and writes results-SWEEP.md
+beside this file.
+
+    python studies/laws/run.py [laws-wind] [laws] [--out reports/studies/laws] [--workers 2]
+"""
+
+import argparse
+import csv
+import subprocess
+import sys
+import time
+from collections import defaultdict
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE.parent))
+from provenance import write_results  # noqa: E402
+
+LAW_KEYS = ("nmpc.threat", "nmpc.los_reference")
+REMEDY = ("collision-course", "terminal")
+
+
+def fly(sweep: str, out: Path, workers: int) -> list[dict]:
+    resume = ["--resume"] if (out / "runs").is_dir() else []
+    command = ["harness", "batch", sweep, "--out", str(out), "--workers", str(workers), "--yes", *resume]
+    status = subprocess.run(command, check=False, stdout=subprocess.DEVNULL).returncode
+    if status not in (0, 1):  # 1: some runs failed a requirement, the finding the tables count
+        raise SystemExit(f"harness batch {sweep} exited {status}")
+    with open(out / "summary.csv", newline="") as f:
+        return list(csv.DictReader(f))
+
+
+def law(row: dict) -> tuple[str, str]:
+    return tuple(row[k] for k in LAW_KEYS)
+
+
+def law_label(key: tuple[str, str]) -> str:
+    text = ", ".join(key) + (" (the paper's law)" if key == ("paper", "image") else "")
+    return f"**{text}**" if key == REMEDY else text
+
+
+def missed(row: dict) -> bool:
+    """A timeout that passed beside the destination (not one too slow to arrive)."""
+    return row["outcome"] == "timeout" and row["explanation"].startswith("It passed")
+
+
+def laws_wind_table(rows: list[dict]) -> str:
+    by_law = defaultdict(list)
+    for r in rows:
+        by_law[law(r)].append(r)
+    lines = [
+        "| law (threat, LOS reference) | every requirement | reached | collisions | misses (passed beside) "
+        "| mean effort |",
+        "|---|---|---|---|---|---|",
+    ]
+    for key, runs in sorted(by_law.items()):
+        n = len(runs)
+        passed = sum(r["passed"] == "True" for r in runs)
+        reached = sum(r["outcome"] == "reached" for r in runs)
+        collisions = sum(r["outcome"] == "collision" for r in runs)
+        effort = sum(float(r["control_effort"]) for r in runs) / n
+        lines.append(
+            f"| {law_label(key)} | {passed} of {n} | {reached} | {collisions} | {sum(map(missed, runs))} "
+            f"| {effort:.2f} |"
+        )
+    return "\n".join(lines)
+
+
+def laws_table(rows: list[dict]) -> str:
+    scenarios = sorted({r["scenario"] for r in rows})
+    by_law = defaultdict(list)
+    for r in rows:
+        by_law[law(r)].append(r)
+    lines = [
+        "Runs meeting every requirement, per geometry, then collisions and timeouts over all:",
+        "",
+        "| law | " + " | ".join(scenarios) + " | all | collisions | timeouts |",
+        "|---|" + "---|" * (len(scenarios) + 3),
+    ]
+    for key, runs in sorted(by_law.items()):
+        cells = []
+        for s in scenarios:
+            mine = [r for r in runs if r["scenario"] == s]
+            cells.append(f"{sum(r['passed'] == 'True' for r in mine)} of {len(mine)}")
+        total = sum(r["passed"] == "True" for r in runs)
+        collisions = sum(r["outcome"] == "collision" for r in runs)
+        timeouts = sum(r["outcome"] == "timeout" for r in runs)
+        lines.append(
+            f"| {law_label(key)} | {' | '.join(cells)} | {total} of {len(runs)} | {collisions} | {timeouts} |"
+        )
+    return "\n".join(lines)
+
+
+TABLES = {"laws-wind": laws_wind_table, "laws": laws_table}
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("sweeps", nargs="*", help=f"of {', '.join(TABLES)} (default: both)")
+    parser.add_argument("--out", type=Path, default=Path("reports/studies/laws"))
+    parser.add_argument("--workers", type=int, default=2)
+    args = parser.parse_args()
+    unknown = [s for s in args.sweeps if s not in TABLES]
+    if unknown:
+        parser.error(f"unknown sweep {', '.join(unknown)}: expected {', '.join(TABLES)}")
+    for sweep in args.sweeps or TABLES:
+        started = time.perf_counter()
+        body = TABLES[sweep](fly(sweep, args.out / sweep, args.workers))
+        write_results(
+            HERE / f"results-{sweep}.md",
+            f"python studies/laws/run.py {sweep}",
+            time.perf_counter() - started,
+            body,
+        )
+        print(body, end="\n\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
