@@ -26,6 +26,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from provenance import write_results
 
@@ -93,30 +95,51 @@ def table(rows: list[dict]) -> str:
         )
 
     lines = [
-        "| spec | plant | dims | budget | random's failing draws | portfolio | CMA-ES alone | random |",
-        "|---|---|---|---|---|---|---|---|",
+        "| spec | plant | dims | budget | random's failing draws | portfolio | CMA-ES alone | random "
+        "| portfolio against random | chance a method equal to random meets the criterion |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for row in rows:
         share = row["random_failure_share"]
+        chance = equal_method_meets(share, row["budget"], row["stats"]["random"]["searches"])
         lines.append(
             f"| {row['spec']} | {row['plant']} | {row['dimensions']} | {row['budget']} "
             f"| {100 * share:.1f} % of {row['random_draws']} "
-            f"| {cell(row, 'portfolio')} | {cell(row, 'cmaes')} | {cell(row, 'random')} |"
+            f"| {cell(row, 'portfolio')} | {cell(row, 'cmaes')} | {cell(row, 'random')} "
+            f"| {verdict(row)} | {chance:.2f} |"
         )
     return "\n".join(lines)
 
 
+def meets(a: list, b: list) -> bool:
+    """The criterion on one spec, from each method's runs to the first falsifying case (None:
+    not falsified): a falsifies at least as often as b, with a median no larger where both
+    falsify."""
+    fa, fb = [k for k in a if k is not None], [k for k in b if k is not None]
+    if len(fa) < len(fb):
+        return False
+    return not (fa and fb and np.median(fa) > np.median(fb))
+
+
+def equal_method_meets(share: float, budget: int, searches: int, trials: int = 20000) -> float:
+    """How often a method exactly as good as random search meets the criterion against it, where
+    every draw fails with probability ``share``: the criterion's power, by simulation (a search's
+    first failure is geometric, cut at the budget)."""
+    if share <= 0.0:
+        return 1.0  # neither ever falsifies: both 0 of N, and the criterion holds
+    rng = np.random.default_rng(25)
+    firsts = rng.geometric(share, size=(trials, 2, searches))
+    cut = [[[int(k) if k <= budget else None for k in s] for s in pair] for pair in firsts]
+    return sum(meets(a, b) for a, b in cut) / trials
+
+
 def verdict(row: dict) -> str:
-    """Issue 25's criterion on one spec: the portfolio falsifies at least as often as random,
-    with a median no larger (where both falsify); 'better' where strictly more often or, as often,
-    with a smaller median."""
-    p, r = row["stats"]["portfolio"], row["stats"]["random"]
-    pm, rm = p["median_runs_to_falsify"], r["median_runs_to_falsify"]
-    if p["falsified"] < r["falsified"] or (pm is not None and rm is not None and pm > rm):
+    """The criterion on one spec (``meets``): 'worse' where the portfolio does not meet it,
+    'better' where it does and random does not meet it against the portfolio, else 'even'."""
+    p, r = row["firsts"]["portfolio"], row["firsts"]["random"]
+    if not meets(p, r):
         return "worse"
-    if p["falsified"] > r["falsified"] or (pm is not None and rm is not None and pm < rm):
-        return "better"
-    return "even"
+    return "even" if meets(r, p) else "better"
 
 
 def main(argv=None) -> int:
