@@ -71,6 +71,7 @@ nav:
       - Law variants: design/law-variants.md
       - Performance: design/performance.md
   - Results:
+      - The studies: results/studies.md
       - Point-mass plant: results/pointmass.md
       - JSBSim plant: results/jsbsim.md
       - Falsification methods: results/falsify-methods.md
