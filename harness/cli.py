@@ -1,5 +1,5 @@
-"""Command line (docs/reference/cli.md, generated from this parser): parses the flags, calls the workflow of the command, prints
-what it returns. Exit status: 0 every requirement met, 1 a requirement failed, 2 bad input
+"""Command line (docs/reference/cli.md is generated from this parser): parses the flags, calls
+the workflow of the command, prints what it returns. Exit status: 0 every requirement met, 1 a requirement failed, 2 bad input
 (one message, no traceback), 3 internal error."""
 
 from __future__ import annotations

@@ -13,7 +13,8 @@ from harness.campaign.sweep import Sweep
 
 
 class _Record(BaseModel):
-    # frozen and validated; fields added by later versions are ignored (readers of older files must keep working: extend freely)
+    # frozen and validated; fields added by later versions are ignored, so a file written by a
+    # newer version still reads: extend freely
     model_config = ConfigDict(frozen=True, extra="ignore", allow_inf_nan=False)
 
 

@@ -1,5 +1,5 @@
-"""Scenario files (docs/concepts/scenarios.md; every key in docs/reference/scenario-keys.md): TOML, every key defaulted to the paper's
-scenario, unknown keys rejected, frozen once loaded.
+"""Scenario files (docs/concepts/scenarios.md; every key in docs/reference/scenario-keys.md):
+TOML, every key defaulted to the paper's scenario, unknown keys rejected, frozen once loaded.
 
 A file gives only what it changes. ``[[obstacles]]`` in a file replaces the
 default list (``obstacles = []`` means none). ``--set a.b=VALUE`` overrides any

@@ -1,6 +1,7 @@
 """``harness falsify``: search for the conditions where the law fails (docs/guide/falsify.md).
 The search loop only: the spec is spec.py's, the optimisers optimisers.py's, the records
-records.py's, and the runs fly on the campaign runtime (harness/campaign/runtime.py), as a batch campaign's do.
+records.py's, and the runs fly on the campaign runtime (harness/campaign/runtime.py), as a
+batch campaign's do.
 
     spec (space of scenario keys, objective margin, budget, method)
       -> a search: candidates in the unit box, asked in batches from the optimiser

@@ -181,9 +181,9 @@ def believed_pose(state, navigator: Navigator):
 
 
 def navigation_summary(trace) -> dict:
-    """summary.json's "navigation" (docs/guide/navigation.md): error statistics and the filter's consistency:
-    ``nees_in_band`` is the smaller of the position's and the velocity's fraction of steps whose
-    NEES lies inside the two-sided 95 % chi-square band of 3 degrees of freedom."""
+    """summary.json's "navigation" (docs/guide/navigation.md): error statistics and the filter's
+    consistency: ``nees_in_band`` is the smaller of the position's and the velocity's fraction of
+    steps whose NEES lies inside the two-sided 95 % chi-square band of 3 degrees of freedom."""
     lo, hi = NEES_BAND_3DOF
     pos, vel = trace["nav_pos_nees"], trace["nav_vel_nees"]
     pos_in = float(np.mean((pos >= lo) & (pos <= hi)))

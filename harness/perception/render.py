@@ -11,7 +11,8 @@ Geometry: a pixel (col, row) is the ray r_cam = (x, y, 1), x = (col - cx) / f, y
 in NED camera_axes_ned.T @ r_cam; it sees ground when that ray points down (horizon at infinity).
 A sphere of radius R at distance d covers the rays within alpha = asin(R / d) of its centre's
 direction: its image is an ellipse whose area centroid lies at f (tan(theta + alpha) +
-tan(theta - alpha)) / 2 along the radial direction (docs/design/conventions.md, "A sphere's image"; ``analytic_centroid_px``).
+tan(theta - alpha)) / 2 along the radial direction (``analytic_centroid_px``;
+docs/design/conventions.md, "A sphere's image").
 The per-pixel loops are numba kernels that visit only each sphere's bounding box.
 """
 
@@ -410,7 +411,8 @@ def _distortion_maps(optics: Optics) -> tuple[Optics, np.ndarray, np.ndarray]:
 
 def analytic_centroid_px(optics: Optics, centre_cam_m: np.ndarray, radius_m: float) -> tuple[float, float]:
     """The sphere's image (an ellipse) area centroid, undistorted, in pixels from the principal
-    point: f (tan(theta + alpha) + tan(theta - alpha)) / 2 along the radial direction (docs/design/conventions.md)."""
+    point: f (tan(theta + alpha) + tan(theta - alpha)) / 2 along the radial direction
+    (docs/design/conventions.md)."""
     c = np.asarray(centre_cam_m, float)
     rho = math.hypot(c[0], c[1])
     theta, alpha = math.atan2(rho, c[2]), math.asin(radius_m / float(np.linalg.norm(c)))
