@@ -47,7 +47,9 @@ def test_the_key_reference_lists_every_key_with_its_default_and_bounds():
         assert (f"`[{row.key}]`" if row.section else f"`{row.key}`") in page, row.key
     # one row read back against the schema: its type, default and bounds
     (line,) = [x for x in page.splitlines() if x.startswith("| `duration_s` |")]
-    assert line == "| `duration_s` | float | 200.0 | > 0, <= 36000 | at least one control step |"
+    assert line == "| `duration_s` | float | 200.0 | > 0, <= 36000 | at least one control step |  |"
+    (line,) = [x for x in page.splitlines() if x.startswith("| `wind.turbulence` |")]
+    assert line.endswith("| jsbsim only |")  # the point-mass flies the steady wind only
 
 
 @pytest.mark.cli

@@ -48,7 +48,7 @@ class StageRecord(_Record):
 
 
 class EstimateJson(_Record):
-    """estimate.json: the contract's fields first (probability ... seed), then what the report
+    """estimate.json: the documented fields first (probability ... seed), then what the report
     and --resume need."""
 
     probability: float | None

@@ -97,7 +97,7 @@ def read_scenario_json(path: Path):
 
 def read_run_trace(path: Path) -> dict:
     """A trace.csv(.gz) as columns, or ReportInputError naming the file: one header,
-    every row as long as it, the contract's columns numbers."""
+    every row as long as it, the documented columns numbers."""
     opener = gzip.open if str(path).endswith(".gz") else open
     try:
         with opener(path, "rt", newline="") as fh:

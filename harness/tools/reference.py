@@ -137,6 +137,11 @@ def _cell(text: str) -> str:
 
 def scenario_keys_page() -> str:
     from harness.config.scenario import Scenario
+    from harness.plants.sections import PLANTS, plants_reading
+
+    def read_by(key: str) -> str:
+        plants = plants_reading(key.replace(".N.", ".0."))
+        return "" if set(plants) == set(PLANTS) else f"{', '.join(plants)} only"
 
     lines = [
         "# Scenario keys",
@@ -147,14 +152,17 @@ def scenario_keys_page() -> str:
         "other key keeps the default below, which is the paper's scenario. A list's items are",
         "addressed by index (`obstacles.0.radius_m`, shown here as `N`), a vector's components too",
         "(`uav.position_m.2`). Units are in the names (`_m`, `_mps`, `_deg`, `_s`, `_hz`, `_px`).",
+        "A key that only one plant reads says so; setting it for runs of the other plant is refused",
+        "(it would change nothing, yet be listed as a condition tested).",
         "",
-        "| key | type | default | bounds | description |",
-        "|---|---|---|---|---|",
+        "| key | type | default | bounds | description | plant |",
+        "|---|---|---|---|---|---|",
     ]
     for row in key_rows(Scenario):
         key = f"**`[{row.key}]`**" if row.section else f"`{row.key}`"
         lines.append(
-            f"| {key} | {_cell(row.type)} | {_cell(row.default)} | {row.bounds} | {_cell(row.description)} |"
+            f"| {key} | {_cell(row.type)} | {_cell(row.default)} | {row.bounds} | {_cell(row.description)} "
+            f"| {read_by(row.key)} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -63,7 +63,7 @@ class EnvelopeEvidence:
 
     @property
     def line(self) -> str:
-        """The contract's line: P(failure) in envelope 'NAME' <= U (95 %); estimate P from N runs (METHOD)."""
+        """The documented line: P(failure) in envelope 'NAME' <= U (95 %); estimate P from N runs (METHOD)."""
         return (
             f"P(failure) in envelope '{self.name}' <= {self.bound:.3g} ({100 * self.confidence:g} %); "
             f"estimate {self.probability:.3g} from {self.runs} runs ({self.method})"
