@@ -1,11 +1,13 @@
 """The paper's law against its variants (`nmpc.threat` x `nmpc.los_reference`, six laws) on the
 built-in sweeps `laws-wind` (the paper scenario on JSBSim over a 6 x 16 wind grid, 576 runs) and
 `laws` (the paper scenario and the four held-out geometries over 4 x 8 winds, 960 runs), 400 s
-each: the tables of docs/design/law-variants.md. Flies each with `harness batch` (resumable:
-finished runs are kept; about 20 and 30 minutes on two idle cores) and writes results-SWEEP.md
-beside this file.
+each; and `beyond`: the paper's law against the remedy (collision-course threat, terminal
+reference) on NMPC-only copies of the built-in `turbulence` and `airframe` sweeps
+(turbulence-nmpc.toml, airframe-nmpc.toml; 560 runs). The tables of
+docs/design/law-variants.md. Flies each with `harness batch` (resumable: finished runs are kept;
+about 20, 30 and 20 minutes on two idle cores) and writes results-NAME.md beside this file.
 
-    python studies/laws/run.py [laws-wind] [laws] [--out reports/studies/laws] [--workers 2]
+    python studies/laws/run.py [laws-wind] [laws] [beyond] [--out reports/studies/laws] [--workers 2]
 """
 
 import argparse
@@ -24,9 +26,21 @@ LAW_KEYS = ("nmpc.threat", "nmpc.los_reference")
 REMEDY = ("collision-course", "terminal")
 
 
-def fly(sweep: str, out: Path, workers: int) -> list[dict]:
+def fly(sweep: str, out: Path, workers: int, settings: tuple[str, ...] = ()) -> list[dict]:
     resume = ["--resume"] if (out / "runs").is_dir() else []
-    command = ["harness", "batch", sweep, "--out", str(out), "--workers", str(workers), "--yes", *resume]
+    sets = [arg for s in settings for arg in ("--set", s)]
+    command = [
+        "harness",
+        "batch",
+        sweep,
+        "--out",
+        str(out),
+        "--workers",
+        str(workers),
+        "--yes",
+        *sets,
+        *resume,
+    ]
     status = subprocess.run(command, check=False, stdout=subprocess.DEVNULL).returncode
     if status not in (0, 1):  # 1: some runs failed a requirement, the finding the tables count
         raise SystemExit(f"harness batch {sweep} exited {status}")
@@ -95,7 +109,51 @@ def laws_table(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-TABLES = {"laws-wind": laws_wind_table, "laws": laws_table}
+REMEDY_SETTINGS = ('nmpc.threat="collision-course"', 'nmpc.los_reference="terminal"')
+BEYOND = {"turbulence": "wind.speed_mps", "airframe": None}  # sweep -> the grid key of its rows
+
+
+def outcomes(runs: list[dict]) -> str:
+    """'N pass; k timeouts, c collisions, ...' of a group of runs."""
+    passed = sum(r["passed"] == "True" for r in runs)
+    kinds = {}
+    for r in runs:
+        if r["passed"] != "True":
+            kind = r["outcome"] if r["outcome"] != "reached" else "other failures (reached)"
+            kinds[kind] = kinds.get(kind, 0) + 1
+    return f"{passed} pass" + (
+        "; " + ", ".join(f"{n} {k}" for k, n in sorted(kinds.items())) if kinds else ""
+    )
+
+
+def at_level(rows: list[dict], key: str | None, level) -> list[dict]:
+    return [r for r in rows if key is None or r[key] == level]
+
+
+def beyond_table(out: Path, workers: int) -> str:
+    """The paper's law and the remedy on the turbulence and airframe sweeps (NMPC only, the same
+    draws for both laws: the remedy's keys are set on every run, which keeps the run ids)."""
+    lines = [
+        "| sweep | level | runs per law | paper's law | collision-course + terminal |",
+        "|---|---|---|---|---|",
+    ]
+    for sweep, key in BEYOND.items():
+        source = str(HERE / f"{sweep}-nmpc.toml")
+        paper = fly(source, out / f"{sweep}-paper", workers)
+        remedy = fly(source, out / f"{sweep}-remedy", workers, REMEDY_SETTINGS)
+        levels = sorted({r[key] for r in paper}, key=float) if key else [None]
+        for level in levels:
+            a, b = at_level(paper, key, level), at_level(remedy, key, level)
+            label = (
+                f"{key} = {float(level):g}"
+                if key
+                else "drawn (mass 0.8-1.4, CG, inertia, aerodynamics, servos, gains)"
+            )
+            lines.append(f"| {sweep} | {label} | {len(a)} | {outcomes(a)} | {outcomes(b)} |")
+    return "\n".join(lines)
+
+
+TABLES = {"laws-wind": laws_wind_table, "laws": laws_table, "beyond": None}
 
 
 def main() -> int:
@@ -109,7 +167,10 @@ def main() -> int:
         parser.error(f"unknown sweep {', '.join(unknown)}: expected {', '.join(TABLES)}")
     for sweep in args.sweeps or TABLES:
         started = time.perf_counter()
-        body = TABLES[sweep](fly(sweep, args.out / sweep, args.workers))
+        if sweep == "beyond":
+            body = beyond_table(args.out, args.workers)
+        else:
+            body = TABLES[sweep](fly(sweep, args.out / sweep, args.workers))
         write_results(
             HERE / f"results-{sweep}.md",
             f"python studies/laws/run.py {sweep}",
