@@ -11,8 +11,6 @@ about 20, 30 and 20 minutes on two idle cores) and writes results-NAME.md beside
 """
 
 import argparse
-import csv
-import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -20,32 +18,11 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+from campaigns import fly_sweep  # noqa: E402
 from provenance import write_results  # noqa: E402
 
 LAW_KEYS = ("nmpc.threat", "nmpc.los_reference")
 REMEDY = ("collision-course", "terminal")
-
-
-def fly(sweep: str, out: Path, workers: int, settings: tuple[str, ...] = ()) -> list[dict]:
-    resume = ["--resume"] if (out / "runs").is_dir() else []
-    sets = [arg for s in settings for arg in ("--set", s)]
-    command = [
-        "harness",
-        "batch",
-        sweep,
-        "--out",
-        str(out),
-        "--workers",
-        str(workers),
-        "--yes",
-        *sets,
-        *resume,
-    ]
-    status = subprocess.run(command, check=False, stdout=subprocess.DEVNULL).returncode
-    if status not in (0, 1):  # 1: some runs failed a requirement, the finding the tables count
-        raise SystemExit(f"harness batch {sweep} exited {status}")
-    with open(out / "summary.csv", newline="") as f:
-        return list(csv.DictReader(f))
 
 
 def law(row: dict) -> tuple[str, str]:
@@ -139,8 +116,8 @@ def beyond_table(out: Path, workers: int) -> str:
     ]
     for sweep, key in BEYOND.items():
         source = str(HERE / f"{sweep}-nmpc.toml")
-        paper = fly(source, out / f"{sweep}-paper", workers)
-        remedy = fly(source, out / f"{sweep}-remedy", workers, REMEDY_SETTINGS)
+        paper = fly_sweep(source, out / f"{sweep}-paper", workers)
+        remedy = fly_sweep(source, out / f"{sweep}-remedy", workers, REMEDY_SETTINGS)
         levels = sorted({r[key] for r in paper}, key=float) if key else [None]
         for level in levels:
             a, b = at_level(paper, key, level), at_level(remedy, key, level)
@@ -170,7 +147,7 @@ def main() -> int:
         if sweep == "beyond":
             body = beyond_table(args.out, args.workers)
         else:
-            body = TABLES[sweep](fly(sweep, args.out / sweep, args.workers))
+            body = TABLES[sweep](fly_sweep(sweep, args.out / sweep, args.workers))
         write_results(
             HERE / f"results-{sweep}.md",
             f"python studies/laws/run.py {sweep}",

@@ -8,9 +8,7 @@ other two factors' runs. Writes results.md beside this file.
 """
 
 import argparse
-import csv
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -19,6 +17,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+from campaigns import fly_sweep  # noqa: E402
 from provenance import write_results  # noqa: E402
 
 FACTORS = {
@@ -66,22 +65,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     started = time.perf_counter()
-    resume = ["--resume"] if (args.out / "runs").is_dir() else []
-    command = [
-        "harness",
-        "batch",
-        "navigation",
-        "--out",
-        str(args.out),
-        "--workers",
-        str(args.workers),
-        *resume,
-    ]
-    status = subprocess.run(command, check=False, stdout=subprocess.DEVNULL).returncode
-    if status not in (0, 1):
-        return status
-    with open(args.out / "summary.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = fly_sweep("navigation", args.out, args.workers)
     lines = []
     for (threat, reference), title in LAWS.items():
         mine = [r for r in rows if (r["nmpc.threat"], r["nmpc.los_reference"]) == (threat, reference)]

@@ -7,8 +7,6 @@ the outcome of every grid point, and each kind of failure with its count and whe
 """
 
 import argparse
-import csv
-import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -16,6 +14,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
+from campaigns import fly_sweep  # noqa: E402
 from provenance import write_results  # noqa: E402
 
 # a failed run's kind, from its outcome and the first words of its explanation
@@ -74,21 +73,7 @@ def main() -> int:
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
     started = time.perf_counter()
-    resume = ["--resume"] if (args.out / "runs").is_dir() else []
-    batch = [
-        "harness",
-        "batch",
-        str(HERE / "wind-grid.toml"),
-        "--out",
-        str(args.out),
-        "--workers",
-        str(args.workers),
-    ]
-    status = subprocess.run([*batch, *resume], check=False).returncode
-    if status not in (0, 1):  # 1: some runs failed a requirement, the finding this study maps
-        return status
-    with open(args.out / "summary.csv", newline="") as f:
-        rows = list(csv.DictReader(f))
+    rows = fly_sweep(str(HERE / "wind-grid.toml"), args.out, args.workers)
     body = tables(rows)
     write_results(HERE / "results.md", "python studies/wind-grid/run.py", time.perf_counter() - started, body)
     print(body)
