@@ -1,5 +1,6 @@
 """A study's campaign: flown with `harness batch`, resumed where its folder already holds runs,
-and read back as the rows of its summary.csv."""
+and read back as the rows of its summary.csv; and the reading of a failed run's row that the
+studies' tables share."""
 
 from __future__ import annotations
 
@@ -30,4 +31,17 @@ def fly_sweep(sweep: str, out: Path, workers: int, settings: tuple[str, ...] = (
     if status not in (0, 1):
         raise SystemExit(f"harness batch {sweep} exited {status}")
     with open(out / "summary.csv", newline="") as f:
-        return list(csv.DictReader(f))
+        rows = list(csv.DictReader(f))
+    errored = [r["run_id"] for r in rows if r["outcome"] == "error"]
+    if errored:  # a run that never flew is no evidence: a table must not count it for or against the law
+        raise SystemExit(
+            f"harness batch {sweep}: {len(errored)} runs errored (harness errors, not the law's), "
+            f"e.g. {errored[0]} in {out}; fix the cause and run the study again (it resumes)"
+        )
+    return rows
+
+
+def passed_beside(row: dict) -> bool:
+    """A timeout that passed beside the destination and flew on (its explanation says so), not
+    one too slow to arrive."""
+    return row["outcome"] == "timeout" and row["explanation"].startswith("It passed")

@@ -36,6 +36,7 @@ from harness.falsify.search import (
     builtin_specs,
     load_spec,
     open_search_executor,
+    scored,
     search,
     write_outputs,
 )
@@ -70,7 +71,8 @@ def run_spec(name: str, out_root: Path, workers: int, searches: int) -> dict:
                 results.append(search(spec, scenario_spec, executor, method, k, done, False, workers))
                 write_outputs(out, spec, scenario_spec, results, True, complete=False)
     record = write_outputs(out, spec, scenario_spec, results, True, complete=True)
-    random_rows = [r for res in results if res.method == "random" for r in res.rows]
+    # random search's draws that flew (an errored run is no draw of the failure set)
+    random_rows = [r for res in results if res.method == "random" for r in scored(res.rows)]
     failures = sum(r.falsifying for r in random_rows)
     return {
         "spec": spec.name,

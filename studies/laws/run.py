@@ -18,7 +18,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from campaigns import fly_sweep  # noqa: E402
+from campaigns import fly_sweep, passed_beside  # noqa: E402
 from provenance import write_results  # noqa: E402
 
 LAW_KEYS = ("nmpc.threat", "nmpc.los_reference")
@@ -32,11 +32,6 @@ def law(row: dict) -> tuple[str, str]:
 def law_label(key: tuple[str, str]) -> str:
     text = ", ".join(key) + (" (the paper's law)" if key == ("paper", "image") else "")
     return f"**{text}**" if key == REMEDY else text
-
-
-def missed(row: dict) -> bool:
-    """A timeout that passed beside the destination (not one too slow to arrive)."""
-    return row["outcome"] == "timeout" and row["explanation"].startswith("It passed")
 
 
 def laws_wind_table(rows: list[dict]) -> str:
@@ -55,7 +50,7 @@ def laws_wind_table(rows: list[dict]) -> str:
         collisions = sum(r["outcome"] == "collision" for r in runs)
         effort = sum(float(r["control_effort"]) for r in runs) / n
         lines.append(
-            f"| {law_label(key)} | {passed} of {n} | {reached} | {collisions} | {sum(map(missed, runs))} "
+            f"| {law_label(key)} | {passed} of {n} | {reached} | {collisions} | {sum(map(passed_beside, runs))} "
             f"| {effort:.2f} |"
         )
     return "\n".join(lines)
@@ -130,12 +125,17 @@ def beyond_table(out: Path, workers: int) -> str:
     return "\n".join(lines)
 
 
-TABLES = {"laws-wind": laws_wind_table, "laws": laws_table, "beyond": None}
+# name -> (the folder of its runs, workers) -> its table
+TABLES = {
+    "laws-wind": lambda out, workers: laws_wind_table(fly_sweep("laws-wind", out / "laws-wind", workers)),
+    "laws": lambda out, workers: laws_table(fly_sweep("laws", out / "laws", workers)),
+    "beyond": beyond_table,
+}
 
 
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("sweeps", nargs="*", help=f"of {', '.join(TABLES)} (default: both)")
+    parser.add_argument("sweeps", nargs="*", help=f"of {', '.join(TABLES)} (default: all)")
     parser.add_argument("--out", type=Path, default=Path("reports/studies/laws"))
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args()
@@ -144,10 +144,7 @@ def main() -> int:
         parser.error(f"unknown sweep {', '.join(unknown)}: expected {', '.join(TABLES)}")
     for sweep in args.sweeps or TABLES:
         started = time.perf_counter()
-        if sweep == "beyond":
-            body = beyond_table(args.out, args.workers)
-        else:
-            body = TABLES[sweep](fly_sweep(sweep, args.out / sweep, args.workers))
+        body = TABLES[sweep](args.out, args.workers)
         write_results(
             HERE / f"results-{sweep}.md",
             f"python studies/laws/run.py {sweep}",

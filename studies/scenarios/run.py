@@ -35,6 +35,14 @@ def los(s) -> str:
     return f"{s.visibility.max_abs_lat_deg:.1f} / {s.visibility.max_abs_lon_deg:.1f}"
 
 
+def closest(s) -> float:
+    return min(s.min_separation_m.values())
+
+
+def max_los(s) -> float:
+    return max(s.visibility.max_abs_lat_deg, s.visibility.max_abs_lon_deg)
+
+
 def outcome(s) -> str:
     return "reached" if s.passed else f"**{s.outcome}** ({', '.join(s.requirements.failed())})"
 
@@ -92,10 +100,8 @@ def rendered_table(runs) -> str:
             g = runs[name, plant, "nmpc"].summary
             r = run(load_scenario(name, ('camera.model="rendered"',)), plant, "nmpc").summary
             q = r.perception
-            sep = lambda s: min(s.min_separation_m.values())
-            top = lambda s: max(s.visibility.max_abs_lat_deg, s.visibility.max_abs_lon_deg)
             lines.append(
-                f"| {name} | {plant} | {sep(g):.1f} / {sep(r):.1f} | {top(g):.1f} / {top(r):.1f} "
+                f"| {name} | {plant} | {closest(g):.1f} / {closest(r):.1f} | {max_los(g):.1f} / {max_los(r):.1f} "
                 f"| {g.control_effort:.2f} / {r.control_effort:.2f} "
                 f"| {q['pixel_error_px_median']:.3f} / {q['pixel_error_px_p95']:.3f} | {q['swaps']} "
                 f"| {q['merges']} | {outcome(r)} |"

@@ -14,7 +14,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from campaigns import fly_sweep  # noqa: E402
+from campaigns import fly_sweep, passed_beside  # noqa: E402
 from provenance import write_results  # noqa: E402
 
 # a failed run's kind, from its outcome and the first words of its explanation
@@ -23,8 +23,8 @@ KINDS = {
     "M": "missed the destination (passed it, lost it from view)",
     "S": "too slow for the run's duration",
     "V": "left the valid LOS area",
+    "R": "arrived, but failed another requirement",
     "D": "left the flight envelope",
-    "E": "harness error (not the law's)",
 }
 
 
@@ -34,12 +34,10 @@ def kind(row: dict) -> str:
     if row["outcome"] == "collision":
         return "C"
     if row["outcome"] == "timeout":
-        return "M" if row["explanation"].startswith("It passed") else "S"
+        return "M" if passed_beside(row) else "S"
     if row["outcome"] == "diverged":
         return "D"
-    if row["outcome"] == "error":
-        return "E"
-    return "V"
+    return "V" if row["req_visibility"] == "False" else "R"  # arrived (errored runs are refused)
 
 
 def tables(rows: list[dict]) -> str:
