@@ -15,6 +15,7 @@ plugins:
   - gen-files:
       scripts:
         - docs/gen_reference.py
+        - docs/gen_studies.py
   - mkdocstrings:
       handlers:
         python:
@@ -72,6 +73,7 @@ nav:
       - Performance: design/performance.md
   - Results:
       - The studies: results/studies.md
+      - Every study, page by page: results/every-study.md
       - Point-mass plant: results/pointmass.md
       - JSBSim plant: results/jsbsim.md
       - Falsification methods: results/falsify-methods.md

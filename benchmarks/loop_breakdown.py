@@ -1,9 +1,10 @@
 """Where a closed-loop run's wall time goes, without a profiler's overhead: each stage of the
 loop timed with perf_counter around the call, the best of three runs of the paper scenario.
 
-    python benchmarks/loop_breakdown.py jsbsim      # or pointmass
+    python benchmarks/loop_breakdown.py jsbsim      # or pointmass; --json: one JSON object
 """
 
+import json
 import sys
 import time
 
@@ -53,7 +54,11 @@ def breakdown(plant_name: str, repeats: int = 3) -> tuple[float, float, dict]:
 
 
 if __name__ == "__main__":
-    total, flown, spent = breakdown(sys.argv[1] if len(sys.argv) > 1 else "jsbsim")
+    plants = [a for a in sys.argv[1:] if not a.startswith("--")]
+    total, flown, spent = breakdown(plants[0] if plants else "jsbsim")
+    if "--json" in sys.argv:
+        print(json.dumps({"total_s": total, "flown_s": flown, "stages_s": spent}))
+        sys.exit(0)
     print(f"{total:.3f} s for {flown:.1f} s of flight ({flown / total:.0f}x real time)")
     for label, seconds in sorted(spent.items(), key=lambda item: -item[1]):
         print(f"  {label:20s} {seconds:.3f} s")

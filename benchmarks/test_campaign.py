@@ -1,4 +1,4 @@
-"""Campaign throughput and memory (issue 6), apart from the unit tests:
+"""Campaign throughput and memory, apart from the unit tests:
 
     pytest benchmarks/test_campaign.py -s
 

@@ -1,4 +1,4 @@
-"""The rendered camera's frame pipeline (issue 11), apart from the unit tests:
+"""The rendered camera's frame pipeline, apart from the unit tests:
 
     pytest benchmarks/test_frame_pipeline.py --benchmark-only
 

@@ -1,5 +1,5 @@
 """The Sparrow airframe in JSBSim: trim, static stability, modes, stall,
-hands-off flight (issue 3's airframe tests)."""
+hands-off flight (the airframe's acceptance)."""
 
 import importlib.util
 import math

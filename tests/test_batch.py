@@ -1,5 +1,5 @@
 """Campaigns: sweep files, Dask against local processes, kill and resume,
-timeouts, bad input, repeatable runs (issue 6)."""
+timeouts, bad input, repeatable runs."""
 
 import csv
 import gzip
@@ -227,7 +227,7 @@ def test_wilson_interval_known_values():
         assert wilson_interval(k, 2) == pytest.approx(interval, abs=1e-7)
 
 
-# -- hardened input and faults (issue 10, item 8) --------------------------------------------
+# -- hardened input and faults --------------------------------------------------------------
 
 TINY = """
 name = "tiny"

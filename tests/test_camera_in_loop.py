@@ -1,6 +1,6 @@
 """The camera in the loop end to end: rendered runs pass where the geometric ones do,
 measurement quality in the summary, latency through the tracker, the onboard video,
-bad input (issue 11)."""
+bad input."""
 
 import numpy as np
 import pytest

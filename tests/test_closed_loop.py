@@ -1,4 +1,4 @@
-"""Closed-loop acceptance on the point-mass plant (issue 2's 'done when'),
+"""Closed-loop acceptance on the point-mass plant (the paper system's acceptance),
 with the same parameters for every geometry: no per-scenario tuning."""
 
 import json

@@ -1,4 +1,4 @@
-"""The validation dossier with no simulation (issue 23): verdict.json's counts are the verdict's,
+"""The validation dossier with no simulation: verdict.json's counts are the verdict's,
 "what this verdict does not cover" follows the settings, the validation report's first page
 carries the verdict line as printed, ``harness report`` knows validate's folder and names what it
 expected for a foreign one, and validate refuses a folder that is not its own."""

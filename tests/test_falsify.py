@@ -1,5 +1,5 @@
 """Falsification: a search stops at a counterexample that repeats alone, resumes without
-redoing a run, gives the same evaluations on Dask as locally, refuses bad specs (issue 12)."""
+redoing a run, gives the same evaluations on Dask as locally, refuses bad specs."""
 
 import csv
 import json

@@ -1,4 +1,4 @@
-"""The NMPC flown on the JSBSim airframe through the autopilot (issue 3)."""
+"""The NMPC flown on the JSBSim airframe through the autopilot."""
 
 import json
 

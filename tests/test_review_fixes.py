@@ -1,4 +1,4 @@
-"""What a reviewer stumbled on in the reports (issue 23), each where a test can see it, with no
+"""What a reviewer stumbled on in the reports, each where a test can see it, with no
 simulation: settings shown as settings, not verdicts; zero wind flown once; the closest key
 suggested; the paper's effort ratio only under its scenario; worst runs over distinct failures;
 ``harness batch --samples --set``."""

@@ -1,5 +1,5 @@
 """`harness validate`: its exit status and its last lines follow the law under
-validation in every run, its campaign included (issue 10).
+validation in every run, its campaign included.
 
 Each validate that flies costs minutes: each distinct one runs once (a module fixture) and
 several tests read it; what needs no simulation is in test_validation.py. The refusals fly
@@ -251,7 +251,7 @@ def test_validate_refuses_a_scenario_setting_before_anything_flies(tmp_path, cap
 @pytest.mark.slow
 def test_verdict_json_and_the_validation_report_hold_the_verdict_as_printed(blind_headwind):
     """The dossier after a real validate: verdict.json's verdict is the printed line, its counts
-    the verdict's, and the validation report's title block carries the line (issue 23)."""
+    the verdict's, and the validation report's title block carries the line."""
     import html
     import re
 

@@ -1,6 +1,6 @@
 """Verdicts: margins against constructed geometry, their signs against the
 requirements over runs of every kind, explanations that name the cause,
-independent random streams, the mission's bounds (issue 10)."""
+independent random streams, the mission's bounds."""
 
 import csv
 import math

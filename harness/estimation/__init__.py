@@ -1,4 +1,4 @@
-"""Failure probabilities by rare-event simulation, with confidence bounds (issue 22).
+"""Failure probabilities by rare-event simulation, with confidence bounds.
 
 ``estimate_probability(limit_state, marginals, method=, budget=, confidence=, seed=)`` on any
 limit state (failure where the margin <= 0) over independent continuous marginals, by plain

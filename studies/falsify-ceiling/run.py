@@ -1,6 +1,6 @@
 """How often can CMA-ES (as `harness falsify` runs it) find a failure set at a budget of 60 runs,
-on ideal landscapes where the margin falls straight to the failure? Issue 12 asks for >= 9 of
-10 where uniform random search gets <= 5 of 10 (a failure set of at most ~1.2 % of the space).
+on ideal landscapes where the margin falls straight to the failure? The criterion first set for
+falsification asked for >= 9 of 10 where uniform random search gets <= 5 of 10 (a failure set of at most ~1.2 % of the space).
 
     python studies/falsify-ceiling/run.py      (writes results.md beside this file)
 

@@ -3,14 +3,19 @@ built-in sweeps `laws-wind` (the paper scenario on JSBSim over a 6 x 16 wind gri
 `laws` (the paper scenario and the four held-out geometries over 4 x 8 winds, 960 runs), 400 s
 each; and `beyond`: the paper's law against the remedy (collision-course threat, terminal
 reference) on NMPC-only copies of the built-in `turbulence` and `airframe` sweeps
-(turbulence-nmpc.toml, airframe-nmpc.toml; 560 runs). The tables of
+(turbulence-nmpc.toml, airframe-nmpc.toml; 560 runs); and `robustness`: all six laws on an
+NMPC-only copy of `paper-robustness`, the campaign of `harness validate` (6 x 36 runs); and
+`miss-radius`: the remedy at four miss radii R of its threat on the laws-wind grid
+(remedy-wind.toml, 4 x 96 runs) with its calm-air effort. The tables of
 docs/design/law-variants.md. Flies each with `harness batch` (resumable: finished runs are kept;
-about 20, 30 and 20 minutes on two idle cores) and writes results-NAME.md beside this file.
+about 20, 30, 20, 5 and 10 minutes on two idle cores) and writes results-NAME.md beside this file.
 
-    python studies/laws/run.py [laws-wind] [laws] [beyond] [--out reports/studies/laws] [--workers 2]
+    python studies/laws/run.py [laws-wind] [laws] [beyond] [robustness] [miss-radius] [--out reports/studies/laws] [--workers 2]
 """
 
 import argparse
+import json
+import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -125,11 +130,76 @@ def beyond_table(out: Path, workers: int) -> str:
     return "\n".join(lines)
 
 
+ALL_LAWS = tuple(
+    (threat, reference)
+    for threat in ("paper", "collision-course")
+    for reference in ("image", "flight-path", "terminal")
+)
+
+
+def robustness_table(out: Path, workers: int) -> str:
+    """Every law on `harness validate`'s campaign (NMPC only): the same draws for each law, whose
+    keys are set on every run."""
+    lines = [
+        "| law (threat, LOS reference) | runs | every requirement | failures |",
+        "|---|---|---|---|",
+    ]
+    source = str(HERE / "paper-robustness-nmpc.toml")
+    for key in ALL_LAWS:
+        settings = tuple(f'{name}="{value}"' for name, value in zip(LAW_KEYS, key))
+        rows = fly_sweep(source, out / ("robustness-" + "-".join(key)), workers, settings)
+        failed = [r for r in rows if r["passed"] != "True"]
+        where = sorted(
+            {
+                f"{float(r['wind.speed_mps']):g} m/s from {float(r['wind.direction_deg']):g} deg"
+                for r in failed
+            }
+        )
+        lines.append(f"| {law_label(key)} | {len(rows)} | {outcomes(rows)} | {'; '.join(where) or '-'} |")
+    return "\n".join(lines)
+
+
+MISS_RADII_M = (10.0, 12.5, 15.0, 20.0)  # R of J^cc; 10 m is the default
+
+
+def calm_effort(out: Path, settings: tuple[str, ...]) -> float:
+    """The paper scenario's control effort on JSBSim in calm air, flown with ``settings``."""
+    folder = out / "calm"
+    if not (folder / "summary.json").is_file():
+        sets = [arg for s in settings for arg in ("--set", s)]
+        command = ["harness", "run", "paper", "--plant", "jsbsim", "--controller", "nmpc", "--no-figures"]
+        status = subprocess.run(
+            [*command, *sets, "--out", str(folder)], check=False, stdout=subprocess.DEVNULL
+        )
+        if status.returncode not in (0, 1):
+            raise SystemExit(f"harness run paper {' '.join(sets)} exited {status.returncode}")
+    return json.loads((folder / "summary.json").read_text())["control_effort"]
+
+
+def miss_radius_table(out: Path, workers: int) -> str:
+    """The remedy at each collision-course miss radius R on the laws-wind grid, and its calm-air
+    effort against the paper's law's."""
+    lines = [
+        "| R (collision_course_miss_m) | runs | wind grid | calm-air effort, JSBSim |",
+        "|---|---|---|---|",
+    ]
+    for radius in MISS_RADII_M:
+        folder = out / f"miss-radius-{radius:g}"
+        setting = (f"nmpc.collision_course_miss_m={radius}",)
+        rows = fly_sweep(str(HERE / "remedy-wind.toml"), folder, workers, setting)
+        effort = calm_effort(folder, (*REMEDY_SETTINGS, *setting))
+        lines.append(f"| {radius:g} m | {len(rows)} | {outcomes(rows)} | {effort:.2f} |")
+    paper = calm_effort(out / "miss-radius-paper", ())
+    return "\n".join(lines) + f"\n\nThe paper's law in calm air: effort {paper:.2f}."
+
+
 # name -> (the folder of its runs, workers) -> its table
 TABLES = {
     "laws-wind": lambda out, workers: laws_wind_table(fly_sweep("laws-wind", out / "laws-wind", workers)),
     "laws": lambda out, workers: laws_table(fly_sweep("laws", out / "laws", workers)),
     "beyond": beyond_table,
+    "robustness": robustness_table,
+    "miss-radius": miss_radius_table,
 }
 
 
