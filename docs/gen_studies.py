@@ -12,16 +12,8 @@ STUDIES = ROOT / "studies"
 
 
 def description(folder: Path) -> str:
-    """The script's own account: run.py's docstring, or run.sh's leading comment block."""
-    script = folder / "run.py"
-    if script.is_file():
-        return ast.get_docstring(ast.parse(script.read_text())) or ""
-    lines = []
-    for line in (folder / "run.sh").read_text().splitlines()[1:]:
-        if not line.startswith("#"):
-            break
-        lines.append(line[2:] if line.startswith("# ") else line[1:])
-    return "\n".join(lines)
+    """The script's own account: run.py's docstring."""
+    return ast.get_docstring(ast.parse((folder / "run.py").read_text())) or ""
 
 
 def as_markdown(text: str) -> str:
@@ -40,7 +32,6 @@ def as_markdown(text: str) -> str:
 
 def page(folder: Path) -> str:
     name = folder.name
-    script = "run.py" if (folder / "run.py").is_file() else "run.sh"
     inputs = sorted(
         p.relative_to(folder).as_posix()
         for p in folder.rglob("*")
@@ -48,7 +39,7 @@ def page(folder: Path) -> str:
     )
     results = sorted(folder.glob("results*.md"))
     lines = [f"# Study: {name}", "", as_markdown(description(folder)), ""]
-    lines += [f"The script: `studies/{name}/{script}`."]
+    lines += [f"The script: `studies/{name}/run.py`."]
     if inputs:
         lines += ["Its committed inputs: " + ", ".join(f"`studies/{name}/{i}`" for i in inputs) + "."]
     lines.append("")
@@ -62,9 +53,7 @@ def page(folder: Path) -> str:
 
 
 def studies() -> list[Path]:
-    return sorted(
-        p for p in STUDIES.iterdir() if p.is_dir() and ((p / "run.py").is_file() or (p / "run.sh").is_file())
-    )
+    return sorted(p for p in STUDIES.iterdir() if p.is_dir() and (p / "run.py").is_file())
 
 
 index = [

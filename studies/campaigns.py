@@ -9,9 +9,11 @@ import subprocess
 from pathlib import Path
 
 
-def fly_sweep(sweep: str, out: Path, workers: int, settings: tuple[str, ...] = ()) -> list[dict]:
+def fly_sweep(
+    sweep: str, out: Path, workers: int, settings: tuple[str, ...] = (), options: tuple[str, ...] = ()
+) -> list[dict]:
     """The rows of ``sweep``'s summary.csv after flying it into ``out`` (``settings``: --set
-    KEY=VALUE for every run). Exit 1 (some runs failed a requirement) is the finding a study
+    KEY=VALUE for every run; ``options``: more flags of harness batch). Exit 1 (some runs failed a requirement) is the finding a study
     reads; any other failure stops the study."""
     resume = ["--resume"] if (out / "runs").is_dir() else []
     sets = [arg for s in settings for arg in ("--set", s)]
@@ -25,6 +27,7 @@ def fly_sweep(sweep: str, out: Path, workers: int, settings: tuple[str, ...] = (
         str(workers),
         "--yes",
         *sets,
+        *options,
         *resume,
     ]
     status = subprocess.run(command, check=False, stdout=subprocess.DEVNULL).returncode

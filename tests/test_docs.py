@@ -126,7 +126,7 @@ def tracked_files() -> list[Path]:
 
 @pytest.mark.unit
 def test_no_file_refers_to_a_document_outside_the_repository():
-    outside = re.compile(r"DESIGN\.md|CONTRACTS|\.\./shared")
+    outside = re.compile(r"DESIGN\.md|CONTRACTS|\.\./shared|\bissues? \d+", re.IGNORECASE)
     offenders = []
     for path in tracked_files():
         if path.suffix in {".png", ".npz", ".gz", ".pdf", ".svg", ".mp4"} or path == Path(__file__):

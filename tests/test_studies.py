@@ -67,6 +67,5 @@ def test_a_results_file_says_its_command_commit_machine_and_time(tmp_path):
 def test_every_study_has_a_script_and_is_listed():
     listed = (STUDIES / "README.md").read_text()
     for folder in (p for p in STUDIES.iterdir() if p.is_dir() and not p.name.startswith(("_", "."))):
-        scripts = list(folder.glob("run.py")) + list(folder.glob("run.sh"))
-        assert scripts, f"{folder.name} has no run.py or run.sh"
+        assert (folder / "run.py").is_file(), f"{folder.name} has no run.py"
         assert f"`{folder.name}`" in listed, f"{folder.name} is not in studies/README.md"
