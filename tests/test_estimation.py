@@ -104,7 +104,7 @@ def test_the_quadrature_references_agree_with_a_large_monte_carlo():
 CE_BY_CHANCE = pytest.mark.xfail(
     reason="cross-entropy on linear 2-D beta=3 covers 17 of seeds 0-19 but 950 of seeds 0-999 "
     "(benchmarks/ce_coverage.py): an exact 95 % interval misses the 18-of-20 bar with probability 0.08, "
-    "so one of fourteen cases is expected to",
+    "so one of fourteen cases is expected to; the test over fresh seeds below checks its coverage",
     strict=False,
 )
 COVERAGE_CASES = [
@@ -119,6 +119,19 @@ COVERAGE_CASES = [
 @pytest.mark.parametrize(("problem", "method"), COVERAGE_CASES)
 def test_the_95_percent_interval_covers_the_reference_in_18_of_20_seeds(problem, method):
     assert coverage(problem, method) >= 18
+
+
+def test_the_case_that_misses_the_bar_covers_as_a_95_percent_interval_should_over_fresh_seeds():
+    """The expected failure above is chance, not an interval that undercovers: over 200 fresh
+    seeds (20-219, none of the twenty above), cross-entropy's interval on linear 2-D at beta 3
+    covers the reference at least 183 times. An exact 95 % interval falls below that with
+    probability 0.012; a 90 % one, with probability above one half."""
+    limit_state, marginals, reference = BENCHMARKS["linear 2-D beta=3"]
+    covered = 0
+    for seed in range(20, 220):
+        r = estimate_probability(limit_state, marginals, method="cross-entropy", budget=BUDGET, seed=seed)
+        covered += r.ci_low <= reference <= r.ci_high
+    assert covered >= 183, covered
 
 
 @pytest.mark.parametrize("method", RARE_METHODS)
