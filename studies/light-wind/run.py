@@ -59,6 +59,12 @@ def collisions(out: Path) -> tuple[int, int]:
     return sum("no_collision" in r["failed_requirements"].split() for r in rows), len(rows)
 
 
+def runs_time_s(out: Path) -> float:
+    """The runs' own wall times, summed: what the estimate cost in flights, however many times
+    it was resumed (estimate.json's wall_time_s is the last invocation's)."""
+    return sum(json.loads(f.read_text())["wall_time_s"] for f in (out / "runs").glob("*/summary.json"))
+
+
 def interval(low: float, high: float) -> str:
     return f"[{low:.3g}, {high:.3g}]"
 
@@ -75,7 +81,7 @@ def row(law: str, method: str, estimate: dict, out: Path) -> str:
         p_collision = f"{estimate['by_requirement']['no_collision']:.3g}"
     return (
         f"| {law} | {method} | {estimate['evaluations']} | {estimate['effective_sample_size']:,.0f} "
-        f"| {p_any} | {p_collision} | {estimate['wall_time_s']:,.0f} s |"
+        f"| {p_any} | {p_collision} | {runs_time_s(out):,.0f} s |"
     )
 
 
@@ -97,7 +103,7 @@ def main() -> int:
     args = parser.parse_args()
     started = time.perf_counter()
     lines = [
-        "| law | method | runs | effective sample size | P(any failure), 95 % | P(collision) | wall time |",
+        "| law | method | runs | effective sample size | P(any failure), 95 % | P(collision) | run time, summed |",
         "|---|---|---|---|---|---|---|",
     ]
     likely = []
