@@ -1,6 +1,6 @@
-"""A study's campaign: flown with `harness batch`, resumed where its folder already holds runs,
-and read back as the rows of its summary.csv; and the reading of a failed run's row that the
-studies' tables share."""
+"""What the studies share in flying: the harness CLI called with its exit status checked; a
+campaign flown with `harness batch`, resumed where its folder already holds runs, and read back
+as the rows of its summary.csv; and the reading of a failed run's row that the tables share."""
 
 from __future__ import annotations
 
@@ -9,16 +9,28 @@ import subprocess
 from pathlib import Path
 
 
+def harness(*args: str, ok: tuple[int, ...] = (0, 1)) -> int:
+    """Runs the harness CLI, its stdout dropped. Exit 1 (the law failed a requirement) is a
+    finding a study reads; any status outside ``ok`` stops the study."""
+    status = subprocess.run(["harness", *args], check=False, stdout=subprocess.DEVNULL).returncode
+    if status not in ok:
+        raise SystemExit(f"harness {' '.join(args)} exited {status}")
+    return status
+
+
+def set_args(settings: tuple[str, ...]) -> list[str]:
+    """--set KEY=VALUE for each setting."""
+    return [arg for s in settings for arg in ("--set", s)]
+
+
 def fly_sweep(
     sweep: str, out: Path, workers: int, settings: tuple[str, ...] = (), options: tuple[str, ...] = ()
 ) -> list[dict]:
     """The rows of ``sweep``'s summary.csv after flying it into ``out`` (``settings``: --set
-    KEY=VALUE for every run; ``options``: more flags of harness batch). Exit 1 (some runs failed a requirement) is the finding a study
-    reads; any other failure stops the study."""
+    KEY=VALUE for every run; ``options``: more flags of harness batch). A run that errored stops
+    the study."""
     resume = ["--resume"] if (out / "runs").is_dir() else []
-    sets = [arg for s in settings for arg in ("--set", s)]
-    command = [
-        "harness",
+    harness(
         "batch",
         sweep,
         "--out",
@@ -26,13 +38,10 @@ def fly_sweep(
         "--workers",
         str(workers),
         "--yes",
-        *sets,
+        *set_args(settings),
         *options,
         *resume,
-    ]
-    status = subprocess.run(command, check=False, stdout=subprocess.DEVNULL).returncode
-    if status not in (0, 1):
-        raise SystemExit(f"harness batch {sweep} exited {status}")
+    )
     with open(out / "summary.csv", newline="") as f:
         rows = list(csv.DictReader(f))
     errored = [r["run_id"] for r in rows if r["outcome"] == "error"]

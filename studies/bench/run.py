@@ -14,7 +14,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from provenance import write_results  # noqa: E402
+from provenance import publish  # noqa: E402
 
 SOLVERS = {
     "bfgs": "`bfgs` (ours, default)",
@@ -83,9 +83,7 @@ def main() -> int:
     body = "\n".join(
         [*solver_table(result), *loop_table(result["closed_loop"]), *perception_table(result["perception"])]
     )
-    write_results(HERE / "results.md", "python studies/bench/run.py", time.perf_counter() - started, body)
-    print(body)
-    return 0
+    return publish(HERE / "results.md", "python studies/bench/run.py", started, body)
 
 
 if __name__ == "__main__":

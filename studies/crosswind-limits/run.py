@@ -17,7 +17,7 @@ from harness.verdict.wind import crosswind_limit_mps
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from provenance import write_results  # noqa: E402
+from provenance import publish  # noqa: E402
 
 
 def main() -> int:
@@ -48,11 +48,7 @@ def main() -> int:
         for angle, what in limits
     ]
     body = "\n".join(lines)
-    write_results(
-        HERE / "results.md", "python studies/crosswind-limits/run.py", time.perf_counter() - started, body
-    )
-    print(body)
-    return 0
+    return publish(HERE / "results.md", "python studies/crosswind-limits/run.py", started, body)
 
 
 if __name__ == "__main__":

@@ -16,7 +16,7 @@ import numpy as np
 
 HERE = Path(__file__).resolve().parent
 sys.path[:0] = [str(HERE.parent), str(HERE.parents[1] / "tests")]
-from provenance import write_results  # noqa: E402
+from provenance import publish  # noqa: E402
 from reliability_problems import BENCHMARKS  # noqa: E402
 
 from harness.estimation import estimate_probability  # noqa: E402
@@ -81,9 +81,7 @@ def main() -> int:
         if (args.many_ce, args.many_subset) != (1000, 200)
         else ""
     )
-    write_results(HERE / "results.md", command, time.perf_counter() - started, body)
-    print(body)
-    return 0
+    return publish(HERE / "results.md", command, started, body)
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
-from provenance import write_results
+from provenance import publish
 
 from harness.campaign.rundirs import clear_partial_runs, finished_runs
 from harness.falsify.search import (
@@ -167,9 +167,7 @@ def main(argv=None) -> int:
     if missing:
         body += "\n\nNot yet flown: " + ", ".join(f"`{m}`" for m in missing) + "."
     command = "python studies/falsify-methods/run.py" + "".join(f" {s}" for s in args.specs)
-    write_results(HERE / "results.md", command, time.perf_counter() - started, body)
-    print(body)
-    return 0
+    return publish(HERE / "results.md", command, started, body)
 
 
 if __name__ == "__main__":

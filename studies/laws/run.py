@@ -15,7 +15,6 @@ about 20, 30, 20, 5 and 10 minutes on two idle cores) and writes results-NAME.md
 
 import argparse
 import json
-import subprocess
 import sys
 import time
 from collections import defaultdict
@@ -23,7 +22,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from campaigns import fly_sweep, passed_beside  # noqa: E402
+from campaigns import fly_sweep, harness, passed_beside, set_args  # noqa: E402
 from provenance import write_results  # noqa: E402
 
 LAW_KEYS = ("nmpc.threat", "nmpc.los_reference")
@@ -166,13 +165,8 @@ def calm_effort(out: Path, settings: tuple[str, ...]) -> float:
     """The paper scenario's control effort on JSBSim in calm air, flown with ``settings``."""
     folder = out / "calm"
     if not (folder / "summary.json").is_file():
-        sets = [arg for s in settings for arg in ("--set", s)]
-        command = ["harness", "run", "paper", "--plant", "jsbsim", "--controller", "nmpc", "--no-figures"]
-        status = subprocess.run(
-            [*command, *sets, "--out", str(folder)], check=False, stdout=subprocess.DEVNULL
-        )
-        if status.returncode not in (0, 1):
-            raise SystemExit(f"harness run paper {' '.join(sets)} exited {status.returncode}")
+        options = ("--plant", "jsbsim", "--controller", "nmpc", "--no-figures", "--out", str(folder))
+        harness("run", "paper", *options, *set_args(settings))
     return json.loads((folder / "summary.json").read_text())["control_effort"]
 
 

@@ -13,7 +13,6 @@ docs/guide/estimate.md.
 import argparse
 import csv
 import json
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -22,7 +21,8 @@ from scipy import stats
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from provenance import write_results  # noqa: E402
+from campaigns import harness  # noqa: E402
+from provenance import publish  # noqa: E402
 
 # (law, envelope, method, budget)
 ESTIMATES = (
@@ -38,16 +38,14 @@ SEED = 0
 def fly_estimate(envelope: str, method: str, budget: int, out: Path, workers: int) -> dict:
     """estimate.json of the estimate in ``out``, resumed where it holds runs. Exit 0 and 1 are
     verdicts; any other status stops the study."""
-    command = ["harness", "estimate", envelope, "--method", method, "--budget", str(budget)]
-    command += ["--seed", str(SEED), "--workers", str(workers), "--out", str(out)]
-    if (out / "runs").is_dir():
-        command.append("--resume")
-    status = subprocess.run(command, check=False, stdout=subprocess.DEVNULL).returncode
+    options = ["--method", method, "--budget", str(budget), "--seed", str(SEED), "--workers", str(workers)]
+    resume = ["--resume"] if (out / "runs").is_dir() else []
+    harness("estimate", envelope, *options, "--out", str(out), *resume)
     estimate = json.loads((out / "estimate.json").read_text())
-    if status not in (0, 1) or estimate["errored"] or not estimate["complete"]:
+    if estimate["errored"] or not estimate["complete"]:
         raise SystemExit(
-            f"harness estimate {envelope} --method {method} exited {status} with {estimate['errored']} "
-            f"errored runs in {out}: a harness error, no estimate; fix the cause and run again (it resumes)"
+            f"harness estimate {envelope} --method {method}: {estimate['errored']} errored runs in {out}, "
+            "a harness error, no estimate; fix the cause and run again (it resumes)"
         )
     return estimate
 
@@ -114,11 +112,7 @@ def main() -> int:
         likely.append(f"- {law} law, {method}: {most_likely(estimate)}")
     body = "\n".join(lines) + "\n\nThe most likely failure found (the failing run of highest density):\n\n"
     body += "\n".join(likely)
-    write_results(
-        HERE / "results.md", "python studies/light-wind/run.py", time.perf_counter() - started, body
-    )
-    print(body)
-    return 0
+    return publish(HERE / "results.md", "python studies/light-wind/run.py", started, body)
 
 
 if __name__ == "__main__":

@@ -11,7 +11,6 @@ Writes results.md beside this file.
 import argparse
 import json
 import math
-import subprocess
 import sys
 import time
 from pathlib import Path
@@ -20,7 +19,8 @@ from scipy import stats
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from provenance import write_results  # noqa: E402
+from campaigns import harness  # noqa: E402
+from provenance import publish  # noqa: E402
 
 METHODS = ("portfolio", "cmaes", "random")
 SEEDS = range(5)
@@ -33,13 +33,15 @@ def densest_failure(method: str, seed: int, out: Path, workers: int) -> float | 
         not (folder / "falsify.json").is_file()
         or not json.loads((folder / "falsify.json").read_text())["complete"]
     ):
-        command = ["harness", "falsify", str(HERE / "spec.toml"), "--method", method, "--seed", str(seed)]
-        command += ["--workers", str(workers), "--out", str(folder)]
-        command += ["--resume"] if folder.is_dir() else []
-        status = subprocess.run(command, check=False, stdout=subprocess.DEVNULL).returncode
-        if status not in (0, 1):
-            raise SystemExit(f"harness falsify --method {method} --seed {seed} exited {status} ({folder})")
-    best = json.loads((folder / "falsify.json").read_text())["best"]
+        resume = ["--resume"] if folder.is_dir() else []
+        options = ("--method", method, "--seed", str(seed), "--workers", str(workers), "--out", str(folder))
+        harness("falsify", str(HERE / "spec.toml"), *options, *resume)
+    report = json.loads((folder / "falsify.json").read_text())
+    if report["errors"]:  # a run that never flew is neither a failure nor a pass of the law
+        raise SystemExit(
+            f"{folder}: {report['errors']} runs errored (harness errors); fix the cause and run again"
+        )
+    best = report["best"]
     return best["log_density"] if best and best.get("failure") else None
 
 
@@ -70,11 +72,7 @@ def main() -> int:
         f"{optimum_log_density():.2f} (the arrival radius and the turn onto the destination move "
         "the threshold a little)."
     )
-    write_results(
-        HERE / "results.md", "python studies/most-likely/run.py", time.perf_counter() - started, body
-    )
-    print(body)
-    return 0
+    return publish(HERE / "results.md", "python studies/most-likely/run.py", started, body)
 
 
 if __name__ == "__main__":

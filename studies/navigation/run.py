@@ -18,7 +18,7 @@ import numpy as np
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 from campaigns import fly_sweep  # noqa: E402
-from provenance import write_results  # noqa: E402
+from provenance import publish  # noqa: E402
 
 FACTORS = {
     "navigation.gps_noise_m": "GPS noise (m)",
@@ -71,11 +71,7 @@ def main() -> int:
         mine = [r for r in rows if (r["nmpc.threat"], r["nmpc.los_reference"]) == (threat, reference)]
         lines += [f"{title}:", "", *law_table(args.out, mine), ""]
     body = "\n".join(lines)
-    write_results(
-        HERE / "results.md", "python studies/navigation/run.py", time.perf_counter() - started, body
-    )
-    print(body)
-    return 0
+    return publish(HERE / "results.md", "python studies/navigation/run.py", started, body)
 
 
 if __name__ == "__main__":

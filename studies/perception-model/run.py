@@ -17,14 +17,13 @@ script, not the study (the comparisons need the sweeps' own sizes), and it write
 import argparse
 import json
 import statistics
-import subprocess
 import sys
 import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
-from campaigns import fly_sweep  # noqa: E402
+from campaigns import fly_sweep, harness  # noqa: E402
 from provenance import write_results  # noqa: E402
 
 PAIRS = {  # title -> (training sweep, held-out sweep)
@@ -44,15 +43,9 @@ PERCEPTION = {
 }
 
 
-def harness(*args: str, ok: tuple[int, ...] = (0,)) -> None:
-    status = subprocess.run(["harness", *args], check=False, stdout=subprocess.DEVNULL).returncode
-    if status not in ok:
-        raise SystemExit(f"harness {' '.join(args)} exited {status}")
-
-
 def compare(rendered: Path, other: Path) -> dict:
     out = other / "perception-compare.json"
-    harness("perception", "compare", str(rendered), str(other), "--out", str(out), ok=(0, 1))
+    harness("perception", "compare", str(rendered), str(other), "--out", str(out))
     return json.loads(out.read_text())
 
 
@@ -62,7 +55,7 @@ def fly_pair(train: str, heldout: str, out: Path, workers: int, samples: tuple[s
     fly_sweep(str(HERE / f"{train}.toml"), out / train, workers, CAMERAS["rendered"], samples)
     model_file = out / train / "perception-model.json"
     if not model_file.is_file():
-        harness("perception", "fit", str(out / train))
+        harness("perception", "fit", str(out / train), ok=(0,))
     settings = dict(CAMERAS)
     settings["model"] = (*CAMERAS["model"], f'camera.error_model="{model_file}"')
     rows = {

@@ -23,7 +23,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 sys.path.insert(0, str(HERE.parent))
-from provenance import write_results  # noqa: E402
+from provenance import publish  # noqa: E402
 
 PLANTS = ("jsbsim", "pointmass")
 BREAKDOWN = ROOT / "benchmarks" / "loop_breakdown.py"
@@ -82,6 +82,9 @@ def campaign(code: Path | None, out: Path, workers: int) -> tuple[float, list[tu
         raise SystemExit(f"harness batch {CAMPAIGN.name} exited {done.returncode}:\n{done.stderr[-2000:]}")
     with open(out / "summary.csv", newline="") as f:
         outcomes = sorted((r["run_id"], r["outcome"]) for r in csv.DictReader(f))
+    errored = [run_id for run_id, outcome in outcomes if outcome == "error"]
+    if errored:
+        raise SystemExit(f"{out}: {len(errored)} runs errored (e.g. {errored[0]}): harness errors, no timing")
     return json.loads((out / "campaign.json").read_text())["time_taken_s"], outcomes
 
 
@@ -158,9 +161,7 @@ def main() -> int:
     command = "python studies/performance/run.py" + (
         f" --before {args.before}" if args.before != "1056218" else ""
     )
-    write_results(HERE / "results.md", command, time.perf_counter() - started, body)
-    print(body)
-    return 0
+    return publish(HERE / "results.md", command, started, body)
 
 
 if __name__ == "__main__":

@@ -15,7 +15,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))
 from campaigns import fly_sweep, passed_beside  # noqa: E402
-from provenance import write_results  # noqa: E402
+from provenance import publish  # noqa: E402
 
 # a failed run's kind, from its outcome and the first words of its explanation
 KINDS = {
@@ -73,9 +73,7 @@ def main() -> int:
     started = time.perf_counter()
     rows = fly_sweep(str(HERE / "wind-grid.toml"), args.out, args.workers)
     body = tables(rows)
-    write_results(HERE / "results.md", "python studies/wind-grid/run.py", time.perf_counter() - started, body)
-    print(body)
-    return 0
+    return publish(HERE / "results.md", "python studies/wind-grid/run.py", started, body)
 
 
 if __name__ == "__main__":
