@@ -39,6 +39,28 @@ def test_a_method_equal_to_random_meets_the_criterion_about_a_third_of_the_time(
     assert study("falsify-methods").equal_method_meets(0.0, 60, 10) == 1.0
 
 
+def test_the_pooled_test_is_fishers_exact_test_on_one_spec_and_skips_specs_not_rare():
+    """On one spec the stratified test is Fisher's exact test (scipy's, one-sided); a spec where
+    no draw failed or failures are common joins no stratum."""
+    from scipy.stats import fisher_exact
+
+    def row(share, ours, random):
+        firsts = lambda k: [5] * k + [None] * (10 - k)
+        return {
+            "random_failure_share": share,
+            "firsts": {"portfolio": firsts(ours), "random": firsts(random)},
+        }
+
+    pooled = study("falsify-methods").pooled_against_random
+    rows = [row(0.01, 7, 3), row(0.0, 0, 0), row(0.3, 10, 10)]
+    ours, random, searches, p_value = pooled(rows, "portfolio")
+    assert (ours, random, searches) == (7, 3, 10)
+    assert p_value == pytest.approx(fisher_exact([[7, 3], [3, 7]], alternative="greater")[1], rel=1e-12)
+    # two strata: the pooled p-value lies below either stratum's alone where both lean one way
+    both = pooled([row(0.01, 7, 3), row(0.02, 6, 3)], "portfolio")[3]
+    assert both < p_value
+
+
 def test_the_wind_grid_tells_a_miss_from_a_slow_run_by_the_explanation():
     kind = study("wind-grid").kind
     row = {

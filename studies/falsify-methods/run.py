@@ -27,6 +27,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.stats import hypergeom
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from provenance import publish
@@ -135,6 +136,42 @@ def equal_method_meets(share: float, budget: int, searches: int, trials: int = 2
     return sum(meets(a, b) for a, b in cut) / trials
 
 
+RARE_SHARE = 0.05  # a spec whose failing draws are rarer than this is a rare-failure spec
+
+
+def pooled_against_random(rows: list[dict], method: str) -> tuple[int, int, int, float]:
+    """Over the rare-failure specs (some of random's draws fail, fewer than ``RARE_SHARE``): the
+    searches ``method`` and random falsified, the searches each made, and the one-sided p-value
+    of ``method`` falsifying that many or more were it no better than random on any spec.
+
+    The exact stratified test: given a spec's falsified searches over both methods, under the
+    null hypothesis (the same rate on that spec) the method's share of them is hypergeometric;
+    the specs' distributions convolve into the pooled count's."""
+    null, count, theirs, searches = np.array([1.0]), 0, 0, 0
+    for row in rows:
+        if not 0.0 < row["random_failure_share"] < RARE_SHARE:
+            continue
+        ours = sum(k is not None for k in row["firsts"][method])
+        random = sum(k is not None for k in row["firsts"]["random"])
+        n, m = len(row["firsts"][method]), len(row["firsts"]["random"])
+        null = np.convolve(null, hypergeom.pmf(np.arange(n + 1), n + m, ours + random, n))
+        count, theirs, searches = count + ours, theirs + random, searches + n
+    return count, theirs, searches, float(null[count:].sum())
+
+
+def pooled_lines(rows: list[dict]) -> str:
+    lines = []
+    for method, label in (("portfolio", "The portfolio"), ("cmaes", "CMA-ES alone")):
+        ours, random, searches, p_value = pooled_against_random(rows, method)
+        lines.append(
+            f"{label} falsified {ours} of {searches} searches on the rare-failure specs "
+            f"(random's failing draws above 0 and below {100 * RARE_SHARE:g} %), random {random} of "
+            f"{searches}; were it no better than random on any of them, {ours} or more would come "
+            f"with probability p = {p_value:.3f} (exact stratified test)."
+        )
+    return "\n\n".join(lines)
+
+
 def verdict(row: dict) -> str:
     """The criterion on one spec (``meets``): 'worse' where the portfolio does not meet it,
     'better' where it does and random does not meet it against the portfolio, else 'even'."""
@@ -163,7 +200,7 @@ def main(argv=None) -> int:
         spec_name = Path(name).stem
         done = args.out / spec_name / "study.json"
         (rows.append(json.loads(done.read_text())) if done.is_file() else missing.append(spec_name))
-    body = table(rows)
+    body = table(rows) + "\n\n" + pooled_lines(rows)
     if missing:
         body += "\n\nNot yet flown: " + ", ".join(f"`{m}`" for m in missing) + "."
     command = "python studies/falsify-methods/run.py" + "".join(f" {s}" for s in args.specs)
