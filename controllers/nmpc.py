@@ -13,7 +13,14 @@ from pydantic import BaseModel, ConfigDict, Field
 from .config_types import Pair
 from .design_model import GRAVITY_MPS2, OBJECT_SIZE, VEHICLE_SIZE
 from .ocp import TERM_NAMES, OcpParams, report
-from .solvers import NONFINITE, STATUS_NAMES, bfgs, gradient_descent, shift_inverse_hessian
+from .solvers import (
+    NONFINITE,
+    STATUS_NAMES,
+    bfgs,
+    gradient_descent,
+    shift_inverse_hessian,
+    warm_started_bfgs,
+)
 from .types import ControlResult, ImageObject, Scene, VehicleState
 
 
@@ -128,6 +135,7 @@ def initial_state(vehicle: VehicleState, scene: Scene, depth_floor_m: float):
 
 
 _NO_HESSIAN = np.zeros((0, 0))
+_OBSTACLE_TERM = TERM_NAMES.index("obstacle")
 
 
 @dataclass(frozen=True)
@@ -149,6 +157,7 @@ class Nmpc:
         self.params = config.ocp_params(airspeed_mps, focal_px)
         self._lower = (float(config.u_gamma_min_mps2), -float(config.u_psi_max_mps2))
         self._upper = (float(config.u_gamma_max_mps2), float(config.u_psi_max_mps2))
+        self._lower_array, self._upper_array = np.array(self._lower), np.array(self._upper)
 
     def warm_up(self) -> None:
         """Load the compiled solver, cold (no memory) and warm-started (memory, and with BFGS
@@ -220,7 +229,18 @@ class Nmpc:
         t_start = time.perf_counter()
         cfg, p = self.config, self.params_for(vehicle, scene)
         s0, vel = initial_state(vehicle, scene, cfg.depth_floor_m)
-        U, _, iterations, gnorm, status, H = self.optimize(s0, *self.warm_start(vehicle, memory), vel, p)
+        if cfg.solver == "bfgs":  # warm start, solve, clip and report in one compiled call
+            warm = memory is not None
+            U_prev = memory.inputs if warm else self.warm_start(vehicle, None)[0]
+            H_prev = memory.inverse_hessian if warm and memory.inverse_hessian is not None else _NO_HESSIAN
+            U, iterations, gnorm, status, H, u_requested, u, terms, S, los, finite = warm_started_bfgs(
+                s0, U_prev, H_prev, warm, vel, p, cfg.max_iterations, cfg.gradient_tol, cfg.armijo_c,
+                self._lower_array, self._upper_array,
+            )  # fmt: skip
+            if finite:
+                return self._result(t_start, U, iterations, gnorm, status, H, u_requested, u, terms, S, los)
+        else:
+            U, _, iterations, gnorm, status, H = self.optimize(s0, *self.warm_start(vehicle, memory), vel, p)
         if status == NONFINITE or not math.isfinite(float(U.sum())):  # a NaN or inf anywhere
             U, H = self.warm_start(vehicle, None)
             status = NONFINITE
@@ -228,19 +248,24 @@ class Nmpc:
         u = np.array(
             [min(max(r, lo), hi) for r, lo, hi in zip(u_requested.tolist(), self._lower, self._upper)]
         )
-        solve_time = time.perf_counter() - t_start
         terms, S, los = report(s0, U, vel, p)
+        return self._result(t_start, U, iterations, gnorm, status, H, u_requested, u, terms, S, los)
+
+    def _result(self, t_start, U, iterations, gnorm, status, H, u_requested, u, terms, S, los):
+        """The result object; ``solve_time_s`` from ``t_start`` to now, the solution's report
+        included (with BFGS it is computed in the same compiled call)."""
+        terms = terms.tolist()
         return ControlResult(
             u=u,
             u_requested=u_requested,
             clipped=bool(u[0] != u_requested[0] or u[1] != u_requested[1]),
             status=STATUS_NAMES[status],
-            solve_time_s=solve_time,
+            solve_time_s=time.perf_counter() - t_start,
             iterations=int(iterations),
             gradient_norm=float(gnorm),
-            cost_terms=dict(zip(TERM_NAMES, map(float, terms))),
+            cost_terms=dict(zip(TERM_NAMES, terms)),
             predicted_states=S,
             predicted_features=los,
-            threat=float(terms[TERM_NAMES.index("obstacle")]),
+            threat=terms[_OBSTACLE_TERM],
             memory=NmpcMemory(U, H),
         )

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from .ocp import cost, cost_and_gradient
+from .ocp import cost, cost_and_gradient, report
 
 CONVERGED, MAX_ITERATIONS, STALLED, NONFINITE = 0, 1, 2, 3
 _STAGNATION = 1e-10  # relative cost decrease below which a tiny step counts as no progress
@@ -136,3 +136,36 @@ def shift_inverse_hessian(H):
     fill = np.trace(H) / n
     out[n - 2, n - 2] = out[n - 1, n - 1] = fill
     return out
+
+
+@njit(cache=True)
+def warm_started_bfgs(
+    s0, U_prev, H_prev, shift, vel, p, max_iterations, gradient_tol, armijo_c, lower, upper
+):
+    """The NMPC's BFGS solve in one compiled call: the warm start (with ``shift``, ``U_prev`` and
+    ``H_prev`` moved one stage on, ``shift_inverse_hessian``; without, ``U_prev`` as it is and
+    an empty ``H_prev`` for the scaled identity), ``bfgs``, the first input clipped to
+    [lower, upper] and the solution's ``report``. Returns (U, iterations, gradient norm, status,
+    inverse Hessian, u requested, u issued, cost terms, predicted states, their LOS angles,
+    finite). Where the solution is not finite (``finite`` False) the rest is unset: the caller
+    falls back. Calling the kernels one by one from Python cost a tenth of a solve in dispatch."""
+    N = U_prev.shape[0]
+    U0 = np.empty_like(U_prev)
+    if shift:
+        for k in range(N - 1):  # element by element: see ocp.rollout
+            U0[k, 0], U0[k, 1] = U_prev[k + 1, 0], U_prev[k + 1, 1]
+        U0[N - 1, 0], U0[N - 1, 1] = U_prev[N - 1, 0], U_prev[N - 1, 1]
+    else:
+        for k in range(N):
+            U0[k, 0], U0[k, 1] = U_prev[k, 0], U_prev[k, 1]
+    H0 = shift_inverse_hessian(H_prev) if shift and H_prev.shape[0] > 0 else H_prev
+    U, _, iterations, gnorm, status, H = bfgs(s0, U0, vel, p, H0, max_iterations, gradient_tol, armijo_c)
+    requested, issued = np.empty(2), np.empty(2)
+    finite = status != NONFINITE and np.isfinite(U.sum())
+    if not finite:
+        return U, iterations, gnorm, status, H, requested, issued, np.empty(0), U, U, False
+    for i in range(2):
+        requested[i] = U[0, i]
+        issued[i] = min(max(U[0, i], lower[i]), upper[i])
+    terms, S, los = report(s0, U, vel, p)
+    return U, iterations, gnorm, status, H, requested, issued, terms, S, los, True

@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize
 
-from controllers.nmpc import Nmpc, NmpcConfig
+from controllers.nmpc import Nmpc, NmpcConfig, initial_state
 from controllers.ocp import cost, cost_and_gradient
-from controllers.solvers import CONVERGED, STALLED, bfgs, shift_inverse_hessian
+from controllers.solvers import CONVERGED, STALLED, STATUS_NAMES, bfgs, shift_inverse_hessian
 from harness.tools.bench import collect
 
 pytestmark = pytest.mark.loop
@@ -66,6 +66,49 @@ def test_bfgs_from_cold_and_warm_inverse_hessians(instances):
     H = cold[5]
     np.testing.assert_allclose(H, H.T, atol=1e-9 * np.abs(H).max())
     assert np.all(np.linalg.eigvalsh(0.5 * (H + H.T)) > 0)  # BFGS keeps it positive definite
+
+
+def test_the_fused_solve_is_the_step_by_step_solve():
+    """``Nmpc.solve`` with BFGS runs warm start, solve, clip and report in one compiled call; the
+    step-by-step path (``warm_start``, ``optimize``, the clip, ``report``) gives the same result
+    to the bit, cold and warm, clipped or not."""
+    from controllers.ocp import report
+    from controllers.types import ImageObject, Scene, VehicleState
+
+    nmpc = Nmpc(NmpcConfig(solver="bfgs"), 15.0, 695.0)
+    vehicle = VehicleState(15.0, 0.05, 0.3, (0.0, 0.0, -70.0))
+    scene = Scene(
+        ImageObject("destination", 60.0, -20.0, 400.0),
+        (ImageObject("obstacle", -15.0, 8.0, 120.0, (1.0, -0.5, 0.0)),),
+    )
+    memory = None
+    for _ in range(3):
+        fused = nmpc.solve(vehicle, scene, memory)
+        p = nmpc.params_for(vehicle, scene)
+        s0, vel = initial_state(vehicle, scene, nmpc.config.depth_floor_m)
+        U, _, iterations, _, status, H = nmpc.optimize(s0, *nmpc.warm_start(vehicle, memory), vel, p)
+        np.testing.assert_array_equal(fused.memory.inputs, U)
+        np.testing.assert_array_equal(fused.memory.inverse_hessian, H)
+        np.testing.assert_array_equal(fused.u_requested, U[0])
+        np.testing.assert_array_equal(fused.u, np.clip(U[0], nmpc._lower, nmpc._upper))
+        terms, S, los = report(s0, U, vel, p)
+        assert list(fused.cost_terms.values()) == terms.tolist()
+        np.testing.assert_array_equal(fused.predicted_states, S)
+        np.testing.assert_array_equal(fused.predicted_features, los)
+        assert (fused.iterations, fused.status) == (iterations, STATUS_NAMES[status])
+        memory = fused.memory
+    assert fused.clipped  # a destination 5 deg off at 400 m asks for more turn than u_psi_max
+
+
+def test_a_solve_that_is_not_finite_falls_back_to_level_flight():
+    from controllers.types import ImageObject, Scene, VehicleState
+
+    nmpc = Nmpc(NmpcConfig(solver="bfgs"), 15.0, 695.0)
+    vehicle = VehicleState(15.0, 0.0, 0.0, (0.0, 0.0, -70.0))
+    result = nmpc.solve(vehicle, Scene(ImageObject("destination", float("nan"), 0.0, 400.0)), None)
+    assert result.status == "nonfinite"
+    np.testing.assert_array_equal(result.memory.inputs, nmpc.warm_start(vehicle, None)[0])
+    assert result.memory.inverse_hessian is None
 
 
 def test_ipopt_formulation_is_the_same_cost(instances):

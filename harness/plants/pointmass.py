@@ -13,6 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics, vehicle_rk4
 from harness.config.scenario import Scenario
@@ -36,6 +37,26 @@ def over_ground(airspeed_mps: float, gamma_rad: float, psi_rad: float, wind_ned:
         h_air * climb_ground - climb_air * h_ground, h_air * h_ground + climb_air * climb_ground
     )
     return gamma_rad + turn_up, psi_rad + turn_right
+
+
+@njit(cache=True)
+def integrate_tick(x, u, g, t0_s, dt_s, n, wind_ned):
+    """One tick of eq. (1) from ``x`` at ``t0_s``: ``n`` RK4 steps of dt_s / n, u held. Returns
+    the state at the end, the steps' times (both ends; the last exactly t0_s + dt_s) and the
+    ground positions there (the air-mass position plus the wind's drift). One compiled call:
+    the per-step numpy of a Python loop cost twenty times the arithmetic."""
+    h = dt_s / n
+    times = np.empty(n + 1)
+    for i in range(n + 1):
+        times[i] = t0_s + h * i
+    times[n] = t0_s + dt_s
+    path = np.empty((n + 1, 3))
+    for i in range(n + 1):
+        if i > 0:
+            x = vehicle_rk4(x, u, g, h, 1)
+        for j in range(3):
+            path[i, j] = x[3 + j] + times[i] * wind_ned[j]
+    return x, times, path
 
 
 class PointMassPlant:
@@ -71,17 +92,12 @@ class PointMassPlant:
         return max(self.scenario.pointmass.substeps, math.ceil(dt / MAX_SUBSTEP_S - 1e-9))
 
     def step(self, u, dt: float) -> PlantState:
-        u, n = np.asarray(u, float), self.substeps(dt)
-        h = dt / n
-        times = self._t + h * np.arange(n + 1)
-        times[-1] = self._t + dt  # the tick's end exactly, as the clock has always counted it
-        in_air = np.empty((n + 1, 3))  # positions in the air mass
-        in_air[0] = self._x[3:]
-        for i in range(1, n + 1):
-            self._x = vehicle_rk4(self._x, u, GRAVITY_MPS2, h, 1)
-            in_air[i] = self._x[3:]
+        u = np.asarray(u, float)
+        self._x, times, path = integrate_tick(
+            self._x, u, GRAVITY_MPS2, self._t, float(dt), self.substeps(dt), self._wind
+        )
         self._t = float(times[-1])
-        return self.state(times, in_air + times[:, None] * self._wind)
+        return self.state(times, path)
 
     def _ground_position(self, time_s: float) -> np.ndarray:
         return self._x[3:] + self._wind * time_s

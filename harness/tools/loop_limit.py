@@ -5,9 +5,10 @@ that any machine checks (``harness bench``: ``closed_loop.*_limit_rtf``).
     one paper run, NMPC with BFGS, geometric camera
       -> every solve's arguments recorded (state, warm start, inverse Hessian, velocities, OCP)
       -> the plant's own steps timed where they run: JSBSim's ``run()`` calls, or the
-         point-mass's RK4 calls recorded
-    then, the best of ``repeats``: the recorded solves replayed through BFGS back to back, and
-    (point-mass) the recorded RK4 steps replayed
+         point-mass's compiled ticks recorded
+    then, the best of ``repeats``: the recorded solves replayed through BFGS back to back (the
+    warm start made beforehand, as the NMPC's fused call makes it), and (point-mass) the
+    recorded ticks' RK4 integration (``integrate_tick``) replayed
     limit = seconds flown / (BFGS seconds + plant-core seconds)
 
 Everything else the loop does (perception, the scene and parameters, the result objects, the
@@ -60,22 +61,29 @@ class _TimedFdm:
 
 def loop_limit(plant_name: str, repeats: int = 3) -> LoopLimit:
     """The paper run's compiled cores on ``plant_name`` ("pointmass" or "jsbsim"), timed."""
+    import controllers.nmpc as nmpc
     import harness.plants.pointmass as pointmass
+    from controllers.solvers import bfgs, shift_inverse_hessian
     from harness.sim.closed_loop import make_controller, make_plant, run
 
     scenario = load_scenario(*LIMIT_SCENARIO)
     run(scenario, plant_name, "nmpc")  # load the compiled code
     controller, plant = make_controller(scenario, "nmpc"), make_plant(scenario, plant_name)
-    solves, steps, timed = [], [], []
-    optimize, rk4, reset = controller.optimize, pointmass.vehicle_rk4, plant.reset
+    solves, ticks, timed = [], [], []
+    solve, integrate, reset = nmpc.warm_started_bfgs, pointmass.integrate_tick, plant.reset
 
-    def recorded_optimize(s0, U0, H0, vel, p):
-        solves.append((s0.copy(), U0.copy(), None if H0 is None else H0.copy(), vel.copy(), p))
-        return optimize(s0, U0, H0, vel, p)
+    def recorded_solve(s0, U_prev, H_prev, shift, vel, p, max_iterations, gradient_tol, armijo_c, *bounds):
+        # BFGS's own arguments, the warm start made as the fused call makes it
+        U0 = U_prev.copy()
+        if shift:
+            U0[:-1], U0[-1] = U_prev[1:], U_prev[-1]
+        H0 = shift_inverse_hessian(H_prev) if shift and H_prev.shape[0] else H_prev.copy()
+        solves.append((s0.copy(), U0, vel.copy(), p, H0, max_iterations, gradient_tol, armijo_c))
+        return solve(s0, U_prev, H_prev, shift, vel, p, max_iterations, gradient_tol, armijo_c, *bounds)
 
-    def recorded_rk4(x, u, g, h, n):
-        steps.append((x.copy(), u.copy(), g, h, n))
-        return rk4(x, u, g, h, n)
+    def recorded_integrate(x, u, g, t0_s, dt_s, n, wind_ned):
+        ticks.append((x.copy(), u.copy(), g, t0_s, dt_s, n, wind_ned))
+        return integrate(x, u, g, t0_s, dt_s, n, wind_ned)
 
     def timed_reset():
         state = reset()
@@ -89,17 +97,18 @@ def loop_limit(plant_name: str, repeats: int = 3) -> LoopLimit:
         solves.clear()
 
     warm_up = controller.warm_up
-    controller.optimize, controller.warm_up, plant.reset = recorded_optimize, warm_up_unrecorded, timed_reset
-    pointmass.vehicle_rk4 = recorded_rk4
+    controller.warm_up, plant.reset = warm_up_unrecorded, timed_reset
+    nmpc.warm_started_bfgs, pointmass.integrate_tick = recorded_solve, recorded_integrate
     try:
         flown_s = run(scenario, plant, controller).final_state.time_s
     finally:
-        pointmass.vehicle_rk4 = rk4
-    solve_s = min(_replayed(optimize, solves) for _ in range(repeats))
+        nmpc.warm_started_bfgs, pointmass.integrate_tick = solve, integrate
+    solve_s = min(_replayed(bfgs, solves) for _ in range(repeats))
     if plant_name == "jsbsim":
         plant_core_s, plant_steps = timed[0].seconds, timed[0].calls
     else:
-        plant_core_s, plant_steps = min(_replayed(rk4, steps) for _ in range(repeats)), len(steps)
+        plant_core_s = min(_replayed(integrate, ticks) for _ in range(repeats))
+        plant_steps = sum(t[5] for t in ticks)
     return LoopLimit(flown_s, len(solves), solve_s, plant_steps, plant_core_s)
 
 
