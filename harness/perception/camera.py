@@ -44,6 +44,17 @@ def _camera_point(axes, position, point):
     return out
 
 
+@njit(cache=True)
+def camera_points(axes, position, points):
+    """``camera_point`` of each row of ``points`` (k x 3), in one call: the same arithmetic."""
+    out = np.empty((points.shape[0], 3))
+    for k in range(points.shape[0]):
+        d0, d1, d2 = points[k, 0] - position[0], points[k, 1] - position[1], points[k, 2] - position[2]
+        for i in range(3):
+            out[k, i] = axes[i, 0] * d0 + axes[i, 1] * d1 + axes[i, 2] * d2
+    return out
+
+
 @dataclass(frozen=True)
 class CameraSensor:
     focal_px: float
@@ -90,17 +101,20 @@ class CameraSensor:
         )
 
     def observe_at(self, name, p_cam, pixel_rng, range_rng) -> Detection | None:
-        """``observe`` of an object at the camera-frame point ``p_cam``."""
-        if not self.in_view(p_cam):
+        """``observe`` of an object at the camera-frame point ``p_cam`` (``in_view`` written in:
+        called for every object every tick)."""
+        x, y, z = p_cam
+        if z <= 0.0:
             return None
-        u = self.focal_px * p_cam[0] / p_cam[2]
-        v = self.focal_px * p_cam[1] / p_cam[2]
+        u, v = self.focal_px * x / z, self.focal_px * y / z
+        if not (abs(u) <= self.width_px / 2 and abs(v) <= self.height_px / 2):
+            return None
         if self.pixel_noise_px > 0.0:
             u, v = (
                 u + pixel_rng.normal(0.0, self.pixel_noise_px),
                 v + pixel_rng.normal(0.0, self.pixel_noise_px),
             )
-        distance = math.hypot(*p_cam)
+        distance = math.hypot(x, y, z)
         rng_m = None
         if distance <= self.range_max_m:
             noise = range_rng.normal(0.0, self.range_noise_m) if self.range_noise_m > 0 else 0.0

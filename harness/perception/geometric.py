@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from controllers.types import ImageObject, Scene
-from harness.perception.camera import CameraSensor, Detection, camera_point
+from harness.perception.camera import CameraSensor, Detection, camera_point, camera_points
 from harness.perception.tracker import Track, update_tracks
 from harness.plants.base import PlantState
 from harness.sim.random_streams import stream
@@ -48,13 +48,14 @@ def build_scene(
     dest_det: Detection | None,
     detections: dict[str, Detection],
     tracks: dict[str, Track],
+    destination_cam=None,
 ) -> Scene:
-    dest = _image_object(
-        "destination",
-        camera,
-        camera_point(state.camera_axes_ned, state.position_ned_m, destination_ned),
-        (0.0, 0.0, 0.0),
-    )
+    """The controller's scene from this frame's detections and the tracks, placed with the pose
+    ``state``; ``destination_cam``: the destination's camera-frame point from that pose, where
+    the caller has it."""
+    if destination_cam is None:
+        destination_cam = camera_point(state.camera_axes_ned, state.position_ned_m, destination_ned)
+    dest = _image_object("destination", camera, destination_cam, (0.0, 0.0, 0.0))
     if dest_det is not None:
         dest = ImageObject("destination", dest_det.u_px, dest_det.v_px, dest.depth_m, visible=True)
     obstacles = []
@@ -147,11 +148,13 @@ class GeometricPerception:
     def perceive(self, state: PlantState, world: World, believed: PlantState | None = None) -> Perceived:
         """One tick: measured from the true pose; back-projected, tracked and re-projected with
         ``believed`` (the navigation's pose; default the truth)."""
+        on_truth = believed is None
         believed = state if believed is None else believed
-        cam, axes, pos = self.camera, state.camera_axes_ned, state.position_ned_m
-        # each object's camera-frame point from the true pose, once: measured, and traced
-        truth_cam = {"destination": camera_point(axes, pos, world.destination_ned_m)}
-        truth_cam.update((name, camera_point(axes, pos, p)) for name, p in world.obstacles_ned_m.items())
+        cam = self.camera
+        # each object's camera-frame point from the true pose, in one call: measured, and traced
+        points = np.array([world.destination_ned_m, *world.obstacles_ned_m.values()], float)
+        in_camera = camera_points(state.camera_axes_ned, state.position_ned_m, points).tolist()
+        truth_cam = dict(zip(("destination", *world.obstacles_ned_m), in_camera))
         dest_det = cam.observe_at("destination", truth_cam["destination"], self.pixel_rng, self.range_rng)
         detections = {}
         for name in world.obstacles_ned_m:
@@ -161,7 +164,10 @@ class GeometricPerception:
         self.tracks = update_tracks(
             self.tracks, world.time_s, measured_positions(believed, cam, detections), self.scenario.tracker
         )
-        scene = build_scene(believed, cam, world.destination_ned_m, dest_det, detections, self.tracks)
+        scene = build_scene(
+            believed, cam, world.destination_ned_m, dest_det, detections, self.tracks,
+            truth_cam["destination"] if on_truth else None,
+        )  # fmt: skip
         columns = image_point_columns(cam.focal_px, truth_cam, {"destination": dest_det, **detections})
         return Perceived(self.frames.deliver(scene), dest_det is not None, columns)
 
@@ -172,10 +178,15 @@ def image_point_columns(focal_px: float, truth_cam: dict, detected: dict) -> dic
     not detected), in pixels from the principal point."""
     out = {}
     for name, p in truth_cam.items():
-        u, v = (focal_px * p[0] / p[2], focal_px * p[1] / p[2]) if p[2] > 0 else (np.nan, np.nan)
+        true_u, true_v = image_columns(name, "true")
+        det_u, det_v = image_columns(name, "det")
+        if p[2] > 0:
+            out[true_u], out[true_v] = focal_px * p[0] / p[2], focal_px * p[1] / p[2]
+        else:
+            out[true_u] = out[true_v] = np.nan
         det = detected.get(name)
-        out.update(zip(image_columns(name, "true"), (u, v)))
-        out.update(
-            zip(image_columns(name, "det"), (det.u_px, det.v_px) if det is not None else (np.nan, np.nan))
-        )
+        if det is not None:
+            out[det_u], out[det_v] = det.u_px, det.v_px
+        else:
+            out[det_u] = out[det_v] = np.nan
     return out

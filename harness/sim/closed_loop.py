@@ -29,7 +29,7 @@ from controllers.types import ControlResult, Scene, VehicleState
 from harness.config.scenario import Scenario
 from harness.navigation.navigator import Navigator, believed_pose, navigation_summary
 from harness.perception import GeometricPerception, Perceived, World
-from harness.perception.camera import camera_point, off_axis_deg
+from harness.perception.camera import camera_points, off_axis_deg
 from harness.plants.base import EnvelopeExit, Plant, PlantState
 from harness.plants.sections import PLANTS
 from harness.sim.outcome import Outcome
@@ -212,14 +212,16 @@ def _wrap_deg(a: float) -> float:
 
 
 def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: World) -> dict:
-    p_dest = camera_point(state.camera_axes_ned, state.position_ned_m, world.destination_ned_m)
+    position = state.position_ned_m.tolist()
+    points = np.array([world.destination_ned_m, *world.obstacles_ned_m.values()], float)
+    p_dest, *p_obstacles = camera_points(state.camera_axes_ned, state.position_ned_m, points).tolist()
     lat, lon = _los_deg(p_dest)
     tracked = {o.name for o in perceived.scene.obstacles}
     row = {
         "t_s": state.time_s,
-        "x_m": state.position_ned_m[0],
-        "y_m": state.position_ned_m[1],
-        "z_m": state.position_ned_m[2],
+        "x_m": position[0],
+        "y_m": position[1],
+        "z_m": position[2],
         "airspeed_mps": state.airspeed_mps,
         "gamma_deg": math.degrees(state.gamma_rad),
         "psi_deg": math.degrees(state.psi_rad),
@@ -234,7 +236,7 @@ def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: 
         "clipped": int(result.clipped),
         "dest_lat_deg": lat,
         "dest_lon_deg": lon,
-        "dest_range_m": math.dist(world.destination_ned_m, state.position_ned_m),
+        "dest_range_m": math.dist(world.destination_ned_m, position),
         "dest_visible": int(perceived.destination_detected),
         "obstacles_seen": len(perceived.scene.obstacles),
         "solve_ms": result.solve_time_s * 1e3,
@@ -244,12 +246,10 @@ def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: 
         "threat": result.threat,
     }
     row.update(perceived.columns)
-    for name, pos in world.obstacles_ned_m.items():
-        row[separation_column(name)] = math.dist(pos, state.position_ned_m)
+    for (name, pos), p_cam in zip(world.obstacles_ned_m.items(), p_obstacles):
+        row[separation_column(name)] = math.dist(pos, position)
         row.update(zip(obstacle_position_columns(name), pos))
-        row[off_axis_column(name)] = off_axis_deg(
-            camera_point(state.camera_axes_ned, state.position_ned_m, pos)
-        )
+        row[off_axis_column(name)] = off_axis_deg(p_cam)
         row[tracked_column(name)] = int(name in tracked)
     row.update(state.extras)
     return row
