@@ -60,3 +60,33 @@ def test_a_written_trace_read_back_answers_by_object_name(tmp_path):
     np.testing.assert_allclose(v, flown["img_o1_det_v_px"], rtol=1e-14)
     np.testing.assert_allclose(trace.off_axis("wall-2"), flown["obs_wall-2_offaxis_deg"], rtol=1e-14)
     assert trace.tracked("absent") is None and list(trace["status"]) == list(flown["status"])
+
+
+def test_the_trace_csv_is_what_the_csv_module_writes():
+    """One %-format a row must write what csv.writer writes cell by cell: floats to the digits
+    asked (nan and inf included), texts quoted where CSV needs it, and read back as written."""
+    import csv
+    import io
+
+    def by_the_csv_module(trace, digits):
+        fmt = f"{{:.{digits}g}}".format
+        cells = [
+            [fmt(v) for v in c.tolist()] if c.dtype.kind == "f" else map(str, c.tolist())
+            for c in trace.values()
+        ]
+        buf = io.StringIO()
+        writer = csv.writer(buf, lineterminator="\n")
+        writer.writerow(trace)
+        writer.writerows(zip(*cells))
+        return buf.getvalue()
+
+    plain = {
+        "t_s": np.array([0.0, 0.05, 1e-300, 123456.789012345678]),
+        "x_m": np.array([np.nan, -np.inf, np.inf, -0.0]),
+        "iterations": np.array([3, 0, 12, 7]),
+        "status": np.array(["converged", "max_iterations", "nonfinite", "converged"]),
+    }
+    quoted = {**plain, "status": np.array(["a,b", 'say "x"', "two\nlines", "ok"])}
+    for trace in (plain, quoted):
+        for digits in (15, 7):
+            assert trace_csv(trace, digits) == by_the_csv_module(trace, digits)

@@ -7,6 +7,7 @@ import csv
 import gzip
 import io
 import os
+import re
 import tempfile
 from pathlib import Path
 
@@ -38,19 +39,31 @@ def write_atomic(path: Path, data: str | bytes) -> None:
         raise
 
 
+_NEEDS_QUOTES = re.compile(r'[,"\r\n]')
+
+
 def trace_csv(trace: dict[str, np.ndarray], digits: int = 15) -> str:
-    """The trace as CSV text, floats to ``digits`` significant digits; formatted column by column
-    (a campaign writes one per run: cell by cell it cost 0.2 s for a paper run)."""
+    """The trace as CSV text, floats to ``digits`` significant digits. A row is one %-format of
+    all its cells (a campaign writes one trace a run: value by value it cost twice as long);
+    a table with a key or a text cell that CSV must quote goes through the csv module."""
     keys = list(trace)
-    fmt = f"{{:.{digits}g}}".format
     columns = [
-        [fmt(v) for v in trace[k].tolist()] if trace[k].dtype.kind == "f" else map(str, trace[k].tolist())
-        for k in keys
+        trace[k].tolist() if trace[k].dtype.kind == "f" else [str(v) for v in trace[k].tolist()] for k in keys
     ]
+    texts = [c for k, c in zip(keys, columns) if trace[k].dtype.kind != "f"]
+    if any(_NEEDS_QUOTES.search(t) for t in (*keys, *(v for c in texts for v in c))):
+        return _quoted_csv(keys, columns, digits)
+    row = ",".join(f"%.{digits}g" if trace[k].dtype.kind == "f" else "%s" for k in keys) + "\n"
+    return ",".join(keys) + "\n" + "".join(row % cells for cells in zip(*columns))
+
+
+def _quoted_csv(keys: list[str], columns: list[list], digits: int) -> str:
+    fmt = f"{{:.{digits}g}}".format
+    cells = [[fmt(v) if isinstance(v, float) else v for v in c] for c in columns]
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(keys)
-    writer.writerows(zip(*columns))
+    writer.writerows(zip(*cells))
     return buf.getvalue()
 
 
