@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from controllers.design_model import GRAVITY_MPS2
 from harness.config.scenario import Scenario
@@ -33,14 +34,7 @@ from harness.plants.jsbsim_model import (
 )
 from harness.sim.autopilot import Autopilot, Surfaces, autopilot_law
 from harness.sim.autopilot import Trim as AutopilotTrim
-from harness.sim.geometry import (
-    body_to_ned,
-    camera_axes_from_frd,
-    camera_mount,
-    geodetic_path_to_ned,
-    geodetic_to_ned,
-    ned_to_geodetic,
-)
+from harness.sim.geometry import DEG_TO_RAD, camera_mount, earth_radii, ned_to_geodetic
 from harness.sim.random_streams import stream_seed
 
 _TURBULENCE_TYPE = {"none": 0, "milspec": 3, "tustin": 4}
@@ -61,7 +55,7 @@ _PATH_SENSORS = (
     "position/long-gc-deg",
     "position/h-sl-ft",
 )
-# what the state, the velocity and the envelope check read every tick, bound as nodes: a node
+# what the state reads every tick, in the order state() unpacks them, bound as nodes: a node
 # skips the property tree's path lookup (0.06 us a read against 0.10 us by name, measured alone)
 _STATE_PROPERTIES = (
     "velocities/v-north-fps",
@@ -69,7 +63,6 @@ _STATE_PROPERTIES = (
     "velocities/v-down-fps",
     "aero/alpha-rad",
     "aero/beta-rad",
-    "position/h-agl-ft",
     "position/lat-geod-deg",
     "position/long-gc-deg",
     "position/h-sl-ft",
@@ -108,6 +101,75 @@ def perturbation_of(scenario: Scenario) -> Perturbation:
         a.servo_rate_scale,
         a.servo_lag_scale,
     )
+
+
+_NO_VECTOR = np.zeros(0)
+# assemble_state's scalars, in its order
+_SCALARS = (
+    "gamma", "track", "u_gamma_ach", "u_psi_ach", "alpha_deg", "beta_deg", "elevator_deg",
+    "aileron_deg", "rudder_deg", "alt_msl_m", "p_deg_s", "q_deg_s", "r_deg_s", "psi_body_deg",
+    "airspeed_mps",
+)  # fmt: skip
+
+
+@njit(cache=True)
+def assemble_state(values, previous_velocity, interval_s, cam_phi, mount, home, path):
+    """The plant state's numbers from one tick's property values (``values``, in
+    _STATE_PROPERTIES' order) in one compiled call: the NED position (``geodetic_to_ned``'s
+    scalar operations; ``home`` = lat0, lon0, alt0, the meridian and prime-vertical radii,
+    cos(lat0)), the velocity, the camera's axes (``camera_axes_from_frd`` of ``body_to_ned``,
+    written out), the _SCALARS, and the path (``path``: the step's ``_now`` samples, flat, as
+    ``geodetic_path_to_ned`` converts them). ``previous_velocity`` empty: no accelerations.
+    A tick's dozen small numpy calls cost more than their arithmetic."""
+    vn, ve, vd = values[0] * FT, values[1] * FT, values[2] * FT
+    lat, lon, alt = values[5], values[6], values[7] * FT
+    theta, psi = values[9], values[10]
+    position = np.empty(3)
+    position[0] = math.radians(lat - home[0]) * home[3]
+    position[1] = math.radians(lon - home[1]) * home[4] * home[5]
+    position[2] = home[2] - alt
+    velocity = np.empty(3)
+    velocity[0], velocity[1], velocity[2] = vn, ve, vd
+    an = ae = ad = 0.0
+    if previous_velocity.shape[0] == 3:
+        an = (vn - previous_velocity[0]) / interval_s
+        ae = (ve - previous_velocity[1]) / interval_s
+        ad = (vd - previous_velocity[2]) / interval_s
+    ground_speed = math.sqrt(vn * vn + ve * ve + vd * vd)
+    gamma = math.asin(max(-1.0, min(1.0, -vd / ground_speed))) if ground_speed > 0 else 0.0
+    track = math.atan2(ve, vn)
+    cf, sf = math.cos(cam_phi), math.sin(cam_phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    frd = np.empty((3, 3))
+    frd[0, 0], frd[0, 1], frd[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+    frd[1, 0], frd[1, 1], frd[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+    frd[2, 0], frd[2, 1], frd[2, 2] = -st, sf * ct, cf * ct
+    camera = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            camera[i, j] = mount[i, 0] * frd[j, 0] + mount[i, 1] * frd[j, 1] + mount[i, 2] * frd[j, 2]
+    # achieved accelerations of the point-mass model: V gamma' + g cos(gamma), V cos(gamma) psi'
+    sg, cg, s_t, c_t = math.sin(gamma), math.cos(gamma), math.sin(track), math.cos(track)
+    scalars = np.empty(len(_SCALARS))
+    scalars[0], scalars[1] = gamma, track
+    scalars[2] = -sg * c_t * an - sg * s_t * ae - cg * ad + GRAVITY_MPS2 * cg
+    scalars[3] = -s_t * an + c_t * ae
+    scalars[4], scalars[5] = math.degrees(values[3]), math.degrees(values[4])
+    for k in range(3):  # elevator, aileron, rudder
+        scalars[6 + k] = math.degrees(values[11 + k])
+    scalars[9] = alt
+    for k in range(3):  # p, q, r
+        scalars[10 + k] = math.degrees(values[16 + k])
+    scalars[13], scalars[14] = math.degrees(psi), values[20] * FT
+    m = path.shape[0] // 4
+    times, ned = np.empty(m), np.empty((m, 3))
+    for i in range(m):
+        times[i] = path[4 * i]
+        ned[i, 0] = (path[4 * i + 1] - home[0]) * DEG_TO_RAD * home[3]
+        ned[i, 1] = (path[4 * i + 2] - home[1]) * DEG_TO_RAD * home[4] * home[5]
+        ned[i, 2] = home[2] - path[4 * i + 3] * FT
+    return position, velocity, camera, scalars, times, ned
 
 
 class JsbsimPlant:
@@ -181,6 +243,18 @@ class JsbsimPlant:
             math.radians(cam.mount_yaw_deg),
             math.radians(cam.mount_roll_deg),
         )
+        home = sc.home
+        m_radius, n_radius = earth_radii(home.lat_deg)
+        self._home = np.array(
+            [
+                home.lat_deg,
+                home.lon_deg,
+                home.alt_msl_m,
+                m_radius,
+                n_radius,
+                math.cos(math.radians(home.lat_deg)),
+            ]
+        )
         return self.state()
 
     def _thrust_changes(self, folder, alt, mass_kg) -> tuple[float, float, float]:
@@ -218,7 +292,8 @@ class JsbsimPlant:
         self._sensors = tuple(pm.get_node(name).get_double_value for name in _AUTOPILOT_SENSORS)
         self._where = tuple(pm.get_node(name).get_double_value for name in _PATH_SENSORS)
         self._commands = tuple(pm.get_node(name).set_double_value for name in _SURFACE_COMMANDS)
-        self._read = {name: pm.get_node(name).get_double_value for name in _STATE_PROPERTIES}
+        self._read = tuple(pm.get_node(name).get_double_value for name in _STATE_PROPERTIES)
+        self._agl_ft = pm.get_node("position/h-agl-ft").get_double_value
 
     def step(self, u, dt: float) -> PlantState:
         f, gains, law = self.fdm, self.autopilot.gains, autopilot_law
@@ -227,7 +302,7 @@ class JsbsimPlant:
         n = max(1, round(dt / self.dt_s))
         v0 = self._velocity
         u_gamma, u_psi, ap, step_dt = float(u[0]), float(u[1]), self.ap_state, self.dt_s
-        path = [self._now()]
+        path = [*self._now()]
         for _ in range(n):
             elevator, aileron, rudder, throttle, bank_cmd, gamma_dot_cmd, ap = law(
                 gains, u_gamma, u_psi, airspeed_fps() * FT, gamma(), phi(), p(), q(), r(), beta(), ap, step_dt
@@ -237,7 +312,7 @@ class JsbsimPlant:
             set_rudder(rudder)
             set_throttle(throttle)
             f.run()
-            path.append(self._now())
+            path += self._now()
         self.ap_state = ap
         self._surfaces = Surfaces(elevator, aileron, rudder, throttle, bank_cmd, gamma_dot_cmd)
         state = self.state(v0, n * self.dt_s, path)
@@ -245,30 +320,15 @@ class JsbsimPlant:
         return state
 
     def _now(self) -> tuple[float, float, float, float]:
-        """(time, lat, lon, altitude in ft) as JSBSim has them: converted once a tick (``_path``)."""
+        """(time, lat, lon, altitude in ft) as JSBSim has them: converted once a tick (``state``)."""
         time_s, lat, lon, alt_ft = self._where
         return time_s(), lat(), lon(), alt_ft()
 
-    def _path(self, samples) -> tuple[np.ndarray, np.ndarray]:
-        """(times, NED positions) of ``_now`` samples."""
-        home = self.scenario.home
-        return geodetic_path_to_ned(samples, home.lat_deg, home.lon_deg, home.alt_msl_m, FT)
-
-    def _velocity_ned(self) -> np.ndarray:
-        r = self._read
-        return (
-            np.array(
-                [r["velocities/v-north-fps"](), r["velocities/v-east-fps"](), r["velocities/v-down-fps"]()]
-            )
-            * FT
-        )
-
     def _check_envelope(self, st: PlantState) -> None:
-        a, r = self.scenario.aircraft, self._read
-        alpha = math.degrees(r["aero/alpha-rad"]())
+        a, alpha = self.scenario.aircraft, st.extras["alpha_deg"]
         if not st.finite:
             raise EnvelopeExit(f"the JSBSim state became non-finite at t = {st.time_s:.2f} s")
-        if r["position/h-agl-ft"]() * FT <= 0.0:
+        if self._agl_ft() * FT <= 0.0:
             raise EnvelopeExit(f"hit the ground at t = {st.time_s:.2f} s")
         if alpha > a.stall_alpha_deg or st.airspeed_mps < a.min_airspeed_mps:
             raise EnvelopeExit(
@@ -280,63 +340,53 @@ class JsbsimPlant:
 
     def state(self, previous_velocity_ned=None, interval_s: float = 1.0, path=None) -> PlantState:
         """The state now; the achieved accelerations from the velocity ``interval_s`` ago (zero
-        without one); ``path``: the ``_now`` samples of the last step."""
-        r, sc = self._read, self.scenario
-        pos = geodetic_to_ned(
-            r["position/lat-geod-deg"](),
-            r["position/long-gc-deg"](),
-            r["position/h-sl-ft"]() * FT,
-            sc.home.lat_deg,
-            sc.home.lon_deg,
-            sc.home.alt_msl_m,
+        without one); ``path``: the ``_now`` samples of the last step, flat. Each property is
+        read once, in _STATE_PROPERTIES' order; the numbers come from one compiled call."""
+        values = [read() for read in self._read]
+        phi, theta, psi = values[8:11]
+        pos, vel, camera, scalars, path_time_s, path_ned_m = assemble_state(
+            np.array(values),
+            _NO_VECTOR if previous_velocity_ned is None else previous_velocity_ned,
+            interval_s,
+            0.0 if self.scenario.camera.stabilised_roll else phi,
+            self._mount,
+            self._home,
+            np.array(path if path else (), float),
         )
-        vel = self._velocity = self._velocity_ned()
-        vn, ve, vd = vel.tolist()  # on floats from here: numpy's per-call cost outweighs 3-vectors
-        an, ae, ad = (
-            (0.0, 0.0, 0.0)
-            if previous_velocity_ned is None
-            else ((v - p) / interval_s for v, p in zip((vn, ve, vd), previous_velocity_ned.tolist()))
-        )
-        phi, theta, psi = r["attitude/phi-rad"](), r["attitude/theta-rad"](), r["attitude/psi-rad"]()
-        ground_speed = math.sqrt(vn * vn + ve * ve + vd * vd)
-        gamma = math.asin(max(-1.0, min(1.0, -vd / ground_speed))) if ground_speed > 0 else 0.0
-        track = math.atan2(ve, vn)
-        cam_phi = 0.0 if sc.camera.stabilised_roll else phi
-        camera = camera_axes_from_frd(body_to_ned(cam_phi, theta, psi), self._mount)
-        # achieved accelerations of the point-mass model: V gamma' + g cos(gamma), V cos(gamma) psi'
-        sg, cg, st, ct = math.sin(gamma), math.cos(gamma), math.sin(track), math.cos(track)
-        a_gamma = -sg * ct * an - sg * st * ae - cg * ad  # along the flight path's normal
-        a_psi = -st * an + ct * ae
+        self._velocity = vel
+        (
+            gamma, track, u_gamma_ach, u_psi_ach, alpha_deg, beta_deg, elevator_deg, aileron_deg,
+            rudder_deg, alt_msl_m, p_deg_s, q_deg_s, r_deg_s, psi_body_deg, airspeed_mps,
+        ) = scalars.tolist()  # fmt: skip
         s = self._surfaces
-        path_time_s, path_ned_m = self._path(path) if path else (None, None)
         extras = {
-            "u_gamma_ach": a_gamma + GRAVITY_MPS2 * cg,
-            "u_psi_ach": a_psi,
-            "alpha_deg": math.degrees(r["aero/alpha-rad"]()),
-            "beta_deg": math.degrees(r["aero/beta-rad"]()),
+            "u_gamma_ach": u_gamma_ach,
+            "u_psi_ach": u_psi_ach,
+            "alpha_deg": alpha_deg,
+            "beta_deg": beta_deg,
             "bank_cmd_deg": math.degrees(s.bank_cmd_rad) if s else 0.0,
             "elevator_cmd": s.elevator_norm if s else self.trim.elevator_norm,
             "aileron_cmd": s.aileron_norm if s else 0.0,
             "rudder_cmd": s.rudder_norm if s else 0.0,
             "throttle_cmd": s.throttle_norm if s else self.trim.throttle_norm,
-            "elevator_deg": math.degrees(r["fcs/elevator-pos-rad"]()),
-            "aileron_deg": math.degrees(r["fcs/aileron-pos-rad"]()),
-            "rudder_deg": math.degrees(r["fcs/rudder-pos-rad"]()),
-            "throttle_pos": r["fcs/throttle-pos-norm"](),
-            "thrust_n": r["propulsion/thrust-n"](),
-            "lat_deg": r["position/lat-geod-deg"](),
-            "lon_deg": r["position/long-gc-deg"](),
-            "alt_msl_m": r["position/h-sl-ft"]() * FT,
-            "p_deg_s": math.degrees(r["velocities/p-rad_sec"]()),
-            "q_deg_s": math.degrees(r["velocities/q-rad_sec"]()),
-            "r_deg_s": math.degrees(r["velocities/r-rad_sec"]()),
-            "psi_body_deg": math.degrees(psi),
+            "elevator_deg": elevator_deg,
+            "aileron_deg": aileron_deg,
+            "rudder_deg": rudder_deg,
+            "throttle_pos": values[14],
+            "thrust_n": values[15],
+            "lat_deg": values[5],
+            "lon_deg": values[6],
+            "alt_msl_m": alt_msl_m,
+            "p_deg_s": p_deg_s,
+            "q_deg_s": q_deg_s,
+            "r_deg_s": r_deg_s,
+            "psi_body_deg": psi_body_deg,
         }
         return PlantState(
-            time_s=r["simulation/sim-time-sec"](),
+            time_s=values[19],
             position_ned_m=pos,
             velocity_ned_mps=vel,
-            airspeed_mps=r["velocities/vt-fps"]() * FT,
+            airspeed_mps=airspeed_mps,
             gamma_rad=gamma,
             psi_rad=track,
             phi_rad=phi,
@@ -344,8 +394,8 @@ class JsbsimPlant:
             heading_rad=psi,
             camera_axes_ned=camera,
             extras=extras,
-            path_time_s=path_time_s,
-            path_ned_m=path_ned_m,
+            path_time_s=path_time_s if path else None,
+            path_ned_m=path_ned_m if path else None,
         )
 
     def close(self) -> None:

@@ -13,7 +13,7 @@ WGS84_E2 = 6.69437999014e-3
 
 
 @lru_cache(maxsize=16)
-def _radii(lat0_deg: float) -> tuple[float, float]:
+def earth_radii(lat0_deg: float) -> tuple[float, float]:
     """Meridian and prime-vertical radii of curvature at the home latitude (WGS-84)."""
     s = math.sin(math.radians(lat0_deg))
     w = 1.0 - WGS84_E2 * s * s
@@ -24,7 +24,7 @@ def ned_to_geodetic(ned_m, lat0_deg: float, lon0_deg: float, alt0_m: float):
     """(lat_deg, lon_deg, alt_msl_m) of a NED offset from the home point: a local
     tangent plane on the WGS-84 ellipsoid (centimetres over the few km of a scenario)."""
     n, e, d = ned_m
-    m_radius, n_radius = _radii(lat0_deg)
+    m_radius, n_radius = earth_radii(lat0_deg)
     lat = lat0_deg + math.degrees(n / m_radius)
     lon = lon0_deg + math.degrees(e / (n_radius * math.cos(math.radians(lat0_deg))))
     return lat, lon, alt0_m - d
@@ -36,7 +36,7 @@ def geodetic_to_ned(
     """Inverse of ``ned_to_geodetic``; also of arrays of points ((3, n) out). One point is
     converted in scalars (the same operations, without numpy's per-call cost: the JSBSim plant
     converts its position every tick)."""
-    m_radius, n_radius = _radii(lat0_deg)
+    m_radius, n_radius = earth_radii(lat0_deg)
     radians = math.radians if np.ndim(lat_deg) == 0 else np.radians
     return np.array(
         [
@@ -52,14 +52,14 @@ def geodetic_path_to_ned(samples, lat0_deg: float, lon0_deg: float, alt0_m: floa
     ``geodetic_to_ned`` of each, the altitude times ``alt_scale`` first, the same operations in
     the same order (the plant's path, every tick: one compiled pass instead of numpy's dozen
     calls)."""
-    m_radius, n_radius = _radii(lat0_deg)
+    m_radius, n_radius = earth_radii(lat0_deg)
     cos_lat0 = math.cos(math.radians(lat0_deg))
     return _path_to_ned(
         np.asarray(samples, float), lat0_deg, lon0_deg, alt0_m, alt_scale, m_radius, n_radius, cos_lat0
     )
 
 
-_DEG_TO_RAD = math.pi / 180.0  # numpy's radians() multiplies by the same double
+DEG_TO_RAD = math.pi / 180.0  # numpy's radians() multiplies by the same double
 
 
 @njit(cache=True)
@@ -68,8 +68,8 @@ def _path_to_ned(samples, lat0_deg, lon0_deg, alt0_m, alt_scale, m_radius, n_rad
     times, ned = np.empty(n), np.empty((n, 3))
     for i in range(n):
         times[i] = samples[i, 0]
-        ned[i, 0] = (samples[i, 1] - lat0_deg) * _DEG_TO_RAD * m_radius
-        ned[i, 1] = (samples[i, 2] - lon0_deg) * _DEG_TO_RAD * n_radius * cos_lat0
+        ned[i, 0] = (samples[i, 1] - lat0_deg) * DEG_TO_RAD * m_radius
+        ned[i, 1] = (samples[i, 2] - lon0_deg) * DEG_TO_RAD * n_radius * cos_lat0
         ned[i, 2] = alt0_m - samples[i, 3] * alt_scale
     return times, ned
 
