@@ -148,7 +148,8 @@ def warm_started_bfgs(
     [lower, upper] and the solution's ``report``. Returns (U, iterations, gradient norm, status,
     inverse Hessian, u requested, u issued, cost terms, predicted states, their LOS angles,
     finite). Where the solution is not finite (``finite`` False) the rest is unset: the caller
-    falls back. Calling the kernels one by one from Python cost a tenth of a solve in dispatch."""
+    falls back. One call, because each call from Python unboxes the OCP's parameters anew: the
+    kernels called one by one cost about a tenth of a solve more."""
     N = U_prev.shape[0]
     U0 = np.empty_like(U_prev)
     if shift:
