@@ -147,8 +147,8 @@ def vehicle_estimate(state: PlantState) -> VehicleState:
         state.airspeed_mps,
         state.gamma_rad,
         state.psi_rad,
-        tuple(state.position_ned_m),
-        math.hypot(*state.velocity_ned_mps),
+        tuple(state.position_ned_m.tolist()),
+        math.hypot(*state.velocity_ned_mps.tolist()),
         tuple((state.camera_axes_ned @ design_axes.T).ravel().tolist()),
     )
 
@@ -182,9 +182,10 @@ def first_hit(obstacles, path_t, path_m, flown_m: float):
     """(obstacle, time) of the first obstacle whose sphere the step's path (flown_m long) enters,
     or None. Most ticks cost one distance per obstacle: one that starts farther away than its
     radius plus how far both can move in the step stays out."""
+    start_m, start_s, span_s = path_m[0].tolist(), float(path_t[0]), float(path_t[-1] - path_t[0])
     for o in obstacles:
-        reach_m = flown_m + math.hypot(*o.velocity_mps) * float(path_t[-1] - path_t[0])
-        if math.dist(path_m[0], obstacle_position(o, path_t[0])) - reach_m > o.radius_m:
+        reach_m = flown_m + math.hypot(*o.velocity_mps) * span_s
+        if math.dist(start_m, obstacle_position(o, start_s)) - reach_m > o.radius_m:
             continue
         inside = segment_distances(path_m, obstacle_path(o, path_t)) < o.radius_m
         if inside.any():
