@@ -55,9 +55,11 @@ def build_scene(
     the caller has it."""
     if destination_cam is None:
         destination_cam = camera_point(state.camera_axes_ned, state.position_ned_m, destination_ned)
-    dest = _image_object("destination", camera, destination_cam, (0.0, 0.0, 0.0))
-    if dest_det is not None:
-        dest = ImageObject("destination", dest_det.u_px, dest_det.v_px, dest.depth_m, visible=True)
+    if dest_det is not None:  # measured where it is seen; its depth from the waypoint all the same
+        depth = max(float(destination_cam[2]), _MIN_DEPTH_M)
+        dest = ImageObject("destination", dest_det.u_px, dest_det.v_px, depth, visible=True)
+    else:
+        dest = _image_object("destination", camera, destination_cam, (0.0, 0.0, 0.0))
     obstacles = []
     for name, track in tracks.items():
         det = detections.get(name)

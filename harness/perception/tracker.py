@@ -67,6 +67,15 @@ def cv_update(position, velocity, covariance, z, noise_var: float):
     return position + k0 * innovation, velocity + k1 * innovation, out
 
 
+@njit(cache=True)
+def cv_predict_update(
+    position, velocity, covariance, dt: float, accel_noise_mps2: float, z, noise_var: float
+):
+    """``cv_predict`` then ``cv_update``, in one call (a track measured every tick)."""
+    p, v, P = cv_predict(position, velocity, covariance, dt, accel_noise_mps2)
+    return cv_update(p, v, P, z, noise_var)
+
+
 def _predict(track: Track, time_s: float, config: TrackerConfig):
     return cv_predict(
         track.position_ned_m,
@@ -99,6 +108,10 @@ def update_tracks(
         if name not in tracks:
             out[name] = Track(name, time_s, z, np.zeros(3), cv_initial_covariance(r), time_s)
             continue
-        pos, vel, P = cv_update(*_predict(tracks[name], time_s, config), z, r)
+        track = tracks[name]
+        pos, vel, P = cv_predict_update(
+            track.position_ned_m, track.velocity_ned_mps, track.covariance, time_s - track.time_s,
+            config.accel_noise_mps2, z, r,
+        )  # fmt: skip
         out[name] = Track(name, time_s, pos, vel, P, time_s)
     return out
