@@ -73,3 +73,17 @@ def test_tracker_coasts_then_drops_and_can_be_disabled():
     static = update_tracks({}, 0.0, {"o": np.zeros(3)}, Tracker(enabled=False))
     static = update_tracks(static, 1.0, {"o": np.ones(3)}, Tracker(enabled=False))
     np.testing.assert_array_equal(static["o"].velocity_ned_mps, np.zeros(3))
+
+
+def test_the_fused_predict_and_update_is_the_two_steps():
+    from harness.perception.tracker import cv_predict, cv_predict_update, cv_update
+
+    rng = np.random.default_rng(7)
+    for _ in range(50):
+        p, v, z = rng.normal(0, 100, 3), rng.normal(0, 5, 3), rng.normal(0, 100, 3)
+        P = np.array([[4.0, 0.5], [0.5, 9.0]]) * rng.uniform(0.1, 10)
+        dt, q, r = rng.uniform(0.01, 1.0), rng.uniform(0.1, 3.0), rng.uniform(0.1, 10.0)
+        fused = cv_predict_update(p, v, P, dt, q, z, r)
+        two_steps = cv_update(*cv_predict(p, v, P, dt, q), z, r)
+        for a, b in zip(fused, two_steps):
+            np.testing.assert_array_equal(a, b)
