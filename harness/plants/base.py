@@ -29,7 +29,7 @@ class PlantState:
 
     @property
     def finite(self) -> bool:
-        return all(map(math.isfinite, self.position_ned_m)) and math.isfinite(self.gamma_rad)
+        return all(map(math.isfinite, self.position_ned_m.tolist())) and math.isfinite(self.gamma_rad)
 
 
 class Plant(Protocol):

@@ -237,7 +237,7 @@ def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: 
         "clipped": int(result.clipped),
         "dest_lat_deg": lat,
         "dest_lon_deg": lon,
-        "dest_range_m": math.dist(world.destination_ned_m, position),
+        "dest_range_m": math.dist(world.destination_ned_m.tolist(), position),
         "dest_visible": int(perceived.destination_detected),
         "obstacles_seen": len(perceived.scene.obstacles),
         "solve_ms": result.solve_time_s * 1e3,
