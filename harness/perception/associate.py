@@ -37,12 +37,14 @@ import math
 from collections import Counter, deque
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from functools import cache, cached_property
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from controllers.types import ImageObject
 from harness.config.scenario import Tracker as TrackerConfig
+from harness.perception.camera import norm
 from harness.perception.tracker import cv_initial_covariance, cv_predict, cv_update
 from harness.perception.types import BEACON, OBSTACLE, Blob, Kind, Optics
 
@@ -50,6 +52,7 @@ _UNGATED = 1e9  # cost of a pair outside the gate: any set of gated pairs is che
 _MIN_DEPTH_M = 1.0  # a track closer than this in front of the camera is not imaged
 _PIXEL_NOISE_PX2 = 1.0
 _TENTATIVE_MAX_MISSES = 2
+_FEW_BLOBS = 12  # up to this many a frame, a blob's tests in Python beat numpy's per-call overhead
 RANGE_BANDS_M = ((0.0, 50.0), (50.0, 100.0), (100.0, 200.0), (200.0, 300.0), (300.0, math.inf))
 # |contrast| against the background, grey levels: the plain scene's obstacles stand 65-135 DN off it
 CONTRAST_BANDS_DN = ((0.0, 10.0), (10.0, 20.0), (20.0, 40.0), (40.0, 80.0), (80.0, math.inf))
@@ -298,9 +301,9 @@ class TruthObject:
     occluded: bool = False
     contrast_dn: float = math.nan  # an obstacle's grey level less the background's behind it
 
-    @property
+    @cached_property  # asked for several times a frame: the scorer's bands, the log, radius_px
     def range_m(self) -> float:
-        return float(np.linalg.norm(self.centre_cam_m))
+        return norm(self.centre_cam_m)
 
     def radius_px(self, focal_px: float) -> float:
         """The image radius of the sphere's disc near the axis (inf with the camera inside it)."""
@@ -345,10 +348,15 @@ class _BlobArrays:
 
 
 def _band(value: float, bands=RANGE_BANDS_M) -> str:
-    for lo, hi in bands:
+    for (_, hi), label in zip(bands, _band_labels(bands)):
         if value < hi:
-            return f"{lo:g}-{hi:g}" if math.isfinite(hi) else f"{lo:g}+"
+            return label
     raise AssertionError(value)
+
+
+@cache
+def _band_labels(bands) -> tuple[str, ...]:
+    return tuple(f"{lo:g}-{hi:g}" if math.isfinite(hi) else f"{lo:g}+" for lo, hi in bands)
 
 
 def _percentile(values: list[float], q: float) -> float | None:
@@ -394,15 +402,28 @@ class Scorer:
     def candidates(self, truth: TruthObject, blobs: Sequence[Blob] | _BlobArrays) -> list[int]:
         """The blobs that are ``truth``'s candidates (the class docstring), in index order; a blob
         that is no in-view object's candidate is a false detection."""
+        u, v = truth.centroid_px
+        reach = max(self.match_px, truth.radius_px(self.optics.focal_px))
+        col, row = self._distorted(u, v)
+        m = self.match_px + 0.5  # pixel i covers [i - 0.5, i + 0.5]
+        if not isinstance(blobs, _BlobArrays) and len(blobs) <= _FEW_BLOBS:
+            # the same tests blob by blob (np.hypot: the same to the bit as the arrays' below)
+            return [
+                j
+                for j, b in enumerate(blobs)
+                if b.kind == truth.kind
+                and (
+                    np.hypot(b.u_px - u, b.v_px - v) <= reach
+                    or (
+                        b.bbox_px[0] - m <= col <= b.bbox_px[0] + b.bbox_px[2] - 1 + m
+                        and b.bbox_px[1] - m <= row <= b.bbox_px[1] + b.bbox_px[3] - 1 + m
+                    )
+                )
+            ]
         if not isinstance(blobs, _BlobArrays):
             blobs = _BlobArrays.of(blobs)
-        u, v = truth.centroid_px
-        near = np.hypot(blobs.uv[:, 0] - u, blobs.uv[:, 1] - v) <= max(
-            self.match_px, truth.radius_px(self.optics.focal_px)
-        )
-        col, row = self._distorted(u, v)
+        near = np.hypot(blobs.uv[:, 0] - u, blobs.uv[:, 1] - v) <= reach
         c0, r0, w, h = blobs.bbox.T
-        m = self.match_px + 0.5  # pixel i covers [i - 0.5, i + 0.5]
         inside = (c0 - m <= col) & (col <= c0 + w - 1 + m) & (r0 - m <= row) & (row <= r0 + h - 1 + m)
         return np.flatnonzero((blobs.kinds == truth.kind) & (near | inside)).tolist()
 
@@ -421,7 +442,7 @@ class Scorer:
             for t in in_view:
                 if t.kind == OBSTACLE and not t.occluded:
                     self._first_seen_s.setdefault(t.name, time_s)
-        arrays = _BlobArrays.of(blobs)
+        arrays = blobs if len(blobs) <= _FEW_BLOBS else _BlobArrays.of(blobs)
         candidates = {t.name: self.candidates(t, arrays) for t in in_view}
         matched: dict[str, int | None] = {}
         for t in in_view:

@@ -22,6 +22,12 @@ class Detection:
     range_m: float | None
 
 
+def norm(vector: np.ndarray) -> float:
+    """``float(np.linalg.norm(vector))`` of a float vector by its own steps (the dot product, then
+    the square root), the same to the bit without its overhead: called several times a frame."""
+    return math.sqrt(vector.dot(vector))
+
+
 def off_axis_deg(p_cam) -> float:
     """The angle of a camera-frame point from the optical axis (past 90 deg behind the camera)."""
     return math.degrees(math.atan2(math.hypot(float(p_cam[0]), float(p_cam[1])), float(p_cam[2])))

@@ -27,6 +27,7 @@ import numpy as np
 from numba import njit
 from scipy.special import ndtri
 
+from harness.perception.camera import norm
 from harness.perception.scene import (
     E_SKY_DN,
     E_SUN_DN,
@@ -193,13 +194,13 @@ def render_ideal(
         img = _textured_background(optics, a, np.asarray(camera_position_ned_m, float), scene)
     visibility = scene.visibility_m
     light = a @ sun
-    for obj in sorted(objects, key=lambda o: -float(np.linalg.norm(o.centre_cam_m))):
+    for obj in sorted(objects, key=lambda o: -norm(o.centre_cam_m)):
         c = np.asarray(obj.centre_cam_m, float)
         box = _sphere_box(optics, c, obj.radius_m)
         if box is None:
             continue
         beacon = obj.kind == BEACON
-        keep = math.exp(-float(np.linalg.norm(c)) / visibility) if visibility else 1.0
+        keep = math.exp(-norm(c) / visibility) if visibility else 1.0
         ambient, lit = obj.albedo * E_SKY_DN, obj.albedo * (E_SKY_DN + E_SUN_DN)
         _paint_sphere(
             img, c[0], c[1], c[2], float(obj.radius_m), BEACON_RADIANCE_DN if beacon else 0.0, not beacon,
@@ -259,7 +260,7 @@ def sphere_dn(obj: RenderObject, camera_axes_ned: np.ndarray, scene: SceneSpec) 
     (2 / 3 pi) (sin g + (pi - g) cos g) of its sunlit radiance over the disc, then the haze (within
     about 2 % at 7 deg wide, where the camera no longer sees the band along the limb)."""
     c = np.asarray(obj.centre_cam_m, float)
-    d = float(np.linalg.norm(c))
+    d = norm(c)
     light = np.asarray(camera_axes_ned, float) @ scene.sun_direction_ned
     g = math.acos(max(-1.0, min(1.0, float(-c @ light) / d)))
     mean_lit = 2.0 / (3.0 * math.pi) * (math.sin(g) + (math.pi - g) * math.cos(g))
@@ -331,6 +332,10 @@ def _add_noise(flat, draws, table):
 
 def tone_dn(radiance_dn, effects: Effects):
     """Output grey level of a scene radiance: 255 clip(gain radiance / 255, 0, 1) ** (1 / gamma)."""
+    if isinstance(radiance_dn, float):  # the same steps on a float, without numpy's overhead
+        return 255.0 * min(max(effects.exposure_gain * radiance_dn / 255.0, 0.0), 1.0) ** (
+            1.0 / effects.gamma
+        )
     return 255.0 * np.clip(effects.exposure_gain * np.asarray(radiance_dn, float) / 255.0, 0, 1) ** (
         1.0 / effects.gamma
     )
@@ -415,7 +420,7 @@ def analytic_centroid_px(optics: Optics, centre_cam_m: np.ndarray, radius_m: flo
     (docs/design/conventions.md)."""
     c = np.asarray(centre_cam_m, float)
     rho = math.hypot(c[0], c[1])
-    theta, alpha = math.atan2(rho, c[2]), math.asin(radius_m / float(np.linalg.norm(c)))
+    theta, alpha = math.atan2(rho, c[2]), math.asin(radius_m / norm(c))
     if rho == 0.0:
         return 0.0, 0.0
     r = optics.focal_px * (math.tan(theta + alpha) + math.tan(theta - alpha)) / 2
