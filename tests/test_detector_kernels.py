@@ -157,3 +157,34 @@ def test_blob_moments_both_ways_match_the_filters(seed):
             for way in (NOT_FILTERED, filtered_levels(patch, component, dark)):
                 got = blob_moments(image, r0, r1, c0, c1, component, r0, c0, dark, u, v, area, way)
                 np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-9)
+
+
+def sparse_frame(seed: int, shape=(120, 160)) -> np.ndarray:
+    """A few dark and bright discs on a flat grey, some cut by the frame's edges (first and last
+    rows and columns included), as the plain scene's frames are."""
+    rng = np.random.default_rng(seed)
+    image = np.full(shape, 130, np.uint8)
+    for _ in range(rng.integers(0, 5)):
+        row, col = rng.integers(-5, shape[0] + 5), rng.integers(-5, shape[1] + 5)
+        cv2.circle(
+            image, (int(col), int(row)), int(rng.integers(1, 12)), int(rng.choice([20, 60, 230, 255])), -1
+        )
+    return image
+
+
+@pytest.mark.parametrize("seed", range(40))
+@pytest.mark.parametrize(
+    ("threshold", "bright"), [(77.5, False), (202.5, True), (130.0, False), (129.6, True)]
+)
+def test_a_class_mask_from_its_rows_is_the_whole_frames_to_the_bit(seed, threshold, bright):
+    from harness.perception.detect import _class_mask
+
+    image = sparse_frame(seed) if seed < 30 else textured_frame(seed)
+    mode = cv2.THRESH_BINARY if bright else cv2.THRESH_BINARY_INV
+    expected = cv2.threshold(image, threshold, 1, mode)[1]
+    mask, contours = _class_mask(image, threshold, bright)
+    assert mask.dtype == expected.dtype and np.array_equal(mask, expected)
+    whole = contours_of(expected)
+    assert len(contours) == len(whole)
+    for ours, theirs in zip(contours, whole):
+        assert ours.dtype == theirs.dtype and np.array_equal(ours, theirs)

@@ -144,7 +144,9 @@ def _predicted(track: ImageTrack, time_s: float, config: TrackerConfig) -> Image
         time_s - track.time_s,
         config.accel_noise_mps2,
     )
-    return replace(track, time_s=time_s, position_ned_m=pos, velocity_ned_mps=vel, covariance=P, blob=None)
+    return ImageTrack(
+        track.name, time_s, pos, vel, P, track.last_hit_s, track.hits, track.misses, track.confirmed, None
+    )  # dataclasses.replace costs several times this, a few times a frame
 
 
 def _projection(track: ImageTrack, axes, origin, focal_px: float):
@@ -234,15 +236,9 @@ def _hit(track: ImageTrack, blob, range_m, axes, origin, focal_px, config: Track
                 cv_update(pos, vel, P, z, r) if config.enabled else (z, np.zeros(3), np.diag([r, 0.0]))
             )
     hits = track.hits + 1
-    return replace(
-        track,
-        position_ned_m=pos,
-        velocity_ned_mps=vel,
-        covariance=P,
-        last_hit_s=track.time_s,
-        hits=hits,
-        confirmed=track.confirmed or hits >= config.confirm_frames,
-        blob=blob,
+    confirmed = track.confirmed or hits >= config.confirm_frames
+    return ImageTrack(
+        track.name, track.time_s, pos, vel, P, track.time_s, hits, track.misses, confirmed, blob
     )
 
 

@@ -23,6 +23,7 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
+from numba import njit
 
 from harness.perception.candidates import AREA, NOT_FILTERED, blob_moments, contour_stats
 from harness.perception.render import (
@@ -110,8 +111,7 @@ def detect_frame(
         (OBSTACLE, cv2.THRESH_BINARY_INV, t_obstacle),
         (BEACON, cv2.THRESH_BINARY, t_beacon),
     ):
-        mask = cv2.threshold(image, threshold, 1, mode)[1]
-        contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+        mask, contours = _class_mask(image, threshold, mode == cv2.THRESH_BINARY)
         kept = _largest(contours, MAX_BLOBS_PER_CLASS)
         dropped += len(contours) - len(kept)
         for contour in kept:
@@ -119,6 +119,41 @@ def detect_frame(
             if blob is not None:
                 blobs.append(blob)
     return Detections(tuple(blobs), dropped)
+
+
+def _class_mask(image: np.ndarray, threshold: float, bright: bool) -> tuple[np.ndarray, tuple]:
+    """``cv2.threshold``'s mask of the pixels above ``threshold`` (``bright``) or not above it, and
+    its outer contours (``cv2.findContours``), both the same as over the whole frame; only the
+    rows that hold such a pixel are thresholded and traced (a frame's obstacles are a few small
+    discs: most rows hold none)."""
+    level = math.floor(threshold)  # what OpenCV compares an 8-bit image with
+    mode = cv2.THRESH_BINARY if bright else cv2.THRESH_BINARY_INV
+    if not 0 <= level < 255:
+        mask = cv2.threshold(image, threshold, 1, mode)[1]
+        return mask, cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
+    first, end = _rows_holding(image, level, bright)
+    mask = np.zeros_like(image)
+    if first == end:
+        return mask, ()
+    band = mask[first:end]  # a view: the threshold writes into the frame's mask
+    cv2.threshold(image[first:end], threshold, 1, mode, dst=band)
+    # outside the band every pixel is 0, as findContours pads the band's edges: the same outlines
+    return mask, cv2.findContours(band, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(0, first))[0]
+
+
+@njit(cache=True)
+def _rows_holding(image, level, bright):
+    """[first, end) of the rows that hold a pixel above ``level`` (``bright``) or not above it."""
+    h, w = image.shape
+    first, end = h, 0
+    for row in range(h):
+        lo, hi = np.uint8(255), np.uint8(0)
+        for col in range(w):  # a row's extremes: a loop the compiler vectorises
+            p = image[row, col]
+            lo, hi = min(lo, p), max(hi, p)
+        if (hi > level) if bright else (lo <= level):
+            first, end = min(first, row), row + 1
+    return (first, end) if end else (0, 0)
 
 
 def _largest(contours, limit: int) -> list:
