@@ -188,3 +188,37 @@ def test_a_class_mask_from_its_rows_is_the_whole_frames_to_the_bit(seed, thresho
     assert len(contours) == len(whole)
     for ours, theirs in zip(contours, whole):
         assert ours.dtype == theirs.dtype and np.array_equal(ours, theirs)
+
+
+def shapes_ok_by_numpy(stats, width_px, scale):
+    """The contrast detector's shape test as it was written over arrays: the reference."""
+    from harness.perception.candidates import HEIGHT, WIDTH
+    from harness.perception.contrast import MAX_ASPECT, MAX_SIZE_FRACTION, MIN_ROUNDNESS, ROUNDNESS_FROM_PX
+
+    area = stats[:, M00]
+    w, h = stats[:, WIDTH], stats[:, HEIGHT]
+    line_ok = np.maximum(w, h) <= MAX_ASPECT * np.minimum(w, h)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mu20, mu02, mu11 = (stats[:, c] / area for c in (MU20, MU02, MU11))
+        spread = np.sqrt(np.maximum((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
+        major, minor = (mu20 + mu02) / 2 + spread, np.maximum((mu20 + mu02) / 2 - spread, 1e-9)
+        fits = (4.0 * np.sqrt(major) * scale <= MAX_SIZE_FRACTION * width_px) & (
+            np.sqrt(major / minor) <= MAX_ASPECT
+        )
+        round_ok = (area * scale * scale < ROUNDNESS_FROM_PX) | (
+            4.0 * np.pi * area / stats[:, PERIMETER] ** 2 >= MIN_ROUNDNESS
+        )
+    return np.where(area <= 0.0, line_ok, fits & round_ok)
+
+
+@pytest.mark.parametrize("seed", range(8))
+@pytest.mark.parametrize(("width_px", "scale"), [(640, 1), (640, 2), (160, 2), (90, 1)])
+def test_the_compiled_shape_test_is_numpys_to_the_bit(seed, width_px, scale):
+    from harness.perception.contrast import _shapes_ok
+
+    image = textured_frame(seed)
+    outlines = [c for t in (60, 128, 200) for c in contours_of((image < t).view(np.uint8))]
+    stats = contour_stats(outlines)
+    expected = shapes_ok_by_numpy(stats, width_px, scale)
+    assert 0 < expected.sum() < len(expected)  # both verdicts occur
+    assert np.array_equal(_shapes_ok(stats, width_px, scale), expected)

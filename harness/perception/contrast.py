@@ -32,6 +32,7 @@ import math
 
 import cv2
 import numpy as np
+from numba import njit
 
 from harness.perception.candidates import (
     AREA,
@@ -124,21 +125,31 @@ def _padded(img: np.ndarray, square: int) -> tuple[np.ndarray, int]:
 def _shapes_ok(stats: np.ndarray, width_px: int, scale: int = 1) -> np.ndarray:
     """The size and shape test of components of an image ``scale`` times smaller than the frame
     (``width_px`` the frame's), from their outlines' ``contour_stats``: one bool each."""
-    area = stats[:, M00]
-    flat = area <= 0.0  # a contour without area: a line of pixels, or one or two of them
-    w, h = stats[:, WIDTH], stats[:, HEIGHT]
-    line_ok = np.maximum(w, h) <= MAX_ASPECT * np.minimum(w, h)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mu20, mu02, mu11 = (stats[:, c] / area for c in (MU20, MU02, MU11))
-        spread = np.sqrt(np.maximum((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
-        major, minor = (mu20 + mu02) / 2 + spread, np.maximum((mu20 + mu02) / 2 - spread, 1e-9)
-        fits = (4.0 * np.sqrt(major) * scale <= MAX_SIZE_FRACTION * width_px) & (
-            np.sqrt(major / minor) <= MAX_ASPECT
+    return _shapes_ok_kernel(stats, float(width_px), float(scale))
+
+
+@njit(cache=True)
+def _shapes_ok_kernel(stats, width_px, scale):
+    # numpy's steps in numpy's order, outline by outline (the same to the bit): a frame of clutter
+    # tests a hundred outlines several times, where numpy's per-call overhead was the cost
+    out = np.empty(stats.shape[0], np.bool_)
+    for k in range(stats.shape[0]):
+        area, w, h = stats[k, M00], stats[k, WIDTH], stats[k, HEIGHT]
+        if area <= 0.0:  # a contour without area: a line of pixels, or one or two of them
+            out[k] = max(w, h) <= MAX_ASPECT * min(w, h)
+            continue
+        mu20, mu02, mu11 = stats[k, MU20] / area, stats[k, MU02] / area, stats[k, MU11] / area
+        spread = math.sqrt(max((mu20 - mu02) * (mu20 - mu02) / 4 + mu11 * mu11, 0.0))
+        major, minor = (mu20 + mu02) / 2 + spread, max((mu20 + mu02) / 2 - spread, 1e-9)
+        fits = 4.0 * math.sqrt(major) * scale <= MAX_SIZE_FRACTION * width_px and (
+            math.sqrt(major / minor) <= MAX_ASPECT
         )
-        round_ok = (area * scale * scale < ROUNDNESS_FROM_PX) | (
-            4.0 * math.pi * area / stats[:, PERIMETER] ** 2 >= MIN_ROUNDNESS
+        perimeter = stats[k, PERIMETER]
+        round_ok = area * scale * scale < ROUNDNESS_FROM_PX or (
+            4.0 * math.pi * area / (perimeter * perimeter) >= MIN_ROUNDNESS
         )
-    return np.where(flat, line_ok, fits & round_ok)
+        out[k] = fits and round_ok
+    return out
 
 
 def _round_parts(
@@ -185,8 +196,9 @@ def _measured(kind, dark, parts, scale, image, saturated, optics, grid, min_area
     boxes = contour_stats(outlines)[:, [COL, ROW, WIDTH, HEIGHT]].astype(np.int64)
     reject = kind == OBSTACLE and not dark  # a light's rim or glow, bright but not white
     status, bboxes, moments = measure_candidates(image, saturated, labels, boxes, dark, reject, *grid)
+    moments, bboxes = moments.tolist(), bboxes.tolist()  # floats: cheaper per blob than numpy's scalars
     blobs = (
-        blob_from_moments(kind, moments[k], bboxes[k].tolist(), optics, min_area_px)
+        blob_from_moments(kind, moments[k], bboxes[k], optics, min_area_px)
         for k in np.flatnonzero(status == 1)
     )
     return [b for b in blobs if b is not None]
