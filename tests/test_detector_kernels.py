@@ -222,3 +222,23 @@ def test_the_compiled_shape_test_is_numpys_to_the_bit(seed, width_px, scale):
     expected = shapes_ok_by_numpy(stats, width_px, scale)
     assert 0 < expected.sum() < len(expected)  # both verdicts occur
     assert np.array_equal(_shapes_ok(stats, width_px, scale), expected)
+
+
+@pytest.mark.parametrize("seed", range(10))
+def test_outer_outlines_filled_in_one_call_cover_what_each_fills_alone(seed):
+    """The contrast detector splits up to a dozen failed components a level by filling their
+    outlines in one drawContours call: outer outlines do not nest, so it is the union."""
+    image = textured_frame(seed, (240, 320))
+    rng = np.random.default_rng(seed)
+    for t in (50, 128, 210):
+        mask = (image < t).view(np.uint8)
+        outlines = contours_of(mask)
+        pick = [outlines[i] for i in sorted(rng.choice(len(outlines), min(12, len(outlines)), replace=False))]
+        each = np.zeros_like(mask)
+        for c in pick:
+            alone = np.zeros_like(mask)
+            cv2.drawContours(alone, [c], -1, 1, cv2.FILLED)
+            each |= alone
+        together = np.zeros_like(mask)
+        cv2.drawContours(together, pick, -1, 1, cv2.FILLED)
+        assert np.array_equal(together, each)

@@ -168,17 +168,11 @@ def _round_parts(
         failed = np.flatnonzero(~ok & (area >= ROUNDNESS_FROM_PX / scale**2))
         if level is None or contrast is None or not failed.size:
             break
-        stronger = np.zeros_like(mask)
-        beyond = contrast.beyond(dark, level)
         largest = failed[np.argsort(area[failed], kind="stable")][-MAX_SPLITS_PER_LEVEL:]
-        for i, (col, row, w, h) in zip(
-            largest, stats[largest][:, [COL, ROW, WIDTH, HEIGHT]].astype(int).tolist()
-        ):
-            rows, cols = slice(row, row + h), slice(col, col + w)
-            patch = np.zeros((h, w), np.uint8)
-            cv2.drawContours(patch, [contours[i]], -1, 1, cv2.FILLED, offset=(-col, -row))
-            stronger[rows, cols] |= patch & mask[rows, cols] & beyond[rows, cols]
-        mask = stronger
+        # outer outlines never nest: filled in one call, they cover what each filled alone would
+        filled = np.zeros_like(mask)
+        cv2.drawContours(filled, [contours[i] for i in largest], -1, 1, cv2.FILLED)
+        mask = filled & mask & contrast.beyond(dark, level)
         contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     return parts
 
