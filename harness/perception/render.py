@@ -76,7 +76,7 @@ def _paint_background(img, a0, a1, a2, f, cx, cy, sky, ground):
                 img[row, col] = np.uint8(sky + cover * (ground - sky) + 0.5)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")  # no divisor here is ever zero: no branch to raise on one
 def _paint_sphere(
     img,
     c0,
@@ -115,10 +115,31 @@ def _paint_sphere(
     alpha = math.asin(radius / math.sqrt(d2))
     # q >= 1, so the anti-aliased band lies within alpha -+ 0.5 / f: cheap tests on cos(psi) first
     cos_out2, cos_in2 = math.cos(alpha + 0.5 / f) ** 2 * d2, math.cos(max(alpha - 0.5 / f, 0.0)) ** 2 * d2
+    xs, values = np.empty(col1 - col0), np.empty(col1 - col0)  # a column's x, divided once
+    for col in range(col0, col1):
+        xs[col - col0] = (col - cx) / f
+    shading = (c0, c1, c2, d2, radius, level, shaded, ambient, lit_dn, l0, l1, l2, keep, haze_dn)
     for row in range(row0, row1):
         y = (row - cy) / f
+        # the row's wholly covered pixels: one run across the disc, painted without a branch (a
+        # loop the compiler vectorises); the rest, the edge's and the box's corners, one by one
+        first, last, inside = col1, col0 - 1, 0
         for col in range(col0, col1):
-            x = (col - cx) / f
+            x = xs[col - col0]
+            dot = x * c0 + y * c1 + c2
+            q = 1.0 + x * x + y * y
+            if dot > 0.0 and dot * dot >= cos_out2 * q and dot * dot >= cos_in2 * q:
+                first, last, inside = min(first, col), col, inside + 1
+        if inside != last - first + 1:  # not one run (rounding at a grazing edge): all one by one
+            first, last = col1, col1 - 1
+        _shade_run(values[first - col0 : last + 1 - col0], xs[first - col0 : last + 1 - col0], y, shading)
+        for col in range(first, last + 1):
+            old = float(img[row, col])
+            img[row, col] = np.uint8(old + 1.0 * (values[col - col0] - old) + 0.5)
+        for col in range(col0, col1):
+            if first <= col <= last:
+                continue
+            x = xs[col - col0]
             q = 1.0 + x * x + y * y
             dot = x * c0 + y * c1 + c2
             if dot <= 0.0 or dot * dot < cos_out2 * q:
@@ -130,20 +151,38 @@ def _paint_sphere(
                 cover = min(0.5 - (psi - alpha) * f * q, 1.0)  # 1 / (f q) = cos^2(beta) / f
                 if cover <= 0.0:
                     continue
-            value = level
-            if shaded:
-                k = 1.0 / math.sqrt(q)
-                ux, uy, uz = x * k, y * k, k
-                tca = dot * k
-                miss2 = d2 - tca * tca  # squared distance of the ray from the centre
-                t = tca - math.sqrt(max(radius * radius - miss2, 0.0))
-                n0, n1, n2 = t * ux - c0, t * uy - c1, t * uz - c2
-                norm = radius if miss2 <= radius * radius else math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
-                lit = (n0 * l0 + n1 * l1 + n2 * l2) / norm
-                value = ambient + (lit_dn - ambient) * max(lit, 0.0)
-            value = min(keep * value + (1.0 - keep) * haze_dn, 255.0)
+            value = _sphere_value(x, y, q, dot, shading)
             old = float(img[row, col])
             img[row, col] = np.uint8(old + cover * (value - old) + 0.5)
+
+
+@njit(cache=True, error_model="numpy")
+def _shade_run(values, xs, y, shading):
+    """``_sphere_value`` along one row's run of wholly covered pixels (x = ``xs``): a loop without
+    a branch, which the compiler vectorises (IEEE square roots and quotients, the same to the bit)."""
+    c0, c1, c2 = shading[0], shading[1], shading[2]
+    for i in range(values.shape[0]):
+        x = xs[i]
+        values[i] = _sphere_value(x, y, 1.0 + x * x + y * y, x * c0 + y * c1 + c2, shading)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _sphere_value(x, y, q, dot, shading):
+    """The sphere's radiance (DN, hazed, at most 255) along the ray (x, y, 1), q = |ray|^2, dot its
+    product with the centre: ``_paint_sphere``'s shading of one pixel."""
+    c0, c1, c2, d2, radius, level, shaded, ambient, lit_dn, l0, l1, l2, keep, haze_dn = shading
+    value = level
+    if shaded:
+        k = 1.0 / math.sqrt(q)
+        ux, uy, uz = x * k, y * k, k
+        tca = dot * k
+        miss2 = d2 - tca * tca  # squared distance of the ray from the centre
+        t = tca - math.sqrt(max(radius * radius - miss2, 0.0))
+        n0, n1, n2 = t * ux - c0, t * uy - c1, t * uz - c2
+        norm = radius if miss2 <= radius * radius else math.sqrt(n0 * n0 + n1 * n1 + n2 * n2)
+        lit = (n0 * l0 + n1 * l1 + n2 * l2) / norm
+        value = ambient + (lit_dn - ambient) * max(lit, 0.0)
+    return min(keep * value + (1.0 - keep) * haze_dn, 255.0)
 
 
 def _tangent_bounds(c_lat: float, c_z: float, radius: float) -> tuple[float, float]:
