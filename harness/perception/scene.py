@@ -169,7 +169,7 @@ def scene_textures(spec: SceneSpec) -> SceneTextures:
     return SceneTextures(tuple(mips), clouds)
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _bilinear(tex, texel_m, x_m, y_m):
     """The periodic tile ``tex`` (square, a power of two a side) at (x_m, y_m), bilinearly; the
     wrap is a bit mask, as an integer modulo per lookup costs ten times the rest."""
@@ -184,7 +184,7 @@ def _bilinear(tex, texel_m, x_m, y_m):
     ) * fv
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def sky_radiance(d0, d1, d2, s0, s1, s2, clouds, cam_n, cam_e, cloud_depth_m, visibility_m):
     """DN of the sky along the unit NED ray (d0, d1, d2), d2 <= 0: gradient, the sun's disc and
     glow, and the cloud layer (``cloud_depth_m`` above the camera), fading into the horizon haze."""
@@ -213,7 +213,7 @@ def sky_radiance(d0, d1, d2, s0, s1, s2, clouds, cam_n, cam_e, cloud_depth_m, vi
     return value
 
 
-@njit(cache=True, fastmath=True)
+@njit(cache=True, fastmath=True, error_model="numpy")
 def paint_background(
     img,
     axes,
