@@ -47,7 +47,7 @@ def blob_moments(image, r0, r1, c0, c1, mask, mask_row, mask_col, dark, u, v, ar
                 for b in range(b0, b1):
                     n += mask[r0 + i - mask_row, c0 + b - mask_col] != 0
                 row_any[i, j], row_all[i, j] = n > 0, n == b1 - b0
-    m = np.zeros(6)
+    m0 = m1 = m2 = m3 = m4 = m5 = 0.0  # in registers, summed in the same order as an array's
     for i in range(h):
         a0, a1 = max(i - 1, 0), min(i + 2, h)
         for j in range(w):
@@ -72,14 +72,14 @@ def blob_moments(image, r0, r1, c0, c1, mask, mask_row, mask_col, dark, u, v, ar
                 share = float(mask[y - mask_row, x - mask_col])  # a flat neighbourhood: the mask decides
                 if abs(contrast) > 1.0:
                     share = min(max((float(image[y, x]) - back) / contrast, 0.0), 1.0)
-            wgt = share * area[y, x]
-            m[0] += wgt
-            m[1] += wgt * u[y, x]
-            m[2] += wgt * v[y, x]
-            m[3] += wgt * u[y, x] * u[y, x]
-            m[4] += wgt * u[y, x] * v[y, x]
-            m[5] += wgt * v[y, x] * v[y, x]
-    return m
+            wgt, uu, vv = share * area[y, x], u[y, x], v[y, x]
+            m0 += wgt
+            m1 += wgt * uu
+            m2 += wgt * vv
+            m3 += wgt * uu * uu
+            m4 += wgt * uu * vv
+            m5 += wgt * vv * vv
+    return np.array([m0, m1, m2, m3, m4, m5])
 
 
 @njit(cache=True)
