@@ -182,8 +182,13 @@ def test_a_class_mask_from_its_rows_is_the_whole_frames_to_the_bit(seed, thresho
     image = sparse_frame(seed) if seed < 30 else textured_frame(seed)
     mode = cv2.THRESH_BINARY if bright else cv2.THRESH_BINARY_INV
     expected = cv2.threshold(image, threshold, 1, mode)[1]
-    mask, contours = _class_mask(image, threshold, bright)
-    assert mask.dtype == expected.dtype and np.array_equal(mask, expected)
+    band, first, contours = _class_mask(image, threshold, bright)
+    mask = np.zeros_like(expected)
+    mask[first : first + len(band)] = band
+    assert band.dtype == expected.dtype and np.array_equal(mask, expected)
+    for c in contours:  # a blob's box grown by 2 px lies within the rows returned
+        _, row, _, h = cv2.boundingRect(c)
+        assert first <= max(row - 2, 0) and min(row + h + 2, image.shape[0]) <= first + len(band)
     whole = contours_of(expected)
     assert len(contours) == len(whole)
     for ours, theirs in zip(contours, whole):

@@ -111,34 +111,34 @@ def detect_frame(
         (OBSTACLE, cv2.THRESH_BINARY_INV, t_obstacle),
         (BEACON, cv2.THRESH_BINARY, t_beacon),
     ):
-        mask, contours = _class_mask(image, threshold, mode == cv2.THRESH_BINARY)
+        mask, mask_row, contours = _class_mask(image, threshold, mode == cv2.THRESH_BINARY)
         kept = _largest(contours, MAX_BLOBS_PER_CLASS)
         dropped += len(contours) - len(kept)
         for contour in kept:
-            blob = _blob(kind, image, mask, contour, optics, grid, min_area_px)
+            blob = _blob(kind, image, mask, contour, optics, grid, min_area_px, mask_row=mask_row)
             if blob is not None:
                 blobs.append(blob)
     return Detections(tuple(blobs), dropped)
 
 
-def _class_mask(image: np.ndarray, threshold: float, bright: bool) -> tuple[np.ndarray, tuple]:
-    """``cv2.threshold``'s mask of the pixels above ``threshold`` (``bright``) or not above it, and
-    its outer contours (``cv2.findContours``), both the same as over the whole frame; only the
-    rows that hold such a pixel are thresholded and traced (a frame's obstacles are a few small
-    discs: most rows hold none)."""
+def _class_mask(image: np.ndarray, threshold: float, bright: bool) -> tuple[np.ndarray, int, tuple]:
+    """``cv2.threshold``'s mask of the pixels above ``threshold`` (``bright``) or not above it, as
+    rows [first, first + len(mask)) of the frame's mask (every other row is 0), ``first``, and the
+    outer contours (``cv2.findContours``), the same as over the whole frame. Only the rows that
+    hold such a pixel, and two either side, are thresholded and traced (a frame's obstacles are a
+    few small discs: most rows hold none); a blob's box grown by 2 px lies within them."""
     level = math.floor(threshold)  # what OpenCV compares an 8-bit image with
     mode = cv2.THRESH_BINARY if bright else cv2.THRESH_BINARY_INV
     if not 0 <= level < 255:
         mask = cv2.threshold(image, threshold, 1, mode)[1]
-        return mask, cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
+        return mask, 0, cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
     first, end = _rows_holding(image, level, bright)
-    mask = np.zeros_like(image)
     if first == end:
-        return mask, ()
-    band = mask[first:end]  # a view: the threshold writes into the frame's mask
-    cv2.threshold(image[first:end], threshold, 1, mode, dst=band)
-    # outside the band every pixel is 0, as findContours pads the band's edges: the same outlines
-    return mask, cv2.findContours(band, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(0, first))[0]
+        return image[:0], 0, ()
+    first, end = max(first - 2, 0), min(end + 2, image.shape[0])
+    band = cv2.threshold(image[first:end], threshold, 1, mode)[1]
+    # beyond the band every pixel is 0, as findContours pads the band's edges: the same outlines
+    return band, first, cv2.findContours(band, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE, offset=(0, first))[0]
 
 
 @njit(cache=True)
@@ -168,19 +168,27 @@ def _largest(contours, limit: int) -> list:
 
 
 def _blob(
-    kind: Kind, image, mask, contour, optics: Optics, grid, min_area_px: float, dark: bool | None = None
+    kind: Kind,
+    image,
+    mask,
+    contour,
+    optics: Optics,
+    grid,
+    min_area_px: float,
+    dark: bool | None = None,
+    mask_row: int = 0,
 ) -> Blob | None:
-    """The blob of one contour of ``mask``: its sub-pixel moments over the edge band
-    (candidates.blob_moments, over the contour's box grown by 2 px), then the off-axis
-    correction. ``dark``: the object is darker than its background (default: obstacles are,
-    the beacon is not)."""
+    """The blob of one contour of ``mask`` (the frame's rows from ``mask_row`` on): its sub-pixel
+    moments over the edge band (candidates.blob_moments, over the contour's box grown by 2 px),
+    then the off-axis correction. ``dark``: the object is darker than its background (default:
+    obstacles are, the beacon is not)."""
     dark = kind == OBSTACLE if dark is None else dark
     col, row, w, h = cv2.boundingRect(contour)
     c0, r0 = max(col - 2, 0), max(row - 2, 0)
     c1, r1 = min(col + w + 2, optics.width_px), min(row + h + 2, optics.height_px)
     component = np.zeros((r1 - r0, c1 - c0), np.uint8)
     cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
-    component &= mask[r0:r1, c0:c1]
+    component &= mask[r0 - mask_row : r1 - mask_row, c0:c1]
     # OpenCV's vectorised filters beat the per-pixel windows on a large box; same values
     big = component.size > _LAZY_LEVELS_MAX_PX
     filtered = filtered_levels(image[r0:r1, c0:c1], component, dark) if big else NOT_FILTERED

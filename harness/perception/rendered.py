@@ -218,9 +218,8 @@ class RenderedPerception:
         detected = {
             name: now.blobs[j] for name, j in score.matched.items() if j is not None and name in self._names
         }
-        truth_ned = {"destination": world.destination_ned_m, **world.obstacles_ned_m}
-        axes, pos = state.camera_axes_ned, state.position_ned_m
-        truth_cam = {name: camera_point(axes, pos, p) for name, p in truth_ned.items()}
+        centres = {t.name: t.centre_cam_m for t in now.truth}  # from the true pose, as rendered
+        truth_cam = {name: centres[name] for name in ("destination", *world.obstacles_ned_m)}
         columns = image_point_columns(self.optics.focal_px, truth_cam, detected)
         dest_seen = "destination" in detected
         return Perceived(
