@@ -24,7 +24,8 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+
+from .compiled import compiled
 
 GRAVITY_MPS2 = 9.81
 
@@ -34,7 +35,7 @@ VEHICLE_SIZE = 2
 OBJECT_SIZE = 3  # U_s [px], V_s [px], Z_c [m]
 
 
-@njit(cache=True)
+@compiled
 def vehicle_dynamics(x, u, g):
     """Eq. (1): x = [V, gam, psi, X, Y, Z] (NED), u = [u_gam, u_psi] (m/s^2)."""
     V, gam, psi = x[0], x[1], x[2]
@@ -48,7 +49,7 @@ def vehicle_dynamics(x, u, g):
     return out
 
 
-@njit(cache=True)
+@compiled
 def vehicle_rk4(x, u, g, dt, steps):
     """Eq. (1) integrated over ``dt`` with ``steps`` classic Runge-Kutta steps, u held."""
     h = dt / steps
@@ -61,7 +62,7 @@ def vehicle_rk4(x, u, g, dt, steps):
     return x
 
 
-@njit(cache=True)
+@compiled
 def camera_axes(gam, psi):
     """Rows are the camera's x (right), y (down), z (forward) axes in NED."""
     sg, cg, sp, cp = math.sin(gam), math.cos(gam), math.sin(psi), math.cos(psi)
@@ -72,7 +73,7 @@ def camera_axes(gam, psi):
     return C
 
 
-@njit(cache=True)
+@compiled
 def image_jacobian(U, V, Z, f):
     """Eq. (6): d(U, V)/dt = J_p [T; Omega] for a static point, P' = -Omega x P - T."""
     J = np.empty((2, 6))
@@ -83,13 +84,13 @@ def image_jacobian(U, V, Z, f):
     return J
 
 
-@njit(cache=True)
+@compiled
 def line_of_sight(U, V, f):
     """Eq. (20), erratum 1: (l_lat, l_lon) = (atan(U_s/f), atan(V_s/f)) in rad."""
     return math.atan(U / f), math.atan(V / f)
 
 
-@njit(cache=True)
+@compiled
 def state_dynamics(s, u, vel, airspeed, g, f, depth_floor):
     """Continuous dynamics of the NMPC state s = [gam, psi, (U, V, Z) per object];
     see ``state_dynamics_into``."""
@@ -98,7 +99,7 @@ def state_dynamics(s, u, vel, airspeed, g, f, depth_floor):
     return out
 
 
-@njit(cache=True)
+@compiled
 def state_dynamics_into(s, u, vel, airspeed, g, f, depth_floor, out):
     """Continuous dynamics of the NMPC state s = [gam, psi, (U, V, Z) per object], into ``out``.
 
@@ -130,7 +131,7 @@ def state_dynamics_into(s, u, vel, airspeed, g, f, depth_floor, out):
         out[i + 2] = Z * (U * wy - V * wx) / f - tz
 
 
-@njit(cache=True)
+@compiled
 def state_dynamics_vjp(s, u, vel, lam, airspeed, g, f, depth_floor):
     """Vector-Jacobian products lam^T df/ds and lam^T df/du of ``state_dynamics``."""
     ds = np.zeros_like(s)
@@ -139,7 +140,7 @@ def state_dynamics_vjp(s, u, vel, lam, airspeed, g, f, depth_floor):
     return ds, du
 
 
-@njit(cache=True)
+@compiled
 def state_dynamics_vjp_into(s, u, vel, lam, airspeed, g, f, depth_floor, ds, du):
     """Adds lam^T df/ds to ``ds`` and lam^T df/du to ``du``.
 

@@ -40,8 +40,8 @@ import math
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
 
+from .compiled import compiled
 from .design_model import OBJECT_SIZE, VEHICLE_SIZE, state_dynamics_into, state_dynamics_vjp_into
 
 TERM_NAMES = ("tracking", "effort", "saturation", "visibility", "obstacle", "terminal", "collision_course")
@@ -87,7 +87,7 @@ class OcpParams(NamedTuple):
     cam_rot: tuple = (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
-@njit(cache=True)
+@compiled
 def _box_penalty(x, lo, hi):
     """1/2 max(0, x - hi)^2 + 1/2 max(0, lo - x)^2 and its derivative."""
     if x > hi:
@@ -97,7 +97,7 @@ def _box_penalty(x, lo, hi):
     return 0.0, 0.0
 
 
-@njit(cache=True)
+@compiled
 def _logistic(x):
     if x >= 0.0:
         e = math.exp(-x)
@@ -106,7 +106,7 @@ def _logistic(x):
     return e / (1.0 + e)
 
 
-@njit(cache=True)
+@compiled
 def _obstacle_threat(U, V, Z, p):
     """Eq. (25)-(26) for one obstacle: threat and its partials in (U, V, Z)."""
     if p.depth_floor >= Z:
@@ -135,7 +135,7 @@ _CC_MISS_SMOOTHING_M = 1.0  # keeps the miss distance's root smooth at a dead-ce
 _CC_SPEED_FLOOR_M2PS2 = 1e-9  # |d|^2 below this: no relative motion, no approach
 
 
-@njit(cache=True)
+@compiled
 def _collision_course_threat(gam, psi, U, V, Z, vn, ve, vd, p):
     """J^cc for one obstacle and its partials in (gam, psi, U, V, Z).
 
@@ -209,7 +209,7 @@ def _collision_course_threat(gam, psi, U, V, Z, vn, ve, vd, p):
     return threat, d_gam, d_psi, d_U, d_V, d_Z
 
 
-@njit(cache=True)
+@compiled
 def stage_cost(s, u, vel, p, terms, ds, du):
     """L + G_k at one stage; adds the terms into ``terms`` and the partials into ds, du."""
     f = p.focal
@@ -262,7 +262,7 @@ def stage_cost(s, u, vel, p, terms, ds, du):
             ds[i + 2] += p.mu_cc * dZ
 
 
-@njit(cache=True)
+@compiled
 def terminal_cost(s, p, terms, ds):
     """Eq. (28) on the destination's LOS at the end of the horizon (from the reference)."""
     f = p.focal
@@ -274,7 +274,7 @@ def terminal_cost(s, p, terms, ds):
     ds[VEHICLE_SIZE + 1] += p.p_lon * e_lon * f / (f * f + Vd * Vd)
 
 
-@njit(cache=True)
+@compiled
 def rollout(s0, U, vel, p):
     """Predicted states s_0 .. s_N under the input sequence U (N x 2), eq. (21)."""
     N = U.shape[0]
@@ -292,13 +292,13 @@ def rollout(s0, U, vel, p):
     return S
 
 
-@njit(cache=True)
+@compiled
 def cost_terms(s0, U, vel, p):
     """The cost J by named term (TERM_NAMES), without the gradient."""
     return _terms_along(rollout(s0, U, vel, p), U, vel, p)
 
 
-@njit(cache=True)
+@compiled
 def _terms_along(S, U, vel, p):
     """The cost's terms along the predicted states S under the inputs U."""
     terms = np.zeros(N_TERMS)
@@ -310,7 +310,7 @@ def _terms_along(S, U, vel, p):
     return terms
 
 
-@njit(cache=True)
+@compiled
 def report(s0, U, vel, p):
     """(cost terms, predicted states, their destination LOS angles, eq. 20) of a solution: one
     call, one rollout, for the result object."""
@@ -322,12 +322,12 @@ def report(s0, U, vel, p):
     return _terms_along(S, U, vel, p), S, los
 
 
-@njit(cache=True)
+@compiled
 def cost(s0, U, vel, p):
     return cost_terms(s0, U, vel, p).sum()
 
 
-@njit(cache=True)
+@compiled
 def cost_and_gradient(s0, U, vel, p):
     """J and dJ/dU (N x 2) by the costate recursion, eq. (31)-(36)."""
     N, n = U.shape[0], s0.shape[0]

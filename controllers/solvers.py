@@ -4,8 +4,8 @@ returns (U, J, iterations, gradient_norm, status code)."""
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
 
+from .compiled import compiled
 from .ocp import cost, cost_and_gradient, report
 
 CONVERGED, MAX_ITERATIONS, STALLED, NONFINITE = 0, 1, 2, 3
@@ -13,7 +13,7 @@ _STAGNATION = 1e-10  # relative cost decrease below which a tiny step counts as 
 STATUS_NAMES = ("converged", "max_iterations", "line_search_stalled", "nonfinite")
 
 
-@njit(cache=True)
+@compiled
 def gradient_descent(s0, U0, vel, p, max_iterations, gradient_tol, initial_step, armijo_c):
     """The paper's gradient descent (section III-D) with Armijo backtracking.
 
@@ -47,7 +47,7 @@ def gradient_descent(s0, U0, vel, p, max_iterations, gradient_tol, initial_step,
     return U, J, max_iterations, np.sqrt((G * G).sum()), MAX_ITERATIONS
 
 
-@njit(cache=True)
+@compiled
 def bfgs(s0, U0, vel, p, H0, max_iterations, gradient_tol, armijo_c):
     """Quasi-Newton over the same cost and costate gradient: BFGS on the inverse
     Hessian (dense, 2N x 2N), Armijo backtracking from the unit step.
@@ -124,7 +124,7 @@ def bfgs(s0, U0, vel, p, H0, max_iterations, gradient_tol, armijo_c):
     return x.reshape(N, 2), J, max_iterations, np.sqrt(g @ g), MAX_ITERATIONS, H
 
 
-@njit(cache=True)
+@compiled
 def shift_inverse_hessian(H):
     """The previous solve's inverse Hessian moved one stage on, as the shifted
     input sequence is: the last stage gets the mean of the diagonal, uncoupled."""
@@ -138,7 +138,7 @@ def shift_inverse_hessian(H):
     return out
 
 
-@njit(cache=True)
+@compiled
 def warm_started_bfgs(
     s0, U_prev, H_prev, shift, vel, p, max_iterations, gradient_tol, armijo_c, lower, upper
 ):

@@ -111,6 +111,17 @@ def test_a_solve_that_is_not_finite_falls_back_to_level_flight():
     assert result.memory.inverse_hessian is None
 
 
+def test_a_zero_divisor_in_the_compiled_cost_is_a_nonfinite_solve_not_an_exception():
+    # Under numpy's error model (controllers.compiled) a zero focal length gives inf/NaN in the
+    # image dynamics; the solver reports it as it reports any non-finite cost.
+    from controllers.types import ImageObject, Scene, VehicleState
+
+    nmpc = Nmpc(NmpcConfig(solver="bfgs"), 15.0, 0.0)
+    vehicle = VehicleState(15.0, 0.0, 0.0, (0.0, 0.0, -70.0))
+    result = nmpc.solve(vehicle, Scene(ImageObject("destination", 0.0, 0.0, 400.0)), None)
+    assert result.status == "nonfinite"
+
+
 def test_ipopt_formulation_is_the_same_cost(instances):
     pytest.importorskip("casadi")
     from harness.tools.bench_ipopt import IpoptReference
