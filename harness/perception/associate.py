@@ -95,10 +95,21 @@ def pair_ranges(
     index = [i for i, b in enumerate(blobs) if b.kind == OBSTACLE]
     if not index or not returns:
         return out
-    rays = np.array([(blobs[i].u_centre_px, blobs[i].v_centre_px, optics_focal_px) for i in index])
-    rays /= np.linalg.norm(rays, axis=1, keepdims=True)
-    bearings = np.array([r.bearing_cam / np.linalg.norm(r.bearing_cam) for r in returns])
-    angle_deg = np.degrees(np.arccos(np.clip(rays @ bearings.T, -1.0, 1.0)))  # unit vectors
+    # a frame holds a few of each: the angles in plain floats (only the gate and the order of
+    # the angles matter, which an ulp of rounding leaves alone)
+    f = optics_focal_px
+    rays = [(blobs[i].u_centre_px, blobs[i].v_centre_px) for i in index]
+    rays = [(u, v, math.sqrt(u * u + v * v + f * f)) for u, v in rays]
+    bearings = [(*map(float, r.bearing_cam), norm(r.bearing_cam)) for r in returns]
+    angle_deg = np.array(
+        [
+            [
+                math.degrees(math.acos(max(-1.0, min(1.0, (u * bx + v * by + f * bz) / (n * m)))))
+                for bx, by, bz, m in bearings
+            ]
+            for u, v, n in rays
+        ]
+    )
     for i, j in _assign(angle_deg, gate_deg):
         out[index[i]] = float(returns[j].range_m)
     return out
@@ -149,13 +160,22 @@ def _predicted(track: ImageTrack, time_s: float, config: TrackerConfig) -> Image
     )  # dataclasses.replace costs several times this, a few times a frame
 
 
-def _projection(track: ImageTrack, axes, origin, focal_px: float):
-    """The track's image point and its covariance (px^2) from the position's, or None if not imaged."""
-    x, y, z = _camera(track.position_ned_m, axes, origin)
+def _gate_costs(track: ImageTrack, axes, origin, focal_px: float, centres, noise) -> list[float] | None:
+    """nu' S^-1 nu of each blob (its centre, its noise in px^2) against the track's image point,
+    S = P_pos J J^T + noise I with J the projection's Jacobian there; None if not imaged. Plain
+    floats: a frame holds a few blobs, and these only gate and rank (an ulp changes neither)."""
+    x, y, z = _camera(track.position_ned_m, axes, origin).tolist()
     if z <= _MIN_DEPTH_M:
         return None
-    J = focal_px / z * np.array([[1.0, 0.0, -x / z], [0.0, 1.0, -y / z]])
-    return np.array([focal_px * x / z, focal_px * y / z]), track.covariance[0, 0] * (J @ J.T)
+    k, xz, yz = focal_px / z, x / z, y / z
+    p = float(track.covariance[0, 0])
+    s00, s01, s11 = p * k * k * (1.0 + xz * xz), p * k * k * xz * yz, p * k * k * (1.0 + yz * yz)
+    u0, v0 = k * x, k * y
+    out = []
+    for (u, v), n in zip(centres, noise):  # 2 x 2: Cramer's rule
+        nu0, nu1, a, d = u - u0, v - v0, s00 + n, s11 + n
+        out.append((d * nu0 * nu0 - 2.0 * s01 * nu0 * nu1 + a * nu1 * nu1) / (a * d - s01 * s01))
+    return out
 
 
 def _back_projected(blob: Blob, range_m: float, axes, origin, focal_px: float) -> np.ndarray:
@@ -187,19 +207,11 @@ class ImageTracker:
         axes, origin = camera_axes_ned, camera_position_ned_m
         detections = [(b, r) for b, r in blobs_with_ranges if b.kind == OBSTACLE]
         predicted = [_predicted(t, frame_time_s, config) for t in self.tracks]
-        cost = np.full((len(predicted), len(detections)), np.inf)
-        centres = np.array([(b.u_centre_px, b.v_centre_px) for b, _ in detections]).reshape(-1, 2)
-        noise = _PIXEL_NOISE_PX2 + np.array([b.area_px for b, _ in detections]) / 10.0
-        for i, track in enumerate(predicted):
-            projection = _projection(track, axes, origin, focal_px)
-            if projection is None:
-                continue
-            uv, S_track = projection
-            # nu' S^-1 nu for every blob at once, S = S_track + noise I (2 x 2: Cramer's rule)
-            nu0, nu1 = centres[:, 0] - uv[0], centres[:, 1] - uv[1]
-            a, b, d = S_track[0, 0] + noise, S_track[0, 1], S_track[1, 1] + noise
-            cost[i] = (d * nu0 * nu0 - 2.0 * b * nu0 * nu1 + a * nu1 * nu1) / (a * d - b * b)
-        assigned = dict(_assign(cost, config.gate_chi2))
+        centres = [(b.u_centre_px, b.v_centre_px) for b, _ in detections]
+        noise = [_PIXEL_NOISE_PX2 + b.area_px / 10.0 for b, _ in detections]
+        unseen = [math.inf] * len(detections)
+        cost = [_gate_costs(track, axes, origin, focal_px, centres, noise) or unseen for track in predicted]
+        assigned = dict(_assign(np.array(cost).reshape(len(predicted), len(detections)), config.gate_chi2))
 
         tracks = []
         for i, track in enumerate(predicted):
@@ -229,7 +241,7 @@ def _hit(track: ImageTrack, blob, range_m, axes, origin, focal_px, config: Track
     r = config.position_noise_m**2
     pos, vel, P = track.position_ned_m, track.velocity_ned_mps, track.covariance
     if range_m is not None:
-        predicted_range_m = float(np.linalg.norm(_camera(pos, axes, origin)))
+        predicted_range_m = norm(_camera(pos, axes, origin))
         if (range_m - predicted_range_m) ** 2 < config.gate_chi2 * (P[0, 0] + r):
             z = _back_projected(blob, range_m, axes, origin, focal_px)
             pos, vel, P = (

@@ -107,11 +107,12 @@ def detect_frame(
     if sigma > 0:
         image = cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
     blobs, dropped = [], 0
-    for kind, mode, threshold in (
-        (OBSTACLE, cv2.THRESH_BINARY_INV, t_obstacle),
-        (BEACON, cv2.THRESH_BINARY, t_beacon),
+    rows = _class_rows(image, math.floor(t_obstacle), math.floor(t_beacon))  # one pass for both
+    for kind, mode, threshold, held in (
+        (OBSTACLE, cv2.THRESH_BINARY_INV, t_obstacle, rows[:2]),
+        (BEACON, cv2.THRESH_BINARY, t_beacon, rows[2:]),
     ):
-        mask, mask_row, contours = _class_mask(image, threshold, mode == cv2.THRESH_BINARY)
+        mask, mask_row, contours = _class_mask(image, threshold, mode == cv2.THRESH_BINARY, held)
         kept = _largest(contours, MAX_BLOBS_PER_CLASS)
         dropped += len(contours) - len(kept)
         for contour in kept:
@@ -121,18 +122,24 @@ def detect_frame(
     return Detections(tuple(blobs), dropped)
 
 
-def _class_mask(image: np.ndarray, threshold: float, bright: bool) -> tuple[np.ndarray, int, tuple]:
+def _class_mask(
+    image: np.ndarray, threshold: float, bright: bool, held: tuple[int, int] | None = None
+) -> tuple[np.ndarray, int, tuple]:
     """``cv2.threshold``'s mask of the pixels above ``threshold`` (``bright``) or not above it, as
     rows [first, first + len(mask)) of the frame's mask (every other row is 0), ``first``, and the
     outer contours (``cv2.findContours``), the same as over the whole frame. Only the rows that
     hold such a pixel, and two either side, are thresholded and traced (a frame's obstacles are a
-    few small discs: most rows hold none); a blob's box grown by 2 px lies within them."""
+    few small discs: most rows hold none); a blob's box grown by 2 px lies within them. ``held``:
+    those rows, [first, end), where ``_class_rows`` found them already."""
     level = math.floor(threshold)  # what OpenCV compares an 8-bit image with
     mode = cv2.THRESH_BINARY if bright else cv2.THRESH_BINARY_INV
     if not 0 <= level < 255:
         mask = cv2.threshold(image, threshold, 1, mode)[1]
         return mask, 0, cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)[0]
-    first, end = _rows_holding(image, level, bright)
+    if held is None:
+        rows = _class_rows(image, level, level)
+        held = rows[2:] if bright else rows[:2]
+    first, end = held
     if first == end:
         return image[:0], 0, ()
     first, end = max(first - 2, 0), min(end + 2, image.shape[0])
@@ -142,18 +149,26 @@ def _class_mask(image: np.ndarray, threshold: float, bright: bool) -> tuple[np.n
 
 
 @njit(cache=True)
-def _rows_holding(image, level, bright):
-    """[first, end) of the rows that hold a pixel above ``level`` (``bright``) or not above it."""
+def _class_rows(image, dark_level, bright_level):
+    """[first, end) of the rows that hold a pixel not above ``dark_level``, then of those that
+    hold one above ``bright_level``: (dark_first, dark_end, bright_first, bright_end), (0, 0)
+    for a class no row holds."""
     h, w = image.shape
-    first, end = h, 0
+    dark_first, dark_end, bright_first, bright_end = h, 0, h, 0
     for row in range(h):
         lo, hi = np.uint8(255), np.uint8(0)
         for col in range(w):  # a row's extremes: a loop the compiler vectorises
             p = image[row, col]
             lo, hi = min(lo, p), max(hi, p)
-        if (hi > level) if bright else (lo <= level):
-            first, end = min(first, row), row + 1
-    return (first, end) if end else (0, 0)
+        if lo <= dark_level:
+            dark_first, dark_end = min(dark_first, row), row + 1
+        if hi > bright_level:
+            bright_first, bright_end = min(bright_first, row), row + 1
+    if not dark_end:
+        dark_first = 0
+    if not bright_end:
+        bright_first = 0
+    return dark_first, dark_end, bright_first, bright_end
 
 
 def _largest(contours, limit: int) -> list:
