@@ -107,3 +107,35 @@ def test_the_sphere_kernel_paints_the_frame_it_painted_before_to_the_bit(seed):
     assert painted > 20
     assert not np.array_equal(ours, background)
     assert np.array_equal(ours, reference)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_a_rows_covered_run_holds_only_covered_pixels_and_nearly_all_of_them(seed):
+    from harness.perception.render import _covered_run, _is_covered
+
+    cx, cy = OPTICS.principal_point_px
+    f = OPTICS.focal_px
+    rows_with_a_run = 0
+    for c, radius, *_ in spheres(seed):
+        box = _sphere_box(OPTICS, c, radius)
+        if box is None:
+            continue
+        col0, col1, row0, row1 = box
+        d2 = float(c @ c)
+        alpha = math.asin(radius / math.sqrt(d2))
+        cos_out2, cos_in2 = math.cos(alpha + 0.5 / f) ** 2 * d2, math.cos(max(alpha - 0.5 / f, 0.0)) ** 2 * d2
+        xs = (np.arange(col0, col1) - cx) / f
+        for row in range(row0, row1):
+            y = (row - cy) / f
+            first, last = _covered_run(xs, y, *c, cos_in2, cos_out2, f, cx, col0, col1)
+            dot, q = xs * c[0] + y * c[1] + c[2], 1.0 + xs * xs + y * y  # _is_covered's steps
+            covered = (
+                col0 + np.flatnonzero((dot > 0) & (dot * dot >= cos_out2 * q) & (dot * dot >= cos_in2 * q))
+            ).tolist()
+            if last >= first:
+                assert _is_covered(xs[first - col0], y, *c, cos_in2, cos_out2)
+                rows_with_a_run += 1
+                assert set(range(first, last + 1)) <= set(covered)
+            # the run leaves out at most two pixels at either end of a row's covered pixels
+            assert last - first + 1 >= len(covered) - 4 or covered != list(range(covered[0], covered[-1] + 1))
+    assert rows_with_a_run > 100

@@ -123,37 +123,78 @@ def _paint_sphere(
         y = (row - cy) / f
         # the row's wholly covered pixels: one run across the disc, painted without a branch (a
         # loop the compiler vectorises); the rest, the edge's and the box's corners, one by one
-        first, last, inside = col1, col0 - 1, 0
-        for col in range(col0, col1):
-            x = xs[col - col0]
-            dot = x * c0 + y * c1 + c2
-            q = 1.0 + x * x + y * y
-            if dot > 0.0 and dot * dot >= cos_out2 * q and dot * dot >= cos_in2 * q:
-                first, last, inside = min(first, col), col, inside + 1
-        if inside != last - first + 1:  # not one run (rounding at a grazing edge): all one by one
-            first, last = col1, col1 - 1
+        first, last = _covered_run(xs, y, c0, c1, c2, cos_in2, cos_out2, f, cx, col0, col1)
         _shade_run(values[first - col0 : last + 1 - col0], xs[first - col0 : last + 1 - col0], y, shading)
         for col in range(first, last + 1):
             old = float(img[row, col])
             img[row, col] = np.uint8(old + 1.0 * (values[col - col0] - old) + 0.5)
-        for col in range(col0, col1):
-            if first <= col <= last:
-                continue
-            x = xs[col - col0]
-            q = 1.0 + x * x + y * y
-            dot = x * c0 + y * c1 + c2
-            if dot <= 0.0 or dot * dot < cos_out2 * q:
-                continue
-            cover = 1.0
-            if dot * dot < cos_in2 * q:
-                cr0, cr1, cr2 = y * c2 - c1, c0 - x * c2, x * c1 - y * c0
-                psi = math.atan2(math.sqrt(cr0 * cr0 + cr1 * cr1 + cr2 * cr2), dot)
-                cover = min(0.5 - (psi - alpha) * f * q, 1.0)  # 1 / (f q) = cos^2(beta) / f
-                if cover <= 0.0:
-                    continue
-            value = _sphere_value(x, y, q, dot, shading)
-            old = float(img[row, col])
-            img[row, col] = np.uint8(old + cover * (value - old) + 0.5)
+        for col in range(col0, min(first, col1)):  # the edge's pixels and the box's corners
+            _paint_edge_pixel(img, row, col, xs[col - col0], y, alpha, cos_in2, cos_out2, f, shading)
+        for col in range(max(last + 1, col0), col1):
+            _paint_edge_pixel(img, row, col, xs[col - col0], y, alpha, cos_in2, cos_out2, f, shading)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _paint_edge_pixel(img, row, col, x, y, alpha, cos_in2, cos_out2, f, shading):
+    """One pixel outside the covered run: its coverage by the anti-aliased edge, then its blend."""
+    c0, c1, c2 = shading[0], shading[1], shading[2]
+    q = 1.0 + x * x + y * y
+    dot = x * c0 + y * c1 + c2
+    if dot <= 0.0 or dot * dot < cos_out2 * q:
+        return
+    cover = 1.0
+    if dot * dot < cos_in2 * q:
+        cr0, cr1, cr2 = y * c2 - c1, c0 - x * c2, x * c1 - y * c0
+        psi = math.atan2(math.sqrt(cr0 * cr0 + cr1 * cr1 + cr2 * cr2), dot)
+        cover = min(0.5 - (psi - alpha) * f * q, 1.0)  # 1 / (f q) = cos^2(beta) / f
+        if cover <= 0.0:
+            return
+    value = _sphere_value(x, y, q, dot, shading)
+    old = float(img[row, col])
+    img[row, col] = np.uint8(old + cover * (value - old) + 0.5)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def _is_covered(x, y, c0, c1, c2, cos_in2, cos_out2):
+    """Whether the ray (x, y, 1) is wholly inside the sphere's disc (coverage 1)."""
+    dot = x * c0 + y * c1 + c2
+    q = 1.0 + x * x + y * y
+    return dot > 0.0 and dot * dot >= cos_out2 * q and dot * dot >= cos_in2 * q
+
+
+@njit(cache=True, error_model="numpy")
+def _covered_run(xs, y, c0, c1, c2, cos_in2, cos_out2, f, cx, col0, col1):
+    """[first, last] of columns in [col0, col1) whose pixels in row ``y`` are wholly covered (an
+    empty run where none is found): the chord of the cone dot^2 = cos_in2 q, a quadratic in x,
+    a pixel inside its ends, its two ends tested as every pixel is. Where the chord is not
+    bounded (a sphere near the image's edge of a wide cone) or an end fails its test, every
+    column is tested and the run is theirs if they form one. Pixels left out of the run are
+    painted one by one, to the same values: the run only makes the work cheaper."""
+    e = y * c1 + c2
+    a = c0 * c0 - cos_in2  # (c0 x + e)^2 - K (x^2 + 1 + y^2) >= 0 : a x^2 + b x + c >= 0
+    b = 2.0 * c0 * e
+    c = e * e - cos_in2 * (1.0 + y * y)
+    if a < 0.0:
+        disc = b * b - 4.0 * a * c
+        if disc <= 0.0:
+            return col1, col1 - 1
+        root = math.sqrt(disc)
+        x_lo, x_hi = (-b + root) / (2.0 * a), (-b - root) / (2.0 * a)  # a < 0: x_lo <= x_hi
+        first = max(int(math.ceil(cx + f * x_lo)) + 1, col0)
+        last = min(int(math.floor(cx + f * x_hi)) - 1, col1 - 1)
+        if first > last:
+            return col1, col1 - 1
+        if _is_covered(xs[first - col0], y, c0, c1, c2, cos_in2, cos_out2) and _is_covered(
+            xs[last - col0], y, c0, c1, c2, cos_in2, cos_out2
+        ):
+            return first, last
+    first, last, inside = col1, col0 - 1, 0
+    for col in range(col0, col1):
+        if _is_covered(xs[col - col0], y, c0, c1, c2, cos_in2, cos_out2):
+            first, last, inside = min(first, col), col, inside + 1
+    if inside != last - first + 1:  # not one run (rounding at a grazing edge): all one by one
+        return col1, col1 - 1
+    return first, last
 
 
 @njit(cache=True, error_model="numpy")
@@ -196,12 +237,13 @@ def _tangent_bounds(c_lat: float, c_z: float, radius: float) -> tuple[float, flo
 def _sphere_box(optics: Optics, c: np.ndarray, radius: float) -> tuple[int, int, int, int] | None:
     """Pixel box [col0, col1) x [row0, row1) holding the sphere's image, None when it is not seen."""
     w, h, f = optics.width_px, optics.height_px, optics.focal_px
-    if float(c @ c) <= radius * radius or c[2] <= -radius:  # camera inside, or wholly behind
+    cam_x, cam_y, cam_z = c.tolist()  # plain floats: the same arithmetic, without numpy's scalars
+    if float(c @ c) <= radius * radius or cam_z <= -radius:  # camera inside, or wholly behind
         return None
-    if c[2] <= radius:  # straddles the camera's plane: its image is unbounded
+    if cam_z <= radius:  # straddles the camera's plane: its image is unbounded
         return 0, w, 0, h
     cx, cy = optics.principal_point_px
-    (x0, x1), (y0, y1) = _tangent_bounds(c[0], c[2], radius), _tangent_bounds(c[1], c[2], radius)
+    (x0, x1), (y0, y1) = _tangent_bounds(cam_x, cam_z, radius), _tangent_bounds(cam_y, cam_z, radius)
     m = _BBOX_MARGIN_PX
     col0, col1 = max(math.floor(cx + f * x0) - m, 0), min(math.ceil(cx + f * x1) + m + 1, w)
     row0, row1 = max(math.floor(cy + f * y0) - m, 0), min(math.ceil(cy + f * y1) + m + 1, h)
@@ -232,18 +274,18 @@ def render_ideal(
             raise ValueError("render: a scene with terrain, clouds or haze needs the camera's position")
         img = _textured_background(optics, a, np.asarray(camera_position_ned_m, float), scene)
     visibility = scene.visibility_m
-    light = a @ sun
-    for obj in sorted(objects, key=lambda o: -norm(o.centre_cam_m)):
-        c = np.asarray(obj.centre_cam_m, float)
+    light = (a @ sun).tolist()
+    placed = [(norm(c), c, obj) for obj in objects for c in (np.asarray(obj.centre_cam_m, float),)]
+    for distance_m, c, obj in sorted(placed, key=lambda p: -p[0]):  # the farthest first
         box = _sphere_box(optics, c, obj.radius_m)
         if box is None:
             continue
         beacon = obj.kind == BEACON
-        keep = math.exp(-norm(c) / visibility) if visibility else 1.0
+        keep = math.exp(-distance_m / visibility) if visibility else 1.0
         ambient, lit = obj.albedo * E_SKY_DN, obj.albedo * (E_SKY_DN + E_SUN_DN)
         _paint_sphere(
-            img, c[0], c[1], c[2], float(obj.radius_m), BEACON_RADIANCE_DN if beacon else 0.0, not beacon,
-            ambient, lit, light[0], light[1], light[2], keep, SKY_HORIZON_DN, f, cx, cy, *box,
+            img, *c.tolist(), float(obj.radius_m), BEACON_RADIANCE_DN if beacon else 0.0, not beacon,
+            ambient, lit, *light, keep, SKY_HORIZON_DN, f, cx, cy, *box,
         )  # fmt: skip
     return img
 
