@@ -295,3 +295,26 @@ def test_scorer_counts_clutters_tracks_and_times_the_first_confirmed_track():
     assert s["false_detections_per_frame"] == 0.0
     json.dumps(s, allow_nan=False)
     assert Scorer(OPTICS).summary()["false_detections_per_frame"] is None
+
+
+@pytest.mark.parametrize("optics", [OPTICS, Optics(F, 640, 480, k1=-0.2, k2=0.05)])
+def test_a_few_blobs_get_the_same_candidates_blob_by_blob_as_over_arrays(optics):
+    from harness.perception.associate import _FEW_BLOBS, _BlobArrays
+
+    rng = np.random.default_rng(4)
+    scorer = Scorer(optics)
+    compared = 0
+    for _ in range(300):
+        n = int(rng.integers(1, _FEW_BLOBS + 1))
+        blobs = [
+            blob_at(*rng.normal(0.0, 60.0, 2), rng.uniform(0.5, 15.0), rng.choice([OBSTACLE, BEACON]))
+            for _ in range(n)
+        ]
+        near, z = blobs[int(rng.integers(n))], rng.uniform(40.0, 400.0)  # a truth by some blob
+        u, v = near.u_px + rng.normal(0.0, 4.0), near.v_px + rng.normal(0.0, 4.0)
+        p = np.array([u * z / F, v * z / F, z])
+        truth = truth_of("A", p, rng.uniform(1.0, 8.0), kind=rng.choice([OBSTACLE, BEACON]))
+        few = scorer.candidates(truth, blobs)
+        assert few == scorer.candidates(truth, _BlobArrays.of(blobs))
+        compared += len(few)
+    assert compared > 50  # candidates were found, not only empty lists

@@ -402,9 +402,11 @@ class Scorer:
     def _distorted(self, u_px: float, v_px: float) -> tuple[float, float]:
         """(col, row) of an undistorted image point in the rendered image (radial k1, k2)."""
         o = self.optics
+        cx, cy = o.principal_point_px
+        if not (o.k1 or o.k2):
+            return cx + u_px, cy + v_px  # s is 1 exactly
         r2 = (u_px**2 + v_px**2) / o.focal_px**2
         s = 1.0 + o.k1 * r2 + o.k2 * r2**2
-        cx, cy = o.principal_point_px
         return cx + u_px * s, cy + v_px * s
 
     def candidates(self, truth: TruthObject, blobs: Sequence[Blob] | _BlobArrays) -> list[int]:
@@ -415,13 +417,14 @@ class Scorer:
         col, row = self._distorted(u, v)
         m = self.match_px + 0.5  # pixel i covers [i - 0.5, i + 0.5]
         if not isinstance(blobs, _BlobArrays) and len(blobs) <= _FEW_BLOBS:
-            # the same tests blob by blob (np.hypot: the same to the bit as the arrays' below)
+            # the same tests blob by blob (math.hypot may differ from np.hypot in the last bit,
+            # which moves a candidate only on the reach's circle itself)
             return [
                 j
                 for j, b in enumerate(blobs)
                 if b.kind == truth.kind
                 and (
-                    np.hypot(b.u_px - u, b.v_px - v) <= reach
+                    math.hypot(b.u_px - u, b.v_px - v) <= reach
                     or (
                         b.bbox_px[0] - m <= col <= b.bbox_px[0] + b.bbox_px[2] - 1 + m
                         and b.bbox_px[1] - m <= row <= b.bbox_px[1] + b.bbox_px[3] - 1 + m
