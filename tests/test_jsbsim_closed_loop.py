@@ -136,3 +136,20 @@ def test_turbulence_is_seeded(kind, calm_airspeed_std):
     # 0.02 this test asked for before; turbulence spreads it 4 to 7 times as much
     for trace in (a, c):
         assert trace["airspeed_mps"].std() > 3 * calm_airspeed_std
+
+
+@pytest.mark.loop
+def test_a_run_reuses_the_trim_of_its_airframe_and_flies_the_same(monkeypatch):
+    import harness.plants.jsbsim_plant as plant_module
+
+    trims, trim = [], plant_module.trim
+    monkeypatch.setattr(plant_module, "_TRIMMED", {})
+    monkeypatch.setattr(plant_module, "trim", lambda *a, **k: trims.append(k) or trim(*a, **k))
+    short = ("duration_s=3.0",)
+    first, again = (run(load_scenario("paper", short), "jsbsim", "nmpc") for _ in range(2))
+    heavier = run(load_scenario("paper", (*short, "aircraft.mass_scale=1.1")), "jsbsim", "nmpc")
+    assert len(trims) == 2  # the paper's airframe once, the heavier one once
+    for name in first.trace:
+        if name != "solve_ms":
+            np.testing.assert_array_equal(first.trace[name], again.trace[name], err_msg=name)
+    assert not np.array_equal(first.trace["elevator_cmd"], heavier.trace["elevator_cmd"])

@@ -25,7 +25,9 @@ from harness.plants.jsbsim_model import (
     SLUG,
     AirframeError,
     Perturbation,
+    Trim,
     apply_properties,
+    model_path,
     new_fdm,
     set_initial_conditions,
     steady_accelerations,
@@ -37,6 +39,8 @@ from harness.sim.autopilot import Trim as AutopilotTrim
 from harness.sim.geometry import DEG_TO_RAD, camera_mount, earth_radii, ned_to_geodetic
 from harness.sim.random_streams import stream_seed
 
+_TRIMMED: dict = {}  # JSBSimPlant._trimmed's, by airframe and flight condition
+_TRIMS_KEPT = 256
 _TURBULENCE_TYPE = {"none": 0, "milspec": 3, "tustin": 4}
 # autopilot_law's measurements, in its order (airspeed in ft/s), and the surfaces it commands
 _AUTOPILOT_SENSORS = (
@@ -190,16 +194,9 @@ class JsbsimPlant:
         home = sc.home
         lat, lon, alt = ned_to_geodetic(sc.uav.position_m, home.lat_deg, home.lon_deg, home.alt_msl_m)
         gamma0 = math.radians(sc.uav.flight_path_deg)
-        self.trim = trim(
-            model,
-            folder,
-            self.perturbation,
-            alt_msl_m=alt,
-            airspeed_mps=sc.uav.airspeed_mps,
-            flight_path_rad=gamma0,
-        )
-
         fdm = new_fdm(model, folder, self.dt_s)
+        self.mass_kg = fdm["inertia/mass-slugs"] * SLUG
+        self.trim, (idle, full, slope) = self._trimmed(folder, alt, gamma0)
         apply_properties(fdm, self.perturbation)
         set_initial_conditions(
             fdm,
@@ -225,8 +222,6 @@ class JsbsimPlant:
             fdm["atmosphere/turbulence/milspec/windspeed_at_20ft_AGL-fps"] = max(sc.wind.speed_mps, 1.0) / FT
         self.fdm = fdm
         self._bind(fdm)
-        self.mass_kg = fdm["inertia/mass-slugs"] * SLUG
-        idle, full, slope = self._thrust_changes(folder, alt, self.mass_kg)
         self.autopilot = Autopilot(
             sc.autopilot,
             AutopilotTrim(
@@ -257,10 +252,27 @@ class JsbsimPlant:
         )
         return self.state()
 
-    def _thrust_changes(self, folder, alt, mass_kg) -> tuple[float, float, float]:
+    def _trimmed(self, folder, alt: float, gamma0: float) -> tuple[Trim, tuple[float, float, float]]:
+        """The trim and the thrust changes about it (``_thrust_changes``): a function of the
+        airframe (its file and its perturbation), the altitude, the airspeed and the flight path,
+        which a process computes once for each (a campaign's runs over wind, sensors or timing
+        share one airframe; the trim's 25 fresh JSBSim instances cost 40 ms a run)."""
+        sc, model = self.scenario, self.scenario.aircraft.model
+        stamp = model_path(model).stat()
+        key = (model, stamp.st_mtime_ns, stamp.st_size, self.perturbation, alt, sc.uav.airspeed_mps, gamma0)
+        if key not in _TRIMMED:
+            tr = trim(
+                model, folder, self.perturbation, alt_msl_m=alt, airspeed_mps=sc.uav.airspeed_mps,
+                flight_path_rad=gamma0,
+            )  # fmt: skip
+            if len(_TRIMMED) >= _TRIMS_KEPT:
+                del _TRIMMED[next(iter(_TRIMMED))]  # the oldest
+            _TRIMMED[key] = tr, self._thrust_changes(tr, folder, alt, self.mass_kg)
+        return _TRIMMED[key]
+
+    def _thrust_changes(self, tr: Trim, folder, alt, mass_kg) -> tuple[float, float, float]:
         """Thrust change from the trim (N) at throttle 0 and 1, and its slope at the trim,
         from the axial acceleration (the thrust line is the body x axis: du/dt changes by dT/m)."""
-        tr = self.trim
 
         def udot(throttle):
             return steady_accelerations(
