@@ -247,3 +247,28 @@ def test_outer_outlines_filled_in_one_call_cover_what_each_fills_alone(seed):
         together = np.zeros_like(mask)
         cv2.drawContours(together, pick, -1, 1, cv2.FILLED)
         assert np.array_equal(together, each)
+
+
+@pytest.mark.parametrize("seed", range(30))
+def test_a_contour_alone_in_its_box_is_the_masks_pixels_there(seed):
+    """Where no other outer contour's box meets a contour's grown box (detect._alone), the mask
+    over the box is the filled contour and the mask: what detect._blob skips drawing."""
+    from harness.perception.detect import _alone
+
+    image = textured_frame(seed) if seed % 2 else sparse_frame(seed)
+    h, w = image.shape
+    checked = found = 0
+    for mask in ((image < 100).view(np.uint8), (image > 160).view(np.uint8)):
+        contours = contours_of(mask)
+        found += len(contours)
+        boxes = [cv2.boundingRect(c) for c in contours]
+        for c, box in zip(contours, boxes):
+            if not _alone(box, boxes):
+                continue
+            col, row, cw, ch = box
+            c0, r0, c1, r1 = max(col - 2, 0), max(row - 2, 0), min(col + cw + 2, w), min(row + ch + 2, h)
+            drawn = np.zeros((r1 - r0, c1 - c0), np.uint8)
+            cv2.drawContours(drawn, [c], -1, 1, cv2.FILLED, offset=(-c0, -r0))
+            assert np.array_equal(drawn & mask[r0:r1, c0:c1], mask[r0:r1, c0:c1])
+            checked += 1
+    assert checked > 0 or not found

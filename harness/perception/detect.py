@@ -115,8 +115,12 @@ def detect_frame(
         mask, mask_row, contours = _class_mask(image, threshold, mode == cv2.THRESH_BINARY, held)
         kept = _largest(contours, MAX_BLOBS_PER_CLASS)
         dropped += len(contours) - len(kept)
+        boxes = [cv2.boundingRect(c) for c in contours] if len(contours) > 1 else None
         for contour in kept:
-            blob = _blob(kind, image, mask, contour, optics, grid, min_area_px, mask_row=mask_row)
+            alone = boxes is None or _alone(cv2.boundingRect(contour), boxes)
+            blob = _blob(
+                kind, image, mask, contour, optics, grid, min_area_px, mask_row=mask_row, alone=alone
+            )
             if blob is not None:
                 blobs.append(blob)
     return Detections(tuple(blobs), dropped)
@@ -182,6 +186,15 @@ def _largest(contours, limit: int) -> list:
     return [contours[i] for i in keep]
 
 
+def _alone(box, boxes) -> bool:
+    """Whether ``box`` (col, row, width, height) grown by 2 px meets none of ``boxes`` but itself
+    (a contour's own box is among them, once)."""
+    col, row, w, h = box
+    c0, r0, c1, r1 = col - 2, row - 2, col + w + 2, row + h + 2
+    met = sum(1 for c, r, bw, bh in boxes if c < c1 and c + bw > c0 and r < r1 and r + bh > r0)
+    return met == 1
+
+
 def _blob(
     kind: Kind,
     image,
@@ -192,18 +205,24 @@ def _blob(
     min_area_px: float,
     dark: bool | None = None,
     mask_row: int = 0,
+    alone: bool = False,
 ) -> Blob | None:
     """The blob of one contour of ``mask`` (the frame's rows from ``mask_row`` on): its sub-pixel
     moments over the edge band (candidates.blob_moments, over the contour's box grown by 2 px),
     then the off-axis correction. ``dark``: the object is darker than its background (default:
-    obstacles are, the beacon is not)."""
+    obstacles are, the beacon is not). ``alone``: no other outer contour's box meets this one's
+    grown box, so every mask pixel in it is this contour's or lies in its holes (findContours'
+    outer contours: a component in a hole has none of its own), which the filled contour holds."""
     dark = kind == OBSTACLE if dark is None else dark
     col, row, w, h = cv2.boundingRect(contour)
     c0, r0 = max(col - 2, 0), max(row - 2, 0)
     c1, r1 = min(col + w + 2, optics.width_px), min(row + h + 2, optics.height_px)
-    component = np.zeros((r1 - r0, c1 - c0), np.uint8)
-    cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
-    component &= mask[r0 - mask_row : r1 - mask_row, c0:c1]
+    if alone:  # the filled contour and the mask agree over the box (read, never written)
+        component = mask[r0 - mask_row : r1 - mask_row, c0:c1]
+    else:
+        component = np.zeros((r1 - r0, c1 - c0), np.uint8)
+        cv2.drawContours(component, [contour], -1, 1, cv2.FILLED, offset=(-c0, -r0))
+        component &= mask[r0 - mask_row : r1 - mask_row, c0:c1]
     # OpenCV's vectorised filters beat the per-pixel windows on a large box; same values
     big = component.size > _LAZY_LEVELS_MAX_PX
     filtered = filtered_levels(image[r0:r1, c0:c1], component, dark) if big else NOT_FILTERED
