@@ -71,7 +71,7 @@ def _assign(cost: np.ndarray, gate: float) -> list[tuple[int, int]]:
 def _centre_ray(blob: Blob, focal_px: float) -> np.ndarray:
     """Unit camera-frame ray of the blob's corrected centre (the sphere's centre direction)."""
     ray = np.array([blob.u_centre_px, blob.v_centre_px, focal_px])
-    return ray / np.linalg.norm(ray)
+    return ray / norm(ray)
 
 
 # ---------------------------------------------------------------- range returns

@@ -29,7 +29,7 @@ from harness.perception.associate import (
     pair_ranges,
     scene_obstacles,
 )
-from harness.perception.camera import camera_point
+from harness.perception.camera import camera_point, camera_points, norm
 from harness.perception.contrast import detect_by_contrast
 from harness.perception.detect import detect_frame
 from harness.perception.evidence import DetectionLog, contrast_dn
@@ -110,14 +110,10 @@ class RenderedPerception:
 
     # -- sensing -------------------------------------------------------------------------------
     def _objects(self, state: PlantState, world: World) -> list[RenderObject]:
-        axes, pos = state.camera_axes_ned, state.position_ned_m
-        objects = [
-            RenderObject(
-                OBSTACLE, o.name, camera_point(axes, pos, world.obstacles_ned_m[o.name]), o.radius_m, o.albedo
-            )
-            for o in self.scenario.obstacles
-        ]
-        beacon = camera_point(axes, pos, world.destination_ned_m)
+        obstacles = self.scenario.obstacles
+        points = np.array([*(world.obstacles_ned_m[o.name] for o in obstacles), world.destination_ned_m], float)
+        *centres, beacon = camera_points(state.camera_axes_ned, state.position_ned_m, points)  # one call
+        objects = [RenderObject(OBSTACLE, o.name, c, o.radius_m, o.albedo) for o, c in zip(obstacles, centres)]
         return [*objects, RenderObject(BEACON, "destination", beacon, self.scenario.camera.beacon_radius_m)]
 
     def _range_returns(self, objects: list[RenderObject]) -> tuple[RangeReturn, ...]:
@@ -244,7 +240,7 @@ class RenderedPerception:
         beacons = [b for b in c.blobs if b.kind == BEACON]
         if beacons:
             ray = self._beacon_ray(beacons, f)
-            self.destination_ray_ned = f.camera_axes_ned.T @ (ray / np.linalg.norm(ray))
+            self.destination_ray_ned = f.camera_axes_ned.T @ (ray / norm(ray))
         self.last_capture = c
 
     def _beacon_ray(self, beacons: list[Blob], f: Frame) -> np.ndarray:
