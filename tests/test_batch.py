@@ -608,6 +608,8 @@ def test_the_local_pool_has_no_more_workers_than_runs(tmp_path, monkeypatch, cap
 def test_a_scheduler_that_does_not_answer_is_refused_before_anything_is_written(tmp_path, capsys):
     import socket
 
+    pytest.importorskip("distributed")  # without it: the next test
+
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         address = f"tcp://127.0.0.1:{s.getsockname()[1]}"
@@ -622,3 +624,17 @@ def test_a_scheduler_that_does_not_answer_is_refused_before_anything_is_written(
         err.startswith(f"error: --scheduler {address}: no Dask scheduler answered (") and err.count("\n") == 1
     )
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.cli
+def test_a_scheduler_without_dask_installed_is_refused_in_one_line(tmp_path, capsys, monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "distributed", None)  # as if the dask extra were not installed
+    out = tmp_path / "out"
+    assert (
+        main(["batch", str(tiny_sweep(tmp_path)), "--out", str(out), "--scheduler", "tcp://127.0.0.1:1"]) == 2
+    )
+    err = capsys.readouterr().err
+    assert err == "error: --scheduler tcp://127.0.0.1:1: Dask is not installed (pip install -e '.[dask]')\n"
+    assert not out.exists()

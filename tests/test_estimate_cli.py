@@ -382,6 +382,8 @@ def test_runs_that_errored_are_inconclusive(harness_cli, tmp_path):
 def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys, monkeypatch):
     import socket
 
+    pytest.importorskip("distributed")  # without it: test_batch.py's test of that
+
     from harness.campaign import runtime
 
     monkeypatch.setattr(runtime, "SCHEDULER_TIMEOUT_S", 1.0)  # the wait, not the refusal, is what costs

@@ -489,6 +489,8 @@ def test_cmaes_takes_any_seed(seed):
 def test_a_scheduler_that_does_not_answer_leaves_nothing_behind(tmp_path, capsys):
     import socket
 
+    pytest.importorskip("distributed")  # without it: test_batch.py's test of that
+
     with socket.socket() as s:  # a port nothing listens on
         s.bind(("127.0.0.1", 0))
         address = f"tcp://127.0.0.1:{s.getsockname()[1]}"

@@ -34,8 +34,14 @@ class SchedulerError(ValueError):
 
 
 def connect_scheduler(address: str):
-    """A Dask client of the scheduler at `address`, or SchedulerError within SCHEDULER_TIMEOUT_S."""
-    from distributed import Client
+    """A Dask client of the scheduler at `address`, or SchedulerError within SCHEDULER_TIMEOUT_S
+    (or at once, where Dask is not installed)."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise SchedulerError(
+            f"--scheduler {address}: Dask is not installed (pip install -e '.[dask]')"
+        ) from None
 
     try:
         return Client(address, timeout=SCHEDULER_TIMEOUT_S)
