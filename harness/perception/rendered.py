@@ -174,11 +174,13 @@ class RenderedPerception:
         tracker back-projects with."""
         believed = state if believed is None else believed
         axes = state.camera_axes_ned
-        rates = camera_rates_rps(
-            self._previous[1] if self._previous else None,
-            axes,
-            world.time_s - self._previous[0] if self._previous else 0.0,
-        )
+        rates = (0.0, 0.0, 0.0)  # only the motion blur uses them
+        if self.effects.exposure_s > 0:
+            rates = camera_rates_rps(
+                self._previous[1] if self._previous else None,
+                axes,
+                world.time_s - self._previous[0] if self._previous else 0.0,
+            )
         self._previous = (world.time_s, axes)
         objects = self._objects(state, world)
         truth = self._truth(objects, state)
