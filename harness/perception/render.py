@@ -180,10 +180,12 @@ def _covered_run(xs, y, c0, c1, c2, cos_in2, cos_out2, f, cx, col0, col1):
             return col1, col1 - 1
         root = math.sqrt(disc)
         x_lo, x_hi = (-b + root) / (2.0 * a), (-b - root) / (2.0 * a)  # a < 0: x_lo <= x_hi
-        first = max(int(math.ceil(cx + f * x_lo)) + 1, col0)
-        last = min(int(math.floor(cx + f * x_hi)) - 1, col1 - 1)
-        if first > last:
+        # clipped to the box as floats: a nearly flat chord's far root may lie beyond any integer
+        lo = max(math.ceil(cx + f * x_lo) + 1.0, float(col0))
+        hi = min(math.floor(cx + f * x_hi) - 1.0, float(col1 - 1))
+        if not lo <= hi:
             return col1, col1 - 1
+        first, last = int(lo), int(hi)
         if _is_covered(xs[first - col0], y, c0, c1, c2, cos_in2, cos_out2) and _is_covered(
             xs[last - col0], y, c0, c1, c2, cos_in2, cos_out2
         ):

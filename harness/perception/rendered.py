@@ -111,9 +111,13 @@ class RenderedPerception:
     # -- sensing -------------------------------------------------------------------------------
     def _objects(self, state: PlantState, world: World) -> list[RenderObject]:
         obstacles = self.scenario.obstacles
-        points = np.array([*(world.obstacles_ned_m[o.name] for o in obstacles), world.destination_ned_m], float)
+        points = np.array(
+            [*(world.obstacles_ned_m[o.name] for o in obstacles), world.destination_ned_m], float
+        )
         *centres, beacon = camera_points(state.camera_axes_ned, state.position_ned_m, points)  # one call
-        objects = [RenderObject(OBSTACLE, o.name, c, o.radius_m, o.albedo) for o, c in zip(obstacles, centres)]
+        objects = [
+            RenderObject(OBSTACLE, o.name, c, o.radius_m, o.albedo) for o, c in zip(obstacles, centres)
+        ]
         return [*objects, RenderObject(BEACON, "destination", beacon, self.scenario.camera.beacon_radius_m)]
 
     def _range_returns(self, objects: list[RenderObject]) -> tuple[RangeReturn, ...]:
