@@ -154,9 +154,12 @@ def test_blob_moments_both_ways_match_the_filters(seed):
             patch = image[r0:r1, c0:c1]
             args = (u[r0:r1, c0:c1], v[r0:r1, c0:c1], area[r0:r1, c0:c1])
             expected = moments_reference(patch, component, dark, *args)
-            for way in (NOT_FILTERED, filtered_levels(patch, component, dark)):
-                got = blob_moments(image, r0, r1, c0, c1, component, r0, c0, dark, u, v, area, way)
-                np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-9)
+            both = [
+                blob_moments(image, r0, r1, c0, c1, component, r0, c0, dark, u, v, area, way)
+                for way in (NOT_FILTERED, filtered_levels(patch, component, dark))
+            ]
+            np.testing.assert_allclose(both[0], expected, rtol=1e-12, atol=1e-9)
+            np.testing.assert_array_equal(both[0], both[1])  # which way a box takes moves no bit
 
 
 def sparse_frame(seed: int, shape=(120, 160)) -> np.ndarray:

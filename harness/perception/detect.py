@@ -47,7 +47,8 @@ _NOISE_MARGIN_FRACTION = 0.25
 _MAX_DENOISE_SIGMA_PX = 5.0  # wider kernels would merge obstacles with each other
 # A blob's box up to this many pixels has its edge band's levels taken pixel by pixel, in the
 # compiled moments; a larger one has them filtered over the whole box first (filtered_levels).
-_LAZY_LEVELS_MAX_PX = 1600
+# Timed on a disc's blob alone, the two cost the same near 550-650 px of box.
+_LAZY_LEVELS_MAX_PX = 600
 
 
 @dataclass(frozen=True)

@@ -115,7 +115,7 @@ def _paint_sphere(
     alpha = math.asin(radius / math.sqrt(d2))
     # q >= 1, so the anti-aliased band lies within alpha -+ 0.5 / f: cheap tests on cos(psi) first
     cos_out2, cos_in2 = math.cos(alpha + 0.5 / f) ** 2 * d2, math.cos(max(alpha - 0.5 / f, 0.0)) ** 2 * d2
-    xs, values = np.empty(col1 - col0), np.empty(col1 - col0)  # a column's x, divided once
+    xs = np.empty(col1 - col0)  # a column's x, divided once
     for col in range(col0, col1):
         xs[col - col0] = (col - cx) / f
     shading = (c0, c1, c2, d2, radius, level, shaded, ambient, lit_dn, l0, l1, l2, keep, haze_dn)
@@ -124,10 +124,7 @@ def _paint_sphere(
         # the row's wholly covered pixels: one run across the disc, painted without a branch (a
         # loop the compiler vectorises); the rest, the edge's and the box's corners, one by one
         first, last = _covered_run(xs, y, c0, c1, c2, cos_in2, cos_out2, f, cx, col0, col1)
-        _shade_run(values[first - col0 : last + 1 - col0], xs[first - col0 : last + 1 - col0], y, shading)
-        for col in range(first, last + 1):
-            old = float(img[row, col])
-            img[row, col] = np.uint8(old + 1.0 * (values[col - col0] - old) + 0.5)
+        _shade_run(img[row, first : last + 1], xs[first - col0 : last + 1 - col0], y, shading)
         for col in range(col0, min(first, col1)):  # the edge's pixels and the box's corners
             _paint_edge_pixel(img, row, col, xs[col - col0], y, alpha, cos_in2, cos_out2, f, shading)
         for col in range(max(last + 1, col0), col1):
@@ -200,13 +197,16 @@ def _covered_run(xs, y, c0, c1, c2, cos_in2, cos_out2, f, cx, col0, col1):
 
 
 @njit(cache=True, error_model="numpy")
-def _shade_run(values, xs, y, shading):
-    """``_sphere_value`` along one row's run of wholly covered pixels (x = ``xs``): a loop without
-    a branch, which the compiler vectorises (IEEE square roots and quotients, the same to the bit)."""
+def _shade_run(pixels, xs, y, shading):
+    """``_sphere_value`` along one row's run of wholly covered pixels (x = ``xs``), blended over
+    ``pixels`` at coverage 1: a loop without a branch, which the compiler vectorises (IEEE square
+    roots and quotients, the same to the bit)."""
     c0, c1, c2 = shading[0], shading[1], shading[2]
-    for i in range(values.shape[0]):
+    for i in range(pixels.shape[0]):
         x = xs[i]
-        values[i] = _sphere_value(x, y, 1.0 + x * x + y * y, x * c0 + y * c1 + c2, shading)
+        value = _sphere_value(x, y, 1.0 + x * x + y * y, x * c0 + y * c1 + c2, shading)
+        old = float(pixels[i])
+        pixels[i] = np.uint8(old + 1.0 * (value - old) + 0.5)
 
 
 @njit(cache=True, inline="always", error_model="numpy")
