@@ -164,7 +164,8 @@ def _covered_run(xs, y, c0, c1, c2, cos_in2, cos_out2, f, cx, col0, col1):
     """[first, last] of columns in [col0, col1) whose pixels in row ``y`` are wholly covered (an
     empty run where none is found): the chord of the cone dot^2 = cos_in2 q, a quadratic in x,
     a pixel inside its ends, its two ends tested as every pixel is. Where the chord is not
-    bounded (a sphere near the image's edge of a wide cone) or an end fails its test, every
+    bounded (c0^2 >= cos_in2: a disc so wide, or a centre so far to the side, that the row's
+    covered set is no bounded interval of the quadratic) or an end fails its test, every
     column is tested and the run is theirs if they form one. Pixels left out of the run are
     painted one by one, to the same values: the run only makes the work cheaper."""
     e = y * c1 + c2
