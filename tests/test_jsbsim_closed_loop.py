@@ -143,7 +143,7 @@ def test_a_run_reuses_the_trim_of_its_airframe_and_flies_the_same(monkeypatch):
     import harness.plants.jsbsim_plant as plant_module
 
     trims, trim = [], plant_module.trim
-    monkeypatch.setattr(plant_module, "_TRIMMED", {})
+    plant_module._trim_and_thrust.cache_clear()
     monkeypatch.setattr(plant_module, "trim", lambda *a, **k: trims.append(k) or trim(*a, **k))
     short = ("duration_s=3.0",)
     first, again = (run(load_scenario("paper", short), "jsbsim", "nmpc") for _ in range(2))

@@ -160,13 +160,14 @@ def _predicted(track: ImageTrack, time_s: float, config: TrackerConfig) -> Image
     )  # dataclasses.replace costs several times this, a few times a frame
 
 
-def _gate_costs(track: ImageTrack, axes, origin, focal_px: float, centres, noise) -> list[float] | None:
+def _gate_costs(track: ImageTrack, axes, origin, focal_px: float, centres, noise) -> list[float]:
     """nu' S^-1 nu of each blob (its centre, its noise in px^2) against the track's image point,
-    S = P_pos J J^T + noise I with J the projection's Jacobian there; None if not imaged. Plain
-    floats: a frame holds a few blobs, and these only gate and rank (an ulp changes neither)."""
+    S = P_pos J J^T + noise I with J the projection's Jacobian there; inf for every blob if the
+    track is not imaged. Plain floats: a frame holds a few blobs, and these only gate and rank
+    (an ulp changes neither)."""
     x, y, z = _camera(track.position_ned_m, axes, origin).tolist()
     if z <= _MIN_DEPTH_M:
-        return None
+        return [math.inf] * len(centres)
     k, xz, yz = focal_px / z, x / z, y / z
     p = float(track.covariance[0, 0])
     s00, s01, s11 = p * k * k * (1.0 + xz * xz), p * k * k * xz * yz, p * k * k * (1.0 + yz * yz)
@@ -209,8 +210,7 @@ class ImageTracker:
         predicted = [_predicted(t, frame_time_s, config) for t in self.tracks]
         centres = [(b.u_centre_px, b.v_centre_px) for b, _ in detections]
         noise = [_PIXEL_NOISE_PX2 + b.area_px / 10.0 for b, _ in detections]
-        unseen = [math.inf] * len(detections)
-        cost = [_gate_costs(track, axes, origin, focal_px, centres, noise) or unseen for track in predicted]
+        cost = [_gate_costs(track, axes, origin, focal_px, centres, noise) for track in predicted]
         assigned = dict(_assign(np.array(cost).reshape(len(predicted), len(detections)), config.gate_chi2))
 
         tracks = []

@@ -278,8 +278,9 @@ def render_ideal(
         img = _textured_background(optics, a, np.asarray(camera_position_ned_m, float), scene)
     visibility = scene.visibility_m
     light = (a @ sun).tolist()
-    placed = [(norm(c), c, obj) for obj in objects for c in (np.asarray(obj.centre_cam_m, float),)]
-    for distance_m, c, obj in sorted(placed, key=lambda p: -p[0]):  # the farthest first
+    centres = [np.asarray(obj.centre_cam_m, float) for obj in objects]
+    placed = sorted(zip(map(norm, centres), centres, objects), key=lambda p: -p[0])
+    for distance_m, c, obj in placed:  # the farthest first
         box = _sphere_box(optics, c, obj.radius_m)
         if box is None:
             continue

@@ -13,6 +13,7 @@ and sideslip show in the image: that is model mismatch the harness measures.
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 
 import numpy as np
 from numba import njit
@@ -39,8 +40,6 @@ from harness.sim.autopilot import Trim as AutopilotTrim
 from harness.sim.geometry import DEG_TO_RAD, camera_mount, earth_radii, ned_to_geodetic
 from harness.sim.random_streams import stream_seed
 
-_TRIMMED: dict = {}  # JSBSimPlant._trimmed's, by airframe and flight condition
-_TRIMS_KEPT = 256
 _TURBULENCE_TYPE = {"none": 0, "milspec": 3, "tustin": 4}
 # autopilot_law's measurements, in its order (airspeed in ft/s), and the surfaces it commands
 _AUTOPILOT_SENSORS = (
@@ -114,6 +113,54 @@ _SCALARS = (
     "aileron_deg", "rudder_deg", "alt_msl_m", "p_deg_s", "q_deg_s", "r_deg_s", "psi_body_deg",
     "airspeed_mps",
 )  # fmt: skip
+
+
+@lru_cache(maxsize=256)
+def _trim_and_thrust(
+    model: str, model_stamp, perturbation: Perturbation, alt_msl_m, airspeed_mps, flight_path_rad, mass_kg
+) -> tuple[Trim, tuple[float, float, float]]:
+    """The trim and the thrust changes about it (``thrust_changes``): a function of the airframe
+    (its file, by ``model_stamp``, and its perturbation) and the flight condition, computed once
+    a process for each (a campaign's runs over wind, sensors or timing share one airframe; the
+    trim's 25 fresh JSBSim instances cost 40 ms a run). It writes its own copy of a perturbed
+    airframe, as the run's is not part of the key."""
+    folder, tmp = variant_dir(model, perturbation)
+    try:
+        tr = trim(
+            model, folder, perturbation, alt_msl_m=alt_msl_m, airspeed_mps=airspeed_mps,
+            flight_path_rad=flight_path_rad,
+        )  # fmt: skip
+        return tr, thrust_changes(model, folder, perturbation, tr, alt_msl_m, mass_kg)
+    finally:
+        if tmp is not None:
+            tmp.cleanup()
+
+
+def thrust_changes(model, folder, perturbation, tr: Trim, alt_msl_m, mass_kg) -> tuple[float, float, float]:
+    """Thrust change from the trim (N) at throttle 0 and 1, and its slope at the trim,
+    from the axial acceleration (the thrust line is the body x axis: du/dt changes by dT/m)."""
+
+    def udot(throttle):
+        return steady_accelerations(
+            model,
+            folder,
+            perturbation,
+            alt_msl_m=alt_msl_m,
+            airspeed_mps=tr.airspeed_mps,
+            flight_path_rad=tr.flight_path_rad,
+            alpha_rad=tr.alpha_rad,
+            elevator_norm=tr.elevator_norm,
+            throttle_norm=throttle,
+        )[0]
+
+    h = 0.02
+    at_trim = udot(tr.throttle_norm)
+    slope = (udot(tr.throttle_norm + h) - udot(tr.throttle_norm - h)) / (2 * h)
+    return (
+        float(mass_kg * (udot(0.0) - at_trim)),
+        float(mass_kg * (udot(1.0) - at_trim)),
+        float(mass_kg * slope),
+    )
 
 
 @njit(cache=True)
@@ -196,7 +243,11 @@ class JsbsimPlant:
         gamma0 = math.radians(sc.uav.flight_path_deg)
         fdm = new_fdm(model, folder, self.dt_s)
         self.mass_kg = fdm["inertia/mass-slugs"] * SLUG
-        self.trim, (idle, full, slope) = self._trimmed(folder, alt, gamma0)
+        stamp = model_path(model).stat()  # an edited airframe file is trimmed anew
+        self.trim, (idle, full, slope) = _trim_and_thrust(
+            model, (stamp.st_mtime_ns, stamp.st_size), self.perturbation, alt, sc.uav.airspeed_mps, gamma0,
+            self.mass_kg,
+        )  # fmt: skip
         apply_properties(fdm, self.perturbation)
         set_initial_conditions(
             fdm,
@@ -251,50 +302,6 @@ class JsbsimPlant:
             ]
         )
         return self.state()
-
-    def _trimmed(self, folder, alt: float, gamma0: float) -> tuple[Trim, tuple[float, float, float]]:
-        """The trim and the thrust changes about it (``_thrust_changes``): a function of the
-        airframe (its file and its perturbation), the altitude, the airspeed and the flight path,
-        which a process computes once for each (a campaign's runs over wind, sensors or timing
-        share one airframe; the trim's 25 fresh JSBSim instances cost 40 ms a run)."""
-        sc, model = self.scenario, self.scenario.aircraft.model
-        stamp = model_path(model).stat()
-        key = (model, stamp.st_mtime_ns, stamp.st_size, self.perturbation, alt, sc.uav.airspeed_mps, gamma0)
-        if key not in _TRIMMED:
-            tr = trim(
-                model, folder, self.perturbation, alt_msl_m=alt, airspeed_mps=sc.uav.airspeed_mps,
-                flight_path_rad=gamma0,
-            )  # fmt: skip
-            if len(_TRIMMED) >= _TRIMS_KEPT:
-                del _TRIMMED[next(iter(_TRIMMED))]  # the oldest
-            _TRIMMED[key] = tr, self._thrust_changes(tr, folder, alt, self.mass_kg)
-        return _TRIMMED[key]
-
-    def _thrust_changes(self, tr: Trim, folder, alt, mass_kg) -> tuple[float, float, float]:
-        """Thrust change from the trim (N) at throttle 0 and 1, and its slope at the trim,
-        from the axial acceleration (the thrust line is the body x axis: du/dt changes by dT/m)."""
-
-        def udot(throttle):
-            return steady_accelerations(
-                self.scenario.aircraft.model,
-                folder,
-                self.perturbation,
-                alt_msl_m=alt,
-                airspeed_mps=tr.airspeed_mps,
-                flight_path_rad=tr.flight_path_rad,
-                alpha_rad=tr.alpha_rad,
-                elevator_norm=tr.elevator_norm,
-                throttle_norm=throttle,
-            )[0]
-
-        h = 0.02
-        at_trim = udot(tr.throttle_norm)
-        slope = (udot(tr.throttle_norm + h) - udot(tr.throttle_norm - h)) / (2 * h)
-        return (
-            float(mass_kg * (udot(0.0) - at_trim)),
-            float(mass_kg * (udot(1.0) - at_trim)),
-            float(mass_kg * slope),
-        )
 
     # -- running --------------------------------------------------------------------
     def _bind(self, fdm) -> None:
