@@ -28,7 +28,7 @@ def timed(owner, name: str, label: str, spent: dict) -> None:
 def breakdown(plant_name: str, repeats: int = 3) -> tuple[float, float, dict]:
     scenario = load_scenario("paper")
     loop.run(scenario, plant_name, "nmpc")  # load the compiled code
-    originals = {name: getattr(loop, name) for name in ("_row", "vehicle_estimate", "first_hit", "arrival")}
+    originals = {name: getattr(loop, name) for name in ("_row", "vehicle_estimate", "step_events", "world_at")}
     best = None
     for _ in range(repeats):
         spent: dict = {}
@@ -41,8 +41,8 @@ def breakdown(plant_name: str, repeats: int = 3) -> tuple[float, float, dict]:
         timed(perception, "perceive", "perception", spent)
         timed(loop, "_row", "trace row", spent)
         timed(loop, "vehicle_estimate", "navigation", spent)
-        timed(loop, "first_hit", "collision check", spent)
-        timed(loop, "arrival", "arrival check", spent)
+        timed(loop, "step_events", "collision, arrival", spent)
+        timed(loop, "world_at", "truth for the sensors", spent)
         start = time.perf_counter()
         result = loop.run(scenario, plant, controller, perception=perception)
         total = time.perf_counter() - start

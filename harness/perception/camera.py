@@ -61,6 +61,21 @@ def camera_points(axes, position, points):
     return out
 
 
+@njit(cache=True)
+def truth_points(time_s, destination, motion, axes, position):
+    """(obstacle positions at ``time_s``, k x 3; every object's camera-frame point, destination
+    first, (1 + k) x 3) for obstacles on straight lines (``motion``: a row per obstacle, start
+    position then velocity): ``obstacle_position``'s and ``camera_points``' arithmetic in one
+    call."""
+    k = motion.shape[0]
+    points = np.empty((k + 1, 3))
+    points[0] = destination
+    for i in range(k):
+        for j in range(3):
+            points[i + 1, j] = motion[i, j] + motion[i, 3 + j] * time_s
+    return points[1:], camera_points(axes, position, points)
+
+
 @dataclass(frozen=True)
 class CameraSensor:
     focal_px: float

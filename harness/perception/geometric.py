@@ -90,11 +90,24 @@ def measured_positions(
 
 @dataclass(frozen=True)
 class World:
-    """The truth at one tick, for the sensors only (NED, metres)."""
+    """The truth at one tick, for the sensors only (NED, metres). ``camera_points_m``: each
+    object's camera-frame point from the true pose, the destination's first and then the
+    obstacles' in ``obstacles_ned_m``'s order (the loop computes them once a tick for the
+    sensors and the trace; None: ``truth_in_camera`` computes them)."""
 
     time_s: float
     destination_ned_m: np.ndarray
     obstacles_ned_m: dict[str, tuple[float, float, float]]
+    camera_points_m: np.ndarray | None = None
+
+
+def truth_in_camera(state: PlantState, world: World) -> np.ndarray:
+    """``world.camera_points_m``, or computed from the true pose ``state`` where the world
+    has none: (1 + obstacles) x 3, the destination first."""
+    if world.camera_points_m is not None:
+        return world.camera_points_m
+    points = np.array([world.destination_ned_m, *world.obstacles_ned_m.values()], float)
+    return camera_points(state.camera_axes_ned, state.position_ned_m, points)
 
 
 @dataclass(frozen=True)
@@ -153,9 +166,8 @@ class GeometricPerception:
         on_truth = believed is None
         believed = state if believed is None else believed
         cam = self.camera
-        # each object's camera-frame point from the true pose, in one call: measured, and traced
-        points = np.array([world.destination_ned_m, *world.obstacles_ned_m.values()], float)
-        in_camera = camera_points(state.camera_axes_ned, state.position_ned_m, points).tolist()
+        # each object's camera-frame point from the true pose: measured, and traced
+        in_camera = truth_in_camera(state, world).tolist()
         truth_cam = dict(zip(("destination", *world.obstacles_ned_m), in_camera))
         dest_det = cam.observe_at("destination", truth_cam["destination"], self.pixel_rng, self.range_rng)
         detections = {}

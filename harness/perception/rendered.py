@@ -29,11 +29,11 @@ from harness.perception.associate import (
     pair_ranges,
     scene_obstacles,
 )
-from harness.perception.camera import camera_point, camera_points, norm
+from harness.perception.camera import camera_point, norm
 from harness.perception.contrast import detect_by_contrast
 from harness.perception.detect import detect_frame
 from harness.perception.evidence import DetectionLog, contrast_dn
-from harness.perception.geometric import Perceived, World, image_point_columns
+from harness.perception.geometric import Perceived, World, image_point_columns, truth_in_camera
 from harness.perception.render import analytic_centroid_px, render
 from harness.perception.scene import scene_spec
 from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Frame, Optics, RenderObject
@@ -110,13 +110,11 @@ class RenderedPerception:
 
     # -- sensing -------------------------------------------------------------------------------
     def _objects(self, state: PlantState, world: World) -> list[RenderObject]:
-        obstacles = self.scenario.obstacles
-        points = np.array(
-            [*(world.obstacles_ned_m[o.name] for o in obstacles), world.destination_ned_m], float
-        )
-        *centres, beacon = camera_points(state.camera_axes_ned, state.position_ned_m, points)  # one call
+        beacon, *centres = truth_in_camera(state, world)
+        centre = dict(zip(world.obstacles_ned_m, centres))
         objects = [
-            RenderObject(OBSTACLE, o.name, c, o.radius_m, o.albedo) for o, c in zip(obstacles, centres)
+            RenderObject(OBSTACLE, o.name, centre[o.name], o.radius_m, o.albedo)
+            for o in self.scenario.obstacles
         ]
         return [*objects, RenderObject(BEACON, "destination", beacon, self.scenario.camera.beacon_radius_m)]
 

@@ -18,7 +18,7 @@ from numba import njit
 from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics, vehicle_rk4
 from harness.config.scenario import Scenario
 from harness.plants.base import PlantState, wind_ned_mps
-from harness.sim.geometry import body_to_ned, camera_axes_from_frd, camera_mount
+from harness.sim.geometry import camera_mount
 
 MAX_SUBSTEP_S = 0.05  # the longest RK4 step (a 20 Hz tick; the default flies 4 of 12.5 ms)
 
@@ -57,6 +57,26 @@ def integrate_tick(x, u, g, t0_s, dt_s, n, wind_ned):
         for j in range(3):
             path[i, j] = x[3 + j] + times[i] * wind_ned[j]
     return x, times, path
+
+
+_LEVEL_FLIGHT = np.array([GRAVITY_MPS2, 0.0])
+
+
+@njit(cache=True)
+def state_vectors(x, time_s, wind_ned, mount):
+    """(ground position, velocity over ground, camera axes) of eq. (1)'s state ``x`` at
+    ``time_s``, in one compiled call (a tick's handful of small numpy calls cost more than their
+    arithmetic): the air-mass position plus the wind's drift; the air-relative velocity plus the
+    wind; the camera along the air-relative velocity (``body_to_ned(0, gamma, psi)``, written
+    out), then the mount (``camera_axes_from_frd``)."""
+    air_velocity = vehicle_dynamics(x, _LEVEL_FLIGHT, GRAVITY_MPS2)[3:]
+    ct, st, cp, sp = math.cos(x[1]), math.sin(x[1]), math.cos(x[2]), math.sin(x[2])
+    cf, sf = 1.0, 0.0  # cos and sin of the zero bank, as body_to_ned writes them
+    frd = np.empty((3, 3))
+    frd[0, 0], frd[0, 1], frd[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+    frd[1, 0], frd[1, 1], frd[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+    frd[2, 0], frd[2, 1], frd[2, 2] = -st, sf * ct, cf * ct
+    return x[3:] + wind_ned * time_s, air_velocity + wind_ned, mount @ frd.T
 
 
 class PointMassPlant:
@@ -99,25 +119,22 @@ class PointMassPlant:
         self._t = float(times[-1])
         return self.state(times, path)
 
-    def _ground_position(self, time_s: float) -> np.ndarray:
-        return self._x[3:] + self._wind * time_s
-
     def state(self, path_time_s=None, path_ned_m=None) -> PlantState:
-        V, gam, psi = self._x[:3]
-        air_velocity = vehicle_dynamics(self._x, np.array([GRAVITY_MPS2, 0.0]), GRAVITY_MPS2)[3:]
-        gamma_ground, course = over_ground(float(V), float(gam), float(psi), self._wind)
+        V, gam, psi = self._x[:3].tolist()
+        position, velocity, camera_axes = state_vectors(self._x, self._t, self._wind, self._mount)
+        gamma_ground, course = over_ground(V, gam, psi, self._wind)
         return PlantState(
             time_s=self._t,
-            position_ned_m=self._ground_position(self._t),
-            velocity_ned_mps=air_velocity + self._wind,
-            airspeed_mps=float(V),
+            position_ned_m=position,
+            velocity_ned_mps=velocity,
+            airspeed_mps=V,
             gamma_rad=gamma_ground,
             psi_rad=course,
             phi_rad=0.0,
-            theta_rad=float(gam),
-            heading_rad=float(psi),
+            theta_rad=gam,
+            heading_rad=psi,
             # along the air-relative velocity (eq. 7), then the mount's misalignment
-            camera_axes_ned=camera_axes_from_frd(body_to_ned(0.0, gam, psi), self._mount),
+            camera_axes_ned=camera_axes,
             path_time_s=path_time_s,
             path_ned_m=path_ned_m,
         )

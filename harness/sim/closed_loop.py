@@ -21,6 +21,7 @@ from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
+from numba import njit
 
 from controllers.design_model import camera_axes
 from controllers.nmpc import Nmpc
@@ -29,7 +30,8 @@ from controllers.types import ControlResult, Scene, VehicleState
 from harness.config.scenario import Scenario
 from harness.navigation.navigator import Navigator, believed_pose, navigation_summary
 from harness.perception import GeometricPerception, Perceived, World
-from harness.perception.camera import camera_points, off_axis_deg
+from harness.perception.camera import off_axis_deg, truth_points
+from harness.perception.geometric import truth_in_camera
 from harness.plants.base import EnvelopeExit, Plant, PlantState
 from harness.plants.sections import PLANTS
 from harness.sim.outcome import Outcome
@@ -163,6 +165,18 @@ def obstacle_path(obstacle, times_s: np.ndarray) -> np.ndarray:
     return np.asarray(obstacle.position_m) + times_s[:, None] * np.asarray(obstacle.velocity_mps)
 
 
+def world_at(
+    state: PlantState, destination_ned_m: np.ndarray, names: tuple[str, ...], motion: np.ndarray
+) -> World:
+    """The truth at ``state``'s time for the sensors: the obstacles where their straight lines
+    (``motion``: a row per obstacle, start position then velocity) have them, and every object's
+    camera-frame point from the true pose, in one compiled call."""
+    points, in_camera = truth_points(
+        state.time_s, destination_ned_m, motion, state.camera_axes_ned, state.position_ned_m
+    )
+    return World(state.time_s, destination_ned_m, dict(zip(names, map(tuple, points.tolist()))), in_camera)
+
+
 def step_path(previous: PlantState, state: PlantState) -> tuple[np.ndarray, np.ndarray]:
     """(times, positions) the aircraft passed through from ``previous`` to ``state``, both ends
     included: the plant's own (sub)steps, or the straight chord from a plant that gives none."""
@@ -173,19 +187,38 @@ def step_path(previous: PlantState, state: PlantState) -> tuple[np.ndarray, np.n
     return state.path_time_s, state.path_ned_m
 
 
-def path_length_m(path_m: np.ndarray) -> float:
-    points = path_m.tolist()
-    return sum(math.dist(p, q) for p, q in zip(points, points[1:]))
+@njit(cache=True)
+def within_reach(path_t, path_m, motion, radii_m, destination_m, arrival_radius_m):
+    """Which spheres the step's path could enter, in one compiled call: (how many obstacles,
+    a flag per obstacle, whether the destination's arrival sphere). An obstacle whose centre starts farther away
+    than its radius plus how far both can move in the step (the path's length, the obstacle's
+    speed times the step) stays out; so does the destination. Most ticks flag nothing, and the
+    exact tests are skipped."""
+    flown_m = 0.0
+    for i in range(path_m.shape[0] - 1):
+        step = 0.0
+        for j in range(3):
+            step += (path_m[i + 1, j] - path_m[i, j]) ** 2
+        flown_m += math.sqrt(step)
+    start_s, span_s = path_t[0], path_t[-1] - path_t[0]
+    near = np.zeros(motion.shape[0], np.bool_)
+    for k in range(motion.shape[0]):
+        speed = math.sqrt(motion[k, 3] ** 2 + motion[k, 4] ** 2 + motion[k, 5] ** 2)
+        gap = 0.0
+        for j in range(3):
+            gap += (path_m[0, j] - motion[k, j] - motion[k, 3 + j] * start_s) ** 2
+        near[k] = math.sqrt(gap) - (flown_m + speed * span_s) <= radii_m[k]
+    gap = 0.0
+    for j in range(3):
+        gap += (path_m[0, j] - destination_m[j]) ** 2
+    return near.sum(), near, math.sqrt(gap) - flown_m <= arrival_radius_m
 
 
-def first_hit(obstacles, path_t, path_m, flown_m: float):
-    """(obstacle, time) of the first obstacle whose sphere the step's path (flown_m long) enters,
-    or None. Most ticks cost one distance per obstacle: one that starts farther away than its
-    radius plus how far both can move in the step stays out."""
-    start_m, start_s, span_s = path_m[0].tolist(), float(path_t[0]), float(path_t[-1] - path_t[0])
-    for o in obstacles:
-        reach_m = flown_m + math.hypot(*o.velocity_mps) * span_s
-        if math.dist(start_m, obstacle_position(o, start_s)) - reach_m > o.radius_m:
+def first_hit(obstacles, path_t, path_m, near=None):
+    """(obstacle, time) of the first obstacle whose sphere the step's path enters, or None;
+    ``near``: a flag per obstacle from ``within_reach`` (None: every obstacle is tested)."""
+    for k, o in enumerate(obstacles):
+        if near is not None and not near[k]:
             continue
         inside = segment_distances(path_m, obstacle_path(o, path_t)) < o.radius_m
         if inside.any():
@@ -193,14 +226,20 @@ def first_hit(obstacles, path_t, path_m, flown_m: float):
     return None
 
 
-def arrival(path_t, path_m, flown_m: float, destination_m, radius_m: float) -> tuple[float, float] | None:
-    """(closest distance, time) where the step's path (flown_m long) comes within radius_m of
-    the destination, or None."""
-    if math.dist(path_m[0], destination_m) - flown_m > radius_m:
-        return None
+def arrival(path_t, path_m, destination_m, radius_m: float) -> tuple[float, float] | None:
+    """(closest distance, time) where the step's path comes within radius_m of the
+    destination, or None."""
     d = segment_distances(path_m, np.broadcast_to(destination_m, path_m.shape))
     k = int(np.argmin(d))
     return (float(d[k]), float(path_t[k + 1])) if d[k] <= radius_m else None
+
+
+def step_events(obstacles, motion, radii_m, path_t, path_m, destination_m, arrival_radius_m):
+    """(the first obstacle hit and when, or None; the arrival's distance and time, or None)
+    over one step's path: the exact tests only where ``within_reach`` flags them."""
+    n_near, near, arriving = within_reach(path_t, path_m, motion, radii_m, destination_m, arrival_radius_m)
+    hit = first_hit(obstacles, path_t, path_m, near) if n_near else None
+    return hit, arrival(path_t, path_m, destination_m, arrival_radius_m) if arriving else None
 
 
 def _los_deg(p_cam) -> tuple[float, float]:
@@ -214,8 +253,7 @@ def _wrap_deg(a: float) -> float:
 
 def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: World) -> dict:
     position = state.position_ned_m.tolist()
-    points = np.array([world.destination_ned_m, *world.obstacles_ned_m.values()], float)
-    p_dest, *p_obstacles = camera_points(state.camera_axes_ned, state.position_ned_m, points).tolist()
+    p_dest, *p_obstacles = truth_in_camera(state, world).tolist()
     lat, lon = _los_deg(p_dest)
     tracked = {o.name for o in perceived.scene.obstacles}
     row = {
@@ -293,13 +331,16 @@ def run(
     navigator = Navigator(scenario) if scenario.navigation.model == "filter" else None
     # the truth the verdict judges: positions at the plant's own (sub)steps, from the start on
     times, uav = [np.array([state.time_s])], [state.position_ned_m[None, :]]
+    obstacle_names = tuple(o.name for o in scenario.obstacles)
+    # each obstacle's straight line (start position, velocity) and radius, for the truth
+    obstacle_motion = np.zeros((len(scenario.obstacles), 6))
+    for k, o in enumerate(scenario.obstacles):
+        obstacle_motion[k] = (*o.position_m, *o.velocity_mps)
+    radii = np.array([o.radius_m for o in scenario.obstacles], float)
+    arrival_radius = scenario.destination.arrival_radius_m
     try:
         for _ in range(n_steps):
-            world = World(
-                state.time_s,
-                dest_pos,
-                {o.name: obstacle_position(o, state.time_s) for o in scenario.obstacles},
-            )
+            world = world_at(state, dest_pos, obstacle_names, obstacle_motion)
             if navigator is None:
                 vehicle = vehicle_estimate(state)
                 perceived = perception.perceive(state, world)
@@ -351,13 +392,13 @@ def run(
             path_t, path_m = step_path(previous, state)
             times.append(path_t[1:])
             uav.append(path_m[1:])
-            flown_m = path_length_m(path_m)
-            hit = first_hit(scenario.obstacles, path_t, path_m, flown_m)
+            hit, arrived = step_events(
+                scenario.obstacles, obstacle_motion, radii, path_t, path_m, dest_pos, arrival_radius
+            )
             if hit is not None:
                 (o, t_hit), outcome = hit, Outcome.COLLISION
                 reason = f"hit obstacle '{o.name}' (radius {o.radius_m:g} m) at t = {t_hit:.2f} s"
                 break
-            arrived = arrival(path_t, path_m, flown_m, dest_pos, scenario.destination.arrival_radius_m)
             if arrived is not None:
                 outcome = Outcome.REACHED
                 reason = f"within {arrived[0]:.1f} m of the destination at t = {arrived[1]:.2f} s"
