@@ -74,6 +74,14 @@ def camera_axes(gam, psi):
 
 
 @compiled
+def camera_from_design(camera_axes_ned, gam, psi):
+    """``VehicleState.camera_from_design`` (row-major, flat): the rotation from the design
+    model's camera frame at (gam, psi) to a camera whose rows ``camera_axes_ned`` are its axes
+    in NED."""
+    return (camera_axes_ned @ camera_axes(gam, psi).T).ravel()
+
+
+@compiled
 def image_jacobian(U, V, Z, f):
     """Eq. (6): d(U, V)/dt = J_p [T; Omega] for a static point, P' = -Omega x P - T."""
     J = np.empty((2, 6))

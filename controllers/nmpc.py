@@ -135,6 +135,7 @@ def initial_state(vehicle: VehicleState, scene: Scene, depth_floor_m: float):
 
 
 _NO_HESSIAN = np.zeros((0, 0))
+_AIRSPEED = OcpParams._fields.index("airspeed")
 _OBSTACLE_TERM = TERM_NAMES.index("obstacle")
 
 
@@ -215,7 +216,8 @@ class Nmpc:
         cfg, p = self.config, self.params
         if cfg.speed == "measured" or cfg.speed_offset_mps != 0.0:
             base = vehicle.speed_mps if cfg.speed == "measured" else p.airspeed
-            p = p._replace(airspeed=base + cfg.speed_offset_mps)
+            # _replace's keyword handling costs more than the solve's other set-up (every tick)
+            p = OcpParams._make((*p[:_AIRSPEED], base + cfg.speed_offset_mps, *p[_AIRSPEED + 1 :]))
         if cfg.threat == "paper" and cfg.los_reference == "image":
             return p
         p = p._replace(cam_rot=tuple(map(float, vehicle.camera_from_design)))
@@ -230,17 +232,43 @@ class Nmpc:
         cfg, p = self.config, self.params_for(vehicle, scene)
         s0, vel = initial_state(vehicle, scene, cfg.depth_floor_m)
         if cfg.solver == "bfgs":  # warm start, solve, clip and report in one compiled call
-            warm = memory is not None
-            U_prev = memory.inputs if warm else self.warm_start(vehicle, None)[0]
-            H_prev = memory.inverse_hessian if warm and memory.inverse_hessian is not None else _NO_HESSIAN
-            U, iterations, gnorm, status, H, u_requested, u, terms, S, los, finite = warm_started_bfgs(
-                s0, U_prev, H_prev, warm, vel, p, cfg.max_iterations, cfg.gradient_tol, cfg.armijo_c,
-                self._lower_array, self._upper_array,
-            )  # fmt: skip
-            if finite:
-                return self._result(t_start, U, iterations, gnorm, status, H, u_requested, u, terms, S, los)
-        else:
-            U, _, iterations, gnorm, status, H = self.optimize(s0, *self.warm_start(vehicle, memory), vel, p)
+            U_prev, H_prev, warm = self.bfgs_start(vehicle, memory)
+            solved = warm_started_bfgs(
+                s0, U_prev, H_prev, warm, vel, p, *self.bfgs_settings, self._lower_array, self._upper_array
+            )
+            return self.bfgs_result(t_start, vehicle, s0, vel, p, solved)
+        U, _, iterations, gnorm, status, H = self.optimize(s0, *self.warm_start(vehicle, memory), vel, p)
+        return self._checked_result(t_start, vehicle, s0, vel, p, U, iterations, gnorm, status, H)
+
+    @property
+    def bfgs_settings(self) -> tuple[int, float, float]:
+        """``warm_started_bfgs``'s iteration limit, gradient tolerance and Armijo constant."""
+        cfg = self.config
+        return cfg.max_iterations, cfg.gradient_tol, cfg.armijo_c
+
+    @property
+    def input_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) of the issued input [u_gamma, u_psi], m/s^2."""
+        return self._lower_array, self._upper_array
+
+    def bfgs_start(self, vehicle: VehicleState, memory: NmpcMemory | None):
+        """``warm_started_bfgs``'s (U_prev, H_prev, shift): the memory's inputs and inverse
+        Hessian to shift, or level flight and none on the first call."""
+        warm = memory is not None
+        U_prev = memory.inputs if warm else self.warm_start(vehicle, None)[0]
+        H_prev = memory.inverse_hessian if warm and memory.inverse_hessian is not None else _NO_HESSIAN
+        return U_prev, H_prev, warm
+
+    def bfgs_result(self, t_start, vehicle, s0, vel, p, solved) -> ControlResult:
+        """The result of ``warm_started_bfgs``'s outputs ``solved`` on (s0, vel, p); where the
+        solution is not finite, the fallback (level flight, status ``nonfinite``)."""
+        U, iterations, gnorm, status, H, u_requested, u, terms, S, los, finite = solved
+        if finite:
+            return self._result(t_start, U, iterations, gnorm, status, H, u_requested, u, terms, S, los)
+        return self._checked_result(t_start, vehicle, s0, vel, p, U, iterations, gnorm, status, H)
+
+    def _checked_result(self, t_start, vehicle, s0, vel, p, U, iterations, gnorm, status, H) -> ControlResult:
+        """The result of a solution ``U``: where it is not finite, level flight instead."""
         if status == NONFINITE or not math.isfinite(float(U.sum())):  # a NaN or inf anywhere
             U, H = self.warm_start(vehicle, None)
             status = NONFINITE

@@ -135,7 +135,7 @@ class CameraSensor:
                 u + pixel_rng.normal(0.0, self.pixel_noise_px),
                 v + pixel_rng.normal(0.0, self.pixel_noise_px),
             )
-        distance = math.hypot(x, y, z)
+        distance = math.sqrt(x * x + y * y + z * z)  # as the compiled tick (harness/sim/compiled_tick.py)
         rng_m = None
         if distance <= self.range_max_m:
             noise = range_rng.normal(0.0, self.range_noise_m) if self.range_noise_m > 0 else 0.0
@@ -147,3 +147,21 @@ class CameraSensor:
         u, v, f = det.u_px, det.v_px, self.focal_px
         scale = det.range_m / math.sqrt(u * u + v * v + f * f)
         return np.array((scale * u, scale * v, scale * f))
+
+    def detection_depth(self, det: Detection) -> float:
+        """``detection_to_camera(det)[2]``, its depth alone, by the same steps."""
+        u, v, f = det.u_px, det.v_px, self.focal_px
+        return det.range_m / math.sqrt(u * u + v * v + f * f) * f
+
+    def detection_to_ned(self, det: Detection, camera_axes_ned: np.ndarray, camera_pos_ned: np.ndarray):
+        """A ranged detection's NED position from the camera's pose: ``detection_to_camera``
+        turned into NED and placed at the camera, in one compiled call."""
+        return _back_project(det.u_px, det.v_px, det.range_m, self.focal_px, camera_axes_ned, camera_pos_ned)
+
+
+@njit(cache=True)
+def _back_project(u, v, range_m, focal, axes, position):
+    scale = range_m / math.sqrt(u * u + v * v + focal * focal)
+    p_cam = np.empty(3)
+    p_cam[0], p_cam[1], p_cam[2] = scale * u, scale * v, scale * focal
+    return position + axes.T @ p_cam

@@ -64,7 +64,7 @@ def build_scene(
     for name, track in tracks.items():
         det = detections.get(name)
         if det is not None and det.range_m is not None:
-            depth = float(camera.detection_to_camera(det)[2])
+            depth = camera.detection_depth(det)
             obstacles.append(
                 ImageObject(name, det.u_px, det.v_px, depth, tuple(map(float, track.velocity_ned_mps)), True)
             )
@@ -82,7 +82,7 @@ def measured_positions(
 ) -> dict[str, np.ndarray]:
     """NED positions of the ranged detections (navigation + camera pose + range)."""
     return {
-        name: state.position_ned_m + state.camera_axes_ned.T @ camera.detection_to_camera(det)
+        name: camera.detection_to_ned(det, state.camera_axes_ned, state.position_ned_m)
         for name, det in detections.items()
         if det.range_m is not None
     }

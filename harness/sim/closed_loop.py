@@ -23,7 +23,7 @@ from typing import Any, Protocol, runtime_checkable
 import numpy as np
 from numba import njit
 
-from controllers.design_model import camera_axes
+from controllers.design_model import camera_from_design
 from controllers.nmpc import Nmpc
 from controllers.pid import Pid
 from controllers.types import ControlResult, Scene, VehicleState
@@ -34,6 +34,7 @@ from harness.perception.camera import off_axis_deg, truth_points
 from harness.perception.geometric import truth_in_camera
 from harness.plants.base import EnvelopeExit, Plant, PlantState
 from harness.plants.sections import PLANTS
+from harness.sim.compiled_tick import CompiledTick
 from harness.sim.outcome import Outcome
 from harness.sim.trace_schema import (
     columns,
@@ -144,14 +145,13 @@ def vehicle_estimate(state: PlantState) -> VehicleState:
     filter's is harness/navigation/navigator.py), with the camera's attitude relative to the
     design model's (crab, bank, angle of attack, mount): its third column is the flight-path
     marker."""
-    design_axes = camera_axes(state.gamma_rad, state.psi_rad)
     return VehicleState(
         state.airspeed_mps,
         state.gamma_rad,
         state.psi_rad,
         tuple(state.position_ned_m.tolist()),
         math.hypot(*state.velocity_ned_mps.tolist()),
-        tuple((state.camera_axes_ned @ design_axes.T).ravel().tolist()),
+        tuple(camera_from_design(state.camera_axes_ned, state.gamma_rad, state.psi_rad).tolist()),
     )
 
 
@@ -251,11 +251,14 @@ def _wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
-def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: World) -> dict:
+def _row(
+    state: PlantState, result: ControlResult, world: World, image_points: dict, detected: bool, tracked: list
+) -> dict:
+    """One tick's trace row: ``image_points``, the perception's columns; ``detected``, the
+    destination's; ``tracked``, the names of the obstacles in the controller's scene."""
     position = state.position_ned_m.tolist()
     p_dest, *p_obstacles = truth_in_camera(state, world).tolist()
     lat, lon = _los_deg(p_dest)
-    tracked = {o.name for o in perceived.scene.obstacles}
     row = {
         "t_s": state.time_s,
         "x_m": position[0],
@@ -276,15 +279,15 @@ def _row(state: PlantState, result: ControlResult, perceived: Perceived, world: 
         "dest_lat_deg": lat,
         "dest_lon_deg": lon,
         "dest_range_m": math.dist(world.destination_ned_m.tolist(), position),
-        "dest_visible": int(perceived.destination_detected),
-        "obstacles_seen": len(perceived.scene.obstacles),
+        "dest_visible": int(detected),
+        "obstacles_seen": len(tracked),
         "solve_ms": result.solve_time_s * 1e3,
         "iterations": result.iterations,
         "status": result.status,
         "cost": result.cost,
         "threat": result.threat,
     }
-    row.update(perceived.columns)
+    row.update(image_points)
     for (name, pos), p_cam in zip(world.obstacles_ned_m.items(), p_obstacles):
         row[separation_column(name)] = math.dist(pos, position)
         row.update(zip(obstacle_position_columns(name), pos))
@@ -303,13 +306,16 @@ def run(
     perception: Perception | None = None,
     on_frame=None,
     perception_name: str | None = None,
+    compiled_tick: bool = True,
 ) -> RunResult:
     """Fly one scenario. ``plant`` and ``controller`` are names (PLANTS, CONTROLLERS) or
     objects with a ``name``; ``perception`` defaults to the scenario's camera model, which also
     names it unless ``perception_name`` does. ``on_tick(state, result, row, scene)`` is called
     every control step (telemetry, pacing); it observes, it cannot change the run;
     ``on_frame(state, result, perceived)`` likewise, for the onboard video. ``deadline_s`` is a
-    wall-clock limit, checked every step: past it the run ends with outcome ``error``."""
+    wall-clock limit, checked every step: past it the run ends with outcome ``error``.
+    Where ``CompiledTick.applies``, perception and the solve run as one compiled call a tick
+    (the same run to the bit); ``compiled_tick=False`` flies the objects' path all the same."""
     controller = make_controller(scenario, controller) if isinstance(controller, str) else controller
     plant = make_plant(scenario, plant) if isinstance(plant, str) else plant
     plant_name, controller_name = plant.name, controller.name
@@ -329,6 +335,9 @@ def run(
     state = plant.reset()
     schema = None  # the trace's columns, fixed at the first row (trace_schema.py)
     navigator = Navigator(scenario) if scenario.navigation.model == "filter" else None
+    tick = None
+    if compiled_tick and CompiledTick.applies(scenario, perception, controller, navigator, on_tick, on_frame):
+        tick = CompiledTick(scenario, perception, controller)
     # the truth the verdict judges: positions at the plant's own (sub)steps, from the start on
     times, uav = [np.array([state.time_s])], [state.position_ned_m[None, :]]
     obstacle_names = tuple(o.name for o in scenario.obstacles)
@@ -341,21 +350,27 @@ def run(
     try:
         for _ in range(n_steps):
             world = world_at(state, dest_pos, obstacle_names, obstacle_motion)
-            if navigator is None:
+            if tick is not None:  # perception and solve in one compiled call
                 vehicle = vehicle_estimate(state)
-                perceived = perception.perceive(state, world)
-            else:  # the filter's estimate (its first call starts it on the first state), and
-                # perception placing what it measured with the pose the filter believes
-                vehicle = navigator.reset(state) if not rows else navigator.step(state)
-                perceived = perception.perceive(state, world, believed_pose(state, navigator))
-            result = controller.solve(vehicle, perceived.scene, memory)
+                result, image_points, detected, tracked = tick.step(state, world, vehicle, memory)
+            else:
+                if navigator is None:
+                    vehicle = vehicle_estimate(state)
+                    perceived = perception.perceive(state, world)
+                else:  # the filter's estimate (its first call starts it on the first state), and
+                    # perception placing what it measured with the pose the filter believes
+                    vehicle = navigator.reset(state) if not rows else navigator.step(state)
+                    perceived = perception.perceive(state, world, believed_pose(state, navigator))
+                result = controller.solve(vehicle, perceived.scene, memory)
+                image_points, detected = perceived.columns, perceived.destination_detected
+                tracked = [o.name for o in perceived.scene.obstacles]
             memory = result.memory
-            row = _row(state, result, perceived, world)
+            row = _row(state, result, world, image_points, detected, tracked)
             if navigator is not None:
                 row.update(navigator.columns)
             if schema is None:
                 extras = (*state.extras, *(navigator.columns if navigator is not None else ()))
-                schema = columns([o.name for o in scenario.obstacles], extras, perceived.columns)
+                schema = columns([o.name for o in scenario.obstacles], extras, image_points)
                 if len(row) != len(schema) or set(row) != set(schema):
                     raise RuntimeError(
                         f"trace row columns {sorted(set(row) ^ set(schema))} outside the schema"

@@ -2,7 +2,8 @@
 alone, measured in the same process as the loop it bounds, so that a speed target can be a ratio
 that any machine checks (``harness bench``: ``closed_loop.*_limit_rtf``).
 
-    one paper run, NMPC with BFGS, geometric camera
+    one paper run, NMPC with BFGS, geometric camera (on the objects' path: the compiled tick
+    makes the same solves, but inside one compiled call where they cannot be recorded)
       -> every solve's arguments recorded (state, warm start, inverse Hessian, velocities, OCP)
       -> the plant's own steps timed where they run: JSBSim's ``run()`` calls, or the
          point-mass's compiled ticks recorded
@@ -100,7 +101,8 @@ def loop_limit(plant_name: str, repeats: int = 3) -> LoopLimit:
     controller.warm_up, plant.reset = warm_up_unrecorded, timed_reset
     nmpc.warm_started_bfgs, pointmass.integrate_tick = recorded_solve, recorded_integrate
     try:
-        flown_s = run(scenario, plant, controller).final_state.time_s
+        # the objects' path, where the solves can be recorded: the compiled tick's are the same
+        flown_s = run(scenario, plant, controller, compiled_tick=False).final_state.time_s
     finally:
         nmpc.warm_started_bfgs, pointmass.integrate_tick = solve, integrate
     solve_s = min(_replayed(bfgs, solves) for _ in range(repeats))

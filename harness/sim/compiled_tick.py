@@ -1,0 +1,273 @@
+"""The geometric camera, its tracker and the NMPC in one compiled call a tick:
+
+    true pose + each object's camera point (World) -> pinhole + range sensor (noise drawn from
+    the perception's own generators) -> the CV tracker on preallocated arrays -> the scene as
+    the OCP's s0 and object velocities -> warm_started_bfgs -> the input, the solve's outputs,
+    and the numbers the trace needs
+
+It is the same arithmetic as the objects' path (``GeometricPerception.perceive``,
+``build_scene``, ``update_tracks``, ``initial_state`` and ``Nmpc.solve``), step for step, so
+the two fly a run to the bit: tests/test_compiled_tick.py holds them together over wind, noise,
+the tracker's settings, law variants and collisions. The objects' path stays the readable
+reference, and the one every other configuration flies (``CompiledTick.applies``). A tick on
+it costs a few dozen Python calls, objects and small arrays; here it costs one call.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+from numba import njit
+
+from controllers.nmpc import Nmpc
+from controllers.solvers import warm_started_bfgs
+from controllers.types import VehicleState
+from harness.config.scenario import Scenario
+from harness.perception.camera import _back_project, _camera_point
+from harness.perception.geometric import GeometricPerception, World
+from harness.perception.tracker import _INITIAL_SPEED_STD_MPS, cv_predict, cv_predict_update
+from harness.plants.base import PlantState
+from harness.sim.trace_schema import image_columns
+
+_MIN_DEPTH_M = 1.0  # geometric.py's: an object behind the camera is pinned here
+_NO_DRAWS = np.zeros(0)
+
+
+@njit(cache=True)
+def _pinned(x, y, z, focal):
+    """``_image_object``'s image point and depth: ``max(z, 1 m)`` as Python's ``max`` picks it."""
+    depth = _MIN_DEPTH_M if z < _MIN_DEPTH_M else z
+    return focal * x / depth, focal * y / depth, depth
+
+
+@njit(cache=True)
+def noise_draws(in_camera, sensor):
+    """(pixel, range) noise draws the frame takes, in ``CameraSensor.observe_at``'s order: two
+    for each object in the image, one for each of those in the range sensor's reach. They are
+    drawn in Python from the perception's generators, as the objects' path draws them one by one
+    (the same numbers): a Generator costs more to hand to compiled code than the frame itself."""
+    focal, width, height, pixel_noise, range_max, range_noise = sensor[:6]
+    pixel = ranged = 0
+    for i in range(in_camera.shape[0]):
+        x, y, z = in_camera[i, 0], in_camera[i, 1], in_camera[i, 2]
+        if z <= 0.0 or not (abs(focal * x / z) <= width / 2 and abs(focal * y / z) <= height / 2):
+            continue
+        pixel += 2 if pixel_noise > 0.0 else 0
+        ranged += 1 if range_noise > 0 and math.sqrt(x * x + y * y + z * z) <= range_max else 0
+    return pixel, ranged
+
+
+@njit(cache=True)
+def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, range_draws, tracker, tracks):
+    """One frame of ``GeometricPerception`` on the true pose (``axes``, ``position``; the
+    objects' camera points ``in_camera``, the destination's first). ``sensor``: focal, width,
+    height, pixel noise, range reach, range noise, range bias; ``pixel_draws``, ``range_draws``:
+    the frame's noise (``noise_draws``); ``tracker``: enabled, coast_s,
+    acceleration noise, measurement variance. ``tracks`` = (positions, velocities, covariances,
+    (time, last measured), order: the count, then the live tracks' obstacle indices in the
+    objects' dict order), updated in place. Returns (the trace's image columns, (1 + k) x 4: true
+    u, v and detected u, v, NaN where none; flags: the destination detected, then each obstacle
+    in the scene; the scene's objects, a row each: u, v, depth, velocity NED; how many rows)."""
+    focal, width, height, pixel_noise, range_max, range_noise, range_bias = sensor
+    half_w, half_h = width / 2, height / 2
+    k = in_camera.shape[0] - 1
+    columns = np.full((k + 1, 4), np.nan)
+    ranges = np.full(k + 1, np.nan)
+    detected = np.zeros(k + 1, np.bool_)
+    next_pixel = next_range = 0
+    for i in range(k + 1):  # CameraSensor.observe_at, the destination first
+        x, y, z = in_camera[i, 0], in_camera[i, 1], in_camera[i, 2]
+        if z <= 0.0:
+            continue
+        u, v = focal * x / z, focal * y / z
+        columns[i, 0], columns[i, 1] = u, v
+        if not (abs(u) <= half_w and abs(v) <= half_h):
+            continue
+        if pixel_noise > 0.0:
+            u, v = u + pixel_draws[next_pixel], v + pixel_draws[next_pixel + 1]
+            next_pixel += 2
+        distance = math.sqrt(x * x + y * y + z * z)
+        if distance <= range_max:
+            noise = 0.0
+            if range_noise > 0:
+                noise, next_range = range_draws[next_range], next_range + 1
+            value = distance + range_bias + noise
+            ranges[i] = value if value > 0.0 else 0.0  # max(0.0, value)
+        detected[i] = True
+        columns[i, 2], columns[i, 3] = u, v
+
+    # update_tracks: the coasting tracks in their order, then the measured ones in the objects'
+    enabled, coast_s, accel_noise, r = tracker[0] > 0.0, tracker[1], tracker[2], tracker[3]
+    track_pos, track_vel, track_cov, track_times, order = tracks
+    alive = np.zeros(k, np.bool_)
+    previous = order[1 : 1 + order[0]].copy()
+    for j in previous:
+        alive[j] = True
+    count = 0
+    for j in previous:
+        measured = detected[1 + j] and not math.isnan(ranges[1 + j])
+        if not measured and time_s - track_times[j, 1] <= coast_s:
+            pos, vel, P = cv_predict(
+                track_pos[j], track_vel[j], track_cov[j], time_s - track_times[j, 0], accel_noise
+            )
+            track_pos[j], track_vel[j], track_cov[j], track_times[j, 0] = pos, vel, P, time_s
+            order[1 + count] = j
+            count += 1
+    for j in range(k):
+        if not (detected[1 + j] and not math.isnan(ranges[1 + j])):
+            continue
+        z_ned = _back_project(columns[1 + j, 2], columns[1 + j, 3], ranges[1 + j], focal, axes, position)
+        if not enabled or not alive[j]:
+            track_pos[j], track_vel[j] = z_ned, 0.0
+            track_cov[j, 0, 0], track_cov[j, 0, 1], track_cov[j, 1, 0] = r, 0.0, 0.0
+            track_cov[j, 1, 1] = 0.0 if not enabled else _INITIAL_SPEED_STD_MPS**2
+        else:
+            pos, vel, P = cv_predict_update(
+                track_pos[j], track_vel[j], track_cov[j], time_s - track_times[j, 0], accel_noise, z_ned, r
+            )
+            track_pos[j], track_vel[j], track_cov[j] = pos, vel, P
+        track_times[j, 0] = track_times[j, 1] = time_s
+        order[1 + count] = j
+        count += 1
+    order[0] = count
+
+    # build_scene: the destination, then each track measured or predicted into the image
+    flags = np.zeros(k + 1, np.bool_)
+    flags[0] = detected[0]
+    scene = np.zeros((k + 1, 6))
+    if detected[0]:
+        z = in_camera[0, 2]
+        scene[0, 0], scene[0, 1], scene[0, 2] = (
+            columns[0, 2],
+            columns[0, 3],
+            _MIN_DEPTH_M if z < _MIN_DEPTH_M else z,
+        )
+    else:
+        scene[0, 0], scene[0, 1], scene[0, 2] = _pinned(
+            in_camera[0, 0], in_camera[0, 1], in_camera[0, 2], focal
+        )
+    rows = 1
+    for a in range(count):
+        j = order[1 + a]
+        if detected[1 + j] and not math.isnan(ranges[1 + j]):
+            u, v = columns[1 + j, 2], columns[1 + j, 3]
+            scene[rows, 0], scene[rows, 1] = u, v
+            scene[rows, 2] = ranges[1 + j] / math.sqrt(u * u + v * v + focal * focal) * focal
+        else:
+            predicted = track_pos[j] + track_vel[j] * (time_s - track_times[j, 0])
+            p_cam = _camera_point(axes, position, predicted)
+            if not p_cam[2] > _MIN_DEPTH_M:
+                continue
+            scene[rows, 0], scene[rows, 1], scene[rows, 2] = _pinned(p_cam[0], p_cam[1], p_cam[2], focal)
+        scene[rows, 3:] = track_vel[j]
+        flags[1 + j] = True
+        rows += 1
+    return columns, flags, scene, rows
+
+
+@njit(cache=True)
+def geometric_nmpc_tick(
+    time_s, axes, position, in_camera, sensor, pixel_draws, range_draws, tracker, tracks,
+    gamma, psi, depth_floor, U_prev, H_prev, shift, p, max_iterations, gradient_tol, armijo_c,
+    lower, upper,
+):  # fmt: skip
+    """``geometric_scene``, the OCP's state from the scene (``initial_state``: objects behind
+    ``depth_floor`` drop out) and ``warm_started_bfgs``, in one call. Returns the solve's eleven
+    outputs, then the image columns, the flags, s0 and the objects' velocities."""
+    columns, flags, scene, rows = geometric_scene(
+        time_s, axes, position, in_camera, sensor, pixel_draws, range_draws, tracker, tracks
+    )
+    kept = 1
+    for i in range(1, rows):
+        if scene[i, 2] > depth_floor:
+            kept += 1
+    s0, vel = np.empty(2 + 3 * kept), np.zeros((kept, 3))
+    s0[0], s0[1] = gamma, psi
+    n = 0
+    for i in range(rows):
+        if i == 0 or scene[i, 2] > depth_floor:
+            s0[2 + 3 * n], s0[3 + 3 * n], s0[4 + 3 * n] = scene[i, 0], scene[i, 1], scene[i, 2]
+            vel[n] = scene[i, 3:]
+            n += 1
+    U, iterations, gnorm, status, H, requested, issued, terms, S, los, finite = warm_started_bfgs(
+        s0, U_prev, H_prev, shift, vel, p, max_iterations, gradient_tol, armijo_c, lower, upper
+    )
+    return U, iterations, gnorm, status, H, requested, issued, terms, S, los, finite, columns, flags, s0, vel
+
+
+class CompiledTick:
+    """The loop's per-tick perception and solve for the configurations ``applies`` names. It
+    keeps the tracks in its own arrays and draws the sensors' noise from ``perception``'s
+    generators (``noise_draws``) (the perception's ``tracks`` are not updated: it is not called)."""
+
+    def __init__(self, scenario: Scenario, perception: GeometricPerception, controller: Nmpc):
+        self.perception, self.controller = perception, controller
+        cam = perception.camera
+        self.sensor = np.array(
+            [cam.focal_px, cam.width_px, cam.height_px, cam.pixel_noise_px, cam.range_max_m,
+             cam.range_noise_m, cam.range_bias_m],
+            float,
+        )  # fmt: skip
+        self.noisy = cam.pixel_noise_px > 0.0 or cam.range_noise_m > 0
+        t = scenario.tracker
+        self.tracker = np.array([float(t.enabled), t.coast_s, t.accel_noise_mps2, t.position_noise_m**2])
+        k = len(scenario.obstacles)
+        self.tracks = (
+            np.zeros((k, 3)),
+            np.zeros((k, 3)),
+            np.zeros((k, 2, 2)),
+            np.zeros((k, 2)),
+            np.zeros(k + 1, np.int64),
+        )
+        self.names = tuple(o.name for o in scenario.obstacles)
+        self.column_names = tuple(
+            c
+            for name in ("destination", *self.names)
+            for c in (*image_columns(name, "true"), *image_columns(name, "det"))
+        )
+
+    @staticmethod
+    def applies(scenario: Scenario, perception, controller, navigator, *hooks) -> bool:
+        """Whether a run's parts are the ones this tick computes: the geometric camera without
+        latency or lost frames on the truth's navigation, the NMPC with BFGS (any threat, and
+        the image or flight-path reference: ``terminal`` asks the scene for its weight), and no
+        observer asking for the objects every tick (telemetry, the video)."""
+        cam = scenario.camera
+        return (
+            type(perception) is GeometricPerception
+            and type(controller) is Nmpc
+            and controller.config.solver == "bfgs"
+            and controller.config.los_reference != "terminal"
+            and navigator is None
+            and round(cam.latency_s / scenario.control_dt_s) == 0
+            and cam.drop_rate == 0.0
+            and all(hook is None for hook in hooks)
+        )
+
+    def step(self, state: PlantState, world: World, vehicle: VehicleState, memory):
+        """(the controller's result, the trace's image columns, the destination detected, the
+        names of the obstacles in the scene) for this tick."""
+        t_start = time.perf_counter()
+        nmpc, perception = self.controller, self.perception
+        p = nmpc.params_for(vehicle, None)
+        U_prev, H_prev, shift = nmpc.bfgs_start(vehicle, memory)
+        pixel_draws = range_draws = _NO_DRAWS
+        if self.noisy:
+            pixels, ranges = noise_draws(world.camera_points_m, self.sensor)
+            cam = perception.camera
+            pixel_draws = (
+                perception.pixel_rng.normal(0.0, cam.pixel_noise_px, pixels) if pixels else _NO_DRAWS
+            )
+            range_draws = perception.range_rng.normal(0.0, cam.range_noise_m, ranges) if ranges else _NO_DRAWS
+        *solved, columns, flags, s0, vel = geometric_nmpc_tick(
+            world.time_s, state.camera_axes_ned, state.position_ned_m, world.camera_points_m, self.sensor,
+            pixel_draws, range_draws, self.tracker, self.tracks,
+            vehicle.gamma_rad, vehicle.psi_rad, nmpc.config.depth_floor_m, U_prev, H_prev, shift, p,
+            *nmpc.bfgs_settings, *nmpc.input_bounds,
+        )  # fmt: skip
+        result = nmpc.bfgs_result(t_start, vehicle, s0, vel, p, solved)
+        flags = flags.tolist()
+        tracked = [name for name, seen in zip(self.names, flags[1:]) if seen]
+        return result, dict(zip(self.column_names, columns.ravel().tolist())), flags[0], tracked
