@@ -333,3 +333,27 @@ def test_pointmass_path_holds_its_substeps_and_none_is_longer_than_50_ms():
         assert (end.path_time_s[0], end.path_time_s[-1]) == (start.time_s, end.time_s)
         assert np.diff(end.path_time_s) == pytest.approx(np.full(substeps, scenario.control_dt_s / substeps))
         np.testing.assert_array_equal(end.path_ned_m[[0, -1]], [start.position_ned_m, end.position_ned_m])
+
+
+@pytest.mark.loop
+@pytest.mark.parametrize(
+    "extras, message", [("changing", "differ from the first row"), ("clash", "named twice")]
+)
+def test_a_plant_whose_trace_columns_change_or_clash_is_a_harness_error(extras, message):
+    """The trace's columns are fixed at the first row and its values taken by position after:
+    a plant whose extras change names mid-run, or name a column the loop writes, must stop the
+    run loudly, not shift values into the wrong columns."""
+    import dataclasses
+
+    from harness.plants.pointmass import PointMassPlant
+
+    class Odd(PointMassPlant):
+        def state(self, path_time_s=None, path_ned_m=None):
+            st = super().state(path_time_s, path_ned_m)
+            late = self._t > 1.0
+            named = {"changing": {"late" if late else "early": 0.0}, "clash": {"x_m": 0.0}}[extras]
+            return dataclasses.replace(st, extras=named)
+
+    scenario = load_scenario("paper", ("duration_s=5",))
+    with pytest.raises(RuntimeError, match=message):
+        run(scenario, Odd(scenario), "nmpc")

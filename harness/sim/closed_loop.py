@@ -38,10 +38,6 @@ from harness.sim.compiled_tick import CompiledTick
 from harness.sim.outcome import Outcome
 from harness.sim.trace_schema import (
     columns,
-    obstacle_position_columns,
-    off_axis_column,
-    separation_column,
-    tracked_column,
 )
 from harness.verdict.explain import explain
 from harness.verdict.margins import Truth, robustness, segment_distances
@@ -251,50 +247,52 @@ def _wrap_deg(a: float) -> float:
     return (a + 180.0) % 360.0 - 180.0
 
 
-def _row(
-    state: PlantState, result: ControlResult, world: World, image_points: dict, detected: bool, tracked: list
-) -> dict:
-    """One tick's trace row: ``image_points``, the perception's columns; ``detected``, the
-    destination's; ``tracked``, the names of the obstacles in the controller's scene."""
+def _row_values(
+    state: PlantState, result: ControlResult, world: World, image_values, detected: bool, tracked: list
+) -> list:
+    """One tick's trace row in ``trace_schema.columns``' order: the base columns, the perception's
+    ``image_values`` (its columns' values), each obstacle's group, the plant's extras.
+    ``detected``: the destination in this frame; ``tracked``: the names of the obstacles in the
+    controller's scene."""
     position = state.position_ned_m.tolist()
     p_dest, *p_obstacles = truth_in_camera(state, world).tolist()
     lat, lon = _los_deg(p_dest)
-    row = {
-        "t_s": state.time_s,
-        "x_m": position[0],
-        "y_m": position[1],
-        "z_m": position[2],
-        "airspeed_mps": state.airspeed_mps,
-        "gamma_deg": math.degrees(state.gamma_rad),
-        "psi_deg": math.degrees(state.psi_rad),
-        "heading_deg": math.degrees(state.heading_rad),
-        "crab_deg": _wrap_deg(math.degrees(state.heading_rad - state.psi_rad)),
-        "phi_deg": math.degrees(state.phi_rad),
-        "theta_deg": math.degrees(state.theta_rad),
-        "u_gamma_cmd": result.u[0],
-        "u_psi_cmd": result.u[1],
-        "u_gamma_req": result.u_requested[0],
-        "u_psi_req": result.u_requested[1],
-        "clipped": int(result.clipped),
-        "dest_lat_deg": lat,
-        "dest_lon_deg": lon,
-        "dest_range_m": math.dist(world.destination_ned_m.tolist(), position),
-        "dest_visible": int(detected),
-        "obstacles_seen": len(tracked),
-        "solve_ms": result.solve_time_s * 1e3,
-        "iterations": result.iterations,
-        "status": result.status,
-        "cost": result.cost,
-        "threat": result.threat,
-    }
-    row.update(image_points)
+    values = [
+        state.time_s,
+        *position,
+        state.airspeed_mps,
+        math.degrees(state.gamma_rad),
+        math.degrees(state.psi_rad),
+        math.degrees(state.heading_rad),
+        _wrap_deg(math.degrees(state.heading_rad - state.psi_rad)),
+        math.degrees(state.phi_rad),
+        math.degrees(state.theta_rad),
+        result.u[0],
+        result.u[1],
+        result.u_requested[0],
+        result.u_requested[1],
+        int(result.clipped),
+        lat,
+        lon,
+        math.dist(world.destination_ned_m.tolist(), position),
+        int(detected),
+        len(tracked),
+        result.solve_time_s * 1e3,
+        result.iterations,
+        result.status,
+        result.cost,
+        result.threat,
+        *image_values,
+    ]
     for (name, pos), p_cam in zip(world.obstacles_ned_m.items(), p_obstacles):
-        row[separation_column(name)] = math.dist(pos, position)
-        row.update(zip(obstacle_position_columns(name), pos))
-        row[off_axis_column(name)] = off_axis_deg(p_cam)
-        row[tracked_column(name)] = int(name in tracked)
-    row.update(state.extras)
-    return row
+        values += (math.dist(pos, position), *pos, off_axis_deg(p_cam), int(name in tracked))
+    values += state.extras.values()
+    return values
+
+
+def _twice(names) -> set[str]:
+    seen: set[str] = set()
+    return {n for n in names if n in seen or seen.add(n)}
 
 
 def run(
@@ -365,24 +363,25 @@ def run(
                 image_points, detected = perceived.columns, perceived.destination_detected
                 tracked = [o.name for o in perceived.scene.obstacles]
             memory = result.memory
-            row = _row(state, result, world, image_points, detected, tracked)
+            image_keys = tick.column_names if tick is not None else tuple(image_points)
+            values = _row_values(state, result, world, image_points.values() if tick is None else image_points,
+                                 detected, tracked)  # fmt: skip
             if navigator is not None:
-                row.update(navigator.columns)
-            if schema is None:
-                extras = (*state.extras, *(navigator.columns if navigator is not None else ()))
-                schema = columns([o.name for o in scenario.obstacles], extras, image_points)
-                if len(row) != len(schema) or set(row) != set(schema):
-                    raise RuntimeError(
-                        f"trace row columns {sorted(set(row) ^ set(schema))} outside the schema"
-                    )
-                order = tuple(row)
-            if tuple(row) != order:  # the first row was checked against the schema: this is enough
-                raise RuntimeError(
-                    f"trace row columns {sorted(set(row) ^ set(order))} differ from the first row's"
-                )
-            rows.append(tuple(row.values()))  # the columns in ``order``, every tick
+                values += navigator.columns.values()
+            keys = (
+                image_keys,
+                tuple(state.extras),
+                tuple(navigator.columns) if navigator is not None else (),
+            )
+            if schema is None:  # the columns fixed at the first row; their values by position after
+                schema, first_keys = columns(obstacle_names, (*keys[1], *keys[2]), keys[0]), keys
+                if len(set(schema)) != len(schema):
+                    raise RuntimeError(f"trace columns named twice: {sorted(_twice(schema))}")
+            if keys != first_keys or len(values) != len(schema):
+                raise RuntimeError(f"trace row columns {keys} differ from the first row's {first_keys}")
+            rows.append(values)
             if on_tick is not None:
-                on_tick(state, result, row, perceived.scene)
+                on_tick(state, result, dict(zip(schema, values)), perceived.scene)
             if on_frame is not None:
                 on_frame(state, result, perceived)
 
@@ -426,8 +425,7 @@ def run(
     truth = Truth(times, np.concatenate(uav), {o.name: obstacle_path(o, times) for o in scenario.obstacles})
     if not rows:
         raise ValueError(f"duration_s = {scenario.duration_s:g} s holds no control step of {dt:g} s")
-    by_name = dict(zip(order, map(np.array, zip(*rows))))
-    trace = {key: by_name[key] for key in schema}
+    trace = dict(zip(schema, map(np.array, zip(*rows))))
     margins = robustness(truth, trace, scenario, outcome is Outcome.REACHED)
     summary = summarize(
         scenario, plant_name, controller_name, outcome.value, reason, trace, truth, margins, wall_time

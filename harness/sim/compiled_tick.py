@@ -247,8 +247,8 @@ class CompiledTick:
         )
 
     def step(self, state: PlantState, world: World, vehicle: VehicleState, memory):
-        """(the controller's result, the trace's image columns, the destination detected, the
-        names of the obstacles in the scene) for this tick."""
+        """(the controller's result, the values of the trace's image columns (``column_names``),
+        the destination detected, the names of the obstacles in the scene) for this tick."""
         t_start = time.perf_counter()
         nmpc, perception = self.controller, self.perception
         p = nmpc.params_for(vehicle, None)
@@ -270,4 +270,4 @@ class CompiledTick:
         result = nmpc.bfgs_result(t_start, vehicle, s0, vel, p, solved)
         flags = flags.tolist()
         tracked = [name for name, seen in zip(self.names, flags[1:]) if seen]
-        return result, dict(zip(self.column_names, columns.ravel().tolist())), flags[0], tracked
+        return result, columns.ravel().tolist(), flags[0], tracked

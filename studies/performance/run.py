@@ -28,12 +28,15 @@ from provenance import publish  # noqa: E402
 PLANTS = ("jsbsim", "pointmass")
 BREAKDOWN = ROOT / "benchmarks" / "loop_breakdown.py"
 CAMPAIGN = ROOT / "benchmarks" / "jsbsim-200.toml"
-STAGES = (  # loop_breakdown's labels, in the table's order; the rest is "everything else"
+STAGES = (  # loop_breakdown's labels, old and new, in the table's order; the rest is "everything else"
     "plant step",
+    "compiled tick",
     "NMPC solve",
     "perception",
     "trace row",
     "navigation",
+    "truth for the sensors",
+    "collision, arrival",
     "collision check",
     "arrival check",
     "plant reset (trim)",
