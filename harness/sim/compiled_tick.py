@@ -1,16 +1,21 @@
-"""The geometric camera, its tracker and the NMPC in one compiled call a tick:
+"""The geometric camera, its tracker and the NMPC in two compiled calls a tick:
 
-    true pose + each object's camera point (World) -> pinhole + range sensor (noise drawn from
-    the perception's own generators) -> the CV tracker on preallocated arrays -> the scene as
-    the OCP's s0 and object velocities -> warm_started_bfgs -> the input, the solve's outputs,
-    and the numbers the trace needs
+    true pose + each object's camera point (World) -> pinhole + range sensor (noise drawn in
+    Python from the perception's own generators) -> the CV tracker on preallocated arrays ->
+    the scene as the OCP's s0 and object velocities          [geometric_ocp_state]
+    -> warm start, BFGS, clip, cost report                   [controllers' warm_started_bfgs]
+    -> the input, the solve's outputs, the numbers the trace needs
+
+Perception and control stay two calls: one call that holds both was no faster (alternated
+loop_breakdown runs on both plants, 2026-12-22: within 2 %), and it made numba compile the
+solver a second time into it, 8 s more on a first run.
 
 It is the same arithmetic as the objects' path (``GeometricPerception.perceive``,
 ``build_scene``, ``update_tracks``, ``initial_state`` and ``Nmpc.solve``), step for step, so
 the two fly a run to the bit: tests/test_compiled_tick.py holds them together over wind, noise,
 the tracker's settings, law variants and collisions. The objects' path stays the readable
 reference, and the one every other configuration flies (``CompiledTick.applies``). A tick on
-it costs a few dozen Python calls, objects and small arrays; here it costs one call.
+it costs a few dozen Python calls, objects and small arrays; here it costs two calls.
 """
 
 from __future__ import annotations
@@ -168,14 +173,12 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
 
 
 @njit(cache=True)
-def geometric_nmpc_tick(
-    time_s, axes, position, in_camera, sensor, pixel_draws, range_draws, tracker, tracks,
-    gamma, psi, depth_floor, U_prev, H_prev, shift, p, max_iterations, gradient_tol, armijo_c,
-    lower, upper,
+def geometric_ocp_state(
+    time_s, axes, position, in_camera, sensor, pixel_draws, range_draws, tracker, tracks, gamma, psi, depth_floor
 ):  # fmt: skip
-    """``geometric_scene``, the OCP's state from the scene (``initial_state``: objects behind
-    ``depth_floor`` drop out) and ``warm_started_bfgs``, in one call. Returns the solve's eleven
-    outputs, then the image columns, the flags, s0 and the objects' velocities."""
+    """``geometric_scene`` and the OCP's state from it (``initial_state``: the obstacles behind
+    ``depth_floor`` drop out) in one call: (the image columns, the flags, s0, the objects'
+    velocities)."""
     columns, flags, scene, rows = geometric_scene(
         time_s, axes, position, in_camera, sensor, pixel_draws, range_draws, tracker, tracks
     )
@@ -191,10 +194,7 @@ def geometric_nmpc_tick(
             s0[2 + 3 * n], s0[3 + 3 * n], s0[4 + 3 * n] = scene[i, 0], scene[i, 1], scene[i, 2]
             vel[n] = scene[i, 3:]
             n += 1
-    U, iterations, gnorm, status, H, requested, issued, terms, S, los, finite = warm_started_bfgs(
-        s0, U_prev, H_prev, shift, vel, p, max_iterations, gradient_tol, armijo_c, lower, upper
-    )
-    return U, iterations, gnorm, status, H, requested, issued, terms, S, los, finite, columns, flags, s0, vel
+    return columns, flags, s0, vel
 
 
 class CompiledTick:
@@ -261,12 +261,12 @@ class CompiledTick:
                 perception.pixel_rng.normal(0.0, cam.pixel_noise_px, pixels) if pixels else _NO_DRAWS
             )
             range_draws = perception.range_rng.normal(0.0, cam.range_noise_m, ranges) if ranges else _NO_DRAWS
-        *solved, columns, flags, s0, vel = geometric_nmpc_tick(
+        columns, flags, s0, vel = geometric_ocp_state(
             world.time_s, state.camera_axes_ned, state.position_ned_m, world.camera_points_m, self.sensor,
-            pixel_draws, range_draws, self.tracker, self.tracks,
-            vehicle.gamma_rad, vehicle.psi_rad, nmpc.config.depth_floor_m, U_prev, H_prev, shift, p,
-            *nmpc.bfgs_settings, *nmpc.input_bounds,
+            pixel_draws, range_draws, self.tracker, self.tracks, vehicle.gamma_rad, vehicle.psi_rad,
+            nmpc.config.depth_floor_m,
         )  # fmt: skip
+        solved = warm_started_bfgs(s0, U_prev, H_prev, shift, vel, p, *nmpc.bfgs_settings, *nmpc.input_bounds)
         result = nmpc.bfgs_result(t_start, vehicle, s0, vel, p, solved)
         flags = flags.tolist()
         tracked = [name for name, seen in zip(self.names, flags[1:]) if seen]
