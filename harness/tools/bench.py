@@ -182,10 +182,17 @@ def summarize_solvers(stats: dict[str, SolverStats], reference: str) -> dict:
     return out
 
 
-def closed_loop_rtf(plant: str, repeats: int = 3, camera: str = "geometric") -> float:
+def closed_loop_rtf(
+    plant: str, repeats: int = 3, camera: str = "geometric", compiled_tick: bool = True
+) -> float:
+    """The paper run's best real-time factor of ``repeats``; ``compiled_tick=False``: on the
+    objects' path (``closed_loop.run``), for the compiled tick's gain in the same process."""
     scenario = load_scenario("paper", ('nmpc.solver="bfgs"', f'camera.model="{camera}"'))
-    run(scenario, plant, "nmpc")  # load everything once
-    return max(run(scenario, plant, "nmpc").summary.realtime_factor for _ in range(repeats))
+    run(scenario, plant, "nmpc", compiled_tick=compiled_tick)  # load everything once
+    return max(
+        run(scenario, plant, "nmpc", compiled_tick=compiled_tick).summary.realtime_factor
+        for _ in range(repeats)
+    )
 
 
 def closed_loop() -> dict:
@@ -197,6 +204,8 @@ def closed_loop() -> dict:
         "pointmass_rtf": closed_loop_rtf("pointmass"),
         "jsbsim_rtf": closed_loop_rtf("jsbsim"),
         "jsbsim_rendered_rtf": closed_loop_rtf("jsbsim", camera="rendered"),
+        "pointmass_objects_rtf": closed_loop_rtf("pointmass", compiled_tick=False),
+        "jsbsim_objects_rtf": closed_loop_rtf("jsbsim", compiled_tick=False),
     }
     for plant in ("pointmass", "jsbsim"):
         limit = loop_limit(plant)
@@ -316,7 +325,9 @@ def table(result: dict) -> str:
     cl = result["closed_loop"]
     lines.append(
         f"closed loop, paper scenario, one core: point-mass {cl['pointmass_rtf']:.0f}x real time, "
-        f"JSBSim {cl['jsbsim_rtf']:.0f}x, JSBSim with the rendered camera {cl['jsbsim_rendered_rtf']:.0f}x"
+        f"JSBSim {cl['jsbsim_rtf']:.0f}x, JSBSim with the rendered camera {cl['jsbsim_rendered_rtf']:.0f}x; "
+        f"on the objects' path (no compiled tick): point-mass {cl['pointmass_objects_rtf']:.0f}x, "
+        f"JSBSim {cl['jsbsim_objects_rtf']:.0f}x"
     )
     lines.append(
         f"the compiled cores alone (BFGS on the run's own solves + the plant's own steps): point-mass "

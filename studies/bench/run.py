@@ -48,15 +48,20 @@ def loop_table(loop: dict) -> list[str]:
         "",
         "The closed loop on the paper scenario (118.6 s of flight), real time factors:",
         "",
-        "| loop | real-time factor | limit of its compiled cores | share of the limit |",
-        "|---|---|---|---|",
+        "| loop | real-time factor | on the objects' path | limit of its compiled cores | share of the limit |",
+        "|---|---|---|---|---|",
     ]
     for plant in ("pointmass", "jsbsim"):
         lines.append(
-            f"| {plant} | {loop[f'{plant}_rtf']:.0f}x | {loop[f'{plant}_limit_rtf']:.0f}x "
-            f"| {loop[f'{plant}_share_of_limit']:.2f} |"
+            f"| {plant} | {loop[f'{plant}_rtf']:.0f}x | {loop[f'{plant}_objects_rtf']:.0f}x "
+            f"| {loop[f'{plant}_limit_rtf']:.0f}x | {loop[f'{plant}_share_of_limit']:.2f} |"
         )
-    lines.append(f"| jsbsim, rendered camera | {loop['jsbsim_rendered_rtf']:.0f}x | | |")
+    lines.append(f"| jsbsim, rendered camera | {loop['jsbsim_rendered_rtf']:.0f}x | | | |")
+    lines += [
+        "",
+        "The objects' path is the same run without the compiled tick (`run(compiled_tick=False)`),",
+        "measured in the same process.",
+    ]
     return lines
 
 
