@@ -87,6 +87,15 @@ def test_each_frame_is_the_perception_objects_scene(overrides):
     assert reference.range_rng.random() == mirror.range_rng.random()
 
 
+FOUR_OBSTACLES = (
+    "obstacles=["
+    + ", ".join(
+        f'{{name="o{k}", position_m=[{-450 + 120 * k}.0, {-30 + 25 * k}.0, 77.0], velocity_mps=[0.0, {-0.5 * k}, 0.0], '
+        "radius_m=5.0}"
+        for k in range(4)
+    )
+    + "]"
+)
 RUNS = {
     "wind": ("pointmass", ("wind.speed_mps=2.0", "wind.direction_deg=90.0")),
     "noise": (
@@ -100,6 +109,8 @@ RUNS = {
         ("camera.mount_pitch_deg=3.0", "camera.mount_yaw_deg=-2.0", 'nmpc.speed="design"'),
     ),
     "collision": ("pointmass", ("nmpc.mu_obs=0.0",)),
+    "no-obstacles": ("pointmass", ("obstacles=[]",)),
+    "four-obstacles": ("pointmass", (FOUR_OBSTACLES,)),
     "jsbsim": ("jsbsim", ()),
 }
 
