@@ -20,6 +20,7 @@ except ImportError:
 
 _LOOP_STAGES = {  # the loop's functions timed, where the code has them
     "_row_values": "trace row",
+    "_row": "trace row",  # its name before the row became a list of values
     "vehicle_estimate": "navigation",
     "step_events": "collision, arrival",
     "world_at": "truth for the sensors",

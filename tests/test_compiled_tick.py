@@ -120,7 +120,7 @@ def test_a_run_on_the_compiled_tick_is_the_objects_run_to_the_bit(case):
     plant, overrides = RUNS[case]
     scenario = load_scenario("paper", overrides)
     controller, perception = make_controller(scenario, "nmpc"), make_perception(scenario)
-    assert CompiledTick.applies(scenario, perception, controller, None, None, None)
+    assert CompiledTick.applies(perception, controller, None, None, None)
     fast, slow = run(scenario, plant, "nmpc"), run(scenario, plant, "nmpc", compiled_tick=False)
     assert fast.outcome == slow.outcome and fast.reason == slow.reason
     assert fast.trace.keys() == slow.trace.keys()
@@ -148,4 +148,16 @@ def test_every_other_configuration_flies_the_objects_path(overrides, controller,
     scenario = load_scenario("paper", overrides)
     navigator = object() if scenario.navigation.model == "filter" else None
     parts = make_perception(scenario), make_controller(scenario, controller)
-    assert not CompiledTick.applies(scenario, *parts, navigator, hook)
+    assert not CompiledTick.applies(*parts, navigator, hook)
+
+
+def test_a_perception_with_settings_of_its_own_flies_them_on_the_compiled_tick():
+    """The perception handed to the run keeps its own camera and tracker settings on either path."""
+    scenario = load_scenario("paper")
+    own = load_scenario("paper", ("tracker.enabled=false", "sensors.range_noise_m=1.0"))
+    fast = run(scenario, "pointmass", "nmpc", perception=GeometricPerception(own))
+    slow = run(scenario, "pointmass", "nmpc", perception=GeometricPerception(own), compiled_tick=False)
+    default = run(scenario, "pointmass", "nmpc")
+    for key in ("x_m", "y_m", "u_psi_cmd", "img_static_det_u_px"):
+        assert _same(fast.trace[key], slow.trace[key]), key
+    assert not _same(fast.trace["u_psi_cmd"], default.trace["u_psi_cmd"])  # the settings did matter

@@ -35,13 +35,14 @@ def off_axis_deg(p_cam) -> float:
 
 def camera_point(camera_axes_ned: np.ndarray, camera_pos_ned, point_ned) -> np.ndarray:
     """The point in camera coordinates (x right, y down, z forward)."""
-    return _camera_point(
+    return camera_point_array(
         np.asarray(camera_axes_ned, float), np.asarray(camera_pos_ned, float), np.asarray(point_ned, float)
     )
 
 
 @njit(cache=True)
-def _camera_point(axes, position, point):
+def camera_point_array(axes, position, point):
+    """``camera_point`` of float arrays, compiled (and callable from compiled code)."""
     # written out: called a dozen times a tick, where numpy's matrix product costs its overhead
     d0, d1, d2 = point[0] - position[0], point[1] - position[1], point[2] - position[2]
     out = np.empty(3)
@@ -156,11 +157,13 @@ class CameraSensor:
     def detection_to_ned(self, det: Detection, camera_axes_ned: np.ndarray, camera_pos_ned: np.ndarray):
         """A ranged detection's NED position from the camera's pose: ``detection_to_camera``
         turned into NED and placed at the camera, in one compiled call."""
-        return _back_project(det.u_px, det.v_px, det.range_m, self.focal_px, camera_axes_ned, camera_pos_ned)
+        return back_project(det.u_px, det.v_px, det.range_m, self.focal_px, camera_axes_ned, camera_pos_ned)
 
 
 @njit(cache=True)
-def _back_project(u, v, range_m, focal, axes, position):
+def back_project(u, v, range_m, focal, axes, position):
+    """The NED position of an image point (u, v) ranged at ``range_m`` from a camera with rows
+    ``axes`` (its axes in NED) at ``position``."""
     scale = range_m / math.sqrt(u * u + v * v + focal * focal)
     p_cam = np.empty(3)
     p_cam[0], p_cam[1], p_cam[2] = scale * u, scale * v, scale * focal

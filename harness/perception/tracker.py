@@ -17,7 +17,7 @@ from numba import njit
 
 from harness.config.scenario import Tracker as TrackerConfig
 
-_INITIAL_SPEED_STD_MPS = 10.0
+INITIAL_SPEED_STD_MPS = 10.0
 
 
 @dataclass(frozen=True)
@@ -35,7 +35,7 @@ class Track:
 
 def cv_initial_covariance(noise_var: float) -> np.ndarray:
     """A track born on one measured position: its speed is unknown up to a typical obstacle's."""
-    return np.diag([noise_var, _INITIAL_SPEED_STD_MPS**2])
+    return np.diag([noise_var, INITIAL_SPEED_STD_MPS**2])
 
 
 @njit(cache=True)

@@ -4,6 +4,9 @@
                -> navigation (the truth, or sensors -> filter: harness/navigation) -> controller
     every tick -> trace row (trace_schema.py) + truth -> verdict (margins, summary, explanation)
 
+Where the parts are the common ones (``CompiledTick.applies``), perception and the solve are
+two compiled calls a tick instead (harness/sim/compiled_tick.py), the same run to the bit.
+
 Plant, perception and controller are objects behind small protocols (``Plant``
 in plants/base.py, ``Perception`` and ``Controller`` below), so a rendered
 camera or a new law plugs in without editing the loop. Optional abilities are
@@ -17,6 +20,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from dataclasses import dataclass
 from typing import Any, Protocol, runtime_checkable
 
@@ -36,9 +40,7 @@ from harness.plants.base import EnvelopeExit, Plant, PlantState
 from harness.plants.sections import PLANTS
 from harness.sim.compiled_tick import CompiledTick
 from harness.sim.outcome import Outcome
-from harness.sim.trace_schema import (
-    columns,
-)
+from harness.sim.trace_schema import columns
 from harness.verdict.explain import explain
 from harness.verdict.margins import Truth, robustness, segment_distances
 from harness.verdict.summary import RunSummary, summarize
@@ -185,11 +187,11 @@ def step_path(previous: PlantState, state: PlantState) -> tuple[np.ndarray, np.n
 
 @njit(cache=True)
 def within_reach(path_t, path_m, motion, radii_m, destination_m, arrival_radius_m):
-    """Which spheres the step's path could enter, in one compiled call: (how many obstacles,
-    a flag per obstacle, whether the destination's arrival sphere). An obstacle whose centre starts farther away
-    than its radius plus how far both can move in the step (the path's length, the obstacle's
-    speed times the step) stays out; so does the destination. Most ticks flag nothing, and the
-    exact tests are skipped."""
+    """Which spheres the step's path could enter, in one compiled call: (how many obstacles, a
+    flag per obstacle, whether the destination's arrival sphere). An obstacle whose centre starts
+    farther away than its radius plus how far both can move in the step (the path's length, the
+    obstacle's speed times the step) stays out; so does the destination. Most ticks flag
+    nothing, and the exact tests are skipped."""
     flown_m = 0.0
     for i in range(path_m.shape[0] - 1):
         step = 0.0
@@ -290,11 +292,6 @@ def _row_values(
     return values
 
 
-def _twice(names) -> set[str]:
-    seen: set[str] = set()
-    return {n for n in names if n in seen or seen.add(n)}
-
-
 def run(
     scenario: Scenario,
     plant: str | NamedPlant = "pointmass",
@@ -334,7 +331,7 @@ def run(
     schema = None  # the trace's columns, fixed at the first row (trace_schema.py)
     navigator = Navigator(scenario) if scenario.navigation.model == "filter" else None
     tick = None
-    if compiled_tick and CompiledTick.applies(scenario, perception, controller, navigator, on_tick, on_frame):
+    if compiled_tick and CompiledTick.applies(perception, controller, navigator, on_tick, on_frame):
         tick = CompiledTick(scenario, perception, controller)
     # the truth the verdict judges: positions at the plant's own (sub)steps, from the start on
     times, uav = [np.array([state.time_s])], [state.position_ned_m[None, :]]
@@ -376,7 +373,8 @@ def run(
             if schema is None:  # the columns fixed at the first row; their values by position after
                 schema, first_keys = columns(obstacle_names, (*keys[1], *keys[2]), keys[0]), keys
                 if len(set(schema)) != len(schema):
-                    raise RuntimeError(f"trace columns named twice: {sorted(_twice(schema))}")
+                    twice = sorted(name for name, n in Counter(schema).items() if n > 1)
+                    raise RuntimeError(f"trace columns named twice: {twice}")
             if keys != first_keys or len(values) != len(schema):
                 raise RuntimeError(f"trace row columns {keys} differ from the first row's {first_keys}")
             rows.append(values)

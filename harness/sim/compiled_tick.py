@@ -30,9 +30,9 @@ from controllers.nmpc import Nmpc
 from controllers.solvers import warm_started_bfgs
 from controllers.types import VehicleState
 from harness.config.scenario import Scenario
-from harness.perception.camera import _back_project, _camera_point
+from harness.perception.camera import back_project, camera_point_array
 from harness.perception.geometric import GeometricPerception, World
-from harness.perception.tracker import _INITIAL_SPEED_STD_MPS, cv_predict, cv_predict_update
+from harness.perception.tracker import INITIAL_SPEED_STD_MPS, cv_predict, cv_predict_update
 from harness.plants.base import PlantState
 from harness.sim.trace_schema import image_columns
 
@@ -123,11 +123,11 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
     for j in range(k):
         if not (detected[1 + j] and not math.isnan(ranges[1 + j])):
             continue
-        z_ned = _back_project(columns[1 + j, 2], columns[1 + j, 3], ranges[1 + j], focal, axes, position)
+        z_ned = back_project(columns[1 + j, 2], columns[1 + j, 3], ranges[1 + j], focal, axes, position)
         if not enabled or not alive[j]:
             track_pos[j], track_vel[j] = z_ned, 0.0
             track_cov[j, 0, 0], track_cov[j, 0, 1], track_cov[j, 1, 0] = r, 0.0, 0.0
-            track_cov[j, 1, 1] = 0.0 if not enabled else _INITIAL_SPEED_STD_MPS**2
+            track_cov[j, 1, 1] = 0.0 if not enabled else INITIAL_SPEED_STD_MPS**2
         else:
             pos, vel, P = cv_predict_update(
                 track_pos[j], track_vel[j], track_cov[j], time_s - track_times[j, 0], accel_noise, z_ned, r
@@ -162,7 +162,7 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
             scene[rows, 2] = ranges[1 + j] / math.sqrt(u * u + v * v + focal * focal) * focal
         else:
             predicted = track_pos[j] + track_vel[j] * (time_s - track_times[j, 0])
-            p_cam = _camera_point(axes, position, predicted)
+            p_cam = camera_point_array(axes, position, predicted)
             if not p_cam[2] > _MIN_DEPTH_M:
                 continue
             scene[rows, 0], scene[rows, 1], scene[rows, 2] = _pinned(p_cam[0], p_cam[1], p_cam[2], focal)
@@ -200,7 +200,8 @@ def geometric_ocp_state(
 class CompiledTick:
     """The loop's per-tick perception and solve for the configurations ``applies`` names. It
     keeps the tracks in its own arrays and draws the sensors' noise from ``perception``'s
-    generators (``noise_draws``) (the perception's ``tracks`` are not updated: it is not called)."""
+    generators (``noise_draws``); the perception's own ``tracks`` are not updated, as it is not
+    called. Its results' ``solve_time_s`` includes the perception's call."""
 
     def __init__(self, scenario: Scenario, perception: GeometricPerception, controller: Nmpc):
         self.perception, self.controller = perception, controller
@@ -211,7 +212,7 @@ class CompiledTick:
             float,
         )  # fmt: skip
         self.noisy = cam.pixel_noise_px > 0.0 or cam.range_noise_m > 0
-        t = scenario.tracker
+        t = perception.scenario.tracker  # the perception's settings, as its own perceive reads them
         self.tracker = np.array([float(t.enabled), t.coast_s, t.accel_noise_mps2, t.position_noise_m**2])
         k = len(scenario.obstacles)
         self.tracks = (
@@ -229,19 +230,21 @@ class CompiledTick:
         )
 
     @staticmethod
-    def applies(scenario: Scenario, perception, controller, navigator, *hooks) -> bool:
+    def applies(perception, controller, navigator, *hooks) -> bool:
         """Whether a run's parts are the ones this tick computes: the geometric camera without
         latency or lost frames on the truth's navigation, the NMPC with BFGS (any threat, and
         the image or flight-path reference: ``terminal`` asks the scene for its weight), and no
-        observer asking for the objects every tick (telemetry, the video)."""
-        cam = scenario.camera
+        observer asking for the objects every tick (telemetry, the video). The classes exactly:
+        a subclass may perceive or solve otherwise."""
+        if type(perception) is not GeometricPerception:
+            return False
+        cam, dt = perception.scenario.camera, perception.scenario.control_dt_s  # as its FrameDelivery
         return (
-            type(perception) is GeometricPerception
-            and type(controller) is Nmpc
+            type(controller) is Nmpc
             and controller.config.solver == "bfgs"
             and controller.config.los_reference != "terminal"
             and navigator is None
-            and round(cam.latency_s / scenario.control_dt_s) == 0
+            and round(cam.latency_s / dt) == 0
             and cam.drop_rate == 0.0
             and all(hook is None for hook in hooks)
         )
