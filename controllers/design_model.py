@@ -78,7 +78,15 @@ def camera_from_design(camera_axes_ned, gam, psi):
     """``VehicleState.camera_from_design`` (row-major, flat): the rotation from the design
     model's camera frame at (gam, psi) to a camera whose rows ``camera_axes_ned`` are its axes
     in NED."""
-    return (camera_axes_ned @ camera_axes(gam, psi).T).ravel()
+    C, out = camera_axes(gam, psi), np.empty(9)
+    for i in range(3):  # the product written out: a matmul costs numba seconds to compile
+        for j in range(3):
+            out[3 * i + j] = (
+                camera_axes_ned[i, 0] * C[j, 0]
+                + camera_axes_ned[i, 1] * C[j, 1]
+                + camera_axes_ned[i, 2] * C[j, 2]
+            )
+    return out
 
 
 @compiled

@@ -21,7 +21,7 @@ pytestmark = pytest.mark.unit
 
 
 @pytest.mark.parametrize("mount_deg", [(0.0, 0.0, 0.0), (3.0, -2.0, 5.0)])
-def test_point_mass_state_vectors_are_the_geometry_functions_to_the_bit(mount_deg):
+def test_point_mass_state_vectors_are_the_geometry_functions(mount_deg):
     rng = np.random.default_rng(7)
     mount = camera_mount(*np.radians(mount_deg))
     for _ in range(200):
@@ -31,7 +31,11 @@ def test_point_mass_state_vectors_are_the_geometry_functions_to_the_bit(mount_de
         air = vehicle_dynamics(x, np.array([GRAVITY_MPS2, 0.0]), GRAVITY_MPS2)[3:]
         assert np.array_equal(position, x[3:] + wind * t)
         assert np.array_equal(velocity, air + wind)
-        assert np.array_equal(axes, camera_axes_from_frd(body_to_ned(0.0, x[1], x[2]), mount))
+        # the product summed in its own order, not numpy's: equal to a few units of the last place
+        # (unit vectors' components: 1e-15 absolute)
+        np.testing.assert_allclose(
+            axes, camera_axes_from_frd(body_to_ned(0.0, x[1], x[2]), mount), rtol=0, atol=1e-15
+        )
 
 
 def test_world_at_places_the_obstacles_on_their_lines_and_projects_every_object():
@@ -94,3 +98,26 @@ def test_within_reach_never_skips_a_sphere_the_exact_test_enters_and_skips_far_o
         flagged_far += int(near[far].sum())
     assert entered > 100  # the draws do enter spheres
     assert flagged_far == 0
+
+
+def test_camera_from_design_and_back_projection_are_their_matrix_products():
+    """The two products written out in compiled code, against numpy's (equal to rounding)."""
+    from controllers.design_model import camera_axes, camera_from_design
+    from harness.perception.camera import back_project
+
+    rng = np.random.default_rng(11)
+    for _ in range(200):
+        axes = camera_mount(*rng.uniform(-0.5, 0.5, 3)) @ body_to_ned(*rng.uniform(-1.0, 1.0, 3)).T
+        gam, psi = rng.uniform(-0.5, 0.5), rng.uniform(-3.0, 3.0)
+        expected = (axes @ camera_axes(gam, psi).T).ravel()
+        np.testing.assert_allclose(camera_from_design(axes, gam, psi), expected, rtol=0, atol=1e-15)
+        u, v, rng_m, f, position = (
+            *rng.uniform(-300, 300, 2),
+            rng.uniform(1, 300),
+            695.0,
+            rng.normal(0, 100, 3),
+        )
+        ray = np.array([u, v, f]) * (rng_m / math.sqrt(u * u + v * v + f * f))
+        np.testing.assert_allclose(
+            back_project(u, v, rng_m, f, axes, position), position + axes.T @ ray, atol=1e-12
+        )

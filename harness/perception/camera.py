@@ -70,9 +70,9 @@ def truth_points(time_s, destination, motion, axes, position):
     call."""
     k = motion.shape[0]
     points = np.empty((k + 1, 3))
-    points[0] = destination
-    for i in range(k):
-        for j in range(3):
+    for j in range(3):  # element by element: a slice assignment compiles its error's formatting
+        points[0, j] = destination[j]
+        for i in range(k):
             points[i + 1, j] = motion[i, j] + motion[i, 3 + j] * time_s
     return points[1:], camera_points(axes, position, points)
 
@@ -165,6 +165,8 @@ def back_project(u, v, range_m, focal, axes, position):
     """The NED position of an image point (u, v) ranged at ``range_m`` from a camera with rows
     ``axes`` (its axes in NED) at ``position``."""
     scale = range_m / math.sqrt(u * u + v * v + focal * focal)
-    p_cam = np.empty(3)
-    p_cam[0], p_cam[1], p_cam[2] = scale * u, scale * v, scale * focal
-    return position + axes.T @ p_cam
+    x, y, z = scale * u, scale * v, scale * focal
+    out = np.empty(3)
+    for j in range(3):  # position + axes.T @ (x, y, z), written out
+        out[j] = position[j] + (axes[0, j] * x + axes[1, j] * y + axes[2, j] * z)
+    return out

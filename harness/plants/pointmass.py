@@ -68,7 +68,8 @@ def state_vectors(x, time_s, wind_ned, mount):
     ``time_s``, in one compiled call (a tick's handful of small numpy calls cost more than their
     arithmetic): the air-mass position plus the wind's drift; the air-relative velocity plus the
     wind; the camera along the air-relative velocity (``body_to_ned(0, gamma, psi)``, written
-    out), then the mount (``camera_axes_from_frd``)."""
+    out), then the mount (``camera_axes_from_frd``'s product, summed in its own order: equal to
+    numpy's to rounding)."""
     air_velocity = vehicle_dynamics(x, _LEVEL_FLIGHT, GRAVITY_MPS2)[3:]
     ct, st, cp, sp = math.cos(x[1]), math.sin(x[1]), math.cos(x[2]), math.sin(x[2])
     cf, sf = 1.0, 0.0  # cos and sin of the zero bank, as body_to_ned writes them
@@ -76,7 +77,15 @@ def state_vectors(x, time_s, wind_ned, mount):
     frd[0, 0], frd[0, 1], frd[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
     frd[1, 0], frd[1, 1], frd[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
     frd[2, 0], frd[2, 1], frd[2, 2] = -st, sf * ct, cf * ct
-    return x[3:] + wind_ned * time_s, air_velocity + wind_ned, mount @ frd.T
+    position, velocity = np.empty(3), np.empty(3)
+    for j in range(3):  # element by element: array expressions cost numba seconds to compile
+        position[j] = x[3 + j] + wind_ned[j] * time_s
+        velocity[j] = air_velocity[j] + wind_ned[j]
+    axes = np.empty((3, 3))
+    for i in range(3):  # camera_axes_from_frd's product, written out (a matmul costs seconds to compile)
+        for j in range(3):
+            axes[i, j] = mount[i, 0] * frd[j, 0] + mount[i, 1] * frd[j, 1] + mount[i, 2] * frd[j, 2]
+    return position, velocity, axes
 
 
 class PointMassPlant:

@@ -199,17 +199,18 @@ def within_reach(path_t, path_m, motion, radii_m, destination_m, arrival_radius_
             step += (path_m[i + 1, j] - path_m[i, j]) ** 2
         flown_m += math.sqrt(step)
     start_s, span_s = path_t[0], path_t[-1] - path_t[0]
-    near = np.zeros(motion.shape[0], np.bool_)
+    near, count = np.zeros(motion.shape[0], np.bool_), 0
     for k in range(motion.shape[0]):
         speed = math.sqrt(motion[k, 3] ** 2 + motion[k, 4] ** 2 + motion[k, 5] ** 2)
         gap = 0.0
         for j in range(3):
             gap += (path_m[0, j] - motion[k, j] - motion[k, 3 + j] * start_s) ** 2
         near[k] = math.sqrt(gap) - (flown_m + speed * span_s) <= radii_m[k]
+        count += near[k]
     gap = 0.0
     for j in range(3):
         gap += (path_m[0, j] - destination_m[j]) ** 2
-    return near.sum(), near, math.sqrt(gap) - flown_m <= arrival_radius_m
+    return count, near, math.sqrt(gap) - flown_m <= arrival_radius_m
 
 
 def first_hit(obstacles, path_t, path_m, near=None):

@@ -48,6 +48,16 @@ def _pinned(x, y, z, focal):
 
 
 @njit(cache=True)
+def _store(track_pos, track_vel, track_cov, j, pos, vel, P):
+    """Track ``j``'s new position, velocity and covariance, element by element."""
+    for c in range(3):
+        track_pos[j, c], track_vel[j, c] = pos[c], vel[c]
+    for a in range(2):
+        for b in range(2):
+            track_cov[j, a, b] = P[a, b]
+
+
+@njit(cache=True)
 def noise_draws(in_camera, sensor):
     """(pixel, range) noise draws the frame takes, in ``CameraSensor.observe_at``'s order: two
     for each object in the image, one for each of those in the range sensor's reach. They are
@@ -78,8 +88,9 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
     focal, width, height, pixel_noise, range_max, range_noise, range_bias = sensor
     half_w, half_h = width / 2, height / 2
     k = in_camera.shape[0] - 1
-    columns = np.full((k + 1, 4), np.nan)
-    ranges = np.full(k + 1, np.nan)
+    columns, ranges = np.empty((k + 1, 4)), np.empty(k + 1)
+    for i in range(k + 1):  # NaN: none (element by element throughout: numba compiles slices slowly)
+        ranges[i] = columns[i, 0] = columns[i, 1] = columns[i, 2] = columns[i, 3] = np.nan
     detected = np.zeros(k + 1, np.bool_)
     next_pixel = next_range = 0
     for i in range(k + 1):  # CameraSensor.observe_at, the destination first
@@ -107,9 +118,10 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
     enabled, coast_s, accel_noise, r = tracker[0] > 0.0, tracker[1], tracker[2], tracker[3]
     track_pos, track_vel, track_cov, track_times, order = tracks
     alive = np.zeros(k, np.bool_)
-    previous = order[1 : 1 + order[0]].copy()
-    for j in previous:
-        alive[j] = True
+    previous = np.empty(order[0], np.int64)
+    for a in range(order[0]):
+        previous[a] = order[1 + a]
+        alive[previous[a]] = True
     count = 0
     for j in previous:
         measured = detected[1 + j] and not math.isnan(ranges[1 + j])
@@ -117,22 +129,24 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
             pos, vel, P = cv_predict(
                 track_pos[j], track_vel[j], track_cov[j], time_s - track_times[j, 0], accel_noise
             )
-            track_pos[j], track_vel[j], track_cov[j], track_times[j, 0] = pos, vel, P, time_s
+            _store(track_pos, track_vel, track_cov, j, pos, vel, P)
+            track_times[j, 0] = time_s
             order[1 + count] = j
             count += 1
     for j in range(k):
         if not (detected[1 + j] and not math.isnan(ranges[1 + j])):
             continue
         z_ned = back_project(columns[1 + j, 2], columns[1 + j, 3], ranges[1 + j], focal, axes, position)
-        if not enabled or not alive[j]:
-            track_pos[j], track_vel[j] = z_ned, 0.0
+        if not enabled or not alive[j]:  # born (or, with the tracker off, static) on z
+            for c in range(3):
+                track_pos[j, c], track_vel[j, c] = z_ned[c], 0.0
             track_cov[j, 0, 0], track_cov[j, 0, 1], track_cov[j, 1, 0] = r, 0.0, 0.0
             track_cov[j, 1, 1] = 0.0 if not enabled else INITIAL_SPEED_STD_MPS**2
         else:
             pos, vel, P = cv_predict_update(
                 track_pos[j], track_vel[j], track_cov[j], time_s - track_times[j, 0], accel_noise, z_ned, r
             )
-            track_pos[j], track_vel[j], track_cov[j] = pos, vel, P
+            _store(track_pos, track_vel, track_cov, j, pos, vel, P)
         track_times[j, 0] = track_times[j, 1] = time_s
         order[1 + count] = j
         count += 1
@@ -161,12 +175,15 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
             scene[rows, 0], scene[rows, 1] = u, v
             scene[rows, 2] = ranges[1 + j] / math.sqrt(u * u + v * v + focal * focal) * focal
         else:
-            predicted = track_pos[j] + track_vel[j] * (time_s - track_times[j, 0])
+            predicted = np.empty(3)  # Track.predicted_position
+            for c in range(3):
+                predicted[c] = track_pos[j, c] + track_vel[j, c] * (time_s - track_times[j, 0])
             p_cam = camera_point_array(axes, position, predicted)
             if not p_cam[2] > _MIN_DEPTH_M:
                 continue
             scene[rows, 0], scene[rows, 1], scene[rows, 2] = _pinned(p_cam[0], p_cam[1], p_cam[2], focal)
-        scene[rows, 3:] = track_vel[j]
+        for c in range(3):
+            scene[rows, 3 + c] = track_vel[j, c]
         flags[1 + j] = True
         rows += 1
     return columns, flags, scene, rows
@@ -192,7 +209,8 @@ def geometric_ocp_state(
     for i in range(rows):
         if i == 0 or scene[i, 2] > depth_floor:
             s0[2 + 3 * n], s0[3 + 3 * n], s0[4 + 3 * n] = scene[i, 0], scene[i, 1], scene[i, 2]
-            vel[n] = scene[i, 3:]
+            for c in range(3):
+                vel[n, c] = scene[i, 3 + c]
             n += 1
     return columns, flags, s0, vel
 
