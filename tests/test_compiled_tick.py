@@ -161,3 +161,35 @@ def test_a_perception_with_settings_of_its_own_flies_them_on_the_compiled_tick()
     for key in ("x_m", "y_m", "u_psi_cmd", "img_static_det_u_px"):
         assert _same(fast.trace[key], slow.trace[key]), key
     assert not _same(fast.trace["u_psi_cmd"], default.trace["u_psi_cmd"])  # the settings did matter
+
+
+def test_a_solve_that_is_not_finite_falls_back_alike_on_either_path(monkeypatch):
+    """The NMPC's fallback (level flight, status ``nonfinite``, no inverse Hessian carried on) on
+    a solve gone non-finite is the controller's own, shared by the compiled tick: the same ticks
+    fall back and the runs stay the same to the bit."""
+    import controllers.nmpc as nmpc
+    import harness.sim.compiled_tick as compiled_tick
+    from controllers.solvers import NONFINITE, warm_started_bfgs
+
+    def failing_every_40th(warm_up_solves=0):
+        calls = [-warm_up_solves]
+
+        def solve(*args):
+            calls[0] += 1
+            out = warm_started_bfgs(*args)
+            if calls[0] <= 0 or calls[0] % 40:
+                return out
+            U = np.full_like(out[0], np.nan)
+            return (U, out[1], out[2], NONFINITE, out[4], *out[5:10], False)
+
+        return solve
+
+    scenario = load_scenario("paper", ("duration_s=20",))
+    monkeypatch.setattr(compiled_tick, "warm_started_bfgs", failing_every_40th())
+    fast = run(scenario, "pointmass", "nmpc")
+    monkeypatch.setattr(nmpc, "warm_started_bfgs", failing_every_40th(warm_up_solves=2))  # Nmpc.warm_up's
+    slow = run(scenario, "pointmass", "nmpc", compiled_tick=False)
+    fell_back = fast.trace["status"] == "nonfinite"
+    assert fell_back.sum() >= 9 and np.array_equal(fell_back, slow.trace["status"] == "nonfinite")
+    for key in ("x_m", "y_m", "z_m", "u_gamma_cmd", "u_psi_cmd", "cost"):
+        assert _same(fast.trace[key], slow.trace[key]), key
