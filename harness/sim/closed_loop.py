@@ -348,7 +348,8 @@ def run(
             world = world_at(state, dest_pos, obstacle_names, obstacle_motion)
             if tick is not None:  # perception and solve in one compiled call
                 vehicle = vehicle_estimate(state)
-                result, image_points, detected, tracked = tick.step(state, world, vehicle, memory)
+                result, image_values, detected, tracked = tick.step(state, world, vehicle, memory)
+                image_keys = tick.column_names
             else:
                 if navigator is None:
                     vehicle = vehicle_estimate(state)
@@ -358,12 +359,11 @@ def run(
                     vehicle = navigator.reset(state) if not rows else navigator.step(state)
                     perceived = perception.perceive(state, world, believed_pose(state, navigator))
                 result = controller.solve(vehicle, perceived.scene, memory)
-                image_points, detected = perceived.columns, perceived.destination_detected
+                image_keys, image_values = tuple(perceived.columns), perceived.columns.values()
+                detected = perceived.destination_detected
                 tracked = [o.name for o in perceived.scene.obstacles]
             memory = result.memory
-            image_keys = tick.column_names if tick is not None else tuple(image_points)
-            values = _row_values(state, result, world, image_points.values() if tick is None else image_points,
-                                 detected, tracked)  # fmt: skip
+            values = _row_values(state, result, world, image_values, detected, tracked)
             if navigator is not None:
                 values += navigator.columns.values()
             keys = (
