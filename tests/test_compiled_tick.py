@@ -109,6 +109,7 @@ RUNS = {
         ("camera.mount_pitch_deg=3.0", "camera.mount_yaw_deg=-2.0", 'nmpc.speed="design"'),
     ),
     "collision": ("pointmass", ("nmpc.mu_obs=0.0",)),
+    "depth-floor": ("pointmass", ("nmpc.depth_floor_m=30.0", "camera.focal_error_scale=1.1")),
     "no-obstacles": ("pointmass", ("obstacles=[]",)),
     "four-obstacles": ("pointmass", (FOUR_OBSTACLES,)),
     "jsbsim": ("jsbsim", ()),
