@@ -47,6 +47,7 @@ def floor_s(scenario, plant_name: str, solves: list[tuple]) -> float:
     names = tuple(o.name for o in scenario.obstacles)
     motion = np.array([(*o.position_m, *o.velocity_mps) for o in scenario.obstacles], float)
     radii = np.array([o.radius_m for o in scenario.obstacles], float)
+    arrival_radius = scenario.destination.arrival_radius_m
     rows = []
     start = time.perf_counter()
     try:
@@ -59,7 +60,7 @@ def floor_s(scenario, plant_name: str, solves: list[tuple]) -> float:
             )
             previous, state = state, plant.step(solved[6], scenario.control_dt_s)
             path_t, path_m = loop.step_path(previous, state)
-            loop.step_events(scenario.obstacles, motion, radii, path_t, path_m, destination, 10.0)
+            loop.step_events(scenario.obstacles, motion, radii, path_t, path_m, destination, arrival_radius)
     finally:
         plant.close()
     return time.perf_counter() - start

@@ -25,12 +25,12 @@ from harness.plants.base import PlantState
 from harness.sim.random_streams import stream
 from harness.sim.trace_schema import image_columns
 
-_MIN_DEPTH_M = 1.0  # an object behind the camera is pinned here (LOS near +-90 deg)
+MIN_DEPTH_M = 1.0  # an object behind the camera is pinned here (LOS near +-90 deg)
 
 
 def _image_object(name, camera: CameraSensor, p_cam, velocity, visible=False) -> ImageObject:
     """An object seen at a camera-frame point (a point behind the camera pinned at the minimum depth)."""
-    z = max(float(p_cam[2]), _MIN_DEPTH_M)
+    z = max(float(p_cam[2]), MIN_DEPTH_M)
     return ImageObject(
         name,
         camera.focal_px * p_cam[0] / z,
@@ -56,7 +56,7 @@ def build_scene(
     if destination_cam is None:
         destination_cam = camera_point(state.camera_axes_ned, state.position_ned_m, destination_ned)
     if dest_det is not None:  # measured where it is seen; its depth from the waypoint all the same
-        depth = max(float(destination_cam[2]), _MIN_DEPTH_M)
+        depth = max(float(destination_cam[2]), MIN_DEPTH_M)
         dest = ImageObject("destination", dest_det.u_px, dest_det.v_px, depth, visible=True)
     else:
         dest = _image_object("destination", camera, destination_cam, (0.0, 0.0, 0.0))
@@ -72,7 +72,7 @@ def build_scene(
             p_cam = camera_point(
                 state.camera_axes_ned, state.position_ned_m, track.predicted_position(state.time_s)
             )
-            if p_cam[2] > _MIN_DEPTH_M:
+            if p_cam[2] > MIN_DEPTH_M:
                 obstacles.append(_image_object(name, camera, p_cam, track.velocity_ned_mps))
     return Scene(dest, tuple(obstacles))
 

@@ -37,7 +37,7 @@ from harness.plants.jsbsim_model import (
 )
 from harness.sim.autopilot import Autopilot, Surfaces, autopilot_law
 from harness.sim.autopilot import Trim as AutopilotTrim
-from harness.sim.geometry import DEG_TO_RAD, camera_mount, earth_radii, ned_to_geodetic
+from harness.sim.geometry import DEG_TO_RAD, camera_axes_of, camera_mount, earth_radii, ned_to_geodetic
 from harness.sim.random_streams import stream_seed
 
 _TURBULENCE_TYPE = {"none": 0, "milspec": 3, "tustin": 4}
@@ -189,17 +189,7 @@ def assemble_state(values, previous_velocity, interval_s, cam_phi, mount, home, 
     ground_speed = math.sqrt(vn * vn + ve * ve + vd * vd)
     gamma = math.asin(max(-1.0, min(1.0, -vd / ground_speed))) if ground_speed > 0 else 0.0
     track = math.atan2(ve, vn)
-    cf, sf = math.cos(cam_phi), math.sin(cam_phi)
-    ct, st = math.cos(theta), math.sin(theta)
-    cp, sp = math.cos(psi), math.sin(psi)
-    frd = np.empty((3, 3))
-    frd[0, 0], frd[0, 1], frd[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-    frd[1, 0], frd[1, 1], frd[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-    frd[2, 0], frd[2, 1], frd[2, 2] = -st, sf * ct, cf * ct
-    camera = np.empty((3, 3))
-    for i in range(3):
-        for j in range(3):
-            camera[i, j] = mount[i, 0] * frd[j, 0] + mount[i, 1] * frd[j, 1] + mount[i, 2] * frd[j, 2]
+    camera = camera_axes_of(cam_phi, theta, psi, mount)
     # achieved accelerations of the point-mass model: V gamma' + g cos(gamma), V cos(gamma) psi'
     sg, cg, s_t, c_t = math.sin(gamma), math.cos(gamma), math.sin(track), math.cos(track)
     scalars = np.empty(len(_SCALARS))

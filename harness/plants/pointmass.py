@@ -18,7 +18,7 @@ from numba import njit
 from controllers.design_model import GRAVITY_MPS2, vehicle_dynamics, vehicle_rk4
 from harness.config.scenario import Scenario
 from harness.plants.base import PlantState, wind_ned_mps
-from harness.sim.geometry import camera_mount
+from harness.sim.geometry import camera_axes_of, camera_mount
 
 MAX_SUBSTEP_S = 0.05  # the longest RK4 step (a 20 Hz tick; the default flies 4 of 12.5 ms)
 
@@ -67,24 +67,13 @@ def state_vectors(x, time_s, wind_ned, mount):
     """(ground position, velocity over ground, camera axes) of eq. (1)'s state ``x`` at
     ``time_s``, in one compiled call (a tick's handful of small numpy calls cost more than their
     arithmetic): the air-mass position plus the wind's drift; the air-relative velocity plus the
-    wind; the camera along the air-relative velocity (``body_to_ned(0, gamma, psi)``, written
-    out), then the mount (``camera_axes_from_frd``'s product, summed in its own order: equal to
-    numpy's to rounding)."""
+    wind; the camera along the air-relative velocity, then the mount (``camera_axes_of``)."""
     air_velocity = vehicle_dynamics(x, _LEVEL_FLIGHT, GRAVITY_MPS2)[3:]
-    ct, st, cp, sp = math.cos(x[1]), math.sin(x[1]), math.cos(x[2]), math.sin(x[2])
-    cf, sf = 1.0, 0.0  # cos and sin of the zero bank, as body_to_ned writes them
-    frd = np.empty((3, 3))
-    frd[0, 0], frd[0, 1], frd[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
-    frd[1, 0], frd[1, 1], frd[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
-    frd[2, 0], frd[2, 1], frd[2, 2] = -st, sf * ct, cf * ct
     position, velocity = np.empty(3), np.empty(3)
     for j in range(3):  # element by element: array expressions cost numba seconds to compile
         position[j] = x[3 + j] + wind_ned[j] * time_s
         velocity[j] = air_velocity[j] + wind_ned[j]
-    axes = np.empty((3, 3))
-    for i in range(3):  # camera_axes_from_frd's product, written out (a matmul costs seconds to compile)
-        for j in range(3):
-            axes[i, j] = mount[i, 0] * frd[j, 0] + mount[i, 1] * frd[j, 1] + mount[i, 2] * frd[j, 2]
+    axes = camera_axes_of(0.0, x[1], x[2], mount)  # along the air-relative velocity, no bank
     return position, velocity, axes
 
 

@@ -213,11 +213,11 @@ def within_reach(path_t, path_m, motion, radii_m, destination_m, arrival_radius_
     return count, near, math.sqrt(gap) - flown_m <= arrival_radius_m
 
 
-def first_hit(obstacles, path_t, path_m, near=None):
-    """(obstacle, time) of the first obstacle whose sphere the step's path enters, or None;
-    ``near``: a flag per obstacle from ``within_reach`` (None: every obstacle is tested)."""
-    for k, o in enumerate(obstacles):
-        if near is not None and not near[k]:
+def first_hit(obstacles, path_t, path_m, near):
+    """(obstacle, time) of the first obstacle whose sphere the step's path enters, or None,
+    testing those ``near`` flags (``within_reach``)."""
+    for o, could in zip(obstacles, near.tolist()):
+        if not could:
             continue
         inside = segment_distances(path_m, obstacle_path(o, path_t)) < o.radius_m
         if inside.any():

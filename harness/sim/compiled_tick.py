@@ -7,8 +7,8 @@
     -> the input, the solve's outputs, the numbers the trace needs
 
 Perception and control stay two calls: one call that holds both was no faster (alternated
-loop_breakdown runs on both plants, 2026-12-22: within 2 %), and it made numba compile the
-solver a second time into it, 8 s more on a first run.
+loop_breakdown runs on both plants, 2026-12-22: within 2 %), and it took longer to compile
+(8.4 s against 6.8 s, before the kernels were written element by element).
 
 It is the same arithmetic as the objects' path (``GeometricPerception.perceive``,
 ``build_scene``, ``update_tracks``, ``initial_state`` and ``Nmpc.solve``), step for step, so
@@ -31,19 +31,18 @@ from controllers.solvers import warm_started_bfgs
 from controllers.types import VehicleState
 from harness.config.scenario import Scenario
 from harness.perception.camera import back_project, camera_point_array
-from harness.perception.geometric import GeometricPerception, World
+from harness.perception.geometric import MIN_DEPTH_M, GeometricPerception, World
 from harness.perception.tracker import INITIAL_SPEED_STD_MPS, cv_predict, cv_predict_update
 from harness.plants.base import PlantState
 from harness.sim.trace_schema import image_columns
 
-_MIN_DEPTH_M = 1.0  # geometric.py's: an object behind the camera is pinned here
 _NO_DRAWS = np.zeros(0)
 
 
 @njit(cache=True)
 def _pinned(x, y, z, focal):
     """``_image_object``'s image point and depth: ``max(z, 1 m)`` as Python's ``max`` picks it."""
-    depth = _MIN_DEPTH_M if z < _MIN_DEPTH_M else z
+    depth = MIN_DEPTH_M if z < MIN_DEPTH_M else z
     return focal * x / depth, focal * y / depth, depth
 
 
@@ -161,7 +160,7 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
         scene[0, 0], scene[0, 1], scene[0, 2] = (
             columns[0, 2],
             columns[0, 3],
-            _MIN_DEPTH_M if z < _MIN_DEPTH_M else z,
+            MIN_DEPTH_M if z < MIN_DEPTH_M else z,
         )
     else:
         scene[0, 0], scene[0, 1], scene[0, 2] = _pinned(
@@ -179,7 +178,7 @@ def geometric_scene(time_s, axes, position, in_camera, sensor, pixel_draws, rang
             for c in range(3):
                 predicted[c] = track_pos[j, c] + track_vel[j, c] * (time_s - track_times[j, 0])
             p_cam = camera_point_array(axes, position, predicted)
-            if not p_cam[2] > _MIN_DEPTH_M:
+            if not p_cam[2] > MIN_DEPTH_M:
                 continue
             scene[rows, 0], scene[rows, 1], scene[rows, 2] = _pinned(p_cam[0], p_cam[1], p_cam[2], focal)
         for c in range(3):

@@ -130,3 +130,22 @@ def camera_mount(pitch_rad=0.0, yaw_rad=0.0, roll_rad=0.0) -> np.ndarray:
 def camera_axes_from_frd(frd_to_ned: np.ndarray, mount: np.ndarray) -> np.ndarray:
     """Rows: the camera's right, down, forward axes in NED (``mount`` from ``camera_mount``)."""
     return mount @ frd_to_ned.T
+
+
+@njit(cache=True)
+def camera_axes_of(phi, theta, psi, mount):
+    """``camera_axes_from_frd(body_to_ned(phi, theta, psi), mount)`` in compiled code, for the
+    plants' per-tick kernels: the direction cosines as ``body_to_ned`` writes them, the product
+    written out (equal to numpy's to rounding; a matrix product costs numba seconds to compile)."""
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(theta), math.sin(theta)
+    cp, sp = math.cos(psi), math.sin(psi)
+    frd = np.empty((3, 3))
+    frd[0, 0], frd[0, 1], frd[0, 2] = ct * cp, sf * st * cp - cf * sp, cf * st * cp + sf * sp
+    frd[1, 0], frd[1, 1], frd[1, 2] = ct * sp, sf * st * sp + cf * cp, cf * st * sp - sf * cp
+    frd[2, 0], frd[2, 1], frd[2, 2] = -st, sf * ct, cf * ct
+    axes = np.empty((3, 3))
+    for i in range(3):
+        for j in range(3):
+            axes[i, j] = mount[i, 0] * frd[j, 0] + mount[i, 1] * frd[j, 1] + mount[i, 2] * frd[j, 2]
+    return axes
