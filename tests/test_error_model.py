@@ -26,7 +26,7 @@ from harness.perception.error_model import (
     previous_detected,
 )
 from harness.perception.evidence import DETECTION_COLUMNS, DetectionLog, contrast_dn
-from harness.perception.render import background_dn, render_ideal, sphere_dn
+from harness.perception.render import BACKGROUND_SCALE, background_dn, render_ideal, sphere_dn
 from harness.perception.scene import SceneSpec
 from harness.perception.types import BEACON, OBSTACLE, Effects, Optics, RenderObject
 from harness.tools.perception_command import compare_campaigns
@@ -63,12 +63,17 @@ def test_an_obstacles_mean_grey_level_is_the_lambert_disc_average_the_renderer_p
 @pytest.mark.parametrize("spec", [SceneSpec(), SceneSpec("flat", cloud_cover=0.6, haze=0.2, seed=3)])
 def test_the_background_behind_an_object_is_the_pixel_the_renderer_paints_there(spec):
     """background_dn along a ray against the frame rendered without the object, at the ray's
-    pixel, on sky and on ground (the textured background is interpolated from half resolution)."""
+    pixel, on sky and on ground. The textured background is interpolated from 1 / k resolution
+    (render.BACKGROUND_SCALE), so the pixel lies among its cell's samples: background_dn, the
+    kernel's own value on the ray, lies within the frame's pixels over that cell (and a rounding)."""
     img = render_ideal(OPTICS, LEVEL_NORTH, [], spec, AT).astype(float)
     cx, cy = OPTICS.principal_point_px
+    k = BACKGROUND_SCALE
     for col, row in ((40, 20), (200, 60), (100, 200), (300, 230)):
         ray = np.array([(col - cx) / OPTICS.focal_px, (row - cy) / OPTICS.focal_px, 1.0])
-        assert background_dn(OPTICS, spec, LEVEL_NORTH, AT, ray) == pytest.approx(img[row, col], abs=2.0)
+        cell = img[max(row - k, 0) : row + k + 1, max(col - k, 0) : col + k + 1]
+        value = background_dn(OPTICS, spec, LEVEL_NORTH, AT, ray)
+        assert cell.min() - 1.0 <= value <= cell.max() + 1.0
 
 
 @pytest.mark.unit

@@ -13,10 +13,12 @@ from harness.perception.scene import (
     E_SKY_DN,
     E_SUN_DN,
     GROUND_TEXEL_M,
+    GROUND_TEXELS,
     HAZE_VISIBILITY_M,
     SKY_HORIZON_DN,
     TERRAINS,
     SceneSpec,
+    mip_level,
     scene_spec,
     scene_textures,
 )
@@ -59,7 +61,7 @@ def test_the_ground_under_a_nadir_camera_is_the_texture_at_its_position(terrain)
     renderer's per-pixel path. The texture is sampled at that point, lit by the level ground's
     irradiance, to within the half-resolution background's interpolation."""
     spec = SceneSpec(terrain, seed=3)
-    tex = scene_textures(spec).ground_mips[0]
+    tex = mip_level(scene_textures(spec).ground_mips, GROUND_TEXELS, 0)
     irradiance = E_SKY_DN + E_SUN_DN * math.sin(math.radians(spec.sun_elevation_deg))
     img = frame(spec, NADIR).astype(float)
     height = spec.ground_down_m - AT[2]

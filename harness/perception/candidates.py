@@ -325,25 +325,32 @@ def largest_piece(mask):
 
 
 @njit(cache=True)
-def measure_candidates(image, saturated, labels, boxes, dark, reject_saturated, u, v, area):
-    """Every candidate of one polarity measured: candidate k's filled outline is ``labels == k +
-    1`` (uint16, drawn one by one: they are disjoint), its bbox ``boxes[k]`` (col, row, width,
-    height). Within the bbox grown by 5 px, its own pixels (``own_pixels``), their largest piece
-    (``largest_piece``), and that piece's moments (``blob_moments`` over its bbox grown by
-    2 px). Returns (status, bboxes, moments): status[k] 1 measured, 0 where nothing is left, -1
-    where ``reject_saturated`` and the box holds a saturated pixel."""
-    n = boxes.shape[0]
+def measure_candidates(image, saturated, labels, ids, boxes, scale, dark, reject_saturated, u, v, area):
+    """Every candidate of one polarity measured at full resolution: candidate k is the pixels
+    labelled ``ids[k]`` in ``labels``, a label image ``scale`` times smaller than the frame
+    (components.find_candidates), within ``boxes[k]`` there (first row, last row, first column,
+    last column). Within that box at full resolution, grown by 5 px, its own
+    pixels (``own_pixels``), their largest piece (``largest_piece``), and that piece's moments
+    (``blob_moments`` over its bbox grown by 2 px). Returns (status, bboxes, moments): status[k]
+    1 measured, 0 where nothing is left, -1 where ``reject_saturated`` and the box holds a
+    saturated pixel."""
+    n = ids.shape[0]
     img_h, img_w = image.shape
     status = np.zeros(n, np.int64)
     out_boxes = np.zeros((n, 4), np.int64)
     moments = np.zeros((n, 6))
     for k in range(n):
-        r0, c0 = max(boxes[k, 1] - 5, 0), max(boxes[k, 0] - 5, 0)
-        r1, c1 = min(boxes[k, 1] + boxes[k, 3] + 5, img_h), min(boxes[k, 0] + boxes[k, 2] + 5, img_w)
+        me = ids[k]
+        top, bottom, left, right = boxes[k, 0], boxes[k, 1], boxes[k, 2], boxes[k, 3]
+        r0, c0 = max(top * scale - 5, 0), max(left * scale - 5, 0)
+        r1, c1 = min((bottom + 1) * scale + 5, img_h), min((right + 1) * scale + 5, img_w)
         if reject_saturated and saturated[r0:r1, c0:c1].any():
             status[k] = -1
             continue
-        component = (labels[r0:r1, c0:c1] == k + 1).view(np.uint8)
+        component = np.zeros((r1 - r0, c1 - c0), np.uint8)
+        for i in range(r1 - r0):
+            for j in range(c1 - c0):
+                component[i, j] = labels[(r0 + i) // scale, (c0 + j) // scale] == me
         own = own_pixels(image[r0:r1, c0:c1], component, dark)
         blob, (col, row, width, height) = largest_piece(own)
         if width == 0:

@@ -45,7 +45,7 @@ OBSTACLE_AMBIENT_DN = 15.0  # an obstacle's side facing away from the sun, at th
 OBSTACLE_LIT_DN = 45.0  # ... and the point facing the sun (Lambert in between)
 BEACON_DN = 255.0  # emissive, unshaded: as drawn in the plain scene (the white level) ...
 BEACON_RADIANCE_DN = 1000.0  # ... a light, so that through haze it still saturates
-BACKGROUND_SCALE = 2  # a textured background is computed at 1 / this resolution
+BACKGROUND_SCALE = 4  # a textured background is computed at 1 / this resolution
 PLAIN_SCENE = SceneSpec()  # flat ground, no clouds, no haze, the sun 45 deg high in the north
 _BBOX_MARGIN_PX = 2  # the anti-aliased edge reaches 0.5 px (/ cos(beta)) beyond the ellipse
 _NEWTON_ITERATIONS = 8
@@ -309,12 +309,11 @@ def _textured_background(
     radiance = np.empty((h, w), np.float32)
     paint_background(
         radiance, axes, position[0], position[1], position[2], float(optics.focal_px) / k, cx, cy,
-        sun[0], sun[1], sun[2], irradiance, tex.ground_mips, tex.clouds, scene.ground_down_m, visibility,
+        sun[0], sun[1], sun[2], irradiance, tex.ground_mips, tex.cloud_mips, scene.ground_down_m, visibility,
     )  # fmt: skip
-    full = cv2.resize(radiance, (w * k, h * k), interpolation=cv2.INTER_LINEAR)[
-        : optics.height_px, : optics.width_px
-    ]
-    return np.clip(full + 0.5, 0, 255).astype(np.uint8)
+    # to grey levels before interpolating: the uint8 resize is several times cheaper than float's
+    levels = np.clip(radiance + 0.5, 0, 255).astype(np.uint8)
+    return cv2.resize(levels, (w * k, h * k), interpolation=cv2.INTER_LINEAR)[: optics.height_px, : optics.width_px]
 
 
 def background_dn(
@@ -333,7 +332,7 @@ def background_dn(
     position = np.asarray(camera_position_ned_m, float)
     paint_background(
         pixel, a, position[0], position[1], position[2], f, -f * x / z, -f * y / z, sun[0], sun[1], sun[2],
-        E_SKY_DN + E_SUN_DN * max(-float(sun[2]), 0.0), tex.ground_mips, tex.clouds, scene.ground_down_m,
+        E_SKY_DN + E_SUN_DN * max(-float(sun[2]), 0.0), tex.ground_mips, tex.cloud_mips, scene.ground_down_m,
         scene.visibility_m,
     )  # fmt: skip
     return float(np.clip(pixel[0, 0] + 0.5, 0, 255))

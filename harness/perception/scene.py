@@ -3,7 +3,7 @@
     SceneSpec (scenario [scene] + seed) -> scene_textures (numpy, cached per spec)
         ground: a periodic albedo tile (4 km at 4 m a texel) and its mip levels
         clouds: a periodic density tile on a layer CLOUD_HEIGHT_M above the ground,
-                thresholded at the quantile that covers ``cloud_cover`` of it
+                thresholded at the quantile that covers ``cloud_cover`` of it, and its mip levels
     -> paint_background (numba, per pixel): the pixel's ray hits the ground plane or the sky;
        ground = albedo x irradiance, sky = gradient + sun glow + clouds, both hazed by distance
 
@@ -84,8 +84,12 @@ def scene_spec(scenario) -> SceneSpec:
 
 @dataclass(frozen=True)
 class SceneTextures:
-    ground_mips: tuple[np.ndarray, ...]  # albedo tiles, finest first (float32, read-only)
-    clouds: np.ndarray  # cloud opacity 0..1 (float32)
+    ground_mips: np.ndarray  # albedo tiles, finest first (_mips)
+    cloud_mips: np.ndarray  # cloud opacity 0..1, finest first (_mips)
+
+    @property
+    def clouds(self) -> np.ndarray:
+        return mip_level(self.cloud_mips, CLOUD_TEXELS, 0)
 
 
 def _fbm(rng: np.random.Generator, n: int, beta: float, low_cut: float = 1.0) -> np.ndarray:
@@ -156,38 +160,69 @@ def scene_textures(spec: SceneSpec) -> SceneTextures:
         relative = _coast(rng, n)
     else:
         raise ValueError(f"scene.terrain = {spec.terrain!r}: expected one of {', '.join(TERRAINS)}")
-    mips = [np.clip(GROUND_ALBEDO * relative, 0.0, 2.0).astype(np.float32)]
-    for _ in range(MIP_LEVELS - 1):
-        mips.append(cv2.resize(mips[-1], None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
     clouds = np.zeros((CLOUD_TEXELS, CLOUD_TEXELS), np.float32)
     if spec.cloud_cover > 0.0:
         density = _fbm(rng, CLOUD_TEXELS, 3.0, low_cut=2.0)
         level = np.quantile(density, 1.0 - spec.cloud_cover)
         clouds = np.clip((density - level) / 0.6, 0.0, 1.0).astype(np.float32)
-    for a in (*mips, clouds):
-        a.setflags(write=False)
-    return SceneTextures(tuple(mips), clouds)
+    ground, cloud = _mips(np.clip(GROUND_ALBEDO * relative, 0.0, 2.0)), _mips(clouds)
+    return SceneTextures(ground, cloud)
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
-def _bilinear(tex, texel_m, x_m, y_m):
-    """The periodic tile ``tex`` (square, a power of two a side) at (x_m, y_m), bilinearly; the
-    wrap is a bit mask, as an integer modulo per lookup costs ten times the rest."""
-    m = tex.shape[0] - 1
+def _mips(tile: np.ndarray) -> np.ndarray:
+    """``tile`` and MIP_LEVELS - 1 halvings of it, each the mean of four texels of the one
+    before, finest first, in one flat float32 array (read-only): a pixel that spans many texels
+    sees their mean, not one of them, so far cloud edges and fields do not sparkle. One array,
+    not a tuple of levels: numba indexes a tuple by a variable at several times a lookup's cost."""
+    mips = [tile.astype(np.float32)]
+    for _ in range(MIP_LEVELS - 1):
+        mips.append(cv2.resize(mips[-1], None, fx=0.5, fy=0.5, interpolation=cv2.INTER_AREA))
+    flat = np.concatenate([m.ravel() for m in mips])
+    flat.setflags(write=False)
+    return flat
+
+
+def mip_level(mips: np.ndarray, texels: int, level: int) -> np.ndarray:
+    """Level ``level`` of a ``_mips`` array whose finest level is ``texels`` a side."""
+    offset = sum((texels >> k) ** 2 for k in range(level))
+    n = texels >> level
+    return mips[offset : offset + n * n].reshape(n, n)
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _bilinear(tex, offset, n, texel_m, x_m, y_m):
+    """The periodic n x n tile at ``tex[offset:]`` (n a power of two) at (x_m, y_m), bilinearly;
+    the wrap is a bit mask, as an integer modulo per lookup costs ten times the rest."""
+    m = n - 1
     u, v = x_m / texel_m - 0.5, y_m / texel_m - 0.5
     fi, fj = math.floor(u), math.floor(v)
     fu, fv = u - fi, v - fj
-    i0, j0 = int(fi) & m, int(fj) & m
-    i1, j1 = (i0 + 1) & m, (j0 + 1) & m
-    return (tex[i0, j0] * (1 - fu) + tex[i1, j0] * fu) * (1 - fv) + (
-        tex[i0, j1] * (1 - fu) + tex[i1, j1] * fu
+    i0, j0 = offset + (int(fi) & m) * n, int(fj) & m
+    i1, j1 = offset + ((int(fi) + 1) & m) * n, (j0 + 1) & m
+    return (tex[i0 + j0] * (1 - fu) + tex[i1 + j0] * fu) * (1 - fv) + (
+        tex[i0 + j1] * (1 - fu) + tex[i1 + j1] * fu
     ) * fv
 
 
-@njit(cache=True, fastmath=True, error_model="numpy")
-def sky_radiance(d0, d1, d2, s0, s1, s2, clouds, cam_n, cam_e, cloud_depth_m, visibility_m):
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def _mip_lookup(mips, texels, texel_m, footprint_m, x_m, y_m):
+    """The level of a ``_mips`` array (``texels`` a side at its finest) whose texel is at least
+    half the pixel's footprint, bilinearly at (x_m, y_m)."""
+    offset, n, texel = 0, texels, texel_m
+    for _ in range(MIP_LEVELS - 1):
+        if footprint_m <= 2.0 * texel:
+            break
+        offset += n * n
+        n //= 2
+        texel *= 2.0
+    return _bilinear(mips, offset, n, texel, x_m, y_m)
+
+
+@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+def sky_radiance(d0, d1, d2, s0, s1, s2, clouds, cam_n, cam_e, cloud_depth_m, visibility_m, f):
     """DN of the sky along the unit NED ray (d0, d1, d2), d2 <= 0: gradient, the sun's disc and
-    glow, and the cloud layer (``cloud_depth_m`` above the camera), fading into the horizon haze."""
+    glow, and the cloud layer (``clouds``: its mip levels, ``cloud_depth_m`` above the camera),
+    fading into the horizon haze; ``f``: the focal length in pixels (a pixel's footprint)."""
     up = max(-d2, 0.0)
     value = SKY_HORIZON_DN + (SKY_ZENITH_DN - SKY_HORIZON_DN) * math.sqrt(up)
     cos_sun = d0 * s0 + d1 * s1 + d2 * s2
@@ -201,10 +236,13 @@ def sky_radiance(d0, d1, d2, s0, s1, s2, clouds, cam_n, cam_e, cloud_depth_m, vi
             value += peak * math.exp(-gamma / scale)
     if cloud_depth_m > 0.0 and up > 1e-4:
         t = cloud_depth_m / up
-        c = _bilinear(clouds, CLOUD_TEXEL_M, cam_n + t * d0, cam_e + t * d1)
+        # the pixel's footprint on the layer: t / f across the ray, stretched by 1 / up along it
+        c = _mip_lookup(clouds, CLOUD_TEXELS, CLOUD_TEXEL_M, t / (f * up), cam_n + t * d0, cam_e + t * d1)
         if c > 0.0:
             # thin edges lit, thick cores dark; toward the sun the edges glow
-            lit = CLOUD_LIT_DN + 120.0 * max(cos_sun, 0.0) ** 8
+            toward = max(cos_sun, 0.0) ** 2
+            toward *= toward
+            lit = CLOUD_LIT_DN + 120.0 * toward * toward  # cos^8, by squaring: pow costs more
             cloud = lit + (CLOUD_SHADE_DN - lit) * c
             fade = math.exp(-t / 15000.0)
             if visibility_m > 0.0:
@@ -238,7 +276,6 @@ def paint_background(
     height = ground_down_m - cam_d  # camera above the ground plane
     cloud_depth = ground_down_m - CLOUD_HEIGHT_M - cam_d  # negative: the layer's NED depth - camera's
     cloud_above = -cloud_depth if cloud_depth < 0.0 else 0.0
-    texel0 = GROUND_TEXEL_M
     for row in range(h):
         y = (row - cy) / f
         for col in range(w):
@@ -252,18 +289,13 @@ def paint_background(
                 t = height / d2
                 # texel footprint of the pixel: t / (f cos(incidence)), cos(incidence) = d2
                 footprint = t / (f * max(d2, 0.02))
-                level = 0
-                texel = texel0
-                while level < len(mips) - 1 and footprint > 2.0 * texel:
-                    level += 1
-                    texel *= 2.0
-                albedo = _bilinear(mips[level], texel, cam_n + t * d0, cam_e + t * d1)
+                albedo = _mip_lookup(mips, GROUND_TEXELS, GROUND_TEXEL_M, footprint, cam_n + t * d0, cam_e + t * d1)
                 value = albedo * irradiance
                 if visibility_m > 0.0:
-                    horizon = sky_radiance(d0, d1, 0.0, s0, s1, s2, clouds, cam_n, cam_e, 0.0, 0.0)
+                    horizon = sky_radiance(d0, d1, 0.0, s0, s1, s2, clouds, cam_n, cam_e, 0.0, 0.0, f)
                     value = horizon + (value - horizon) * math.exp(-t / visibility_m)
             else:
                 value = sky_radiance(
-                    d0, d1, min(d2, 0.0), s0, s1, s2, clouds, cam_n, cam_e, cloud_above, visibility_m
+                    d0, d1, min(d2, 0.0), s0, s1, s2, clouds, cam_n, cam_e, cloud_above, visibility_m, f
                 )
             img[row, col] = value
