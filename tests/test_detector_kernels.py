@@ -198,38 +198,69 @@ def test_a_class_mask_from_its_rows_is_the_whole_frames_to_the_bit(seed, thresho
         assert ours.dtype == theirs.dtype and np.array_equal(ours, theirs)
 
 
-def shapes_ok_by_numpy(stats, width_px, scale):
-    """The contrast detector's shape test as it was written over arrays: the reference."""
-    from harness.perception.candidates import HEIGHT, WIDTH
-    from harness.perception.contrast import MAX_ASPECT, MAX_SIZE_FRACTION, MIN_ROUNDNESS, ROUNDNESS_FROM_PX
+def components_by_scipy(level_map, level):
+    """The 8-connected components of level_map > level and their statistics, by scipy and numpy:
+    the reference find_candidates is held to, row for row once both are sorted."""
+    from scipy import ndimage
 
-    area = stats[:, M00]
-    w, h = stats[:, WIDTH], stats[:, HEIGHT]
-    line_ok = np.maximum(w, h) <= MAX_ASPECT * np.minimum(w, h)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        mu20, mu02, mu11 = (stats[:, c] / area for c in (MU20, MU02, MU11))
-        spread = np.sqrt(np.maximum((mu20 - mu02) ** 2 / 4 + mu11**2, 0.0))
-        major, minor = (mu20 + mu02) / 2 + spread, np.maximum((mu20 + mu02) / 2 - spread, 1e-9)
-        fits = (4.0 * np.sqrt(major) * scale <= MAX_SIZE_FRACTION * width_px) & (
-            np.sqrt(major / minor) <= MAX_ASPECT
+    labels, count = ndimage.label(level_map > level, structure=np.ones((3, 3)))
+    rows = []
+    for k in range(1, count + 1):
+        r, c = np.nonzero(labels == k)
+        inside = np.pad(labels == k, 1)
+        cracks = (
+            np.abs(np.diff(inside.astype(int), axis=0)).sum()
+            + np.abs(np.diff(inside.astype(int), axis=1)).sum()
         )
-        round_ok = (area * scale * scale < ROUNDNESS_FROM_PX) | (
-            4.0 * np.pi * area / stats[:, PERIMETER] ** 2 >= MIN_ROUNDNESS
-        )
-    return np.where(area <= 0.0, line_ok, fits & round_ok)
+        rows.append((r[0] * level_map.shape[1] + c[0], len(r), c.sum(), r.sum(), (c * c).sum(), (r * r).sum(),
+                     (r * c).sum(), r.min(), r.max(), c.min(), c.max(), level_map[r, c].max(), cracks))  # fmt: skip
+    return np.array([row[1:] for row in sorted(rows)], float).reshape(-1, 12)
 
 
 @pytest.mark.parametrize("seed", range(8))
-@pytest.mark.parametrize(("width_px", "scale"), [(640, 1), (640, 2), (160, 2), (90, 1)])
-def test_the_compiled_shape_test_is_numpys_to_the_bit(seed, width_px, scale):
-    from harness.perception.contrast import _shapes_ok
+def test_components_and_their_statistics_are_scipys(seed):
+    from harness.perception.components import find_candidates
 
-    image = textured_frame(seed)
-    outlines = [c for t in (60, 128, 200) for c in contours_of((image < t).view(np.uint8))]
-    stats = contour_stats(outlines)
-    expected = shapes_ok_by_numpy(stats, width_px, scale)
-    assert 0 < expected.sum() < len(expected)  # both verdicts occur
-    assert np.array_equal(_shapes_ok(stats, width_px, scale), expected)
+    units = textured_frame(seed, (60, 80)).astype(np.float32) / 64.0
+    counts = []
+    for level in (2.4, 3.0, 3.5):
+        labels, stats, _ = find_candidates(units, level, 640, 4, split=False)
+        expected = components_by_scipy(units, level)
+        assert len(stats) == len(expected) > 0
+        assert np.array_equal(np.unique(stats, axis=0), np.unique(expected, axis=0))
+        for k, row in enumerate(stats):  # each label's pixels are its row's
+            assert np.count_nonzero(labels == k + 1) == row[0]
+        counts.append(len(stats))
+    assert max(counts) > 5
+
+
+def test_the_shape_test_passes_a_disc_and_stops_a_strip_and_a_ragged_patch():
+    from harness.perception.components import find_candidates
+
+    level_map = np.zeros((120, 200), np.float32)
+    cv2.circle(level_map, (30, 30), 12, 2.0, -1)  # a disc
+    level_map[10:18, 80:120] = 2.0  # a 5:1 strip
+    rng = np.random.default_rng(0)
+    patch = cv2.GaussianBlur(rng.random((60, 60)).astype(np.float32), (0, 0), 2) > 0.5
+    level_map[55:115, 120:180] = np.where(patch, 1.5, 0.0)  # ragged, no stronger core
+    labels, stats, ids = find_candidates(level_map, 1.0, 640, 1, split=True)
+    passed = {(int(labels[r, c]) - 1) for r, c in ((30, 30), (14, 100))} & set(ids.tolist())
+    assert passed == {int(labels[30, 30]) - 1}  # the disc, not the strip
+    ragged = np.unique(labels[55:115, 120:180][patch])
+    assert ragged.size > 0 and not any(
+        int(k) - 1 in set(ids.tolist()) and stats[int(k) - 1, 0] > 200 for k in ragged
+    )
+
+
+def test_a_failed_component_is_split_at_a_stronger_level_into_its_round_core():
+    from harness.perception.components import find_candidates
+
+    level_map = np.zeros((100, 160), np.float32)
+    level_map[40:60, 10:150] = 1.2  # a long weak band (fails the aspect test) ...
+    cv2.circle(level_map, (80, 50), 9, 3.0, -1)  # ... with a strong disc in it
+    labels, stats, ids = find_candidates(level_map, 1.0, 640, 1, split=True)
+    assert len(ids) == 1 and labels[50, 80] == ids[0] + 1
+    assert stats[ids[0], 0] == np.count_nonzero(level_map > 1.6)
 
 
 @pytest.mark.parametrize("seed", range(10))

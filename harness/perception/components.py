@@ -58,7 +58,9 @@ def find_candidates(level_map: np.ndarray, level: float, width_px: int, scale: i
         largest = worth[np.argsort(-stats[worth, N], kind="stable")][:MAX_SPLITS_PER_LEVEL]
         if not largest.size:
             break
-        parts.append(split_components(level_map, labels, stats, first, largest, split_level, first + len(stats)))
+        parts.append(
+            split_components(level_map, labels, stats, first, largest, split_level, first + len(stats))
+        )
         ok.append(_shapes_ok(parts[-1], float(width_px), float(scale)))
     stats = np.concatenate(parts)
     return labels, stats, np.flatnonzero(np.concatenate(ok))
@@ -109,13 +111,20 @@ def split_components(level_map, labels, stats, first, rows, level, next_label):
     h, w = labels.shape
     capacity = 1
     for k in rows:
-        capacity += (int(stats[k, ROW1] - stats[k, ROW0]) // 2 + 1) * (int(stats[k, COL1] - stats[k, COL0]) // 2 + 1)
+        capacity += (int(stats[k, ROW1] - stats[k, ROW0]) // 2 + 1) * (
+            int(stats[k, COL1] - stats[k, COL0]) // 2 + 1
+        )
     pieces = np.zeros((capacity, _STATS))
     stack = np.empty((h * w, 2), np.int32)
     count = 0
     for k in rows:
         parent = first + k
-        r0, r1, c0, c1 = int(stats[k, ROW0]), int(stats[k, ROW1]) + 1, int(stats[k, COL0]), int(stats[k, COL1]) + 1
+        r0, r1, c0, c1 = (
+            int(stats[k, ROW0]),
+            int(stats[k, ROW1]) + 1,
+            int(stats[k, COL0]),
+            int(stats[k, COL1]) + 1,
+        )
         for i in range(r0, r1):
             for j in range(c0, c1):
                 if labels[i, j] != parent or not level_map[i, j] > level:

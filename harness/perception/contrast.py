@@ -147,7 +147,9 @@ def _most_contrasted(stats: np.ndarray, ids: np.ndarray, limit: int) -> np.ndarr
     return np.sort(ids[order[:limit]])
 
 
-def _measured(kind, dark, labels, stats, ids, scale, image, saturated, optics, grid, min_area_px) -> list[Blob]:
+def _measured(
+    kind, dark, labels, stats, ids, scale, image, saturated, optics, grid, min_area_px
+) -> list[Blob]:
     """The blobs of one polarity's candidates (rows ``ids`` of ``stats`` in ``labels``, a label
     image ``scale`` times smaller than the frame), all measured in one compiled call."""
     if not len(ids):
@@ -191,7 +193,7 @@ def detect_by_contrast(
         sigma = min(
             max(NOISE_K * noise / (2 * math.sqrt(math.pi) * MIN_CONTRAST_DN), 1.0), _MAX_DENOISE_SIGMA_PX
         )
-        image = cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REPLICATE)
+        image = cv2.GaussianBlur(image, (0, 0), sigma, borderType=cv2.BORDER_REFLECT_101)
         noise /= 2 * math.sqrt(math.pi) * sigma
     units = contrast_units(image, max(MIN_CONTRAST_DN, NOISE_K * noise))
     found: dict[str, list] = {OBSTACLE: [], BEACON: []}
@@ -203,10 +205,14 @@ def detect_by_contrast(
     ):
         if level_map is saturated and box is None:
             continue
-        labels, stats, ids = find_candidates(level_map, 0.5 if scale == 1 else 1.0, optics.width_px, scale, scale > 1, box)
+        labels, stats, ids = find_candidates(
+            level_map, 0.5 if scale == 1 else 1.0, optics.width_px, scale, scale > 1, box
+        )
         kept = _most_contrasted(stats, ids, limit)
         dropped += len(ids) - len(kept)
-        for blob in _measured(kind, dark, labels, stats, kept, scale, image, saturated, optics, grid, min_area_px):
+        for blob in _measured(
+            kind, dark, labels, stats, kept, scale, image, saturated, optics, grid, min_area_px
+        ):
             if not _near_sun(optics, blob, sun_cam):
                 found[kind].append(blob)
     return Detections((*found[OBSTACLE], *found[BEACON]), dropped)

@@ -313,7 +313,9 @@ def _textured_background(
     )  # fmt: skip
     # to grey levels before interpolating: the uint8 resize is several times cheaper than float's
     levels = np.clip(radiance + 0.5, 0, 255).astype(np.uint8)
-    return cv2.resize(levels, (w * k, h * k), interpolation=cv2.INTER_LINEAR)[: optics.height_px, : optics.width_px]
+    return cv2.resize(levels, (w * k, h * k), interpolation=cv2.INTER_LINEAR)[
+        : optics.height_px, : optics.width_px
+    ]
 
 
 def background_dn(

@@ -289,7 +289,9 @@ def paint_background(
                 t = height / d2
                 # texel footprint of the pixel: t / (f cos(incidence)), cos(incidence) = d2
                 footprint = t / (f * max(d2, 0.02))
-                albedo = _mip_lookup(mips, GROUND_TEXELS, GROUND_TEXEL_M, footprint, cam_n + t * d0, cam_e + t * d1)
+                albedo = _mip_lookup(
+                    mips, GROUND_TEXELS, GROUND_TEXEL_M, footprint, cam_n + t * d0, cam_e + t * d1
+                )
                 value = albedo * irradiance
                 if visibility_m > 0.0:
                     horizon = sky_radiance(d0, d1, 0.0, s0, s1, s2, clouds, cam_n, cam_e, 0.0, 0.0, f)
