@@ -35,7 +35,7 @@ import numpy as np
 from numba import njit
 
 from harness.perception.candidates import measure_candidates
-from harness.perception.components import COL0, COL1, N, PEAK, ROW0, ROW1, find_candidates
+from harness.perception.components import COL0, COL1, PEAK, ROW0, ROW1, N, find_candidates
 from harness.perception.detect import Detections, blob_from_moments
 from harness.perception.render import tone_dn, undistorted_pixel_grid
 from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Optics
