@@ -41,21 +41,22 @@ from harness.perception.render import tone_dn, undistorted_pixel_grid
 from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Optics
 
 POOL_PX = 4  # candidates are found at a quarter of the frame's resolution
-FINE_SQUARE_PX, COARSE_SQUARE_PX = 9, 41  # the top-hats' squares there: 36 and 164 px of the frame
-# the clutter's median: over 21 x 21 cells of 2 x 2 (fine) and 4 x 4 (coarse) pooled pixels
-CLUTTER_CELLS, FINE_CELL_PX, COARSE_CELL_PX = 21, 2, 4
+# the top-hats' squares: 9 px at a quarter and 21 at an eighth, 36 and 168 px of the frame
+FINE_SQUARE_PX, COARSE_SQUARE_PX = 9, 21
+# the clutter's median: over 21 x 21 cells of 2 x 2 pooled pixels (8 and 16 px of the frame)
+CLUTTER_CELLS, FINE_CELL_PX, COARSE_CELL_PX = 21, 2, 2
 MIN_CONTRAST_DN = 12.0  # the least difference from the surroundings a detection needs
 # The top-hat measures from the window's extreme, which white noise puts about 3 sigma out: a
 # threshold of 7 sigma leaves 4 sigma beyond it. Clutter's bar: 3 x its median contrast.
 NOISE_K, CLUTTER_K = 7.0, 3.0
-MAX_CANDIDATES = 16  # of each polarity, a frame, measured at full resolution
-MAX_BEACONS = 8  # saturated blobs measured a frame
+MAX_CANDIDATES = 8  # of each polarity, a frame, measured at full resolution
+MAX_BEACONS = 4  # saturated blobs measured a frame
 SATURATION_MARGIN_DN = 3.0
 SUN_GLARE_RAD = math.radians(8.0)  # blobs this near the sun's direction are glare
 _MAX_DENOISE_SIGMA_PX = 5.0
 _DEFAULT_EFFECTS = Effects()
 _KERNEL_3 = np.ones((3, 3), np.uint8)
-_POOL = np.ones((POOL_PX, POOL_PX), np.uint8)
+_POOL, _POOL_2 = np.ones((POOL_PX, POOL_PX), np.uint8), np.ones((2, 2), np.uint8)
 _FINE_SQUARE, _COARSE_SQUARE = (np.ones((k, k), np.uint8) for k in (FINE_SQUARE_PX, COARSE_SQUARE_PX))
 
 
@@ -74,28 +75,37 @@ def frame_noise_dn(image: np.ndarray) -> float:
 def contrast_units(image: np.ndarray, floor_dn: float) -> dict[bool, np.ndarray]:
     """The frame's contrast per polarity (True: dark) in units of its threshold (module
     docstring), at a quarter of its resolution (float32): 1 detects, components.SPLIT_LEVELS
-    split. Each polarity looks at the frame pooled to that resolution by its own extreme (the
-    darkest pixel of each 4 x 4 for dark blobs, the brightest for bright ones), so an obstacle of
-    a pixel or two keeps its full contrast."""
-    pooled = {
-        True: cv2.erode(image, _POOL, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::POOL_PX, ::POOL_PX],
-        False: cv2.dilate(image, _POOL, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::POOL_PX, ::POOL_PX],
-    }
+    split. Each polarity looks at the frame pooled by its own extreme (the darkest pixel of each
+    4 x 4 for dark blobs, the brightest for bright ones), so an obstacle of a pixel or two keeps
+    its full contrast; the coarse scale at an eighth, pooled again by 2 x 2."""
     units = {}
-    for dark, op in ((True, cv2.MORPH_BLACKHAT), (False, cv2.MORPH_TOPHAT)):
-        padded, pad = _padded(pooled[dark], COARSE_SQUARE_PX)
+    for dark, pool, op in ((True, cv2.erode, cv2.MORPH_BLACKHAT), (False, cv2.dilate, cv2.MORPH_TOPHAT)):
+        quarter = pool(image, _POOL, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::POOL_PX, ::POOL_PX]
+        eighth = pool(quarter, _POOL_2, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::2, ::2]
         (fine, fine_clutter), (coarse, coarse_clutter) = (
-            _response_and_clutter(cv2.morphologyEx(padded, op, se)[pad:-pad, pad:-pad], cell_px)
-            for se, cell_px in ((_FINE_SQUARE, FINE_CELL_PX), (_COARSE_SQUARE, COARSE_CELL_PX))
+            _response_and_clutter(img, op, se, cell_px)
+            for img, se, cell_px in (
+                (quarter, _FINE_SQUARE, FINE_CELL_PX),
+                (eighth, _COARSE_SQUARE, COARSE_CELL_PX),
+            )
+        )
+        size = fine.shape[::-1]
+        coarse, coarse_clutter = (
+            cv2.resize(m, size, interpolation=cv2.INTER_LINEAR) for m in (coarse, coarse_clutter)
         )
         units[dark] = _units(fine, fine_clutter, coarse, coarse_clutter, floor_dn)
     return units
 
 
-def _response_and_clutter(response: np.ndarray, cell_px: int) -> tuple[np.ndarray, np.ndarray]:
-    """A top-hat's response and its clutter: the median response over CLUTTER_CELLS x
-    CLUTTER_CELLS cells of ``cell_px`` round each pixel. The fine scale's window is five times its
-    element, so an obstacle the element keeps fills too little of it to set the median."""
+def _response_and_clutter(
+    img: np.ndarray, op: int, square: np.ndarray, cell_px: int
+) -> tuple[np.ndarray, np.ndarray]:
+    """A top-hat's response on ``img`` (padded by its edges' median, _padded) and its clutter:
+    the median response over CLUTTER_CELLS x CLUTTER_CELLS cells of ``cell_px`` round each
+    pixel. The fine scale's window is five times its element, so an obstacle the element keeps
+    fills too little of it to set the median."""
+    padded, pad = _padded(img, square.shape[0])
+    response = cv2.morphologyEx(padded, op, square)[pad:-pad, pad:-pad]
     h_c, w_c = -(-response.shape[0] // cell_px), -(-response.shape[1] // cell_px)
     cells = cv2.resize(response, (w_c, h_c), interpolation=cv2.INTER_AREA)
     clutter = cv2.medianBlur(cells, CLUTTER_CELLS)
@@ -120,8 +130,9 @@ def _padded(img: np.ndarray, square: int) -> tuple[np.ndarray, int]:
     the frame's edge meets background beyond it, so a closing fills it as if it were whole
     (without padding, or mirrored, the element cannot reach past it)."""
     pad = square // 2 + 1
-    edge = np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])
-    return cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=int(np.median(edge))), pad
+    edge = np.bincount(np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]]), minlength=256)
+    median = int(np.searchsorted(np.cumsum(edge), edge.sum() / 2))  # the lower of two middle values
+    return cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=median), pad
 
 
 def saturated_pixels(image: np.ndarray, white_dn: float) -> tuple[np.ndarray, tuple | None]:

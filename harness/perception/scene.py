@@ -36,7 +36,9 @@ GROUND_ALBEDO = 110.0 / (E_SKY_DN + E_SUN_DN * math.sin(math.radians(45.0)))
 SKY_ZENITH_DN, SKY_HORIZON_DN = 125.0, 165.0
 SUN_DISC_RAD = math.radians(0.27)
 SUN_DISC_DN = 4000.0  # saturates whatever the exposure
-SUN_GLOW = ((400.0, 0.05), (60.0, 0.35))  # (peak DN, angular scale rad): the aureole round the sun
+# the aureole round the sun: (peak DN, angular scale rad) of a narrow and a wide glow; the wide
+# scale is 7 times the narrow one, so one exp gives both (sky_radiance)
+SUN_GLOW = ((400.0, 0.05), (60.0, 0.35))
 CLOUD_HEIGHT_M = 1200.0  # the cloud layer, above the ground
 CLOUD_LIT_DN, CLOUD_SHADE_DN = 235.0, 150.0  # a thin cloud's sunlit edge, a thick cloud's base
 HAZE_VISIBILITY_M = 300.0  # at haze = 1 (visibility falls as 1 / haze)
@@ -231,9 +233,10 @@ def sky_radiance(d0, d1, d2, s0, s1, s2, clouds, cam_n, cam_e, cloud_depth_m, vi
         gamma = math.sqrt(max(2.0 * (1.0 - cos_sun), 0.0))
         if gamma < SUN_DISC_RAD:
             return SUN_DISC_DN
-        for k in range(len(SUN_GLOW)):
-            peak, scale = SUN_GLOW[k]
-            value += peak * math.exp(-gamma / scale)
+        wide = math.exp(-gamma / SUN_GLOW[1][1])
+        narrow = wide * wide * wide
+        narrow *= narrow * wide  # wide^7
+        value += SUN_GLOW[0][0] * narrow + SUN_GLOW[1][0] * wide
     if cloud_depth_m > 0.0 and up > 1e-4:
         t = cloud_depth_m / up
         # the pixel's footprint on the layer: t / f across the ray, stretched by 1 / up along it
