@@ -3,11 +3,15 @@ evidence alone, of either polarity, however many there are.
 
     uint8 frame -> its noise, estimated from the frame (MAD of a 3 x 3 high-pass) -> denoised
                    where that noise would reach the least contrast
+    -> pooled by 4 x 4 to a quarter of the resolution, each polarity by its own extreme (the
+       darkest pixel of a cell for dark blobs, the brightest for bright ones): a blob of a pixel
+       or two keeps its whole contrast, and every later step costs a sixteenth
     -> contrast by morphology: the black top-hat (closing - frame: what is darker than its
        surroundings and smaller than the structuring element) and the white top-hat (frame -
-       opening), at two scales: a 34 px square at half resolution and a 164 px one at a quarter.
-       A closing or an opening leaves a straight edge where it is (the horizon, a shore, a
-       field's border), so only compact features respond; the larger scale keeps a near obstacle
+       opening), at two scales: a 36 px square (9 at a quarter) and a 168 px one (21 at an
+       eighth, pooled again). A closing or an opening leaves a straight edge where it is (the
+       horizon, a shore, a field's border), so only compact features respond; the larger scale
+       keeps a near obstacle
     -> each scale's contrast in units of its threshold, max(MIN_CONTRAST_DN, NOISE_K x noise,
        CLUTTER_K x the median contrast round it): where there is clutter the bar is higher
     -> candidates where either scale passes 1, dark and bright apart, and their size and shape
