@@ -47,23 +47,33 @@ def find_candidates(level_map: np.ndarray, level: float, width_px: int, scale: i
     count, labels[r0:r1, c0:c1] = cv2.connectedComponents(
         (level_map[r0:r1, c0:c1] > level).view(np.uint8), connectivity=8, ltype=cv2.CV_32S
     )
-    parts = [component_stats(level_map, labels, 1, count - 1, r0, r1, c0, c1)]
-    ok = [_shapes_ok(parts[0], float(width_px), float(scale))]
-    for split_level in SPLIT_LEVELS if split else ():
-        stats, first = parts[-1], sum(len(p) for p in parts[:-1]) + 1
-        # failed, larger than the smallest round test, and with a pixel above the level to split at
-        worth = np.flatnonzero(
-            ~ok[-1] & (stats[:, N] * scale * scale >= ROUNDNESS_FROM_PX) & (stats[:, PEAK] > split_level)
-        )
-        largest = worth[np.argsort(-stats[worth, N], kind="stable")][:MAX_SPLITS_PER_LEVEL]
-        if not largest.size:
+    stats = component_stats(level_map, labels, 1, count - 1, r0, r1, c0, c1)
+    levels = np.array(SPLIT_LEVELS if split else (), np.float64)
+    stats, ok = _split_failed(level_map, labels, stats, levels, float(width_px), float(scale))
+    return labels, stats, np.flatnonzero(ok)
+
+
+@njit(cache=True)
+def _split_failed(level_map, labels, stats, levels, width_px, scale):
+    """The shape test of every component, and at each of ``levels`` in turn the largest
+    MAX_SPLITS_PER_LEVEL that failed it (larger than the smallest round test, with a pixel above
+    the level) split into their pieces above it, which are tested in turn: (stats, ok) of all."""
+    ok = _shapes_ok(stats, width_px, scale)
+    first, start = 1, 0  # the label of row 0; the rows of the last level's components
+    for level in levels:
+        worth = [
+            k for k in range(start, stats.shape[0])
+            if not ok[k] and stats[k, N] * scale * scale >= ROUNDNESS_FROM_PX and stats[k, PEAK] > level
+        ]  # fmt: skip
+        if not worth:
             break
-        parts.append(
-            split_components(level_map, labels, stats, first, largest, split_level, first + len(stats))
-        )
-        ok.append(_shapes_ok(parts[-1], float(width_px), float(scale)))
-    stats = np.concatenate(parts)
-    return labels, stats, np.flatnonzero(np.concatenate(ok))
+        sizes = np.array([-stats[k, N] for k in worth])
+        rows = np.array([worth[i] for i in np.argsort(sizes, kind="mergesort")[:MAX_SPLITS_PER_LEVEL]])
+        pieces = split_components(level_map, labels, stats, first, rows, level, first + stats.shape[0])
+        start = stats.shape[0]
+        stats = np.concatenate((stats, pieces))
+        ok = np.concatenate((ok, _shapes_ok(pieces, width_px, scale)))
+    return stats, ok
 
 
 @njit(cache=True)

@@ -47,8 +47,9 @@ from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Optics
 POOL_PX = 4  # candidates are found at a quarter of the frame's resolution
 # the top-hats' squares: 9 px at a quarter and 21 at an eighth, 36 and 168 px of the frame
 FINE_SQUARE_PX, COARSE_SQUARE_PX = 9, 21
-# the clutter's median: over 21 x 21 cells of 2 x 2 pooled pixels (8 and 16 px of the frame)
-CLUTTER_CELLS, FINE_CELL_PX, COARSE_CELL_PX = 21, 2, 2
+# the clutter's median: over 11 x 11 cells of 4 x 4 pooled pixels (16 and 32 px of the frame):
+# windows of 176 and 352 px, five and two times the elements
+CLUTTER_CELLS, CLUTTER_CELL_PX = 11, 4
 MIN_CONTRAST_DN = 12.0  # the least difference from the surroundings a detection needs
 # The top-hat measures from the window's extreme, which white noise puts about 3 sigma out: a
 # threshold of 7 sigma leaves 4 sigma beyond it. Clutter's bar: 3 x its median contrast.
@@ -71,9 +72,21 @@ def frame_noise_dn(image: np.ndarray) -> float:
     level adds a quarter level at most."""
     sub = np.ascontiguousarray(image[::2, ::2])
     high = cv2.absdiff(sub, cv2.blur(sub, (3, 3), borderType=cv2.BORDER_REPLICATE))
-    counts = cv2.calcHist([high], [0], None, [256], [0, 256]).ravel()
-    median = int(np.searchsorted(np.cumsum(counts), high.size / 2))
-    return 1.4826 * median / math.sqrt(8.0 / 9.0)
+    return 1.4826 * _median_level(high) / math.sqrt(8.0 / 9.0)
+
+
+@njit(cache=True)
+def _median_level(levels):
+    """The median of a uint8 array's values (the lower of the two middle ones), by its histogram."""
+    counts = np.zeros(256, np.int64)
+    for v in levels.ravel():
+        counts[v] += 1
+    below = 0
+    for level in range(256):
+        below += counts[level]
+        if below >= levels.size / 2:
+            return level
+    return 255
 
 
 def contrast_units(image: np.ndarray, floor_dn: float) -> dict[bool, np.ndarray]:
@@ -87,11 +100,8 @@ def contrast_units(image: np.ndarray, floor_dn: float) -> dict[bool, np.ndarray]
         quarter = pool(image, _POOL, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::POOL_PX, ::POOL_PX]
         eighth = pool(quarter, _POOL_2, anchor=(0, 0), borderType=cv2.BORDER_REPLICATE)[::2, ::2]
         (fine, fine_clutter), (coarse, coarse_clutter) = (
-            _response_and_clutter(img, op, se, cell_px)
-            for img, se, cell_px in (
-                (quarter, _FINE_SQUARE, FINE_CELL_PX),
-                (eighth, _COARSE_SQUARE, COARSE_CELL_PX),
-            )
+            _response_and_clutter(img, op, se)
+            for img, se in ((quarter, _FINE_SQUARE), (eighth, _COARSE_SQUARE))
         )
         size = fine.shape[::-1]
         coarse, coarse_clutter = (
@@ -101,16 +111,16 @@ def contrast_units(image: np.ndarray, floor_dn: float) -> dict[bool, np.ndarray]
     return units
 
 
-def _response_and_clutter(
-    img: np.ndarray, op: int, square: np.ndarray, cell_px: int
-) -> tuple[np.ndarray, np.ndarray]:
-    """A top-hat's response on ``img`` (padded by its edges' median, _padded) and its clutter:
-    the median response over CLUTTER_CELLS x CLUTTER_CELLS cells of ``cell_px`` round each
-    pixel. The fine scale's window is five times its element, so an obstacle the element keeps
-    fills too little of it to set the median."""
-    padded, pad = _padded(img, square.shape[0])
-    response = cv2.morphologyEx(padded, op, square)[pad:-pad, pad:-pad]
-    h_c, w_c = -(-response.shape[0] // cell_px), -(-response.shape[1] // cell_px)
+def _response_and_clutter(img: np.ndarray, op: int, square: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """A top-hat's response on ``img`` and its clutter: the median response over CLUTTER_CELLS x
+    CLUTTER_CELLS cells of CLUTTER_CELL_PX round each pixel (the fine scale's window is five times
+    its element, so an obstacle the element keeps fills too little of it to set the median).
+    Beyond the frame's edge lies the median of its edge pixels: an obstacle cut by the edge meets
+    background there, so a closing fills it as if it were whole (mirrored, the element could not
+    reach past it)."""
+    beyond = int(_median_level(np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]])))
+    response = cv2.morphologyEx(img, op, square, borderType=cv2.BORDER_CONSTANT, borderValue=beyond)
+    h_c, w_c = -(-response.shape[0] // CLUTTER_CELL_PX), -(-response.shape[1] // CLUTTER_CELL_PX)
     cells = cv2.resize(response, (w_c, h_c), interpolation=cv2.INTER_AREA)
     clutter = cv2.medianBlur(cells, CLUTTER_CELLS)
     return response, cv2.resize(clutter, response.shape[::-1], interpolation=cv2.INTER_LINEAR)
@@ -127,16 +137,6 @@ def _units(fine, fine_clutter, coarse, coarse_clutter, floor_dn):
             b = np.float32(coarse[i, j]) / max(k * coarse_clutter[i, j], floor)
             out[i, j] = max(a, b)
     return out
-
-
-def _padded(img: np.ndarray, square: int) -> tuple[np.ndarray, int]:
-    """``img`` padded by the median of its edge rows and columns, and the pad: an obstacle cut by
-    the frame's edge meets background beyond it, so a closing fills it as if it were whole
-    (without padding, or mirrored, the element cannot reach past it)."""
-    pad = square // 2 + 1
-    edge = np.bincount(np.concatenate([img[0], img[-1], img[:, 0], img[:, -1]]), minlength=256)
-    median = int(np.searchsorted(np.cumsum(edge), edge.sum() / 2))  # the lower of two middle values
-    return cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_CONSTANT, value=median), pad
 
 
 def saturated_pixels(image: np.ndarray, white_dn: float) -> tuple[np.ndarray, tuple | None]:
