@@ -47,9 +47,11 @@ from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Optics
 POOL_PX = 4  # candidates are found at a quarter of the frame's resolution
 # the top-hats' squares: 9 px at a quarter and 21 at an eighth, 36 and 168 px of the frame
 FINE_SQUARE_PX, COARSE_SQUARE_PX = 9, 21
-# the clutter's median: over 11 x 11 cells of 4 x 4 pooled pixels (16 and 32 px of the frame):
-# windows of 176 and 352 px, five and two times the elements
-CLUTTER_CELLS, CLUTTER_CELL_PX = 11, 4
+# the clutter's median: over 21 x 21 cells of 2 x 2 pooled pixels (8 and 16 px of the frame):
+# windows of 168 and 336 px, five and two times the elements (a wider window lets the clutter's
+# bar fall over large dark fields and their components grow; a narrower one lets a near obstacle
+# raise its own bar, and rim pieces split off it on the plain scene)
+CLUTTER_CELLS, CLUTTER_CELL_PX = 21, 2
 MIN_CONTRAST_DN = 12.0  # the least difference from the surroundings a detection needs
 # The top-hat measures from the window's extreme, which white noise puts about 3 sigma out: a
 # threshold of 7 sigma leaves 4 sigma beyond it. Clutter's bar: 3 x its median contrast.
@@ -113,8 +115,8 @@ def contrast_units(image: np.ndarray, floor_dn: float) -> dict[bool, np.ndarray]
 
 def _response_and_clutter(img: np.ndarray, op: int, square: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """A top-hat's response on ``img`` and its clutter: the median response over CLUTTER_CELLS x
-    CLUTTER_CELLS cells of CLUTTER_CELL_PX round each pixel (the fine scale's window is five times
-    its element, so an obstacle the element keeps fills too little of it to set the median).
+    CLUTTER_CELLS cells of CLUTTER_CELL_PX round each pixel (the window is several times the
+    element, so an obstacle the element keeps fills too little of it to set the median).
     Beyond the frame's edge lies the median of its edge pixels: an obstacle cut by the edge meets
     background there, so a closing fills it as if it were whole (mirrored, the element could not
     reach past it)."""
