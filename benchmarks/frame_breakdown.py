@@ -58,38 +58,40 @@ def frame_stages(frames: int) -> tuple[dict, list]:
 def detector_stages(images, repeats: int = 3) -> dict:
     times = collections.defaultdict(list)
 
-    def run(label, fn):
+    def run(label, fn, *args):
         t0 = time.perf_counter()
-        out = fn()
+        out = fn(*args)
         times[label].append(time.perf_counter() - t0)
         return out
 
     for _ in range(repeats):
         for image, (optics, min_area, effects, _sun), _ in images:
             grid = undistorted_pixel_grid(optics)
-            noise = run("noise", lambda: contrast.frame_noise_dn(image))
+            noise = run("noise", contrast.frame_noise_dn, image)
             white = float(tone_dn(255.0, effects)) - contrast.SATURATION_MARGIN_DN
-            saturated, _box = run("saturation", lambda: contrast.saturated_pixels(image, white))
+            saturated, _box = run("saturation", contrast.saturated_pixels, image, white)
             floor = max(contrast.MIN_CONTRAST_DN, contrast.NOISE_K * noise)
-            units = run("contrast maps", lambda: contrast.contrast_units(image, floor))
+            units = run("contrast maps", contrast.contrast_units, image, floor)
             for dark in (True, False):
+                scale = contrast.POOL_PX
                 labels, stats, ids = run(
-                    "candidates", lambda: find_candidates(units[dark], 1.0, optics.width_px, contrast.POOL_PX, True)
+                    "candidates", find_candidates, units[dark], 1.0, optics.width_px, scale, True
                 )
-                kept = run("ranking", lambda: contrast._most_contrasted(stats, ids, contrast.MAX_CANDIDATES))
-                run(
-                    "measuring",
-                    lambda: contrast._measured(
-                        OBSTACLE, dark, labels, stats, kept, contrast.POOL_PX, image, saturated, optics, grid, min_area
-                    ),
-                )
-    per_frame = {k: float(np.median(np.asarray(v).reshape(repeats * len(images), -1).sum(axis=1))) * 1e3 for k, v in times.items()}
+                kept = run("ranking", contrast._most_contrasted, stats, ids, contrast.MAX_CANDIDATES)
+                args = (OBSTACLE, dark, labels, stats, kept, scale, image, saturated, optics, grid, min_area)
+                run("measuring", contrast._measured, *args)
+    per_frame = {
+        k: float(np.median(np.asarray(v).reshape(repeats * len(images), -1).sum(axis=1))) * 1e3
+        for k, v in times.items()
+    }
     per_frame["sum"] = sum(per_frame.values())
     return per_frame
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--frames", type=int, default=200)
     args = parser.parse_args()
     stages, images = frame_stages(args.frames)
