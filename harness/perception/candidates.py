@@ -155,18 +155,33 @@ def contour_stats(contours) -> np.ndarray:
 
 @njit(cache=True)
 def dilated(mask, half):
-    """``mask`` dilated by a (2 half + 1)^2 square, the square clipped to the mask (separable)."""
+    """``mask`` dilated by a (2 half + 1)^2 square, the square clipped to the mask (separable: a
+    pixel is set where the count of set pixels in its row's, then its column's, window is not
+    zero, each count slid along by one in and one out)."""
     h, w = mask.shape
     rows = np.zeros_like(mask)
     for i in range(h):
+        count = 0
+        for j in range(min(half, w)):
+            count += mask[i, j] != 0
         for j in range(w):
-            if mask[i, j]:
-                rows[i, max(j - half, 0) : min(j + half + 1, w)] = 1
+            if j + half < w:
+                count += mask[i, j + half] != 0
+            if j - half - 1 >= 0:
+                count -= mask[i, j - half - 1] != 0
+            rows[i, j] = count > 0
     out = np.zeros_like(mask)
+    counts = np.zeros(w, np.int64)  # each column's, kept row by row
+    for i in range(min(half, h)):
+        for j in range(w):
+            counts[j] += rows[i, j] != 0
     for i in range(h):
         for j in range(w):
-            if rows[i, j]:
-                out[max(i - half, 0) : min(i + half + 1, h), j] = 1
+            if i + half < h:
+                counts[j] += rows[i + half, j] != 0
+            if i - half - 1 >= 0:
+                counts[j] -= rows[i - half - 1, j] != 0
+            out[i, j] = counts[j] > 0
     return out
 
 
