@@ -1,6 +1,7 @@
-"""The contrast detector's candidates (contrast.py), one compiled call a polarity:
+"""The contrast detector's candidates (contrast.py): for each polarity, OpenCV's labelling and two
+compiled calls.
 
-    a contrast map (its threshold's units, half resolution) or a mask
+    a contrast map (in its threshold's units, at a quarter of the frame's resolution) or a mask
     -> its 8-connected components above a level, each with its pixel count, first and second
        moments, box, peak and outline length
     -> the size and shape test

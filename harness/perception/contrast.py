@@ -16,8 +16,9 @@ evidence alone, of either polarity, however many there are.
        CLUTTER_K x the median contrast round it): where there is clutter the bar is higher
     -> candidates where either scale passes 1, dark and bright apart, and their size and shape
        test, failed ones split at higher contrast (components.py, one compiled call a polarity)
-    -> the MAX_CANDIDATES most contrasted candidates of each polarity (the detector's budget a
-       frame: the rest are counted as dropped, as a real detector's queue would drop them)
+    -> the MAX_CANDIDATES most contrasted candidates of each polarity and the MAX_BEACONS largest
+       saturated ones (the detector's budget a frame: the rest are counted as dropped, as a real
+       detector's queue would drop them)
     -> each blob's own mask at full resolution, halfway between its extreme level and its
        surroundings' (the class detector's threshold, found per blob), then sub-pixel moments
        (candidates.blob_moments), all candidates of a frame in one compiled call (candidates.py)
@@ -215,16 +216,13 @@ def detect_by_contrast(
     units = contrast_units(image, max(MIN_CONTRAST_DN, NOISE_K * noise))
     found: dict[str, list] = {OBSTACLE: [], BEACON: []}
     dropped = 0
-    for kind, dark, level_map, scale, limit, box in (
-        (OBSTACLE, True, units[True], POOL_PX, MAX_CANDIDATES, None),
-        (OBSTACLE, False, units[False], POOL_PX, MAX_CANDIDATES, None),
-        (BEACON, False, saturated, 1, MAX_BEACONS, saturated_box),
-    ):
-        if level_map is saturated and box is None:
-            continue
-        labels, stats, ids = find_candidates(
-            level_map, 0.5 if scale == 1 else 1.0, optics.width_px, scale, scale > 1, box
-        )
+    # (kind, polarity, map, level, the map's scale, budget, box): contrast above 1 threshold, or
+    # any saturated pixel, within the box that holds them
+    passes = [(OBSTACLE, dark, units[dark], 1.0, POOL_PX, MAX_CANDIDATES, None) for dark in (True, False)]
+    if saturated_box is not None:
+        passes.append((BEACON, False, saturated, 0.0, 1, MAX_BEACONS, saturated_box))
+    for kind, dark, level_map, level, scale, limit, box in passes:
+        labels, stats, ids = find_candidates(level_map, level, optics.width_px, scale, kind == OBSTACLE, box)
         kept = _most_contrasted(stats, ids, limit)
         dropped += len(ids) - len(kept)
         for blob in _measured(
