@@ -113,9 +113,9 @@ def test_on_textured_ground_under_clouds_it_finds_most_dark_obstacles_and_the_be
     """Four grey-to-dark obstacles (albedo 0.2) and the beacon at 80-600 m, over fields and hills
     under half a sky of cloud, 4 seeds each: found within 1 px (the texture behind a blob's edge
     biases its sub-pixel share) in at least 90 % of the 40 cases (measured: 38; the two misses
-    are an obstacle merged with the dark band of distant fields near the horizon). Over the
-    coast's dark sea and for a mid-grey sphere, half lit above the ground's level and half
-    shaded below it, it does worse: measured in docs/guide/camera.md, not asserted here."""
+    are an obstacle merged with the dark band of distant fields near the horizon). It misses a
+    mid-grey sphere, half lit above the ground's level and half shaded below it: measured in
+    docs/guide/camera.md, not asserted here."""
     objects = [
         sphere(OBSTACLE, 5, 30, 200, name="a"),
         sphere(OBSTACLE, 12, 200, 80, name="b"),
