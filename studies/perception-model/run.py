@@ -4,7 +4,7 @@ static obstacle: train-lost.toml, heldout-lost.toml), the training runs flown wi
 camera, the model fitted from them (`harness perception fit`), the held-out runs flown with the
 rendered camera, the fitted error model and the geometric camera, and the two comparisons
 (`harness perception compare`). The tables of docs/results/perception-model.md. Each campaign
-resumes where its folder holds runs; a few tens of minutes on two idle cores. Writes results.md
+resumes where its folder holds runs; about five minutes on two idle cores. Writes results.md
 beside this file.
 
     python studies/perception-model/run.py [--out reports/studies/perception-model] [--workers 2]
