@@ -5,9 +5,8 @@ over the frames, one core.
     python benchmarks/frame_breakdown.py [--frames 200]
 
 The frame's stages (perceive: render, detect, associate, and the truth the scorer needs), then
-the detector's: noise, saturation, contrast maps, candidates, ranking, measuring. The detector's
-stages are timed again on the frames the run rendered, so their sum is the detector's time
-without the wrappers' overhead (its last line)."""
+the detector's (noise, saturation, contrast maps, candidates, ranking, measuring), timed inside
+detect_by_contrast on the frames the run rendered; its last line is the whole call."""
 
 import argparse
 import collections
@@ -17,9 +16,6 @@ import numpy as np
 
 import harness.perception.contrast as contrast
 import harness.perception.rendered as rendered
-from harness.perception.components import find_candidates
-from harness.perception.render import tone_dn, undistorted_pixel_grid
-from harness.perception.types import OBSTACLE
 from harness.tools.bench import SCENE_BENCH, frame_pipeline_ms
 
 
@@ -55,37 +51,37 @@ def frame_stages(frames: int) -> tuple[dict, list]:
     return stages, images[20:]
 
 
+DETECTOR_STAGES = {  # contrast.py's own names for its stages, as detect_by_contrast calls them
+    "frame_noise_dn": "noise",
+    "saturated_pixels": "saturation",
+    "contrast_units": "contrast maps",
+    "find_candidates": "candidates",
+    "_most_contrasted": "ranking",
+    "_measured": "measuring",
+}
+
+
 def detector_stages(images, repeats: int = 3) -> dict:
-    times = collections.defaultdict(list)
-
-    def run(label, fn, *args):
-        t0 = time.perf_counter()
-        out = fn(*args)
-        times[label].append(time.perf_counter() - t0)
-        return out
-
-    for _ in range(repeats):
-        for image, (optics, min_area, effects, _sun), _ in images:
-            grid = undistorted_pixel_grid(optics)
-            noise = run("noise", contrast.frame_noise_dn, image)
-            white = float(tone_dn(255.0, effects)) - contrast.SATURATION_MARGIN_DN
-            saturated, _box = run("saturation", contrast.saturated_pixels, image, white)
-            floor = max(contrast.MIN_CONTRAST_DN, contrast.NOISE_K * noise)
-            units = run("contrast maps", contrast.contrast_units, image, floor)
-            for dark in (True, False):
-                scale = contrast.POOL_PX
-                labels, stats, ids = run(
-                    "candidates", find_candidates, units[dark], 1.0, optics.width_px, scale, True
-                )
-                kept = run("ranking", contrast._most_contrasted, stats, ids, contrast.MAX_CANDIDATES)
-                args = (OBSTACLE, dark, labels, stats, kept, scale, image, saturated, optics, grid, min_area)
-                run("measuring", contrast._measured, *args)
-    per_frame = {
-        k: float(np.median(np.asarray(v).reshape(repeats * len(images), -1).sum(axis=1))) * 1e3
-        for k, v in times.items()
-    }
-    per_frame["sum"] = sum(per_frame.values())
-    return per_frame
+    """detect_by_contrast itself run on ``images``, each of its stages timed where it calls it
+    (the module's names wrapped for the while), summed over a frame's calls: medians a frame,
+    and the whole call."""
+    per_call = collections.defaultdict(list)
+    originals = {name: getattr(contrast, name) for name in DETECTOR_STAGES}
+    for name, label in DETECTOR_STAGES.items():
+        setattr(contrast, name, timed(per_call, label, originals[name]))
+    frames = collections.defaultdict(list)
+    try:
+        whole = timed(per_call, "the whole call", contrast.detect_by_contrast)
+        for _ in range(repeats):
+            for image, args, kwargs in images:
+                whole(image, *args, **kwargs)
+                for label, v in per_call.items():  # this frame's calls of each stage
+                    frames[label].append(sum(v))
+                per_call.clear()
+    finally:
+        for name, fn in originals.items():
+            setattr(contrast, name, fn)
+    return {label: float(np.median(v)) * 1e3 for label, v in frames.items()}
 
 
 def main() -> None:

@@ -27,17 +27,23 @@ from harness.tools.loop_limit import LIMIT_SCENARIO, loop_limit
 def recorded_solves(scenario, plant_name: str) -> list[tuple]:
     """Every ``warm_started_bfgs`` call of one run on the objects' path, its arguments copied."""
     calls, solve = [], nmpc.warm_started_bfgs
+    controller = loop.make_controller(scenario, "nmpc")
+    warm_up = controller.warm_up
 
     def recording(*args):
         calls.append(tuple(a.copy() if isinstance(a, np.ndarray) else a for a in args))
         return solve(*args)
 
-    nmpc.warm_started_bfgs = recording
+    def warm_up_unrecorded():  # the warm-up's solves are not the run's
+        warm_up()
+        calls.clear()
+
+    nmpc.warm_started_bfgs, controller.warm_up = recording, warm_up_unrecorded
     try:
-        loop.run(scenario, plant_name, "nmpc", compiled_tick=False)
+        loop.run(scenario, plant_name, controller, compiled_tick=False)
     finally:
         nmpc.warm_started_bfgs = solve
-    return calls[2:]  # the warm-up's two solves are not the run's
+    return calls
 
 
 def floor_s(scenario, plant_name: str, solves: list[tuple]) -> float:

@@ -234,7 +234,7 @@ class Nmpc:
         if cfg.solver == "bfgs":  # warm start, solve, clip and report in one compiled call
             U_prev, H_prev, warm = self.bfgs_start(vehicle, memory)
             solved = warm_started_bfgs(
-                s0, U_prev, H_prev, warm, vel, p, *self.bfgs_settings, self._lower_array, self._upper_array
+                s0, U_prev, H_prev, warm, vel, p, *self.bfgs_settings, *self.input_bounds
             )
             return self.bfgs_result(t_start, vehicle, s0, vel, p, solved)
         U, _, iterations, gnorm, status, H = self.optimize(s0, *self.warm_start(vehicle, memory), vel, p)

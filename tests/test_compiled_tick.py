@@ -71,7 +71,7 @@ def test_each_frame_is_the_perception_objects_scene(overrides):
         objects = [perceived.scene.destination, *perceived.scene.obstacles]
         expected = np.array([(o.u_px, o.v_px, o.depth_m, *o.velocity_ned_mps) for o in objects])
         assert rows == len(objects) and _same(scene[:rows], expected), f"frame {k}"
-        assert dict(zip(tick.column_names, columns.ravel().tolist())).keys() == perceived.columns.keys()
+        assert tick.column_names == tuple(perceived.columns)
         assert _same(columns.ravel(), np.array(list(perceived.columns.values()), float)), f"frame {k}"
         assert flags[0] == perceived.destination_detected
         names = [n for n, seen in zip(tick.names, flags[1:]) if seen]
@@ -116,13 +116,31 @@ RUNS = {
 }
 
 
+def counted_ticks(monkeypatch) -> list:
+    """The compiled tick's steps, counted as the run makes them: a run that flew the objects'
+    path instead counts none."""
+    calls, step = [], CompiledTick.step
+
+    def counting(self, *args):
+        calls.append(None)
+        return step(self, *args)
+
+    monkeypatch.setattr(CompiledTick, "step", counting)
+    return calls
+
+
 @pytest.mark.parametrize("case", RUNS)
-def test_a_run_on_the_compiled_tick_is_the_objects_run_to_the_bit(case):
+def test_a_run_on_the_compiled_tick_is_the_objects_run_to_the_bit(case, monkeypatch):
     plant, overrides = RUNS[case]
     scenario = load_scenario("paper", overrides)
     controller, perception = make_controller(scenario, "nmpc"), make_perception(scenario)
     assert CompiledTick.applies(perception, controller, None, None, None)
-    fast, slow = run(scenario, plant, "nmpc"), run(scenario, plant, "nmpc", compiled_tick=False)
+    ticks = counted_ticks(monkeypatch)
+    fast = run(scenario, plant, "nmpc")
+    assert ticks, "the run did not fly the compiled tick"
+    ticks.clear()
+    slow = run(scenario, plant, "nmpc", compiled_tick=False)
+    assert not ticks
     assert fast.outcome == slow.outcome and fast.reason == slow.reason
     assert fast.trace.keys() == slow.trace.keys()
     for key in slow.trace:
@@ -152,11 +170,13 @@ def test_every_other_configuration_flies_the_objects_path(overrides, controller,
     assert not CompiledTick.applies(*parts, navigator, hook)
 
 
-def test_a_perception_with_settings_of_its_own_flies_them_on_the_compiled_tick():
+def test_a_perception_with_settings_of_its_own_flies_them_on_the_compiled_tick(monkeypatch):
     """The perception handed to the run keeps its own camera and tracker settings on either path."""
     scenario = load_scenario("paper")
     own = load_scenario("paper", ("tracker.enabled=false", "sensors.range_noise_m=1.0"))
+    ticks = counted_ticks(monkeypatch)
     fast = run(scenario, "pointmass", "nmpc", perception=GeometricPerception(own))
+    assert ticks, "the run did not fly the compiled tick"
     slow = run(scenario, "pointmass", "nmpc", perception=GeometricPerception(own), compiled_tick=False)
     default = run(scenario, "pointmass", "nmpc")
     for key in ("x_m", "y_m", "u_psi_cmd", "img_static_det_u_px"):

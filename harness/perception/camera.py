@@ -143,16 +143,19 @@ class CameraSensor:
             rng_m = max(0.0, distance + self.range_bias_m + noise)
         return Detection(name, float(u), float(v), rng_m)
 
+    def _ray_scale(self, det: Detection) -> float:
+        """A ranged detection's range over its ray's length in pixels (back_project's scale)."""
+        u, v, f = det.u_px, det.v_px, self.focal_px
+        return det.range_m / math.sqrt(u * u + v * v + f * f)
+
     def detection_to_camera(self, det: Detection) -> np.ndarray:
         """Back-project a ranged detection to a camera-frame point."""
-        u, v, f = det.u_px, det.v_px, self.focal_px
-        scale = det.range_m / math.sqrt(u * u + v * v + f * f)
-        return np.array((scale * u, scale * v, scale * f))
+        scale = self._ray_scale(det)
+        return np.array((scale * det.u_px, scale * det.v_px, scale * self.focal_px))
 
     def detection_depth(self, det: Detection) -> float:
         """``detection_to_camera(det)[2]``, its depth alone, by the same steps."""
-        u, v, f = det.u_px, det.v_px, self.focal_px
-        return det.range_m / math.sqrt(u * u + v * v + f * f) * f
+        return self._ray_scale(det) * self.focal_px
 
     def detection_to_ned(self, det: Detection, camera_axes_ned: np.ndarray, camera_pos_ned: np.ndarray):
         """A ranged detection's NED position from the camera's pose: ``detection_to_camera``

@@ -11,9 +11,9 @@ compiled calls.
     -> the candidates: their labels in one label image, their statistics
 
 A component's outline length is the number of pixel edges between it and the rest (its cracks)
-times pi / 4: a staircase is as long as its box, of which a disc's perimeter is pi / 4. A disc
-then has a roundness 4 pi A / P^2 of 1, a 4:1 strip 0.8 (the aspect test stops it), a ragged
-patch of cloud or field much less.
+times pi / 4: a staircase is as long as its box, of which a disc's perimeter is pi / 4. A
+digital disc then has a roundness 4 pi A / P^2 of 0.90 (12 px radius) to 0.94 (15 px), a 4:1
+strip 0.81 (the aspect test stops it), a ragged patch of cloud or field much less.
 """
 
 from __future__ import annotations
@@ -60,7 +60,7 @@ def _split_failed(level_map, labels, stats, levels, width_px, scale):
     MAX_SPLITS_PER_LEVEL that failed it (larger than the smallest round test, with a pixel above
     the level) split into their pieces above it, which are tested in turn: (stats, ok) of all."""
     ok = _shapes_ok(stats, width_px, scale)
-    first, start = 1, 0  # the label of row 0; the rows of the last level's components
+    start = 0  # the first row of the last level's components
     for level in levels:
         worth = [
             k for k in range(start, stats.shape[0])
@@ -70,7 +70,7 @@ def _split_failed(level_map, labels, stats, levels, width_px, scale):
             break
         sizes = np.array([-stats[k, N] for k in worth])
         rows = np.array([worth[i] for i in np.argsort(sizes, kind="mergesort")[:MAX_SPLITS_PER_LEVEL]])
-        pieces = split_components(level_map, labels, stats, first, rows, level, first + stats.shape[0])
+        pieces = split_components(level_map, labels, stats, rows, level)
         start = stats.shape[0]
         stats = np.concatenate((stats, pieces))
         ok = np.concatenate((ok, _shapes_ok(pieces, width_px, scale)))
@@ -115,11 +115,12 @@ def _accumulate(level_map, labels, first, count, r0, r1, c0, c1, stats):
 
 
 @njit(cache=True)
-def split_components(level_map, labels, stats, first, rows, level, next_label):
-    """Components ``rows`` of ``stats`` (labelled first + row) labelled anew where
-    ``level_map > level``, 8-connected, as next_label, next_label + 1, ... (each piece's pixels
+def split_components(level_map, labels, stats, rows, level):
+    """Components ``rows`` of ``stats`` (row k labelled k + 1) labelled anew where
+    ``level_map > level``, 8-connected, as the rows that follow ``stats`` (each piece's pixels
     take its label; the rest keep the parent's): the pieces' statistics (component_stats)."""
     h, w = labels.shape
+    next_label = stats.shape[0] + 1
     capacity = 1
     for k in rows:
         capacity += (int(stats[k, ROW1] - stats[k, ROW0]) // 2 + 1) * (
@@ -129,7 +130,7 @@ def split_components(level_map, labels, stats, first, rows, level, next_label):
     stack = np.empty((h * w, 2), np.int32)
     count = 0
     for k in rows:
-        parent = first + k
+        parent = k + 1
         r0, r1, c0, c1 = (
             int(stats[k, ROW0]),
             int(stats[k, ROW1]) + 1,

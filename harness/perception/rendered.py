@@ -33,14 +33,12 @@ from harness.perception.camera import camera_point, norm
 from harness.perception.contrast import detect_by_contrast
 from harness.perception.detect import detect_frame
 from harness.perception.evidence import DetectionLog, contrast_dn
-from harness.perception.geometric import Perceived, World, image_point_columns, truth_in_camera
+from harness.perception.geometric import MIN_DEPTH_M, Perceived, World, image_point_columns, truth_in_camera
 from harness.perception.render import analytic_centroid_px, render
 from harness.perception.scene import scene_spec
 from harness.perception.types import BEACON, OBSTACLE, Blob, Effects, Frame, Optics, RenderObject
 from harness.plants.base import PlantState
 from harness.sim.random_streams import stream
-
-_MIN_DEPTH_M = 1.0
 
 
 @dataclass(frozen=True)
@@ -260,7 +258,7 @@ class RenderedPerception:
 
     def _destination(self, state: PlantState, world: World) -> ImageObject:
         p_way = camera_point(state.camera_axes_ned, state.position_ned_m, world.destination_ned_m)
-        depth = max(float(p_way[2]), _MIN_DEPTH_M)
+        depth = max(float(p_way[2]), MIN_DEPTH_M)
         f = self.optics.focal_px
         fresh = self.last_capture is not None and any(b.kind == BEACON for b in self.last_capture.blobs)
         if fresh and self.destination_ray_ned is not None:

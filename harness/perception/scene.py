@@ -36,9 +36,10 @@ GROUND_ALBEDO = 110.0 / (E_SKY_DN + E_SUN_DN * math.sin(math.radians(45.0)))
 SKY_ZENITH_DN, SKY_HORIZON_DN = 125.0, 165.0
 SUN_DISC_RAD = math.radians(0.27)
 SUN_DISC_DN = 4000.0  # saturates whatever the exposure
-# the aureole round the sun: (peak DN, angular scale rad) of a narrow and a wide glow; the wide
-# scale is 7 times the narrow one, so one exp gives both (sky_radiance)
-SUN_GLOW = ((400.0, 0.05), (60.0, 0.35))
+# the aureole round the sun: a wide glow (peak DN, angular scale rad) and a narrow one whose scale
+# is a seventh of it, so that one exp gives both (sky_radiance: narrow = wide^7)
+SUN_GLOW_WIDE_DN, SUN_GLOW_WIDE_RAD = 60.0, 0.35
+SUN_GLOW_NARROW_DN = 400.0  # its scale SUN_GLOW_WIDE_RAD / 7 = 0.05 rad
 CLOUD_HEIGHT_M = 1200.0  # the cloud layer, above the ground
 CLOUD_LIT_DN, CLOUD_SHADE_DN = 235.0, 150.0  # a thin cloud's sunlit edge, a thick cloud's base
 HAZE_VISIBILITY_M = 300.0  # at haze = 1 (visibility falls as 1 / haze)
@@ -191,7 +192,7 @@ def mip_level(mips: np.ndarray, texels: int, level: int) -> np.ndarray:
     return mips[offset : offset + n * n].reshape(n, n)
 
 
-@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _bilinear(tex, offset, n, texel_m, x_m, y_m):
     """The periodic n x n tile at ``tex[offset:]`` (n a power of two) at (x_m, y_m), bilinearly;
     the wrap is a bit mask, as an integer modulo per lookup costs ten times the rest."""
@@ -206,7 +207,7 @@ def _bilinear(tex, offset, n, texel_m, x_m, y_m):
     ) * fv
 
 
-@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+@njit(cache=True, fastmath=True, error_model="numpy")
 def _mip_lookup(mips, texels, texel_m, footprint_m, x_m, y_m):
     """The level of a ``_mips`` array (``texels`` a side at its finest) whose texel is at least
     half the pixel's footprint, bilinearly at (x_m, y_m)."""
@@ -220,7 +221,7 @@ def _mip_lookup(mips, texels, texel_m, footprint_m, x_m, y_m):
     return _bilinear(mips, offset, n, texel, x_m, y_m)
 
 
-@njit(cache=True, fastmath=True, error_model="numpy", inline="always")
+@njit(cache=True, fastmath=True, error_model="numpy")
 def sky_radiance(d0, d1, d2, s0, s1, s2, clouds, cam_n, cam_e, cloud_depth_m, visibility_m, f):
     """DN of the sky along the unit NED ray (d0, d1, d2), d2 <= 0: gradient, the sun's disc and
     glow, and the cloud layer (``clouds``: its mip levels, ``cloud_depth_m`` above the camera),
@@ -233,10 +234,10 @@ def sky_radiance(d0, d1, d2, s0, s1, s2, clouds, cam_n, cam_e, cloud_depth_m, vi
         gamma = math.sqrt(max(2.0 * (1.0 - cos_sun), 0.0))
         if gamma < SUN_DISC_RAD:
             return SUN_DISC_DN
-        wide = math.exp(-gamma / SUN_GLOW[1][1])
+        wide = math.exp(-gamma / SUN_GLOW_WIDE_RAD)
         narrow = wide * wide * wide
         narrow *= narrow * wide  # wide^7
-        value += SUN_GLOW[0][0] * narrow + SUN_GLOW[1][0] * wide
+        value += SUN_GLOW_NARROW_DN * narrow + SUN_GLOW_WIDE_DN * wide
     if cloud_depth_m > 0.0 and up > 1e-4:
         t = cloud_depth_m / up
         # the pixel's footprint on the layer: t / f across the ray, stretched by 1 / up along it
@@ -274,7 +275,8 @@ def paint_background(
     visibility_m,
 ):
     """Fill ``img`` (float32, DN before the camera's tone curve) with ground and sky for the
-    camera at (cam_n, cam_e, cam_d) NED with ``axes`` (rows: right, down, forward in NED)."""
+    camera at (cam_n, cam_e, cam_d) NED with ``axes`` (rows: right, down, forward in NED);
+    ``mips`` and ``clouds``: the ground's and the clouds' flat mip arrays (SceneTextures)."""
     h, w = img.shape
     height = ground_down_m - cam_d  # camera above the ground plane
     cloud_depth = ground_down_m - CLOUD_HEIGHT_M - cam_d  # negative: the layer's NED depth - camera's

@@ -324,7 +324,7 @@ def run(
     if isinstance(controller, WarmsUp):  # compiled code loads here, outside the timed solves
         controller.warm_up()
 
-    rows: list[tuple] = []  # one tuple of values a tick, in the first row's column order
+    rows: list[list] = []  # one list of values a tick, in the first row's column order
     memory = controller.initial_memory()
     outcome, reason = Outcome.TIMEOUT, f"destination not reached within {scenario.duration_s:g} s"
     wall_start = time.perf_counter()

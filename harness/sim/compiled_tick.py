@@ -255,24 +255,20 @@ class CompiledTick:
         a subclass may perceive or solve otherwise."""
         if type(perception) is not GeometricPerception:
             return False
-        cam, dt = perception.scenario.camera, perception.scenario.control_dt_s  # as its FrameDelivery
         return (
             type(controller) is Nmpc
             and controller.config.solver == "bfgs"
             and controller.config.los_reference != "terminal"
             and navigator is None
-            and round(cam.latency_s / dt) == 0
-            and cam.drop_rate == 0.0
+            and perception.frames.delay == 0
+            and perception.frames.drop_rate == 0.0
             and all(hook is None for hook in hooks)
         )
 
     def step(self, state: PlantState, world: World, vehicle: VehicleState, memory):
         """(the controller's result, the values of the trace's image columns (``column_names``),
         the destination detected, the names of the obstacles in the scene) for this tick."""
-        t_start = time.perf_counter()
         nmpc, perception = self.controller, self.perception
-        p = nmpc.params_for(vehicle, None)
-        U_prev, H_prev, shift = nmpc.bfgs_start(vehicle, memory)
         pixel_draws = range_draws = _NO_DRAWS
         if self.noisy:
             pixels, ranges = noise_draws(world.camera_points_m, self.sensor)
@@ -286,6 +282,10 @@ class CompiledTick:
             pixel_draws, range_draws, self.tracker, self.tracks, vehicle.gamma_rad, vehicle.psi_rad,
             nmpc.config.depth_floor_m,
         )  # fmt: skip
+        # the controller's time from here, as Nmpc.solve's (the perception above is not the law's)
+        t_start = time.perf_counter()
+        p = nmpc.params_for(vehicle, None)
+        U_prev, H_prev, shift = nmpc.bfgs_start(vehicle, memory)
         solved = warm_started_bfgs(s0, U_prev, H_prev, shift, vel, p, *nmpc.bfgs_settings, *nmpc.input_bounds)
         result = nmpc.bfgs_result(t_start, vehicle, s0, vel, p, solved)
         flags = flags.tolist()

@@ -2,8 +2,9 @@
 alone, measured in the same process as the loop it bounds, so that a speed target can be a ratio
 that any machine checks (``harness bench``: ``closed_loop.*_limit_rtf``).
 
-    one paper run, NMPC with BFGS, geometric camera (on the objects' path: the compiled tick
-    makes the same solves, but inside one compiled call where they cannot be recorded)
+    one paper run, NMPC with BFGS, geometric camera (on the objects' path, whose solves go
+    through ``nmpc.warm_started_bfgs``, patched here; the compiled tick makes the same solves
+    through its own import of it)
       -> every solve's arguments recorded (state, warm start, inverse Hessian, velocities, OCP)
       -> the plant's own steps timed where they run: JSBSim's ``run()`` calls, or the
          point-mass's compiled ticks recorded
