@@ -26,6 +26,7 @@ from functools import lru_cache
 
 import cv2
 import numpy as np
+import scipy.fft
 from numba import njit
 
 from harness.sim.random_streams import stream
@@ -95,12 +96,21 @@ class SceneTextures:
         return mip_level(self.cloud_mips, CLOUD_TEXELS, 0)
 
 
+@lru_cache(maxsize=8)
+def _spectral_amplitude(n: int, beta: float, low_cut: float) -> np.ndarray:
+    """|k|^(-beta/2) on the real transform's half spectrum (the amplitude is even in k, so the
+    shaped field stays real), zero below ``low_cut``; read-only, shared by every run."""
+    k = np.hypot(*np.meshgrid(scipy.fft.fftfreq(n) * n, scipy.fft.rfftfreq(n) * n, indexing="ij"))
+    amplitude = np.where(k >= low_cut, np.maximum(k, 1.0) ** (-beta / 2), 0.0)
+    amplitude.setflags(write=False)
+    return amplitude
+
+
 def _fbm(rng: np.random.Generator, n: int, beta: float, low_cut: float = 1.0) -> np.ndarray:
     """Periodic fractal noise by spectral synthesis: white noise shaped to power ~ 1/k^beta,
     normalised to zero mean and unit variance (the tile wraps in both directions)."""
-    k = np.hypot(*np.meshgrid(np.fft.fftfreq(n) * n, np.fft.fftfreq(n) * n, indexing="ij"))
-    amplitude = np.where(k >= low_cut, np.maximum(k, 1.0) ** (-beta / 2), 0.0)
-    field = np.fft.ifft2(np.fft.fft2(rng.standard_normal((n, n))) * amplitude).real
+    spectrum = scipy.fft.rfft2(rng.standard_normal((n, n))) * _spectral_amplitude(n, beta, low_cut)
+    field = scipy.fft.irfft2(spectrum, s=(n, n))
     return (field - field.mean()) / field.std()
 
 
