@@ -19,7 +19,7 @@ from harness.perception.error_model import (
     declared_support,
     detection_features,
     draw_blobs,
-    false_blob_samples,
+    model_draws,
     fit_error_model,
     fit_logistic,
     load_error_model,
@@ -180,7 +180,7 @@ def replayed(model, frames, rng, contrast=-60.0, radius_px=6.0):
         )
     ]
     before, hits, false, errors = set(), 0, 0, []
-    samples = false_blob_samples(model, OPTICS)  # built once a run, as the replay does
+    samples = model_draws(model, OPTICS)  # built once a run, as the replay does
     for _ in range(frames):
         blobs, before = draw_blobs(model, truth, OPTICS, rng, before, samples)
         hits += "A" in before
@@ -232,7 +232,7 @@ def test_a_false_detection_is_not_drawn_on_an_object():
     model = fit_error_model([(table, frames)], [load_scenario("paper")])
     at_clutter = TruthObject("B", OBSTACLE, np.array([10.0, 20.0, 400.0]), 8.0, (10.0, 20.0), False, -60.0)
     away = TruthObject("B", OBSTACLE, np.array([-100.0, 20.0, 400.0]), 8.0, (-100.0, 20.0), False, -60.0)
-    samples = false_blob_samples(model, OPTICS)
+    samples = model_draws(model, OPTICS)
     drawn_on = [len([b for b in draw_blobs(model, [at_clutter], OPTICS, rng, set(), samples)[0] if b.u_px == 10.0])
                 for _ in range(200)]  # fmt: skip
     drawn_off = [len([b for b in draw_blobs(model, [away], OPTICS, rng, set(), samples)[0] if b.u_px == 10.0])

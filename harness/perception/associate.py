@@ -40,6 +40,7 @@ from dataclasses import dataclass, replace
 from functools import cache, cached_property
 
 import numpy as np
+from numba import njit
 from scipy.optimize import linear_sum_assignment
 
 from controllers.types import ImageObject
@@ -85,6 +86,23 @@ class RangeReturn:
     range_m: float
 
 
+@njit(cache=True)
+def _bearing_angles_deg(centres_px, bearings, focal_px):
+    """The angle between each blob's centre ray (u, v, f) and each return's bearing, degrees
+    (only the gate and the angles' order matter: an ulp of rounding changes neither)."""
+    out = np.empty((centres_px.shape[0], bearings.shape[0]))
+    for i in range(centres_px.shape[0]):
+        u, v = centres_px[i, 0], centres_px[i, 1]
+        n = math.sqrt(u * u + v * v + focal_px * focal_px)
+        for j in range(bearings.shape[0]):
+            bx, by, bz = bearings[j, 0], bearings[j, 1], bearings[j, 2]
+            m = math.sqrt(bx * bx + by * by + bz * bz)
+            out[i, j] = math.degrees(
+                math.acos(max(-1.0, min(1.0, (u * bx + v * by + focal_px * bz) / (n * m))))
+            )
+    return out
+
+
 def pair_ranges(
     blobs: Sequence[Blob], returns: Sequence[RangeReturn], optics_focal_px: float, gate_deg: float
 ) -> list[float | None]:
@@ -95,21 +113,9 @@ def pair_ranges(
     index = [i for i, b in enumerate(blobs) if b.kind == OBSTACLE]
     if not index or not returns:
         return out
-    # a frame holds a few of each: the angles in plain floats (only the gate and the order of
-    # the angles matter, which an ulp of rounding leaves alone)
-    f = optics_focal_px
-    rays = [(blobs[i].u_centre_px, blobs[i].v_centre_px) for i in index]
-    rays = [(u, v, math.sqrt(u * u + v * v + f * f)) for u, v in rays]
-    bearings = [(*map(float, r.bearing_cam), norm(r.bearing_cam)) for r in returns]
-    angle_deg = np.array(
-        [
-            [
-                math.degrees(math.acos(max(-1.0, min(1.0, (u * bx + v * by + f * bz) / (n * m)))))
-                for bx, by, bz, m in bearings
-            ]
-            for u, v, n in rays
-        ]
-    )
+    centres = np.array([(blobs[i].u_centre_px, blobs[i].v_centre_px) for i in index], float)
+    bearings = np.array([r.bearing_cam for r in returns], float)
+    angle_deg = _bearing_angles_deg(centres, bearings, float(optics_focal_px))
     for i, j in _assign(angle_deg, gate_deg):
         out[index[i]] = float(returns[j].range_m)
     return out
@@ -342,17 +348,21 @@ class FrameScore:
 class _BlobArrays:
     """A frame's blobs as arrays: a frame of clutter holds a hundred of them."""
 
-    kinds: np.ndarray
+    obstacle: np.ndarray  # (n,) bool: an obstacle's blob, else a beacon's (a kind test on strings costs more)
     uv: np.ndarray  # (n, 2) area centroids
     bbox: np.ndarray  # (n, 4) col, row, width, height
 
     @classmethod
     def of(cls, blobs: Sequence[Blob]) -> _BlobArrays:
-        return cls(
-            np.array([b.kind for b in blobs], dtype=object),
-            np.array([(b.u_px, b.v_px) for b in blobs], float).reshape(-1, 2),
-            np.array([b.bbox_px for b in blobs], float).reshape(-1, 4),
-        )
+        numbers = np.array([(b.u_px, b.v_px, *b.bbox_px) for b in blobs], float).reshape(-1, 6)
+        return cls(np.array([b.kind == OBSTACLE for b in blobs], bool), numbers[:, :2], numbers[:, 2:])
+
+    def subset(self, index: np.ndarray) -> _BlobArrays:
+        """The blobs at ``index`` (repeats allowed), in its order."""
+        return _BlobArrays(self.obstacle[index], self.uv[index], self.bbox[index])
+
+    def of_kind(self, kind: Kind) -> np.ndarray:
+        return self.obstacle if kind == OBSTACLE else ~self.obstacle
 
 
 def _band(value: float, bands=RANGE_BANDS_M) -> str:
@@ -369,6 +379,27 @@ def _band_labels(bands) -> tuple[str, ...]:
 
 def _percentile(values: list[float], q: float) -> float | None:
     return float(np.percentile(values, q)) if values else None
+
+
+@njit(cache=True)
+def _candidate_hits(points, uv, bbox, obstacle, margin_px):
+    """(truths, blobs): a blob of the truth's kind whose centroid lies within the truth's reach of
+    its point, or whose bbox grown by ``margin_px`` holds its distorted point. ``points`` rows: u,
+    v, reach, col, row, obstacle (1.0) or beacon. The arithmetic is numpy's, element by element
+    (libm's hypot, as np.hypot), so it agrees with a vectorised test to the bit."""
+    hits = np.zeros((points.shape[0], uv.shape[0]), np.bool_)
+    for i in range(points.shape[0]):
+        u, v, reach, col, row, is_obstacle = points[i]
+        for j in range(uv.shape[0]):
+            if obstacle[j] != (is_obstacle == 1.0):
+                continue
+            c0, r0, w, h = bbox[j, 0], bbox[j, 1], bbox[j, 2], bbox[j, 3]
+            inside = (
+                c0 - margin_px <= col <= c0 + w - 1 + margin_px
+                and r0 - margin_px <= row <= r0 + h - 1 + margin_px
+            )
+            hits[i, j] = math.hypot(uv[j, 0] - u, uv[j, 1] - v) <= reach or inside
+    return hits
 
 
 class Scorer:
@@ -412,31 +443,48 @@ class Scorer:
     def candidates(self, truth: TruthObject, blobs: Sequence[Blob] | _BlobArrays) -> list[int]:
         """The blobs that are ``truth``'s candidates (the class docstring), in index order; a blob
         that is no in-view object's candidate is a false detection."""
-        u, v = truth.centroid_px
-        reach = max(self.match_px, truth.radius_px(self.optics.focal_px))
-        col, row = self._distorted(u, v)
+        return self.frame_candidates([truth], blobs)[0]
+
+    def frame_candidates(
+        self, truths: Sequence[TruthObject], blobs: Sequence[Blob] | _BlobArrays
+    ) -> list[list[int]]:
+        """``candidates`` of each of ``truths`` (in view) among the same blobs."""
         m = self.match_px + 0.5  # pixel i covers [i - 0.5, i + 0.5]
+        f = self.optics.focal_px
         if not isinstance(blobs, _BlobArrays) and len(blobs) <= _FEW_BLOBS:
             # the same tests blob by blob (math.hypot may differ from np.hypot in the last bit,
             # which moves a candidate only on the reach's circle itself)
-            return [
-                j
-                for j, b in enumerate(blobs)
-                if b.kind == truth.kind
-                and (
-                    math.hypot(b.u_px - u, b.v_px - v) <= reach
-                    or (
-                        b.bbox_px[0] - m <= col <= b.bbox_px[0] + b.bbox_px[2] - 1 + m
-                        and b.bbox_px[1] - m <= row <= b.bbox_px[1] + b.bbox_px[3] - 1 + m
-                    )
+            out = []
+            for truth in truths:
+                u, v = truth.centroid_px
+                reach = max(self.match_px, truth.radius_px(f))
+                col, row = self._distorted(u, v)
+                out.append(
+                    [
+                        j
+                        for j, b in enumerate(blobs)
+                        if b.kind == truth.kind
+                        and (
+                            math.hypot(b.u_px - u, b.v_px - v) <= reach
+                            or (
+                                b.bbox_px[0] - m <= col <= b.bbox_px[0] + b.bbox_px[2] - 1 + m
+                                and b.bbox_px[1] - m <= row <= b.bbox_px[1] + b.bbox_px[3] - 1 + m
+                            )
+                        )
+                    ]
                 )
-            ]
+            return out
         if not isinstance(blobs, _BlobArrays):
             blobs = _BlobArrays.of(blobs)
-        near = np.hypot(blobs.uv[:, 0] - u, blobs.uv[:, 1] - v) <= reach
-        c0, r0, w, h = blobs.bbox.T
-        inside = (c0 - m <= col) & (col <= c0 + w - 1 + m) & (r0 - m <= row) & (row <= r0 + h - 1 + m)
-        return np.flatnonzero((blobs.kinds == truth.kind) & (near | inside)).tolist()
+        if not truths:
+            return []
+        points = np.array(
+            [(*t.centroid_px, max(self.match_px, t.radius_px(f)), *self._distorted(*t.centroid_px),
+              t.kind == OBSTACLE) for t in truths],
+            float,
+        )  # fmt: skip
+        hits = _candidate_hits(points, blobs.uv, blobs.bbox, blobs.obstacle, m)
+        return [np.flatnonzero(row).tolist() for row in hits]
 
     def add_frame(
         self,
@@ -453,8 +501,7 @@ class Scorer:
             for t in in_view:
                 if t.kind == OBSTACLE and not t.occluded:
                     self._first_seen_s.setdefault(t.name, time_s)
-        arrays = blobs if len(blobs) <= _FEW_BLOBS else _BlobArrays.of(blobs)
-        candidates = {t.name: self.candidates(t, arrays) for t in in_view}
+        candidates = dict(zip((t.name for t in in_view), self.frame_candidates(in_view, blobs)))
         matched: dict[str, int | None] = {}
         for t in in_view:
             u, v = t.centroid_px

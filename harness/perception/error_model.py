@@ -34,6 +34,7 @@ Decisions where the literature leaves a choice:
 
 from __future__ import annotations
 
+import bisect
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -44,7 +45,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from harness.perception.associate import Scorer, TruthObject
+from harness.perception.associate import Scorer, TruthObject, _BlobArrays
 from harness.perception.camera import off_axis_deg
 from harness.perception.rendered import RenderedPerception
 from harness.perception.types import BEACON, OBSTACLE, Blob, Optics
@@ -325,31 +326,74 @@ def _blob(
     return Blob(kind, u, v, u_centre, v_centre, area, bbox, edge)
 
 
-def _centroid_error(
-    model: ErrorModel, kind: str, radius_px: float, contrast_dn: float, rng
-) -> tuple[float, float]:
-    """A measured error of the object's (radius, contrast) cell, or of the nearest cell that holds
-    any (by band steps, radius first)."""
-    cells = model.centroid_errors_px[kind]
+@dataclass(frozen=True)
+class _KindDraws:
+    """One kind's part of a model, in the form a frame's draws read it."""
+
+    coefficients: tuple[float, ...]  # on DETECTION_FEATURES
+    false_cdf: list[float]  # P(n false detections or fewer), as Generator.choice builds it from the law
+    false_blobs: tuple[Blob, ...]
+    false_arrays: _BlobArrays
+    centroid_cells: tuple[list | None, ...]  # per cell: the samples drawn for it (its own or the nearest's)
+
+
+@dataclass(frozen=True)
+class ModelDraws:
+    """A model prepared for a run's draws (``model_draws``): the per-frame work is then a few
+    random numbers and plain floats."""
+
+    kinds: dict[str, _KindDraws]
+
+
+def _centroid_cells(cells: list[list]) -> tuple[list | None, ...]:
+    """Each cell's samples, or of an empty cell those of the nearest cell that holds any (by band
+    steps, radius first); None for every cell when no cell holds any."""
     filled = [i for i, samples in enumerate(cells) if samples]
     if not filled:
-        return 0.0, 0.0
-    cell = _cell(radius_px, contrast_dn)
-    if not cells[cell]:
+        return (None,) * len(cells)
+
+    def nearest(cell: int) -> int:
         rb, cb = divmod(cell, N_CONTRAST)
-        cell = min(
+        return min(
             filled,
             key=lambda i: (abs(i // N_CONTRAST - rb) + abs(i % N_CONTRAST - cb), abs(i // N_CONTRAST - rb)),
         )
-    du, dv = cells[cell][int(rng.integers(len(cells[cell])))]
-    return du, dv
+
+    return tuple(samples if samples else cells[nearest(i)] for i, samples in enumerate(cells))
 
 
-def false_blob_samples(model: ErrorModel, optics: Optics) -> dict[str, list[Blob]]:
-    """The model's false detections as blobs, built once for a run's draws."""
-    return {
-        kind: [_blob(kind, u, v, u, v, a, optics) for u, v, a in model.false_blobs[kind]] for kind in KINDS
-    }
+def model_draws(model: ErrorModel, optics: Optics) -> ModelDraws:
+    """The model's tables for a run's draws, built once a run (``draw_blobs``)."""
+    out = {}
+    for kind in KINDS:
+        law = np.asarray(model.false_count_law[kind], float)
+        if (
+            law.ndim != 1
+            or law.size == 0
+            or np.any(law < 0)
+            or not math.isclose(law.sum(), 1.0, abs_tol=1e-8)
+        ):
+            raise ErrorModelError(f"false_count_law[{kind!r}] is not a probability law ({law.tolist()})")
+        cdf = law.cumsum()
+        blobs = tuple(_blob(kind, u, v, u, v, a, optics) for u, v, a in model.false_blobs[kind])
+        out[kind] = _KindDraws(
+            tuple(float(w) for w in model.detection[kind]),
+            (cdf / cdf[-1]).tolist(),
+            blobs,
+            _BlobArrays.of(blobs),
+            _centroid_cells(model.centroid_errors_px[kind]),
+        )
+    return ModelDraws(out)
+
+
+def _detection_probability(
+    w: tuple[float, ...], before: float, radius_px: float, contrast_dn: float, off_deg: float
+) -> float:
+    """``ErrorModel.detection_probability`` of one object, in plain floats (DETECTION_FEATURES)."""
+    lr = math.log(min(max(radius_px, 0.05), 1e4))
+    c = 0.0 if math.isnan(contrast_dn) else abs(contrast_dn) / 100.0
+    x = (1.0, before, lr, lr * lr, c, c * c, off_deg / 30.0, lr * c)
+    return 0.5 * (1.0 + math.tanh(0.5 * math.fsum(wi * xi for wi, xi in zip(w, x))))
 
 
 def draw_blobs(
@@ -358,41 +402,54 @@ def draw_blobs(
     optics: Optics,
     rng: np.random.Generator,
     detected_before: set[str],
-    false_blobs: Mapping[str, list[Blob]] | None = None,
+    draws: ModelDraws | None = None,
     scorer: Scorer | None = None,
 ) -> tuple[tuple[Blob, ...], set[str]]:
-    """One frame's blobs drawn from the model, and the objects detected in it (``false_blobs``:
-    ``false_blob_samples`` of the model, if already built; ``scorer``: the run's, whose candidate
-    test decides what lies on an object)."""
-    false_blobs = false_blob_samples(model, optics) if false_blobs is None else false_blobs
+    """One frame's blobs drawn from the model, and the objects detected in it (``draws``:
+    ``model_draws`` of the model, if already built; ``scorer``: the run's, whose candidate test
+    decides what lies on an object)."""
+    draws = model_draws(model, optics) if draws is None else draws
     blobs, detected = [], set()
     f = optics.focal_px
     for t in truth:
         if t.centroid_px is None or t.occluded:
             continue
+        kind = draws.kinds[t.kind]
         r = t.radius_px(f)
-        x = detection_features(
-            [float(t.name in detected_before)], [r], [t.contrast_dn], [off_axis_deg(t.centre_cam_m)]
+        p = _detection_probability(
+            kind.coefficients,
+            float(t.name in detected_before),
+            r,
+            t.contrast_dn,
+            off_axis_deg(t.centre_cam_m),
         )
-        if rng.random() >= float(model.detection_probability(t.kind, x)[0]):
+        if rng.random() >= p:
             continue
         detected.add(t.name)
-        du, dv = _centroid_error(model, t.kind, r, t.contrast_dn, rng)
+        du = dv = 0.0
+        if (samples := kind.centroid_cells[_cell(r, t.contrast_dn)]) is not None:
+            du, dv = samples[int(rng.integers(len(samples)))]
         u, v = t.centroid_px
         c = t.centre_cam_m
         blobs.append(
             _blob(t.kind, u + du, v + dv, f * c[0] / c[2] + du, f * c[1] / c[2] + dv, math.pi * r * r, optics)
         )
-    false = []
-    for kind in KINDS:
-        law, samples = model.false_count_law[kind], false_blobs[kind]
-        n = int(rng.choice(len(law), p=law)) if samples else 0
-        false += [samples[i] for i in rng.integers(len(samples), size=n)] if n else []
-    # a drawn false detection on an object would be scored as the object's: the evidence counted
-    # such coincidences as detections already (in the detection law), so they are not drawn twice
+    # the false detections, by kind; a drawn one on an object would be scored as the object's:
+    # the evidence counted such coincidences as detections already (in the detection law), so
+    # they are not drawn twice
     scorer = scorer or Scorer(optics)
-    on_objects = {j for t in truth if t.centroid_px is not None for j in scorer.candidates(t, false)}
-    return (*blobs, *(b for j, b in enumerate(false) if j not in on_objects)), detected
+    false = []
+    for name in KINDS:
+        kind = draws.kinds[name]
+        n = bisect.bisect_right(kind.false_cdf, rng.random()) if kind.false_blobs else 0
+        if not n:
+            continue
+        picked = rng.integers(len(kind.false_blobs), size=n)
+        arrays = kind.false_arrays.subset(picked)
+        in_view = [t for t in truth if t.centroid_px is not None and t.kind == name]
+        on_objects = {j for js in scorer.frame_candidates(in_view, arrays) for j in js}
+        false += [kind.false_blobs[i] for j, i in enumerate(picked.tolist()) if j not in on_objects]
+    return (*blobs, *false), detected
 
 
 class ErrorModelPerception(RenderedPerception):
@@ -407,11 +464,11 @@ class ErrorModelPerception(RenderedPerception):
         super().reset()
         self.error_rng = stream(self.scenario.seed, "perception_errors")
         self._detected_before: set[str] = set()
-        self._false_blobs = false_blob_samples(self.model, self.optics)
+        self._draws = model_draws(self.model, self.optics)
 
     def _detect(self, state, believed, objects, rates, truth):
         blobs, self._detected_before = draw_blobs(
-            self.model, truth, self.optics, self.error_rng, self._detected_before, self._false_blobs,
+            self.model, truth, self.optics, self.error_rng, self._detected_before, self._draws,
             self.scorer,
         )  # fmt: skip
         return None, blobs

@@ -337,7 +337,7 @@ def background_dn(
         E_SKY_DN + E_SUN_DN * max(-float(sun[2]), 0.0), tex.ground_mips, tex.cloud_mips, scene.ground_down_m,
         scene.visibility_m,
     )  # fmt: skip
-    return float(np.clip(pixel[0, 0] + 0.5, 0, 255))
+    return min(max(float(pixel[0, 0] + 0.5), 0.0), 255.0)  # np.clip's steps, without its cost on a scalar
 
 
 def sphere_dn(obj: RenderObject, camera_axes_ned: np.ndarray, scene: SceneSpec) -> float:
