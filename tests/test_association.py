@@ -318,3 +318,38 @@ def test_a_few_blobs_get_the_same_candidates_blob_by_blob_as_over_arrays(optics)
         assert few == scorer.candidates(truth, _BlobArrays.of(blobs))
         compared += len(few)
     assert compared > 50  # candidates were found, not only empty lists
+
+
+@pytest.mark.parametrize("optics", [OPTICS, Optics(F, 640, 480, k1=-0.2, k2=0.05)])
+def test_a_frames_candidates_over_many_blobs_are_each_objects_own_test(optics):
+    """The compiled pass over all of a frame's objects against each object's test written with
+    numpy over the blobs (the class docstring's rule), blob for blob."""
+    from harness.perception.associate import _BlobArrays
+
+    rng = np.random.default_rng(12)
+    scorer = Scorer(optics)
+    m = scorer.match_px + 0.5
+    found = 0
+    for _ in range(200):
+        blobs = [
+            blob_at(*rng.normal(0.0, 80.0, 2), rng.uniform(0.5, 15.0), rng.choice([OBSTACLE, BEACON]))
+            for _ in range(int(rng.integers(13, 40)))
+        ]
+        truths = []
+        for name in "ABC":
+            near, z = blobs[int(rng.integers(len(blobs)))], rng.uniform(40.0, 400.0)
+            u, v = near.u_px + rng.normal(0.0, 4.0), near.v_px + rng.normal(0.0, 4.0)
+            truths.append(truth_of(name, np.array([u * z / F, v * z / F, z]), rng.uniform(1.0, 8.0),
+                                   kind=rng.choice([OBSTACLE, BEACON])))  # fmt: skip
+        arrays = _BlobArrays.of(blobs)
+        kinds = np.array([b.kind for b in blobs])
+        for truth, got in zip(truths, scorer.frame_candidates(truths, blobs)):
+            u, v = truth.centroid_px
+            reach = max(scorer.match_px, truth.radius_px(F))
+            col, row = scorer._distorted(u, v)
+            c0, r0, w, h = arrays.bbox.T
+            near = np.hypot(arrays.uv[:, 0] - u, arrays.uv[:, 1] - v) <= reach
+            inside = (c0 - m <= col) & (col <= c0 + w - 1 + m) & (r0 - m <= row) & (row <= r0 + h - 1 + m)
+            assert got == np.flatnonzero((kinds == truth.kind) & (near | inside)).tolist()
+            found += len(got)
+    assert found > 100

@@ -19,10 +19,10 @@ from harness.perception.error_model import (
     declared_support,
     detection_features,
     draw_blobs,
-    model_draws,
     fit_error_model,
     fit_logistic,
     load_error_model,
+    model_draws,
     previous_detected,
 )
 from harness.perception.evidence import DETECTION_COLUMNS, DetectionLog, contrast_dn
@@ -310,6 +310,38 @@ def test_an_error_model_outside_its_conditions_or_missing_is_bad_input(
     with pytest.raises(ScenarioError, match=None) as info:
         load_scenario("paper", ('camera.model="error-model"', *settings))
     assert message.format(**paths) in str(info.value) and "\n" not in str(info.value)
+
+
+@pytest.mark.unit
+@pytest.mark.parametrize("law", [[0.5, 0.4], [1.2, -0.2], [], "many", None])
+def test_a_model_whose_false_count_law_is_no_law_is_bad_input(model_file, tmp_path, law):
+    data = json.loads(model_file.read_text())
+    data["false_count_law"]["obstacle"] = law
+    damaged = tmp_path / "damaged.json"
+    damaged.write_text(json.dumps(data))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario("paper", ('camera.model="error-model"', f'camera.error_model="{damaged}"'))
+    message = str(info.value)
+    assert "false_count_law['obstacle']" in message and "summing to 1" in message and "\n" not in message
+
+
+@pytest.mark.unit
+def test_a_replayed_detection_probability_is_the_fitted_laws(model_file):
+    """The replay's per-object probability in plain floats against the model's vectorised law."""
+    from harness.perception.error_model import _detection_probability
+
+    model = load_error_model(model_file)
+    rng = np.random.default_rng(11)
+    before, radius = rng.integers(0, 2, 500), np.exp(rng.uniform(-4, 6, 500))
+    contrast, off = rng.uniform(-150, 150, 500), rng.uniform(0, 60, 500)
+    contrast[::7] = np.nan  # a beacon's
+    for kind in KINDS:
+        expected = model.detection_probability(kind, detection_features(before, radius, contrast, off))
+        w = tuple(model.detection[kind])
+        got = [
+            _detection_probability(w, float(b), r, c, o) for b, r, c, o in zip(before, radius, contrast, off)
+        ]
+        np.testing.assert_allclose(got, expected, rtol=1e-12, atol=1e-15)
 
 
 @pytest.mark.loop

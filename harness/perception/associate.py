@@ -483,8 +483,11 @@ class Scorer:
               t.kind == OBSTACLE) for t in truths],
             float,
         )  # fmt: skip
-        hits = _candidate_hits(points, blobs.uv, blobs.bbox, blobs.obstacle, m)
-        return [np.flatnonzero(row).tolist() for row in hits]
+        out: list[list[int]] = [[] for _ in truths]
+        rows, cols = np.nonzero(_candidate_hits(points, blobs.uv, blobs.bbox, blobs.obstacle, m))
+        for i, j in zip(rows.tolist(), cols.tolist()):  # row by row, each row's in index order
+            out[i].append(j)
+        return out
 
     def add_frame(
         self,

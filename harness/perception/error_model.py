@@ -162,9 +162,25 @@ def _read(path: str, _mtime_ns: int) -> ErrorModel:
         raise ErrorModelError(f"model version {data.get('version')!r}, expected {VERSION}: fit it again")
     data = {k: v for k, v in data.items() if k not in ("format", "version")}
     try:
-        return ErrorModel(**data)
+        model = ErrorModel(**data)
     except TypeError as exc:
         raise ErrorModelError(f"a damaged perception error model ({exc})") from None
+    for kind in KINDS:  # the replay draws from these laws as they stand
+        law = model.false_count_law.get(kind) if isinstance(model.false_count_law, dict) else None
+        if not _is_probability_law(law):
+            raise ErrorModelError(
+                f"a damaged perception error model: false_count_law[{kind!r}] = {law!r}, expected "
+                "the probabilities of 0, 1, 2, ... false detections in a frame, summing to 1"
+            )
+    return model
+
+
+def _is_probability_law(law) -> bool:
+    try:
+        p = np.asarray(law, float)
+    except (TypeError, ValueError):
+        return False
+    return p.ndim == 1 and p.size > 0 and bool(np.all(p >= 0.0)) and math.isclose(p.sum(), 1.0, abs_tol=1e-8)
 
 
 def load_error_model(path) -> ErrorModel:
@@ -222,8 +238,8 @@ def _bands(radius_px: float, contrast_dn: float) -> tuple[int, int]:
     """The (image-radius, |contrast|) band of an object."""
     c = 0.0 if math.isnan(contrast_dn) else abs(contrast_dn)
     return (
-        int(np.searchsorted(RADIUS_BANDS_PX, radius_px, side="right")) - 1,
-        int(np.searchsorted(CENTROID_CONTRAST_BANDS_DN, c, side="right")) - 1,
+        bisect.bisect_right(RADIUS_BANDS_PX, radius_px) - 1,
+        bisect.bisect_right(CENTROID_CONTRAST_BANDS_DN, c) - 1,
     )
 
 
@@ -366,15 +382,7 @@ def model_draws(model: ErrorModel, optics: Optics) -> ModelDraws:
     """The model's tables for a run's draws, built once a run (``draw_blobs``)."""
     out = {}
     for kind in KINDS:
-        law = np.asarray(model.false_count_law[kind], float)
-        if (
-            law.ndim != 1
-            or law.size == 0
-            or np.any(law < 0)
-            or not math.isclose(law.sum(), 1.0, abs_tol=1e-8)
-        ):
-            raise ErrorModelError(f"false_count_law[{kind!r}] is not a probability law ({law.tolist()})")
-        cdf = law.cumsum()
+        cdf = np.asarray(model.false_count_law[kind], float).cumsum()  # a law load_error_model checked
         blobs = tuple(_blob(kind, u, v, u, v, a, optics) for u, v, a in model.false_blobs[kind])
         out[kind] = _KindDraws(
             tuple(float(w) for w in model.detection[kind]),
