@@ -147,3 +147,25 @@ def test_bad_scene_settings_are_refused_in_one_line(setting, says):
 def test_a_rendered_camera_below_the_ground_is_refused():
     with pytest.raises(ScenarioError, match="expected the ground below the UAV"):
         load_scenario("paper", ['camera.model="rendered"', "scene.ground_alt_msl_m=260.0"], 0)
+
+
+def test_the_fields_patchwork_is_its_definition_in_array_form():
+    """The compiled patchwork against the fields written with numpy's arrays: the palette's cell
+    under each warped texel, and the bright roads along every fourth grid line, texel for texel."""
+    from harness.perception.scene import _patchwork
+
+    rng = np.random.default_rng(3)
+    n, cells = 256, 16
+    warp = rng.normal(0.0, 25.0, (n, n))
+    palette = rng.uniform(0.55, 1.35, (cells, cells))
+    size = n * GROUND_TEXEL_M
+    x, y = np.meshgrid(np.arange(n) * GROUND_TEXEL_M, np.arange(n) * GROUND_TEXEL_M, indexing="ij")
+    i = np.floor((x + warp) / size * cells).astype(int) % cells
+    j = np.floor((y - warp) / size * cells).astype(int) % cells
+    expected = palette[i, j]
+    for coord in (x + warp, y - warp):
+        phase = (coord / size * cells) % 4.0
+        expected = np.where(np.minimum(phase, 4.0 - phase) * size / cells < 4.0, 1.7, expected)
+    got = _patchwork(warp, palette, GROUND_TEXEL_M)
+    assert np.array_equal(got, expected)
+    assert 0.02 < np.mean(got == 1.7) < 0.2  # the roads (8 m every 256 m each way), not everywhere

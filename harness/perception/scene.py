@@ -116,20 +116,34 @@ def _fbm(rng: np.random.Generator, n: int, beta: float, low_cut: float = 1.0) ->
 
 def _fields(rng: np.random.Generator, n: int) -> np.ndarray:
     """A patchwork of fields on a warped grid, with roads along some of its lines (relative albedo)."""
-    size = n * GROUND_TEXEL_M
-    idx = np.arange(n) * GROUND_TEXEL_M
-    x, y = np.meshgrid(idx, idx, indexing="ij")
     warp = 25.0 * _fbm(rng, n, 3.0)
     cells = 16  # 256 m fields in a 4 km tile (periodic)
-    i = np.floor((x + warp) / size * cells).astype(int) % cells
-    j = np.floor((y - warp) / size * cells).astype(int) % cells
     palette = rng.uniform(0.55, 1.35, (cells, cells))
-    relative = palette[i, j]
-    # roads: along every fourth grid line, 8 m wide, bright
-    for coord, w in ((x + warp, cells), (y - warp, cells)):
-        phase = (coord / size * w) % 4.0
-        relative = np.where(np.minimum(phase, 4.0 - phase) * size / w < 4.0, 1.7, relative)
-    return relative * (1.0 + 0.06 * _fbm(rng, n, 1.5))
+    return _patchwork(warp, palette, GROUND_TEXEL_M) * (1.0 + 0.06 * _fbm(rng, n, 1.5))
+
+
+@njit(cache=True)
+def _patchwork(warp, palette, texel_m):
+    """The fields' albedo on the n x n tile warped by ``warp`` (m): ``palette``'s cells on the
+    warped grid, and 8 m bright roads along every fourth grid line, the one along y drawn over
+    the one along x. numpy's steps texel by texel (Python's floor and modulo), in one pass."""
+    n, cells = warp.shape[0], palette.shape[0]
+    size = n * texel_m
+    out = np.empty((n, n))
+    for a in range(n):
+        x = a * texel_m
+        for b in range(n):
+            y, w = b * texel_m, warp[a, b]
+            value = palette[
+                int(math.floor((x + w) / size * cells)) % cells,
+                int(math.floor((y - w) / size * cells)) % cells,
+            ]
+            for coord in (x + w, y - w):
+                phase = (coord / size * cells) % 4.0
+                if min(phase, 4.0 - phase) * size / cells < 4.0:
+                    value = 1.7
+            out[a, b] = value
+    return out
 
 
 def _hills(rng: np.random.Generator, n: int, sun: np.ndarray) -> np.ndarray:
