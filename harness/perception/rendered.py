@@ -71,10 +71,11 @@ def occluded(objects: list[RenderObject]) -> list[bool]:
     for xa, ya, za, da, alpha_a, _ in geo:
         hidden = False
         for xb, yb, zb, db, alpha_b, rb in geo:
-            if db >= da or rb >= db or zb <= 0.0:
+            # a disc no wider than a's cannot hold it (sep >= 0): no angle needed
+            if hidden or db >= da or rb >= db or zb <= 0.0 or alpha_b < alpha_a:
                 continue
             sep = math.acos(max(-1.0, min(1.0, (xa * xb + ya * yb + za * zb) / (da * db))))
-            hidden = hidden or sep + alpha_a <= alpha_b
+            hidden = sep + alpha_a <= alpha_b
         out.append(hidden)
     return out
 
