@@ -467,16 +467,16 @@ class ErrorModelPerception(RenderedPerception):
     def __init__(self, scenario):
         self.model = load_error_model(scenario.camera.error_model)
         super().__init__(scenario)
+        self.draws = model_draws(self.model, self.optics)  # fixed for the run: built once, not each reset
 
     def reset(self) -> None:
         super().reset()
         self.error_rng = stream(self.scenario.seed, "perception_errors")
         self._detected_before: set[str] = set()
-        self._draws = model_draws(self.model, self.optics)
 
     def _detect(self, state, believed, objects, rates, truth):
         blobs, self._detected_before = draw_blobs(
-            self.model, truth, self.optics, self.error_rng, self._detected_before, self._draws,
+            self.model, truth, self.optics, self.error_rng, self._detected_before, self.draws,
             self.scorer,
         )  # fmt: skip
         return None, blobs
