@@ -15,6 +15,8 @@ script, not the study (the comparisons need the sweeps' own sizes), and it write
 """
 
 import argparse
+import csv
+import gzip
 import json
 import statistics
 import sys
@@ -129,6 +131,35 @@ def run_table(pair: dict) -> list[str]:
     return lines
 
 
+RADIUS_BANDS_PX = (0.0, 6.0, 12.0, 24.0, 48.0, 84.0, float("inf"))  # 84 px: half the coarse top-hat's 168
+
+
+def misses_by_radius(folders: list[Path]) -> list[str]:
+    """The rendered camera's obstacle misses by the obstacle's image radius, over the frames of
+    the runs in ``folders`` where it was in view and unoccluded (their detections tables)."""
+    rows = []
+    for folder in folders:
+        for path in sorted((folder / "runs").glob("*/detections.csv.gz")):
+            with gzip.open(path, "rt", newline="") as f:
+                rows += [r for r in csv.DictReader(f) if r["object"] and r["kind"] == "obstacle"]
+    lines = [
+        "| image radius | frames | missed | range | median contrast |",
+        "|---|---|---|---|---|",
+    ]
+    for lo, hi in zip(RADIUS_BANDS_PX, RADIUS_BANDS_PX[1:]):
+        band = [r for r in rows if lo <= float(r["radius_px"]) < hi]
+        if not band:
+            continue
+        missed = sum(float(r["detected"]) < 0.5 for r in band) / len(band)
+        ranges = [float(r["range_m"]) for r in band]
+        contrast = statistics.median(abs(float(r["contrast_dn"])) for r in band)
+        label = f"{lo:g}-{hi:g} px" if hi < float("inf") else f"{lo:g} px and more"
+        lines.append(
+            f"| {label} | {len(band)} | {missed:.0%} | {min(ranges):.0f}-{max(ranges):.0f} m | {contrast:.0f} DN |"
+        )
+    return lines
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--out", type=Path, default=Path("reports/studies/perception-model"))
@@ -142,6 +173,13 @@ def main() -> int:
         pair = fly_pair(train, heldout, args.out, args.workers, samples)
         body += [f"**{title}** (`{train}.toml`, `{heldout}.toml`):", "", *summary_table(pair), ""]
         body += ["Run for run:", "", *run_table(pair), ""]
+        body += [
+            "The rendered camera's obstacle misses by image radius (its training and held-out runs, "
+            "the frames with an obstacle in view):",
+            "",
+            *misses_by_radius([args.out / train, args.out / f"{heldout}-rendered"]),
+            "",
+        ]
     text = "\n".join(body)
     print(text)
     if not args.samples:
