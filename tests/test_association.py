@@ -299,7 +299,7 @@ def test_scorer_counts_clutters_tracks_and_times_the_first_confirmed_track():
 
 @pytest.mark.parametrize("optics", [OPTICS, Optics(F, 640, 480, k1=-0.2, k2=0.05)])
 def test_a_few_blobs_get_the_same_candidates_blob_by_blob_as_over_arrays(optics):
-    from harness.perception.associate import _FEW_BLOBS, _BlobArrays
+    from harness.perception.associate import _FEW_BLOBS, BlobArrays
 
     rng = np.random.default_rng(4)
     scorer = Scorer(optics)
@@ -315,7 +315,7 @@ def test_a_few_blobs_get_the_same_candidates_blob_by_blob_as_over_arrays(optics)
         p = np.array([u * z / F, v * z / F, z])
         truth = truth_of("A", p, rng.uniform(1.0, 8.0), kind=rng.choice([OBSTACLE, BEACON]))
         few = scorer.candidates(truth, blobs)
-        assert few == scorer.candidates(truth, _BlobArrays.of(blobs))
+        assert few == scorer.candidates(truth, BlobArrays.of(blobs))
         compared += len(few)
     assert compared > 50  # candidates were found, not only empty lists
 
@@ -324,7 +324,7 @@ def test_a_few_blobs_get_the_same_candidates_blob_by_blob_as_over_arrays(optics)
 def test_a_frames_candidates_over_many_blobs_are_each_objects_own_test(optics):
     """The compiled pass over all of a frame's objects against each object's test written with
     numpy over the blobs (the class docstring's rule), blob for blob."""
-    from harness.perception.associate import _BlobArrays
+    from harness.perception.associate import BlobArrays
 
     rng = np.random.default_rng(12)
     scorer = Scorer(optics)
@@ -341,7 +341,7 @@ def test_a_frames_candidates_over_many_blobs_are_each_objects_own_test(optics):
             u, v = near.u_px + rng.normal(0.0, 4.0), near.v_px + rng.normal(0.0, 4.0)
             truths.append(truth_of(name, np.array([u * z / F, v * z / F, z]), rng.uniform(1.0, 8.0),
                                    kind=rng.choice([OBSTACLE, BEACON])))  # fmt: skip
-        arrays = _BlobArrays.of(blobs)
+        arrays = BlobArrays.of(blobs)
         kinds = np.array([b.kind for b in blobs])
         for truth, got in zip(truths, scorer.frame_candidates(truths, blobs)):
             u, v = truth.centroid_px

@@ -2,6 +2,7 @@
 its fit (against the law that generated synthetic evidence), its replay (the model's statistics
 come back), the conditions it holds in, and the fit -> fly -> compare workflow end to end."""
 
+import bisect
 import json
 import math
 from types import SimpleNamespace
@@ -323,6 +324,19 @@ def test_a_model_whose_false_count_law_is_no_law_is_bad_input(model_file, tmp_pa
         load_scenario("paper", ('camera.model="error-model"', f'camera.error_model="{damaged}"'))
     message = str(info.value)
     assert "false_count_law['obstacle']" in message and "summing to 1" in message and "\n" not in message
+
+
+@pytest.mark.unit
+def test_a_frames_false_count_is_numpys_choice_from_the_law(model_file):
+    """The replay draws a frame's false-detection count from the law's cumulative sum and one
+    uniform: the same draws, from the same stream, as numpy's Generator.choice with the law."""
+    model = load_error_model(model_file)
+    draws = model_draws(model, OPTICS)
+    law = model.false_count_law[OBSTACLE]
+    mine, numpys = np.random.default_rng(21), np.random.default_rng(21)
+    got = [bisect.bisect_right(draws.kinds[OBSTACLE].false_cdf, mine.random()) for _ in range(5000)]
+    assert got == [int(numpys.choice(len(law), p=law)) for _ in range(5000)]
+    assert len(set(got)) > 3  # a law of several counts, not a constant
 
 
 @pytest.mark.unit

@@ -345,7 +345,7 @@ class FrameScore:
 
 
 @dataclass(frozen=True)
-class _BlobArrays:
+class BlobArrays:
     """A frame's blobs as arrays: a frame of clutter holds a hundred of them."""
 
     obstacle: np.ndarray  # (n,) bool: an obstacle's blob, else a beacon's (a kind test on strings costs more)
@@ -353,13 +353,13 @@ class _BlobArrays:
     bbox: np.ndarray  # (n, 4) col, row, width, height
 
     @classmethod
-    def of(cls, blobs: Sequence[Blob]) -> _BlobArrays:
+    def of(cls, blobs: Sequence[Blob]) -> BlobArrays:
         numbers = np.array([(b.u_px, b.v_px, *b.bbox_px) for b in blobs], float).reshape(-1, 6)
         return cls(np.array([b.kind == OBSTACLE for b in blobs], bool), numbers[:, :2], numbers[:, 2:])
 
-    def subset(self, index: np.ndarray) -> _BlobArrays:
+    def subset(self, index: np.ndarray) -> BlobArrays:
         """The blobs at ``index`` (repeats allowed), in its order."""
-        return _BlobArrays(self.obstacle[index], self.uv[index], self.bbox[index])
+        return BlobArrays(self.obstacle[index], self.uv[index], self.bbox[index])
 
     def of_kind(self, kind: Kind) -> np.ndarray:
         return self.obstacle if kind == OBSTACLE else ~self.obstacle
@@ -440,18 +440,18 @@ class Scorer:
         s = 1.0 + o.k1 * r2 + o.k2 * r2**2
         return cx + u_px * s, cy + v_px * s
 
-    def candidates(self, truth: TruthObject, blobs: Sequence[Blob] | _BlobArrays) -> list[int]:
+    def candidates(self, truth: TruthObject, blobs: Sequence[Blob] | BlobArrays) -> list[int]:
         """The blobs that are ``truth``'s candidates (the class docstring), in index order; a blob
         that is no in-view object's candidate is a false detection."""
         return self.frame_candidates([truth], blobs)[0]
 
     def frame_candidates(
-        self, truths: Sequence[TruthObject], blobs: Sequence[Blob] | _BlobArrays
+        self, truths: Sequence[TruthObject], blobs: Sequence[Blob] | BlobArrays
     ) -> list[list[int]]:
         """``candidates`` of each of ``truths`` (in view) among the same blobs."""
         m = self.match_px + 0.5  # pixel i covers [i - 0.5, i + 0.5]
         f = self.optics.focal_px
-        if not isinstance(blobs, _BlobArrays) and len(blobs) <= _FEW_BLOBS:
+        if not isinstance(blobs, BlobArrays) and len(blobs) <= _FEW_BLOBS:
             # the same tests blob by blob (math.hypot may differ from np.hypot in the last bit,
             # which moves a candidate only on the reach's circle itself)
             out = []
@@ -474,10 +474,10 @@ class Scorer:
                     ]
                 )
             return out
-        if not isinstance(blobs, _BlobArrays):
-            blobs = _BlobArrays.of(blobs)
         if not truths:
             return []
+        if not isinstance(blobs, BlobArrays):
+            blobs = BlobArrays.of(blobs)
         points = np.array(
             [(*t.centroid_px, max(self.match_px, t.radius_px(f)), *self._distorted(*t.centroid_px),
               t.kind == OBSTACLE) for t in truths],

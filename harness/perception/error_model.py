@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 from scipy.optimize import minimize
 
-from harness.perception.associate import Scorer, TruthObject, _BlobArrays
+from harness.perception.associate import BlobArrays, Scorer, TruthObject
 from harness.perception.camera import off_axis_deg
 from harness.perception.rendered import RenderedPerception
 from harness.perception.types import BEACON, OBSTACLE, Blob, Optics
@@ -349,7 +349,7 @@ class _KindDraws:
     coefficients: tuple[float, ...]  # on DETECTION_FEATURES
     false_cdf: list[float]  # P(n false detections or fewer), as Generator.choice builds it from the law
     false_blobs: tuple[Blob, ...]
-    false_arrays: _BlobArrays
+    false_arrays: BlobArrays
     centroid_cells: tuple[list | None, ...]  # per cell: the samples drawn for it (its own or the nearest's)
 
 
@@ -388,7 +388,7 @@ def model_draws(model: ErrorModel, optics: Optics) -> ModelDraws:
             tuple(float(w) for w in model.detection[kind]),
             (cdf / cdf[-1]).tolist(),
             blobs,
-            _BlobArrays.of(blobs),
+            BlobArrays.of(blobs),
             _centroid_cells(model.centroid_errors_px[kind]),
         )
     return ModelDraws(out)

@@ -125,8 +125,8 @@ def _fields(rng: np.random.Generator, n: int) -> np.ndarray:
 @njit(cache=True)
 def _patchwork(warp, palette, texel_m):
     """The fields' albedo on the n x n tile warped by ``warp`` (m): ``palette``'s cells on the
-    warped grid, and 8 m bright roads along every fourth grid line, the one along y drawn over
-    the one along x. numpy's steps texel by texel (Python's floor and modulo), in one pass."""
+    warped grid, and 8 m bright roads along every fourth grid line either way; numpy's steps
+    texel by texel (Python's floor and modulo), in one pass."""
     n, cells = warp.shape[0], palette.shape[0]
     size = n * texel_m
     out = np.empty((n, n))
