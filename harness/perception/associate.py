@@ -361,9 +361,6 @@ class BlobArrays:
         """The blobs at ``index`` (repeats allowed), in its order."""
         return BlobArrays(self.obstacle[index], self.uv[index], self.bbox[index])
 
-    def of_kind(self, kind: Kind) -> np.ndarray:
-        return self.obstacle if kind == OBSTACLE else ~self.obstacle
-
 
 def _band(value: float, bands=RANGE_BANDS_M) -> str:
     for (_, hi), label in zip(bands, _band_labels(bands)):

@@ -18,6 +18,7 @@ import argparse
 import csv
 import gzip
 import json
+import math
 import statistics
 import sys
 import time
@@ -152,7 +153,8 @@ def misses_by_radius(folders: list[Path]) -> list[str]:
             continue
         missed = sum(float(r["detected"]) < 0.5 for r in band) / len(band)
         ranges = [float(r["range_m"]) for r in band]
-        contrast = statistics.median(abs(float(r["contrast_dn"])) for r in band)
+        contrasts = [abs(float(r["contrast_dn"])) for r in band]
+        contrast = statistics.median(c for c in contrasts if math.isfinite(c))  # NaN: not measured
         label = f"{lo:g}-{hi:g} px" if hi < float("inf") else f"{lo:g} px and more"
         lines.append(
             f"| {label} | {len(band)} | {missed:.0%} | {min(ranges):.0f}-{max(ranges):.0f} m | {contrast:.0f} DN |"
