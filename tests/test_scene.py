@@ -10,6 +10,7 @@ from harness.config.loading import ScenarioError
 from harness.config.scenario import load_scenario
 from harness.perception.render import GROUND_DN, SKY_DN, render_ideal
 from harness.perception.scene import (
+    CLOUD_TEXELS,
     E_SKY_DN,
     E_SUN_DN,
     GROUND_TEXEL_M,
@@ -85,7 +86,7 @@ def test_the_horizon_of_a_level_camera_is_its_principal_row():
 
 @pytest.mark.parametrize("cover", [0.1, 0.4, 0.9])
 def test_the_cloud_layer_covers_its_share(cover):
-    clouds = scene_textures(SceneSpec(cloud_cover=cover, seed=2)).clouds
+    clouds = mip_level(scene_textures(SceneSpec(cloud_cover=cover, seed=2)).cloud_mips, CLOUD_TEXELS, 0)
     assert abs(float(np.mean(clouds > 0)) - cover) < 0.01
 
 

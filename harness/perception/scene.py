@@ -91,10 +91,6 @@ class SceneTextures:
     ground_mips: np.ndarray  # albedo tiles, finest first (_mips)
     cloud_mips: np.ndarray  # cloud opacity 0..1, finest first (_mips)
 
-    @property
-    def clouds(self) -> np.ndarray:
-        return mip_level(self.cloud_mips, CLOUD_TEXELS, 0)
-
 
 @lru_cache(maxsize=8)
 def _spectral_amplitude(n: int, beta: float, low_cut: float) -> np.ndarray:
